@@ -58,17 +58,62 @@ class PoreMesh:
     percolates: bool
     message: str
     stats: dict = field(default_factory=dict)
+    grains: tuple | None = None        # (centers (n, dim), radii (n,)) [m] of the meshed (snapped) grains
 
     @property
     def dim(self) -> int:
         return self.points.shape[0]
 
-    def to_skfem(self):
-        """Return the skfem mesh with ``mesh.boundaries`` set from the physical groups."""
-        from skfem import MeshTet, MeshTri
+    def scaled(self, origin, s) -> "PoreMesh":
+        """The same mesh in the frame ``(x - origin) / s`` (points, box and grains)."""
+        origin = np.asarray(origin, float)
+        g = None if self.grains is None else ((self.grains[0] - origin) / s, self.grains[1] / s)
+        return PoreMesh((self.points - origin[:, None]) / s, self.cells, self.boundaries,
+                        (self.lo - origin) / s, (self.hi - origin) / s, self.axis, self.percolates,
+                        self.message, self.stats, g)
+
+    def to_skfem(self, curved: bool = True):
+        """Return the skfem mesh with ``mesh.boundaries`` set from the physical groups.
+
+        2-D with ``curved``: a quadratic mesh (``MeshTri2``) whose grain-facet midpoints lie
+        on the grain circles, so the P2 elements see the true curved walls (isoparametric);
+        a straight-chord polygon widens every throat by the sag ``h^2 / (8 r)``, an error
+        that otherwise dominates k in narrow necks.
+        """
+        from skfem import MeshTet, MeshTri, MeshTri2
         cls = MeshTri if self.dim == 2 else MeshTet
         m = cls(self.points, self.cells)
-        return m.with_boundaries({k: match_facets(m.facets, v) for k, v in self.boundaries.items()})
+        b = {k: match_facets(m.facets, v) for k, v in self.boundaries.items()}
+        gf = b.get("grains", np.zeros(0, np.int64))
+        if curved and self.dim == 2 and self.grains is not None and len(gf) and len(self.grains[1]):
+            import dataclasses
+            m2 = MeshTri2.from_mesh(m)
+            gc, gr = self.grains
+            nv = m.p.shape[1]
+            X = m2.doflocs[:, nv + gf].T                       # facet midpoints
+            kk = min(8, len(gr))
+            _, ii = cKDTree(gc).query(X, k=kk)
+            ii = ii.reshape(len(X), kk)
+            dd = np.abs(np.linalg.norm(X[:, None, :] - gc[ii], axis=2) - gr[ii])
+            g = ii[np.arange(len(X)), np.argmin(dd, axis=1)]
+            v = X - gc[g]
+            doflocs = m2.doflocs.copy()
+            doflocs[:, nv + gf] = (gc[g] + gr[g, None] * v / np.linalg.norm(v, axis=1)[:, None]).T
+            mc = dataclasses.replace(m2, doflocs=doflocs)
+            # a thin element whose opposite vertex lies within the sag of its curved edge
+            # would fold: keep those few edges straight (Jacobian ratio checked at the
+            # vertices, edge midpoints and an interior quadrature rule)
+            from skfem.quadrature import get_quadrature
+            Xq = np.hstack([get_quadrature(m.refdom, 4)[0], [[0, 1, 0, .5, .5, 0], [0, 0, 1, 0, .5, .5]]])
+            ratio = mc._mapping().detDF(Xq) / m._mapping().detDF(Xq)
+            bad = np.flatnonzero(ratio.min(axis=1) < 0.2)
+            if len(bad):
+                fb = np.intersect1d(m.t2f[:, bad].ravel(), gf)
+                doflocs[:, nv + fb] = m2.doflocs[:, nv + fb]
+                mc = dataclasses.replace(m2, doflocs=doflocs)
+            self.stats["n_straight_facets"] = int(len(bad) and len(fb))
+            m = mc
+        return m.with_boundaries(b)
 
 
 def match_facets(facets: np.ndarray, nodesets: np.ndarray) -> np.ndarray:
@@ -203,6 +248,119 @@ def _sphere_samples(C, R, spacing, lo, hi):
     return np.vstack(out) if out else np.zeros((0, dim))
 
 
+# ----------------------------------------------------------------------------- 2-D size function
+GAP_ELEMENTS = 1.0    # 2-D: elements across a local channel width, per unit resolution
+CIRC_ELEMENTS = 2.0   # 2-D: elements per radian of a grain surface, per unit resolution
+WEDGE_WIDTH = 0.5     # 2-D: channel width (x r_med) below which a wedge between overlapping grains stops refining
+
+
+def channel_size_2d(X, C, R, L, side_axes, resolution, tree=None):
+    """Mesh size [model units] at points ``X`` (m, 2) from the local channel width.
+
+    ``W = d1 + d2``, the distances to the nearest and the second-nearest surface (grain
+    or side wall), is the local width of the pore channel; the size is
+    ``W / (GAP_ELEMENTS * resolution)`` -- a fixed number of P2 elements across every
+    throat and pore, which is what controls the error of the throat conductances --
+    capped by ``r / (CIRC_ELEMENTS * resolution)`` (surface curvature, r of the nearest
+    grain) and ``2 / resolution`` (r_med = 1). In the wedge between two overlapping grains
+    the width goes to zero but carries no flow, so there it stops refining at
+    ``WEDGE_WIDTH``.
+    """
+    X = np.asarray(X, float)
+    n = len(R)
+    h_max = 2.0 / resolution
+    if n == 0:
+        return np.full(len(X), h_max)
+    if tree is None:
+        tree = cKDTree(C)
+    k = min(8, n)
+    dist, idx = tree.query(X, k=k)
+    dist = dist.reshape(len(X), k)
+    idx = idx.reshape(len(X), k)
+    d = dist - R[idx]
+    o = np.argsort(d, axis=1)
+    d = np.take_along_axis(d, o, 1)
+    idx = np.take_along_axis(idx, o, 1)
+    d1 = np.maximum(d[:, 0], 0.0)
+    i1 = idx[:, 0]
+    if k > 1:
+        d2 = np.maximum(d[:, 1], 0.0)
+        wedge = np.linalg.norm(C[i1] - C[idx[:, 1]], axis=1) < R[i1] + R[idx[:, 1]]
+    else:
+        d2 = np.full(len(X), np.inf)
+        wedge = np.zeros(len(X), bool)
+    for a in side_axes:
+        dw = np.maximum(np.minimum(X[:, a], L[a] - X[:, a]), 0.0)
+        cw = np.minimum(C[i1, a], L[a] - C[i1, a]) < R[i1]       # nearest grain cuts this wall
+        closer = dw < d2
+        wedge = np.where(closer, cw, wedge)
+        d2 = np.where(closer, dw, d2)
+    W = d1 + d2
+    W = np.where(wedge, np.maximum(W, WEDGE_WIDTH), W)
+    h = W / (GAP_ELEMENTS * resolution)
+    h = np.minimum(h, R[i1] / (CIRC_ELEMENTS * resolution))
+    return np.minimum(h, h_max)
+
+
+def _points_along(curve, hfun, n_probe):
+    """Points along a parametrised closed/open curve spaced by the local size."""
+    t = np.linspace(0.0, 1.0, n_probe)
+    x = curve(t)
+    h = hfun(x)
+    ds = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    hm = 0.5 * (h[1:] + h[:-1])
+    cum = np.concatenate([[0.0], np.cumsum(ds / hm)])
+    m = max(int(np.ceil(cum[-1] * 1.5)), 4)
+    tt = np.interp(np.linspace(0, cum[-1], m + 1), cum, t)
+    return curve(tt)
+
+
+def size_background_2d(C, R, L, side_axes, resolution):
+    """Background triangulation (points (m, 2), triangles (nt, 3), sizes (m,)) of
+    :func:`channel_size_2d`: points on every grain circle and box edge spaced by the
+    local size, plus a coarse grid in the pore bodies; gmsh interpolates it linearly
+    (a PostView field, one octree lookup per evaluation instead of many Distance fields)."""
+    from scipy.spatial import Delaunay
+    tree = cKDTree(C) if len(R) else None
+
+    def hfun(x):
+        return channel_size_2d(x, C, R, L, side_axes, resolution, tree)
+
+    pts = []
+    n_probe = 256
+    if len(R):
+        th = np.linspace(0, 2 * np.pi, n_probe)
+        ring = np.column_stack([np.cos(th), np.sin(th)])
+        # probe all circles at once, then place points per circle by the size integral
+        Xp = (C[:, None, :] + R[:, None, None] * ring[None]).reshape(-1, 2)
+        inside = np.all((Xp > -0.5) & (Xp < L + 0.5), axis=1)
+        hp = np.full(len(Xp), np.inf)
+        hp[inside] = hfun(Xp[inside])
+        hp = hp.reshape(len(R), n_probe)
+        hmin = np.minimum(hp[:, 1:], hp[:, :-1])
+        cum = np.concatenate([np.zeros((len(R), 1)), np.cumsum((2 * np.pi / (n_probe - 1)) * R[:, None] / hmin, axis=1)], axis=1)
+        for g in np.flatnonzero(np.isfinite(cum[:, -1])):
+            m = max(int(np.ceil(cum[g, -1] * 1.5)), 8)
+            tt = np.interp(np.linspace(0, cum[g, -1], m, endpoint=False), cum[g], th)
+            pts.append(C[g] + R[g] * np.column_stack([np.cos(tt), np.sin(tt)]))
+    corners = np.array([[0, 0], [L[0], 0], [L[0], L[1]], [0, L[1]], [0, 0]], float)
+    for a, b in zip(corners[:-1], corners[1:]):
+        pts.append(_points_along(lambda t, a=a, b=b: a + t[:, None] * (b - a), hfun, 4 * int(np.ceil(np.linalg.norm(b - a) * resolution * 8)) + 2))
+    hg = 1.0 / resolution
+    gx = np.arange(-hg, L[0] + 2 * hg, hg)
+    gy = np.arange(-hg, L[1] + 2 * hg, hg)
+    G = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
+    if tree is not None:
+        dd, ii = tree.query(G)
+        G = G[dd - R[ii] > 0.25 * hg]
+    pts.append(G)
+    P = np.vstack(pts)
+    P = np.unique(np.round(P, 9), axis=0)
+    H = hfun(P)
+    tri = Delaunay(P).simplices
+    return P, tri, H
+
+
 def _on_face(bb, dim, a, value, eps):
     return abs(bb[a] - value) < eps and abs(bb[a + 3] - value) < eps
 
@@ -320,68 +478,30 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         if periodic:
             _set_periodic_2d(groups, L, eps)
 
-        # ---- size fields
+        # ---- mesh size
         fld = gmsh.model.mesh.field
-        mins = []
-        grain_b = sorted(set(groups.get("grains", [])))
-        if surface_refine is None:
-            surface_refine = SURFACE_REFINE[dim]
-        if grain_b and surface_refine:
-            fd = fld.add("Distance")
-            if dim == 2:
-                fld.setNumbers(fd, "CurvesList", grain_b)
-                fld.setNumber(fd, "Sampling", 40)
-            else:
-                # distance to points sampled on the spheres (spacing h0/3): gmsh's
-                # Distance to surfaces projects with OCC and made 3-D meshing 5x slower
-                sp_ = _sphere_samples(C, R, h0 / 3, np.zeros(dim), L)
-                ptags = [occ.addPoint(*p) for p in sp_]
-                occ.synchronize()
-                fld.setNumbers(fd, "PointsList", ptags)
-            ft = fld.add("Threshold")
-            fld.setNumber(ft, "InField", fd)
-            fld.setNumber(ft, "SizeMin", h0 / 2)
-            fld.setNumber(ft, "SizeMax", h0)
-            fld.setNumber(ft, "DistMin", 0.0)
-            fld.setNumber(ft, "DistMax", h0)
-            mins.append(ft)
-        npts, nw, nr = find_necks(C, R, np.zeros(dim), L, n_gap * h0, side_axes)
-        stats["n_necks"] = int(len(nw))
-        if len(nw):
-            # width classes: factor 2 apart
-            cls = np.floor(np.log2(nw / nw.min())).astype(int)
-            for k in np.unique(cls):
-                sel = cls == k
-                w_k, r_k = nw[sel].min(), nr[sel].min()
-                ptags = [occ.addPoint(*(list(p) + [0.0] * (3 - dim))) for p in npts[sel]]
-                occ.synchronize()
-                fd = fld.add("Distance")
-                fld.setNumbers(fd, "PointsList", ptags)
-                # size (w + s^2 / 2R) / n_gap as a Threshold: flat up to the lateral
-                # distance where the gap has grown by half, then linear to h0 where the
-                # gap reaches n_gap * h0 (a MathEval of the same is ~10x slower in gmsh)
-                s_flat = np.sqrt(r_k * w_k)
-                s_max = np.sqrt(max(2 * r_k * (n_gap * h0 - w_k), 0.0)) + s_flat
-                fm = fld.add("Threshold")
-                fld.setNumber(fm, "InField", fd)
-                fld.setNumber(fm, "SizeMin", w_k / n_gap)
-                fld.setNumber(fm, "SizeMax", h0)
-                fld.setNumber(fm, "DistMin", s_flat)
-                fld.setNumber(fm, "DistMax", s_max)
-                mins.append(fm)
-        if mins:
-            fmin = fld.add("Min")
-            fld.setNumbers(fmin, "FieldsList", mins)
-            fld.setAsBackgroundMesh(fmin)
-        # without the surface Distance field (surface_refine=False), grain surfaces get h0/2 for a
-        # median grain from the curvature rule (2 pi r / size elements per turn), extended
-        # into the volume from the surface mesh (faster meshing, ~2x more nodes in packs)
-        curv = not surface_refine and bool(grain_b)
-        gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1 if curv else 0)
-        gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
-        gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 4 * np.pi * resolution if curv else 0)
-        gmsh.option.setNumber("Mesh.MeshSizeMax", h0)
-        gmsh.option.setNumber("Mesh.MeshSizeMin", 1e-4 * h0)
+        if dim == 2:
+            t_s = time.perf_counter()
+            P, tri, H = size_background_2d(C, R, L, side_axes, resolution)
+            vtag = gmsh.view.add("size")
+            nt = len(tri)
+            data = np.column_stack([P[tri, 0], P[tri, 1], np.zeros((nt, 3)), H[tri]]).ravel()
+            gmsh.view.addListData(vtag, "ST", nt, data)
+            fpv = fld.add("PostView")
+            fld.setNumber(fpv, "ViewTag", vtag)
+            fld.setAsBackgroundMesh(fpv)
+            stats.update(n_background=int(len(P)), t_size=time.perf_counter() - t_s)
+            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+            gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+            gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+            gmsh.option.setNumber("Mesh.MeshSizeMax", 2.0 / resolution)
+            gmsh.option.setNumber("Mesh.MeshSizeMin", 1e-4 / resolution)
+            # 1-D meshing integrates the size along each curve; the default precision
+            # (1e-9) made it 15x slower than the whole 2-D meshing
+            gmsh.option.setNumber("Mesh.LcIntegrationPrecision", 1e-3)
+        else:
+            _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution,
+                            surface_refine, stats)
         gmsh.option.setNumber("Mesh.Algorithm", 5 if dim == 2 else 6)
         gmsh.option.setNumber("Mesh.Algorithm3D", 1)
         gmsh.option.setNumber("Mesh.Optimize", 1)
@@ -439,7 +559,69 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         stats.update(min_quality=float(quality.min()), q01=float(np.quantile(quality, 0.01)))
     msg = "ok" if periodic else f"pore space percolates along axis {axis} ({len(keep)} of {len(ents)} regions kept)"
     return PoreMesh(np.ascontiguousarray(pts), np.ascontiguousarray(t_), bfac, lo, hi,
-                    None if periodic else axis, True, msg, stats)
+                    None if periodic else axis, True, msg, stats, (c.copy(), r.copy()))
+
+
+def _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution, surface_refine, stats):
+    """3-D size fields: Threshold on the distance to grain surfaces (``h0/2 -> h0``) and,
+    per width class of narrow necks, on the distance to the neck points."""
+    import gmsh
+    mins = []
+    grain_b = sorted(set(groups.get("grains", [])))
+    if surface_refine is None:
+        surface_refine = SURFACE_REFINE[dim]
+    if grain_b and surface_refine:
+        fd = fld.add("Distance")
+        # distance to points sampled on the spheres (spacing h0/3): gmsh's
+        # Distance to surfaces projects with OCC and made 3-D meshing 5x slower
+        sp_ = _sphere_samples(C, R, h0 / 3, np.zeros(dim), L)
+        ptags = [occ.addPoint(*p) for p in sp_]
+        occ.synchronize()
+        fld.setNumbers(fd, "PointsList", ptags)
+        ft = fld.add("Threshold")
+        fld.setNumber(ft, "InField", fd)
+        fld.setNumber(ft, "SizeMin", h0 / 2)
+        fld.setNumber(ft, "SizeMax", h0)
+        fld.setNumber(ft, "DistMin", 0.0)
+        fld.setNumber(ft, "DistMax", h0)
+        mins.append(ft)
+    npts, nw, nr = find_necks(C, R, np.zeros(dim), L, n_gap * h0, side_axes)
+    stats["n_necks"] = int(len(nw))
+    if len(nw):
+        # width classes: factor 2 apart
+        cls = np.floor(np.log2(nw / nw.min())).astype(int)
+        for k in np.unique(cls):
+            sel = cls == k
+            w_k, r_k = nw[sel].min(), nr[sel].min()
+            ptags = [occ.addPoint(*(list(p) + [0.0] * (3 - dim))) for p in npts[sel]]
+            occ.synchronize()
+            fd = fld.add("Distance")
+            fld.setNumbers(fd, "PointsList", ptags)
+            # size (w + s^2 / 2R) / n_gap as a Threshold: flat up to the lateral
+            # distance where the gap has grown by half, then linear to h0 where the
+            # gap reaches n_gap * h0 (a MathEval of the same is ~10x slower in gmsh)
+            s_flat = np.sqrt(r_k * w_k)
+            s_max = np.sqrt(max(2 * r_k * (n_gap * h0 - w_k), 0.0)) + s_flat
+            fm = fld.add("Threshold")
+            fld.setNumber(fm, "InField", fd)
+            fld.setNumber(fm, "SizeMin", w_k / n_gap)
+            fld.setNumber(fm, "SizeMax", h0)
+            fld.setNumber(fm, "DistMin", s_flat)
+            fld.setNumber(fm, "DistMax", s_max)
+            mins.append(fm)
+    if mins:
+        fmin = fld.add("Min")
+        fld.setNumbers(fmin, "FieldsList", mins)
+        fld.setAsBackgroundMesh(fmin)
+    # without the surface Distance field (surface_refine=False), grain surfaces get h0/2 for a
+    # median grain from the curvature rule (2 pi r / size elements per turn), extended
+    # into the volume from the surface mesh (faster meshing, ~2x more nodes in packs)
+    curv = not surface_refine and bool(grain_b)
+    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1 if curv else 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 4 * np.pi * resolution if curv else 0)
+    gmsh.option.setNumber("Mesh.MeshSizeMax", h0)
+    gmsh.option.setNumber("Mesh.MeshSizeMin", 1e-4 * h0)
 
 
 def _set_periodic_2d(groups, L, eps):

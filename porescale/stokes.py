@@ -276,9 +276,7 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     lo, hi = pm.lo, pm.hi
     ext = hi - lo
     s = float(ext[axis])                          # length scale
-    p_hat = (pm.points - lo[:, None]) / s
-    pm_hat = PoreMesh(p_hat, pm.cells, pm.boundaries, np.zeros(dim), ext / s, axis, True, pm.message)
-    mesh = pm_hat.to_skfem()
+    mesh = pm.scaled(lo, s).to_skfem()
     bu, bp, A, B, Mp = _assemble(mesh, dim)
     nb = mesh.boundaries
 
@@ -460,10 +458,8 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
                     mesh_stats=pm.stats, message="no pore space in the periodic cell")
         return (kt, info) if return_info else kt
     s = float((hi - lo).max())
-    P_hat = (pm.points - lo[:, None]) / s
     L_hat = (hi - lo) / s
-    pmh = PoreMesh(P_hat, pm.cells, pm.boundaries, np.zeros(2), L_hat, None, True, pm.message)
-    mesh = pmh.to_skfem()
+    mesh = pm.scaled(lo, s).to_skfem()
     bu, bp, A, B, Mp = _assemble(mesh, 2)
     tol = 1e-9
     # DOF identification, per velocity component via the scalar P2 layout
