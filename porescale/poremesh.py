@@ -249,8 +249,8 @@ def _sphere_samples(C, R, spacing, lo, hi):
 
 
 # ----------------------------------------------------------------------------- 2-D size function
-GAP_ELEMENTS = 1.0    # 2-D: elements across a local channel width, per unit resolution
-CIRC_ELEMENTS = 2.0   # 2-D: elements per radian of a grain surface, per unit resolution
+GAP_ELEMENTS = 0.5    # 2-D: P2 elements across a local channel width, per unit resolution
+CIRC_ELEMENTS = 1.0   # 2-D: elements per radian of a grain surface, per unit resolution
 WEDGE_WIDTH = 0.5     # 2-D: channel width (x r_med) below which a wedge between overlapping grains stops refining
 
 
@@ -262,13 +262,13 @@ def channel_size_2d(X, C, R, L, side_axes, resolution, tree=None):
     ``W / (GAP_ELEMENTS * resolution)`` -- a fixed number of P2 elements across every
     throat and pore, which is what controls the error of the throat conductances --
     capped by ``r / (CIRC_ELEMENTS * resolution)`` (surface curvature, r of the nearest
-    grain) and ``2 / resolution`` (r_med = 1). In the wedge between two overlapping grains
+    grain) and ``4 / resolution`` in pore bodies (r_med = 1). In the wedge between two overlapping grains
     the width goes to zero but carries no flow, so there it stops refining at
     ``WEDGE_WIDTH``.
     """
     X = np.asarray(X, float)
     n = len(R)
-    h_max = 2.0 / resolution
+    h_max = 4.0 / resolution
     if n == 0:
         return np.full(len(X), h_max)
     if tree is None:
@@ -346,7 +346,7 @@ def size_background_2d(C, R, L, side_axes, resolution):
     corners = np.array([[0, 0], [L[0], 0], [L[0], L[1]], [0, L[1]], [0, 0]], float)
     for a, b in zip(corners[:-1], corners[1:]):
         pts.append(_points_along(lambda t, a=a, b=b: a + t[:, None] * (b - a), hfun, 4 * int(np.ceil(np.linalg.norm(b - a) * resolution * 8)) + 2))
-    hg = 1.0 / resolution
+    hg = 2.0 / resolution
     gx = np.arange(-hg, L[0] + 2 * hg, hg)
     gy = np.arange(-hg, L[1] + 2 * hg, hg)
     G = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
@@ -494,7 +494,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
             gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
             gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-            gmsh.option.setNumber("Mesh.MeshSizeMax", 2.0 / resolution)
+            gmsh.option.setNumber("Mesh.MeshSizeMax", 4.0 / resolution)
             gmsh.option.setNumber("Mesh.MeshSizeMin", 1e-4 / resolution)
             # 1-D meshing integrates the size along each curve; the default precision
             # (1e-9) made it 15x slower than the whole 2-D meshing

@@ -459,7 +459,9 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
         return (kt, info) if return_info else kt
     s = float((hi - lo).max())
     L_hat = (hi - lo) / s
-    mesh = pm.scaled(lo, s).to_skfem()
+    # straight-sided here: only then does a P1 pressure balance a uniform body force
+    # exactly (u = 0 in a closed pocket); curved walls leave a spurious ~1e-10 k
+    mesh = pm.scaled(lo, s).to_skfem(curved=False)
     bu, bp, A, B, Mp = _assemble(mesh, 2)
     tol = 1e-9
     # DOF identification, per velocity component via the scalar P2 layout
