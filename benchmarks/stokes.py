@@ -4,10 +4,12 @@
     30 % of the grains resized to within +-1 % of touching) meshed and solved; prints
     the failure count (target 0);
 (b) a 2-D 1,000-disk pack, mesh-converged k (rtol 1 %), target < 30 s;
-(c) a 3-D 100-sphere pack, target < 3 min.
+(c) a 3-D 100-sphere pack, target < 3 min;
+(r) not in the default parts: a much finer single solve of (b)'s pack, to check that
+    the converged k is honest (~0.6 M unknowns, ~3 GB, a few minutes).
 
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.
-Usage: ``python benchmarks/stokes.py [--parts abc] [--n-packs 100] [--quick]``.
+Usage: ``python benchmarks/stokes.py [--parts abc|b|br] [--n-packs 100] [--quick]``.
 The last line printed is one JSON object.
 """
 
@@ -66,23 +68,46 @@ def part_a(n_packs, n_grains=40, resolution=2.5):
                 max_flux_mismatch=float(max(mism, default=0)), peak_mb=round(peak_mb()))
 
 
-def part_b(n_grains=1000, start=2.0, factor=1.5):
+def _pack_b(n_grains):
     from porescale.poremesh import random_pack
-    from porescale.stokes import converged_permeability
-    snap = random_pack(n_grains, phi=0.55, seed=7, polydispersity=0.3, max_overlap=0.1,
+    return random_pack(n_grains, phi=0.55, seed=7, polydispersity=0.3, max_overlap=0.1,
                        near_tangent=0.2, hydraulic_factor=0.9)
-    t0 = time.perf_counter()
+
+
+def part_b(n_grains=1000, start=4.0 / 3.0, factor=1.5):
+    from porescale.stokes import converged_permeability
+    snap = _pack_b(n_grains)
+    load0 = os.getloadavg()[0]
+    t0, c0 = time.perf_counter(), time.process_time()
     out = converged_permeability(snap, 0, start_resolution=start, rtol=0.01, max_levels=4, factor=factor)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     r = out["result"]
-    print(f"(b) 2-D {n_grains}-disk pack, mesh convergence (rtol 1 %): converged={out['converged']}")
-    for res, n, k in zip(out["resolutions"], out["n_unknowns"], out["k_levels"]):
-        print(f"    resolution {res:5.2f}  unknowns {n:9d}  k = {k:.5e} m^2")
-    print(f"    k = {out['k']:.5e} m^2, total {wall:.1f} s (target < 30 s), last level: mesh "
-          f"{r.mesh_stats.get('t_mesh', 0):.1f} s, solve {r.mesh_stats.get('t_solve', 0):.1f} s "
+    print(f"(b) 2-D {n_grains}-disk pack, mesh convergence (rtol 1 %, start {start:.3g}, x{factor}): "
+          f"converged={out['converged']} in {len(out['k_levels'])} levels")
+    for res, n, k, tl in zip(out["resolutions"], out["n_unknowns"], out["k_levels"], out["wall_levels"]):
+        print(f"    resolution {res:5.2f}  unknowns {n:9d}  k = {k:.5e} m^2  ({tl:.1f} s)")
+    st = r.mesh_stats
+    print(f"    k = {out['k']:.5e} m^2, total wall {wall:.1f} s, CPU {cpu:.1f} s (target < 30 s), load "
+          f"{load0:.1f} -> {os.getloadavg()[0]:.1f}; last level: geometry {st.get('t_geometry', 0):.1f} s, size "
+          f"{st.get('t_size', 0):.1f} s, gmsh {st.get('t_mesh', 0):.1f} s, assembly+solve {st.get('t_solve', 0):.1f} s "
           f"[{r.solver}], peak {peak_mb():.0f} MB")
     return dict(n_grains=n_grains, k=out["k"], converged=out["converged"], resolutions=out["resolutions"],
-                n_unknowns=out["n_unknowns"], k_levels=out["k_levels"], wall_s=round(wall, 2), peak_mb=round(peak_mb()))
+                n_unknowns=out["n_unknowns"], k_levels=out["k_levels"], wall_levels=out["wall_levels"],
+                wall_s=round(wall, 2), cpu_s=round(cpu, 2), load=round(load0, 2), solver=r.solver,
+                peak_mb=round(peak_mb()))
+
+
+def part_r(n_grains=1000, resolution=3.5):
+    """Reference for (b): one solve ~2.6x finer than (b)'s last level (~0.6 M unknowns)."""
+    from porescale.stokes import stokes_permeability
+    snap = _pack_b(n_grains)
+    t0, c0 = time.perf_counter(), time.process_time()
+    r = stokes_permeability(snap, 0, resolution=resolution, keep_fields=False)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    print(f"(r) reference for (b), resolution {resolution}: unknowns {r.n_unknowns}, k = {r.k:.5e} m^2, "
+          f"|Qin-Qout|/Q = {r.flux_mismatch:.1e}, wall {wall:.1f} s, CPU {cpu:.1f} s [{r.solver}], peak {peak_mb():.0f} MB")
+    return dict(n_grains=n_grains, resolution=resolution, k=r.k, n_unknowns=r.n_unknowns, wall_s=round(wall, 2),
+                cpu_s=round(cpu, 2), peak_mb=round(peak_mb()))
 
 
 def part_c(n_grains=100, resolution=2.0):
@@ -115,6 +140,8 @@ def main(argv=None):
             out = part_a(args.n_packs if not args.quick else 10)
         elif args.part == "b":
             out = part_b(200 if args.quick else 1000)
+        elif args.part == "r":
+            out = part_r(200 if args.quick else 1000)
         else:
             out = part_c(20 if args.quick else 100)
         print("RESULT " + json.dumps(out))

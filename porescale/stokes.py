@@ -15,7 +15,8 @@ default (``io_bc="normal-flow"``), zero tangential velocity, which makes ``p = p
 exact on the faces; ``io_bc="traction"`` leaves the tangential velocity free.
 
 The system is solved in units of the sample length with mu = dP = 1 and scaled back
-(``k = s^2 k_hat``, ``u = dP s / mu u_hat``). 2-D: SciPy ``spsolve`` (SuperLU, COLAMD).
+(``k = s^2 k_hat``, ``u = dP s / mu u_hat``). 2-D: a sparse direct solve (MKL PARDISO via
+pypardiso where installed, else SciPy SuperLU with COLAMD), on a quadratic (curved-wall) mesh.
 3-D: ``spsolve`` for small systems, else MINRES with a block-diagonal preconditioner
 (AMG on the velocity Laplacian via pyamg if installed, else incomplete LU; pressure
 mass matrix / mu on the Schur block) -- see docs/stokes.md.
@@ -185,6 +186,34 @@ def _velocity_dofs(bu, facets, comps):
     return bu.get_dofs(facets).all(names)
 
 
+def direct_solve(K, b, rtol=1e-8):
+    """Sparse direct solve of ``K x = b``. Returns ``(x, solver name)``.
+
+    MKL PARDISO (``pypardiso``, x86_64 only) where installed: on a 0.2 M-unknown 2-D
+    Taylor-Hood system it took 3.5 s CPU against SuperLU's 5.7 s. Its result is accepted
+    only if the relative residual is below ``rtol`` (PARDISO perturbs tiny pivots);
+    otherwise, or without pypardiso, SciPy ``spsolve`` (SuperLU, COLAMD ordering).
+    """
+    try:
+        import pypardiso
+    except ImportError:          # not installed, or no MKL for this platform
+        pypardiso = None
+    if pypardiso is not None:
+        ps = pypardiso.PyPardisoSolver()
+        try:
+            x = ps.solve(sp.csr_matrix(K), np.asarray(b, float))
+        except Exception:        # noqa: BLE001 -- any PARDISO failure falls back to SuperLU
+            x = None
+        finally:
+            ps.free_memory(everything=True)
+        if x is not None and np.all(np.isfinite(x)) and \
+                np.linalg.norm(K @ x - b) <= rtol * max(np.linalg.norm(b), 1e-300):
+            return x, "PARDISO (MKL, pypardiso)"
+    x = spsolve(sp.csc_matrix(K), b)
+    require(bool(np.all(np.isfinite(x))), "Stokes system is singular: report this geometry as a bug")
+    return x, "spsolve (SuperLU, COLAMD)"
+
+
 def _solve_saddle(A, B, Mp, f, g, D, dim, comp=None, verbose=False):
     """Solve [[A, -B^T], [-B, 0]] [u; p] = [f; g] with u[D] = 0. Returns (u, p, solver)."""
     nu = A.shape[0]
@@ -194,10 +223,8 @@ def _solve_saddle(A, B, Mp, f, g, D, dim, comp=None, verbose=False):
     Bf = B[:, free]
     n = len(free) + npp
     if dim == 2 or n <= DIRECT_MAX_3D:
-        K = sp.bmat([[Af, -Bf.T], [-Bf, None]], format="csc")
-        x = spsolve(K, np.concatenate([f[free], g]))
-        solver = "spsolve (SuperLU, COLAMD)"
-        require(bool(np.all(np.isfinite(x))), "Stokes system is singular: report this geometry as a bug")
+        K = sp.bmat([[Af, -Bf.T], [-Bf, None]], format="csr")
+        x, solver = direct_solve(K, np.concatenate([f[free], g]))
     else:
         x, solver = _solve_minres(Af, Bf, Mp, f[free], g, None if comp is None else comp[free], verbose)
     u = np.zeros(nu)
@@ -379,12 +406,14 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float = 
                            max_levels: int = 5, factor: float = 1.4, **kw) -> dict:
     """Refine (``resolution *= factor``) until k changes by < ``rtol`` between levels.
 
-    Returns ``dict(k, converged, resolutions, n_unknowns, k_levels, result)``; ``k`` is
-    the finest level's value. Non-percolating packs return k = 0 at once.
+    Returns ``dict(k, converged, resolutions, n_unknowns, k_levels, wall_levels, result)``;
+    ``k`` is the finest level's value. Non-percolating packs return k = 0 at once.
+    In 2-D (curved walls, channel-width grading) k is within ~0.5 % already at resolution
+    ~1.3-2, so ``start_resolution=4/3, factor=1.5`` usually converges in two levels.
     """
     require(rtol > 0 and max_levels >= 2 and factor > 1,
             "converged_permeability needs rtol > 0, max_levels >= 2 and factor > 1")
-    res_l, nu_l, k_l = [], [], []
+    res_l, nu_l, k_l, t_l = [], [], [], []
     r = float(start_resolution)
     converged = False
     last = None
@@ -393,6 +422,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float = 
         res_l.append(r)
         nu_l.append(last.n_unknowns)
         k_l.append(last.k)
+        t_l.append(last.wall_time)
         if not last.percolates:
             converged = True
             break
@@ -401,7 +431,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float = 
             break
         r *= factor
     return dict(k=k_l[-1], converged=converged, resolutions=res_l, n_unknowns=nu_l, k_levels=k_l,
-                result=last, percolates=last.percolates, message=last.message)
+                wall_levels=t_l, result=last, percolates=last.percolates, message=last.message)
 
 
 # ----------------------------------------------------------------------------- periodic 2-D
