@@ -16,12 +16,13 @@ Robustness rules, applied in :func:`prepare_grains` before any boolean:
   regions that do not touch *both* the inlet and the outlet face are dropped
   (they carry no flow and make the Stokes matrix singular).
 
-Mesh size (one parameter, ``resolution`` = elements per median hydraulic radius):
-``h0 = r_med / resolution`` in the bulk, ``h0 / 2`` on grain surfaces (gmsh Distance +
-Threshold), and in each narrow neck of width ``w`` between two grains (or a grain and
-a side wall) the size follows the local gap, ``size = (w + s^2 / (2 R_eff)) / n_gap``
-with ``n_gap = max(1.5, resolution / 2)`` elements across (a MathEval of a Distance
-field from the neck points, one per width class).
+Mesh size (one parameter, ``resolution``). 2-D: ``resolution / 2`` elements across the
+local channel width (distance to the nearest plus the second-nearest surface), capped at
+``r / resolution`` along the grains and ``4 r_med / resolution`` in pore bodies
+(:func:`channel_size_2d`, handed to gmsh as a background view). 3-D: ``h0 = r_med /
+resolution`` in the bulk, ``h0 / 2`` on grain surfaces (Distance + Threshold), and in each
+narrow neck of width ``w`` the size follows the local gap ``(w + s^2 / (2 R_eff)) / n_gap``
+with ``n_gap = max(1.5, resolution / 2)`` elements across (one Threshold per width class).
 
 Physical groups: ``inlet`` (face ``lo[axis]``), ``outlet`` (face ``hi[axis]``),
 ``walls`` (other box faces), ``grains`` (grain surfaces) and ``pore``.

@@ -357,7 +357,7 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
         message=pm.message, axis=axis, mesh_stats=dict(pm.stats), solver=solver,
     )
     if keep_fields:
-        nv = mesh.p.shape[1]
+        nv = mesh.nvertices
         res.points, res.cells = pm.points, pm.cells
         res.velocity = U * _nodal_velocity(bu, u, dim, nv)
         res.pressure = dp * p[:nv] if len(p) >= nv else None

@@ -64,9 +64,13 @@ def test_enclosed_pocket_is_dropped():
 def test_grain_cut_by_box_boundary():
     pm = build_pore_mesh(np.array([[0.0, 5.0], [10.0, 3.0]]), np.array([1.5, 2.0]), [0, 0], [10, 10],
                          axis=1, resolution=2)
+    from skfem import Basis, ElementTriP1, Functional, asm
     e1 = (pm.points[:, pm.cells[1]] - pm.points[:, pm.cells[0]]).T
     e2 = (pm.points[:, pm.cells[2]] - pm.points[:, pm.cells[0]]).T
     area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum()
     exact = 100 - 0.5 * np.pi * (1.5 ** 2 + 2.0 ** 2)
-    assert abs(area / exact - 1) < 2e-3                        # chords cut a little off the arcs
+    assert 0 < area / exact - 1 < 1e-2                         # straight chords cut a little off the arcs
+    # the solver's quadratic mesh puts the grain-facet midpoints on the circles: area ~exact
+    curved = asm(Functional(lambda w: 1.0 + 0 * w.x[0]), Basis(pm.to_skfem(), ElementTriP1(), intorder=4))
+    assert abs(curved / exact - 1) < 1e-4
     assert {"inlet", "outlet", "walls", "grains"} <= set(pm.boundaries)
