@@ -44,6 +44,7 @@ from chemcompact.errors import InputError, require
 G_MIN = 0.02          # near-tangent band, fraction of the smaller radius
 SURFACE_REFINE = {2: True, 3: True}    # h0/2 on grain surfaces (False: curvature rule, more nodes)
 SLIVER = 0.05         # fragments smaller than (SLIVER * r_min)^dim are dropped
+CURVED = {2: True, 3: False}           # quadratic (curved-wall) solver mesh, see PoreMesh.to_skfem
 
 
 @dataclass
@@ -73,25 +74,30 @@ class PoreMesh:
                         (self.lo - origin) / s, (self.hi - origin) / s, self.axis, self.percolates,
                         self.message, self.stats, g)
 
-    def to_skfem(self, curved: bool = True):
+    def to_skfem(self, curved: bool | None = None):
         """Return the skfem mesh with ``mesh.boundaries`` set from the physical groups.
 
-        2-D with ``curved``: a quadratic mesh (``MeshTri2``) whose grain-facet midpoints lie
-        on the grain circles, so the P2 elements see the true curved walls (isoparametric);
-        a straight-chord polygon widens every throat by the sag ``h^2 / (8 r)``, an error
-        that otherwise dominates k in narrow necks.
+        ``curved`` (default ``CURVED[dim]``): a quadratic mesh (``MeshTri2``/``MeshTet2``)
+        whose grain-facet edge midpoints lie on the grain circles/spheres, so the P2 elements
+        see the true curved walls (isoparametric); a straight-chord polygon widens every
+        throat by the sag ``h^2 / (8 r)``, an error that otherwise dominates k in narrow necks.
         """
-        from skfem import MeshTet, MeshTri, MeshTri2
-        cls = MeshTri if self.dim == 2 else MeshTet
-        m = cls(self.points, self.cells)
+        from skfem import MeshTet, MeshTet2, MeshTri, MeshTri2
+        dim = self.dim
+        m = (MeshTri if dim == 2 else MeshTet)(self.points, self.cells)
         b = {k: match_facets(m.facets, v) for k, v in self.boundaries.items()}
         gf = b.get("grains", np.zeros(0, np.int64))
-        if curved and self.dim == 2 and self.grains is not None and len(gf) and len(self.grains[1]):
+        if curved is None:
+            curved = CURVED[dim]
+        if curved and self.grains is not None and len(gf) and len(self.grains[1]):
             import dataclasses
-            m2 = MeshTri2.from_mesh(m)
+
+            from skfem.quadrature import get_quadrature
+            m2 = (MeshTri2 if dim == 2 else MeshTet2).from_mesh(m)
             gc, gr = self.grains
-            nv = m.p.shape[1]
-            X = m2.doflocs[:, nv + gf].T                       # facet midpoints
+            nv = m.nvertices
+            ge = gf if dim == 2 else np.unique(m.f2e[:, gf])     # grain edges (P2 dof = nv + edge)
+            X = m2.doflocs[:, nv + ge].T                          # their midpoints
             kk = min(8, len(gr))
             _, ii = cKDTree(gc).query(X, k=kk)
             ii = ii.reshape(len(X), kk)
@@ -99,20 +105,21 @@ class PoreMesh:
             g = ii[np.arange(len(X)), np.argmin(dd, axis=1)]
             v = X - gc[g]
             doflocs = m2.doflocs.copy()
-            doflocs[:, nv + gf] = (gc[g] + gr[g, None] * v / np.linalg.norm(v, axis=1)[:, None]).T
+            doflocs[:, nv + ge] = (gc[g] + gr[g, None] * v / np.linalg.norm(v, axis=1)[:, None]).T
             mc = dataclasses.replace(m2, doflocs=doflocs)
             # a thin element whose opposite vertex lies within the sag of its curved edge
             # would fold: keep those few edges straight (Jacobian ratio checked at the
             # vertices, edge midpoints and an interior quadrature rule)
-            from skfem.quadrature import get_quadrature
-            Xq = np.hstack([get_quadrature(m.refdom, 4)[0], [[0, 1, 0, .5, .5, 0], [0, 0, 1, 0, .5, .5]]])
+            Xq = np.hstack([get_quadrature(m.refdom, 4)[0], m2.elem.doflocs.T])
             ratio = mc._mapping().detDF(Xq) / m._mapping().detDF(Xq)
             bad = np.flatnonzero(ratio.min(axis=1) < 0.2)
+            fb = np.zeros(0, np.int64)
             if len(bad):
-                fb = np.intersect1d(m.t2f[:, bad].ravel(), gf)
+                t2e = m.t2f if dim == 2 else m.t2e
+                fb = np.intersect1d(t2e[:, bad].ravel(), ge)
                 doflocs[:, nv + fb] = m2.doflocs[:, nv + fb]
                 mc = dataclasses.replace(m2, doflocs=doflocs)
-            self.stats["n_straight_facets"] = int(len(bad) and len(fb))
+            self.stats["n_straight_edges"] = int(len(fb))
             m = mc
         return m.with_boundaries(b)
 
