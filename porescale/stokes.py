@@ -26,6 +26,9 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import glob
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -186,6 +189,30 @@ def _velocity_dofs(bu, facets, comps):
     return bu.get_dofs(facets).all(names)
 
 
+_PARDISO = None
+
+
+def _pardiso():
+    """pypardiso's shared solver (one instance: several make MKL crash), or None.
+
+    Its constructor searches ``sys.prefix`` recursively for ``mkl_rt`` (1.3 s per
+    instance here); the pip ``mkl`` wheel puts it in ``sys.prefix/lib``, so look there first.
+    """
+    global _PARDISO
+    if _PARDISO is None:
+        _PARDISO = False
+        if "PYPARDISO_MKL_RT" not in os.environ:
+            cand = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len)
+            if cand:
+                os.environ["PYPARDISO_MKL_RT"] = cand[0]
+        try:
+            from pypardiso.scipy_aliases import pypardiso_solver
+            _PARDISO = pypardiso_solver
+        except (ImportError, OSError):   # not installed, or no MKL for this platform
+            pass
+    return _PARDISO or None
+
+
 def direct_solve(K, b, rtol=1e-8):
     """Sparse direct solve of ``K x = b``. Returns ``(x, solver name)``.
 
@@ -194,12 +221,8 @@ def direct_solve(K, b, rtol=1e-8):
     only if the relative residual is below ``rtol`` (PARDISO perturbs tiny pivots);
     otherwise, or without pypardiso, SciPy ``spsolve`` (SuperLU, COLAMD ordering).
     """
-    try:
-        import pypardiso
-    except ImportError:          # not installed, or no MKL for this platform
-        pypardiso = None
-    if pypardiso is not None:
-        ps = pypardiso.PyPardisoSolver()
+    ps = _pardiso()
+    if ps is not None:
         try:
             x = ps.solve(sp.csr_matrix(K), np.asarray(b, float))
         except Exception:        # noqa: BLE001 -- any PARDISO failure falls back to SuperLU
