@@ -33,6 +33,7 @@ scaled back to metres.
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 
@@ -66,7 +67,7 @@ class PoreMesh:
     def dim(self) -> int:
         return self.points.shape[0]
 
-    def scaled(self, origin, s) -> "PoreMesh":
+    def scaled(self, origin, s) -> PoreMesh:
         """The same mesh in the frame ``(x - origin) / s`` (points, box and grains)."""
         origin = np.asarray(origin, float)
         g = None if self.grains is None else ((self.grains[0] - origin) / s, self.grains[1] / s)
@@ -352,7 +353,7 @@ def size_background_2d(C, R, L, side_axes, resolution):
             tt = np.interp(np.linspace(0, cum[g, -1], m, endpoint=False), cum[g], th)
             pts.append(C[g] + R[g] * np.column_stack([np.cos(tt), np.sin(tt)]))
     corners = np.array([[0, 0], [L[0], 0], [L[0], L[1]], [0, L[1]], [0, 0]], float)
-    for a, b in zip(corners[:-1], corners[1:]):
+    for a, b in itertools.pairwise(corners):
         pts.append(_points_along(lambda t, a=a, b=b: a + t[:, None] * (b - a), hfun, 4 * int(np.ceil(np.linalg.norm(b - a) * resolution * 8)) + 2))
     hg = 2.0 / resolution
     gx = np.arange(-hg, L[0] + 2 * hg, hg)
