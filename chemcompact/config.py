@@ -116,7 +116,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                    "chemical interpenetration (stress-free, paper sec. 4.1) or elastic"),
     },
     "mechanics": {
+        "stiffness": _s("deformability", ("deformability", "linear"),
+                        help="contact stiffness: PFC deformability k_n = E_c A/L, or PFC's linear model "
+                             "(constant k_n, size-independent; walls 2 k_n)"),
         "contact_modulus_GPa": _f(10.0, 1e9, lo=0, lo_open=True, help="E_c of the deformability method"),
+        "normal_stiffness_N_per_m": _f(1.0e10, lo=0, lo_open=True,
+                                       help="k_n of the linear model; default = E_c t of equal 2-D grains "
+                                            "(E_c 10 GPa, t 1 m); the paper gives no value"),
         "stiffness_ratio": _f(2.0, lo=0, lo_open=True, help="k_n / k_s"),
         "friction": _f(0.5, lo=0),
         "local_damping": _f(0.7, lo=0, hi=1, hi_open=True),
@@ -181,7 +187,7 @@ class Config:
         return key in self.given.get(section, set())
 
 
-UNIT_SUFFIXES = ("_per_s", "_Pa_s", "_MPa", "_GPa", "_years", "_um", "_mm", "_C", "_s", "_m")
+UNIT_SUFFIXES = ("_N_per_m", "_per_s", "_Pa_s", "_MPa", "_GPa", "_years", "_um", "_mm", "_C", "_s", "_m")
 
 
 def si_name(key: str) -> str:
@@ -223,6 +229,13 @@ def validate(raw: dict, source: str = "<dict>") -> Config:
                 f"{source}: [pack] bimodal_volume_fractions {fr} do not sum to 1: give fractions that sum to 1")
     if pack["distribution"] == "list":
         require(len(pack["diameters"]) > 0, f"{source}: [pack] distribution 'list' needs diameters_um = [...]")
+    mech, mgiven = out["mechanics"], given["mechanics"]
+    if mech["stiffness"] == "linear":
+        require("contact_modulus" not in mgiven, f"{source}: [mechanics] contact_modulus_GPa is unused with "
+                'stiffness = "linear": give normal_stiffness_N_per_m instead')
+    else:
+        require("normal_stiffness" not in mgiven, f"{source}: [mechanics] normal_stiffness_N_per_m needs "
+                'stiffness = "linear": add it or drop the key')
     return Config(out, source, given, text=dump_toml(raw))
 
 

@@ -88,7 +88,8 @@ def material_from_config(cfg: Config, pack):
     from dem.state import Material
 
     m = cfg["mechanics"]
-    return Material(E_c=m["contact_modulus"], kappa=m["stiffness_ratio"], friction=m["friction"],
+    kn = m["normal_stiffness"] if m["stiffness"] == "linear" else 0.0
+    return Material(E_c=m["contact_modulus"], kn=kn, kappa=m["stiffness_ratio"], friction=m["friction"],
                     local_damping=m["local_damping"], thickness=pack.thickness)
 
 

@@ -72,7 +72,11 @@ def load(path):
     sim.wc = WallStore(**{k[3:]: d[k].copy() for k in d if k.startswith("wc_")})
     sim.walls = Walls.from_arrays(d)
     sim.mat = Material.from_array(d["material"])
-    sim.params = d["params"].copy()
+    from .contact.kernel import pack_params
+
+    sim.params = pack_params(sim.mat)  # derived from the material; older files lack the linear k_n slot
+    require(np.array_equal(sim.params[:d["params"].size], d["params"]),
+            f"{path} holds kernel parameters that differ from its material: re-save it with this code")
     sim.gravity = d["gravity"].copy()
     sim.csr_offs = d["csr_offs"].copy()
     sim.csr_entries = d["csr_entries"].copy()

@@ -92,7 +92,7 @@ def update_particles(x, v, w, f, t, r, m, inertia, xref, chunk_max, delta, fvec,
 
 def particle_stiffness(r, m, inertia, dim, mat) -> np.ndarray:
     """Per-particle stiffness for the critical step (equal-particle contact, rotation-aware)."""
-    k = kn_pair(r, r, dim, mat.E_c, mat.thickness)
+    k = kn_pair(r, r, dim, mat.E_c, mat.thickness, mat.kn)
     rot = m * r ** 2 / inertia / mat.kappa
     return k * np.maximum(1.0, rot)
 

@@ -284,7 +284,7 @@ class Simulation:
         vm = self._servo_vmax if self._servo_vmax is not None else 0.005 * rmin / self._dt
         user = getattr(self, "_vmax_user", None)
         self.walls.vmax[:] = float(vm) if user is None else np.where(np.isnan(user), float(vm), user)
-        self.kref = float(kn_wall(np.mean(self.p.r), self.dim, self.mat.E_c, self.mat.thickness))
+        self.kref = float(kn_wall(np.mean(self.p.r), self.dim, self.mat.E_c, self.mat.thickness, self.mat.kn))
 
     # ------------------------------------------------------------ neighbours
     def _rebuild(self):
@@ -354,7 +354,7 @@ class Simulation:
             ft -= P.bfn[idx, None] * normal + P.bfs[idx]
         return Contacts(i=i.copy(), j=j.copy(), normal=normal, branch=branch, overlap=P.delta[idx].copy(),
                         u_ch=P.u_ch[idx].copy(), fn=P.fn[idx].copy(), ft=ft, force=force.copy(),
-                        kn=kn_pair(self.p.r[i], self.p.r[j], self.dim, self.mat.E_c, self.mat.thickness),
+                        kn=kn_pair(self.p.r[i], self.p.r[j], self.dim, self.mat.E_c, self.mat.thickness, self.mat.kn),
                         bond=P.bond[idx].copy(), state=P.state[idx].copy(), index=idx)
 
     @property
@@ -432,12 +432,12 @@ class Simulation:
         require(r_new[k] > 0, f"radius {r_new[k]:.3e} m of particle {k} is not positive: give radii > 0")
         r_old = self.p.r.copy()
         if compensate:
-            d, E, th = self.dim, self.mat.E_c, self.mat.thickness
+            d, E, th, kl = self.dim, self.mat.E_c, self.mat.thickness, self.mat.kn
             P = self.pairs
             act = self._active()
             i, j = P.i[act], P.j[act]
-            kn0 = kn_pair(r_old[i], r_old[j], d, E, th)
-            kn1 = kn_pair(r_new[i], r_new[j], d, E, th)
+            kn0 = kn_pair(r_old[i], r_old[j], d, E, th, kl)
+            kn1 = kn_pair(r_new[i], r_new[j], d, E, th, kl)
             d0 = P.delta[act]
             d1 = d0 + (r_new[i] - r_old[i]) + (r_new[j] - r_old[j])
             mech = np.maximum(d0 - P.u_ch[act], 0.0)
@@ -446,8 +446,8 @@ class Simulation:
             W = self.wc
             wa = np.flatnonzero(W.delta > 0)
             pw = W.p[wa]
-            k0 = kn_wall(r_old[pw], d, E, th)
-            k1 = kn_wall(r_new[pw], d, E, th)
+            k0 = kn_wall(r_old[pw], d, E, th, kl)
+            k1 = kn_wall(r_new[pw], d, E, th, kl)
             dd0 = W.delta[wa]
             dd1 = dd0 + r_new[pw] - r_old[pw]
             wm = np.maximum(dd0 - W.u_ch[wa], 0.0)
@@ -559,10 +559,10 @@ class Simulation:
     def elastic_energy(self) -> float:
         """Energy stored in normal and tangential contact springs (particles and walls)."""
         P, W = self.pairs, self.wc
-        kn = kn_pair(self.p.r[P.i], self.p.r[P.j], self.dim, self.mat.E_c, self.mat.thickness)
+        kn = kn_pair(self.p.r[P.i], self.p.r[P.j], self.dim, self.mat.E_c, self.mat.thickness, self.mat.kn)
         mech = np.maximum(P.delta - P.u_ch, 0.0) * (P.delta > 0)
         e = 0.5 * np.sum(kn * mech ** 2) + 0.5 * np.sum(kn / self.mat.kappa * np.sum(P.us ** 2, axis=1))
-        kw = kn_wall(self.p.r[W.p], self.dim, self.mat.E_c, self.mat.thickness)
+        kw = kn_wall(self.p.r[W.p], self.dim, self.mat.E_c, self.mat.thickness, self.mat.kn)
         wm = np.maximum(W.delta - W.u_ch, 0.0) * (W.delta > 0)
         e += 0.5 * np.sum(kw * wm ** 2) + 0.5 * np.sum(kw / self.mat.kappa * np.sum(W.us ** 2, axis=1))
         return float(e)

@@ -11,6 +11,10 @@ section 3.2, Fig. 5 segment OA):
     k_s = k_n / κ.
 
 For a particle–wall contact r̄ = r and L = r.
+
+Alternatively (``Material.kn > 0``) PFC's linear contact model: a constant k_n [N/m] for every
+grain–grain contact whatever the radii, 2 k_n for a grain–wall contact (the wall as a mirror
+grain: half of a grain–grain spring), k_s = k_n / κ.
 """
 
 from __future__ import annotations
@@ -42,7 +46,8 @@ class Material:
     damping ratio β of the contact dashpots (0 = off); ``thickness`` of 2-D disks.
     Parallel bond (Eq. 18): ``bond_radius_factor`` λ (R̄ = λ·min(r_i, r_j)),
     ``bond_kn``, ``bond_ks`` stiffness per area [Pa/m], ``bond_tensile_strength``,
-    ``bond_shear_strength`` [Pa].
+    ``bond_shear_strength`` [Pa]. ``kn`` [N/m]: 0 = deformability stiffness from ``E_c``;
+    > 0 = PFC linear model, constant k_n = ``kn`` (walls 2 k_n), size-independent.
     """
 
     density: float = 2650.0
@@ -58,6 +63,7 @@ class Material:
     bond_ks: float = 5.0e12
     bond_tensile_strength: float = 1.0e7
     bond_shear_strength: float = 1.0e7
+    kn: float = 0.0  # last field: older checkpoints (without it) load as deformability
 
     def __post_init__(self):
         for f in fields(self):
@@ -66,7 +72,7 @@ class Material:
             v = getattr(self, name)
             require(v > 0, f"material.{name} = {v:g} is not positive: give {name} > 0")
         for name in ("friction", "wall_friction", "viscous_damping", "bond_kn", "bond_ks",
-                     "bond_tensile_strength", "bond_shear_strength"):
+                     "bond_tensile_strength", "bond_shear_strength", "kn"):
             v = getattr(self, name)
             require(v >= 0, f"material.{name} = {v:g} is negative: give {name} >= 0")
         require(0 <= self.local_damping < 1,
@@ -89,15 +95,19 @@ class Material:
         return cls(**{f.name: float(v) for f, v in zip(fields(cls), a)})
 
 
-def kn_pair(ri, rj, dim: int, E_c: float, thickness: float):
-    """Normal stiffness k_n = E_c A / L of particle pairs (numpy, vectorised)."""
+def kn_pair(ri, rj, dim: int, E_c: float, thickness: float, kn_linear: float = 0.0):
+    """Normal stiffness of particle pairs (numpy, vectorised): E_c A / L, or ``kn_linear`` if > 0."""
+    if kn_linear > 0.0:
+        return kn_linear + 0.0 * (np.asarray(ri, dtype=float) + np.asarray(rj, dtype=float))
     rbar = np.minimum(ri, rj)
     area = 2.0 * rbar * thickness if dim == 2 else np.pi * rbar ** 2
     return E_c * area / (ri + rj)
 
 
-def kn_wall(r, dim: int, E_c: float, thickness: float):
-    """Normal stiffness of a particle–wall contact (r̄ = r, L = r)."""
+def kn_wall(r, dim: int, E_c: float, thickness: float, kn_linear: float = 0.0):
+    """Normal stiffness of a particle–wall contact (r̄ = r, L = r), or 2 ``kn_linear`` if > 0."""
+    if kn_linear > 0.0:
+        return 2.0 * kn_linear + 0.0 * np.asarray(r, dtype=float)
     area = 2.0 * r * thickness if dim == 2 else np.pi * r ** 2
     return E_c * area / r
 

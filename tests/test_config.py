@@ -12,6 +12,18 @@ def test_units_are_converted_to_si_and_suffixes_dropped():
     assert cfg.was_given("loading", "stress") and not cfg.was_given("loading", "system")
 
 
+def test_linear_stiffness_reaches_the_material():
+    from chemcompact.pipeline import material_from_config
+
+    class _Pack:
+        thickness = 1.0
+
+    cfg = validate({"mechanics": {"stiffness": "linear", "normal_stiffness_N_per_m": 2.5e8}})
+    assert cfg["mechanics"]["normal_stiffness"] == 2.5e8
+    assert material_from_config(cfg, _Pack()).kn == 2.5e8
+    assert material_from_config(validate({}), _Pack()).kn == 0.0          # default: deformability
+
+
 @pytest.mark.parametrize("raw, match", [
     ({"pack": {"porosty": 0.2}}, r"unknown key \[pack\] porosty: did you mean 'porosity'"),
     ({"packs": {}}, r"unknown section \[packs\]"),
@@ -23,6 +35,10 @@ def test_units_are_converted_to_si_and_suffixes_dropped():
     ({"loading": {"stress_MPa": "20"}}, r"wrong type"),
     ({"pack": {"d_lo_um": 300.0, "d_hi_um": 200.0}}, r"d_lo_um > d_hi_um"),
     ({"pack": {"distribution": "bimodal", "bimodal_volume_fractions": [0.5, 0.6]}}, r"do not sum to 1"),
+    ({"mechanics": {"stiffness": "hertz"}}, r"stiffness = 'hertz' is not one of"),
+    ({"mechanics": {"normal_stiffness_N_per_m": 1e8}}, r"normal_stiffness_N_per_m needs stiffness = \"linear\""),
+    ({"mechanics": {"stiffness": "linear", "contact_modulus_GPa": 5.0}}, r"contact_modulus_GPa is unused"),
+    ({"mechanics": {"stiffness": "linear", "normal_stiffness_N_per_m": -1.0}}, r"normal_stiffness_N_per_m = -1.0 is below"),
 ])
 def test_bad_config_gives_one_line_error_naming_the_key(raw, match):
     with pytest.raises(InputError, match=match) as err:

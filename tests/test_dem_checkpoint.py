@@ -102,3 +102,19 @@ def test_threaded_and_serial_paths_are_identical(dim, n_side):
     sa, sb = _state(a), _state(b)
     for k in sa:
         assert np.array_equal(sa[k], sb[k]), k
+
+
+def test_checkpoint_without_linear_kn_loads_as_deformability(tmp_path):
+    """Checkpoints written before the linear-stiffness option (no k_n slot) still load."""
+    sim = servo_sim(2, 6, stress=1e6, mode="oedometric", opts={})
+    sim.step(100)
+    sim.save(tmp_path / "new.npz")
+    with np.load(tmp_path / "new.npz") as z:
+        d = {k: z[k] for k in z.files}
+    d["material"], d["params"] = d["material"][:-1], d["params"][:-1]   # the old layout
+    np.savez(tmp_path / "old.npz", **d)
+    old = Simulation.load(tmp_path / "old.npz")
+    assert old.mat.kn == 0.0 and old.mat == sim.mat
+    old.step(50)
+    sim.step(50)
+    assert np.array_equal(old.p.x, sim.p.x)

@@ -36,6 +36,25 @@ def test_normal_force_is_k_times_overlap(dim):
     np.testing.assert_allclose(sim.p.t, 0.0, atol=1e-20)
 
 
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_linear_model_force_is_kn_times_overlap_for_any_radii(dim):
+    """PFC linear contact model: F_n = k_n δ with the same k_n [N/m] for every pair of radii."""
+    kn, overlap = 3.0e7, 2e-7
+    for r in ((R, R), (R, 2 * R), (0.5 * R, 3 * R)):
+        sim = pair_sim(dim, overlap, r=r, kn=kn)
+        c = sim.contacts
+        assert len(c) == 1 and c.kn[0] == kn
+        assert c.fn[0] == pytest.approx(kn * overlap, rel=1e-9)
+        assert sim.p.f[0, 0] == pytest.approx(-kn * overlap, rel=1e-9)
+        # the deformability stiffness of the same pair depends on the radii (and differs from kn)
+        assert pair_sim(dim, overlap, r=r).contacts.fn[0] != pytest.approx(kn * overlap, rel=1e-3)
+    # grain-wall: the wall is a mirror grain, 2 k_n
+    x = np.array([[R - 1e-7] + [BOX / 2] * (dim - 1)])
+    sim = Simulation((x, [R]), Walls.box(np.zeros(dim), np.full(dim, BOX)), Material(local_damping=0.0, kn=kn))
+    assert sim.p.f[0, 0] == pytest.approx(2 * kn * 1e-7, rel=1e-9)
+    assert sim.wforce[0] == pytest.approx(2 * kn * 1e-7, rel=1e-9)
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_u_ch_reduces_force_by_k_u_ch(dim):
     overlap, u = 3e-7, 1e-7

@@ -13,7 +13,7 @@ angular momentum is conserved exactly. 2-D is computed as 3-D with z = 0 and
 ω = (0, 0, ω_z).
 
 ``params`` layout (see :func:`pack_params`): E_c, thickness, κ, μ, β, λ, k̄_n,
-k̄_s, σ̄_c, τ̄_c, μ_wall.
+k̄_s, σ̄_c, τ̄_c, μ_wall, k_n of the linear model (0: deformability).
 """
 
 import math
@@ -31,7 +31,7 @@ from .stiffness import bond_area, kn_pair, kn_wall
 def pack_params(mat) -> np.ndarray:
     return np.array([mat.E_c, mat.thickness, mat.kappa, mat.friction, mat.viscous_damping,
                      mat.bond_radius_factor, mat.bond_kn, mat.bond_ks, mat.bond_tensile_strength,
-                     mat.bond_shear_strength, mat.wall_friction], dtype=np.float64)
+                     mat.bond_shear_strength, mat.wall_friction, mat.kn], dtype=np.float64)
 
 
 @njit(cache=True, inline="always")
@@ -141,7 +141,7 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, sta
     vt0 = vr0 - vn * n0
     vt1 = vr1 - vn * n1
     vt2 = vr2 - vn * n2
-    kn = kn_pair(ri, rj, dim, E_c, thick)
+    kn = kn_pair(ri, rj, dim, E_c, thick, params[11])
     ks = kn / kappa
     meff = m[i] * m[j] / (m[i] + m[j])
     # normal: Hooke on δ − u_ch, plus dashpot, no tension
@@ -314,7 +314,7 @@ def _wall_row(k, x, v, w, r, m, wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wk
     vt0 = vr0 - vn * n0
     vt1 = vr1 - vn * n1
     vt2 = vr2 - vn * n2
-    kn = kn_wall(rp, dim, E_c, thick)
+    kn = kn_wall(rp, dim, E_c, thick, params[11])
     ks = kn / kappa
     fspring = _normal.hooke(kn, dl, wuch[k])
     fnt = fspring - _damp.dashpot(beta, kn, m[p], vn)
@@ -375,5 +375,5 @@ def wall_sums(r, wp, ww, wdelta, wfn, params, dim, wforce, wstiff, wcount):
         if wdelta[k] > 0.0:
             a = ww[k]
             wforce[a] += wfn[k]
-            wstiff[a] += kn_wall(r[wp[k]], dim, params[0], params[1])
+            wstiff[a] += kn_wall(r[wp[k]], dim, params[0], params[1], params[11])
             wcount[a] += 1
