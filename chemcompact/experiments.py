@@ -121,6 +121,6 @@ def summary_table(outcomes: dict[str, Outcome], path: str | Path, extra: dict | 
         vals = [label, phi[0] if phi.size else math.nan, phi[-1] if phi.size else math.nan, o.porosity_loss,
                 o.time_to_fraction(0.5), t[-1] if t.size else math.nan, o.summary.get("stop_reason", "")]
         vals += [extra[label][k] for k in extra_cols]
-        lines.append(",".join(repr(v) if isinstance(v, float) else str(v) for v in vals))
+        lines.append(",".join(repr(float(v)) if isinstance(v, float) else str(v) for v in vals))
     write_text(path, "\n".join(lines) + "\n")
     return Path(path)

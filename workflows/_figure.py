@@ -1,4 +1,9 @@
-"""Command-line frame shared by the figure scripts: ``--quick``, ``--out``, exit status = verdict."""
+"""Command-line frame shared by the figure scripts: ``--quick``/``--medium``, ``--stiffness``, ``--out``,
+exit status = verdict.
+
+The paper ran PFC's linear contact model (constant k_n, section 3.2), so ``--stiffness linear`` is the
+default of every figure; ``--stiffness deformability`` reruns one with k_n = E_c A / L for comparison.
+"""
 
 import argparse
 import sys
@@ -8,21 +13,33 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def parse(doc: str, name: str):
+def parse(doc: str, name: str, medium: bool = False):
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="small packs, for a smoke test (minutes)")
-    ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick])")
+    if medium:
+        ap.add_argument("--medium", action="store_true", help="between --quick and the full mode (full is long)")
+    ap.add_argument("--stiffness", choices=("linear", "deformability"), default="linear",
+                    help="contact stiffness (default: PFC's linear model, as the paper)")
+    ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-medium])")
     args = ap.parse_args()
-    args.out = Path(args.out or f"outputs/{name}{'-quick' if args.quick else ''}")
+    args.medium = bool(getattr(args, "medium", False)) and not args.quick
+    args.mode = "quick" if args.quick else ("medium" if args.medium else "full")
+    tag = "" if args.mode == "full" else f"-{args.mode}"
+    tag += "" if args.stiffness == "linear" else f"-{args.stiffness}"
+    args.out = Path(args.out or f"outputs/{name}{tag}")
     return args
 
 
-def base(quick: bool, **over) -> dict:
-    """The common base study: 2-D Gaussian pack, 20 MPa, 300 °C, open system, no Stokes."""
+def base(args, **over) -> dict:
+    """The common base study: 2-D Gaussian pack, 20 MPa, 300 °C, open system, no Stokes, and the
+    stiffness of ``args.stiffness``."""
     from chemcompact.experiments import merge
 
+    quick = args.quick
+    n = 40 if quick else (150 if getattr(args, "medium", False) else 400)
     raw = {"pack": {"dim": 2, "distribution": "gaussian", "d_lo_um": 160.0, "d_hi_um": 320.0,
-                    "n_grains": 40 if quick else 400, "porosity": 0.16 if not quick else 0.18, "seed": 1},
+                    "n_grains": n, "porosity": 0.16 if not quick else 0.18, "seed": 1},
+           "mechanics": {"stiffness": args.stiffness},
            "loading": {"stress_MPa": 20.0, "temperature_C": 300.0, "system": "open"},
            "stages": {"t_end_years": 1.0e4, "n_stages": 3 if quick else 8, "t_first_s": 1.0e6},
            "permeability": {"stokes": False},

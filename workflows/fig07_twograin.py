@@ -58,7 +58,7 @@ err = float(np.max(dev[ref >= 0.3 * phi[0]]))
 err_all = float(np.max(dev))
 
 # (2) heterogeneous pack under the same conditions
-het = run_variants({"gaussian": merge(base(args.quick), {
+het = run_variants({"gaussian": merge(base(args), {
     "pack": {"d_lo_um": 160.0, "d_hi_um": 320.0},
     "loading": {"stress_MPa": 69.9, "temperature_C": 150.0}, "stages": {"t_end_years": 1.0e4}})}, args.out)["gaussian"]
 

@@ -9,7 +9,7 @@ from chemcompact.experiments import compare_plot, merge, run_variants, summary_t
 
 args = parse(__doc__, "fig09")
 his = (200.0, 320.0, 480.0) if args.quick else (200.0, 320.0, 480.0, 640.0)
-variants = {f"160-{int(h)}": merge(base(args.quick), {"pack": {"d_hi_um": h}}) for h in his}
+variants = {f"160-{int(h)}": merge(base(args), {"pack": {"d_hi_um": h}}) for h in his}
 out = run_variants(variants, args.out)
 summary_table(out, args.out / "fig09.csv")
 compare_plot(out, args.out / "fig09_porosity.png", title="Fig. 9: porosity vs time by gradation")

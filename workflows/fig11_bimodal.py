@@ -9,10 +9,10 @@ from chemcompact.experiments import compare_plot, merge, run_variants, summary_t
 
 args = parse(__doc__, "fig11")
 common = {"pack": {"porosity": 0.18 if args.quick else 0.15}, "permeability": {"network": True, "stokes": False}}
-variants = {"uniform-180": merge(base(args.quick), merge(common, {"pack": {"distribution": "uniform", "d_um": 180.0}}))}
+variants = {"uniform-180": merge(base(args), merge(common, {"pack": {"distribution": "uniform", "d_um": 180.0}}))}
 ratios = ((9, 1), (5, 5)) if args.quick else ((9, 1), (7, 3), (5, 5))
 for big, small in ratios:
-    variants[f"bimodal-{big}:{small}"] = merge(base(args.quick), merge(common, {"pack": {
+    variants[f"bimodal-{big}:{small}"] = merge(base(args), merge(common, {"pack": {
         "distribution": "bimodal", "bimodal_d_um": [100.0, 180.0],
         "bimodal_volume_fractions": [small / 10, big / 10]}}))
 out = run_variants(variants, args.out)
@@ -22,7 +22,7 @@ compare_plot(out, args.out / "fig11_kavg.png", y="k_avg_eq31_m2", table="results
              ylabel="average permeability (Eq. 31) [m²]", title="Fig. 11 (bottom): average permeability")
 labels = list(out)
 losses = [out[k].porosity_loss for k in labels]
-kloss = [out[k].col("k_avg_eq31_m2", "results")[0] / out[k].col("k_avg_eq31_m2", "results")[-1] for k in labels]
+kloss = [float(out[k].col("k_avg_eq31_m2", "results")[0] / out[k].col("k_avg_eq31_m2", "results")[-1]) for k in labels]
 ok = verdict("Fig. 11 more fines -> greater porosity loss", all(a <= b for a, b in zip(losses, losses[1:])),
              f"porosity loss {dict(zip(labels, losses))}")
 ok &= verdict("Fig. 11 more fines -> greater permeability loss", all(a <= b for a, b in zip(kloss, kloss[1:])),

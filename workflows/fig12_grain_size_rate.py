@@ -10,7 +10,7 @@ from chemcompact.experiments import compare_plot, merge, run_variants, summary_t
 
 args = parse(__doc__, "fig12")
 sizes = (120.0, 180.0) if args.quick else (120.0, 150.0, 180.0)
-variants = {f"uniform-{int(d)}": merge(base(args.quick), {
+variants = {f"uniform-{int(d)}": merge(base(args), {
     "pack": {"distribution": "uniform", "d_um": d},
     "loading": {"stress_MPa": 30.0, "temperature_C": 20.0},
     "stages": {"t_end_years": 1.0e7, "t_first_s": 1.0e8}}) for d in sizes}

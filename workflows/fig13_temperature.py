@@ -9,7 +9,7 @@ from chemcompact.experiments import compare_plot, merge, run_variants, summary_t
 
 args = parse(__doc__, "fig13")
 temps = (150.0, 300.0) if args.quick else (20.0, 100.0, 200.0, 300.0)
-variants = {f"T{int(t)}C": merge(base(args.quick), {"pack": {"d_hi_um": 480.0},
+variants = {f"T{int(t)}C": merge(base(args), {"pack": {"d_hi_um": 480.0},
                                                    "loading": {"temperature_C": t},
                                                    "stages": {"t_end_years": 1.0e7}}) for t in temps}
 out = run_variants(variants, args.out)

@@ -9,7 +9,7 @@ from chemcompact.experiments import compare_plot, merge, run_variants, summary_t
 
 args = parse(__doc__, "fig14")
 loads = {"A": 10.0, "C": 30.0, "E": 50.0} if args.quick else {"A": 10.0, "B": 20.0, "C": 30.0, "D": 39.0, "E": 50.0}
-variants = {f"{k}-{int(s)}MPa": merge(base(args.quick), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": s},
+variants = {f"{k}-{int(s)}MPa": merge(base(args), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": s},
                                                         "permeability": {"network": True}})
             for k, s in loads.items()}
 out = run_variants(variants, args.out)

@@ -9,7 +9,7 @@ from chemcompact.experiments import merge, run_variants, verdict
 from chemcompact.plots import plot_stages
 
 args = parse(__doc__, "fig16")
-variants = {"39MPa": merge(base(args.quick), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": 39.0},
+variants = {"39MPa": merge(base(args), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": 39.0},
                                               "permeability": {"network": True, "stokes": True,
                                                                "stokes_resolution": 2.5 if args.quick else 4.0}})}
 out = run_variants(variants, args.out)

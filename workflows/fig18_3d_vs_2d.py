@@ -14,7 +14,7 @@ if args.quick:
     three["pack"].update({"n_grains": 60})
 else:
     three["pack"].update({"shape": "cylinder", "cylinder_radius_mm": 2.0, "cylinder_height_mm": 4.0})
-variants = {"2-D": merge(base(args.quick), common), "3-D": merge(base(args.quick), merge(common, three))}
+variants = {"2-D": merge(base(args), common), "3-D": merge(base(args), merge(common, three))}
 out = run_variants(variants, args.out)
 summary_table(out, args.out / "fig18.csv")
 compare_plot(out, args.out / "fig18_porosity.png", title="Fig. 18: 2-D vs 3-D")
