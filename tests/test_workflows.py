@@ -1,4 +1,4 @@
-"""Smoke test of a paper-figure workflow in --quick mode (the scripts in workflows/)."""
+"""Smoke tests of the paper-figure workflows in --quick mode (the scripts in workflows/)."""
 
 import subprocess
 import sys
@@ -7,12 +7,42 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_fig13_quick_reproduces_the_temperature_finding(tmp_path):
-    out = tmp_path / "fig13"
-    proc = subprocess.run([sys.executable, str(ROOT / "workflows" / "fig13_temperature.py"), "--quick", "--out", str(out)],
+def _run(script: str, out: Path):
+    proc = subprocess.run([sys.executable, str(ROOT / "workflows" / script), "--quick", "--out", str(out)],
                           capture_output=True, text=True, timeout=900)
     verdicts = [line for line in proc.stdout.splitlines() if line.startswith(("PASS", "FAIL"))]
+    return proc, verdicts
+
+
+def test_fig13_quick_reproduces_the_temperature_finding(tmp_path):
+    out = tmp_path / "fig13"
+    proc, verdicts = _run("fig13_temperature.py", out)
     assert len(verdicts) == 2, proc.stdout + proc.stderr
     assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
     assert (out / "fig13.csv").read_text().count("\n") == 3  # header + two temperatures
     assert (out / "fig13_porosity.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig11_quick_more_fines_lose_more_porosity_and_permeability(tmp_path):
+    out = tmp_path / "fig11"
+    proc, verdicts = _run("fig11_bimodal.py", out)
+    assert len(verdicts) == 2, proc.stdout + proc.stderr
+    assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
+    assert (out / "fig11.csv").read_text().count("\n") == 4  # header + uniform + two bimodal ratios
+    assert (out / "fig11_kavg.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig12_quick_finer_grains_creep_faster_at_equal_strain(tmp_path):
+    out = tmp_path / "fig12"
+    proc, verdicts = _run("fig12_grain_size_rate.py", out)
+    assert len(verdicts) == 1, proc.stdout + proc.stderr
+    assert proc.returncode == 0 and verdicts[0].startswith("PASS"), verdicts[0]
+    assert (out / "fig12_rate.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig07_quick_regular_dem_packing_matches_the_two_grain_model(tmp_path):
+    """Only check (1) of the script: check (2), the heterogeneous pack, fails in the model (docs/figures.md)."""
+    proc, verdicts = _run("fig07_twograin.py", tmp_path / "fig07")
+    first = [v for v in verdicts if "regular DEM packing reproduces the two-grain model" in v]
+    assert len(first) == 1, proc.stdout + proc.stderr
+    assert first[0].startswith("PASS"), first[0]

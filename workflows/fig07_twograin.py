@@ -31,7 +31,7 @@ L = 2 * r
 xs = (np.arange(n) + 0.5) * L
 X, Y = np.meshgrid(xs, xs)
 sim = Simulation((np.c_[X.ravel(), Y.ravel()], np.full(n * n, r)), Walls.box([0, 0], [n * L, n * L]),
-                 Material(friction=0.0, E_c=E), n_contact_state=2)
+                 Material(friction=0.0, kn=E * 1.0), n_contact_state=2)  # linear k_n = E t (t = 1 m): the two-grain spring
 u0 = 2 * r * sig / (E + sig)
 # At 69.9 MPa a square lattice closes its pores before the contacts reach sigma_c (phi -> sigma/sigma_c
 # = 0.96), so compare over the longest time the two-grain model runs without closing.
@@ -57,9 +57,11 @@ dev = np.abs(phi[m] - ref) / phi[0]   # in units of the initial porosity, as Fig
 err = float(np.max(dev[ref >= 0.3 * phi[0]]))
 err_all = float(np.max(dev))
 
-# (2) heterogeneous pack under the same conditions
+# (2) heterogeneous pack under the same conditions, from the same initial porosity as the two-grain model
+# (the paper matched the initial porosity of its packs, sec. 4.1); the base packs' 16-18 % lie below it
+phi0 = round(float(tg.porosity[0]), 4)
 het = run_variants({"gaussian": merge(base(args), {
-    "pack": {"d_lo_um": 160.0, "d_hi_um": 320.0},
+    "pack": {"d_lo_um": 160.0, "d_hi_um": 320.0, "porosity": phi0},
     "loading": {"stress_MPa": 69.9, "temperature_C": 150.0}, "stages": {"t_end_years": 1.0e4}})}, args.out)["gaussian"]
 
 import matplotlib  # noqa: E402

@@ -1,7 +1,14 @@
 """Paper Fig. 17-18: the 3-D cylinder (radius 2 mm, height 4 mm, 180-250 µm) vs the 2-D model at 39 MPa.
 
 Finding checked: the 3-D model loses porosity faster than the 2-D model under the same loading.
+
+With the linear contact model a constant k_n [N/m] is not dimensionless across 2-D and 3-D: the 2-D
+default 1e10 N/m is E_c t for E_c = 10 GPa, t = 1 m; the 3-D k_n is set to the same E_c's
+deformability value for two equal grains of the mean radius, pi E_c r/2 (1.7e6 N/m). A 3-D contact of
+1e10 N/m would be ~6000 times stiffer than that (tiny overlaps, an ~80 times smaller time step).
 """
+
+import math
 
 from _figure import base, parse
 
@@ -9,7 +16,12 @@ from chemcompact.experiments import compare_plot, merge, run_variants, summary_t
 
 args = parse(__doc__, "fig18")
 common = {"pack": {"d_lo_um": 180.0, "d_hi_um": 250.0}, "loading": {"stress_MPa": 39.0}}
+if args.quick:  # the 3-D run takes ~1e5 s chemical steps: compare over the first 10 years only
+    common["stages"] = {"t_end_years": 10.0}
+r_mean = 0.25 * (180.0 + 250.0) * 1e-6
 three = {"pack": {"dim": 3, "porosity": 0.38}}
+if args.stiffness == "linear":
+    three["mechanics"] = {"normal_stiffness_N_per_m": math.pi * 10e9 * r_mean / 2}
 if args.quick:
     three["pack"].update({"n_grains": 60})
 else:
