@@ -23,10 +23,10 @@ def test_fig13_quick_reproduces_the_temperature_finding(tmp_path):
     assert (out / "fig13_porosity.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_fig11_quick_more_fines_lose_more_porosity_and_permeability(tmp_path):
+def test_fig11_quick_more_fines_lose_more_porosity_and_permeability_faster(tmp_path):
     out = tmp_path / "fig11"
     proc, verdicts = _run("fig11_bimodal.py", out)
-    assert len(verdicts) == 2, proc.stdout + proc.stderr
+    assert len(verdicts) == 3, proc.stdout + proc.stderr
     assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
     assert (out / "fig11.csv").read_text().count("\n") == 4  # header + uniform + two bimodal ratios
     assert (out / "fig11_kavg.png").read_bytes()[:4] == b"\x89PNG"

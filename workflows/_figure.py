@@ -20,12 +20,14 @@ def parse(doc: str, name: str, medium: bool = False):
         ap.add_argument("--medium", action="store_true", help="between --quick and the full mode (full is long)")
     ap.add_argument("--stiffness", choices=("linear", "deformability"), default="linear",
                     help="contact stiffness (default: PFC's linear model, as the paper)")
+    ap.add_argument("--seed", type=int, default=1, help="pack seed (rerun with others to see the noise)")
     ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-medium])")
     args = ap.parse_args()
     args.medium = bool(getattr(args, "medium", False)) and not args.quick
     args.mode = "quick" if args.quick else ("medium" if args.medium else "full")
     tag = "" if args.mode == "full" else f"-{args.mode}"
     tag += "" if args.stiffness == "linear" else f"-{args.stiffness}"
+    tag += "" if args.seed == 1 else f"-seed{args.seed}"
     args.out = Path(args.out or f"outputs/{name}{tag}")
     return args
 
@@ -38,7 +40,7 @@ def base(args, **over) -> dict:
     quick = args.quick
     n = 40 if quick else (150 if getattr(args, "medium", False) else 400)
     raw = {"pack": {"dim": 2, "distribution": "gaussian", "d_lo_um": 160.0, "d_hi_um": 320.0,
-                    "n_grains": n, "porosity": 0.16 if not quick else 0.18, "seed": 1},
+                    "n_grains": n, "porosity": 0.16 if not quick else 0.18, "seed": args.seed},
            "mechanics": {"stiffness": args.stiffness},
            "loading": {"stress_MPa": 20.0, "temperature_C": 300.0, "system": "open"},
            "stages": {"t_end_years": 1.0e4, "n_stages": 3 if quick else 8, "t_first_s": 1.0e6},

@@ -58,10 +58,12 @@ err = float(np.max(dev[ref >= 0.3 * phi[0]]))
 err_all = float(np.max(dev))
 
 # (2) heterogeneous pack under the same conditions, from the same initial porosity as the two-grain model
-# (the paper matched the initial porosity of its packs, sec. 4.1); the base packs' 16-18 % lie below it
-phi0 = round(float(tg.porosity[0]), 4)
+# (the paper matched the initial porosity of its packs, sec. 4.1) and, as Fig. 7, through mechanical and
+# chemical compaction: both start unloaded at the porosity of touching disks on a square lattice, 1 - pi/4
+# (the two-grain model's elastic approach u0 is its mechanical loading); the base packs' 16-18 % lie below it.
+phi_pre = 1.0 - np.pi / 4.0
 het = run_variants({"gaussian": merge(base(args), {
-    "pack": {"d_lo_um": 160.0, "d_hi_um": 320.0, "porosity": phi0},
+    "pack": {"d_lo_um": 160.0, "d_hi_um": 320.0, "porosity": round(phi_pre, 4)},
     "loading": {"stress_MPa": 69.9, "temperature_C": 150.0}, "stages": {"t_end_years": 1.0e4}})}, args.out)["gaussian"]
 
 import matplotlib  # noqa: E402
@@ -69,13 +71,17 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from dem.packing import Pack  # noqa: E402
+
+phi_pack = Pack.load(het.folder / "pack.npz").porosity  # the Gaussian pack before loading
 fig, ax = plt.subplots(figsize=(5.5, 4))
 yr = 365.25 * 86400
-ax.semilogx(tg.t[1:] / yr, tg.porosity[1:] / tg.porosity[0], "k-", label="two-grain model")
-ax.semilogx(t[m] / yr, phi[m] / phi[0], "o", ms=3, label=f"DEM, regular {n}x{n}")
+ax.semilogx(tg.t[1:] / yr, tg.porosity[1:] / phi_pre, "k-", label="two-grain model")
+ax.semilogx(t[m] / yr, phi[m] / phi_pre, "o", ms=2, mfc="none", label=f"DEM, regular {n}x{n}")
 th, ph = het.col("time_s"), het.col("porosity")
-ax.semilogx(th[th > 0] / yr, ph[th > 0] / ph[0], "-", label="DEM, Gaussian 160-320 µm")
-ax.set(xlabel="time [years]", ylabel="porosity / initial porosity", title="Fig. 7: 69.9 MPa, 150 °C, open system")
+ax.semilogx(th[th > 0] / yr, ph[th > 0] / phi_pack, "-", label="DEM, Gaussian 160-320 µm")
+ax.set(xlabel="time [years]", ylabel="porosity / porosity before loading",
+       title="Fig. 7: 69.9 MPa, 150 °C, open system")
 ax.legend(fontsize=8)
 with atomic_path(args.out / "fig07.png") as tmp:
     fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
@@ -85,8 +91,10 @@ ok = verdict("Fig. 7 regular DEM packing reproduces the two-grain model", err < 
              f"{err_all:.4f} down to closure), DEM stopped by {res.stop_reason}")
 # early stage: the time at which the two-grain model has lost 25 % of its final porosity loss
 t_early = float(np.interp(0.25 * (tg.porosity[0] - tg.porosity[-1]), tg.porosity[0] - tg.porosity, tg.t))
-loss_tg = (tg.porosity[0] - np.interp(t_early, tg.t, tg.porosity)) / tg.porosity[0]
-loss_het = (ph[0] - np.interp(t_early, th, ph)) / ph[0]
+phi_tg, phi_het = float(np.interp(t_early, tg.t, tg.porosity)), float(np.interp(t_early, th, ph))
+loss_tg, loss_het = 1.0 - phi_tg / phi_pre, 1.0 - phi_het / phi_pack
 ok &= verdict("Fig. 7 heterogeneous DEM loses porosity faster early on", loss_het > loss_tg,
-              f"relative loss at t={t_early:.3e} s: DEM {loss_het:.4f}, two-grain {loss_tg:.4f}")
+              f"loss / porosity before loading at t={t_early:.3e} s: DEM {loss_het:.4f}, two-grain {loss_tg:.4f} "
+              f"(chemical part alone, from the loaded state: DEM {1 - phi_het / ph[0]:.4f}, "
+              f"two-grain {1 - phi_tg / tg.porosity[0]:.4f})")
 raise SystemExit(0 if ok else 1)

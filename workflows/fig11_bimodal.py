@@ -1,6 +1,7 @@
 """Paper Fig. 11: uniform 180 µm vs bimodal 100/180 µm at big:small volume ratios 9:1, 7:3, 5:5, porosity 15 %.
 
-Finding checked: more fines -> faster and greater loss of porosity and of average permeability (Eq. 31).
+Findings checked: more fines -> faster and greater loss of porosity and of average permeability (Eq. 31).
+"Faster": the time to lose the same porosity (half of the smallest final loss).
 """
 
 from _figure import base, parse
@@ -27,4 +28,8 @@ ok = verdict("Fig. 11 more fines -> greater porosity loss", all(a <= b for a, b 
              f"porosity loss {dict(zip(labels, losses))}")
 ok &= verdict("Fig. 11 more fines -> greater permeability loss", all(a <= b for a, b in zip(kloss, kloss[1:])),
               f"k_avg initial/final {dict(zip(labels, kloss))}")
+ref = 0.5 * min(losses)
+times = [out[k].time_to_fraction(1.0, of=ref) for k in labels]
+ok &= verdict("Fig. 11 more fines -> faster porosity loss", all(a > b for a, b in zip(times, times[1:])),
+              f"time to lose {ref:.4f} [s] {dict(zip(labels, times))}")
 raise SystemExit(0 if ok else 1)

@@ -16,7 +16,7 @@ out = run_variants(variants, args.out)
 summary_table(out, args.out / "fig13.csv")
 compare_plot(out, args.out / "fig13_porosity.png", title="Fig. 13: porosity vs time by temperature")
 labels = list(out)
-final = [out[k].col("porosity")[-1] for k in labels]
+final = [float(out[k].col("porosity")[-1]) for k in labels]
 ref = 0.5 * min(out[k].porosity_loss for k in labels)
 times = [out[k].time_to_fraction(1.0, of=ref) for k in labels]
 ok = verdict("Fig. 13 hotter -> lower final porosity", all(a > b for a, b in zip(final, final[1:])),
