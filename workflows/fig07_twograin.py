@@ -3,7 +3,10 @@
 Checks: (1) a regular square packing in the DEM reproduces the independent two-grain code path
 (`dem.twograin.run_twograin`) within 2 % in porosity at every logged time, and (2) a heterogeneous
 Gaussian pack under the same load loses porosity faster in the early stage than the two-grain
-model (the paper's finding: lateral grain movement adds to the loss).
+model (the paper's finding: lateral grain movement adds to the loss). As in the paper's Fig. 7 both
+start from the same porosity before loading (1 - pi/4), mechanical loading counts, and "early" is
+the paper's first 10 days (sec. 4.1). The printout also gives the chemical part alone and the loss
+at t_25, when the two-grain model has lost a quarter of its final loss; by then it is ahead.
 """
 
 import numpy as np
@@ -89,12 +92,21 @@ with atomic_path(args.out / "fig07.png") as tmp:
 ok = verdict("Fig. 7 regular DEM packing reproduces the two-grain model", err < 0.02,
              f"max |porosity difference| / initial porosity {err:.4f} while porosity >= 0.3 phi0 (limit 0.02; "
              f"{err_all:.4f} down to closure), DEM stopped by {res.stop_reason}")
-# early stage: the time at which the two-grain model has lost 25 % of its final porosity loss
-t_early = float(np.interp(0.25 * (tg.porosity[0] - tg.porosity[-1]), tg.porosity[0] - tg.porosity, tg.t))
-phi_tg, phi_het = float(np.interp(t_early, tg.t, tg.porosity)), float(np.interp(t_early, th, ph))
-loss_tg, loss_het = 1.0 - phi_tg / phi_pre, 1.0 - phi_het / phi_pack
-ok &= verdict("Fig. 7 heterogeneous DEM loses porosity faster early on", loss_het > loss_tg,
-              f"loss / porosity before loading at t={t_early:.3e} s: DEM {loss_het:.4f}, two-grain {loss_tg:.4f} "
-              f"(chemical part alone, from the loaded state: DEM {1 - phi_het / ph[0]:.4f}, "
-              f"two-grain {1 - phi_tg / tg.porosity[0]:.4f})")
+# early stage: the paper's "first 10 days" (sec. 4.1); also printed at t_25, where the two-grain model has
+# lost 25 % of its final loss, to show how long the lead lasts
+t_early = 10 * 86400.0
+t_25 = float(np.interp(0.25 * (tg.porosity[0] - tg.porosity[-1]), tg.porosity[0] - tg.porosity, tg.t))
+
+
+def losses(t_at):
+    phi_tg, phi_het = float(np.interp(t_at, tg.t, tg.porosity)), float(np.interp(t_at, th, ph))
+    return 1.0 - phi_het / phi_pack, 1.0 - phi_tg / phi_pre, 1 - phi_het / ph[0], 1 - phi_tg / tg.porosity[0]
+
+
+lh, lt, ch, ct = losses(t_early)
+lh25, lt25, _, _ = losses(t_25)
+ok &= verdict("Fig. 7 heterogeneous DEM loses porosity faster early on", lh > lt,
+              f"loss / porosity before loading after 10 days: DEM {lh:.4f}, two-grain {lt:.4f} "
+              f"(chemical part alone, from the loaded state: DEM {ch:.4f}, two-grain {ct:.4f}); "
+              f"at t_25 = {t_25:.3e} s: DEM {lh25:.4f}, two-grain {lt25:.4f}")
 raise SystemExit(0 if ok else 1)

@@ -14,16 +14,16 @@ from _figure import base, parse
 
 from chemcompact.experiments import compare_plot, merge, run_variants, summary_table, verdict
 
-args = parse(__doc__, "fig18")
+args = parse(__doc__, "fig18", medium=True)
 common = {"pack": {"d_lo_um": 180.0, "d_hi_um": 250.0}, "loading": {"stress_MPa": 39.0}}
-if args.quick:  # the 3-D run takes ~1e5 s chemical steps: compare over the first 10 years only
+if args.mode != "full":  # the 3-D run takes ~1e5 s chemical steps: compare over the first 10 years only
     common["stages"] = {"t_end_years": 10.0}
 r_mean = 0.25 * (180.0 + 250.0) * 1e-6
 three = {"pack": {"dim": 3, "porosity": 0.38}}
 if args.stiffness == "linear":
     three["mechanics"] = {"normal_stiffness_N_per_m": math.pi * 10e9 * r_mean / 2}
-if args.quick:
-    three["pack"].update({"n_grains": 60})
+if args.mode != "full":
+    three["pack"].update({"n_grains": 60 if args.quick else 150})
 else:
     three["pack"].update({"shape": "cylinder", "cylinder_radius_mm": 2.0, "cylinder_height_mm": 4.0})
 variants = {"2-D": merge(base(args), common), "3-D": merge(base(args), merge(common, three))}
