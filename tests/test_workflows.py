@@ -40,9 +40,11 @@ def test_fig12_quick_finer_grains_creep_faster_at_equal_strain(tmp_path):
     assert (out / "fig12_rate.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_fig07_quick_regular_dem_packing_matches_the_two_grain_model(tmp_path):
-    """Only check (1) of the script: check (2), the heterogeneous pack, fails in the model (docs/figures.md)."""
-    proc, verdicts = _run("fig07_twograin.py", tmp_path / "fig07")
-    first = [v for v in verdicts if "regular DEM packing reproduces the two-grain model" in v]
-    assert len(first) == 1, proc.stdout + proc.stderr
-    assert first[0].startswith("PASS"), first[0]
+def test_fig07_quick_dem_against_the_two_grain_model(tmp_path):
+    """(1) a regular DEM lattice follows the two-grain model; (2) a Gaussian pack loses porosity faster
+    in the first 10 days (from the same porosity before loading, mechanical loading included)."""
+    out = tmp_path / "fig07"
+    proc, verdicts = _run("fig07_twograin.py", out)
+    assert len(verdicts) == 2, proc.stdout + proc.stderr
+    assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
+    assert (out / "fig07.png").read_bytes()[:4] == b"\x89PNG"
