@@ -32,4 +32,9 @@ ref = 0.5 * min(losses)
 times = [out[k].time_to_fraction(1.0, of=ref) for k in labels]
 ok &= verdict("Fig. 11 more fines -> faster porosity loss", all(a > b for a, b in zip(times, times[1:])),
               f"time to lose {ref:.4f} [s] {dict(zip(labels, times))}")
+if not ok:
+    half = {k: float(out[k].time_to_fraction(0.5)) for k in labels}
+    print("NOTE: model differs from the paper: a 2-D pack of disks is scale-free, so how far a pack compacts is "
+          "set by its structure, not its grain size (docs/figures.md); time to half of each pack's own loss [s] "
+          f"{half}")
 raise SystemExit(0 if ok else 1)
