@@ -32,22 +32,25 @@ centres) coincide are merged into one domain (a lattice square / cube), so
 results do not depend on Qhull's arbitrary split. Flat simplices are merged
 into one neighbour.
 
-Geometry (grain area/volume inside simplices, facet cross-sections) comes from
+The triangulation itself (wall points, Qhull, merging) lives in :mod:`chemcompact.triangulation`,
+shared with the DEM pore-fluid domains (dem.porefluid). Geometry (grain area/volume inside
+simplices, facet cross-sections) comes from
 :mod:`chemcompact.geometry` (exact unions: overlaps counted once).
 """
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from scipy import sparse
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
+from scipy.spatial import cKDTree
 
-from chemcompact.errors import InputError, require
+from chemcompact.errors import require
+from chemcompact.triangulation import merge_simplices
+from chemcompact.triangulation import simplex_volumes as _simplex_volumes
+from chemcompact.triangulation import triangulate as _triangulate
+from chemcompact.triangulation import wall_points as _wall_points
 
 TRIANGULATIONS = ("regular", "delaunay")
 
@@ -124,106 +127,6 @@ class Domains:
     @property
     def porosity(self) -> np.ndarray:
         return self.void_volume / np.maximum(self.volume, 1e-300)
-
-
-# ----------------------------------------------------------------------------- wall points
-
-def _thin(points: np.ndarray, dmin: float) -> np.ndarray:
-    """Drop points closer than ``dmin`` to an earlier kept one (greedy, deterministic)."""
-    if len(points) < 2:
-        return points
-    keep = np.ones(len(points), bool)
-    for i, j in sorted(cKDTree(points).query_pairs(dmin)):
-        if keep[i] and keep[j]:
-            keep[j] = False
-    return points[keep]
-
-
-def _wall_points(centers, lo, hi, h, shape, cyl_r, axis):
-    """Points on the box walls (corners, edges, faces) and, for a cylinder, on its mantle."""
-    dim = centers.shape[1]
-    out = [np.array([np.where(np.array(c) == 1, hi, lo) for c in itertools.product((0, 1), repeat=dim)])]
-    for nfix in range(1, dim):  # 2-D: walls; 3-D: edges then faces
-        for fixed in itertools.combinations(range(dim), nfix):
-            free = [a for a in range(dim) if a not in fixed]
-            for sides in itertools.product((0, 1), repeat=nfix):
-                wall = np.array([hi[a] if s else lo[a] for a, s in zip(fixed, sides)])
-                near = np.all(np.abs(centers[:, fixed] - wall) < h, axis=1)
-                p = centers[near].copy()
-                p[:, fixed] = wall
-                p[:, free] = np.clip(p[:, free], lo[free], hi[free])
-                # coarse filler where no grain is near this wall
-                grids = [np.linspace(lo[a], hi[a], max(int(np.ceil((hi[a] - lo[a]) / (2 * h))) + 1, 2))[1:-1]
-                         for a in free]
-                g = np.array(list(itertools.product(*grids))) if all(len(x) for x in grids) else np.zeros((0, len(free)))
-                if len(g):
-                    if len(p):
-                        dist, _ = cKDTree(p[:, free]).query(g)
-                        g = g[dist > h]
-                    q = np.empty((len(g), dim))
-                    q[:, fixed] = wall
-                    q[:, free] = g
-                    p = np.vstack([p, q])
-                out.append(_thin(p, 0.3 * h))
-    if shape == "cylinder":
-        t = [a for a in range(dim) if a != axis]
-        c = 0.5 * (lo[t] + hi[t])
-        rad = centers[:, t] - c
-        rr = np.linalg.norm(rad, axis=1)
-        near = (np.abs(rr - cyl_r) < h) & (rr > 0)
-        p = centers[near].copy()
-        p[:, t] = c + rad[near] / rr[near, None] * cyl_r
-        out.append(_thin(p, 0.3 * h))
-    pts = np.vstack(out)
-    pts = _thin(pts, 0.05 * h)
-    # no wall point on top of a grain centre
-    if len(centers):
-        dist, _ = cKDTree(centers).query(pts)
-        pts = pts[dist > 1e-6 * h]
-    return pts
-
-
-# ----------------------------------------------------------------------------- triangulation
-
-def _triangulate(x: np.ndarray, w: np.ndarray, kind: str):
-    """Simplices (S, d+1) and neighbours (S, d+1; -1 = hull) of normalised points ``x`` with radii ``w``."""
-    dim = x.shape[1]
-    try:
-        if kind == "delaunay":
-            tri = Delaunay(x)
-            return tri.simplices.astype(np.int64), tri.neighbors.astype(np.int64)
-        lifted = np.column_stack([x, np.einsum("ij,ij->i", x, x) - w * w])
-        hull = ConvexHull(lifted)
-    except QhullError as exc:
-        raise InputError(f"triangulation of {len(x)} points failed ({str(exc).splitlines()[0][:80]}): "
-                         "give a pack with non-coplanar, distinct centres") from None
-    lower = hull.equations[:, dim] < -1e-10
-    new = -np.ones(len(lower), np.int64)
-    new[lower] = np.arange(lower.sum())
-    simp = hull.simplices[lower].astype(np.int64)
-    nbr = hull.neighbors[lower]
-    nbr = np.where(nbr >= 0, new[np.maximum(nbr, 0)], -1)
-    return simp, nbr
-
-
-def _power_centres(x, w, simp):
-    """Orthogonal (power) centres of simplices; NaN for flat ones. 2 (x_k - x_0).c = |x_k|^2 - w_k^2 - |x_0|^2 + w_0^2."""
-    p = x[simp]
-    a = 2 * (p[:, 1:] - p[:, :1])
-    q = np.einsum("ijk,ijk->ij", p, p) - w[simp] ** 2
-    b = q[:, 1:] - q[:, :1]
-    det = np.linalg.det(a)
-    out = np.full((len(simp), x.shape[1]), np.nan)
-    ok = np.abs(det) > 1e-12 * np.max(np.abs(a), axis=(1, 2)) ** x.shape[1]
-    if ok.any():
-        out[ok] = np.linalg.solve(a[ok], b[ok][..., None])[..., 0]
-    return out
-
-
-def _simplex_volumes(p):
-    dim = p.shape[2]
-    m = p[:, 1:] - p[:, :1]
-    return np.abs(np.linalg.det(m)) / (2.0 if dim == 2 else 6.0)
 
 
 # ----------------------------------------------------------------------------- facets
@@ -402,30 +305,9 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
     psimp = pts[simp]
     vol_s = _simplex_volumes(psimp) * thick
     # merge test on orthogonal centres: power centres (regular) or circumcentres (Delaunay)
-    pc = _power_centres(x, wt / scale if triangulation == "regular" else np.zeros(len(x)), simp)
-    flat = ~np.isfinite(pc[:, 0]) | (vol_s <= 1e-13 * h ** dim * thick)
-    s_idx = np.repeat(np.arange(S), dim + 1)
-    n_idx = nbr.reshape(-1)
-    valid = n_idx >= 0
-    s_idx, n_idx = s_idx[valid], n_idx[valid]
-    same = np.zeros(len(s_idx), bool)
-    both = ~flat[s_idx] & ~flat[n_idx]
-    same[both] = np.linalg.norm(pc[s_idx[both]] - pc[n_idx[both]], axis=1) < merge_tol * h / scale
-    rows, cols = [s_idx[same]], [n_idx[same]]
-    if flat.any():  # attach each flat simplex to its first non-flat neighbour (else any neighbour)
-        fs = np.flatnonzero(flat)
-        nb = nbr[fs]
-        good = (nb >= 0) & ~flat[np.maximum(nb, 0)]
-        pick = np.where(good.any(axis=1), nb[np.arange(len(fs)), np.argmax(good, axis=1)], nb.max(axis=1))
-        m = pick >= 0
-        rows.append(fs[m])
-        cols.append(pick[m])
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    g = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(S, S))
-    _, sdom = connected_components(g, directed=False)
-    sdom = sdom.astype(np.int64)
+    sdom, flat = merge_simplices(x, wt / scale if triangulation == "regular" else np.zeros(len(x)), simp, nbr,
+                                 vol_s, merge_tol * h / scale, 1e-13 * h ** dim * thick)
     D = int(sdom.max()) + 1 if S else 0
-
     # --- grain volume per simplex (exact union of all grains, hydraulic radii, overlaps once)
     gv = np.zeros(S)
     ok = ~flat
