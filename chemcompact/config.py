@@ -128,7 +128,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "mode": _s("oedometric", ("oedometric", "isotropic")),
         "system": _s("open", ("open", "closed")),
         "exchange_rate_per_s": _f(1e-5, lo=0, help="open system: pore-fluid flushing rate (assumed, docs/compaction.md)"),
-        "pore_fluid": _s("well-mixed", ("well-mixed", "per-domain")),
+        "pore_fluid": _s("well-mixed", ("well-mixed", "per-domain"),
+                         help="one reservoir per sample, or one per Delaunay pore domain (docs/chemistry.md)"),
+        "pore_diffusivity_m2_per_s": _f(1e-9, lo=0, help="per-domain: Fick diffusivity between domains (assumed)"),
+        "pore_domain_rebuild_steps": _i(20, lo=1, help="per-domain: chemical steps between domain rebuilds"),
     },
     "numerics": {
         "chem_frac_overlap": _f(0.3, lo=0, hi=0.5, lo_open=True, help="chemical step: max creep increment / elastic overlap"),
@@ -181,7 +184,7 @@ class Config:
         return key in self.given.get(section, set())
 
 
-UNIT_SUFFIXES = ("_per_s", "_Pa_s", "_MPa", "_GPa", "_years", "_um", "_mm", "_C", "_s", "_m")
+UNIT_SUFFIXES = ("_m2_per_s", "_per_s", "_Pa_s", "_MPa", "_GPa", "_years", "_um", "_mm", "_C", "_s", "_m")
 
 
 def si_name(key: str) -> str:

@@ -140,7 +140,8 @@ def compaction_settings(cfg: Config, times):
                               exchange_rate=ld["exchange_rate"], pore_fluid=ld["pore_fluid"], loading=ld["mode"],
                               t_end=cfg["stages"]["t_end"], stage_times=tuple(float(t) for t in times),
                               frac_overlap=nu["chem_frac_overlap"], frac_stress=nu["chem_frac_stress"],
-                              relax_tol=nu["chem_relax_tol"])
+                              relax_tol=nu["chem_relax_tol"], pore_diffusivity=ld["pore_diffusivity"],
+                              pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"])
 
 
 def snapshot_of(sim, cfg: Config, stage: int, t: float, porosity: float) -> Snapshot:

@@ -37,6 +37,7 @@ def stage_columns(dim: int) -> list[str]:
 RUNLOG_COLUMNS = [
     "step", "time_s", "dt_s", "porosity", "strain_vol", "strain_axial", "strain_rate_vol_per_s",
     "n_contacts", "n_active", "sigma_a_mean_Pa", "sigma_a_max_Pa", "c_pore_kg_m3",
+    "c_pore_min_kg_m3", "c_pore_max_kg_m3",
     "mass_dissolved_kg", "mass_solution_kg", "mass_precipitated_kg", "mass_exported_kg", "mass_error_rel",
     "mech_steps",
 ]

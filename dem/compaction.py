@@ -51,6 +51,7 @@ from chemcompact import geometry as _geo
 from chemcompact.atomic import atomic_path
 from chemcompact.errors import ConvergenceError, InputError, require
 from dem import chemistry as ch
+from dem import porefluid as _pf
 from dem.params import QuartzParams, load_params
 
 COL_CINT = 0          # per-contact state column: film concentration C_int (kg/m³)
@@ -75,7 +76,7 @@ class CompactionSettings:
     stress: float                 # Pa, applied effective stress held by the servo
     system: str = "open"          # "open" | "closed"
     exchange_rate: float | None = None   # 1/s, open-system flushing toward C_inflow (None: 1e-5)
-    pore_fluid: str = "well-mixed"       # "well-mixed" | "per-domain" (not available yet)
+    pore_fluid: str = "well-mixed"       # "well-mixed" | "per-domain" (Delaunay pore domains, dem.porefluid)
     t_end: float = 3.15e9         # s
     stage_times: tuple = ()       # s, on_stage is called exactly at these times
     frac_overlap: float = 0.02
@@ -95,6 +96,8 @@ class CompactionSettings:
     relax_check_every: int = 25   # mechanical steps between convergence checks of sim.relax
     predictor: bool = True        # affine pre-strain of grains and servoed walls before re-equilibration
     dt_resolve_fraction: float = 0.9  # Δt resolves the contacts carrying this fraction of Σ F·U̇ (others: limiter)
+    pore_diffusivity: float = _pf.DEFAULT_PORE_DIFFUSIVITY   # m²/s, per-domain: Fick between domains
+    pore_domain_rebuild_steps: int = _pf.DEFAULT_REBUILD_STEPS  # per-domain: chemical steps between rebuilds
 
     @classmethod
     def from_dict(cls, d: dict) -> CompactionSettings:
@@ -116,7 +119,8 @@ class CompactionSettings:
         """The settings a resumed run must share with the checkpoint."""
         keys = ("temperature", "stress", "system", "exchange_rate", "pore_fluid", "frac_overlap", "frac_stress",
                 "relax_tol", "growth_mode", "params_overrides", "loading", "wall_dissolution", "arrest_tol",
-                "stress_tol", "C_inflow", "porosity_rel_tol", "max_relax_steps", "dt_resolve_fraction", "predictor")
+                "stress_tol", "C_inflow", "porosity_rel_tol", "max_relax_steps", "dt_resolve_fraction", "predictor",
+                "pore_diffusivity", "pore_domain_rebuild_steps")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -204,6 +208,7 @@ class _State:
     de_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))   # strain increment of the last step
     wall_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     wall_C: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    pore: _pf.PoreDomains | None = None   # per-domain pore fluid (None: well-mixed)
 
     def budget(self) -> ch.MassBudget:
         b = ch.MassBudget.__new__(ch.MassBudget)
@@ -221,6 +226,8 @@ class _State:
         d = {"cc_scalars": np.array([getattr(self, k) for k in _SCALARS], dtype=float),
              "cc_ints": np.array([getattr(self, k) for k in _INTS], dtype=np.int64),
              "cc_wall_keys": self.wall_keys, "cc_wall_C": self.wall_C, "cc_de_prev": self.de_prev}
+        if self.pore is not None:
+            d.update(self.pore.arrays())
         return d
 
     @classmethod
@@ -233,6 +240,8 @@ class _State:
         s.wall_keys = d["cc_wall_keys"].astype(np.int64).copy()
         s.wall_C = d["cc_wall_C"].astype(float).copy()
         s.de_prev = d["cc_de_prev"].astype(float).copy()
+        if "cc_pd_meta" in d:
+            s.pore = _pf.PoreDomains.from_arrays(d)
         return s
 
 
@@ -245,8 +254,11 @@ def _check_settings(s: CompactionSettings, P: QuartzParams) -> None:
     require(s.system in ("open", "closed"), f"system {s.system!r} is unknown: use 'open' or 'closed'")
     require(s.pore_fluid in ("well-mixed", "per-domain"),
             f"pore_fluid {s.pore_fluid!r} is unknown: use 'well-mixed' or 'per-domain'")
-    require(s.pore_fluid == "well-mixed",
-            "pore_fluid 'per-domain' (Delaunay pore domains) is not available yet: use 'well-mixed'")
+    require(isinstance(s.pore_diffusivity, (int, float)) and math.isfinite(s.pore_diffusivity)
+            and s.pore_diffusivity >= 0,
+            f"pore_diffusivity {s.pore_diffusivity!r} m2/s is invalid: give a diffusivity >= 0 (e.g. 1e-9)")
+    require(isinstance(s.pore_domain_rebuild_steps, (int, np.integer)) and s.pore_domain_rebuild_steps >= 1,
+            f"pore_domain_rebuild_steps {s.pore_domain_rebuild_steps!r} is invalid: give an integer >= 1")
     if s.exchange_rate is not None:
         require(isinstance(s.exchange_rate, (int, float)) and math.isfinite(s.exchange_rate) and s.exchange_rate >= 0,
                 f"exchange_rate {s.exchange_rate!r} 1/s is invalid: give a rate >= 0 or None")
@@ -491,14 +503,17 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     if snap.weight.size == 0:
         Vi = np.zeros(0)
     A_tot = float(snap.A_free.sum())
-    D2 = ch.precipitation_conductance(P, s.temperature, st.V_p, A_free=A_tot)
     # constant-force relaxation limiter (stiff small contacts); the dissolution source follows it,
     # so dissolved mass and overlap stay consistent
     U_lim = _limited_rate(law, snap.elastic, dt)
     S = P.rho_g * law.area * U_lim * snap.weight
-    step = ch.update_concentrations(dt, snap.C_int, [st.C_pore], Vi if Vi.size else np.zeros(0), Vpc,
-                                    law.D1 * snap.weight, S, law.C_eq_sigma, D2,
-                                    law.C_eq_h, exchange_rate=q, C_inflow=cin)
+    if st.pore is not None:
+        step, walls_of_pore = _domain_step(sim, P, s, st, snap, dt, q, cin, Vi, Vpc, S)
+    else:
+        D2 = ch.precipitation_conductance(P, s.temperature, st.V_p, A_free=A_tot)
+        step = ch.update_concentrations(dt, snap.C_int, [st.C_pore], Vi if Vi.size else np.zeros(0), Vpc,
+                                        law.D1 * snap.weight, S, law.C_eq_sigma, D2,
+                                        law.C_eq_h, exchange_rate=q, C_inflow=cin)
     # approach of the grain(s): pair = centre approach; wall = grain-to-wall (half the mirror value)
     U = ch.chemical_overlap_rate(step.dissolution_rate, law.area, P.rho_g)
     du = U * dt
@@ -515,11 +530,22 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
         W = sim.wc
         W.u_ch[snap.widx] = np.maximum(W.u_ch[snap.widx] + du[M:], 0.0)
     sim.add_u_ch(du[:M], snap.c.index)            # Eq. 19; re-evaluates forces
-    st.C_pore = float(step.C_pore[0])
     b = st.budget()
     b.record(step)
     st.store_budget(b)
-    # reprecipitation (Eq. 15-17)
+    # reprecipitation (Eq. 15-17): per domain onto the grains walling it, or onto all free surface
+    if st.pore is not None:
+        prec = step.precipitated
+        if np.any(prec != 0.0):
+            r0 = sim.radii.copy()
+            wg, wd, wa = walls_of_pore
+            dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, wall_grain=wg, wall_pore=wd, wall_area=wa,
+                                             mode=s.growth_mode)
+            r1 = r0 + dr
+            st.solid_added += P.rho_g * float(np.sum(ch.grain_volume(r1, dim, t) - ch.grain_volume(r0, dim, t)))
+            return step, r1
+        return step, None
+    st.C_pore = float(step.C_pore[0])
     prec = float(step.precipitated[0])
     if prec != 0.0 and A_tot > 0:
         r0 = sim.radii.copy()
@@ -568,6 +594,9 @@ def _predict(sim, st: _State, dt: float) -> bool:
 
 def _reconcile(sim, P, s: CompactionSettings, st: _State) -> None:
     """After re-equilibration: new pore volume, films of new/lost contacts, drained volume change."""
+    if st.pore is not None:
+        _reconcile_domains(sim, s, st)
+        return
     m_old = st.b_solution
     V_old = st.V_p
     por, vol = sample_porosity(sim, s.porosity_rel_tol)
@@ -617,6 +646,135 @@ def _reconcile(sim, P, s: CompactionSettings, st: _State) -> None:
     st.wall_C = C[M:][order].copy()
 
 
+# ============================================================================ per-domain pore fluid
+def _build_domains(sim, C) -> _pf.PoreDomains:
+    """Delaunay pore domains of the current pack (dem.porefluid), every domain at concentration C."""
+    smp = _sample(sim)
+    lo, hi = sim.box()
+    if smp[0] == "cylinder":
+        return _pf.build(sim.positions, sim.radii, lo, hi, sim.mat.thickness, "cylinder", smp[1], smp[2], C=C)
+    return _pf.build(sim.positions, sim.radii, lo, hi, sim.mat.thickness, C=C)
+
+
+def _film_map(sim, c, widx, pd: _pf.PoreDomains):
+    """(film, domain, weight) triplets of the films (pairs of ``c``, then wall rows ``widx``)."""
+    x, r = sim.positions, sim.radii
+    W, wl = sim.wc, sim.walls
+    d = r[c.i] + r[c.j] - c.overlap
+    n = x[c.j] - x[c.i]
+    n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+    xc = x[c.i] + n * ((d * d + r[c.i] ** 2 - r[c.j] ** 2) / (2.0 * np.maximum(d, 1e-300)))[:, None]
+    wp, ww = W.p[widx], W.w[widx]
+    xw = x[wp].copy()
+    for k in range(wl.n):
+        m = ww == k
+        if not np.any(m):
+            continue
+        if wl.kind[k] == 0:
+            xw[m, wl.axis[k]] = wl.pos[k]
+        else:
+            rad = xw[m, :2] - wl.center[k]
+            rr = np.maximum(np.linalg.norm(rad, axis=1), 1e-300)[:, None]
+            xw[m, :2] = wl.center[k] + rad / rr * wl.pos[k]
+    return _pf.film_weights(pd, c.i, c.j, wp, xw, xc)
+
+
+def _domain_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt, q, cin, Vi, Vpc, S):
+    """Per-domain concentrations over dt (dem.porefluid). Returns (ConcentrationStep, wall-area triplets
+    for the reprecipitation). Stores the film mass released into each domain for _reconcile_domains."""
+    pd = st.pore
+    dim, t = sim.dim, sim.mat.thickness
+    law, M, c = snap.law, snap.M, snap.c
+    r = sim.radii
+    rows, doms, ws = _film_map(sim, c, snap.widx, pd)
+    wp = sim.wc.p[snap.widx]
+    d = np.concatenate([r[c.i] + r[c.j] - c.overlap, 2.0 * (r[wp] - sim.wc.delta[snap.widx])])
+    gi, gj = np.concatenate([c.i, wp]), np.concatenate([c.j, wp])
+    cap_i, cap_j = _pf.cap_areas(r[gi], r[gj], d, dim, t)
+    cap_j[M:] = 0.0                                  # the mirror grain of a wall contact is not real
+    walls = _pf.wall_areas(pd, r, snap.A_free, [gi, gj], [cap_i, cap_j], rows, doms, ws, dim, t)
+    Dn = pd.n_domains
+    A_dom = np.bincount(walls[1], walls[2], Dn)
+    D2 = ch.precipitation_conductance(P, s.temperature, st.V_p * pd.share, A_free=A_dom)
+    D2 = np.where(A_dom > 0, D2, 0.0)
+    step = _pf.update_concentrations_domains(dt, snap.C_int, pd.C, Vi, Vpc * pd.share, law.D1 * snap.weight, S,
+                                             law.C_eq_sigma, D2, law.C_eq_h, rows, doms, ws, pd.pair,
+                                             s.pore_diffusivity * pd.g_geom, exchange_rate=q, C_inflow=cin)
+    pd.C = step.C_pore.copy()
+    st.C_pore = float(np.dot(pd.share, pd.C))
+    st.film_release = np.bincount(doms, ws * Vi[rows] * step.C_int[rows], Dn)
+    return step, walls
+
+
+def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
+    """_reconcile for the per-domain pore fluid: films of lost contacts release their mass into the
+    domains they bordered, new films start at their domains' concentration and take it from them,
+    then the drained volume change; every ``pore_domain_rebuild_steps`` the domains are rebuilt
+    and concentrations remapped (dissolved mass conserved exactly)."""
+    pd = st.pore
+    m_old = st.b_solution
+    V_old = st.V_p
+    por, vol = sample_porosity(sim, s.porosity_rel_tol)
+    V_new = por * vol
+    require(V_new > 0, f"the pore space closed (porosity {por:.2e}): lower the stress or the run time",
+            ConvergenceError)
+    c = sim.contacts
+    M = len(c)
+    surv_p = c.state[:, COL_INIT] > 0.5
+    W = sim.wc
+    widx = _wall_rows(sim, s.wall_dissolution)
+    wkeys = (W.p[widx] * sim.walls.n + W.w[widx]).astype(np.int64)
+    Cw, surv_w = _lookup(st.wall_keys, st.wall_C, wkeys, 0.0)
+    weight = np.concatenate([np.ones(M), np.full(widx.size, 0.5)])
+    surv = np.concatenate([surv_p, surv_w])
+    C = np.concatenate([c.state[:, COL_CINT], Cw])
+    nf = C.size
+    ViA, VpA = _volumes(V_old, weight)
+    if nf == 0:
+        ViA = np.zeros(0)
+    VdA = VpA * pd.share
+    rows, doms, ws = _film_map(sim, c, widx, pd)
+    Cb = np.bincount(rows, ws * pd.C[doms], nf)
+    C[~surv] = Cb[~surv]
+    take = np.bincount(doms, ws * ViA[rows] * C[rows], pd.n_domains)
+    release = getattr(st, "film_release", None)
+    if release is None:
+        release = np.zeros(pd.n_domains)
+    m_d = VdA * pd.C + release - take
+    if np.all(m_d >= 0.0):
+        Cd = m_d / VdA
+    else:    # pathological re-partitioning: mix everything uniformly
+        Cd = np.full(pd.n_domains, m_old / (float(ViA.sum()) + float(VdA.sum())))
+        C[:] = Cd[0]
+    st.film_release = None
+    ViB, VpB = _volumes(V_new, weight)
+    if nf == 0:
+        ViB = np.zeros(0)
+    VdB = VpB * pd.share
+    exported = ch.drained_volume_change(np.concatenate([C, Cd]), np.concatenate([ViA, VdA]),
+                                        np.concatenate([ViB, VdB]))
+    pd.C = Cd
+    if st.step % int(s.pore_domain_rebuild_steps) == 0:
+        new = _build_domains(sim, 0.0)
+        new.C = _pf.remap(pd, new, VdB, VpB * new.share)
+        st.pore = pd = new
+        VdB = VpB * pd.share
+    b = st.budget()
+    b.export(exported)
+    b.set_solution(ViB, C, VdB, pd.C)
+    st.store_budget(b)
+    st.C_pore = float(np.dot(pd.share, pd.C))
+    st.V_p, st.porosity = V_new, por
+    if M:
+        state = c.state.copy()
+        state[:, COL_CINT] = C[:M]
+        state[:, COL_INIT] = 1.0
+        sim.set_contact_state(state, c.index)
+    order = np.argsort(wkeys, kind="stable")
+    st.wall_keys = wkeys[order]
+    st.wall_C = C[M:][order].copy()
+
+
 def _initialise(sim, P, s: CompactionSettings, st: _State) -> None:
     """Films and pore at C_eq^h (paper sec. 2: interface and pore start identical)."""
     ceq = P.solubility(s.temperature)
@@ -640,6 +798,8 @@ def _initialise(sim, P, s: CompactionSettings, st: _State) -> None:
         Vi = np.zeros(0)
     b = ch.MassBudget(Vi if Vi.size else [0.0], np.full(max(Vi.size, 1), ceq), Vpc, ceq)
     st.store_budget(b)
+    if s.pore_fluid == "per-domain":
+        st.pore = _build_domains(sim, ceq)
 
 
 # ============================================================================ checkpoint
@@ -693,7 +853,7 @@ def _view(sim, snap: _Snap, st: _State, t: float) -> ChemView:
                     C_eq_sigma=np.asarray(law.C_eq_sigma)[:M].copy(),
                     wall_particle=W.p[snap.widx].copy(), wall_index=W.w[snap.widx].copy(),
                     wall_sigma_a=law.sigma_a[M:].copy(), wall_C_int=snap.C_int[M:].copy(),
-                    C_pore=np.array([st.C_pore]), C_eq_h=float(law.C_eq_h), porosity=st.porosity,
+                    C_pore=np.array([st.C_pore]) if st.pore is None else st.pore.C.copy(), C_eq_h=float(law.C_eq_h), porosity=st.porosity,
                     pore_volume=st.V_p, mass_dissolved=st.b_dissolved, mass_precipitated=st.b_precipitated,
                     mass_exported=st.b_exported, mass_solution=st.b_solution)
 
@@ -707,6 +867,8 @@ def _row(sim, st: _State, snap: _Snap, dt: float, mech: int, rate: float) -> dic
             "n_active": int(np.sum(snap.law.U_dot_kinetic > 0)),
             "sigma_a_mean_Pa": float(sig.mean()) if sig.size else 0.0,
             "sigma_a_max_Pa": float(sig.max()) if sig.size else 0.0, "c_pore_kg_m3": st.C_pore,
+            "c_pore_min_kg_m3": st.C_pore if st.pore is None else float(st.pore.C.min()),
+            "c_pore_max_kg_m3": st.C_pore if st.pore is None else float(st.pore.C.max()),
             "mass_dissolved_kg": st.b_dissolved, "mass_solution_kg": st.b_solution,
             "mass_precipitated_kg": st.b_precipitated, "mass_exported_kg": st.b_exported,
             "mass_error_rel": b.relative_error(), "mech_steps": mech}
