@@ -702,15 +702,16 @@ def _domain_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt, q, 
                                              s.pore_diffusivity * pd.g_geom, exchange_rate=q, C_inflow=cin)
     pd.C = step.C_pore.copy()
     st.C_pore = float(np.dot(pd.share, pd.C))
-    st.film_release = np.bincount(doms, ws * Vi[rows] * step.C_int[rows], Dn)
     return step, walls
 
 
 def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
-    """_reconcile for the per-domain pore fluid: films of lost contacts release their mass into the
-    domains they bordered, new films start at their domains' concentration and take it from them,
-    then the drained volume change; every ``pore_domain_rebuild_steps`` the domains are rebuilt
-    and concentrations remapped (dissolved mass conserved exactly)."""
+    """_reconcile for the per-domain pore fluid. New films start at their domains' mean
+    concentration. The paper's films share V_p/4 evenly, so a change of the contact set re-sizes
+    every film; the mass this shuffles (lost films, new films, re-sized films) is given to or taken
+    from the domains by one common factor, which keeps their concentration pattern. Then the
+    drained volume change; every ``pore_domain_rebuild_steps`` the domains are rebuilt and the
+    concentrations remapped (dissolved mass conserved exactly)."""
     pd = st.pore
     m_old = st.b_solution
     V_old = st.V_p
@@ -736,17 +737,14 @@ def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
     rows, doms, ws = _film_map(sim, c, widx, pd)
     Cb = np.bincount(rows, ws * pd.C[doms], nf)
     C[~surv] = Cb[~surv]
-    take = np.bincount(doms, ws * ViA[rows] * C[rows], pd.n_domains)
-    release = getattr(st, "film_release", None)
-    if release is None:
-        release = np.zeros(pd.n_domains)
-    m_d = VdA * pd.C + release - take
-    if np.all(m_d >= 0.0):
-        Cd = m_d / VdA
+    m_dom = float(np.dot(VdA, pd.C))
+    m_films = m_old - m_dom                       # films before the change (their old volumes)
+    left = m_dom + m_films - float(np.dot(ViA, C))
+    if m_dom > 0 and left >= 0.0:
+        Cd = pd.C * (left / m_dom)
     else:    # pathological re-partitioning: mix everything uniformly
         Cd = np.full(pd.n_domains, m_old / (float(ViA.sum()) + float(VdA.sum())))
         C[:] = Cd[0]
-    st.film_release = None
     ViB, VpB = _volumes(V_new, weight)
     if nf == 0:
         ViB = np.zeros(0)
