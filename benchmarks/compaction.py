@@ -7,7 +7,7 @@ Target < 2 min wall on 2 cores.
 oedometric, same conditions. Target < 30 min. --quick: small sizes (300 disks / ~400 spheres in R 0.8 mm x H 1.6 mm).
 
 Prints wall time, chemical steps, mechanical iterations per chemical step, porosity; the last
-line is one JSON object.
+line is one JSON object. --pore-fluid per-domain runs the per-pore-domain model (dem.porefluid).
 """
 
 from __future__ import annotations
@@ -71,13 +71,17 @@ def main(argv=None):
     ap.add_argument("--runlog", help="write the run log (CSV) here")
     ap.add_argument("--pack", help="cache the generated pack in this .npz (reused when it exists)")
     ap.add_argument("--no-predictor", action="store_true", help="no affine pre-strain before re-equilibration")
+    ap.add_argument("--pore-fluid", choices=("well-mixed", "per-domain"), default="well-mixed",
+                    help="one pore reservoir, or one per Delaunay pore domain (dem.porefluid)")
+    ap.add_argument("--pore-diffusivity", type=float, default=1e-9, help="m2/s, per-domain exchange")
     a = ap.parse_args(argv)
     sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n)
     print(f"pack: {sim.n} grains, dim {sim.dim}, porosity {pk.porosity:.4f}, built in {t_pack:.1f} s", flush=True)
     s = CompactionSettings(temperature=a.temperature, stress=a.stress, system="open", t_end=a.t_end,
                            frac_overlap=a.frac_overlap, frac_stress=a.frac_stress, max_chem_steps=a.max_steps,
                            relax_tol=a.relax_tol, stress_tol=a.stress_tol,
-                           predictor=not a.no_predictor, dt_resolve_fraction=a.resolve)
+                           predictor=not a.no_predictor, dt_resolve_fraction=a.resolve, pore_fluid=a.pore_fluid,
+                           pore_diffusivity=a.pore_diffusivity)
     t_last = [time.perf_counter()]
 
     def prog(d):
@@ -105,7 +109,7 @@ def main(argv=None):
            "mech_steps_per_chem_step": round(res.mech_steps_per_chem_step, 1),
            "porosity_initial": res.porosity_initial, "porosity_final": res.porosity_final,
            "strain_vol": res.strain_vol, "budget_rel_error": res.budget_rel_error,
-           "relax_failures": res.n_relax_failures}
+           "relax_failures": res.n_relax_failures, "pore_fluid": a.pore_fluid}
     print(f"wall time {wall:.1f} s (CPU {cpu:.1f} s), {res.n_chem_steps} chemical steps, {res.mech_steps_per_chem_step:.0f} "
           f"mechanical iterations per chemical step, stop: {res.stop_reason} at {res.time / 3.15576e7:.2f} years")
     print(f"porosity {res.porosity_initial:.4f} -> {res.porosity_final:.4f}, volumetric strain {res.strain_vol:.4f}, "

@@ -427,16 +427,19 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
         piecewise linear: free films dC'/dδ = β, held films ds/dδ = −D1). The mean is the mode the
         inter-domain Laplacian leaves ill-conditioned when G Δt ≫ V; the inter-domain terms cancel
         exactly from E, so this holds mass to round-off whatever G."""
-        for _ in range(60):
+        prev = None
+        for _ in range(30):
             Cf, s, held = films(np.asarray(Wm @ Cn).ravel())
             m1 = float(np.dot(Vi, Cf) + np.dot(Vp, Cn))
-            E = (m1 - m0) - float(np.sum(s) - np.sum(d2 * (Cn - ceq)) - np.sum(X * (Cn - cin))) * dt
+            ds, dp, dx = float(np.sum(s)) * dt, float(np.sum(d2 * (Cn - ceq))) * dt, float(np.sum(X * (Cn - cin))) * dt
+            E = (m1 - m0) - (ds - dp - dx)
+            if abs(E) <= 1e-15 * max(m0, abs(m1), abs(ds), abs(dp), abs(dx)) or \
+                    (prev is not None and np.array_equal(held, prev)):
+                break    # at round-off, or the last (exact, linear) step stayed on one piece
             slope = float(np.sum(Vp) + dt * np.sum(d2 + X) + np.sum(np.where(held, 0.0, Vi * d1 / (a + d1)))
                           + dt * np.sum(np.where(held, d1, 0.0)))
-            step = E / slope
-            if step == 0.0 or abs(step) <= 1e-17 * float(np.max(np.abs(Cn))):
-                break
-            Cn = Cn - step
+            Cn = Cn - E / slope
+            prev = held
         return Cn
 
     st, _ = states(np.asarray(Wm @ Cp).ravel())
@@ -450,7 +453,8 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
         Wd = Wm.multiply((d1 * beta)[:, None]).tocsr()
         A = base - (Wm.T @ Wd).tocsc()
         rhs = rhs0 + np.asarray(Wm.T @ src).ravel()
-        lu = splu(A.tocsc())
+        lu = splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
         Cn = lu.solve(rhs)
         Cn += lu.solve(rhs - A @ Cn)        # one refinement step
         Cn = mean_corrected(Cn)

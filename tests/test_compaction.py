@@ -72,8 +72,8 @@ def test_input_errors(pack36):
     with pytest.raises(InputError, match="unknown compaction option 'temprature'"):
         CompactionSettings.from_dict({"temprature": 300.0, "stress": 1e7})
     assert CompactionSettings.from_dict({"temperature": 500.0, "stress": 1e7, "stage_times": [1.0]}).stage_times == (1.0,)
-    with pytest.raises(InputError, match="not available yet"):
-        compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, pore_fluid="per-domain"))
+    with pytest.raises(InputError, match="pore_fluid 'patchy' is unknown"):
+        compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, pore_fluid="patchy"))
     with pytest.raises(InputError, match="unknown parameter key"):
         compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, params_overrides={"k_plsu": 1}))
 

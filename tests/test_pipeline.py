@@ -98,7 +98,7 @@ def test_bad_config_exits_with_one_line_error(tmp_path, capsys):
 
 @pytest.mark.parametrize("body, match", [
     ("[loading]\ntemperature_C = 2000.0\n", "melting point"),
-    ("[loading]\npore_fluid = \"per-domain\"\n", "not available yet"),
+    ("[loading]\ntemperature_C = 380.0\n", "liquid water"),
 ])
 def test_settings_the_chemistry_refuses_fail_before_any_work(tmp_path, capsys, body, match):
     cfg = tmp_path / "bad.toml"

@@ -266,10 +266,10 @@ def test_per_domain_restart_is_bit_identical(runs2d, tmp_path):
 def test_driver_per_domain_3d(tmp_path):
     pk = _pack(3, n=30, seed=2)
     tb = Table(tmp_path / "log3.csv", RUNLOG_COLUMNS)
-    s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e7, pore_fluid="per-domain",
+    s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e7, max_chem_steps=30, pore_fluid="per-domain",
                            pore_domain_rebuild_steps=5, pore_diffusivity=1e-16, **FAST)
     res = compact(_sim(pk), None, s, runlog=tb)
-    assert res.n_chem_steps >= 10 and res.porosity_final < res.porosity_initial
+    assert res.n_chem_steps == 30 and res.porosity_final < res.porosity_initial
     assert res.budget_rel_error <= 1e-9 and np.all(_col(tb, "mass_error_rel") <= 1e-9)
     assert res.precipitated_solid_rel_error <= 1e-9
     assert np.max(_col(tb, "c_pore_max_kg_m3") - _col(tb, "c_pore_min_kg_m3")) > 0
