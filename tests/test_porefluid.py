@@ -296,3 +296,19 @@ def test_config_accepts_per_domain_and_rejects_bad_values():
         with pytest.raises(InputError) as e:
             check_settings(CompactionSettings(temperature=573.15, stress=1e7, pore_fluid="per-domain", **kw))
         assert "\n" not in str(e.value)
+
+
+def test_driver_per_domain_3d_cylinder():
+    """Cylinder sample: domains outside the mantle are dropped, wall contacts on the mantle map to
+    a domain, the budget closes and on_stage sees one concentration per domain."""
+    dist = distribution_from_diameters("gaussian", d_lo=180e-6, d_hi=250e-6)
+    R, H = 0.5e-3, 1.0e-3
+    pk = generate_pack(dist, 0.40, dim=3, shape="cylinder", cylinder_radius=R, cylinder_height=H, seed=1)
+    sim = Simulation((pk.centers, pk.radii), Walls.cylinder(R, pk.lo[2], pk.hi[2], center=tuple(pk.center_xy)),
+                     Material(friction=0.5), n_contact_state=2)
+    seen = []
+    s = CompactionSettings(temperature=573.15, stress=10e6, max_chem_steps=6, pore_fluid="per-domain",
+                           pore_domain_rebuild_steps=3, frac_overlap=0.3, frac_stress=0.05, relax_tol=1e-3)
+    res = compact(sim, None, s, on_stage=lambda k, t, sm, chem: seen.append(chem.C_pore.size))
+    assert res.n_chem_steps == 6 and res.budget_rel_error <= 1e-9
+    assert seen[0] > sim.n and len(seen) == 2
