@@ -119,8 +119,9 @@ class CompactionSettings:
         """The settings a resumed run must share with the checkpoint."""
         keys = ("temperature", "stress", "system", "exchange_rate", "pore_fluid", "frac_overlap", "frac_stress",
                 "relax_tol", "growth_mode", "params_overrides", "loading", "wall_dissolution", "arrest_tol",
-                "stress_tol", "C_inflow", "porosity_rel_tol", "max_relax_steps", "dt_resolve_fraction", "predictor",
-                "pore_diffusivity", "pore_domain_rebuild_steps")
+                "stress_tol", "C_inflow", "porosity_rel_tol", "max_relax_steps", "dt_resolve_fraction", "predictor")
+        if self.pore_fluid == "per-domain":   # only then: well-mixed checkpoints of older runs still resume
+            keys += ("pore_diffusivity", "pore_domain_rebuild_steps")
         return {k: getattr(self, k) for k in keys}
 
 

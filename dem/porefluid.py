@@ -298,8 +298,7 @@ def film_weights(pd: PoreDomains, ci, cj, wall_grain, wall_point, pair_point):
     hi = np.searchsorted(pd.edge_key, key, "right")
     cnt = hi - lo
     film = np.repeat(np.arange(M), cnt)
-    idx = np.concatenate([np.arange(x, y) for x, y in zip(lo, hi)]) if M else np.zeros(0, np.int64)
-    idx = idx.astype(np.int64)
+    idx = _ranges(lo, cnt)
     rows, doms, ws = [film], [pd.edge_dom[idx]], [pd.edge_w[idx]]
     miss = np.flatnonzero(cnt == 0)
     qg = np.concatenate([ci[miss], np.asarray(wall_grain, np.int64)])
@@ -313,12 +312,19 @@ def film_weights(pd: PoreDomains, ci, cj, wall_grain, wall_point, pair_point):
     return np.concatenate(rows).astype(np.int64), np.concatenate(doms).astype(np.int64), np.concatenate(ws)
 
 
+def _ranges(start, count):
+    """Concatenated aranges start[k] .. start[k] + count[k] - 1."""
+    start, count = np.asarray(start, np.int64), np.asarray(count, np.int64)
+    off = np.cumsum(count) - count
+    return np.repeat(start - off, count) + np.arange(int(count.sum()), dtype=np.int64)
+
+
 def _nearest_star_domain(pd, g, x):
     ptr, sim_of, cen = pd._star()
     cnt = ptr[g + 1] - ptr[g]
     require(np.all(cnt > 0), "a grain is not a vertex of the pore domains: rebuild them")
     q = np.repeat(np.arange(g.size), cnt)
-    s = sim_of[np.concatenate([np.arange(ptr[u], ptr[u + 1]) for u in g])]
+    s = sim_of[_ranges(ptr[g], cnt)]
     keep = pd.sdom[s] >= 0
     q, s = q[keep], s[keep]
     d2 = np.sum((cen[s] - x[q]) ** 2, axis=1)
