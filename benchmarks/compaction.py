@@ -3,8 +3,12 @@
 2-D (default): a pack of 2,000 grains, Gaussian 160-320 µm diameters (dem.psd convention:
 sizes are diameters), porosity 0.20, 20 MPa, 300 °C, open system, run to chemical arrest.
 Target < 2 min wall on 2 cores.
---3d: the Fig. 17 cylinder (radius 2 mm, height 4 mm, 180-250 µm diameters, ~6,000 spheres),
-oedometric, same conditions. Target < 30 min. --quick: small sizes (300 disks / ~400 spheres in R 0.8 mm x H 1.6 mm).
+--3d: the Fig. 17 cylinder (radius 2 mm, height 4 mm, 180-250 µm diameters, ~5,700 spheres at pack
+porosity 0.40; Fig. 17a shows 39.7 %) under the Fig. 17-18 loading, σ_eff = 39 MPa, oedometric (top platen
+servoed), 300 °C, open system, to chemical arrest. Target < 30 min. Default step settings in 3-D are the fast
+ones of docs/compaction.md (frac_overlap 0.3, frac_stress 0.05, relax_tol 1e-3).
+--quick: small sizes (300 disks / ~370 spheres in R 0.8 mm x H 1.6 mm); --radius R (m): a 3-D cylinder of
+radius R and height 2R (scaling runs).
 
 Prints wall time, chemical steps, mechanical iterations per chemical step, porosity; the last
 line is one JSON object.
@@ -29,7 +33,8 @@ from dem.state import Material
 from dem.walls import Walls
 
 
-def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int | None = None):
+def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int | None = None,
+          radius: float | None = None):
     from dem.packing import Pack
 
     t0 = time.perf_counter()
@@ -43,7 +48,8 @@ def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int |
         walls = Walls.box(pk.lo, pk.hi)
     else:
         dist = distribution_from_diameters("gaussian", d_lo=180e-6, d_hi=250e-6)
-        R, H = (0.8e-3, 1.6e-3) if quick else (2e-3, 4e-3)
+        R = radius or (0.8e-3 if quick else 2e-3)
+        H = 2.0 * R
         pk = generate_pack(dist, 0.40, dim=3, shape="cylinder", cylinder_radius=R, cylinder_height=H, seed=seed)
         walls = Walls.cylinder(R, pk.lo[2], pk.hi[2], center=tuple(pk.center_xy))
     if cache and not Path(cache).exists():
@@ -57,11 +63,15 @@ def main(argv=None):
     ap.add_argument("--3d", dest="dim3", action="store_true", help="Fig. 17 cylinder of spheres")
     ap.add_argument("--quick", action="store_true", help="small sizes")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--stress", type=float, default=20e6, help="Pa")
+    ap.add_argument("--stress", type=float, default=None, help="Pa (default 20 MPa in 2-D, 39 MPa in 3-D)")
     ap.add_argument("--temperature", type=float, default=573.15, help="K")
-    ap.add_argument("--frac-overlap", type=float, default=0.02)
-    ap.add_argument("--frac-stress", type=float, default=0.02)
-    ap.add_argument("--relax-tol", type=float, default=1e-4, help="unbalanced-force ratio of sim.relax")
+    ap.add_argument("--frac-overlap", type=float, default=None, help="default 0.02 in 2-D, 0.3 in 3-D")
+    ap.add_argument("--frac-stress", type=float, default=None, help="default 0.02 in 2-D, 0.05 in 3-D")
+    ap.add_argument("--relax-tol", type=float, default=None,
+                    help="unbalanced-force ratio of sim.relax (default 1e-4 in 2-D, 1e-3 in 3-D)")
+    ap.add_argument("--radius", type=float, default=None, help="3-D cylinder radius (m), height 2 x radius")
+    ap.add_argument("--porosity-refresh", type=float, default=5e-3,
+                    help="3-D: exact porosity again after this change (0: every step)")
     ap.add_argument("--stress-tol", type=float, default=5e-3, help="servo stress tolerance of sim.relax")
     ap.add_argument("--t-end", type=float, default=3.15e10, help="s (arrest normally comes first)")
     ap.add_argument("--max-steps", type=int, default=1_000_000)
@@ -72,12 +82,17 @@ def main(argv=None):
     ap.add_argument("--pack", help="cache the generated pack in this .npz (reused when it exists)")
     ap.add_argument("--no-predictor", action="store_true", help="no affine pre-strain before re-equilibration")
     a = ap.parse_args(argv)
-    sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n)
+    for name, d2, d3 in (("stress", 20e6, 39e6), ("frac_overlap", 0.02, 0.3), ("frac_stress", 0.02, 0.05),
+                         ("relax_tol", 1e-4, 1e-3)):
+        if getattr(a, name) is None:
+            setattr(a, name, d3 if a.dim3 else d2)
+    sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n, a.radius)
     print(f"pack: {sim.n} grains, dim {sim.dim}, porosity {pk.porosity:.4f}, built in {t_pack:.1f} s", flush=True)
     s = CompactionSettings(temperature=a.temperature, stress=a.stress, system="open", t_end=a.t_end,
                            frac_overlap=a.frac_overlap, frac_stress=a.frac_stress, max_chem_steps=a.max_steps,
                            relax_tol=a.relax_tol, stress_tol=a.stress_tol,
-                           predictor=not a.no_predictor, dt_resolve_fraction=a.resolve)
+                           predictor=not a.no_predictor, dt_resolve_fraction=a.resolve,
+                           porosity_refresh=a.porosity_refresh)
     t_last = [time.perf_counter()]
 
     def prog(d):
@@ -97,6 +112,8 @@ def main(argv=None):
     res = compact(sim, None, s, runlog=runlog, progress=prog)
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
+    why = {"arrested": "chemical arrest: every contact has sigma_a <= sigma_c (1 + arrest_tol)",
+           "t_end": "reached t_end before arrest", "max_steps": "hit --max-steps before arrest"}[res.stop_reason]
     out = {"benchmark": "compaction", "dim": sim.dim, "n_grains": sim.n, "quick": a.quick,
            "cores": len(os.sched_getaffinity(0)), "stress_Pa": a.stress, "temperature_K": a.temperature,
            "frac_overlap": a.frac_overlap, "predictor": not a.no_predictor, "dt_resolve_fraction": a.resolve, "frac_stress": a.frac_stress, "relax_tol": a.relax_tol, "stress_tol": a.stress_tol,
@@ -105,11 +122,13 @@ def main(argv=None):
            "mech_steps_per_chem_step": round(res.mech_steps_per_chem_step, 1),
            "porosity_initial": res.porosity_initial, "porosity_final": res.porosity_final,
            "strain_vol": res.strain_vol, "budget_rel_error": res.budget_rel_error,
-           "relax_failures": res.n_relax_failures}
+           "relax_failures": res.n_relax_failures, "porosity_exact_measurements": res.n_porosity_exact,
+           "porosity_track_error": res.porosity_track_error, "load_avg_1min": round(os.getloadavg()[0], 2)}
     print(f"wall time {wall:.1f} s (CPU {cpu:.1f} s), {res.n_chem_steps} chemical steps, {res.mech_steps_per_chem_step:.0f} "
           f"mechanical iterations per chemical step, stop: {res.stop_reason} at {res.time / 3.15576e7:.2f} years")
     print(f"porosity {res.porosity_initial:.4f} -> {res.porosity_final:.4f}, volumetric strain {res.strain_vol:.4f}, "
           f"mass budget error {res.budget_rel_error:.1e}")
+    print(f"stopped: {why}; load average {os.getloadavg()[0]:.2f}")
     print(json.dumps(out))
 
 

@@ -92,6 +92,7 @@ class CompactionSettings:
     C_inflow: float | None = None  # kg/m³, open-system inflow (None: C_eq^h)
     max_chem_steps: int = 1_000_000
     porosity_rel_tol: float = 1e-3  # 3-D union-volume tolerance
+    porosity_refresh: float = 5e-3  # 3-D: exact union volume again once the porosity moved this much (0: every step)
     relax_check_every: int = 25   # mechanical steps between convergence checks of sim.relax
     predictor: bool = True        # affine pre-strain of grains and servoed walls before re-equilibration
     dt_resolve_fraction: float = 0.9  # Δt resolves the contacts carrying this fraction of Σ F·U̇ (others: limiter)
@@ -116,7 +117,7 @@ class CompactionSettings:
         """The settings a resumed run must share with the checkpoint."""
         keys = ("temperature", "stress", "system", "exchange_rate", "pore_fluid", "frac_overlap", "frac_stress",
                 "relax_tol", "growth_mode", "params_overrides", "loading", "wall_dissolution", "arrest_tol",
-                "stress_tol", "C_inflow", "porosity_rel_tol", "max_relax_steps", "dt_resolve_fraction", "predictor")
+                "stress_tol", "C_inflow", "porosity_rel_tol", "porosity_refresh", "max_relax_steps", "dt_resolve_fraction", "predictor")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -139,6 +140,8 @@ class CompactionResult:
     sigma_c: float = 0.0
     sigma_a_max_ratio: float = 0.0   # max σ_a/σ_c at the end
     n_relax_failures: int = 0
+    n_porosity_exact: int = 0        # exact 3-D union-volume measurements (2-D: every step)
+    porosity_track_error: float = 0.0  # tracked − exact porosity at the end (3-D increments, see porosity_refresh)
     resumed_from_step: int = -1
     wall_time_s: float = 0.0
     sim: object = field(default=None, repr=False)
@@ -173,8 +176,8 @@ class ChemView:
 # ============================================================================ driver state
 _SCALARS = ("time", "dt_prev", "dt_nat", "V_p", "porosity", "porosity_initial", "C_pore", "eps_vol_prev",
             "b_initial", "b_solution", "b_dissolved", "b_precipitated", "b_exported", "b_scale",
-            "solid_added", "sample_volume0")
-_INTS = ("step", "next_stage", "mech_total", "relax_failures", "finished", "arrested")
+            "solid_added", "sample_volume0", "solid_exact", "solid_pair", "porosity_exact")
+_INTS = ("step", "next_stage", "mech_total", "relax_failures", "finished", "arrested", "n_exact")
 
 
 @dataclass
@@ -201,6 +204,10 @@ class _State:
     b_scale: float = 0.0
     solid_added: float = 0.0       # kg, ρ × added grain volume (sum over steps)
     sample_volume0: float = 0.0
+    solid_exact: float = 0.0       # m³, exact union volume at the last exact measurement (3-D)
+    solid_pair: float = 0.0        # m³, pairwise solid volume at that measurement
+    porosity_exact: float = 0.0    # porosity then
+    n_exact: int = 0               # exact measurements so far
     de_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))   # strain increment of the last step
     wall_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     wall_C: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -226,7 +233,7 @@ class _State:
     @classmethod
     def from_arrays(cls, d) -> _State:
         s = cls()
-        for k, v in zip(_SCALARS, d["cc_scalars"]):
+        for k, v in zip(_SCALARS, d["cc_scalars"]):   # fields a shorter (older) file lacks keep defaults
             setattr(s, k, float(v))
         for k, v in zip(_INTS, d["cc_ints"]):
             setattr(s, k, int(v))
@@ -262,6 +269,8 @@ def _check_settings(s: CompactionSettings, P: QuartzParams) -> None:
     for name in ("relax_tol", "stress_tol", "arrest_tol", "porosity_rel_tol"):
         v = getattr(s, name)
         require(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"{name} {v!r} is not positive: give > 0")
+    require(isinstance(s.porosity_refresh, (int, float)) and 0 <= s.porosity_refresh < 0.1,
+            f"porosity_refresh {s.porosity_refresh!r} is outside [0, 0.1): use e.g. 5e-3 (0: exact every step)")
     require(isinstance(s.max_relax_steps, (int, np.integer)) and s.max_relax_steps >= 100,
             f"max_relax_steps {s.max_relax_steps!r} is invalid: give an integer >= 100")
     require(isinstance(s.max_chem_steps, (int, np.integer)) and s.max_chem_steps >= 1,
@@ -336,15 +345,47 @@ def sample_porosity(sim, rel_tol: float = 1e-3) -> tuple[float, float]:
     return float(_geo.porosity_3d_cylinder(x, r, cxy, R, zlo, zhi, rel_tol=rel_tol)), vol
 
 
+def _pair_solid(sim, c, r) -> float:
+    """Solid volume inside the sample to second order in the overlaps (3-D): Σ sphere volumes −
+    Σ grain-grain lenses − Σ wall caps (the plane cap of depth = wall overlap, also on the
+    cylinder). It neglects triple overlaps and the curvature of the cylinder wall, so only its
+    changes between exact measurements are used (:func:`_porosity`)."""
+    V = 4.0 / 3.0 * math.pi * float(np.sum(r ** 3))
+    if len(c):
+        V -= float(np.sum(_geo.lens_volume(r[c.i], r[c.j], r[c.i] + r[c.j] - c.overlap)))
+    wc = sim.wall_contacts
+    rp = r[wc["particle"]]
+    h = np.minimum(wc["overlap"], 2.0 * rp)
+    return V - math.pi / 3.0 * float(np.sum(h * h * (3.0 * rp - h)))
+
+
+def _porosity(sim, s: CompactionSettings, st: _State, c, force_exact: bool = False) -> tuple[float, float]:
+    """(porosity, sample volume), updating the exact-measurement reference in ``st``.
+
+    2-D: the exact union area every step. 3-D: the exact union volume (to porosity_rel_tol) costs
+    more than the mechanics of a step, so between exact measurements the solid volume follows the
+    increments of the pairwise volume (:func:`_pair_solid`), V = V_exact,ref + V_pair − V_pair,ref;
+    it is measured exactly again once the tracked porosity moved porosity_refresh from the last
+    exact value (and always with ``force_exact`` or porosity_refresh = 0)."""
+    if sim.dim == 2 or s.porosity_refresh <= 0:
+        st.n_exact += 1
+        return sample_porosity(sim, s.porosity_rel_tol)
+    vol = _sample(sim)[-1]
+    r = sim.radii
+    vp = _pair_solid(sim, c, r)
+    if not force_exact and st.n_exact > 0:
+        por = 1.0 - (st.solid_exact + vp - st.solid_pair) / vol
+        if abs(por - st.porosity_exact) < s.porosity_refresh:
+            return por, vol
+    por, vol = sample_porosity(sim, s.porosity_rel_tol)
+    st.solid_exact, st.solid_pair, st.porosity_exact = (1.0 - por) * vol, vp, por
+    st.n_exact += 1
+    return por, vol
+
+
 def _ensure_state_columns(sim) -> None:
     """The driver keeps C_int in columns 0-1 of the engine's per-contact state matrix."""
-    if sim.n_state >= N_STATE:
-        return
-    m = len(sim.pairs.i)
-    st = np.zeros((m, N_STATE))
-    st[:, : sim.n_state] = sim.pairs.state
-    sim.n_state = N_STATE
-    sim.pairs.state = st
+    sim.add_contact_state_columns(max(sim.n_state, N_STATE))
 
 
 def _strains(sim) -> tuple[float, float]:
@@ -357,7 +398,9 @@ def _strains(sim) -> tuple[float, float]:
 @dataclass
 class _Snap:
     c: object                 # sim.contacts
-    widx: np.ndarray          # rows of sim.wc in contact
+    widx: np.ndarray          # sim.wall_contacts["index"] of the dissolving wall contacts
+    wp: np.ndarray            # their particle
+    ww: np.ndarray            # their wall
     wkeys: np.ndarray
     M: int                    # grain-grain contacts
     weight: np.ndarray        # 1 (pair) or 0.5 (wall half-contact)
@@ -380,11 +423,12 @@ def _lookup(keys, vals, q, default):
     return np.where(found, vals[pos], float(default)), found
 
 
-def _wall_rows(sim, with_walls: bool):
-    W = sim.wc
+def _wall_rows(sim, with_walls: bool) -> dict:
+    """The active grain-wall contacts (``sim.wall_contacts``); none without wall dissolution."""
+    wc = sim.wall_contacts
     if not with_walls:
-        return np.zeros(0, np.int64)
-    return np.flatnonzero(W.delta > 0)
+        return {k: v[:0] for k, v in wc.items()}
+    return wc
 
 
 def _evaluate(sim, P, s: CompactionSettings, st: _State) -> _Snap:
@@ -394,20 +438,19 @@ def _evaluate(sim, P, s: CompactionSettings, st: _State) -> _Snap:
     r = sim.radii
     c = sim.contacts
     M = len(c)
-    W = sim.wc
     nw = sim.walls.n
-    widx = _wall_rows(sim, s.wall_dissolution)
-    wp = W.p[widx]
-    wkeys = wp * nw + W.w[widx]
-    xw = r[wp] - W.delta[widx]                      # centre-to-wall distance
+    wc = _wall_rows(sim, s.wall_dissolution)
+    widx, wp, ww = wc["index"], wc["particle"], wc["wall"]
+    wkeys = wp * nw + ww
+    xw = r[wp] - wc["overlap"]                      # centre-to-wall distance
     ri = np.concatenate([r[c.i], r[wp]])
     rj = np.concatenate([r[c.j], r[wp]])
     d = np.concatenate([r[c.i] + r[c.j] - c.overlap, 2.0 * xw])
-    F = np.maximum(np.concatenate([c.fn, W.fn[widx]]), 0.0)
+    F = np.maximum(np.concatenate([c.fn, wc["fn"]]), 0.0)
     law = ch.contact_law(P, T, F, ri, rj, d, dim, thickness=t)
     weight = np.concatenate([np.ones(M), np.full(widx.size, 0.5)])
     elastic = np.concatenate([np.maximum(c.overlap - c.u_ch, 0.0),
-                              2.0 * np.maximum(W.delta[widx] - W.u_ch[widx], 0.0)])
+                              2.0 * np.maximum(wc["overlap"] - wc["u_ch"], 0.0)])
     # films
     C = np.empty(M + widx.size)
     C[:M] = c.state[:, COL_CINT]
@@ -420,7 +463,7 @@ def _evaluate(sim, P, s: CompactionSettings, st: _State) -> _Snap:
     A_free = ch.free_surface_area(rr, fi, fj, d, dim, t)[:N]
     over = law.sigma_a > law.sigma_c * (1.0 + s.arrest_tol)
     ratio = float(law.sigma_a.max() / law.sigma_c) if law.sigma_a.size else 0.0
-    return _Snap(c=c, widx=widx, wkeys=wkeys, M=M, weight=weight, law=law, C_int=C, elastic=elastic, F=F,
+    return _Snap(c=c, widx=widx, wp=wp, ww=ww, wkeys=wkeys, M=M, weight=weight, law=law, C_int=C, elastic=elastic, F=F,
                  U_scale=np.where(weight < 1.0, 0.5, 1.0), A_free=A_free, n_over=int(over.sum()),
                  sigma_ratio_max=ratio)
 
@@ -512,8 +555,7 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     st.wall_keys = snap.wkeys[order].astype(np.int64)
     st.wall_C = step.C_int[M:][order].copy()
     if snap.widx.size:
-        W = sim.wc
-        W.u_ch[snap.widx] = np.maximum(W.u_ch[snap.widx] + du[M:], 0.0)
+        sim.add_wall_u_ch(du[M:], snap.widx)
     sim.add_u_ch(du[:M], snap.c.index)            # Eq. 19; re-evaluates forces
     st.C_pore = float(step.C_pore[0])
     b = st.budget()
@@ -542,7 +584,7 @@ def _predict(sim, st: _State, dt: float) -> bool:
     if not np.any(de > 0):
         return False
     x = sim.positions.copy()
-    pos = wl.pos.copy()
+    pos = wl.pos.copy()   # plane coordinates (cylinder radius unchanged)
     moved = False
     for a in range(sim.dim):
         ks = [k for k in range(wl.n) if wl.kind[k] == 0 and wl.axis[k] == a]
@@ -560,9 +602,8 @@ def _predict(sim, st: _State, dt: float) -> bool:
         pos[lo_k] = c + (lo - c) * f
         pos[hi_k] = c + (hi - c) * f
         moved = True
-    if moved:   # in place; the caller rebuilds (set_radii or set_positions)
-        wl.pos[:] = pos
-        sim.p.x[:] = x
+    if moved:   # no rebuild here: the caller rebuilds once (set_radii or set_positions)
+        sim.set_positions(x, wall_positions=pos, rebuild=False)
     return moved
 
 
@@ -570,17 +611,17 @@ def _reconcile(sim, P, s: CompactionSettings, st: _State) -> None:
     """After re-equilibration: new pore volume, films of new/lost contacts, drained volume change."""
     m_old = st.b_solution
     V_old = st.V_p
-    por, vol = sample_porosity(sim, s.porosity_rel_tol)
+    c = sim.contacts
+    por, vol = _porosity(sim, s, st, c)
     V_new = por * vol
     require(V_new > 0, f"the pore space closed (porosity {por:.2e}): lower the stress or the run time",
             ConvergenceError)
-    c = sim.contacts
     M = len(c)
     surv_p = c.state[:, COL_INIT] > 0.5
-    W = sim.wc
     nw = sim.walls.n
-    widx = _wall_rows(sim, s.wall_dissolution)
-    wkeys = (W.p[widx] * nw + W.w[widx]).astype(np.int64)
+    wc = _wall_rows(sim, s.wall_dissolution)
+    widx = wc["index"]
+    wkeys = (wc["particle"] * nw + wc["wall"]).astype(np.int64)
     Cw, surv_w = _lookup(st.wall_keys, st.wall_C, wkeys, 0.0)
     weight = np.concatenate([np.ones(M), np.full(widx.size, 0.5)])
     surv = np.concatenate([surv_p, surv_w])
@@ -620,19 +661,19 @@ def _reconcile(sim, P, s: CompactionSettings, st: _State) -> None:
 def _initialise(sim, P, s: CompactionSettings, st: _State) -> None:
     """Films and pore at C_eq^h (paper sec. 2: interface and pore start identical)."""
     ceq = P.solubility(s.temperature)
-    por, vol = sample_porosity(sim, s.porosity_rel_tol)
+    c = sim.contacts
+    por, vol = _porosity(sim, s, st, c, force_exact=True)
     st.V_p, st.porosity, st.porosity_initial, st.sample_volume0 = por * vol, por, por, vol
     st.C_pore = ceq
-    c = sim.contacts
     M = len(c)
     if M:
         state = c.state.copy()
         state[:, COL_CINT] = ceq
         state[:, COL_INIT] = 1.0
         sim.set_contact_state(state, c.index)
-    W = sim.wc
-    widx = _wall_rows(sim, s.wall_dissolution)
-    wkeys = np.sort((W.p[widx] * sim.walls.n + W.w[widx]).astype(np.int64))
+    wc = _wall_rows(sim, s.wall_dissolution)
+    widx = wc["index"]
+    wkeys = np.sort((wc["particle"] * sim.walls.n + wc["wall"]).astype(np.int64))
     st.wall_keys, st.wall_C = wkeys, np.full(wkeys.size, ceq)
     weight = np.concatenate([np.ones(M), np.full(widx.size, 0.5)])
     Vi, Vpc = _volumes(st.V_p, weight)
@@ -687,11 +728,10 @@ def _load_checkpoint(path: Path):
 # ============================================================================ main entry
 def _view(sim, snap: _Snap, st: _State, t: float) -> ChemView:
     law, M = snap.law, snap.M
-    W = sim.wc
     return ChemView(time=t, sigma_c=law.sigma_c, pair_i=snap.c.i.copy(), pair_j=snap.c.j.copy(),
                     sigma_a=law.sigma_a[:M].copy(), C_int=snap.C_int[:M].copy(),
                     C_eq_sigma=np.asarray(law.C_eq_sigma)[:M].copy(),
-                    wall_particle=W.p[snap.widx].copy(), wall_index=W.w[snap.widx].copy(),
+                    wall_particle=snap.wp.copy(), wall_index=snap.ww.copy(),
                     wall_sigma_a=law.sigma_a[M:].copy(), wall_C_int=snap.C_int[M:].copy(),
                     C_pore=np.array([st.C_pore]), C_eq_h=float(law.C_eq_h), porosity=st.porosity,
                     pore_volume=st.V_p, mass_dissolved=st.b_dissolved, mass_precipitated=st.b_precipitated,
@@ -875,13 +915,16 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
     ev, ea = _strains(sim)
     prec = st.b_precipitated
     perr = abs(st.solid_added - prec) / abs(prec) if prec != 0 else 0.0
+    # the tracked 3-D porosity against an exact measurement of the final state (report only)
+    por_final = st.porosity if sim.dim == 2 or s.porosity_refresh <= 0 else sample_porosity(sim, s.porosity_rel_tol)[0]
     return CompactionResult(
         stop_reason="arrested" if st.arrested else ("t_end" if st.time >= s.t_end else "max_steps"), time=st.time, n_chem_steps=st.step,
         mech_steps_per_chem_step=st.mech_total / st.step if st.step else 0.0,
-        porosity_initial=st.porosity_initial, porosity_final=st.porosity, budget_rel_error=b.relative_error(),
+        porosity_initial=st.porosity_initial, porosity_final=por_final, budget_rel_error=b.relative_error(),
         strain_vol=ev, strain_axial=ea, mass_dissolved=st.b_dissolved, mass_precipitated=prec,
         mass_exported=st.b_exported, mass_solution=st.b_solution, precipitated_solid_rel_error=perr,
         sigma_c=snap.law.sigma_c, sigma_a_max_ratio=snap.sigma_ratio_max, n_relax_failures=st.relax_failures,
+        n_porosity_exact=st.n_exact, porosity_track_error=st.porosity - por_final,
         resumed_from_step=resumed, wall_time_s=_time.perf_counter() - wall0, sim=sim)
 
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from chemcompact.errors import ConvergenceError, require
+from chemcompact.errors import ConvergenceError, InputError, require
 
 from . import integrate as _int
 from . import neighbors as _nb
@@ -359,11 +359,12 @@ class Simulation:
 
     @property
     def wall_contacts(self) -> dict:
-        """Active particle–wall contacts: particle, wall index, overlap, normal force, force on particle."""
+        """Active particle–wall contacts: particle, wall index, overlap, normal force, force on particle,
+        chemical overlap, and ``index`` (rows for :meth:`add_wall_u_ch`, valid until the next rebuild)."""
         W = self.wc
         idx = np.flatnonzero(W.delta > 0)
         return {"particle": W.p[idx].copy(), "wall": W.w[idx].copy(), "overlap": W.delta[idx].copy(),
-                    "fn": W.fn[idx].copy(), "force": W.fvec[idx].copy(), "u_ch": W.u_ch[idx].copy()}
+                "fn": W.fn[idx].copy(), "force": W.fvec[idx].copy(), "u_ch": W.u_ch[idx].copy(), "index": idx}
 
     def _check_aligned(self, values, name, index=None, cols=None):
         if index is None:
@@ -388,6 +389,27 @@ class Simulation:
         idx, a = self._check_aligned(du, "du_ch", index)
         self.pairs.u_ch[idx] = np.maximum(self.pairs.u_ch[idx] + a, 0.0)
         self._eval_forces()
+
+    def add_wall_u_ch(self, du, index=None) -> None:
+        """Add Δu_ch (m) to the particle–wall contacts of ``sim.wall_contacts`` (same order, or its
+        ``index``); clipped at 0; forces update at once."""
+        W = self.wc
+        if index is None:
+            index = np.flatnonzero(W.delta > 0)
+        idx, a = self._check_aligned(du, "wall du_ch", np.asarray(index, dtype=np.int64))
+        W.u_ch[idx] = np.maximum(W.u_ch[idx] + a, 0.0)
+        self._eval_forces()
+
+    def add_contact_state_columns(self, n_state: int) -> None:
+        """Grow the per-contact float state to ``n_state`` columns (new columns 0; existing kept)."""
+        require(isinstance(n_state, (int, np.integer)) and n_state >= 0,
+                f"n_contact_state {n_state!r} is invalid: give an integer >= 0")
+        if n_state <= self.n_state:
+            return
+        st = np.zeros((len(self.pairs.i), int(n_state)))
+        st[:, : self.n_state] = self.pairs.state
+        self.n_state = int(n_state)
+        self.pairs.state = st
 
     def set_contact_state(self, state, index=None) -> None:
         """Set the per-contact float state (M, n_contact_state) of ``sim.contacts``."""
@@ -465,16 +487,38 @@ class Simulation:
                 f"radius factor {factor!r} is invalid: give a positive finite factor")
         self.set_radii(self.p.r * float(factor), compensate=False)
 
-    def set_positions(self, x) -> None:
-        """Move particles (e.g. Eq. 19 displacements); forces are re-evaluated, history kept."""
+    def set_positions(self, x, wall_positions=None, rebuild: bool = True) -> None:
+        """Move particles (e.g. Eq. 19 displacements) and optionally the walls (``wall_positions``:
+        one entry per wall, as ``walls.pos``: plane coordinate or cylinder radius); history kept.
+
+        With ``rebuild`` (default) the neighbour list is rebuilt and forces re-evaluated. With
+        ``rebuild=False`` the stored overlaps stay those of the old configuration until the next
+        :meth:`set_radii`, :meth:`step` or rebuild (e.g. so that ``set_radii(compensate=True)``
+        compensates the pre-move overlaps with one rebuild); the Verlet displacement check of
+        :meth:`step` covers the move.
+        """
         x = np.asarray(x, dtype=float)
         require(x.shape == self.p.x.shape, f"positions have shape {x.shape}: give {self.p.x.shape}")
         require(bool(np.all(np.isfinite(x))), "positions contain NaN or inf: give finite coordinates")
-        out = np.flatnonzero(~self.walls.inside(x))
+        wl = self.walls
+        pos_old = wl.pos.copy()
+        if wall_positions is not None:
+            wp = np.asarray(wall_positions, dtype=float)
+            require(wp.shape == (wl.n,), f"wall positions have shape {wp.shape}: give one per wall ({wl.n})")
+            require(bool(np.all(np.isfinite(wp))), "wall positions contain NaN or inf: give finite positions")
+            wl.pos[:] = wp
+            lo, hi = wl.bounds()
+            if not bool(np.all(hi > lo)):
+                wl.pos[:] = pos_old
+                raise InputError("wall positions give an empty sample (hi <= lo): keep the walls apart")
+        out = np.flatnonzero(~wl.inside(x))
+        if out.size:
+            wl.pos[:] = pos_old
         require(out.size == 0, f"particle {out[0] if out.size else 0} would be outside the walls: keep centres inside")
         self.p.x[:] = x
-        self._rebuild()
-        self._eval_forces()
+        if rebuild:
+            self._rebuild()
+            self._eval_forces()
 
     # --------------------------------------------------------------- walls
     def set_servo(self, wall, target_stress: float, vmax: float | None = None) -> None:
