@@ -76,6 +76,8 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=3.15e10, help="s (arrest normally comes first)")
     ap.add_argument("--max-steps", type=int, default=1_000_000)
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--wall-limit", type=float, default=None,
+                    help="s: stop after this wall time and report the state reached (for projections)")
     ap.add_argument("--n", type=int, default=None, help="2-D grain count (default 2000, --quick 300)")
     ap.add_argument("--resolve", type=float, default=0.9, help="dt_resolve_fraction")
     ap.add_argument("--runlog", help="write the run log (CSV) here")
@@ -94,8 +96,17 @@ def main(argv=None):
                            predictor=not a.no_predictor, dt_resolve_fraction=a.resolve,
                            porosity_refresh=a.porosity_refresh)
     t_last = [time.perf_counter()]
+    last = {}
+    mech_sum = [0]
+
+    class _WallLimit(Exception):
+        pass
 
     def prog(d):
+        last.update(d)
+        mech_sum[0] += d["mech_steps"]
+        if a.wall_limit is not None and time.perf_counter() - t0 > a.wall_limit:
+            raise _WallLimit
         if a.progress and time.perf_counter() - t_last[0] > 10:
             t_last[0] = time.perf_counter()
             print(f"  step {d['step']} t={d['time']:.3e} s dt={d['dt']:.2e} porosity {d['porosity']:.4f} "
@@ -109,9 +120,27 @@ def main(argv=None):
 
         runlog = Table(a.runlog, RUNLOG_COLUMNS)
     c0 = time.process_time()
-    res = compact(sim, None, s, runlog=runlog, progress=prog)
+    t0 = time.perf_counter()
+    try:
+        res = compact(sim, None, s, runlog=runlog, progress=prog)
+    except _WallLimit:
+        res = None
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
+    if res is None:
+        st = last["step"]
+        print(f"wall limit {a.wall_limit:.0f} s reached: {wall:.1f} s (CPU {cpu:.1f} s), {st} chemical steps, "
+              f"{mech_sum[0] / st:.0f} mechanical iterations per chemical step, t = {last['time']:.3e} s "
+              f"({last['time'] / 3.15576e7:.3f} years), porosity {last['porosity']:.4f}, dt {last['dt']:.3e} s; "
+              f"load average {os.getloadavg()[0]:.2f}")
+        print(json.dumps({"benchmark": "compaction", "dim": sim.dim, "n_grains": sim.n, "stop_reason": "wall_limit",
+                          "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "pack_s": round(t_pack, 2),
+                          "chem_steps": st, "mech_steps_per_chem_step": round(mech_sum[0] / st, 1),
+                          "time_s": last["time"], "dt_s": last["dt"], "porosity": last["porosity"],
+                          "stress_Pa": a.stress, "frac_overlap": a.frac_overlap, "frac_stress": a.frac_stress,
+                          "relax_tol": a.relax_tol, "dt_resolve_fraction": a.resolve,
+                          "load_avg_1min": round(os.getloadavg()[0], 2)}))
+        return
     why = {"arrested": "chemical arrest: every contact has sigma_a <= sigma_c (1 + arrest_tol)",
            "t_end": "reached t_end before arrest", "max_steps": "hit --max-steps before arrest"}[res.stop_reason]
     out = {"benchmark": "compaction", "dim": sim.dim, "n_grains": sim.n, "quick": a.quick,

@@ -107,3 +107,40 @@ def test_pairwise_solid_volume_tracks_exact_union_increments():
     dV = V1 - V0
     assert dV > 0.03 * V0                         # a real change
     assert abs((P1 - P0) - dV) < 0.005 * dV       # tracked to 0.5 % of the change (measured 0.16 %)
+
+
+def test_3d_restart_with_tracked_porosity_is_bit_identical(tmp_path):
+    """3-D: the porosity reference of the tracking (exact measurement + pairwise volume) is part of
+    the checkpoint, so a run cut between two exact measurements resumes bit-identically; the
+    tracked porosity matches an exact measurement at the end."""
+    from chemcompact.results import RUNLOG_COLUMNS, Table
+    from dem.compaction import CompactionSettings, compact
+
+    x, r, lo, hi = lattice_pack(3, 3, spread=0.15, gap=1.0, seed=2)
+    r = r * 1.25
+
+    def sim():
+        return Simulation((x, r), Walls.box(lo, hi), Material(friction=0.5), n_contact_state=2)
+
+    s = CompactionSettings(temperature=573.15, stress=20e6, t_end=3e6, frac_overlap=0.3, frac_stress=0.05,
+                           relax_tol=1e-3, porosity_refresh=2e-3)
+    ref = compact(sim(), None, s, runlog=Table(tmp_path / "ref.csv", RUNLOG_COLUMNS))
+    assert ref.n_chem_steps > 30 and ref.n_porosity_exact >= 3
+    assert abs(ref.porosity_track_error) < 1e-4
+
+    class Crash(Exception):
+        pass
+
+    def crash(info):
+        if info["step"] == 23:
+            raise Crash
+
+    ck = tmp_path / "run.ckpt.npz"
+    with pytest.raises(Crash):
+        compact(sim(), None, s, runlog=Table(tmp_path / "cut.csv", RUNLOG_COLUMNS), checkpoint=ck,
+                checkpoint_every=10, progress=crash)
+    res = compact(None, None, s, runlog=Table(tmp_path / "cut.csv", RUNLOG_COLUMNS), checkpoint=ck,
+                  checkpoint_every=10)
+    assert res.resumed_from_step == 20
+    assert (tmp_path / "cut.csv").read_text() == (tmp_path / "ref.csv").read_text()
+    assert res.porosity_final == ref.porosity_final and res.n_porosity_exact == ref.n_porosity_exact
