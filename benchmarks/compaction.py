@@ -5,8 +5,9 @@ sizes are diameters), porosity 0.20, 20 MPa, 300 °C, open system, run to chemic
 Target < 2 min wall on 2 cores.
 --3d: the Fig. 17 cylinder (radius 2 mm, height 4 mm, 180-250 µm diameters, ~5,700 spheres at pack
 porosity 0.40; Fig. 17a shows 39.7 %) under the Fig. 17-18 loading, σ_eff = 39 MPa, oedometric (top platen
-servoed), 300 °C, open system, to chemical arrest. Target < 30 min. Default step settings in 3-D are the fast
-ones of docs/compaction.md (frac_overlap 0.3, frac_stress 0.05, relax_tol 1e-3).
+servoed), 300 °C, open system, to chemical arrest. Target < 30 min. Default step settings in 3-D are the
+validated fast ones of docs/compaction.md (frac_overlap 0.5, frac_stress 0.05, relax_tol 3e-3,
+dt_resolve_fraction 0.3).
 --quick: small sizes (300 disks / ~370 spheres in R 0.8 mm x H 1.6 mm); --radius R (m): a 3-D cylinder of
 radius R and height 2R (scaling runs).
 
@@ -65,10 +66,10 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--stress", type=float, default=None, help="Pa (default 20 MPa in 2-D, 39 MPa in 3-D)")
     ap.add_argument("--temperature", type=float, default=573.15, help="K")
-    ap.add_argument("--frac-overlap", type=float, default=None, help="default 0.02 in 2-D, 0.3 in 3-D")
+    ap.add_argument("--frac-overlap", type=float, default=None, help="default 0.02 in 2-D, 0.5 in 3-D")
     ap.add_argument("--frac-stress", type=float, default=None, help="default 0.02 in 2-D, 0.05 in 3-D")
     ap.add_argument("--relax-tol", type=float, default=None,
-                    help="unbalanced-force ratio of sim.relax (default 1e-4 in 2-D, 1e-3 in 3-D)")
+                    help="unbalanced-force ratio of sim.relax (default 1e-4 in 2-D, 3e-3 in 3-D)")
     ap.add_argument("--radius", type=float, default=None, help="3-D cylinder radius (m), height 2 x radius")
     ap.add_argument("--porosity-refresh", type=float, default=5e-3,
                     help="3-D: exact porosity again after this change (0: every step)")
@@ -79,13 +80,13 @@ def main(argv=None):
     ap.add_argument("--wall-limit", type=float, default=None,
                     help="s: stop after this wall time and report the state reached (for projections)")
     ap.add_argument("--n", type=int, default=None, help="2-D grain count (default 2000, --quick 300)")
-    ap.add_argument("--resolve", type=float, default=0.9, help="dt_resolve_fraction")
+    ap.add_argument("--resolve", type=float, default=None, help="dt_resolve_fraction (default 0.9 in 2-D, 0.3 in 3-D)")
     ap.add_argument("--runlog", help="write the run log (CSV) here")
     ap.add_argument("--pack", help="cache the generated pack in this .npz (reused when it exists)")
     ap.add_argument("--no-predictor", action="store_true", help="no affine pre-strain before re-equilibration")
     a = ap.parse_args(argv)
-    for name, d2, d3 in (("stress", 20e6, 39e6), ("frac_overlap", 0.02, 0.3), ("frac_stress", 0.02, 0.05),
-                         ("relax_tol", 1e-4, 1e-3)):
+    for name, d2, d3 in (("stress", 20e6, 39e6), ("frac_overlap", 0.02, 0.5), ("frac_stress", 0.02, 0.05),
+                         ("relax_tol", 1e-4, 3e-3), ("resolve", 0.9, 0.3)):
         if getattr(a, name) is None:
             setattr(a, name, d3 if a.dim3 else d2)
     sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n, a.radius)
