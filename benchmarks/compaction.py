@@ -3,8 +3,13 @@
 2-D (default): a pack of 2,000 grains, Gaussian 160-320 µm diameters (dem.psd convention:
 sizes are diameters), porosity 0.20, 20 MPa, 300 °C, open system, run to chemical arrest.
 Target < 2 min wall on 2 cores.
---3d: the Fig. 17 cylinder (radius 2 mm, height 4 mm, 180-250 µm diameters, ~6,000 spheres),
-oedometric, same conditions. Target < 30 min. --quick: small sizes (300 disks / ~400 spheres in R 0.8 mm x H 1.6 mm).
+--3d: the Fig. 17 cylinder (radius 2 mm, height 4 mm, 180-250 µm diameters, ~5,700 spheres at pack
+porosity 0.40; Fig. 17a shows 39.7 %) under the Fig. 17-18 loading, σ_eff = 39 MPa, oedometric (top platen
+servoed), 300 °C, open system, to chemical arrest. Target < 30 min. Default step settings in 3-D are the
+validated fast ones of docs/compaction.md (frac_overlap 0.5, frac_stress 0.05, relax_tol 3e-3,
+dt_resolve_fraction 0.3).
+--quick: small sizes (300 disks / ~370 spheres in R 0.8 mm x H 1.6 mm); --radius R (m): a 3-D cylinder of
+radius R and height 2R (scaling runs).
 
 Prints wall time, chemical steps, mechanical iterations per chemical step, porosity; the last
 line is one JSON object. --pore-fluid per-domain runs the per-pore-domain model (dem.porefluid).
@@ -29,7 +34,8 @@ from dem.state import Material
 from dem.walls import Walls
 
 
-def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int | None = None):
+def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int | None = None,
+          radius: float | None = None):
     from dem.packing import Pack
 
     t0 = time.perf_counter()
@@ -43,7 +49,8 @@ def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int |
         walls = Walls.box(pk.lo, pk.hi)
     else:
         dist = distribution_from_diameters("gaussian", d_lo=180e-6, d_hi=250e-6)
-        R, H = (0.8e-3, 1.6e-3) if quick else (2e-3, 4e-3)
+        R = radius or (0.8e-3 if quick else 2e-3)
+        H = 2.0 * R
         pk = generate_pack(dist, 0.40, dim=3, shape="cylinder", cylinder_radius=R, cylinder_height=H, seed=seed)
         walls = Walls.cylinder(R, pk.lo[2], pk.hi[2], center=tuple(pk.center_xy))
     if cache and not Path(cache).exists():
@@ -57,17 +64,23 @@ def main(argv=None):
     ap.add_argument("--3d", dest="dim3", action="store_true", help="Fig. 17 cylinder of spheres")
     ap.add_argument("--quick", action="store_true", help="small sizes")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--stress", type=float, default=20e6, help="Pa")
+    ap.add_argument("--stress", type=float, default=None, help="Pa (default 20 MPa in 2-D, 39 MPa in 3-D)")
     ap.add_argument("--temperature", type=float, default=573.15, help="K")
-    ap.add_argument("--frac-overlap", type=float, default=0.02)
-    ap.add_argument("--frac-stress", type=float, default=0.02)
-    ap.add_argument("--relax-tol", type=float, default=1e-4, help="unbalanced-force ratio of sim.relax")
+    ap.add_argument("--frac-overlap", type=float, default=None, help="default 0.02 in 2-D, 0.5 in 3-D")
+    ap.add_argument("--frac-stress", type=float, default=None, help="default 0.02 in 2-D, 0.05 in 3-D")
+    ap.add_argument("--relax-tol", type=float, default=None,
+                    help="unbalanced-force ratio of sim.relax (default 1e-4 in 2-D, 3e-3 in 3-D)")
+    ap.add_argument("--radius", type=float, default=None, help="3-D cylinder radius (m), height 2 x radius")
+    ap.add_argument("--porosity-refresh", type=float, default=5e-3,
+                    help="3-D: exact porosity again after this change (0: every step)")
     ap.add_argument("--stress-tol", type=float, default=5e-3, help="servo stress tolerance of sim.relax")
     ap.add_argument("--t-end", type=float, default=3.15e10, help="s (arrest normally comes first)")
     ap.add_argument("--max-steps", type=int, default=1_000_000)
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--wall-limit", type=float, default=None,
+                    help="s: stop after this wall time and report the state reached (for projections)")
     ap.add_argument("--n", type=int, default=None, help="2-D grain count (default 2000, --quick 300)")
-    ap.add_argument("--resolve", type=float, default=0.9, help="dt_resolve_fraction")
+    ap.add_argument("--resolve", type=float, default=None, help="dt_resolve_fraction (default 0.9 in 2-D, 0.3 in 3-D)")
     ap.add_argument("--runlog", help="write the run log (CSV) here")
     ap.add_argument("--pack", help="cache the generated pack in this .npz (reused when it exists)")
     ap.add_argument("--no-predictor", action="store_true", help="no affine pre-strain before re-equilibration")
@@ -75,16 +88,29 @@ def main(argv=None):
                     help="one pore reservoir, or one per Delaunay pore domain (dem.porefluid)")
     ap.add_argument("--pore-diffusivity", type=float, default=1e-9, help="m2/s, per-domain exchange")
     a = ap.parse_args(argv)
-    sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n)
+    for name, d2, d3 in (("stress", 20e6, 39e6), ("frac_overlap", 0.02, 0.5), ("frac_stress", 0.02, 0.05),
+                         ("relax_tol", 1e-4, 3e-3), ("resolve", 0.9, 0.3)):
+        if getattr(a, name) is None:
+            setattr(a, name, d3 if a.dim3 else d2)
+    sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n, a.radius)
     print(f"pack: {sim.n} grains, dim {sim.dim}, porosity {pk.porosity:.4f}, built in {t_pack:.1f} s", flush=True)
     s = CompactionSettings(temperature=a.temperature, stress=a.stress, system="open", t_end=a.t_end,
                            frac_overlap=a.frac_overlap, frac_stress=a.frac_stress, max_chem_steps=a.max_steps,
                            relax_tol=a.relax_tol, stress_tol=a.stress_tol,
                            predictor=not a.no_predictor, dt_resolve_fraction=a.resolve, pore_fluid=a.pore_fluid,
-                           pore_diffusivity=a.pore_diffusivity)
+                           pore_diffusivity=a.pore_diffusivity, porosity_refresh=a.porosity_refresh)
     t_last = [time.perf_counter()]
+    last = {}
+    mech_sum = [0]
+
+    class _WallLimit(Exception):
+        pass
 
     def prog(d):
+        last.update(d)
+        mech_sum[0] += d["mech_steps"]
+        if a.wall_limit is not None and time.perf_counter() - t0 > a.wall_limit:
+            raise _WallLimit
         if a.progress and time.perf_counter() - t_last[0] > 10:
             t_last[0] = time.perf_counter()
             print(f"  step {d['step']} t={d['time']:.3e} s dt={d['dt']:.2e} porosity {d['porosity']:.4f} "
@@ -98,9 +124,29 @@ def main(argv=None):
 
         runlog = Table(a.runlog, RUNLOG_COLUMNS)
     c0 = time.process_time()
-    res = compact(sim, None, s, runlog=runlog, progress=prog)
+    t0 = time.perf_counter()
+    try:
+        res = compact(sim, None, s, runlog=runlog, progress=prog)
+    except _WallLimit:
+        res = None
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
+    if res is None:
+        st = last["step"]
+        print(f"wall limit {a.wall_limit:.0f} s reached: {wall:.1f} s (CPU {cpu:.1f} s), {st} chemical steps, "
+              f"{mech_sum[0] / st:.0f} mechanical iterations per chemical step, t = {last['time']:.3e} s "
+              f"({last['time'] / 3.15576e7:.3f} years), porosity {last['porosity']:.4f}, dt {last['dt']:.3e} s; "
+              f"load average {os.getloadavg()[0]:.2f}")
+        print(json.dumps({"benchmark": "compaction", "dim": sim.dim, "n_grains": sim.n, "stop_reason": "wall_limit",
+                          "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "pack_s": round(t_pack, 2),
+                          "chem_steps": st, "mech_steps_per_chem_step": round(mech_sum[0] / st, 1),
+                          "time_s": last["time"], "dt_s": last["dt"], "porosity": last["porosity"],
+                          "stress_Pa": a.stress, "frac_overlap": a.frac_overlap, "frac_stress": a.frac_stress,
+                          "relax_tol": a.relax_tol, "dt_resolve_fraction": a.resolve,
+                          "load_avg_1min": round(os.getloadavg()[0], 2)}))
+        return
+    why = {"arrested": "chemical arrest: every contact has sigma_a <= sigma_c (1 + arrest_tol)",
+           "t_end": "reached t_end before arrest", "max_steps": "hit --max-steps before arrest"}[res.stop_reason]
     out = {"benchmark": "compaction", "dim": sim.dim, "n_grains": sim.n, "quick": a.quick,
            "cores": len(os.sched_getaffinity(0)), "stress_Pa": a.stress, "temperature_K": a.temperature,
            "frac_overlap": a.frac_overlap, "predictor": not a.no_predictor, "dt_resolve_fraction": a.resolve, "frac_stress": a.frac_stress, "relax_tol": a.relax_tol, "stress_tol": a.stress_tol,
@@ -109,11 +155,14 @@ def main(argv=None):
            "mech_steps_per_chem_step": round(res.mech_steps_per_chem_step, 1),
            "porosity_initial": res.porosity_initial, "porosity_final": res.porosity_final,
            "strain_vol": res.strain_vol, "budget_rel_error": res.budget_rel_error,
-           "relax_failures": res.n_relax_failures, "pore_fluid": a.pore_fluid}
+           "relax_failures": res.n_relax_failures, "pore_fluid": a.pore_fluid,
+           "porosity_exact_measurements": res.n_porosity_exact,
+           "porosity_track_error": res.porosity_track_error, "load_avg_1min": round(os.getloadavg()[0], 2)}
     print(f"wall time {wall:.1f} s (CPU {cpu:.1f} s), {res.n_chem_steps} chemical steps, {res.mech_steps_per_chem_step:.0f} "
           f"mechanical iterations per chemical step, stop: {res.stop_reason} at {res.time / 3.15576e7:.2f} years")
     print(f"porosity {res.porosity_initial:.4f} -> {res.porosity_final:.4f}, volumetric strain {res.strain_vol:.4f}, "
           f"mass budget error {res.budget_rel_error:.1e}")
+    print(f"stopped: {why}; load average {os.getloadavg()[0]:.2f}")
     print(json.dumps(out))
 
 
