@@ -33,7 +33,6 @@ import difflib
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
 
 from chemcompact.errors import InputError, require
 

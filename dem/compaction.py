@@ -415,6 +415,7 @@ class _Snap:
     wp: np.ndarray            # their particle
     ww: np.ndarray            # their wall
     wkeys: np.ndarray
+    d: np.ndarray             # centre distance of each film (pairs; 2 x centre-to-wall for walls)
     M: int                    # grain-grain contacts
     weight: np.ndarray        # 1 (pair) or 0.5 (wall half-contact)
     law: ch.ContactLaw
@@ -476,7 +477,7 @@ def _evaluate(sim, P, s: CompactionSettings, st: _State) -> _Snap:
     A_free = ch.free_surface_area(rr, fi, fj, d, dim, t)[:N]
     over = law.sigma_a > law.sigma_c * (1.0 + s.arrest_tol)
     ratio = float(law.sigma_a.max() / law.sigma_c) if law.sigma_a.size else 0.0
-    return _Snap(c=c, widx=widx, wp=wp, ww=ww, wkeys=wkeys, M=M, weight=weight, law=law, C_int=C, elastic=elastic, F=F,
+    return _Snap(c=c, widx=widx, wp=wp, ww=ww, wkeys=wkeys, d=d, M=M, weight=weight, law=law, C_int=C, elastic=elastic, F=F,
                  U_scale=np.where(weight < 1.0, 0.5, 1.0), A_free=A_free, n_over=int(over.sum()),
                  sigma_ratio_max=ratio)
 
@@ -698,15 +699,15 @@ def _build_domains(sim, C) -> _pf.PoreDomains:
     return _pf.build(sim.positions, sim.radii, lo, hi, sim.mat.thickness, C=C)
 
 
-def _film_map(sim, c, widx, pd: _pf.PoreDomains):
-    """(film, domain, weight) triplets of the films (pairs of ``c``, then wall rows ``widx``)."""
+def _film_map(sim, c, wp, ww, pd: _pf.PoreDomains):
+    """(film, domain, weight) triplets of the films (pairs of ``c``, then the wall contacts of
+    particles ``wp`` with walls ``ww``)."""
     x, r = sim.positions, sim.radii
-    W, wl = sim.wc, sim.walls
+    wl = sim.walls
     d = r[c.i] + r[c.j] - c.overlap
     n = x[c.j] - x[c.i]
     n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
     xc = x[c.i] + n * ((d * d + r[c.i] ** 2 - r[c.j] ** 2) / (2.0 * np.maximum(d, 1e-300)))[:, None]
-    wp, ww = W.p[widx], W.w[widx]
     xw = x[wp].copy()
     for k in range(wl.n):
         m = ww == k
@@ -728,9 +729,8 @@ def _domain_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt, q, 
     dim, t = sim.dim, sim.mat.thickness
     law, M, c = snap.law, snap.M, snap.c
     r = sim.radii
-    rows, doms, ws = _film_map(sim, c, snap.widx, pd)
-    wp = sim.wc.p[snap.widx]
-    d = np.concatenate([r[c.i] + r[c.j] - c.overlap, 2.0 * (r[wp] - sim.wc.delta[snap.widx])])
+    wp, d = snap.wp, snap.d
+    rows, doms, ws = _film_map(sim, c, wp, snap.ww, pd)
     gi, gj = np.concatenate([c.i, wp]), np.concatenate([c.j, wp])
     cap_i, cap_j = _pf.cap_areas(r[gi], r[gj], d, dim, t)
     cap_j[M:] = 0.0                                  # the mirror grain of a wall contact is not real
@@ -764,9 +764,9 @@ def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
             ConvergenceError)
     M = len(c)
     surv_p = c.state[:, COL_INIT] > 0.5
-    W = sim.wc
-    widx = _wall_rows(sim, s.wall_dissolution)
-    wkeys = (W.p[widx] * sim.walls.n + W.w[widx]).astype(np.int64)
+    wc = _wall_rows(sim, s.wall_dissolution)
+    widx = wc["index"]
+    wkeys = (wc["particle"] * sim.walls.n + wc["wall"]).astype(np.int64)
     Cw, surv_w = _lookup(st.wall_keys, st.wall_C, wkeys, 0.0)
     weight = np.concatenate([np.ones(M), np.full(widx.size, 0.5)])
     surv = np.concatenate([surv_p, surv_w])
@@ -776,7 +776,7 @@ def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
     if nf == 0:
         ViA = np.zeros(0)
     VdA = VpA * pd.share
-    rows, doms, ws = _film_map(sim, c, widx, pd)
+    rows, doms, ws = _film_map(sim, c, wc["particle"], wc["wall"], pd)
     Cb = np.bincount(rows, ws * pd.C[doms], nf)
     C[~surv] = Cb[~surv]
     m_dom = float(np.dot(VdA, pd.C))
