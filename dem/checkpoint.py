@@ -1,7 +1,7 @@
 """Checkpoints: the full Simulation state in one ``.npz`` (atomic write).
 
 Saved: particles (x, v, ω, last forces/torques, radii, masses, inertia, material
-ids), material, options, the neighbour list with all contact history (pairs,
+ids, ``ids`` = input index of each particle), material, options, the neighbour list with all contact history (pairs,
 overlaps, tangential springs, u_ch, bond state and forces, per-contact state,
 last pair forces), the CSR order, wall contacts with history, walls with servo
 state, the neighbour-build references (positions and wall positions at the last
@@ -38,7 +38,7 @@ def save(sim, path) -> Path:
         d["wc_" + k] = a
     d.update(sim.walls.arrays())
     d.update(material=sim.mat.as_array(), params=sim.params, gravity=sim.gravity,
-             csr_offs=sim.csr_offs, csr_entries=sim.csr_entries, woffs=sim.woffs, xref=sim.xref, wref=sim.wref,
+             ids=sim.ids, csr_offs=sim.csr_offs, csr_entries=sim.csr_entries, woffs=sim.woffs, xref=sim.xref, wref=sim.wref,
              wforce=sim.wforce, wstiff=sim.wstiff, wcount=sim.wcount, ref_lo=sim._ref_lo, ref_hi=sim._ref_hi,
              scalars=np.array([sim._dt, sim.skin, sim.dt_safety, sim._time_base, sim.kref]),
              counters=np.array([sim.nsteps, sim._steps_base, sim.n_rebuilds, sim.n_state,
@@ -74,6 +74,7 @@ def load(path):
     sim.mat = Material.from_array(d["material"])
     sim.params = d["params"].copy()
     sim.gravity = d["gravity"].copy()
+    sim.ids = d["ids"].copy() if "ids" in d else np.arange(sim.p.n, dtype=np.int64)
     sim.csr_offs = d["csr_offs"].copy()
     sim.csr_entries = d["csr_entries"].copy()
     sim.woffs = d["woffs"].copy()

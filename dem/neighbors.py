@@ -7,9 +7,12 @@ moved more than ``skin/2`` since the build (or a wall has moved more than
 ``skin/2``, or radii changed); the Simulation checks this every step, so the
 rebuild schedule is a deterministic function of the state.
 
-Output pairs are sorted by (i, j), i.e. by key ``i*N + j``; contact history is
-carried to the new list by binary search on the keys (:func:`carry_history`).
-Particles are not permuted: the kernels only iterate in cell order.
+Output pairs are sorted by (i, j). Every pass of a rebuild runs in parallel over
+particles (``prange``): count and fill of the candidates j > i, then a per-particle
+merge of the new and the old j-lists (both sorted) that gives each kept pair its
+old row, so contact history is carried exactly; the history columns are then
+gathered row by row in parallel. Wall contacts are carried by key p*nwall + w
+(:func:`carry_history`).
 """
 
 from __future__ import annotations
@@ -54,78 +57,93 @@ def _bin(x, h, lo, ncell):
     return count, order, cell
 
 
-@njit(cache=True)
-def _cell_coords(c, ncell, dim):
-    out = np.empty(3, np.int64)
-    out[:] = 0
-    for a in range(dim - 1, -1, -1):
-        out[a] = c % ncell[a]
-        c //= ncell[a]
-    return out
-
-
 @njit(parallel=True, cache=True)
-def _scan(x, r, skin, h, lo, ncell, start, order, cell, cnt, offs, out_j, fill, serial):
-    """Count (fill=False) or write (fill=True) the candidates j > i of every particle i."""
+def _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill, serial):
+    """Count (fill=False) or write (fill=True) the candidates j > i of every particle i.
+
+    ``xs``, ``rs`` are the positions and radii in cell order (contiguous reads per cell).
+    """
     n = x.shape[0]
     if serial:
         for i in range(n):
-            _scan_row(i, x, r, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
+            _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
     else:
         for i in prange(n):
-            _scan_row(i, x, r, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
+            _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
 
 
 @njit(cache=True, inline="always")
-def _scan_row(i, x, r, skin, ncell, start, order, cell, cnt, offs, out_j, fill):
+def _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill):
     dim = x.shape[1]
-    if True:
-        cc = _cell_coords(cell[i], ncell, dim)
-        k = 0
-        base = offs[i] if fill else 0
-        lo0 = max(cc[0] - 1, 0)
-        hi0 = min(cc[0] + 1, ncell[0] - 1)
-        lo1 = max(cc[1] - 1, 0)
-        hi1 = min(cc[1] + 1, ncell[1] - 1)
-        if dim == 3:
-            lo2 = max(cc[2] - 1, 0)
-            hi2 = min(cc[2] + 1, ncell[2] - 1)
-        else:
-            lo2 = 0
-            hi2 = 0
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2] if dim == 3 else 0.0
-        for a0 in range(lo0, hi0 + 1):
-            for a1 in range(lo1, hi1 + 1):
-                for a2 in range(lo2, hi2 + 1):
-                    if dim == 3:
-                        c = (a0 * ncell[1] + a1) * ncell[2] + a2
-                    else:
-                        c = a0 * ncell[1] + a1
-                    for q in range(start[c], start[c + 1]):
-                        j = order[q]
-                        if j <= i:
-                            continue
-                        d0 = x[j, 0] - xi0
-                        d1 = x[j, 1] - xi1
-                        d2 = (x[j, 2] - xi2) if dim == 3 else 0.0
-                        cut = r[i] + r[j] + skin
-                        if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
-                            if fill:
-                                out_j[base + k] = j
-                            k += 1
-        if fill:
-            # insertion sort of this particle's segment by j (deterministic order)
-            for a in range(base + 1, base + k):
-                v = out_j[a]
-                b = a - 1
-                while b >= base and out_j[b] > v:
-                    out_j[b + 1] = out_j[b]
-                    b -= 1
-                out_j[b + 1] = v
-        else:
-            cnt[i] = k
+    # cell coordinates of i (last axis fastest, as in _bin)
+    c = cell[i]
+    if dim == 3:
+        c2 = c % ncell[2]
+        c //= ncell[2]
+    else:
+        c2 = 0
+    c1 = c % ncell[1]
+    c0 = c // ncell[1]
+    k = 0
+    base = offs[i] if fill else 0
+    lo0 = max(c0 - 1, 0)
+    hi0 = min(c0 + 1, ncell[0] - 1)
+    lo1 = max(c1 - 1, 0)
+    hi1 = min(c1 + 1, ncell[1] - 1)
+    if dim == 3:
+        lo2 = max(c2 - 1, 0)
+        hi2 = min(c2 + 1, ncell[2] - 1)
+    else:
+        lo2 = 0
+        hi2 = 0
+    xi0 = x[i, 0]
+    xi1 = x[i, 1]
+    xi2 = x[i, 2] if dim == 3 else 0.0
+    ri = r[i] + skin
+    for a0 in range(lo0, hi0 + 1):
+        for a1 in range(lo1, hi1 + 1):
+            for a2 in range(lo2, hi2 + 1):
+                if dim == 3:
+                    cc = (a0 * ncell[1] + a1) * ncell[2] + a2
+                else:
+                    cc = a0 * ncell[1] + a1
+                for q in range(start[cc], start[cc + 1]):
+                    j = order[q]
+                    if j <= i:
+                        continue
+                    d0 = xs[q, 0] - xi0
+                    d1 = xs[q, 1] - xi1
+                    d2 = (xs[q, 2] - xi2) if dim == 3 else 0.0
+                    cut = ri + rs[q]
+                    if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
+                        if fill:
+                            out_j[base + k] = j
+                        k += 1
+    if fill:
+        # insertion sort of this particle's segment by j (deterministic order)
+        for a in range(base + 1, base + k):
+            v = out_j[a]
+            b = a - 1
+            while b >= base and out_j[b] > v:
+                out_j[b + 1] = out_j[b]
+                b -= 1
+            out_j[b + 1] = v
+    else:
+        cnt[i] = k
+
+
+@njit(parallel=True, cache=True)
+def _expand_rows(offs, out_i, serial):
+    """out_i[k] = i for every row k of particle i (rows of i are offs[i]:offs[i+1])."""
+    n = offs.size - 1
+    if serial:
+        for i in range(n):
+            for k in range(offs[i], offs[i + 1]):
+                out_i[k] = i
+    else:
+        for i in prange(n):
+            for k in range(offs[i], offs[i + 1]):
+                out_i[k] = i
 
 
 def grid(x: np.ndarray, r: np.ndarray, skin: float):
@@ -141,68 +159,151 @@ def grid(x: np.ndarray, r: np.ndarray, skin: float):
         h *= 1.25
 
 
-def build_pairs(x: np.ndarray, r: np.ndarray, skin: float):
-    """All pairs i < j with centre distance < r_i + r_j + skin, sorted by (i, j)."""
+def pair_lists(x: np.ndarray, r: np.ndarray, skin: float, serial: bool | None = None):
+    """Candidates j > i of each particle: (offs, pj) with the j of particle i in pj[offs[i]:offs[i+1]], sorted."""
     n = len(r)
+    if serial is None:
+        serial = n < SERIAL_BELOW
     h, lo, ncell = grid(x, r, skin)
     start, order, cell = _bin(x, h, lo, ncell)
+    xs = np.ascontiguousarray(x[order])
+    rs = r[order]
     cnt = np.zeros(n, np.int64)
     dummy = np.zeros(1, np.int64)
-    _scan(x, r, skin, h, lo, ncell, start, order, cell, cnt, dummy, dummy, False, n < SERIAL_BELOW)
+    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, dummy, dummy, False, serial)
     offs = np.zeros(n + 1, np.int64)
     np.cumsum(cnt, out=offs[1:])
-    m = int(offs[-1])
-    pj = np.empty(m, np.int64)
-    _scan(x, r, skin, h, lo, ncell, start, order, cell, cnt, offs, pj, True, n < SERIAL_BELOW)
-    del start, order, cell, offs
-    pi = np.repeat(np.arange(n, dtype=np.int64), cnt)
+    pj = np.empty(int(offs[-1]), np.int64)
+    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, pj, True, serial)
+    return offs, pj
+
+
+def build_pairs(x: np.ndarray, r: np.ndarray, skin: float, serial: bool | None = None):
+    """All pairs i < j with centre distance < r_i + r_j + skin, sorted by (i, j)."""
+    offs, pj = pair_lists(x, r, skin, serial)
+    pi = np.empty(pj.size, np.int64)
+    _expand_rows(offs, pi, len(r) < SERIAL_BELOW if serial is None else serial)
     return pi, pj
 
 
 @njit(cache=True)
-def _carry(new_keys, old_keys, old_idx, found):
-    for k in range(new_keys.size):
-        a = np.searchsorted(old_keys, new_keys[k])
-        if a < old_keys.size and old_keys[a] == new_keys[k]:
-            old_idx[k] = a
-            found[k] = True
+def _row_offsets(pi, n):
+    """Rows of particle i in a (i, j)-sorted pair list: offs[i]:offs[i+1]."""
+    offs = np.empty(n + 1, np.int64)
+    k = 0
+    for i in range(n + 1):
+        while k < pi.size and pi[k] < i:
+            k += 1
+        offs[i] = k
+    return offs
+
+
+@njit(cache=True, inline="always")
+def _merge_row(i, noffs, nj, ooffs, oj, obond, keep_bonded, out_offs, out_j, src, fill):
+    """Merge particle i's new candidates with its old pairs (both sorted by j).
+
+    Returns the number of rows of i in the merged list: every new candidate plus,
+    with ``keep_bonded``, old pairs with an intact bond that left the cutoff.
+    With ``fill`` writes j and the old row (or −1) of each merged row.
+    """
+    a = noffs[i]
+    ae = noffs[i + 1]
+    b = ooffs[i]
+    be = ooffs[i + 1]
+    k = out_offs[i] if fill else 0
+    k0 = k
+    while a < ae or b < be:
+        if b >= be or (a < ae and nj[a] < oj[b]):
+            if fill:
+                out_j[k] = nj[a]
+                src[k] = -1
+            a += 1
+            k += 1
+        elif a >= ae or oj[b] < nj[a]:
+            if keep_bonded and obond[b] == 1:
+                if fill:
+                    out_j[k] = oj[b]
+                    src[k] = b
+                k += 1
+            b += 1
+        else:
+            if fill:
+                out_j[k] = nj[a]
+                src[k] = b
+            a += 1
+            b += 1
+            k += 1
+    return k - k0
+
+
+@njit(parallel=True, cache=True)
+def _merge(noffs, nj, ooffs, oj, obond, keep_bonded, out_offs, out_j, src, cnt, fill, serial):
+    n = noffs.size - 1
+    if serial:
+        for i in range(n):
+            c = _merge_row(i, noffs, nj, ooffs, oj, obond, keep_bonded, out_offs, out_j, src, fill)
+            if not fill:
+                cnt[i] = c
+    else:
+        for i in prange(n):
+            c = _merge_row(i, noffs, nj, ooffs, oj, obond, keep_bonded, out_offs, out_j, src, fill)
+            if not fill:
+                cnt[i] = c
+
+
+@njit(parallel=True, cache=True)
+def _gather(dst, srcarr, src, serial):
+    """dst[k] = srcarr[src[k]] where src[k] >= 0 (rows of an (m, c) array), else 0."""
+    m = src.size
+    c = dst.shape[1]
+    if serial:
+        for k in range(m):
+            s = src[k]
+            for a in range(c):
+                dst[k, a] = srcarr[s, a] if s >= 0 else 0
+    else:
+        for k in prange(m):
+            s = src[k]
+            for a in range(c):
+                dst[k, a] = srcarr[s, a] if s >= 0 else 0
 
 
 def carry_history(new_keys: np.ndarray, old_keys: np.ndarray):
     """Index of each new key in the sorted ``old_keys`` (−1 if absent)."""
-    old_idx = np.full(new_keys.size, -1, np.int64)
-    found = np.zeros(new_keys.size, np.bool_)
-    if old_keys.size and new_keys.size:
-        _carry(new_keys, old_keys, old_idx, found)
-    return old_idx
+    idx = np.searchsorted(old_keys, new_keys) if old_keys.size else np.zeros(new_keys.size, np.int64)
+    idx = np.minimum(idx, max(old_keys.size - 1, 0))
+    ok = old_keys[idx] == new_keys if old_keys.size else np.zeros(new_keys.size, bool)
+    return np.where(ok, idx, -1).astype(np.int64)
 
 
-def rebuild_pairs(x, r, skin, old: PairStore, n_state: int, with_bonds: bool) -> PairStore:
-    """New neighbour list with contact history carried over by pair key.
+def rebuild_pairs(x, r, skin, old: PairStore, n_state: int, with_bonds: bool, serial: bool | None = None) -> PairStore:
+    """New neighbour list with contact history carried over, all passes parallel over particles.
 
-    Old pairs with an intact bond are kept even if they left the cutoff (a bond
-    holds its pair until it breaks).
+    Per particle the new candidates and the old pairs (both sorted by j) are
+    merged, so every kept pair gets its old row (exact carry of u_s, u_ch, bond
+    state and forces, per-contact state). Old pairs with an intact bond are kept
+    even if they left the cutoff (a bond holds its pair until it breaks).
     """
     n, dim = x.shape
-    pi, pj = build_pairs(x, r, skin)
-    new_keys = pi * n + pj
-    old_keys = old.i * n + old.j
-    if with_bonds and old.i.size:
-        bonded = np.flatnonzero(old.bond == 1)
-        if bonded.size:
-            miss = bonded[carry_history(old_keys[bonded], new_keys) < 0]
-            if miss.size:
-                new_keys = np.concatenate([new_keys, old_keys[miss]])
-                order = np.argsort(new_keys, kind="stable")
-                new_keys = new_keys[order]
-                pi, pj = new_keys // n, new_keys % n
+    if serial is None:
+        serial = n < SERIAL_BELOW
+    noffs, nj = pair_lists(x, r, skin, serial)
+    ooffs = _row_offsets(old.i, n)
+    cnt = np.zeros(n, np.int64)
+    ob = old.bond if old.bond is not None and old.bond.size else np.zeros(0, np.int8)
+    keep = bool(with_bonds and ob.size and np.any(ob == 1))
+    dummy = np.zeros(1, np.int64)
+    _merge(noffs, nj, ooffs, old.j, ob, keep, noffs, dummy, dummy, cnt, False, serial)
+    offs = np.zeros(n + 1, np.int64)
+    np.cumsum(cnt, out=offs[1:])
+    m = int(offs[-1])
+    pj = np.empty(m, np.int64)
+    src = np.empty(m, np.int64)
+    _merge(noffs, nj, ooffs, old.j, ob, keep, offs, pj, src, cnt, True, serial)
+    del nj, noffs, ooffs
+    pi = np.empty(m, np.int64)
+    _expand_rows(offs, pi, serial)
     old.i = old.j = None
-    idx = carry_history(new_keys, old_keys)
-    del new_keys, old_keys
-    hit = np.flatnonzero(idx >= 0)
-    src = idx[hit]
-    del idx
-    m = len(pi)
     nrot = 1 if dim == 2 else 3
     old.delta = old.fn = old.fvec = old.cvec = None
     new = PairStore(i=pi, j=pj, delta=np.zeros(m), fn=np.zeros(m), us=None, u_ch=None, bond=None,
@@ -212,10 +313,13 @@ def rebuild_pairs(x, r, skin, old: PairStore, n_state: int, with_bonds: bool) ->
     mb = m if with_bonds else 0
     for name, shape, dtype in (("us", (m, dim), float), ("u_ch", (m,), float), ("bond", (m,), np.int8),
                                ("state", (m, n_state), float), ("bfn", (mb,), float), ("bfs", (mb, dim), float)):
-        arr = np.zeros(shape, dtype)
         oa = getattr(old, name)
-        if (mb or name not in ("bfn", "bfs")) and oa is not None and len(oa):
-            arr[hit] = oa[src]
+        if (mb or name not in ("bfn", "bfs")) and oa is not None and len(oa) and shape[-1:] != (0,):
+            arr = np.empty(shape, dtype)
+            cols = shape[1] if len(shape) > 1 else 1
+            _gather(arr.reshape(m, cols), oa.reshape(len(oa), cols), src, serial)
+        else:
+            arr = np.zeros(shape, dtype)
         setattr(new, name, arr)
         setattr(old, name, None)
     return new

@@ -47,7 +47,7 @@ from .state import (
 )
 from .walls import KIND_PLANE, Walls, area_tables, check_servo_target, servo, wall_area
 
-OPTIONS = ("serial", "skin", "dt_safety", "n_contact_state", "gravity", "mass_scaling", "servo_gain", "servo_vmax")
+OPTIONS = ("serial", "sort", "skin", "dt_safety", "n_contact_state", "gravity", "mass_scaling", "servo_gain", "servo_vmax")
 RELAX_OPTIONS = ("check_every", "on_fail")
 
 
@@ -153,7 +153,8 @@ class Simulation:
     or a dict), ``walls`` (:class:`~dem.walls.Walls`), ``material``
     (:class:`~dem.state.Material` or dict), ``dt`` (None: automatic critical step).
     Options: ``serial`` (plain loops instead of threads; default: N < 20000; results
-    are identical), ``skin`` (Verlet skin, default 0.25 r_min), ``dt_safety`` (0.2),
+    are identical), ``sort`` (hold the particles in cell order for memory locality,
+    default False; then particle k of every array is input particle ``ids[k]``), ``skin`` (Verlet skin, default 0.25 r_min), ``dt_safety`` (0.2),
     ``n_contact_state`` (columns of the per-contact float state, 0),
     ``gravity`` (vector, default 0), ``mass_scaling`` (density scaling so every
     particle is stable at ``dt``, default False), ``servo_gain`` (α_s = 0.5),
@@ -180,6 +181,14 @@ class Simulation:
         require(outside.size == 0,
                 f"particle {outside[0] if outside.size else 0} at {self.p.x[outside[0]] if outside.size else ''} is outside the walls: "
                 "place every centre inside the box/cylinder")
+        # spatial sort: the engine holds particles in cell order, ids[k] = input index of particle k
+        if options.get("sort", False):
+            order = _nb.spatial_order(self.p.x, self.p.r)
+            q = self.p
+            self.p = Particles.create(q.x[order], q.r[order], q.v[order], q.material[order])
+            self.ids = order.astype(np.int64)
+        else:
+            self.ids = np.arange(self.n, dtype=np.int64)
         rmin = float(self.p.r.min())
         self.skin = float(options.get("skin", 0.25 * rmin))
         require(math.isfinite(self.skin) and self.skin > 0, f"skin {self.skin:g} m is not positive: give skin > 0")
@@ -290,7 +299,7 @@ class Simulation:
     def _rebuild(self):
         x, r = self.p.x, self.p.r
         self.csr_offs = self.csr_entries = None          # free before building the new lists (peak memory)
-        self.pairs = _nb.rebuild_pairs(x, r, self.skin, self.pairs, self.n_state, self.with_bonds)
+        self.pairs = _nb.rebuild_pairs(x, r, self.skin, self.pairs, self.n_state, self.with_bonds, self.serial)
         self.csr_offs, self.csr_entries = _nb.build_csr(self.pairs.i, self.pairs.j, self.n)
         self.wc = _nb.rebuild_walls(x, r, self.skin, self.walls, self.wc)
         self.woffs = _nb.wall_offsets(self.wc.p, self.n)
