@@ -59,3 +59,41 @@ def test_history_survives_rebuilds_and_schedule():
     np.testing.assert_array_equal(c.state[0], [1.5, -2.0])
     keys = sim.pairs.i * sim.n + sim.pairs.j
     assert np.all(np.diff(keys) > 0)
+
+
+@pytest.mark.parametrize("serial", [True, False])
+def test_rebuild_carries_every_history_column_exactly(serial):
+    """A rebuild keeps each surviving pair's history bit for bit, zeroes new pairs, keeps bonded pairs."""
+    from dem.neighbors import rebuild_pairs
+    from dem.state import PairStore
+
+    rng = np.random.default_rng(5)
+    n, dim, ns = 500, 2, 2
+    r = rng.uniform(0.5, 1.0, n) * 1e-4
+    x = rng.uniform(0, 3e-3, (n, dim))
+    skin = 0.2e-4
+    old = rebuild_pairs(x, r, skin, PairStore.empty(0, dim, ns, True), ns, True, serial)
+    m = len(old.i)
+    old.us[:] = rng.normal(size=(m, dim))
+    old.u_ch[:] = rng.uniform(size=m)
+    old.state[:] = rng.normal(size=(m, ns))
+    old.bond[:] = rng.integers(0, 3, m)
+    old.bfn[:] = rng.normal(size=m)
+    old.bfs[:] = rng.normal(size=(m, dim))
+    ref = {f: getattr(old, f).copy() for f in ("i", "j", "us", "u_ch", "state", "bond", "bfn", "bfs")}
+    x2 = x + rng.normal(scale=0.3e-4, size=x.shape)          # enough to change the list
+    new = rebuild_pairs(x2, r, skin, old, ns, True, serial)
+    oldkey = {(a, b): k for k, (a, b) in enumerate(zip(ref["i"], ref["j"]))}
+    bi, bj = brute(x2, r, skin)
+    cand = set(zip(bi, bj))
+    kept_bonded = {key for key, k in oldkey.items() if ref["bond"][k] == 1}
+    assert set(zip(new.i, new.j)) == cand | kept_bonded
+    assert len(kept_bonded - cand) > 0 and len(cand - set(oldkey)) > 0 and len(set(oldkey) - cand - kept_bonded) > 0
+    keys = new.i * n + new.j
+    assert np.all(np.diff(keys) > 0)                           # sorted by (i, j)
+    for k, key in enumerate(zip(new.i, new.j)):
+        o = oldkey.get(key)
+        for f in ("us", "u_ch", "state", "bond", "bfn", "bfs"):
+            got = getattr(new, f)[k]
+            want = ref[f][o] if o is not None else np.zeros_like(ref[f][0])
+            assert np.array_equal(got, want), (f, key)
