@@ -356,42 +356,62 @@ def build_csr(pi: np.ndarray, pj: np.ndarray, n: int):
     return offs, entries
 
 
-@njit(cache=True)
-def _wall_candidates(x, r, skin, wkind, waxis, wside, wpos, wcen, out_p, out_w, fill):
-    n = x.shape[0]
-    nw = wkind.size
+@njit(cache=True, inline="always")
+def _wall_row(p, x, r, skin, wkind, waxis, wside, wpos, wcen, base, out_p, out_w, fill):
+    """Walls within ``skin`` of particle p, in wall order; returns their number."""
     k = 0
-    for p in range(n):
-        for w in range(nw):
-            if wkind[w] == 0:
-                a = waxis[w]
-                if wside[w] < 0:
-                    gap = x[p, a] - wpos[w] - r[p]
-                else:
-                    gap = wpos[w] - x[p, a] - r[p]
+    for w in range(wkind.size):
+        if wkind[w] == 0:
+            a = waxis[w]
+            if wside[w] < 0:
+                gap = x[p, a] - wpos[w] - r[p]
             else:
-                d0 = x[p, 0] - wcen[w, 0]
-                d1 = x[p, 1] - wcen[w, 1]
-                gap = wpos[w] - np.sqrt(d0 * d0 + d1 * d1) - r[p]
-            if gap < skin:
-                if fill:
-                    out_p[k] = p
-                    out_w[k] = w
-                k += 1
+                gap = wpos[w] - x[p, a] - r[p]
+        else:
+            d0 = x[p, 0] - wcen[w, 0]
+            d1 = x[p, 1] - wcen[w, 1]
+            gap = wpos[w] - np.sqrt(d0 * d0 + d1 * d1) - r[p]
+        if gap < skin:
+            if fill:
+                out_p[base + k] = p
+                out_w[base + k] = w
+            k += 1
     return k
 
 
-def rebuild_walls(x, r, skin, walls, old: WallStore) -> WallStore:
-    """Particle–wall candidate pairs (gap < skin), history carried by key p*nwall + w."""
-    dim = x.shape[1]
+@njit(parallel=True, cache=True)
+def _wall_candidates(x, r, skin, wkind, waxis, wside, wpos, wcen, offs, cnt, out_p, out_w, fill, serial):
+    """Count (fill=False, into cnt) or write (rows offs[p]:offs[p+1]) the particle–wall candidates."""
+    n = x.shape[0]
+    if serial:
+        for p in range(n):
+            c = _wall_row(p, x, r, skin, wkind, waxis, wside, wpos, wcen, offs[p], out_p, out_w, fill)
+            if not fill:
+                cnt[p] = c
+    else:
+        for p in prange(n):
+            c = _wall_row(p, x, r, skin, wkind, waxis, wside, wpos, wcen, offs[p], out_p, out_w, fill)
+            if not fill:
+                cnt[p] = c
+
+
+def rebuild_walls(x, r, skin, walls, old: WallStore, serial: bool | None = None) -> WallStore:
+    """Particle–wall candidate pairs (gap < skin), sorted by (particle, wall); history carried by key p*nwall + w."""
+    n, dim = x.shape
+    if serial is None:
+        serial = n < SERIAL_BELOW
     nw = walls.n
+    cnt = np.zeros(n, np.int64)
+    offs = np.zeros(n + 1, np.int64)
     dummy = np.zeros(1, np.int64)
-    m = _wall_candidates(x, r, skin, walls.kind, walls.axis, walls.side, walls.pos, walls.center,
-                         dummy, dummy, False)
+    _wall_candidates(x, r, skin, walls.kind, walls.axis, walls.side, walls.pos, walls.center,
+                     offs, cnt, dummy, dummy, False, serial)
+    np.cumsum(cnt, out=offs[1:])
+    m = int(offs[-1])
     new = WallStore.empty(m, dim)
     if m:
         _wall_candidates(x, r, skin, walls.kind, walls.axis, walls.side, walls.pos, walls.center,
-                         new.p, new.w, True)
+                         offs, cnt, new.p, new.w, True, serial)
     idx = carry_history(new.p * nw + new.w, old.p * nw + old.w)
     hit = idx >= 0
     for name in ("delta", "fn", "us", "u_ch", "fvec", "cvec"):

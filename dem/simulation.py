@@ -301,7 +301,7 @@ class Simulation:
         self.csr_offs = self.csr_entries = None          # free before building the new lists (peak memory)
         self.pairs = _nb.rebuild_pairs(x, r, self.skin, self.pairs, self.n_state, self.with_bonds, self.serial)
         self.csr_offs, self.csr_entries = _nb.build_csr(self.pairs.i, self.pairs.j, self.n)
-        self.wc = _nb.rebuild_walls(x, r, self.skin, self.walls, self.wc)
+        self.wc = _nb.rebuild_walls(x, r, self.skin, self.walls, self.wc, self.serial)
         self.woffs = _nb.wall_offsets(self.wc.p, self.n)
         self.xref = x.copy()
         self.wref = self.walls.pos.copy()
