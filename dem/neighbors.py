@@ -427,10 +427,9 @@ def wall_offsets(wp: np.ndarray, n: int) -> np.ndarray:
 def spatial_order(x: np.ndarray, r: np.ndarray) -> np.ndarray:
     """A permutation that sorts particles by cell (cell size 2·mean radius, last axis slowest).
 
-    The engine never permutes its state; giving it particles in this order (e.g.
-    ``order = spatial_order(x, r); x, r = x[order], r[order]`` before building a
-    Simulation) keeps neighbours close in memory and speeds up large packs
-    severalfold. Stable, so equal cells keep their input order.
+    ``Simulation(..., sort=True)`` applies it at construction (``sim.ids`` = this
+    permutation); giving particles in this order keeps neighbours close in memory
+    and speeds up large packs severalfold. Stable, so equal cells keep their input order.
     """
     x = np.asarray(x, dtype=float)
     h = 2.0 * float(np.mean(r))
