@@ -99,7 +99,7 @@ def _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j
     xi0 = x[i, 0]
     xi1 = x[i, 1]
     xi2 = x[i, 2] if dim == 3 else 0.0
-    ri = r[i] + skin
+    ri = r[i]
     for a0 in range(lo0, hi0 + 1):
         for a1 in range(lo1, hi1 + 1):
             for a2 in range(lo2, hi2 + 1):
@@ -114,7 +114,7 @@ def _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j
                     d0 = xs[q, 0] - xi0
                     d1 = xs[q, 1] - xi1
                     d2 = (xs[q, 2] - xi2) if dim == 3 else 0.0
-                    cut = ri + rs[q]
+                    cut = ri + rs[q] + skin
                     if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
                         if fill:
                             out_j[base + k] = j
@@ -146,36 +146,60 @@ def _expand_rows(offs, out_i, serial):
                 out_i[k] = i
 
 
-def grid(x: np.ndarray, r: np.ndarray, skin: float):
-    """Cell size and grid dims for a pack: h = 2 r_max + skin, cells capped at 4 per particle."""
-    n = x.shape[0]
-    h = 2.0 * float(r.max()) + skin
-    lo = x.min(axis=0) - 1e-12
-    span = x.max(axis=0) - lo
+@njit(cache=True)
+def _grid(x, r, skin):
+    n, dim = x.shape
+    h = 2.0 * r.max() + skin
+    lo = np.empty(dim)
+    span = np.empty(dim)
+    for a in range(dim):
+        lo[a] = x[:, a].min() - 1e-12
+        span[a] = x[:, a].max() - lo[a]
+    ncell = np.empty(dim, np.int64)
     while True:
-        ncell = np.maximum((span / h).astype(np.int64) + 1, 1)
-        if int(np.prod(ncell)) <= MAX_CELLS_PER_PARTICLE * n + 27:
+        tot = 1
+        for a in range(dim):
+            ncell[a] = max(int(span[a] / h) + 1, 1)
+            tot *= ncell[a]
+        if tot <= MAX_CELLS_PER_PARTICLE * n + 27:
             return h, lo, ncell
         h *= 1.25
 
 
-def pair_lists(x: np.ndarray, r: np.ndarray, skin: float, serial: bool | None = None):
-    """Candidates j > i of each particle: (offs, pj) with the j of particle i in pj[offs[i]:offs[i+1]], sorted."""
-    n = len(r)
-    if serial is None:
-        serial = n < SERIAL_BELOW
-    h, lo, ncell = grid(x, r, skin)
+def grid(x: np.ndarray, r: np.ndarray, skin: float):
+    """Cell size and grid dims for a pack: h = 2 r_max + skin, cells capped at 4 per particle."""
+    h, lo, ncell = _grid(np.asarray(x, dtype=float), np.asarray(r, dtype=float), float(skin))
+    return float(h), lo, ncell
+
+
+@njit(cache=True)
+def _pair_lists(x, r, skin, serial):
+    n = x.shape[0]
+    h, lo, ncell = _grid(x, r, skin)
     start, order, cell = _bin(x, h, lo, ncell)
-    xs = np.ascontiguousarray(x[order])
-    rs = r[order]
+    xs = np.empty((n, x.shape[1]))
+    rs = np.empty(n)
+    for q in range(n):
+        xs[q, :] = x[order[q]]
+        rs[q] = r[order[q]]
     cnt = np.zeros(n, np.int64)
     dummy = np.zeros(1, np.int64)
     _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, dummy, dummy, False, serial)
     offs = np.zeros(n + 1, np.int64)
-    np.cumsum(cnt, out=offs[1:])
-    pj = np.empty(int(offs[-1]), np.int64)
+    for i in range(n):
+        offs[i + 1] = offs[i] + cnt[i]
+    pj = np.empty(offs[n], np.int64)
     _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, pj, True, serial)
     return offs, pj
+
+
+def pair_lists(x: np.ndarray, r: np.ndarray, skin: float, serial: bool | None = None):
+    """Candidates j > i of each particle: (offs, pj) with the j of particle i in pj[offs[i]:offs[i+1]], sorted."""
+    x = np.ascontiguousarray(x, dtype=float)
+    r = np.ascontiguousarray(r, dtype=float)
+    if serial is None:
+        serial = len(r) < SERIAL_BELOW
+    return _pair_lists(x, r, float(skin), bool(serial))
 
 
 def build_pairs(x: np.ndarray, r: np.ndarray, skin: float, serial: bool | None = None):
@@ -183,6 +207,15 @@ def build_pairs(x: np.ndarray, r: np.ndarray, skin: float, serial: bool | None =
     offs, pj = pair_lists(x, r, skin, serial)
     pi = np.empty(pj.size, np.int64)
     _expand_rows(offs, pi, len(r) < SERIAL_BELOW if serial is None else serial)
+    return pi, pj
+
+
+@njit(cache=True)
+def build_pairs_serial(x, r, skin):
+    """:func:`build_pairs` for Numba callers (the pack generator's FIRE loop): serial, same pairs."""
+    offs, pj = _pair_lists(x, r, skin, True)
+    pi = np.empty(pj.size, np.int64)
+    _expand_rows(offs, pi, True)
     return pi, pj
 
 

@@ -46,18 +46,11 @@ from numba import njit
 from chemcompact.atomic import atomic_path
 from chemcompact.errors import ConvergenceError, InputError, require
 
+from .neighbors import build_pairs_serial as _build_pairs
 from .psd import Distribution, distribution_from_config, grain_measure, make_rng, sample_radii
 
 
 # =============================================================================== kernels
-@njit(cache=True)
-def _ncell_total(ncell):
-    t = 1
-    for a in range(ncell.size):
-        t *= ncell[a]
-    return t
-
-
 @njit(cache=True)
 def _cell_of(x, glo, h, ncell):
     c = 0
@@ -161,87 +154,6 @@ def _rsa_kernel(radii, lo, hi, is_cyl, cxy, R, cand, pos, state, head, nxt, glo,
                 return 2
     state[0], state[1], state[2] = k, ic, att
     return 1
-
-
-@njit(cache=True)
-def _build_pairs(pos, radii, skin):
-    """Half neighbour list (i < j, gap < skin) by linked cells; returns (pi, pj)."""
-    n, dim = pos.shape
-    rmax = 0.0
-    for i in range(n):
-        rmax = max(rmax, radii[i])
-    h = 2.0 * rmax + skin
-    glo = np.empty(dim)
-    ncell = np.empty(dim, np.int64)
-    for a in range(dim):
-        mn, mx = pos[0, a], pos[0, a]
-        for i in range(n):
-            mn = min(mn, pos[i, a])
-            mx = max(mx, pos[i, a])
-        glo[a] = mn
-        ncell[a] = max(1, int((mx - mn) / h) + 1)
-    tot = _ncell_total(ncell)
-    head = -np.ones(tot, np.int64)
-    nxt = -np.ones(n, np.int64)
-    cells = np.empty((n, 3), np.int64)
-    for i in range(n):
-        cells[i, 2] = 0
-        c = 0
-        for a in range(dim):
-            ia = int((pos[i, a] - glo[a]) / h)
-            if ia >= ncell[a]:
-                ia = ncell[a] - 1
-            cells[i, a] = ia
-            c = c * ncell[a] + ia
-        nxt[i] = head[c]
-        head[c] = i
-    cap = 16 * n + 16
-    pi = np.empty(cap, np.int64)
-    pj = np.empty(cap, np.int64)
-    m = 0
-    z0, z1 = 0, 0
-    if dim == 3:
-        z0, z1 = -1, 1
-    for i in range(n):
-        for ox in range(-1, 2):
-            ix = cells[i, 0] + ox
-            if ix < 0 or ix >= ncell[0]:
-                continue
-            for oy in range(-1, 2):
-                iy = cells[i, 1] + oy
-                if iy < 0 or iy >= ncell[1]:
-                    continue
-                for oz in range(z0, z1 + 1):
-                    c = ix * ncell[1] + iy
-                    if dim == 3:
-                        iz = cells[i, 2] + oz
-                        if iz < 0 or iz >= ncell[2]:
-                            continue
-                        c = c * ncell[2] + iz
-                    j = head[c]
-                    while j >= 0:
-                        if j > i:
-                            d2 = 0.0
-                            for a in range(dim):
-                                t = pos[j, a] - pos[i, a]
-                                d2 += t * t
-                            s = radii[i] + radii[j] + skin
-                            if d2 < s * s:
-                                if m >= cap:
-                                    cap2 = 2 * cap
-                                    npi = np.empty(cap2, np.int64)
-                                    npj = np.empty(cap2, np.int64)
-                                    npi[:m] = pi[:m]
-                                    npj[:m] = pj[:m]
-                                    pi, pj, cap = npi, npj, cap2
-                                pi[m] = i
-                                pj[m] = j
-                                m += 1
-                        j = nxt[j]
-    # sort by (i, j) for a deterministic order independent of the cell layout
-    key = pi[:m] * n + pj[:m]
-    o = np.argsort(key, kind="mergesort")
-    return pi[:m][o].copy(), pj[:m][o].copy()
 
 
 @njit(cache=True)
