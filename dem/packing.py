@@ -11,7 +11,8 @@ Procedure (PFC-style "radius expansion", Zheng & Elsworth 2012 sec. 4.2):
 3. **Radius expansion**: all radii grow by a common factor in geometric steps; after each
    step the pack is relaxed to mechanical equilibrium *without friction* (FIRE energy
    minimisation of linear repulsive springs between grains and against the walls; a
-   generation-only contact law, the DEM's own law takes over in :meth:`Pack.to_simulation`).
+   generation-only contact law, the DEM's own law takes over in :meth:`Pack.to_simulation`;
+   the neighbour list is the engine's, :func:`dem.neighbors.build_pairs_serial`).
 4. **Porosity tuning**: the factor is adjusted (secant on the measured porosity, relaxing
    after each change) until the **exact** porosity of the region (union of grains,
    overlaps counted once, :mod:`chemcompact.geometry`) is within ``tol`` of the target.
