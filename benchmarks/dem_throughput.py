@@ -106,12 +106,12 @@ def cached_pack(dim: int, n: int, cache, tol: float, relax_cap: int, log=print):
 
 
 def measure(sim, steps: int, serial: bool | None):
-    """Time ``steps`` steps (after 5 warm-up steps): wall, process CPU, peak engine memory, rebuilds.
+    """Time ``steps`` steps (after steps/5 + 5 warm-up steps): wall, process CPU, peak engine memory, rebuilds.
 
     ``serial=None``: the engine's default path (threads from N = SERIAL_BELOW on).
     """
     sim.serial = sim.n < SERIAL_BELOW if serial is None else serial
-    sim.step(5)
+    sim.step(steps // 5 + 5)                   # compile, warm caches and CPU clocks
     tracemalloc.reset_peak()
     start = tracemalloc.get_traced_memory()[0]
     rb = sim.n_rebuilds
