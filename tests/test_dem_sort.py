@@ -2,13 +2,12 @@
 
 import numpy as np
 import pytest
+from test_dem_util import lattice_pack
 
 from dem.neighbors import build_pairs
 from dem.simulation import Simulation
 from dem.state import Material
 from dem.walls import Walls
-
-from test_dem_util import lattice_pack
 
 
 def _pair(dim, n_side, seed=1):
