@@ -166,7 +166,7 @@ def main(argv=None):
             case = {"dim": dim, "n": n, "steps": steps, "path": "serial" if n < SERIAL_BELOW else f"{args.threads} threads", "wall_s": round(wall, 3), "particle_steps_per_s": round(rate),
                     "cpu_s": round(cpu, 3), "cpu_s_per_particle_step": float(f"{cpu / ps:.3e}"),
                     "particle_steps_per_cpu_s": round(ps / cpu),
-                    "serial_wall_s": round(wall1, 3), "serial_particle_steps_per_s": None if math.isnan(wall1) else round(ps / wall1),
+                    "serial_wall_s": None if math.isnan(wall1) else round(wall1, 3), "serial_particle_steps_per_s": None if math.isnan(wall1) else round(ps / wall1),
                     "serial_particle_steps_per_cpu_s": None if math.isnan(cpu1) else round(ps / cpu1),
                     "loadavg": round(os.getloadavg()[0], 2),
                     "us_per_step": round(wall / steps * 1e6, 1), "contacts_per_particle": round(len(sim.contacts) * 2 / n, 2),
