@@ -188,8 +188,8 @@ def main(argv=None):
             cslope = float(np.polyfit(np.log(sizes), np.log(cpu_times), 1)[0])
         else:
             slope = cslope = math.nan
-        out[f"exponent_{dim}d"] = round(slope, 3)
-        out[f"exponent_cpu_{dim}d"] = round(cslope, 3)
+        out[f"exponent_{dim}d"] = None if math.isnan(slope) else round(slope, 3)
+        out[f"exponent_cpu_{dim}d"] = None if math.isnan(cslope) else round(cslope, 3)
         print(f"{dim}-D scaling exponent of time/step vs N: {slope:.3f} (threaded wall), {cslope:.3f} (threaded CPU time)")
     out["ru_maxrss_MB"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     out["total_wall_s"] = round(time.perf_counter() - t_all, 1)
