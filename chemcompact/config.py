@@ -33,6 +33,7 @@ import difflib
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from chemcompact.errors import InputError, require
 
