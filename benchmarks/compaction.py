@@ -66,10 +66,10 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--stress", type=float, default=None, help="Pa (default 20 MPa in 2-D, 39 MPa in 3-D)")
     ap.add_argument("--temperature", type=float, default=573.15, help="K")
-    ap.add_argument("--frac-overlap", type=float, default=None, help="default 0.02 in 2-D, 0.5 in 3-D")
-    ap.add_argument("--frac-stress", type=float, default=None, help="default 0.02 in 2-D, 0.05 in 3-D")
+    ap.add_argument("--frac-overlap", type=float, default=None, help="default 0.3 in 2-D (the pipeline's [numerics] default), 0.5 in 3-D")
+    ap.add_argument("--frac-stress", type=float, default=None, help="default 0.05 (2-D: the pipeline's [numerics] default)")
     ap.add_argument("--relax-tol", type=float, default=None,
-                    help="unbalanced-force ratio of sim.relax (default 1e-4 in 2-D, 3e-3 in 3-D)")
+                    help="unbalanced-force ratio of sim.relax (default 1e-3 in 2-D, the pipeline's [numerics] default; 3e-3 in 3-D)")
     ap.add_argument("--radius", type=float, default=None, help="3-D cylinder radius (m), height 2 x radius")
     ap.add_argument("--porosity-refresh", type=float, default=5e-3,
                     help="3-D: exact porosity again after this change (0: every step)")
@@ -88,8 +88,8 @@ def main(argv=None):
                     help="one pore reservoir, or one per Delaunay pore domain (dem.porefluid)")
     ap.add_argument("--pore-diffusivity", type=float, default=1e-9, help="m2/s, per-domain exchange")
     a = ap.parse_args(argv)
-    for name, d2, d3 in (("stress", 20e6, 39e6), ("frac_overlap", 0.02, 0.5), ("frac_stress", 0.02, 0.05),
-                         ("relax_tol", 1e-4, 3e-3), ("resolve", 0.9, 0.3)):
+    for name, d2, d3 in (("stress", 20e6, 39e6), ("frac_overlap", 0.3, 0.5), ("frac_stress", 0.05, 0.05),
+                         ("relax_tol", 1e-3, 3e-3), ("resolve", 0.9, 0.3)):
         if getattr(a, name) is None:
             setattr(a, name, d3 if a.dim3 else d2)
     sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n, a.radius)
