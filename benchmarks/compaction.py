@@ -35,7 +35,7 @@ from dem.walls import Walls
 
 
 def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int | None = None,
-          radius: float | None = None):
+          radius: float | None = None, serial: bool | None = None):
     from dem.packing import Pack
 
     t0 = time.perf_counter()
@@ -55,7 +55,7 @@ def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int |
         walls = Walls.cylinder(R, pk.lo[2], pk.hi[2], center=tuple(pk.center_xy))
     if cache and not Path(cache).exists():
         pk.save(cache)
-    sim = Simulation((pk.centers, pk.radii), walls, Material(friction=0.5), n_contact_state=2)
+    sim = Simulation((pk.centers, pk.radii), walls, Material(friction=0.5), n_contact_state=2, serial=serial)
     return sim, pk, time.perf_counter() - t0
 
 
@@ -77,6 +77,8 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=3.15e10, help="s (arrest normally comes first)")
     ap.add_argument("--max-steps", type=int, default=1_000_000)
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--kernels", choices=("auto", "serial", "threads"), default="auto",
+                    help="engine kernels: auto (serial below 20,000 grains), serial, or threaded")
     ap.add_argument("--wall-limit", type=float, default=None,
                     help="s: stop after this wall time and report the state reached (for projections)")
     ap.add_argument("--n", type=int, default=None, help="2-D grain count (default 2000, --quick 300)")
@@ -92,7 +94,8 @@ def main(argv=None):
                          ("relax_tol", 1e-3, 3e-3), ("resolve", 0.9, 0.3)):
         if getattr(a, name) is None:
             setattr(a, name, d3 if a.dim3 else d2)
-    sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n, a.radius)
+    sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n, a.radius,
+                           {"auto": None, "serial": True, "threads": False}[a.kernels])
     print(f"pack: {sim.n} grains, dim {sim.dim}, porosity {pk.porosity:.4f}, built in {t_pack:.1f} s", flush=True)
     s = CompactionSettings(temperature=a.temperature, stress=a.stress, system="open", t_end=a.t_end,
                            frac_overlap=a.frac_overlap, frac_stress=a.frac_stress, max_chem_steps=a.max_steps,
