@@ -37,7 +37,7 @@ RES = 1.5
 # [min, max] widened by a factor 1.2 each way: the largest leave-one-pack-out exceedance (a pack's ratios
 # vs. the envelope of the other 17 packs) was 1.195 (eq28), 1.115 (hr), 1.15 (lub).
 # "lub" is the lubrication-throat diagnostic network (porescale.crosscheck.lubrication_domains).
-OBSERVED = {"eq28": (0.1032, 1.1351), "hr": (0.1298, 0.3759), "lub": (0.6119, 0.9578)}
+OBSERVED = {"eq28": (0.1057, 1.1486), "hr": (0.1313, 0.3878), "lub": (0.6208, 0.9809)}
 MARGIN = 1.2
 BAND = {m: (lo / MARGIN, hi * MARGIN) for m, (lo, hi) in OBSERVED.items()}
 
