@@ -48,3 +48,17 @@ def test_fig07_quick_dem_against_the_two_grain_model(tmp_path):
     assert len(verdicts) == 2, proc.stdout + proc.stderr
     assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
     assert (out / "fig07.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig16_quick_permeability_parallel_to_loading_exceeds_perpendicular(tmp_path):
+    """Fig. 16: network (Eq. 28) and Stokes both find k_par > k_perp at the last percolating stage.
+    The paper's "parallel > average (Eq. 31)" is a known, documented model difference
+    (docs/figures.md): the script must still print it as a verdict, with its reason."""
+    out = tmp_path / "fig16"
+    proc, verdicts = _run("fig16_anisotropy.py", out)
+    assert len(verdicts) == 3, proc.stdout + proc.stderr
+    par_perp = [v for v in verdicts if "parallel > perpendicular" in v]
+    assert len(par_perp) == 2 and all(v.startswith("PASS") for v in par_perp), "\n".join(verdicts)
+    average = [v for v in verdicts if "average" in v]
+    assert len(average) == 1 and "sec. 4.4" in average[0], average
+    assert (out / "permeability_vs_time.png").read_bytes()[:4] == b"\x89PNG"
