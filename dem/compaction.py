@@ -635,28 +635,45 @@ def _predict(sim, st: _State, dt: float) -> bool:
     return moved
 
 
-def _reconcile(sim, P, s: CompactionSettings, st: _State) -> None:
-    """After re-equilibration: new pore volume, films of new/lost contacts, drained volume change."""
-    if st.pore is not None:
-        _reconcile_domains(sim, s, st)
-        return
-    m_old = st.b_solution
-    V_old = st.V_p
+def _films_after_relax(sim, s: CompactionSettings, st: _State):
+    """The films after re-equilibration, for _reconcile / _reconcile_domains: contacts, wall rows
+    and their keys, porosity, new pore volume, film weights, which films survived, and their C_int
+    (lost wall films 0, to be filled by the caller)."""
     c = sim.contacts
     por, vol = _porosity(sim, s, st, c)
     V_new = por * vol
     require(V_new > 0, f"the pore space closed (porosity {por:.2e}): lower the stress or the run time",
             ConvergenceError)
-    M = len(c)
-    surv_p = c.state[:, COL_INIT] > 0.5
-    nw = sim.walls.n
     wc = _wall_rows(sim, s.wall_dissolution)
-    widx = wc["index"]
-    wkeys = (wc["particle"] * nw + wc["wall"]).astype(np.int64)
+    wkeys = (wc["particle"] * sim.walls.n + wc["wall"]).astype(np.int64)
     Cw, surv_w = _lookup(st.wall_keys, st.wall_C, wkeys, 0.0)
-    weight = np.concatenate([np.ones(M), np.full(widx.size, 0.5)])
-    surv = np.concatenate([surv_p, surv_w])
+    weight = np.concatenate([np.ones(len(c)), np.full(wkeys.size, 0.5)])
+    surv = np.concatenate([c.state[:, COL_INIT] > 0.5, surv_w])
     C = np.concatenate([c.state[:, COL_CINT], Cw])
+    return c, wc, wkeys, por, V_new, weight, surv, C
+
+
+def _store_films(sim, st: _State, c, wkeys, C) -> None:
+    """Write the reconciled film concentrations back: pairs into the engine's contact state, wall
+    films into ``st`` keyed by (particle, wall)."""
+    M = len(c)
+    if M:
+        state = c.state.copy()
+        state[:, COL_CINT] = C[:M]
+        state[:, COL_INIT] = 1.0
+        sim.set_contact_state(state, c.index)
+    order = np.argsort(wkeys, kind="stable")
+    st.wall_keys = wkeys[order]
+    st.wall_C = C[M:][order].copy()
+
+
+def _reconcile(sim, P, s: CompactionSettings, st: _State) -> None:
+    """After re-equilibration: new pore volume, films of new/lost contacts, drained volume change."""
+    if st.pore is not None:
+        _reconcile_domains(sim, s, st)
+        return
+    m_old, V_old = st.b_solution, st.V_p
+    c, wc, wkeys, por, V_new, weight, surv, C = _films_after_relax(sim, s, st)
     ViA, VpA = _volumes(V_old, weight)
     if weight.size == 0:
         ViA = np.zeros(0)
@@ -679,14 +696,7 @@ def _reconcile(sim, P, s: CompactionSettings, st: _State) -> None:
     st.store_budget(b)
     st.C_pore = float(cp)
     st.V_p, st.porosity = V_new, por
-    if M:
-        state = c.state.copy()
-        state[:, COL_CINT] = C[:M]
-        state[:, COL_INIT] = 1.0
-        sim.set_contact_state(state, c.index)
-    order = np.argsort(wkeys, kind="stable")
-    st.wall_keys = wkeys[order]
-    st.wall_C = C[M:][order].copy()
+    _store_films(sim, st, c, wkeys, C)
 
 
 # ============================================================================ per-domain pore fluid
@@ -755,22 +765,8 @@ def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
     drained volume change; every ``pore_domain_rebuild_steps`` the domains are rebuilt and the
     concentrations remapped (dissolved mass conserved exactly)."""
     pd = st.pore
-    m_old = st.b_solution
-    V_old = st.V_p
-    c = sim.contacts
-    por, vol = _porosity(sim, s, st, c)
-    V_new = por * vol
-    require(V_new > 0, f"the pore space closed (porosity {por:.2e}): lower the stress or the run time",
-            ConvergenceError)
-    M = len(c)
-    surv_p = c.state[:, COL_INIT] > 0.5
-    wc = _wall_rows(sim, s.wall_dissolution)
-    widx = wc["index"]
-    wkeys = (wc["particle"] * sim.walls.n + wc["wall"]).astype(np.int64)
-    Cw, surv_w = _lookup(st.wall_keys, st.wall_C, wkeys, 0.0)
-    weight = np.concatenate([np.ones(M), np.full(widx.size, 0.5)])
-    surv = np.concatenate([surv_p, surv_w])
-    C = np.concatenate([c.state[:, COL_CINT], Cw])
+    m_old, V_old = st.b_solution, st.V_p
+    c, wc, wkeys, por, V_new, weight, surv, C = _films_after_relax(sim, s, st)
     nf = C.size
     ViA, VpA = _volumes(V_old, weight)
     if nf == 0:
@@ -805,14 +801,7 @@ def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
     st.store_budget(b)
     st.C_pore = float(np.dot(pd.share, pd.C))
     st.V_p, st.porosity = V_new, por
-    if M:
-        state = c.state.copy()
-        state[:, COL_CINT] = C[:M]
-        state[:, COL_INIT] = 1.0
-        sim.set_contact_state(state, c.index)
-    order = np.argsort(wkeys, kind="stable")
-    st.wall_keys = wkeys[order]
-    st.wall_C = C[M:][order].copy()
+    _store_films(sim, st, c, wkeys, C)
 
 
 def _initialise(sim, P, s: CompactionSettings, st: _State) -> None:
