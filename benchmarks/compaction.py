@@ -66,7 +66,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--stress", type=float, default=None, help="Pa (default 20 MPa in 2-D, 39 MPa in 3-D)")
     ap.add_argument("--temperature", type=float, default=573.15, help="K")
-    ap.add_argument("--frac-overlap", type=float, default=None, help="default 0.3 in 2-D (the pipeline's [numerics] default), 0.5 in 3-D")
+    ap.add_argument("--frac-overlap", type=float, default=None, help="default 0.3 in 2-D (the pipeline's [numerics] default), 1.0 in 3-D")
     ap.add_argument("--frac-stress", type=float, default=None, help="default 0.05 (2-D: the pipeline's [numerics] default)")
     ap.add_argument("--relax-tol", type=float, default=None,
                     help="unbalanced-force ratio of sim.relax (default 1e-3 in 2-D, the pipeline's [numerics] default; 3e-3 in 3-D)")
@@ -83,6 +83,10 @@ def main(argv=None):
                     help="s: stop after this wall time and report the state reached (for projections)")
     ap.add_argument("--n", type=int, default=None, help="2-D grain count (default 2000, --quick 300)")
     ap.add_argument("--resolve", type=float, default=None, help="dt_resolve_fraction (default 0.9 in 2-D, 0.3 in 3-D)")
+    ap.add_argument("--transient", type=float, default=None,
+                    help="transient_fraction: contacts with creep time < this x t do not set the step "
+                         "(default 0 in 2-D, 1e-4 in 3-D)")
+    ap.add_argument("--check-every", type=int, default=25, help="mechanical steps between relax convergence checks")
     ap.add_argument("--runlog", help="write the run log (CSV) here")
     ap.add_argument("--pack", help="cache the generated pack in this .npz (reused when it exists)")
     ap.add_argument("--no-predictor", action="store_true", help="no affine pre-strain before re-equilibration")
@@ -90,8 +94,8 @@ def main(argv=None):
                     help="one pore reservoir, or one per Delaunay pore domain (dem.porefluid)")
     ap.add_argument("--pore-diffusivity", type=float, default=1e-9, help="m2/s, per-domain exchange")
     a = ap.parse_args(argv)
-    for name, d2, d3 in (("stress", 20e6, 39e6), ("frac_overlap", 0.3, 0.5), ("frac_stress", 0.05, 0.05),
-                         ("relax_tol", 1e-3, 3e-3), ("resolve", 0.9, 0.3)):
+    for name, d2, d3 in (("stress", 20e6, 39e6), ("frac_overlap", 0.3, 1.0), ("frac_stress", 0.05, 0.05),
+                         ("relax_tol", 1e-3, 3e-3), ("resolve", 0.9, 0.3), ("transient", 0.0, 1e-4)):
         if getattr(a, name) is None:
             setattr(a, name, d3 if a.dim3 else d2)
     sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n, a.radius,
@@ -101,7 +105,8 @@ def main(argv=None):
                            frac_overlap=a.frac_overlap, frac_stress=a.frac_stress, max_chem_steps=a.max_steps,
                            relax_tol=a.relax_tol, stress_tol=a.stress_tol,
                            predictor=not a.no_predictor, dt_resolve_fraction=a.resolve, pore_fluid=a.pore_fluid,
-                           pore_diffusivity=a.pore_diffusivity, porosity_refresh=a.porosity_refresh)
+                           pore_diffusivity=a.pore_diffusivity, porosity_refresh=a.porosity_refresh,
+                           relax_check_every=a.check_every, transient_fraction=a.transient)
     t_last = [time.perf_counter()]
     last = {}
     mech_sum = [0]
@@ -145,14 +150,14 @@ def main(argv=None):
                           "chem_steps": st, "mech_steps_per_chem_step": round(mech_sum[0] / st, 1),
                           "time_s": last["time"], "dt_s": last["dt"], "porosity": last["porosity"],
                           "stress_Pa": a.stress, "frac_overlap": a.frac_overlap, "frac_stress": a.frac_stress,
-                          "relax_tol": a.relax_tol, "dt_resolve_fraction": a.resolve,
+                          "relax_tol": a.relax_tol, "dt_resolve_fraction": a.resolve, "transient_fraction": a.transient,
                           "load_avg_1min": round(os.getloadavg()[0], 2)}))
         return
     why = {"arrested": "chemical arrest: every contact has sigma_a <= sigma_c (1 + arrest_tol)",
            "t_end": "reached t_end before arrest", "max_steps": "hit --max-steps before arrest"}[res.stop_reason]
     out = {"benchmark": "compaction", "dim": sim.dim, "n_grains": sim.n, "quick": a.quick,
            "cores": len(os.sched_getaffinity(0)), "stress_Pa": a.stress, "temperature_K": a.temperature,
-           "frac_overlap": a.frac_overlap, "predictor": not a.no_predictor, "dt_resolve_fraction": a.resolve, "frac_stress": a.frac_stress, "relax_tol": a.relax_tol, "stress_tol": a.stress_tol,
+           "frac_overlap": a.frac_overlap, "predictor": not a.no_predictor, "dt_resolve_fraction": a.resolve, "transient_fraction": a.transient, "frac_stress": a.frac_stress, "relax_tol": a.relax_tol, "stress_tol": a.stress_tol,
            "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "pack_s": round(t_pack, 2), "stop_reason": res.stop_reason,
            "time_s": res.time, "time_years": res.time / 3.15576e7, "chem_steps": res.n_chem_steps,
            "mech_steps_per_chem_step": round(res.mech_steps_per_chem_step, 1),

@@ -140,9 +140,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pore_domain_rebuild_steps": _i(20, lo=1, help="per-domain: chemical steps between domain rebuilds"),
     },
     "numerics": {
-        "chem_frac_overlap": _f(0.3, lo=0, hi=0.5, lo_open=True, help="chemical step: max creep increment / elastic overlap"),
+        "chem_frac_overlap": _f(0.3, lo=0, hi=2.0, lo_open=True,
+                                help="chemical step: max creep increment / elastic overlap (3-D: 1.0, docs/compaction.md)"),
         "chem_frac_stress": _f(0.05, lo=0, hi=0.5, lo_open=True, help="chemical step: max change of sigma_a / driving stress"),
         "chem_relax_tol": _f(1e-3, lo=0, lo_open=True, help="unbalanced-force ratio of the re-equilibration"),
+        "chem_transient_fraction": _f(0.0, lo=0, hi=1, hi_open=True,
+                                      help="chemical step: contacts whose creep time is below this x t do not set "
+                                           "the step (fast transients; 3-D: 1e-4, docs/compaction.md)"),
+        "chem_resolve_fraction": _f(0.9, lo=0, hi=1, lo_open=True,
+                                    help="chemical step: resolve the contacts carrying this fraction of the creep work "
+                                         "(3-D: 0.3 with overlap 0.5 and relax 3e-3, docs/compaction.md)"),
     },
     "chemistry": {
         "parameters": _s("quartz", help="\"quartz\" (dem/data/quartz.toml) or a TOML file overriding it"),

@@ -141,7 +141,9 @@ def compaction_settings(cfg: Config, times):
                               exchange_rate=ld["exchange_rate"], pore_fluid=ld["pore_fluid"], loading=ld["mode"],
                               t_end=cfg["stages"]["t_end"], stage_times=tuple(float(t) for t in times),
                               frac_overlap=nu["chem_frac_overlap"], frac_stress=nu["chem_frac_stress"],
-                              relax_tol=nu["chem_relax_tol"], pore_diffusivity=ld["pore_diffusivity"],
+                              relax_tol=nu["chem_relax_tol"], dt_resolve_fraction=nu["chem_resolve_fraction"],
+                              transient_fraction=nu["chem_transient_fraction"],
+                              pore_diffusivity=ld["pore_diffusivity"],
                               pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"])
 
 

@@ -41,6 +41,7 @@ def save(sim, path) -> Path:
              ids=sim.ids, csr_offs=sim.csr_offs, csr_entries=sim.csr_entries, woffs=sim.woffs, xref=sim.xref, wref=sim.wref,
              wforce=sim.wforce, wstiff=sim.wstiff, wcount=sim.wcount, ref_lo=sim._ref_lo, ref_hi=sim._ref_hi,
              scalars=np.array([sim._dt, sim.skin, sim.dt_safety, sim._time_base, sim.kref]),
+             grown=np.array(sim._grown),
              counters=np.array([sim.nsteps, sim._steps_base, sim.n_rebuilds, sim.n_state,
                                 int(sim.with_bonds), int(sim.mass_scaling), int(sim.serial)], dtype=np.int64),
              servo_vmax=np.array(np.nan if sim._servo_vmax is None else float(sim._servo_vmax)),
@@ -90,6 +91,7 @@ def load(path):
     sim._ref_lo = d["ref_lo"].copy()
     sim._ref_hi = d["ref_hi"].copy()
     sim._dt, sim.skin, sim.dt_safety, sim._time_base, sim.kref = (float(a) for a in d["scalars"])
+    sim._grown = float(d["grown"]) if "grown" in d else 0.0     # radius growth since the last rebuild
     c = [int(a) for a in d["counters"]]
     sim.nsteps, sim._steps_base, sim.n_rebuilds, sim.n_state = c[:4]
     sim.with_bonds, sim.mass_scaling, sim.serial = bool(c[4]), bool(c[5]), bool(c[6])

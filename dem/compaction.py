@@ -97,6 +97,7 @@ class CompactionSettings:
     relax_check_every: int = 25   # mechanical steps between convergence checks of sim.relax
     predictor: bool = True        # affine pre-strain of grains and servoed walls before re-equilibration
     dt_resolve_fraction: float = 0.9  # Δt resolves the contacts carrying this fraction of Σ F·U̇ (others: limiter)
+    transient_fraction: float = 0.0   # contacts whose creep time δ_e/U̇ < this × t are left to the limiter (0: none)
     pore_diffusivity: float = _pf.DEFAULT_PORE_DIFFUSIVITY   # m²/s, per-domain: Fick between domains
     pore_domain_rebuild_steps: int = _pf.DEFAULT_REBUILD_STEPS  # per-domain: chemical steps between rebuilds
 
@@ -121,6 +122,8 @@ class CompactionSettings:
         keys = ("temperature", "stress", "system", "exchange_rate", "pore_fluid", "frac_overlap", "frac_stress",
                 "relax_tol", "growth_mode", "params_overrides", "loading", "wall_dissolution", "arrest_tol",
                 "stress_tol", "C_inflow", "porosity_rel_tol", "porosity_refresh", "max_relax_steps", "dt_resolve_fraction", "predictor")
+        if self.transient_fraction:           # only then: checkpoints of older runs still resume
+            keys += ("transient_fraction",)
         if self.pore_fluid == "per-domain":   # only then: well-mixed checkpoints of older runs still resume
             keys += ("pore_diffusivity", "pore_domain_rebuild_steps")
         return {k: getattr(self, k) for k in keys}
@@ -276,9 +279,9 @@ def _check_settings(s: CompactionSettings, P: QuartzParams) -> None:
     require(all(math.isfinite(x) and 0 < x <= s.t_end for x in st),
             f"stage_times {list(st)} must lie in (0, t_end = {s.t_end:g}] s: drop or fix the others")
     require(all(b > a for a, b in itertools.pairwise(st)), f"stage_times {list(st)} are not increasing: sort them")
-    for name in ("frac_overlap", "frac_stress"):
+    for name, hi in (("frac_overlap", 2.0), ("frac_stress", 0.5)):
         v = getattr(s, name)
-        require(isinstance(v, (int, float)) and 0 < v <= 0.5, f"{name} {v!r} is outside (0, 0.5]: use e.g. 0.02")
+        require(isinstance(v, (int, float)) and 0 < v <= hi, f"{name} {v!r} is outside (0, {hi:g}]: use e.g. 0.02")
     for name in ("relax_tol", "stress_tol", "arrest_tol", "porosity_rel_tol"):
         v = getattr(s, name)
         require(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"{name} {v!r} is not positive: give > 0")
@@ -288,6 +291,8 @@ def _check_settings(s: CompactionSettings, P: QuartzParams) -> None:
             f"max_relax_steps {s.max_relax_steps!r} is invalid: give an integer >= 100")
     require(isinstance(s.max_chem_steps, (int, np.integer)) and s.max_chem_steps >= 1,
             f"max_chem_steps {s.max_chem_steps!r} is invalid: give an integer >= 1")
+    require(isinstance(s.transient_fraction, (int, float)) and 0 <= s.transient_fraction < 1,
+            f"transient_fraction {s.transient_fraction!r} is outside [0, 1): use e.g. 1e-4 (0: off)")
     require(isinstance(s.dt_resolve_fraction, (int, float)) and 0 < s.dt_resolve_fraction <= 1,
             f"dt_resolve_fraction {s.dt_resolve_fraction!r} is outside (0, 1]: use e.g. 0.9 (1 = all contacts)")
     require(s.growth_mode in ("sphere", "eq17"), f"growth_mode {s.growth_mode!r} is unknown: use 'sphere' or 'eq17'")
@@ -482,12 +487,13 @@ def _evaluate(sim, P, s: CompactionSettings, st: _State) -> _Snap:
                  sigma_ratio_max=ratio)
 
 
-def _limited_rate(law: ch.ContactLaw, elastic: np.ndarray, dt: float) -> np.ndarray:
+def _limited_rate(law: ch.ContactLaw, elastic: np.ndarray, dt: float, frac_overlap: float) -> np.ndarray:
     """Mean approach rate over dt (mirror rate for walls): U̇ (Eq. 6-7) integrated as the
     constant-force relaxation Δ = Δ_cap (1 − exp(−U̇ Δt / Δ_cap)), where Δ_cap = min(ln(σ_a/σ_c) /
-    (d ln A/dδ), elastic/2) is the increment that takes σ_a to σ_c at constant force, at most half
-    the elastic overlap. Δ → U̇Δt for U̇Δt ≪ Δ_cap (the contacts that set Δt) and → Δ_cap for the
-    fast small contacts, which a forward step would overshoot (stiff relaxation)."""
+    (d ln A/dδ), f · elastic) is the increment that takes σ_a to σ_c at constant force, at most
+    f = max(frac_overlap, 1/2) of the elastic overlap. Δ → U̇Δt for U̇Δt ≪ Δ_cap (the contacts that
+    set Δt) and → Δ_cap for the fast small contacts, which a forward step would overshoot (stiff
+    relaxation). With frac_overlap <= 1/2 the cap is half the elastic overlap."""
     U = law.U_dot_kinetic.copy()
     m = U > 0
     if not np.any(m):
@@ -495,7 +501,7 @@ def _limited_rate(law: ch.ContactLaw, elastic: np.ndarray, dt: float) -> np.ndar
     dln = law.dlnA_ddelta[m]
     with np.errstate(divide="ignore", invalid="ignore"):
         eq = np.where(np.isfinite(dln) & (dln > 0), np.log(law.sigma_a[m] / law.sigma_c) / dln, np.inf)
-    cap = np.minimum(0.5 * elastic[m], eq)
+    cap = np.minimum(max(float(frac_overlap), 0.5) * elastic[m], eq)
     x = U[m] * dt
     ok = cap > 0
     inc = np.zeros_like(x)
@@ -504,13 +510,16 @@ def _limited_rate(law: ch.ContactLaw, elastic: np.ndarray, dt: float) -> np.ndar
     return U
 
 
-def _resolved(law: ch.ContactLaw, F: np.ndarray, frac: float, arrest_tol: float) -> np.ndarray:
+def _resolved(law: ch.ContactLaw, F: np.ndarray, frac: float, arrest_tol: float, fast=None) -> np.ndarray:
     """Mask of the contacts that carry the compaction: the fewest contacts above the arrest
     tolerance (σ_a > σ_c (1 + arrest_tol)) whose F·U̇ (work rate of the creep) adds up to >= frac
     of their total. Contacts within the tolerance count as arrested: the limiter takes them to σ_c
-    without overshoot, and their (excess-independent) stress time constant does not set Δt."""
+    without overshoot, and their (excess-independent) stress time constant does not set Δt.
+    Contacts in ``fast`` (fast transients, see _time_step) are left to the limiter too."""
     w = F * law.U_dot_kinetic
     w = np.where(law.sigma_a > law.sigma_c * (1.0 + arrest_tol), w, 0.0)   # arrested within tolerance
+    if fast is not None:
+        w = np.where(fast, 0.0, w)
     tot = float(w.sum())
     out = np.zeros(w.size, bool)
     if not tot > 0:
@@ -522,11 +531,18 @@ def _resolved(law: ch.ContactLaw, F: np.ndarray, frac: float, arrest_tol: float)
     return out & (w > 0)
 
 
-def _time_step(law: ch.ContactLaw, elastic: np.ndarray, F: np.ndarray, s: CompactionSettings) -> float:
+def _time_step(law: ch.ContactLaw, elastic: np.ndarray, F: np.ndarray, s: CompactionSettings, t: float) -> float:
     """chemical_time_step (frac_overlap of the elastic overlap, frac_stress of σ_a − σ_c) over the
-    contacts that carry the compaction (see _resolved); the others follow _limited_rate."""
-    res = _resolved(law, F, s.dt_resolve_fraction, s.arrest_tol)
+    contacts that carry the compaction (see _resolved); the others follow _limited_rate. With
+    transient_fraction, contacts whose creep time δ_e/U̇ is below transient_fraction × t (freshly
+    formed 3-D contacts after a rearrangement, which start at σ_a ≈ E_c/2) are fast transients:
+    the limiter takes them to σ_c or unloads them within a step, and they do not set Δt."""
     U = law.U_dot_kinetic
+    fast = None
+    if s.transient_fraction > 0 and t > 0:
+        with np.errstate(divide="ignore"):
+            fast = elastic < s.transient_fraction * t * U
+    res = _resolved(law, F, s.dt_resolve_fraction, s.arrest_tol, fast)
     return ch.chemical_time_step(law, elastic, U_dot=np.where(res, U, 0.0), frac_overlap=s.frac_overlap,
                                  frac_stress=s.frac_stress)
 
@@ -550,7 +566,7 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     A_tot = float(snap.A_free.sum())
     # constant-force relaxation limiter (stiff small contacts); the dissolution source follows it,
     # so dissolved mass and overlap stay consistent
-    U_lim = _limited_rate(law, snap.elastic, dt)
+    U_lim = _limited_rate(law, snap.elastic, dt, s.frac_overlap)
     S = P.rho_g * law.area * U_lim * snap.weight
     if st.pore is not None:
         step, walls_of_pore = _domain_step(sim, P, s, st, snap, dt, q, cin, Vi, Vpc, S)
@@ -990,7 +1006,7 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
         if st.time >= s.t_end or st.step >= s.max_chem_steps:
             break
         # ---- time step (Fig. 2): overlap and stress fractions, growth cap, stage and end times
-        dt = _time_step(snap.law, snap.elastic, snap.F, s)
+        dt = _time_step(snap.law, snap.elastic, snap.F, s, st.time)
         if math.isfinite(st.dt_nat):
             dt = min(dt, GROWTH_CAP * st.dt_nat)
         dt_nat = dt

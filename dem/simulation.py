@@ -49,6 +49,7 @@ from .walls import KIND_PLANE, Walls, area_tables, check_servo_target, servo, wa
 
 OPTIONS = ("serial", "sort", "skin", "dt_safety", "n_contact_state", "gravity", "mass_scaling", "servo_gain", "servo_vmax")
 RELAX_OPTIONS = ("check_every", "on_fail")
+GROWTH_SKIN = 0.1   # set_radii(compensate=True) rebuilds once grain growth since the last build exceeds this × skin
 
 
 @dataclass
@@ -305,6 +306,7 @@ class Simulation:
         self.woffs = _nb.wall_offsets(self.wc.p, self.n)
         self.xref = x.copy()
         self.wref = self.walls.pos.copy()
+        self._grown = 0.0
         self.n_rebuilds += 1
 
     def _kernel_args(self):
@@ -329,7 +331,8 @@ class Simulation:
         resume = False
         while done < n:
             a = self._kernel_args()
-            k, need = _advance(n - done, resume, self._dt, self.mat.local_damping, self.skin, *a[:10],
+            # grain growth since the build used up part of the Verlet skin (set_radii without a rebuild)
+            k, need = _advance(n - done, resume, self._dt, self.mat.local_damping, self.skin - 2.0 * self._grown, *a[:10],
                                *a[10:33], *a[33:39], self.wref, wl.target, wl.vmax, wl.gain, self.kref,
                                lo_idx, hi_idx, cyl, self.params, self.gravity, self.wforce, self.wstiff,
                                self.wcount, self.serial)
@@ -449,6 +452,9 @@ class Simulation:
     def set_radii(self, new_radii, compensate: bool = True) -> None:
         """Change radii (masses and inertia follow) and rebuild the neighbour list.
 
+        Grain growth with ``compensate`` skips the rebuild while the growth since the last one is
+        below GROWTH_SKIN of the skin; the Verlet check of :meth:`step` then uses the skin left.
+
         With ``compensate`` (grain growth by reprecipitation) each existing contact
         gets the fictitious extra overlap in its chemical overlap so its force does
         not jump: u_ch' = δ' − (δ − u_ch) k_n/k_n' (= u_ch + Δr_i + Δr_j when k_n is
@@ -484,10 +490,17 @@ class Simulation:
             wm = np.maximum(dd0 - W.u_ch[wa], 0.0)
             W.u_ch[wa] = np.where(wm > 0, dd1 - wm * k0 / k1, W.u_ch[wa] + dd1 - dd0)
             W.us[wa] *= (k0 / k1)[:, None]
+        growth = max(float(np.max(r_new - r_old)), 0.0) if r_new.size else 0.0
         self.p.r[:] = r_new
         self._update_mass()
         self._vmax_auto()
-        self._rebuild()
+        # a pair missing from the lists needs 2 (displacement + growth) >= skin since the build
+        moved = float(np.sqrt(np.max(np.sum((self.p.x - self.xref) ** 2, axis=1)))) if self.n else 0.0
+        grown = self._grown + growth
+        if compensate and grown <= GROWTH_SKIN * self.skin and moved < 0.5 * self.skin - grown:
+            self._grown = grown         # the neighbour lists still hold every pair that can touch
+        else:
+            self._rebuild()
         self._eval_forces()
 
     def scale_radii(self, factor: float) -> None:

@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_dem_util import Crash, crash_at
 
 from chemcompact.errors import InputError
 from chemcompact.results import RUNLOG_COLUMNS, Table
@@ -76,6 +77,8 @@ def test_input_errors(pack36):
         compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, pore_fluid="patchy"))
     with pytest.raises(InputError, match="unknown parameter key"):
         compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, params_overrides={"k_plsu": 1}))
+    with pytest.raises(InputError, match=r"frac_overlap 2.5 is outside \(0, 2\]"):
+        compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, frac_overlap=2.5))
 
 
 def test_mass_budget_closes_over_a_run(open_run):
@@ -217,17 +220,10 @@ def test_restart_from_checkpoint_is_bit_identical(pack36, tmp_path):
     ref = compact(ref_sim, None, s, runlog=ref_tb)
     assert ref.n_chem_steps > 40
 
-    class Crash(Exception):
-        pass
-
-    def crash(info):
-        if info["step"] == 37:
-            raise Crash
-
     ck = tmp_path / "run.ckpt.npz"
     tb = _log(tmp_path, "cut")
     with pytest.raises(Crash):
-        compact(_sim(pack36), None, s, runlog=tb, checkpoint=ck, checkpoint_every=10, progress=crash)
+        compact(_sim(pack36), None, s, runlog=tb, checkpoint=ck, checkpoint_every=10, progress=crash_at(37))
     _sim_ck, state = resume_simulation(ck)
     assert state["step"] == 30
     tb2 = Table(tmp_path / "cut.csv", RUNLOG_COLUMNS)
@@ -270,3 +266,26 @@ def test_regular_packing_3d_reproduces_two_grain_model(tmp_path):
     ref = np.interp(np.log(t[m]), np.log(tg.t[1:]), tg.porosity[1:])
     assert np.max(np.abs(ph[m] - ref) / ref) < 0.02
     assert ph[-1] < 0.85 * ph[0]
+
+
+def test_creep_limiter_caps_each_increment():
+    """The constant-force limiter (Fig. 2 step 3): over a long step a contact creeps at most
+    min(the increment that takes σ_a to σ_c at constant force, max(frac_overlap, 1/2) × its elastic
+    overlap); over a short step it creeps U̇Δt."""
+    from dem import chemistry as ch
+    from dem.compaction import _limited_rate
+
+    P, T = load_params(), 573.15
+    r = np.full(3, 1e-4)
+    d = 2 * r - np.array([1e-7, 1e-6, 4e-6])                 # total overlaps
+    law = ch.contact_law(P, T, np.array([0.1, 0.041, 0.123]), r, r, d, 3)   # ~48, 2, 1.5 sigma_c
+    assert np.all(law.sigma_a > law.sigma_c)
+    elastic = np.array([1e-7, 4e-8, 2e-8])                   # fresh, mature, mature
+    to_sc = np.log(law.sigma_a / law.sigma_c) / law.dlnA_ddelta
+    for fo in (0.3, 1.0, 2.0):
+        cap = np.minimum(max(fo, 0.5) * elastic, to_sc)
+        long_ = _limited_rate(law, elastic, 1e12, fo) * 1e12
+        np.testing.assert_allclose(long_, cap, rtol=1e-9)
+        short = _limited_rate(law, elastic, 1e-3, fo) * 1e-3
+        np.testing.assert_allclose(short, law.U_dot_kinetic * 1e-3, rtol=1e-6)
+    assert _limited_rate(law, elastic, 1e12, 1.0)[0] * 1e12 > 1.9 * _limited_rate(law, elastic, 1e12, 0.3)[0] * 1e12

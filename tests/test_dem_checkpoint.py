@@ -76,6 +76,31 @@ def test_set_radii_keeps_contact_forces(dim, n_side):
     np.testing.assert_array_equal(sim.p.inertia, inertia)
 
 
+def test_small_growth_keeps_the_neighbour_lists_and_the_same_physics(tmp_path):
+    """Grain growth below GROWTH_SKIN of the skin skips the rebuild; the Verlet check then uses the
+    skin left, so stepping gives the same contacts and motion as with a rebuild."""
+    from dem.simulation import GROWTH_SKIN
+
+    sim = servo_sim(3, 5, stress=1e6)
+    sim.relax(tol=1e-3, max_steps=100_000)
+    sim.set_positions(sim.positions.copy())           # lists built now: all the skin is left
+    ref = Simulation.load(_save(sim, tmp_path / "sim.npz"))
+    nreb = sim.n_rebuilds
+    r_new = sim.radii + 0.4 * GROWTH_SKIN * sim.skin
+    sim.set_radii(r_new)
+    assert sim.n_rebuilds == nreb                     # no rebuild for this growth
+    ref.set_radii(r_new)
+    ref.set_positions(ref.positions.copy())           # the same state with a rebuild
+    a, b = sim.contacts, ref.contacts
+    assert np.array_equal(a.i, b.i) and np.array_equal(a.j, b.j)
+    np.testing.assert_allclose(a.fn, b.fn, rtol=1e-12)
+    sim.step(400)
+    ref.step(400)
+    np.testing.assert_allclose(sim.positions, ref.positions, rtol=0, atol=1e-9 * sim.radii.mean())
+    sim.set_radii(sim.radii + 0.7 * GROWTH_SKIN * sim.skin)   # the skin is used up: rebuild
+    assert sim.n_rebuilds > nreb
+
+
 def test_scale_radii_expands_without_compensation():
     sim = servo_sim(3, 5, stress=1e6)
     sim.relax(tol=1e-3, max_steps=100_000)

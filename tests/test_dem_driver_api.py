@@ -4,6 +4,7 @@ union-volume measurements (dem.compaction._pair_solid)."""
 
 import numpy as np
 import pytest
+from test_dem_util import Crash, crash_at, lattice_pack, servo_sim
 
 from chemcompact import geometry as geo
 from chemcompact.errors import InputError
@@ -11,7 +12,6 @@ from dem.compaction import _pair_solid
 from dem.simulation import Simulation
 from dem.state import Material
 from dem.walls import Walls
-from tests.test_dem_util import lattice_pack, servo_sim
 
 
 def _loaded3():
@@ -53,8 +53,8 @@ def test_set_positions_moves_walls_and_can_defer_the_rebuild():
     sim.set_positions(x, wall_positions=pos, rebuild=False)
     assert sim.n_rebuilds == nreb and np.array_equal(sim.wall_contacts["overlap"], before)
     np.testing.assert_array_equal(sim.walls.pos, pos)
-    sim.set_radii(sim.radii.copy(), compensate=True)      # one rebuild: overlaps of the moved state
-    assert sim.n_rebuilds == nreb + 1
+    sim.set_radii(sim.radii.copy(), compensate=True)      # overlaps of the moved state (at most one rebuild)
+    assert sim.n_rebuilds <= nreb + 1
     ref = _loaded3()
     ref.set_positions(x, wall_positions=pos)              # default: rebuild at once
     np.testing.assert_allclose(np.sort(sim.wall_contacts["overlap"]), np.sort(ref.wall_contacts["overlap"]))
@@ -128,17 +128,10 @@ def test_3d_restart_with_tracked_porosity_is_bit_identical(tmp_path):
     assert ref.n_chem_steps > 30 and ref.n_porosity_exact >= 3
     assert abs(ref.porosity_track_error) < 1e-4
 
-    class Crash(Exception):
-        pass
-
-    def crash(info):
-        if info["step"] == 23:
-            raise Crash
-
     ck = tmp_path / "run.ckpt.npz"
     with pytest.raises(Crash):
         compact(sim(), None, s, runlog=Table(tmp_path / "cut.csv", RUNLOG_COLUMNS), checkpoint=ck,
-                checkpoint_every=10, progress=crash)
+                checkpoint_every=10, progress=crash_at(23))
     res = compact(None, None, s, runlog=Table(tmp_path / "cut.csv", RUNLOG_COLUMNS), checkpoint=ck,
                   checkpoint_every=10)
     assert res.resumed_from_step == 20

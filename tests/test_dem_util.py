@@ -1,4 +1,4 @@
-"""Shared helpers for the DEM tests (no tests here): small lattice packs."""
+"""Shared helpers for the DEM tests (no tests here): small lattice packs, a run killed mid-way."""
 
 import numpy as np
 
@@ -27,3 +27,15 @@ def servo_sim(dim, n_side, stress=1e6, mode="oedometric", seed=0, opts=None, **m
     sim = Simulation((x, radii), Walls.box(lo, hi), Material(**m), **(opts or {}))
     sim.set_loading(mode, stress)
     return sim
+
+
+class Crash(Exception):
+    """Raised by a :func:`crash_at` progress callback: a run killed mid-way (restart tests)."""
+
+
+def crash_at(step: int):
+    """A ``progress`` callback for dem.compaction.compact that raises Crash at chemical step ``step``."""
+    def progress(info):
+        if info["step"] == step:
+            raise Crash
+    return progress

@@ -10,6 +10,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_dem_util import Crash, crash_at
 
 from chemcompact.config import validate
 from chemcompact.errors import InputError
@@ -237,17 +238,10 @@ def test_per_domain_restart_is_bit_identical(runs2d, tmp_path):
     pk, out = runs2d
     ref, ref_tb, s = out["per-domain"]
 
-    class Crash(Exception):
-        pass
-
-    def crash(info):
-        if info["step"] == 37:
-            raise Crash
-
     ck = tmp_path / "run.ckpt.npz"
     tb = Table(tmp_path / "cut.csv", RUNLOG_COLUMNS)
     with pytest.raises(Crash):
-        compact(_sim(pk), None, s, runlog=tb, checkpoint=ck, checkpoint_every=10, progress=crash)
+        compact(_sim(pk), None, s, runlog=tb, checkpoint=ck, checkpoint_every=10, progress=crash_at(37))
     _, state = resume_simulation(ck)
     assert state["step"] == 30       # between two rebuilds (every 7 steps): the domains come from the file
     tb2 = Table(tmp_path / "cut.csv", RUNLOG_COLUMNS)

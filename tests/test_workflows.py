@@ -62,3 +62,44 @@ def test_fig16_quick_permeability_parallel_to_loading_exceeds_perpendicular(tmp_
     average = [v for v in verdicts if "average" in v]
     assert len(average) == 1 and "sec. 4.4" in average[0], average
     assert (out / "permeability_vs_time.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig09_quick_scaled_pack_arrests_at_the_same_porosity(tmp_path):
+    """Fig. 9 quick mode (40 grains): both of the paper's verdicts are printed (at this size even
+    "fastest" is pack noise; it passes at 400 grains, docs/figures.md). What must hold at any size
+    is the model property behind "furthest" failing: the finest pack scaled x2 arrests at the same
+    porosity (a 2-D pack is scale-free) and takes longer (creep rates go as 1/d)."""
+    import re
+
+    out = tmp_path / "fig09"
+    proc, verdicts = _run("fig09_gaussian_gradation.py", out)
+    assert len(verdicts) == 2, proc.stdout + proc.stderr
+    note = [line for line in proc.stdout.splitlines() if line.startswith("NOTE: model property")]
+    assert len(note) == 1, proc.stdout
+    m = re.search(r"arrests at porosity ([0-9.]+) against ([0-9.]+), and takes ([0-9.]+) times", note[0])
+    phi_scaled, phi_fine, slower = (float(g) for g in m.groups())
+    assert abs(phi_scaled - phi_fine) < 0.02 * phi_fine, note[0]
+    assert slower > 1.2, note[0]
+    assert (out / "fig09.csv").read_text().count("\n") == 4  # header + three gradations
+    assert (out / "fig09_porosity.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig14_quick_higher_load_gives_more_chemical_strain(tmp_path):
+    """Fig. 14: strain grows with the load (loads A, C, E). The k_avg-monotone check is printed too;
+    in a 40-grain pack one flow path can move the mean by a few per cent (docs/figures.md)."""
+    out = tmp_path / "fig14"
+    proc, verdicts = _run("fig14_loads.py", out)
+    assert len(verdicts) == 2, proc.stdout + proc.stderr
+    strain = [v for v in verdicts if "more chemical strain" in v]
+    assert len(strain) == 1 and strain[0].startswith("PASS"), "\n".join(verdicts)
+    assert (out / "fig14.csv").read_text().count("\n") == 4  # header + three loads
+    assert (out / "fig14_kavg.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig18_quick_3d_loses_porosity_faster_than_2d(tmp_path):
+    out = tmp_path / "fig18"
+    proc, verdicts = _run("fig18_3d_vs_2d.py", out)
+    assert len(verdicts) == 1, proc.stdout + proc.stderr
+    assert proc.returncode == 0 and verdicts[0].startswith("PASS"), verdicts[0]
+    assert (out / "fig18.csv").read_text().count("\n") == 3  # header + 2-D + 3-D
+    assert (out / "fig18_porosity.png").read_bytes()[:4] == b"\x89PNG"
