@@ -289,3 +289,32 @@ def test_creep_limiter_caps_each_increment():
         short = _limited_rate(law, elastic, 1e-3, fo) * 1e-3
         np.testing.assert_allclose(short, law.U_dot_kinetic * 1e-3, rtol=1e-6)
     assert _limited_rate(law, elastic, 1e12, 1.0)[0] * 1e12 > 1.9 * _limited_rate(law, elastic, 1e12, 0.3)[0] * 1e12
+
+
+def test_fast_transients_do_not_set_the_time_step():
+    """transient_fraction: a contact whose creep time δ_e/U̇ is below transient_fraction × t (a fresh
+    3-D contact at σ_a ≈ E_c/2 with a tiny elastic overlap) is left to the limiter; Δt then comes
+    from the slow, mature contact. Without it the fresh contact sets a far smaller Δt."""
+    from dem import chemistry as ch
+    from dem.compaction import _time_step
+
+    P, T = load_params(), 573.15
+    r = np.full(2, 1e-4)
+    d = 2 * r - np.array([1e-9, 2e-6])                      # fresh (elastic = total), mature
+    law = ch.contact_law(P, T, np.array([2e-3, 0.08]), r, r, d, 3)
+    assert law.sigma_a[0] > 40 * law.sigma_c > law.sigma_a[1] > law.sigma_c
+    elastic = np.array([1e-9, 4e-8])
+    F = np.array([2e-3, 0.08])
+    tau = elastic / law.U_dot_kinetic                      # creep times: fresh << mature
+    assert tau[0] < 1e-3 * tau[1]
+    base = {"temperature": T, "stress": 1e7, "frac_overlap": 1.0, "frac_stress": 0.05, "dt_resolve_fraction": 1.0}
+    t = 1e4 * np.sqrt(tau[0] * tau[1])                       # fresh is fast (tau < 1e-4 t), mature is not
+    plain = _time_step(law, elastic, F, CompactionSettings(**base), t)
+    lumped = _time_step(law, elastic, F, CompactionSettings(**base, transient_fraction=1e-4), t)
+    assert plain <= tau[0] * 1.0001
+    assert lumped > 100 * plain
+    only_mature = ch.chemical_time_step(law, elastic, U_dot=np.array([0.0, law.U_dot_kinetic[1]]),
+                                        frac_overlap=1.0, frac_stress=0.05)
+    assert lumped == pytest.approx(only_mature)
+    with pytest.raises(InputError, match=r"transient_fraction 1.5 is outside \[0, 1\)"):
+        compact(None, None, CompactionSettings(**base, transient_fraction=1.5))
