@@ -141,15 +141,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "numerics": {
         "chem_frac_overlap": _f(0.3, lo=0, hi=2.0, lo_open=True,
-                                help="chemical step: max creep increment / elastic overlap (3-D: 1.0, docs/compaction.md)"),
+                                help="chemical step: max creep increment / elastic overlap (3-D default 1.0)"),
         "chem_frac_stress": _f(0.05, lo=0, hi=0.5, lo_open=True, help="chemical step: max change of sigma_a / driving stress"),
-        "chem_relax_tol": _f(1e-3, lo=0, lo_open=True, help="unbalanced-force ratio of the re-equilibration"),
+        "chem_relax_tol": _f(1e-3, lo=0, lo_open=True, help="unbalanced-force ratio of the re-equilibration (3-D default 3e-3)"),
         "chem_transient_fraction": _f(0.0, lo=0, hi=1, hi_open=True,
                                       help="chemical step: contacts whose creep time is below this x t do not set "
-                                           "the step (fast transients; 3-D: 1e-4, docs/compaction.md)"),
+                                           "the step (fast transients; 3-D default 1e-4)"),
         "chem_resolve_fraction": _f(0.9, lo=0, hi=1, lo_open=True,
                                     help="chemical step: resolve the contacts carrying this fraction of the creep work "
-                                         "(3-D: 0.3 with overlap 0.5 and relax 3e-3, docs/compaction.md)"),
+                                         "(3-D default 0.3)"),
     },
     "chemistry": {
         "parameters": _s("quartz", help="\"quartz\" (dem/data/quartz.toml) or a TOML file overriding it"),
@@ -213,6 +213,13 @@ def _suggest(name: str, options) -> str:
     return f"did you mean {close[0]!r}?" if close else f"valid keys: {', '.join(options)}"
 
 
+# [numerics] defaults of a 3-D study (pack dim = 3): a fresh 3-D linear-spring contact starts at
+# sigma_a ~ E_c/2 whatever its overlap, so larger creep increments and leaving fast transients to the
+# limiter pay (docs/compaction.md, "Step settings in 3-D" and "Larger creep increments in 3-D")
+NUMERICS_3D = {"chem_frac_overlap": 1.0, "chem_relax_tol": 3e-3, "chem_resolve_fraction": 0.3,
+               "chem_transient_fraction": 1e-4}
+
+
 def validate(raw: dict, source: str = "<dict>") -> Config:
     """Check ``raw`` (parsed TOML) against :data:`SCHEMA`; return SI values with defaults filled in."""
     require(isinstance(raw, dict), f"{source}: the config must be a TOML table")
@@ -239,6 +246,10 @@ def validate(raw: dict, source: str = "<dict>") -> Config:
                 f"{source}: [pack] bimodal_volume_fractions {fr} do not sum to 1: give fractions that sum to 1")
     if pack["distribution"] == "list":
         require(len(pack["diameters"]) > 0, f"{source}: [pack] distribution 'list' needs diameters_um = [...]")
+    if pack["dim"] == 3:   # validated 3-D step settings (docs/compaction.md) unless the study sets its own
+        for name, v in NUMERICS_3D.items():
+            if name not in given["numerics"]:
+                out["numerics"][name] = v
     mech, mgiven = out["mechanics"], given["mechanics"]
     if mech["stiffness"] == "linear":
         require("contact_modulus" not in mgiven, f"{source}: [mechanics] contact_modulus_GPa is unused with "

@@ -53,3 +53,15 @@ def test_invalid_toml_file_is_reported(tmp_path):
         load_config(bad)
     with pytest.raises(InputError, match="does not exist"):
         load_config(tmp_path / "missing.toml")
+
+
+def test_3d_study_gets_the_3d_step_settings_unless_it_sets_its_own():
+    from chemcompact.config import NUMERICS_3D
+
+    two = validate({"pack": {"dim": 2}})
+    three = validate({"pack": {"dim": 3}})
+    assert two["numerics"]["chem_frac_overlap"] == 0.3 and two["numerics"]["chem_transient_fraction"] == 0.0
+    for k, v in NUMERICS_3D.items():
+        assert three["numerics"][k] == v
+    own = validate({"pack": {"dim": 3}, "numerics": {"chem_frac_overlap": 0.4}})
+    assert own["numerics"]["chem_frac_overlap"] == 0.4 and own["numerics"]["chem_relax_tol"] == 3e-3

@@ -19,11 +19,7 @@ common = {"pack": {"d_lo_um": 180.0, "d_hi_um": 250.0}, "loading": {"stress_MPa"
 if args.mode != "full":  # the 3-D run takes ~1e5 s chemical steps: compare over the first 10 years only
     common["stages"] = {"t_end_years": 10.0}
 r_mean = 0.25 * (180.0 + 250.0) * 1e-6
-# the validated 3-D step settings (docs/compaction.md, "Step settings in 3-D"): a fresh 3-D contact starts
-# at sigma_a ~ E_c/2 whatever its overlap, and these leave its fast creep to the constant-force limiter
-three = {"pack": {"dim": 3, "porosity": 0.38},
-         "numerics": {"chem_frac_overlap": 1.0, "chem_relax_tol": 3e-3, "chem_resolve_fraction": 0.3,
-                      "chem_transient_fraction": 1e-4}}
+three = {"pack": {"dim": 3, "porosity": 0.38}}   # [numerics]: the 3-D defaults (chemcompact.config.NUMERICS_3D)
 if args.stiffness == "linear":
     three["mechanics"] = {"normal_stiffness_N_per_m": math.pi * 10e9 * r_mean / 2}
 if args.mode != "full":
