@@ -596,24 +596,21 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     # reprecipitation (Eq. 15-17): per domain onto the grains walling it, or onto all free surface
     if st.pore is not None:
         prec = step.precipitated
-        if np.any(prec != 0.0):
-            r0 = sim.radii.copy()
-            wg, wd, wa = walls_of_pore
-            dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, wall_grain=wg, wall_pore=wd, wall_area=wa,
-                                             mode=s.growth_mode)
-            r1 = r0 + dr
-            st.solid_added += P.rho_g * float(np.sum(ch.grain_volume(r1, dim, t) - ch.grain_volume(r0, dim, t)))
-            return step, r1
+        wg, wd, wa = walls_of_pore
+        onto = {"wall_grain": wg, "wall_pore": wd, "wall_area": wa}
+        grows = bool(np.any(prec != 0.0))
+    else:
+        st.C_pore = float(step.C_pore[0])
+        prec = float(step.precipitated[0])
+        onto = {"free_area": snap.A_free}
+        grows = prec != 0.0 and A_tot > 0
+    if not grows:
         return step, None
-    st.C_pore = float(step.C_pore[0])
-    prec = float(step.precipitated[0])
-    if prec != 0.0 and A_tot > 0:
-        r0 = sim.radii.copy()
-        dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, free_area=snap.A_free, mode=s.growth_mode)
-        r1 = r0 + dr
-        st.solid_added += P.rho_g * float(np.sum(ch.grain_volume(r1, dim, t) - ch.grain_volume(r0, dim, t)))
-        return step, r1
-    return step, None
+    r0 = sim.radii.copy()
+    dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, mode=s.growth_mode, **onto)
+    r1 = r0 + dr
+    st.solid_added += P.rho_g * float(np.sum(ch.grain_volume(r1, dim, t) - ch.grain_volume(r0, dim, t)))
+    return step, r1
 
 
 def _predict(sim, st: _State, dt: float) -> bool:
