@@ -5,9 +5,10 @@ sizes are diameters), porosity 0.20, 20 MPa, 300 °C, open system, run to chemic
 Target < 2 min wall on 2 cores.
 --3d: the Fig. 17 cylinder (radius 2 mm, height 4 mm, 180-250 µm diameters, ~5,700 spheres at pack
 porosity 0.40; Fig. 17a shows 39.7 %) under the Fig. 17-18 loading, σ_eff = 39 MPa, oedometric (top platen
-servoed), 300 °C, open system, to chemical arrest. Target < 30 min. Default step settings in 3-D are the
-validated fast ones of docs/compaction.md (frac_overlap 0.5, frac_stress 0.05, relax_tol 3e-3,
-dt_resolve_fraction 0.3).
+servoed), 300 °C, open system, to chemical arrest. Target < 30 min. The step settings default to a
+study's [numerics] defaults (chemcompact.config): in 2-D frac_overlap 0.3, frac_stress 0.05, relax_tol
+1e-3, dt_resolve_fraction 0.9; in 3-D the validated ones of docs/compaction.md (NUMERICS_3D:
+frac_overlap 1.0, relax_tol 3e-3, dt_resolve_fraction 0.3, transient_fraction 1e-4).
 --quick: small sizes (300 disks / ~370 spheres in R 0.8 mm x H 1.6 mm); --radius R (m): a 3-D cylinder of
 radius R and height 2R (scaling runs).
 
@@ -26,6 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from chemcompact.config import validate
 from dem.compaction import CompactionSettings, compact
 from dem.packing import generate_pack
 from dem.psd import distribution_from_diameters
@@ -66,10 +68,10 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--stress", type=float, default=None, help="Pa (default 20 MPa in 2-D, 39 MPa in 3-D)")
     ap.add_argument("--temperature", type=float, default=573.15, help="K")
-    ap.add_argument("--frac-overlap", type=float, default=None, help="default 0.3 in 2-D (the pipeline's [numerics] default), 1.0 in 3-D")
-    ap.add_argument("--frac-stress", type=float, default=None, help="default 0.05 (2-D: the pipeline's [numerics] default)")
+    ap.add_argument("--frac-overlap", type=float, default=None, help="default: [numerics] chem_frac_overlap (0.3, 3-D 1.0)")
+    ap.add_argument("--frac-stress", type=float, default=None, help="default: [numerics] chem_frac_stress (0.05)")
     ap.add_argument("--relax-tol", type=float, default=None,
-                    help="unbalanced-force ratio of sim.relax (default 1e-3 in 2-D, the pipeline's [numerics] default; 3e-3 in 3-D)")
+                    help="unbalanced-force ratio of sim.relax (default: [numerics] chem_relax_tol, 1e-3, 3-D 3e-3)")
     ap.add_argument("--radius", type=float, default=None, help="3-D cylinder radius (m), height 2 x radius")
     ap.add_argument("--porosity-refresh", type=float, default=5e-3,
                     help="3-D: exact porosity again after this change (0: every step)")
@@ -82,10 +84,11 @@ def main(argv=None):
     ap.add_argument("--wall-limit", type=float, default=None,
                     help="s: stop after this wall time and report the state reached (for projections)")
     ap.add_argument("--n", type=int, default=None, help="2-D grain count (default 2000, --quick 300)")
-    ap.add_argument("--resolve", type=float, default=None, help="dt_resolve_fraction (default 0.9 in 2-D, 0.3 in 3-D)")
+    ap.add_argument("--resolve", type=float, default=None,
+                    help="dt_resolve_fraction (default: [numerics] chem_resolve_fraction, 0.9, 3-D 0.3)")
     ap.add_argument("--transient", type=float, default=None,
                     help="transient_fraction: contacts with creep time < this x t do not set the step "
-                         "(default 0 in 2-D, 1e-4 in 3-D)")
+                         "(default: [numerics] chem_transient_fraction, 0, 3-D 1e-4)")
     ap.add_argument("--check-every", type=int, default=25, help="mechanical steps between relax convergence checks")
     ap.add_argument("--runlog", help="write the run log (CSV) here")
     ap.add_argument("--pack", help="cache the generated pack in this .npz (reused when it exists)")
@@ -94,10 +97,14 @@ def main(argv=None):
                     help="one pore reservoir, or one per Delaunay pore domain (dem.porefluid)")
     ap.add_argument("--pore-diffusivity", type=float, default=1e-9, help="m2/s, per-domain exchange")
     a = ap.parse_args(argv)
-    for name, d2, d3 in (("stress", 20e6, 39e6), ("frac_overlap", 0.3, 1.0), ("frac_stress", 0.05, 0.05),
-                         ("relax_tol", 1e-3, 3e-3), ("resolve", 0.9, 0.3), ("transient", 0.0, 1e-4)):
+    if a.stress is None:
+        a.stress = 39e6 if a.dim3 else 20e6
+    numerics = validate({"pack": {"dim": 3 if a.dim3 else 2}})["numerics"]   # a study's step defaults
+    for name, key in (("frac_overlap", "chem_frac_overlap"), ("frac_stress", "chem_frac_stress"),
+                      ("relax_tol", "chem_relax_tol"), ("resolve", "chem_resolve_fraction"),
+                      ("transient", "chem_transient_fraction")):
         if getattr(a, name) is None:
-            setattr(a, name, d3 if a.dim3 else d2)
+            setattr(a, name, numerics[key])
     sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n, a.radius,
                            {"auto": None, "serial": True, "threads": False}[a.kernels])
     print(f"pack: {sim.n} grains, dim {sim.dim}, porosity {pk.porosity:.4f}, built in {t_pack:.1f} s", flush=True)
@@ -125,7 +132,6 @@ def main(argv=None):
                   f"mech {d['mech_steps']} over {d['n_over']} max sigma/sigma_c {d['sigma_ratio_max']:.3f}",
                   flush=True)
 
-    t0 = time.perf_counter()
     runlog = None
     if a.runlog:
         from chemcompact.results import RUNLOG_COLUMNS, Table
@@ -139,31 +145,30 @@ def main(argv=None):
         res = None
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
+    run = {"benchmark": "compaction", "dim": sim.dim, "n_grains": sim.n, "quick": a.quick,
+           "cores": len(os.sched_getaffinity(0)), "stress_Pa": a.stress, "temperature_K": a.temperature,
+           "frac_overlap": a.frac_overlap, "frac_stress": a.frac_stress, "relax_tol": a.relax_tol,
+           "stress_tol": a.stress_tol, "dt_resolve_fraction": a.resolve, "transient_fraction": a.transient,
+           "predictor": not a.no_predictor, "pore_fluid": a.pore_fluid}
     if res is None:
         st = last["step"]
         print(f"wall limit {a.wall_limit:.0f} s reached: {wall:.1f} s (CPU {cpu:.1f} s), {st} chemical steps, "
               f"{mech_sum[0] / st:.0f} mechanical iterations per chemical step, t = {last['time']:.3e} s "
               f"({last['time'] / 3.15576e7:.3f} years), porosity {last['porosity']:.4f}, dt {last['dt']:.3e} s; "
               f"load average {os.getloadavg()[0]:.2f}")
-        print(json.dumps({"benchmark": "compaction", "dim": sim.dim, "n_grains": sim.n, "stop_reason": "wall_limit",
-                          "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "pack_s": round(t_pack, 2),
-                          "chem_steps": st, "mech_steps_per_chem_step": round(mech_sum[0] / st, 1),
-                          "time_s": last["time"], "dt_s": last["dt"], "porosity": last["porosity"],
-                          "stress_Pa": a.stress, "frac_overlap": a.frac_overlap, "frac_stress": a.frac_stress,
-                          "relax_tol": a.relax_tol, "dt_resolve_fraction": a.resolve, "transient_fraction": a.transient,
-                          "load_avg_1min": round(os.getloadavg()[0], 2)}))
+        print(json.dumps({**run, "stop_reason": "wall_limit", "wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
+                          "pack_s": round(t_pack, 2), "chem_steps": st,
+                          "mech_steps_per_chem_step": round(mech_sum[0] / st, 1), "time_s": last["time"],
+                          "dt_s": last["dt"], "porosity": last["porosity"], "load_avg_1min": round(os.getloadavg()[0], 2)}))
         return
     why = {"arrested": "chemical arrest: every contact has sigma_a <= sigma_c (1 + arrest_tol)",
            "t_end": "reached t_end before arrest", "max_steps": "hit --max-steps before arrest"}[res.stop_reason]
-    out = {"benchmark": "compaction", "dim": sim.dim, "n_grains": sim.n, "quick": a.quick,
-           "cores": len(os.sched_getaffinity(0)), "stress_Pa": a.stress, "temperature_K": a.temperature,
-           "frac_overlap": a.frac_overlap, "predictor": not a.no_predictor, "dt_resolve_fraction": a.resolve, "transient_fraction": a.transient, "frac_stress": a.frac_stress, "relax_tol": a.relax_tol, "stress_tol": a.stress_tol,
-           "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "pack_s": round(t_pack, 2), "stop_reason": res.stop_reason,
+    out = {**run, "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "pack_s": round(t_pack, 2), "stop_reason": res.stop_reason,
            "time_s": res.time, "time_years": res.time / 3.15576e7, "chem_steps": res.n_chem_steps,
            "mech_steps_per_chem_step": round(res.mech_steps_per_chem_step, 1),
            "porosity_initial": res.porosity_initial, "porosity_final": res.porosity_final,
            "strain_vol": res.strain_vol, "budget_rel_error": res.budget_rel_error,
-           "relax_failures": res.n_relax_failures, "pore_fluid": a.pore_fluid,
+           "relax_failures": res.n_relax_failures,
            "porosity_exact_measurements": res.n_porosity_exact,
            "porosity_track_error": res.porosity_track_error, "load_avg_1min": round(os.getloadavg()[0], 2)}
     print(f"wall time {wall:.1f} s (CPU {cpu:.1f} s), {res.n_chem_steps} chemical steps, {res.mech_steps_per_chem_step:.0f} "
