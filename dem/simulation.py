@@ -494,10 +494,13 @@ class Simulation:
         self.p.r[:] = r_new
         self._update_mass()
         self._vmax_auto()
-        # a pair missing from the lists needs 2 (displacement + growth) >= skin since the build
-        moved = float(np.sqrt(np.max(np.sum((self.p.x - self.xref) ** 2, axis=1)))) if self.n else 0.0
+        # the Verlet check of step() with the skin the growth leaves: a pair or wall missing from the
+        # lists needs a particle (or wall) to have moved skin/2 - growth since the build
         grown = self._grown + growth
-        if compensate and grown <= GROWTH_SKIN * self.skin and moved < 0.5 * self.skin - grown:
+        left = 0.5 * self.skin - grown
+        moved = float(np.sqrt(np.max(np.sum((self.p.x - self.xref) ** 2, axis=1)))) if self.n else 0.0
+        drift = float(np.max(np.abs(self.walls.pos - self.wref))) if self.walls.n else 0.0
+        if compensate and grown <= GROWTH_SKIN * self.skin and moved < left and drift < left:
             self._grown = grown         # the neighbour lists still hold every pair that can touch
         else:
             self._rebuild()
@@ -516,8 +519,8 @@ class Simulation:
         With ``rebuild`` (default) the neighbour list is rebuilt and forces re-evaluated. With
         ``rebuild=False`` the stored overlaps stay those of the old configuration until the next
         :meth:`set_radii`, :meth:`step` or rebuild (e.g. so that ``set_radii(compensate=True)``
-        compensates the pre-move overlaps with one rebuild); the Verlet displacement check of
-        :meth:`step` covers the move.
+        compensates the pre-move overlaps, with at most one rebuild); the Verlet displacement check
+        of :meth:`step` covers the move.
         """
         x = np.asarray(x, dtype=float)
         require(x.shape == self.p.x.shape, f"positions have shape {x.shape}: give {self.p.x.shape}")
