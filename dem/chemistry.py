@@ -483,6 +483,22 @@ class MassBudget:
 # ----------------------------------------------------------------------------- reprecipitation
 
 
+@njit(cache=True, inline="always")
+def _cap(a, b, dd, dim, t):
+    """Surface of grain a (radius a) inside its contact with grain b at centre distance dd: the
+    spherical cap (3-D) or the arc inside the lens × t (2-D); 0 when apart."""
+    if dd >= a + b:
+        return 0.0
+    x = (dd * dd + a * a - b * b) / (2.0 * dd)  # centre of grain a to the contact plane
+    if x > a:
+        return 0.0
+    x = max(x, -a)
+    if dim == 3:
+        return 2.0 * math.pi * a * (a - x)
+    h = math.sqrt(max(a * a - x * x, 0.0))
+    return 2.0 * a * math.atan2(h, x) * t
+
+
 @njit(cache=True)
 def _free_area_kernel(radii, ci, cj, d, dim, t, out):
     n = radii.size
@@ -490,25 +506,27 @@ def _free_area_kernel(radii, ci, cj, d, dim, t, out):
         r = radii[g]
         out[g] = 4.0 * math.pi * r * r if dim == 3 else 2.0 * math.pi * r * t
     for k in range(ci.size):
-        for side in range(2):
-            g = ci[k] if side == 0 else cj[k]
-            o = cj[k] if side == 0 else ci[k]
-            a = radii[g]
-            b = radii[o]
-            dd = d[k]
-            if dd >= a + b:
-                continue
-            x = (dd * dd + a * a - b * b) / (2.0 * dd)  # centre of g to the contact plane
-            if x > a:
-                continue
-            x = max(x, -a)
-            if dim == 3:
-                out[g] -= 2.0 * math.pi * a * (a - x)  # spherical cap area
-            else:
-                h = math.sqrt(max(a * a - x * x, 0.0))
-                out[g] -= 2.0 * a * math.atan2(h, x) * t  # arc inside the lens
+        out[ci[k]] -= _cap(radii[ci[k]], radii[cj[k]], d[k], dim, t)
+        out[cj[k]] -= _cap(radii[cj[k]], radii[ci[k]], d[k], dim, t)
     for g in range(n):
         out[g] = max(out[g], 0.0)
+
+
+@njit(cache=True)
+def _cap_kernel(ri, rj, d, dim, t, out_i, out_j):
+    for k in range(d.size):
+        out_i[k] = _cap(ri[k], rj[k], d[k], dim, t)
+        out_j[k] = _cap(rj[k], ri[k], d[k], dim, t)
+
+
+def contact_cap_areas(r_i, r_j, d, dim: int, thickness: float = 1.0):
+    """(cap on grain i, cap on grain j) of each contact: the surface free_surface_area subtracts."""
+    ri, rj, dd = _as_f64(r_i, "r_i"), _as_f64(r_j, "r_j"), _as_f64(d, "d")
+    _check_dim(dim)
+    require(ri.shape == rj.shape == dd.shape, "r_i, r_j and d differ in shape: give one entry per contact")
+    out_i, out_j = np.empty_like(dd), np.empty_like(dd)
+    _cap_kernel(ri, rj, dd, int(dim), float(thickness), out_i, out_j)
+    return out_i, out_j
 
 
 def free_surface_area(radii, i, j, d, dim: int, thickness: float = 1.0):

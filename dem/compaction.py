@@ -755,7 +755,7 @@ def _domain_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt, q, 
     wp, d = snap.wp, snap.d
     rows, doms, ws = _film_map(sim, c, wp, snap.ww, pd)
     gi, gj = np.concatenate([c.i, wp]), np.concatenate([c.j, wp])
-    cap_i, cap_j = _pf.cap_areas(r[gi], r[gj], d, dim, t)
+    cap_i, cap_j = ch.contact_cap_areas(r[gi], r[gj], d, dim, t)
     cap_j[M:] = 0.0                                  # the mirror grain of a wall contact is not real
     walls = _pf.wall_areas(pd, r, snap.A_free, [gi, gj], [cap_i, cap_j], rows, doms, ws, dim, t)
     Dn = pd.n_domains

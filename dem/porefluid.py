@@ -337,19 +337,6 @@ def _nearest_star_domain(pd, g, x):
     return best
 
 
-def cap_areas(ri, rj, d, dim: int, thickness: float):
-    """Contact cap area on grain i and on grain j (as dem.chemistry.free_surface_area subtracts)."""
-    out = []
-    for a, b in ((ri, rj), (rj, ri)):
-        x = np.clip((d * d + a * a - b * b) / (2.0 * d), -a, a)
-        if dim == 3:
-            c = 2.0 * math.pi * a * (a - x)
-        else:
-            c = 2.0 * a * np.arctan2(np.sqrt(np.maximum(a * a - x * x, 0.0)), x) * thickness
-        out.append(np.where(d < a + b, c, 0.0))
-    return out[0], out[1]
-
-
 def wall_areas(pd: PoreDomains, radii, A_free, film_grains, film_caps, rows, doms, ws, dim, thickness):
     """Free pore-wall area of each grain in each domain as triplets (grain, domain, area):
     full surface × angle fraction − caps (split with the film weights), clipped at 0 and scaled so

@@ -85,7 +85,7 @@ def test_wall_areas_split_each_grains_free_area(geom):
     dim = pk.centers.shape[1]
     r = pk.radii
     A = ch.free_surface_area(r, i, j, d, dim)
-    ci, cj = pf.cap_areas(r[i], r[j], d, dim, 1.0)
+    ci, cj = ch.contact_cap_areas(r[i], r[j], d, dim, 1.0)
     g, p, a = pf.wall_areas(pd, r, A, [i, j], [ci, cj], rows, doms, ws, dim, 1.0)
     assert np.all(a >= 0)
     assert np.allclose(np.bincount(g, a, len(r)), A, rtol=1e-12)
