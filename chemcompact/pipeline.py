@@ -13,6 +13,7 @@ included) resumes from its last file or checkpoint:
 ``snapshots/stage_NNNN.npz``  stage snapshots (:mod:`porescale.snapshot`)
 ``results.csv``             one row per stage: porosity, strains, k per method and axis
 ``vtk/*.pvd``               ParaView series: particles, contacts, pore flow, network
+``networks/*.npz``          each stage's percolating networks in OpenPNM's names (:mod:`porescale.openpnm_io`)
 ``plots/*.png``             figures
 ``compaction.json``         how the chemical run ended (written when it is done)
 ==========================  ==================================================
@@ -53,6 +54,7 @@ class Paths:
     results = property(lambda s: s.root / "results.csv")
     snapshots = property(lambda s: s.root / "snapshots")
     vtk = property(lambda s: s.root / "vtk")
+    networks = property(lambda s: s.root / "networks")
     plots = property(lambda s: s.root / "plots")
 
     def snapshot(self, stage: int) -> Path:
@@ -243,7 +245,7 @@ def run_compaction(cfg: Config, sim, paths: Paths, log=print, progress: Progress
 
 def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | None = None) -> Table:
     """Step 4: network + Stokes permeability of every exported stage not yet in ``results.csv``."""
-    from porescale.stage import StageSettings, stage_permeability, write_stage_vtk
+    from porescale.stage import StageSettings, stage_permeability, write_stage_networks, write_stage_vtk
 
     pc = cfg["permeability"]
     settings = StageSettings(network=pc["network"], stokes=pc["stokes"], stokes_resolution=pc["stokes_resolution"],
@@ -261,6 +263,7 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
         if cfg["output"]["vtk"]:
             for p in write_stage_vtk(sp, paths.vtk, snap.stage):
                 _register(paths.vtk / f"{p.stem.rsplit('_', 1)[0]}.pvd", snap.time, p)
+        write_stage_networks(sp, paths.networks, snap.stage)
         table.append(sp.row)
         for m in sp.messages:
             log(f"stage {snap.stage}: {m}")

@@ -154,6 +154,18 @@ def _region(dom: Domains, axis: int):
     return sel, inl, out, float(s * ext[la]), float(s)
 
 
+def flow_faces(dom: Domains, axis: int):
+    """Sample region, inlet and outlet domains of a flow-through experiment along ``axis``.
+
+    Returns ``(sel, inlet, outlet, A, L_sample)``: as :func:`_region`, except that a domain
+    touching both faces (a sample one domain thick) is neither inlet nor outlet: it would join
+    the two pressures directly.
+    """
+    sel, inl, out, A, Ls = _region(dom, axis)
+    both = inl & out
+    return sel, inl & ~both, out & ~both, A, Ls
+
+
 # ----------------------------------------------------------------------------- solve
 
 def _darcy(n, pair, g, inl, out, p_in, p_out):
@@ -229,7 +241,7 @@ def network_permeability(snap=None, axis: int = 0, model: str = "eq28", mu: floa
     require(p_in != p_out, f"p_in = p_out = {p_in} Pa gives no flow: give different pressures")
     t0 = time.perf_counter()
     g, kl = path_conductance(dom, model, mu, eq28_2d)
-    sel, inl, out, A, Ls = _region(dom, axis)
+    sel, inl, out, A, Ls = flow_faces(dom, axis)
     # restrict paths to the sample region
     insel = sel[dom.pair[:, 0]] & sel[dom.pair[:, 1]]
     gs = np.where(insel, g, 0.0)
@@ -239,9 +251,6 @@ def network_permeability(snap=None, axis: int = 0, model: str = "eq28", mu: floa
     n_act = int(active.sum())
     k_avg = float(k_eq28[active].mean()) if n_act else 0.0
     t1 = time.perf_counter()
-    both = inl & out
-    inl = inl & ~both  # a domain touching both faces (sample one domain thick) counts as inlet
-    out = out & ~both
     dp = float(p_in - p_out)
     name = AXIS_NAMES[axis]
     base = {"dp": dp, "A": A, "n_paths_active": n_act, "k_avg_eq31": k_avg, "axis": int(axis), "model": model,

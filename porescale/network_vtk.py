@@ -16,7 +16,7 @@ import meshio
 import numpy as np
 
 from chemcompact.atomic import atomic_path
-from porescale.network import NetworkResult, _region
+from porescale.network import NetworkResult, flow_faces
 
 
 def write_network_vtk(path: str | Path, result: NetworkResult) -> Path:
@@ -25,7 +25,7 @@ def write_network_vtk(path: str | Path, result: NetworkResult) -> Path:
     dom = result.domains
     pts = np.zeros((dom.n_domains, 3))
     pts[:, :dom.dim] = dom.centroid
-    _, inl, out, _, _ = _region(dom, result.axis)
+    _, inl, out, _, _ = flow_faces(dom, result.axis)
     with atomic_path(path, suffix=".vtu") as tmp:
         mesh = meshio.Mesh(
             points=pts,

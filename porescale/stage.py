@@ -89,3 +89,22 @@ def write_stage_vtk(result: StagePermeability, out_dir: str | Path, stage: int) 
     for axis, res in result.network.get("eq28", {}).items():
         paths.append(write_network_vtk(out_dir / f"network_{AXES[axis]}_{stage:04d}.vtu", res))
     return paths
+
+
+def write_stage_networks(result: StagePermeability, out_dir: str | Path, stage: int) -> list[Path]:
+    """Each percolating network experiment of a stage in OpenPNM's array names (:mod:`porescale.openpnm_io`).
+
+    One ``network_{model}_{axis}_{stage:04d}.npz`` per model and axis; load with
+    :func:`porescale.openpnm_io.load_openpnm`, hand to OpenPNM with ``to_openpnm``.
+    """
+    from porescale.openpnm_io import save_openpnm, to_openpnm_dict
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for model, by_axis in result.network.items():
+        for axis, res in by_axis.items():
+            if res.percolates:
+                paths.append(save_openpnm(out_dir / f"network_{model}_{AXES[axis]}_{stage:04d}.npz",
+                                          to_openpnm_dict(res)))
+    return paths
