@@ -4,10 +4,16 @@ Each config runs :func:`chemcompact.pipeline.run_study` in its own folder
 (``<out>/<config stem>``), so a sweep is as resumable as a single study. The
 merged table (``<out>/sweep.csv``) has one row per stage of every study, with
 the study name in the first column.
+
+Every study runs in a Dask worker thread, never the main thread (gmsh is initialised
+non-interruptibly for that, porescale/poremesh.py), and one at a time per worker process: for
+studies in parallel on one machine, start workers as ``dask worker ADDRESS --nworkers N
+--nthreads 1`` (the default LocalCluster does this).
 """
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 from chemcompact.errors import require
@@ -15,12 +21,20 @@ from chemcompact.results import read_csv, stage_columns
 from chemcompact.atomic import write_text
 
 
+# One study at a time per worker process: gmsh is one global session per process and Numba's
+# parallel kernels must not be entered from two threads at once, so a worker with several
+# threads (``dask worker`` starts one per core) runs its studies one after another.
+_STUDY_LOCK = threading.Lock()
+
+
 def _run_one(config_path: str, out_dir: str) -> str:
+    """Run one study in a Dask worker (a worker thread, not the main one); return its results.csv."""
     from chemcompact.config import load_config
     from chemcompact.pipeline import run_study
 
     cfg = load_config(config_path)
-    return str(run_study(cfg, out_dir, log=lambda *a, **k: None).results)
+    with _STUDY_LOCK:
+        return str(run_study(cfg, out_dir, log=lambda *a, **k: None).results)
 
 
 def run_sweep(configs: list[Path], out: Path, scheduler: str | None = None, n_workers: int = 2,

@@ -408,7 +408,9 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         side_axes = [] if periodic else [a for a in range(dim) if a != axis]
     stats = dict(n_grains=int(len(r)), n_snapped=int(n_snapped), resolution=float(resolution), h0=h0 * s)
 
-    gmsh.initialize(["", "-nt", "1"], readConfigFiles=False)
+    # interruptible=False: gmsh would set SIGINT to SIG_DFL (kill without a word, never restored) and
+    # fail outside the main thread (Dask workers); Python's handler stays, Ctrl-C raises on return.
+    gmsh.initialize(["", "-nt", "1"], readConfigFiles=False, interruptible=False)
     try:
         gmsh.option.setNumber("General.Terminal", 1 if verbose else 0)
         gmsh.option.setNumber("General.Verbosity", 2 if verbose else 0)

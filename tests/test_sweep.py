@@ -1,16 +1,33 @@
-"""`chemcompact sweep` over a 2-worker Dask LocalCluster merges the studies' stage tables."""
+"""`chemcompact sweep` runs real studies (Stokes on) in Dask worker threads and merges their tables.
+
+Run the way users run it: the CLI in its own process, once against a ``dask scheduler`` and a
+``dask worker`` started as separate processes on 127.0.0.1, once through the default
+LocalCluster. Dask runs every task outside the main thread, where gmsh used to fail
+(``signal only works in main thread``). Each study: 40 disks, one stage, coarse Stokes mesh.
+"""
 
 import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
-from chemcompact.cli import main
+import pytest
+
 from chemcompact.results import read_csv
+
+ROOT = Path(__file__).resolve().parents[1]
 
 CFG = """
 [pack]
 dim = 2
-n_grains = 25
+n_grains = 40
 porosity = 0.2
-seed = {seed}
+seed = 1
 [loading]
 stress_MPa = 30.0
 temperature_C = {temp}
@@ -19,30 +36,143 @@ t_end_years = 0.02
 n_stages = 1
 t_first_s = 1.0e5
 [permeability]
-stokes = false
+stokes = true
+stokes_resolution = 1.5
 [output]
 vtk = false
 plots = false
 """
 
+STUDIES = (("cool", 150.0), ("hot", 300.0))
 
-def test_sweep_on_two_worker_local_cluster_merges_tables(tmp_path):
-    configs = []
-    for name, seed, temp in (("cool", 1, 150.0), ("hot", 1, 300.0)):
+
+def _env():
+    """The test's own checkout first on the path of every process it starts."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return env
+
+
+def _configs(tmp_path):
+    paths = []
+    for name, temp in STUDIES:
         p = tmp_path / f"{name}.toml"
-        p.write_text(CFG.format(seed=seed, temp=temp))
-        configs.append(str(p))
-    out = tmp_path / "sweep"
-    assert main(["sweep", *configs, "--out", str(out), "--workers", "2", "--quiet"]) == 0
+        p.write_text(CFG.format(temp=temp))
+        paths.append(str(p))
+    return paths
+
+
+def _sweep(args, timeout=150):
+    run = subprocess.run([sys.executable, "-m", "chemcompact.cli", "sweep", *args, "--quiet"], cwd=ROOT,
+                         env=_env(), capture_output=True, text=True, timeout=timeout)
+    assert run.returncode == 0, run.stdout + run.stderr
+
+
+def _check_merged(out):
+    """One merged row per stage of each study, the studies' own values, finite Stokes k, and the
+    hotter study compacting more over the same time (Arrhenius rates, lower sigma_c)."""
     with open(out / "sweep.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert {r["study"] for r in rows} == {"cool", "hot"}
-    for name in ("cool", "hot"):
+    assert {r["study"] for r in rows} == {n for n, _ in STUDIES}
+    loss = {}
+    for name, _ in STUDIES:
         own = read_csv(out / name / "results.csv")
         mine = [r for r in rows if r["study"] == name]
-        assert len(mine) == len(own) >= 2
-        assert [float(r["porosity"]) for r in mine] == [r["porosity"] for r in own]
-    # same pack, hotter -> more porosity lost over the same time (Arrhenius rates, lower sigma_c)
-    final = {n: float([r for r in rows if r["study"] == n][-1]["porosity"]) for n in ("cool", "hot")}
-    first = {n: float([r for r in rows if r["study"] == n][0]["porosity"]) for n in ("cool", "hot")}
-    assert first["hot"] - final["hot"] > first["cool"] - final["cool"] > 0
+        assert len(mine) == len(own) == 2  # stage 0 and one compaction stage
+        for col in ("porosity", "k_stokes_x_m2", "k_stokes_y_m2", "k_eq28_x_m2"):
+            assert [float(r[col]) for r in mine] == [row[col] for row in own]
+        for r in mine:
+            for col in ("k_stokes_x_m2", "k_stokes_y_m2"):
+                k = float(r[col])
+                assert math.isfinite(k) and 1e-16 < k < 1e-8, (name, col, k)
+        loss[name] = float(mine[0]["porosity"]) - float(mine[-1]["porosity"])
+    assert loss["hot"] > loss["cool"] > 0
+
+
+def _start(cmd, log):
+    return subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def _stop(proc):
+    """SIGTERM the process group (a nanny and its worker), SIGKILL what is left after 10 s."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+
+
+@pytest.fixture
+def dask_scheduler(tmp_path):
+    """A `dask scheduler` and one `dask worker` (nanny, two threads, as `dask worker` gives on two
+    cores), separate processes listening on 127.0.0.1 only; stopped even when the test fails."""
+    sched_file = tmp_path / "scheduler.json"
+    procs = []
+    logs = [open(tmp_path / "scheduler.log", "w"), open(tmp_path / "worker.log", "w")]
+    try:
+        procs.append(_start([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                             "--no-dashboard", "--scheduler-file", str(sched_file)], logs[0]))
+        deadline = time.monotonic() + 60
+        while not sched_file.exists():
+            assert procs[0].poll() is None, (tmp_path / "scheduler.log").read_text()
+            assert time.monotonic() < deadline, "dask scheduler did not start in 60 s"
+            time.sleep(0.2)
+        time.sleep(0.2)  # the file is written in one go, but give the writer a moment
+        address = json.loads(sched_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        procs.append(_start([sys.executable, "-m", "dask", "worker", address, "--host", "127.0.0.1",
+                             "--nthreads", "2", "--no-dashboard", "--death-timeout", "30"], logs[1]))
+        from distributed import Client
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(1, timeout=60)
+        yield address
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+        for f in logs:
+            f.close()
+
+
+def test_sweep_with_stokes_on_a_separate_scheduler_and_worker(tmp_path, dask_scheduler):
+    out = tmp_path / "sweep"
+    _sweep([*_configs(tmp_path), "--out", str(out), "--scheduler", dask_scheduler])
+    _check_merged(out)
+
+
+def test_sweep_with_stokes_on_the_default_local_cluster(tmp_path):
+    out = tmp_path / "sweep"
+    _sweep([*_configs(tmp_path), "--out", str(out), "--workers", "2"])
+    _check_merged(out)
+
+
+def test_pore_mesh_in_a_worker_thread_keeps_pythons_sigint_handler():
+    """gmsh, initialised non-interruptibly, meshes outside the main thread and leaves Python's
+    SIGINT handler in place in the main thread (so Ctrl-C raises KeyboardInterrupt there)."""
+    import threading
+
+    import numpy as np
+
+    from porescale.poremesh import build_pore_mesh
+
+    centers = np.array([[1.0, 1.0], [3.0, 1.2], [1.1, 3.0], [3.0, 3.1]]) * 1e-4
+    radii = np.full(4, 0.8e-4)
+    lo, hi = np.zeros(2), np.full(2, 4e-4)
+    handler = signal.getsignal(signal.SIGINT)
+    meshes, errors = [], []
+
+    def mesh():
+        try:
+            meshes.append(build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=2.0))
+        except Exception as exc:  # reported below, in the test's own thread
+            errors.append(exc)
+
+    t = threading.Thread(target=mesh)
+    t.start()
+    t.join(timeout=60)
+    assert not errors, errors
+    main = build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=2.0)
+    assert signal.getsignal(signal.SIGINT) is handler is signal.default_int_handler
+    assert len(meshes) == 1 and meshes[0].points.shape == main.points.shape and main.points.shape[1] > 0
