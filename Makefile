@@ -1,19 +1,23 @@
 # Two entry points for a fresh Debian machine (see README):
 #   make demo   -- set up, then run the main job on a small default case
 #   make test   -- set up, then run the test suite
+#   make lock   -- re-resolve requirements.lock from pyproject.toml's ranges (throwaway venv)
 # Both are idempotent: system packages and the virtual environment are
-# installed only when missing or when pyproject.toml changed.
+# installed only when missing or when pyproject.toml or the lock changed.
+# The environment is the lock's exact versions; `make setup LOCK=` (or `make test LOCK=`)
+# installs the newest versions pyproject.toml allows instead.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed
+LOCK   ?= requirements.lock
+STAMP  := $(VENV)/.installed$(if $(LOCK),-lock,-latest)
 NUMBA_STAMP := $(VENV)/.numba-cache-stamp
 # Shared libraries that the gmsh and VTK wheels load (off-screen EGL rendering for pyvista).
 SYSPKGS := libglu1-mesa libgl1 libxcursor1 libxft2 libxinerama1 libgomp1 libegl1 libegl-mesa0 libgl1-mesa-dri
 export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export MPLBACKEND := Agg
 
-.PHONY: setup sysdeps demo test bench clean
+.PHONY: setup sysdeps lock demo test bench clean
 
 setup: sysdeps $(STAMP) $(NUMBA_STAMP)
 
@@ -35,11 +39,29 @@ sysdeps:
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-venv; }
 
-$(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
+# A fresh venv each time (--clear), so that nothing outside the lock is left over. With a lock:
+# its pins (pip, setuptools and wheel included), then the project itself, editable, without
+# dependencies and built with the locked setuptools.
+$(STAMP): pyproject.toml $(LOCK)
+	$(PYTHON) -m venv --clear $(VENV)
+ifneq ($(LOCK),)
+	$(BIN)/pip install -q -r $(LOCK)
+	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
+else
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test,dev]'
+endif
+	$(BIN)/pip check
 	touch $(STAMP)
+
+# Re-resolve the lock: the newest versions pyproject.toml's ranges allow (extras test + dev) in a
+# throwaway venv, written with exact versions and platform markers by .ci/lock.py.
+lock: sysdeps
+	@tmp=$$(mktemp -d) && trap 'rm -rf "$$tmp"' EXIT && \
+	$(PYTHON) -m venv "$$tmp/venv" && \
+	"$$tmp/venv/bin/pip" install -q --upgrade pip setuptools wheel && \
+	"$$tmp/venv/bin/pip" install -q '.[test,dev]' && \
+	"$$tmp/venv/bin/python" .ci/lock.py --root . --out $(or $(LOCK),requirements.lock)
 
 demo: setup
 	$(BIN)/python workflows/demo.py --out outputs/demo
