@@ -47,6 +47,7 @@ $(STAMP): pyproject.toml $(LOCK)
 ifneq ($(LOCK),)
 	$(BIN)/pip install -q -r $(LOCK)
 	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
+	$(BIN)/python .ci/lock.py --check $(LOCK)
 else
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test,dev]'

@@ -109,8 +109,8 @@ def resolve(root: Path) -> tuple[dict[str, md.Distribution], dict[str, set[froze
         req, chain, parent = todo.pop()
         name = canonicalize_name(req.name)
         if name not in dists:
-            raise SystemExit(f"lock: {req} (needed by {parent}) is not installed: run in a venv with "
-                             "`pip install '.[test,dev]'` done")
+            raise SystemExit(f"lock: {req} (needed by {parent}) is not installed here: check a venv made by "
+                             "`make setup`, or write the lock in one with only `pip install '.[test,dev]'` done")
         if not req.specifier.contains(dists[name].version, prereleases=True):
             raise SystemExit(f"lock: {name} {dists[name].version} does not satisfy {req} (needed by {parent})")
         key = (name, frozenset(req.extras), chain)
@@ -152,21 +152,43 @@ def marker_of(chains: set[frozenset[str]]) -> str | None:
     return ors[0] if len(ors) == 1 else " or ".join(f"({o})" for o in ors)
 
 
+def check(lock: str, dists: dict[str, md.Distribution], chains: dict[str, set[frozenset[str]]]) -> None:
+    """Exit with a one-line error unless the installed versions are the lock's pins for this platform."""
+    want = {}
+    for line in Path(lock).read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            req = Requirement(line)
+            if req.marker is None or req.marker.evaluate():
+                want[canonicalize_name(req.name)] = str(next(iter(req.specifier)).version)
+    have = {n: dists[n].version for n in chains}
+    diff = sorted(f"{n}: lock {want.get(n, '-')}, installed {have.get(n, '-')}"
+                  for n in set(want) | set(have) if want.get(n) != have.get(n))
+    if diff:
+        raise SystemExit(f"lock: this environment is not {lock} ({'; '.join(diff)}): run `make setup`, "
+                         "or `make lock` if pyproject.toml changed")
+    print(f"{lock}: {Path(lock).read_text().splitlines()[0].split()[-1]} installed exactly ({len(want)} pins)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default=".", help="project root (holds pyproject.toml)")
     ap.add_argument("--out", default="requirements.lock")
+    ap.add_argument("--check", metavar="LOCK", help="only check that this environment is LOCK, exactly, "
+                    "and meets every requirement of pyproject.toml (extras included)")
     args = ap.parse_args()
     root = Path(args.root)
     dists, chains, skipped = resolve(root)
+    extra = sorted(set(dists) - set(chains) - {canonicalize_name(PROJECT)})
+    if extra:
+        raise SystemExit(f"lock: installed but not required by the project: {', '.join(extra)}: "
+                         "use a fresh venv")
+    if args.check:
+        check(args.check, dists, chains)
+        return
     pins = []
     for name in sorted(chains):
         m = marker_of(chains[name])
         pins.append(f"{name}=={dists[name].version}" + (f" ; {m}" if m else ""))
-    extra = sorted(set(dists) - set(chains) - {canonicalize_name(PROJECT)})
-    if extra:
-        raise SystemExit(f"lock: installed but not required by the project: {', '.join(extra)}: "
-                         "resolve in a fresh venv")
     body = "\n".join(pins) + "\n"
     digest = hashlib.sha256(body.encode()).hexdigest()[:8]
     py = f"{sys.version_info.major}.{sys.version_info.minor}"

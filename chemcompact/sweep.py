@@ -16,10 +16,9 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
+from chemcompact.atomic import write_text
 from chemcompact.errors import require
 from chemcompact.results import read_csv, stage_columns
-from chemcompact.atomic import write_text
-
 
 # One study at a time per worker process: gmsh is one global session per process and Numba's
 # parallel kernels must not be entered from two threads at once, so a worker with several
@@ -40,8 +39,9 @@ def _run_one(config_path: str, out_dir: str) -> str:
 def run_sweep(configs: list[Path], out: Path, scheduler: str | None = None, n_workers: int = 2,
               threads_per_worker: int = 1, log=print) -> Path:
     """Run every config (a LocalCluster by default, or the Dask scheduler at ``scheduler``)."""
-    from chemcompact.config import load_config
     from distributed import Client, LocalCluster
+
+    from chemcompact.config import load_config
 
     require(len(configs) > 0, "sweep got no configs: give one or more study TOML files")
     names = [Path(c).stem for c in configs]

@@ -6,6 +6,7 @@ LocalCluster. Dask runs every task outside the main thread, where gmsh used to f
 (``signal only works in main thread``). Each study: 40 disks, one stage, coarse Stokes mesh.
 """
 
+import contextlib
 import csv
 import json
 import math
@@ -64,7 +65,7 @@ def _configs(tmp_path):
 
 def _sweep(args, timeout=150):
     run = subprocess.run([sys.executable, "-m", "chemcompact.cli", "sweep", *args, "--quiet"], cwd=ROOT,
-                         env=_env(), capture_output=True, text=True, timeout=timeout)
+                         env=_env(), capture_output=True, text=True, timeout=timeout, check=False)
     assert run.returncode == 0, run.stdout + run.stderr
 
 
@@ -111,8 +112,9 @@ def dask_scheduler(tmp_path):
     cores), separate processes listening on 127.0.0.1 only; stopped even when the test fails."""
     sched_file = tmp_path / "scheduler.json"
     procs = []
-    logs = [open(tmp_path / "scheduler.log", "w"), open(tmp_path / "worker.log", "w")]
-    try:
+    with contextlib.ExitStack() as stack:
+        logs = [stack.enter_context(open(tmp_path / f"{n}.log", "w")) for n in ("scheduler", "worker")]
+        stack.callback(lambda: [_stop(p) for p in reversed(procs)])
         procs.append(_start([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
                              "--no-dashboard", "--scheduler-file", str(sched_file)], logs[0]))
         deadline = time.monotonic() + 60
@@ -129,11 +131,6 @@ def dask_scheduler(tmp_path):
         with Client(address, timeout=30) as client:
             client.wait_for_workers(1, timeout=60)
         yield address
-    finally:
-        for p in reversed(procs):
-            _stop(p)
-        for f in logs:
-            f.close()
 
 
 def test_sweep_with_stokes_on_a_separate_scheduler_and_worker(tmp_path, dask_scheduler):
@@ -151,7 +148,7 @@ def test_sweep_with_stokes_on_the_default_local_cluster(tmp_path):
 def test_pore_mesh_in_a_worker_thread_keeps_pythons_sigint_handler():
     """gmsh, initialised non-interruptibly, meshes outside the main thread and leaves Python's
     SIGINT handler in place in the main thread (so Ctrl-C raises KeyboardInterrupt there)."""
-    import threading
+    from concurrent.futures import ThreadPoolExecutor
 
     import numpy as np
 
@@ -161,18 +158,8 @@ def test_pore_mesh_in_a_worker_thread_keeps_pythons_sigint_handler():
     radii = np.full(4, 0.8e-4)
     lo, hi = np.zeros(2), np.full(2, 4e-4)
     handler = signal.getsignal(signal.SIGINT)
-    meshes, errors = [], []
-
-    def mesh():
-        try:
-            meshes.append(build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=2.0))
-        except Exception as exc:  # reported below, in the test's own thread
-            errors.append(exc)
-
-    t = threading.Thread(target=mesh)
-    t.start()
-    t.join(timeout=60)
-    assert not errors, errors
+    with ThreadPoolExecutor(1) as pool:  # .result() re-raises a failure here, in the main thread
+        in_thread = pool.submit(build_pore_mesh, centers, radii, lo, hi, axis=0, resolution=2.0).result(timeout=60)
     main = build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=2.0)
     assert signal.getsignal(signal.SIGINT) is handler is signal.default_int_handler
-    assert len(meshes) == 1 and meshes[0].points.shape == main.points.shape and main.points.shape[1] > 0
+    assert in_thread.points.shape == main.points.shape and main.points.shape[1] > 0
