@@ -109,10 +109,11 @@ def resolve(root: Path) -> tuple[dict[str, md.Distribution], dict[str, set[froze
         req, chain, parent = todo.pop()
         name = canonicalize_name(req.name)
         if name not in dists:
-            raise SystemExit(f"lock: {req} (needed by {parent}) is not installed here: check a venv made by "
-                             "`make setup`, or write the lock in one with only `pip install '.[test,dev]'` done")
+            raise SystemExit(f"lock: {req} (needed by {parent}) is not installed here: if pyproject.toml gained "
+                             "it, run `make lock`; a lock is written in a venv with `pip install '.[test,dev]'` done")
         if not req.specifier.contains(dists[name].version, prereleases=True):
-            raise SystemExit(f"lock: {name} {dists[name].version} does not satisfy {req} (needed by {parent})")
+            raise SystemExit(f"lock: {name} {dists[name].version} does not satisfy {req} (needed by {parent}): "
+                             "run `make lock`")
         key = (name, frozenset(req.extras), chain)
         if key in seen:
             continue
