@@ -1,15 +1,16 @@
 """The ``chemcompact`` command line.
 
-::
-
     chemcompact run CONFIG [--out DIR]          whole study (resumable: rerun to continue)
     chemcompact pack CONFIG [--out DIR]         only generate the pack
     chemcompact compact CONFIG [--out DIR]      pack, mechanical loading and chemical compaction
     chemcompact permeability SNAPSHOT [...]     network + Stokes permeability of one stage snapshot
     chemcompact plot DIR                        figures from a study folder
     chemcompact sweep CONFIG... [--scheduler ADDRESS]   many studies over Dask, one merged table
+    chemcompact keys [--dim 2|3] [--markdown]   every config key: unit, default, allowed range, meaning
 
-Errors in the input print one line (``error: ...``) and exit with status 2.
+Errors in the input print one line (error: ...) and exit with status 2.
+A study folder records what made it (provenance.json, resolved_config.toml);
+Ctrl-C stops with exit status 130, and rerunning the same command resumes.
 """
 
 from __future__ import annotations
@@ -21,64 +22,119 @@ from pathlib import Path
 
 from chemcompact.errors import ChemcompactError
 
+_BAR = None   # the progress bar on screen, cleared before any message and on interrupt
+
 
 def _out_dir(args) -> Path:
-    return Path(args.out) if args.out else Path("outputs") / Path(args.config).stem
+    from chemcompact.pipeline import check_out_dir
+
+    return check_out_dir(Path(args.out) if args.out else Path("outputs") / Path(args.config).stem)
+
+
+def _progress(args, label: str):
+    global _BAR
+    from chemcompact.progress import Progress
+
+    _BAR = Progress(label, quiet=args.quiet)
+    return _BAR
 
 
 def _logger(args):
     if args.quiet:
         return lambda *a, **k: None
-    return lambda msg: print(msg, file=sys.stderr)
+
+    def log(msg):
+        if _BAR is not None:
+            _BAR.clear()
+        print(msg, file=sys.stderr, flush=True)
+
+    return log
+
+
+def _study_config(args):
+    """The config of a run/pack/compact command, with the command-line overrides applied and reported."""
+    from chemcompact.config import load_config, with_overrides
+
+    cfg = load_config(args.config)
+    over = {}
+    if getattr(args, "no_stokes", False):
+        over["stokes"] = False
+    if getattr(args, "stokes_resolution", None) is not None:
+        over["stokes"] = True
+        over["stokes_resolution"] = float(args.stokes_resolution)
+    if getattr(args, "stokes_stages", None) is not None:
+        over["stokes"] = True
+        over["stokes_stages"] = _stage_list(args.stokes_stages)
+    if over.get("stokes") is False and len(over) > 1:
+        from chemcompact.errors import InputError
+
+        raise InputError("--no-stokes contradicts --stokes-resolution/--stokes-stages: give one or the other")
+    if over:
+        cfg, lines = with_overrides(cfg, {"permeability": over})
+        for line in lines:
+            _logger(args)(f"override: {line}")
+    return cfg
+
+
+def _stage_list(text: str) -> list[int]:
+    from chemcompact.errors import InputError
+
+    try:
+        out = [int(x) for x in text.replace(" ", "").split(",") if x]
+    except ValueError:
+        raise InputError(f"--stokes-stages {text!r} is not a list of stage numbers: give e.g. --stokes-stages 0,4") from None
+    if not out or min(out) < 0:
+        raise InputError(f"--stokes-stages {text!r} is not a list of stage numbers >= 0: give e.g. --stokes-stages 0,4")
+    return out
 
 
 def cmd_run(args) -> int:
-    from chemcompact.config import load_config
     from chemcompact.pipeline import run_study
-    from chemcompact.progress import Progress
 
-    cfg = load_config(args.config)
-    paths = run_study(cfg, _out_dir(args), log=_logger(args), progress=Progress("compaction", quiet=args.quiet))
+    cfg = _study_config(args)
+    paths = run_study(cfg, _out_dir(args), log=_logger(args), progress=_progress(args, "compaction"))
     print(paths.results)
     return 0
 
 
 def cmd_pack(args) -> int:
-    from chemcompact.config import load_config
-    from chemcompact.pipeline import Paths, make_pack
+    from chemcompact.pipeline import Paths, claim_folder, make_pack
 
-    cfg = load_config(args.config)
+    cfg = _study_config(args)
     paths = Paths(_out_dir(args))
+    claim_folder(cfg, paths)
     make_pack(cfg, paths, log=_logger(args))
     print(paths.pack)
     return 0
 
 
 def cmd_compact(args) -> int:
-    from chemcompact.config import load_config
-    from chemcompact.pipeline import Paths, check_study, load_mechanically, make_pack, run_compaction
-    from chemcompact.progress import Progress
+    from chemcompact.pipeline import Paths, check_study, claim_folder, load_mechanically, make_pack, run_compaction
 
-    cfg = load_config(args.config)
+    cfg = _study_config(args)
     check_study(cfg)
     paths = Paths(_out_dir(args))
+    claim_folder(cfg, paths)
     log = _logger(args)
     pack = make_pack(cfg, paths, log)
     sim = None if paths.compaction_done.exists() else load_mechanically(cfg, pack, paths, log)
-    run_compaction(cfg, sim, paths, log, Progress("compaction", quiet=args.quiet))
+    run_compaction(cfg, sim, paths, log, _progress(args, "compaction"))
     print(paths.runlog)
     return 0
 
 
 def cmd_permeability(args) -> int:
     from porescale.snapshot import read_snapshot
-    from porescale.stage import StageSettings, stage_permeability, write_stage_vtk
+    from porescale.stage import StageSettings, write_stage_vtk
+
+    from chemcompact.pipeline import python_sigint_during_gmsh, stage_row
 
     snap = read_snapshot(args.snapshot)
     if args.hydraulic_factor is not None:
         snap.hydraulic_factor = args.hydraulic_factor
-    sp = stage_permeability(snap, StageSettings(stokes=not args.no_stokes, stokes_resolution=args.resolution,
-                                                converge=args.converge))
+    settings = StageSettings(stokes=not args.no_stokes, stokes_resolution=args.resolution, converge=args.converge)
+    with python_sigint_during_gmsh():
+        sp = stage_row(snap, settings, not args.no_stokes, _logger(args), {})
     if args.vtk:
         write_stage_vtk(sp, args.vtk, snap.stage)
     for m in sp.messages:
@@ -93,7 +149,7 @@ def cmd_plot(args) -> int:
 
     paths = Paths(args.dir)
     cfg = load_config(args.config) if args.config else _config_of(paths)
-    for p in make_plots(cfg, paths):
+    for p in make_plots(cfg, paths, log=_logger(args)):
         print(p)
     return 0
 
@@ -102,7 +158,8 @@ def _config_of(paths):
     from chemcompact.config import load_config
     from chemcompact.errors import require
 
-    cfg_file = paths.root / "config.toml"
+    require(paths.root.is_dir(), f"{paths.root} is not a study folder: give the --out folder of a run")
+    cfg_file = paths.resolved_config if paths.resolved_config.exists() else paths.config
     require(cfg_file.exists(), f"{paths.root} has no config.toml: give --config CONFIG")
     return load_config(cfg_file)
 
@@ -116,18 +173,34 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_keys(args) -> int:
+    from chemcompact.config import keys_markdown, keys_text
+
+    print(keys_markdown() if args.markdown else keys_text(args.dim))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from chemcompact import __version__
+
     parser = argparse.ArgumentParser(prog="chemcompact", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"chemcompact {__version__}")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     common.add_argument("-v", "--verbose", action="store_true", help="more diagnostics")
     sub = parser.add_subparsers(dest="command")
     for name, fn, helptext in (("run", cmd_run, "run a whole study"), ("pack", cmd_pack, "generate the pack"),
                                ("compact", cmd_compact, "pack, load and compact chemically")):
-        p = sub.add_parser(name, parents=[common], help=helptext)
+        p = sub.add_parser(name, parents=[common], help=helptext, description=helptext)
         p.add_argument("config", help="study TOML file")
         p.add_argument("--out", help="output folder (default outputs/<config name>)")
+        if name == "run":
+            p.add_argument("--no-stokes", action="store_true", help="network permeability only ([permeability] stokes = false)")
+            p.add_argument("--stokes-resolution", type=float, metavar="R",
+                           help="Stokes elements per median grain radius ([permeability] stokes_resolution)")
+            p.add_argument("--stokes-stages", metavar="LIST",
+                           help="Stokes only at these stages, e.g. 0,4 ([permeability] stokes_stages)")
         p.set_defaults(func=fn)
     p = sub.add_parser("permeability", parents=[common], help="permeability of one stage snapshot")
     p.add_argument("snapshot")
@@ -139,7 +212,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_permeability)
     p = sub.add_parser("plot", parents=[common], help="figures of a study folder")
     p.add_argument("dir")
-    p.add_argument("--config", help="study TOML (default DIR/config.toml)")
+    p.add_argument("--config", help="study TOML (default DIR/resolved_config.toml, else DIR/config.toml)")
     p.set_defaults(func=cmd_plot)
     p = sub.add_parser("sweep", parents=[common], help="many studies over Dask")
     p.add_argument("configs", nargs="+")
@@ -147,22 +220,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (default: a LocalCluster)")
     p.add_argument("--workers", type=int, default=2, help="LocalCluster workers")
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("keys", help="list every config key with unit, default, allowed range and meaning")
+    p.add_argument("--dim", type=int, choices=(2, 3), help="defaults and ranges of a 2-D or 3-D study")
+    p.add_argument("--markdown", action="store_true", help="as the README's Markdown table")
+    p.set_defaults(func=cmd_keys)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    global _BAR
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
+    _BAR = None
     try:
         return args.func(args)
     except ChemcompactError as exc:
+        if _BAR is not None:
+            _BAR.clear()
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted: rerun the same command to resume", file=sys.stderr)
+        if _BAR is not None:
+            _BAR.clear()
+        print("\ninterrupted: rerun the same command to resume", file=sys.stderr)
         return 130
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact.config import SECONDS_PER_YEAR, validate
+from chemcompact.config import SECONDS_PER_YEAR, drop_unused, validate
 from chemcompact.results import column, read_csv
 
 
@@ -63,8 +63,11 @@ def run_variants(variants: dict[str, dict], out_root: str | Path, log=print) -> 
     outcomes = {}
     for label, raw in variants.items():
         folder = out_root / label
+        raw, dropped = drop_unused(raw)    # a variant merged into the base leaves keys its options ignore
         cfg = validate(raw, f"{label}")
         log(f"--- {label}")
+        for why in dropped:
+            log(f"{label}: dropped from the base config: {why}")
         paths = run_study(cfg, folder, log=log)
         outcomes[label] = Outcome(label, folder, read_csv(paths.runlog) if paths.runlog.exists() else [],
                                   read_csv(paths.results) if paths.results.exists() else [],

@@ -24,9 +24,9 @@ METHOD_LABEL = {"eq28": "network (Eq. 28)", "hr": "network (hydraulic radius)", 
 AXIS_STYLE = {"x": "-", "y": "--", "z": ":"}
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, path: Path, extra=()) -> Path:
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png", bbox_extra_artists=list(extra) or None)
     plt.close(fig)
     return path
 
@@ -35,21 +35,34 @@ def _years(t):
     return np.asarray(t) / SECONDS_PER_YEAR
 
 
-def plot_runlog(rows: list[dict], out_dir: str | Path, label: str = "") -> list[Path]:
-    """Porosity vs time, strain vs time, and strain rate vs volumetric strain (paper Fig. 9, 12, 14)."""
+def _mark_arrest(ax, t_arrest_s) -> None:
+    if t_arrest_s is not None and np.isfinite(t_arrest_s) and t_arrest_s > 0:
+        ty = float(_years(t_arrest_s))
+        ax.axvline(ty, color="0.3", ls=":", lw=1.2, label=f"arrest ({ty:.3g} years)")
+
+
+def plot_runlog(rows: list[dict], out_dir: str | Path, label: str = "", t_arrest: float | None = None) -> list[Path]:
+    """Porosity vs time, strain vs time, and strain rate vs volumetric strain (paper Fig. 9, 12, 14).
+
+    ``t_arrest`` [s]: the arrest time, marked as a dotted vertical line.
+    """
     out_dir = Path(out_dir)
     t = _years(column(rows, "time_s"))
     keep = t > 0
     paths = []
     fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.semilogx(t[keep], column(rows, "porosity")[keep], label=label or None)
+    ax.semilogx(t[keep], column(rows, "porosity")[keep], label=label or "porosity")
+    _mark_arrest(ax, t_arrest)
     ax.set(xlabel="time [years]", ylabel="porosity [-]", title="Porosity evolution")
+    if t_arrest is not None or label:
+        ax.legend(fontsize=8)
     paths.append(_save(fig, out_dir / "porosity_vs_time.png"))
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.semilogx(t[keep], column(rows, "strain_axial")[keep], label="axial")
-    ax.semilogx(t[keep], column(rows, "strain_vol")[keep], label="volumetric")
+    ax.semilogx(t[keep], column(rows, "strain_vol")[keep], "--", label="volumetric")
+    _mark_arrest(ax, t_arrest)
     ax.set(xlabel="time [years]", ylabel="strain [-]", title="Compaction strain")
-    ax.legend()
+    ax.legend(fontsize=8, handlelength=3)
     paths.append(_save(fig, out_dir / "strain_vs_time.png"))
     fig, ax = plt.subplots(figsize=(5, 3.5))
     rate, ev = column(rows, "strain_rate_vol_per_s"), column(rows, "strain_vol")
@@ -60,39 +73,92 @@ def plot_runlog(rows: list[dict], out_dir: str | Path, label: str = "") -> list[
     return paths
 
 
-def plot_stages(rows: list[dict], out_dir: str | Path, dim: int) -> list[Path]:
-    """Permeability vs time and vs porosity for each method and direction (paper Fig. 11, 14, 16)."""
+METHOD_COLOR = {"eq28": "C0", "hr": "C1", "stokes": "C2"}
+
+
+def plot_stages(rows: list[dict], out_dir: str | Path, dim: int, t_arrest: float | None = None,
+                skipped: list | None = None) -> list[Path]:
+    """Permeability vs time and vs porosity for each method and direction (paper Fig. 11, 14, 16).
+
+    Colour = method, line style = flow axis; the two legends (outside the axes, so they cover no
+    curve) show both. ``skipped`` (a list) receives one line per method without values and why.
+    """
+    from matplotlib.lines import Line2D
+
     out_dir = Path(out_dir)
     t, phi = _years(column(rows, "time_s")), column(rows, "porosity")
     paths = []
+    shown = set()
     for xname, x, fname, logx in (("time [years]", t, "permeability_vs_time.png", True),
                                   ("porosity [-]", phi, "permeability_vs_porosity.png", False)):
-        fig, ax = plt.subplots(figsize=(5.5, 4))
-        for m, color in zip(METHODS, ("C0", "C1", "C2")):
+        fig, ax = plt.subplots(figsize=(7.2, 4))
+        methods, axes = [], []
+        for m in METHODS:
             for a in AXES[:dim]:
                 k = column(rows, f"k_{m}_{a}_m2")
                 ok = np.isfinite(k) & (k > 0) & np.isfinite(x) & ((x > 0) if logx else True)
                 if ok.any():
-                    ax.plot(x[ok], k[ok], AXIS_STYLE[a], color=color, marker="o", ms=3, label=f"{METHOD_LABEL[m]} {a}")
+                    ax.plot(x[ok], k[ok], AXIS_STYLE[a], color=METHOD_COLOR[m], marker="o", ms=3, lw=1.4)
+                    methods.append(m) if m not in methods else None
+                    axes.append(a) if a not in axes else None
+                    shown.add(m)
         kav = column(rows, "k_avg_eq31_m2")
         ok = np.isfinite(kav) & (kav > 0) & ((x > 0) if logx else True)
         if ok.any():
-            ax.plot(x[ok], kav[ok], "k-.", label="average (Eq. 31)")
+            ax.plot(x[ok], kav[ok], "-.", color="0.2", lw=1.2)
+        if logx:
+            _mark_arrest(ax, t_arrest)
         ax.set_yscale("log")
         if logx:
             ax.set_xscale("log")
         ax.set(xlabel=xname, ylabel="permeability [m²]")
-        ax.legend(fontsize=7)
-        paths.append(_save(fig, out_dir / fname))
+        h1 = [Line2D([], [], color=METHOD_COLOR[m], marker="o", ms=4, lw=2) for m in methods]
+        l1 = [METHOD_LABEL[m] for m in methods]
+        if ok.any():
+            h1.append(Line2D([], [], color="0.2", ls="-.", lw=1.2))
+            l1.append("average (Eq. 31)")
+        if logx and t_arrest is not None and np.isfinite(t_arrest) and t_arrest > 0:
+            h1.append(Line2D([], [], color="0.3", ls=":", lw=1.2))
+            l1.append(f"arrest ({_years(t_arrest):.3g} years)")
+        if h1:
+            leg = ax.legend(h1, l1, title="method (colour)", fontsize=7, title_fontsize=7,
+                            loc="upper left", bbox_to_anchor=(1.02, 1.0))
+            ax.add_artist(leg)
+            lab = {"x": "x", "y": "y", "z": "z"}
+            if dim == 2:
+                lab["y"] = "y (loading)"
+            else:
+                lab["z"] = "z (loading)"
+            leg2 = ax.legend([Line2D([], [], color="k", ls=AXIS_STYLE[a], lw=1.4) for a in axes], [lab[a] for a in axes],
+                      title="flow axis (line)", fontsize=7, title_fontsize=7, handlelength=4,
+                      loc="lower left", bbox_to_anchor=(1.02, 0.0))
+        paths.append(_save(fig, out_dir / fname, extra=(leg, leg2) if h1 else ()))
+    if skipped is not None:
+        if np.any(t <= 0):
+            skipped.append("stage 0 (t = 0) in permeability_vs_time.png: t = 0 is not on a log time axis "
+                           "(it is in permeability_vs_porosity.png)")
+        why = {"stokes": "no Stokes values (stokes = false, or no percolating solve)",
+               "eq28": "no network values (network = false, or not percolating)",
+               "hr": "no hydraulic-radius network values (network = false, or not percolating)"}
+        skipped.extend(f"{METHOD_LABEL[m]} in the permeability plots: {why[m]}" for m in METHODS if m not in shown)
     return paths
 
 
-def plot_pack_stress(centers, radii, pairs, sigma_a, path: str | Path, lo=None, hi=None, title="") -> Path:
-    """Picture of a 2-D pack (or the mid-section of a 3-D one) with contacts coloured by contact stress σ_a."""
+def plot_pack_stress(centers, radii, pairs, sigma_a, path: str | Path, lo=None, hi=None, title="",
+                     vmax: float | None = None) -> Path:
+    """Picture of a 2-D pack (or the mid-section of a 3-D one) with contacts coloured by contact stress σ_a.
+
+    Lengths in mm; ``vmax`` [Pa] fixes the top of the σ_a colour scale (give the largest σ_a of all
+    stages so every stage's picture shares one scale).
+    """
+    from matplotlib.colors import Normalize
+
     centers, radii = np.asarray(centers, float), np.asarray(radii, float)
     pairs, sigma_a = np.asarray(pairs, int).reshape(-1, 2), np.asarray(sigma_a, float)
-    if centers.shape[1] == 3:  # section through the middle of the sample, normal to y
-        ymid = 0.5 * (centers[:, 1].min() + centers[:, 1].max())
+    dim = centers.shape[1]
+    section = ""
+    if dim == 3:  # section through the middle of the sample, normal to y
+        ymid = 0.5 * (centers[:, 1].min() + centers[:, 1].max()) if lo is None else 0.5 * (lo[1] + hi[1])
         h = np.abs(centers[:, 1] - ymid)
         cut = h < radii
         idx = np.flatnonzero(cut)
@@ -102,15 +168,22 @@ def plot_pack_stress(centers, radii, pairs, sigma_a, path: str | Path, lo=None, 
         pairs, sigma_a = remap[pairs[keep]], sigma_a[keep]
         radii = np.sqrt(radii[idx] ** 2 - h[idx] ** 2)
         centers = centers[idx][:, [0, 2]]
+        section = (f"mid-section y = {ymid * 1e3:.3g} mm ({len(idx)} grains cut; contacts between cut grains, "
+                   "drawn in the plane)")
+    mm = 1e3
     fig, ax = plt.subplots(figsize=(6, 6))
-    ax.add_collection(PatchCollection([Circle(c, r) for c, r in zip(centers, radii)],
+    ax.add_collection(PatchCollection([Circle(c * mm, r * mm) for c, r in zip(centers, radii)],
                                       facecolor="0.85", edgecolor="0.4", linewidth=0.3))
     if len(pairs):
-        segs = np.stack([centers[pairs[:, 0]], centers[pairs[:, 1]]], axis=1)
-        lc = LineCollection(segs, array=sigma_a / 1e6, cmap="inferno_r", linewidths=1.5)
+        segs = np.stack([centers[pairs[:, 0]], centers[pairs[:, 1]]], axis=1) * mm
+        top = (vmax if vmax is not None else float(np.max(sigma_a)) if len(sigma_a) else 1.0) / 1e6
+        lc = LineCollection(segs, array=sigma_a / 1e6, cmap="inferno_r", linewidths=1.5,
+                            norm=Normalize(0.0, max(top, 1e-12)))
         ax.add_collection(lc)
         fig.colorbar(lc, ax=ax, shrink=0.7, label="contact stress σ_a [MPa]")
     lo = centers.min(axis=0) - radii.max() if lo is None else np.asarray(lo)[[0, -1]]
     hi = centers.max(axis=0) + radii.max() if hi is None else np.asarray(hi)[[0, -1]]
-    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal", title=title, xlabel="x [m]", ylabel="axial [m]")
+    ax.set(xlim=(lo[0] * mm, hi[0] * mm), ylim=(lo[1] * mm, hi[1] * mm), aspect="equal",
+           xlabel="x [mm]", ylabel=f"{'z' if dim == 3 else 'y'} (loading axis) [mm]")
+    ax.set_title(title + (f"\n{section}" if section else ""), fontsize=9)
     return _save(fig, Path(path))

@@ -6,11 +6,13 @@ never lost. Columns are SI; the unit is in the column name.
 
 Stage table columns (one row per compaction stage)::
 
-    stage, time_s, porosity, strain_axial, strain_vol,
+    stage, time_s, arrested, time_nominal_s, porosity, strain_axial, strain_vol,
     k_<method>_<axis>_m2   for method in eq28, hr, stokes and axis in x, y, z
     k_avg_eq31_m2
 
-Missing values are written as ``nan``.
+``time_s`` is the time of the state the row describes; a stage after an arrest keeps the
+arrested state, so it has ``arrested = 1``, the arrest time in ``time_s`` and its nominal
+stage time in ``time_nominal_s``. Missing values are written as ``nan``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ METHODS = ("eq28", "hr", "stokes")
 
 
 def stage_columns(dim: int) -> list[str]:
-    cols = ["stage", "time_s", "porosity", "strain_axial", "strain_vol"]
+    cols = ["stage", "time_s", "arrested", "time_nominal_s", "porosity", "strain_axial", "strain_vol"]
     cols += [f"k_{m}_{a}_m2" for m in METHODS for a in AXES[:dim]]
     return cols + ["k_avg_eq31_m2"]
 

@@ -27,18 +27,42 @@ def test_linear_stiffness_reaches_the_material():
 @pytest.mark.parametrize("raw, match", [
     ({"pack": {"porosty": 0.2}}, r"unknown key \[pack\] porosty: did you mean 'porosity'"),
     ({"packs": {}}, r"unknown section \[packs\]"),
-    ({"pack": {"porosity": 1.2}}, r"porosity = 1.2 is above its maximum"),
-    ({"pack": {"porosity": 0.0}}, r"porosity = 0.0 is below its minimum"),
-    ({"pack": {"d_lo_um": -5.0}}, r"d_lo_um = -5.0 is below its minimum"),
-    ({"loading": {"stress_MPa": 0}}, r"stress_MPa = 0.0 is below"),
+    ({"pack": {"porosity": 1.2}}, r"porosity = 1.2 is above the allowed range 0 < x <= 0.25"),
+    ({"pack": {"porosity": 0.0}}, r"porosity = 0 is below the allowed range"),
+    ({"pack": {"d_lo_um": -5.0}}, r"d_lo_um = -5 µm is below the allowed range 1 <= x <= 10000 µm"),
+    ({"loading": {"stress_MPa": 0}}, r"stress_MPa = 0 MPa is below"),
     ({"loading": {"system": "half-open"}}, r"system = 'half-open' is not one of"),
     ({"loading": {"stress_MPa": "20"}}, r"wrong type"),
     ({"pack": {"d_lo_um": 300.0, "d_hi_um": 200.0}}, r"d_lo_um > d_hi_um"),
     ({"pack": {"distribution": "bimodal", "bimodal_volume_fractions": [0.5, 0.6]}}, r"do not sum to 1"),
     ({"mechanics": {"stiffness": "hertz"}}, r"stiffness = 'hertz' is not one of"),
-    ({"mechanics": {"normal_stiffness_N_per_m": 1e8}}, r"normal_stiffness_N_per_m needs stiffness = \"linear\""),
+    ({"mechanics": {"normal_stiffness_N_per_m": 1e8}},
+     r"normal_stiffness_N_per_m is unused with stiffness = \"deformability\" \(it needs stiffness = \"linear\"\)"),
     ({"mechanics": {"stiffness": "linear", "contact_modulus_GPa": 5.0}}, r"contact_modulus_GPa is unused"),
-    ({"mechanics": {"stiffness": "linear", "normal_stiffness_N_per_m": -1.0}}, r"normal_stiffness_N_per_m = -1.0 is below"),
+    ({"mechanics": {"stiffness": "linear", "normal_stiffness_N_per_m": -1.0}}, r"normal_stiffness_N_per_m = -1 N/m is below"),
+    # keys the chosen options ignore (issue 14: d_lo_um/d_hi_um were silently dropped with bimodal)
+    ({"pack": {"distribution": "bimodal", "d_lo_um": 160.0}},
+     r"\[pack\] d_lo_um is unused with distribution = \"bimodal\" \(it needs distribution = \"linear\" or \"gaussian\"\)"),
+    ({"pack": {"distribution": "uniform", "d_hi_um": 320.0}}, r"d_hi_um is unused with distribution = \"uniform\""),
+    ({"pack": {"bimodal_d_um": [100.0, 200.0]}}, r"bimodal_d_um is unused with distribution = \"gaussian\""),
+    ({"pack": {"dim": 3, "thickness_m": 0.5}}, r"thickness_m is unused with dim = 3"),
+    ({"pack": {"dim": 3, "shape": "cylinder", "n_grains": 100}}, r"n_grains is unused with shape = \"cylinder\""),
+    ({"pack": {"dim": 3}, "permeability": {"hydraulic_factor": 0.8}},
+     r"\[permeability\] hydraulic_factor is unused with \[pack\] dim = 3"),
+    ({"loading": {"system": "closed", "exchange_rate_per_s": 1e-4}}, r"exchange_rate_per_s is unused with system"),
+    ({"loading": {"pore_diffusivity_m2_per_s": 1e-9}}, r"pore_diffusivity_m2_per_s is unused with pore_fluid"),
+    ({"stages": {"spacing": "linear", "t_first_s": 10.0}}, r"t_first_s is unused with spacing = \"linear\""),
+    ({"permeability": {"stokes": False, "stokes_resolution": 2.0}}, r"stokes_resolution is unused with stokes = false"),
+    # physically informed bounds: key, unit as written, allowed range, and a hint
+    ({"pack": {"porosity": 0.6}}, r"porosity = 0.6 is above the allowed range 0 < x <= 0.25: looser than random loose"),
+    ({"pack": {"dim": 3, "porosity": 0.6}}, r"porosity = 0.6 is above the allowed range 0 < x <= 0.45"),
+    ({"loading": {"stress_MPa": 20e6}}, r"stress_MPa = 2e\+07 MPa is above the allowed range 0 < x <= 1000 MPa: did you mean Pa\?"),
+    ({"pack": {"n_grains": 5}}, r"n_grains = 5 is below the allowed range 10 <= x .*too few grains"),
+    ({"pack": {"d_lo_um": 160e-6, "d_hi_um": 320e-6}}, r"d_lo_um = 0.00016 µm is below .*did you mean metres\?"),
+    ({"stages": {"t_end_years": 3.15e9}}, r"t_end_years = 3.15e\+09 years is above .*did you mean seconds\?"),
+    ({"loading": {"temperature_C": -10.0}}, r"temperature_C = -10 °C is below the allowed range x >= 0 °C: the pore water would freeze"),
+    ({"pack": {"shape": "cylinder"}}, r"shape = \"cylinder\" needs dim = 3"),
+    ({"permeability": {"stokes_stages": [0.5]}}, r"stokes_stages = \[0.5\] is not a list of integers"),
 ])
 def test_bad_config_gives_one_line_error_naming_the_key(raw, match):
     with pytest.raises(InputError, match=match) as err:
@@ -65,3 +89,53 @@ def test_3d_study_gets_the_3d_step_settings_unless_it_sets_its_own():
         assert three["numerics"][k] == v
     own = validate({"pack": {"dim": 3}, "numerics": {"chem_frac_overlap": 0.4}})
     assert own["numerics"]["chem_frac_overlap"] == 0.4 and own["numerics"]["chem_relax_tol"] == 3e-3
+
+
+def test_resolved_config_has_every_used_default_and_revalidates_to_the_same_hashes():
+    from chemcompact.config import STEPS, dump_toml
+
+    cfg = validate({"pack": {"distribution": "bimodal", "n_grains": 40}})
+    r = cfg.resolved
+    assert r["pack"]["bimodal_d_um"] == [100.0, 180.0] and r["pack"]["bimodal_volume_fractions"] == [0.3, 0.7]
+    assert "d_lo_um" not in r["pack"] and "d_um" not in r["pack"]          # unused with bimodal: left out
+    assert r["loading"]["stress_MPa"] == 20.0 and "pore_diffusivity_m2_per_s" not in r["loading"]
+    import tomllib
+
+    again = validate(tomllib.loads(dump_toml(r)))                        # the resolved file is a valid config
+    assert again.resolved == r
+    assert [again.step_hash(s) for s in STEPS] == [cfg.step_hash(s) for s in STEPS]
+
+
+def test_step_hashes_change_only_with_the_keys_a_step_reads():
+    base = validate({})
+    temp = validate({"loading": {"temperature_C": 200.0}})
+    assert base.step_hash("pack") == temp.step_hash("pack")
+    assert base.step_hash("load") == temp.step_hash("load")               # loading reads stress and mode only
+    assert base.step_hash("compact") != temp.step_hash("compact")
+    stokes = validate({"permeability": {"stokes_resolution": 2.0}})
+    assert stokes.step_hash("compact") == base.step_hash("compact") != validate({"pack": {"seed": 2}}).step_hash("compact")
+    assert stokes.step_hash("permeability") != base.step_hash("permeability")
+    assert validate({"output": {"vtk": False}}).step_hash("permeability") == base.step_hash("permeability")
+
+
+def test_drop_unused_reports_what_a_template_merge_left_behind():
+    from chemcompact.config import drop_unused
+
+    raw, dropped = drop_unused({"pack": {"distribution": "uniform", "d_um": 180.0, "d_lo_um": 160.0, "d_hi_um": 320.0}})
+    assert raw == {"pack": {"distribution": "uniform", "d_um": 180.0}}
+    assert len(dropped) == 2 and all("unused with distribution" in d for d in dropped)
+
+
+def test_key_listing_covers_the_schema_and_matches_the_readme():
+    from pathlib import Path
+
+    from chemcompact.config import SCHEMA, keys_markdown, keys_text
+
+    text = keys_text()
+    for sec, keys in SCHEMA.items():
+        assert f"[{sec}]" in text
+        for name, key in keys.items():
+            assert key.help, f"[{sec}] {name} has no meaning"
+            assert f"`[{sec}] {name}`" in keys_markdown()
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert keys_markdown() in readme, "README key table is stale: paste `chemcompact keys --markdown` into it"

@@ -112,7 +112,114 @@ def test_settings_the_chemistry_refuses_fail_before_any_work(tmp_path, capsys, b
 def test_a_different_config_cannot_overwrite_a_study(study, tmp_path, capsys):
     other = _config(tmp_path, "other", t_end=0.2)
     assert main(["run", str(other), "--out", str(study)]) == 2
-    assert "different config" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "different config" in err[0] and "t_end_years = 0.05 there, 0.2 here" in err[0]
+
+
+def test_study_folder_says_what_made_it(study):
+    """resolved_config.toml holds every used default, the version and lock; it replays to the same hashes."""
+    import json
+
+    import chemcompact
+    from chemcompact.config import STEPS, load_config
+
+    text = (study / "resolved_config.toml").read_text()
+    assert f"# chemcompact {chemcompact.__version__}, lock: " in text
+    resolved = load_config(study / "resolved_config.toml")
+    assert resolved.resolved["pack"]["distribution"] == "gaussian" and resolved.resolved["pack"]["d_lo_um"] == 160.0
+    assert resolved.resolved["mechanics"]["contact_modulus_GPa"] == 10.0        # a default, not in the input
+    prov = json.loads((study / "provenance.json").read_text())
+    assert {s: prov["steps"][s]["hash"] for s in STEPS} == {s: resolved.step_hash(s) for s in STEPS}
+    assert all(prov["steps"][s]["state"] == "done" for s in STEPS)
+    assert prov["software"]["chemcompact"] == chemcompact.__version__ and prov["lock"]
+
+
+def test_results_rows_after_arrest_carry_the_arrest_time(study):
+    rows = read_csv(study / "results.csv")
+    summary = __import__("json").loads((study / "compaction.json").read_text())
+    for r in rows:
+        assert r["arrested"] in (0, 1)
+        if r["arrested"]:
+            assert summary["stop_reason"] == "arrested"
+            assert r["time_s"] == pytest.approx(summary["time"], rel=1e-12) and r["time_s"] < r["time_nominal_s"]
+        else:
+            assert r["time_s"] == r["time_nominal_s"]
+    assert not (study / "results.partial.csv").exists()
+
+
+BIMODAL = """
+[pack]
+distribution = "bimodal"
+n_grains = 24
+porosity = 0.2
+"""
+GAUSS = """
+[pack]
+n_grains = 24
+porosity = 0.2
+[stages]
+t_end_years = 0.002
+n_stages = 1
+[permeability]
+stokes = false
+[output]
+vtk = false
+plots = false
+"""
+
+
+def test_pack_pack_compact_run_replay_is_refused(tmp_path, capsys):
+    """Issue 14: pack bimodal.toml, then pack demo.toml into the same folder reused the bimodal pack."""
+    (tmp_path / "bimodal.toml").write_text(BIMODAL)
+    (tmp_path / "gauss.toml").write_text(GAUSS)
+    f = str(tmp_path / "f")
+    assert main(["pack", str(tmp_path / "bimodal.toml"), "--out", f, "--quiet"]) == 0
+    for cmd in ("pack", "compact", "run"):
+        capsys.readouterr()
+        assert main([cmd, str(tmp_path / "gauss.toml"), "--out", f, "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "holds results of a different config (pack: pack.npz" in err[0]
+        assert '[pack] distribution = "bimodal" there, "gaussian" here' in err[0]
+    assert "bimodal" in (tmp_path / "f" / "config.toml").read_text()       # the folder still says bimodal
+
+
+def test_a_config_left_by_a_run_that_finished_no_step_does_not_block(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(GAUSS.replace("n_grains = 24", "n_grains = 24\nmax_overlap = 0.0\nporosity_=1").replace("porosity_=1", ""))
+    f = tmp_path / "f"
+    assert main(["pack", str(bad), "--out", str(f), "--quiet"]) == 2          # no overlap allowed: pack fails
+    err = capsys.readouterr().err
+    assert "[pack] max_overlap" in err and "raise [pack] porosity" in err    # the hint names real config keys
+    assert (f / "config.toml").exists() and not (f / "pack.npz").exists()
+    good = tmp_path / "good.toml"
+    good.write_text(GAUSS)
+    assert main(["pack", str(good), "--out", str(f), "--quiet"]) == 0
+    assert (f / "config.toml").read_text() == GAUSS
+
+
+def test_out_naming_an_existing_file_is_one_line_error(tmp_path, capsys):
+    (tmp_path / "g.toml").write_text(GAUSS)
+    (tmp_path / "afile").write_text("x")
+    for cmd in ("run", "pack", "compact"):
+        assert main([cmd, str(tmp_path / "g.toml"), "--out", str(tmp_path / "afile")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "is an existing file, not a folder" in err[0]
+    assert main(["run", str(tmp_path / "g.toml"), "--out", str(tmp_path / "afile" / "sub")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_version_and_keys(capsys):
+    import chemcompact
+
+    with pytest.raises(SystemExit) as ex:
+        main(["--version"])
+    assert ex.value.code == 0 and capsys.readouterr().out.strip() == f"chemcompact {chemcompact.__version__}"
+    assert main(["keys"]) == 0
+    out = capsys.readouterr().out
+    assert "stress_MPa" in out and "0 < x <= 1000 MPa" in out and "[permeability]" in out
+    assert main(["keys", "--dim", "3"]) == 0
+    line = [x for x in capsys.readouterr().out.splitlines() if "chem_frac_overlap" in x][0]
+    assert " 1.0 " in line                                                # the 3-D default
 
 
 def test_sigkill_mid_run_resumes_to_identical_results(tmp_path):
