@@ -22,6 +22,18 @@ class ConvergenceError(ChemcompactError):
     """An iterative procedure did not reach its tolerance within its budget."""
 
 
+class ImplausibleValueWarning(UserWarning):
+    """A value given to an SI entry point of the library is legal but implausible in SI units
+    (e.g. ``temperature=300``, meant as °C): the computation goes on, with one warning."""
+
+
+def warn_implausible(message: str, stacklevel: int = 3) -> None:
+    """Warn once per call site with an :class:`ImplausibleValueWarning` (never silence, never an error)."""
+    import warnings
+
+    warnings.warn(message, ImplausibleValueWarning, stacklevel=stacklevel)
+
+
 def require(condition: bool, message: str, error=InputError) -> None:
     """Raise ``error(message)`` unless ``condition`` holds.
 

@@ -346,19 +346,10 @@ def compaction_settings(cfg: Config, times):
 
 def snapshot_of(sim, cfg: Config, stage: int, t: float, porosity: float, metadata: dict | None = None) -> Snapshot:
     """The stage snapshot of the current DEM state (the only thing porescale sees)."""
-    lo, hi = sim.box()
-    pack_cfg = cfg["pack"]
-    strain = sim.strain()
-    axis = sim.dim - 1
-    return Snapshot(centers=sim.positions.copy(), radii=sim.radii.copy(), lo=lo, hi=hi, loading_axis=axis,
-                    time=float(t), stage=int(stage), porosity=float(porosity),
-                    shape=pack_cfg["shape"] if sim.dim == 3 else "box",
-                    cylinder_radius=float(pack_cfg["cylinder_radius"]) if pack_cfg["shape"] == "cylinder" else 0.0,
-                    thickness=float(pack_cfg["thickness"]),
-                    hydraulic_factor=cfg["permeability"]["hydraulic_factor"] if sim.dim == 2 else 1.0,
-                    metadata={"strain_axial": float(strain[axis]), "strain_vol": float(np.sum(strain)),
-                              "stress_Pa": cfg["loading"]["stress"],
-                              "temperature_K": cfg["loading"]["temperature"], **(metadata or {})})
+    return Snapshot.from_simulation(sim, stage=stage, time=t, porosity=porosity,
+                                    hydraulic_factor=cfg["permeability"]["hydraulic_factor"] if sim.dim == 2 else 1.0,
+                                    metadata={"stress_Pa": cfg["loading"]["stress"],
+                                              "temperature_K": cfg["loading"]["temperature"], **(metadata or {})})
 
 
 def export_stage(sim, chem, cfg: Config, paths: Paths, stage: int, t: float, metadata: dict | None = None,

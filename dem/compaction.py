@@ -101,6 +101,30 @@ class CompactionSettings:
     pore_diffusivity: float = _pf.DEFAULT_PORE_DIFFUSIVITY   # m²/s, per-domain: Fick between domains
     pore_domain_rebuild_steps: int = _pf.DEFAULT_REBUILD_STEPS  # per-domain: chemical steps between rebuilds
 
+    def __post_init__(self):
+        # SI entry point: a value meant in °C, MPa or years runs without error, so say so once
+        from chemcompact.errors import warn_implausible
+
+        checks = ((self.temperature, 200.0, f"temperature={self.temperature!r} K is below 200 K: CompactionSettings "
+                   "takes kelvin (300 °C is 573.15)"),
+                  (self.stress, 1e3, f"stress={self.stress!r} Pa is below 1 kPa: CompactionSettings takes pascal "
+                   "(20 MPa is 20e6)"),
+                  (self.t_end, 86400.0, f"t_end={self.t_end!r} s is below one day: CompactionSettings takes seconds "
+                   "(100 years is 3.156e9)"))
+        for value, low, msg in checks:
+            if isinstance(value, (int, float)) and value < low:
+                warn_implausible(msg, stacklevel=4)
+
+    @classmethod
+    def pipeline_defaults(cls, dim: int, **kw) -> CompactionSettings:
+        """Settings as a study of dimension ``dim`` runs them: the step settings of ``[numerics]``
+        (one table, :data:`dem.step_defaults.STEP_DEFAULTS`) and oedometric loading; ``kw``
+        (``temperature``, ``stress`` in SI, anything else) on top."""
+        from dem.step_defaults import STEP_DEFAULTS
+
+        require(dim in STEP_DEFAULTS, f"dim {dim!r} is not 2 or 3: give dim=2 (disks) or dim=3 (spheres)")
+        return cls.from_dict({**STEP_DEFAULTS[dim], "loading": "oedometric", **kw})
+
     @classmethod
     def from_dict(cls, d: dict) -> CompactionSettings:
         """Settings from a mapping (e.g. a config section); unknown keys raise a one-line InputError."""

@@ -9,7 +9,8 @@ diameter 180-250 µm" (Elias & Hajash sieve fractions), and only the diameter re
 gives the ~6000 grains of the 2 mm x 4 mm cylinder. So
 
 * user-facing specs (the study config, :func:`distribution_from_config`,
-  :func:`distribution_from_diameters`) give **diameters**;
+  :func:`distribution_from_diameters`, the ``from_diameters`` classmethods such as
+  ``Gaussian.from_diameters(160e-6, 320e-6)``) give **diameters**;
 * everything inside the code (the distribution objects below, packs, the DEM state)
   holds **radii** in metres.
 
@@ -105,6 +106,11 @@ class Uniform(Distribution):
         _positive("radius", self.r)
         object.__setattr__(self, "kind", "uniform")
 
+    @classmethod
+    def from_diameters(cls, d: float) -> "Uniform":
+        """From the grain diameter ``d`` [m] (the config's and the paper's size label)."""
+        return cls(d / 2.0)
+
     r_min = property(lambda self: self.r)
     r_max = property(lambda self: self.r)
 
@@ -129,6 +135,11 @@ class Linear(Distribution):
         _check_range(self.r_lo, self.r_hi)
         object.__setattr__(self, "kind", "linear")
 
+    @classmethod
+    def from_diameters(cls, d_lo: float, d_hi: float) -> "Linear":
+        """From the smallest and largest grain diameter [m]."""
+        return cls(d_lo / 2.0, d_hi / 2.0)
+
     r_min = property(lambda self: self.r_lo)
     r_max = property(lambda self: self.r_hi)
 
@@ -149,6 +160,12 @@ class Gaussian(Distribution):
     def __post_init__(self):
         _check_range(self.r_lo, self.r_hi)
         object.__setattr__(self, "kind", "gaussian")
+
+    @classmethod
+    def from_diameters(cls, d_lo: float, d_hi: float) -> "Gaussian":
+        """From the diameter range [m] of Eq. 29: ``Gaussian.from_diameters(160e-6, 320e-6)`` is the
+        paper's "160-320 µm" (radii 80-160 µm)."""
+        return cls(d_lo / 2.0, d_hi / 2.0)
 
     r_min = property(lambda self: self.r_lo)
     r_max = property(lambda self: self.r_hi)
@@ -191,6 +208,11 @@ class Bimodal(Distribution):
                 f"bimodal volume fraction {f!r} is not in [0, 1]: give fractions that sum to 1")
         object.__setattr__(self, "kind", "bimodal")
 
+    @classmethod
+    def from_diameters(cls, d_small: float, d_large: float, small_fraction: float) -> "Bimodal":
+        """From the two diameters [m] and the solid-volume fraction of the small grains (Table 2)."""
+        return cls(d_small / 2.0, d_large / 2.0, small_fraction)
+
     r_min = property(lambda self: min(self.r_small, self.r_large))
     r_max = property(lambda self: max(self.r_small, self.r_large))
 
@@ -229,6 +251,11 @@ class RadiusList(Distribution):
             _positive("radius", x)
         object.__setattr__(self, "radii", r)
         object.__setattr__(self, "kind", "list")
+
+    @classmethod
+    def from_diameters(cls, diameters) -> "RadiusList":
+        """From a list of grain diameters [m]."""
+        return cls(tuple(float(d) / 2.0 for d in np.ravel(np.asarray(diameters, dtype=float))))
 
     r_min = property(lambda self: min(self.radii))
     r_max = property(lambda self: max(self.radii))

@@ -101,6 +101,33 @@ class Snapshot:
         """Radii used for flow only (the same for network and Stokes)."""
         return self.radii * self.hydraulic_factor
 
+    # --- from a DEM state (chemcompact issue 14: one call that keeps the strains and the loading axis)
+    @classmethod
+    def from_simulation(cls, sim, *, stage: int = 0, time: float = 0.0, porosity: float = float("nan"),
+                        loading_axis: int | None = None, hydraulic_factor: float | None = None,
+                        metadata: dict | None = None) -> "Snapshot":
+        """Snapshot of a DEM state ``sim`` (a ``dem.simulation.Simulation``, used duck-typed:
+        porescale does not import dem).
+
+        Keeps the sample bounds and shape (a cylinder keeps its radius), the disk thickness, the
+        loading axis (the last one, y in 2-D and z in 3-D: the axis the servo loads; give
+        ``loading_axis`` to override) and the strains relative to ``sim.set_strain_reference()``
+        in ``metadata`` (``strain_axial`` along the loading axis, ``strain_vol``).
+        """
+        lo, hi = (np.asarray(b, dtype=float) for b in sim.box())
+        dim = int(sim.dim)
+        axis = dim - 1 if loading_axis is None else int(loading_axis)
+        strain = np.asarray(sim.strain(), dtype=float)
+        walls = sim.walls
+        shape = walls.geometry
+        radius = float(walls.pos[list(walls.names).index("cyl")]) if shape == "cylinder" else 0.0
+        meta = {"strain_axial": float(strain[axis]) if 0 <= axis < dim else float("nan"),
+                "strain_vol": float(np.sum(strain)), **(metadata or {})}
+        return cls(centers=np.array(sim.positions, dtype=float), radii=np.array(sim.radii, dtype=float),
+                   lo=lo, hi=hi, loading_axis=axis, time=float(time), stage=int(stage), porosity=float(porosity),
+                   shape=shape, cylinder_radius=radius, thickness=float(sim.mat.thickness),
+                   hydraulic_factor=hydraulic_factor, metadata=meta)
+
 
 def write_snapshot(path: str | Path, snap: Snapshot) -> Path:
     """Write ``snap`` atomically to ``path`` (``.npz``) and return the path."""
