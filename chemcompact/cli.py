@@ -57,6 +57,11 @@ def _study_config(args):
 
     cfg = load_config(args.config)
     over = {}
+    if getattr(args, "no_stokes", False) and (getattr(args, "stokes_resolution", None) is not None
+                                              or getattr(args, "stokes_stages", None) is not None):
+        from chemcompact.errors import InputError
+
+        raise InputError("--no-stokes contradicts --stokes-resolution/--stokes-stages: give one or the other")
     if getattr(args, "no_stokes", False):
         over["stokes"] = False
     if getattr(args, "stokes_resolution", None) is not None:
@@ -65,10 +70,6 @@ def _study_config(args):
     if getattr(args, "stokes_stages", None) is not None:
         over["stokes"] = True
         over["stokes_stages"] = _stage_list(args.stokes_stages)
-    if over.get("stokes") is False and len(over) > 1:
-        from chemcompact.errors import InputError
-
-        raise InputError("--no-stokes contradicts --stokes-resolution/--stokes-stages: give one or the other")
     if over:
         cfg, lines = with_overrides(cfg, {"permeability": over})
         for line in lines:

@@ -112,7 +112,7 @@ class CompactionSettings:
                   (self.t_end, 86400.0, f"t_end={self.t_end!r} s is below one day: CompactionSettings takes seconds "
                    "(100 years is 3.156e9)"))
         for value, low, msg in checks:
-            if isinstance(value, (int, float)) and value < low:
+            if isinstance(value, (int, float)) and 0 < value < low:   # <= 0: check_settings refuses it
                 warn_implausible(msg, stacklevel=4)
 
     @classmethod

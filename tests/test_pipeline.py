@@ -236,7 +236,9 @@ def test_sigkill_mid_run_resumes_to_identical_results(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (killed / "compaction.json").exists(), "the run finished before it could be killed"
-    subprocess.run(cmd + ["--out", str(killed)], check=True, env=env, timeout=600)
+    rerun = subprocess.run(cmd[:-1] + ["--out", str(killed)], check=True, env=env, timeout=600,
+                           capture_output=True, text=True)
+    assert "resuming from step " in rerun.stderr and "(t = " in rerun.stderr
     a, b = read_csv(full / "runlog.csv"), read_csv(killed / "runlog.csv")
     assert a == b
     for f in sorted((full / "snapshots").glob("*.npz")):
