@@ -243,3 +243,15 @@ def test_sigkill_mid_run_resumes_to_identical_results(tmp_path):
     assert a == b
     for f in sorted((full / "snapshots").glob("*.npz")):
         np.testing.assert_array_equal(np.load(f)["centers"], np.load(killed / "snapshots" / f.name)["centers"])
+
+
+def test_plot_says_what_it_skipped_and_why(tmp_path, capsys):
+    (tmp_path / "g.toml").write_text(GAUSS)
+    f = tmp_path / "f"
+    assert main(["pack", str(tmp_path / "g.toml"), "--out", str(f), "--quiet"]) == 0
+    assert main(["plot", str(f)]) == 0
+    err = capsys.readouterr().err
+    assert "skipped porosity/strain plots: no runlog.csv" in err
+    assert "skipped permeability plots: no results.csv" in err and "skipped pack plots: no stage snapshots" in err
+    assert main(["plot", str(tmp_path / "nothing")]) == 2
+    assert "is not a study folder" in capsys.readouterr().err

@@ -37,3 +37,80 @@ def test_plots_write_png_files(tmp_path):
     paths.append(plot_pack_stress(c, np.full(30, 0.08), [[0, 1], [2, 3]], [1e8, 2e8], tmp_path / "pack.png"))
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _capture(monkeypatch):
+    """Keep every figure the plot functions save (to inspect what a reader sees)."""
+    from chemcompact import plots
+
+    figs = []
+    real = plots._save
+
+    def keep(fig, path, extra=()):
+        figs.append(fig)
+        return real(fig, path, extra)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    return figs
+
+
+def test_permeability_legends_say_colour_is_method_and_line_style_is_axis(tmp_path, monkeypatch):
+    from matplotlib.legend import Legend
+
+    figs = _capture(monkeypatch)
+    t = [0.0, 1e7, 1e8, 1e9]
+    rows = [{"stage": i, "time_s": x, "porosity": 0.2 - 0.02 * i, "k_eq28_x_m2": 2e-12 / (i + 1),
+             "k_eq28_y_m2": 1e-12 / (i + 1), "k_hr_x_m2": 3e-12 / (i + 1), "k_hr_y_m2": 2.5e-12 / (i + 1),
+             "k_avg_eq31_m2": 1.5e-12 / (i + 1)} for i, x in enumerate(t)]
+    skipped = []
+    plot_stages(rows, tmp_path, dim=2, t_arrest=5e8, skipped=skipped)
+    assert any("Stokes" in s and "no Stokes values" in s for s in skipped)     # said, not silently left out
+    assert any("stage 0 (t = 0)" in s for s in skipped)
+    ax = figs[0].axes[0]
+    legends = [c for c in ax.get_children() if isinstance(c, Legend)]
+    assert len(legends) == 2
+    by_title = {lg.get_title().get_text(): lg for lg in legends}
+    methods, axes = by_title["method (colour)"], by_title["flow axis (line)"]
+    assert [x.get_text() for x in methods.get_texts()][:2] == ["network (Eq. 28)", "network (hydraulic radius)"]
+    assert any("arrest (15.8 years)" == x.get_text() for x in methods.get_texts())
+    colours = [h.get_color() for h in methods.legend_handles[:2]]
+    assert colours[0] != colours[1]
+    styles = [h.get_linestyle() for h in axes.legend_handles]
+    assert [x.get_text() for x in axes.get_texts()] == ["x", "y (loading)"] and styles[0] != styles[1]
+    assert len({h.get_color() for h in axes.legend_handles}) == 1                # axis legend: style only
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(figs[0]).get_renderer()
+    assert methods.get_window_extent(renderer).x0 > ax.get_window_extent(renderer).x1   # outside: covers no curve
+
+
+def test_pack_pictures_use_mm_one_stress_scale_and_label_3d_sections(tmp_path, monkeypatch):
+    from matplotlib.collections import LineCollection
+
+    figs = _capture(monkeypatch)
+    rng = np.random.default_rng(1)
+    c2 = rng.random((20, 2)) * 1e-3
+    plot_pack_stress(c2, np.full(20, 1e-4), [[0, 1], [2, 3]], [1e8, 2e8], tmp_path / "a.png", vmax=4e8)
+    c3 = rng.random((40, 3)) * 1e-3
+    plot_pack_stress(c3, np.full(40, 2e-4), [[0, 1]], [5e7], tmp_path / "b.png", [0, 0, 0], [1e-3, 1e-3, 1e-3], vmax=4e8)
+    for fig in figs:
+        ax = fig.axes[0]
+        assert "[mm]" in ax.get_xlabel() and "loading axis) [mm]" in ax.get_ylabel()
+        assert ax.get_xlim()[1] <= 1.5                                           # mm, not m
+        lcs = [c for c in ax.get_children() if isinstance(c, LineCollection)]
+        if lcs:
+            assert lcs[0].norm.vmax == 400.0                                     # MPa, the shared top
+    assert "mid-section y = 0.5 mm" in figs[1].axes[0].get_title()
+    assert "z (loading axis)" in figs[1].axes[0].get_ylabel()
+
+
+def test_arrest_is_marked_on_the_time_plots(tmp_path, monkeypatch):
+    figs = _capture(monkeypatch)
+    t = np.logspace(3, 9, 10)
+    runlog = [{c: 0.0 for c in RUNLOG_COLUMNS} | {"time_s": x, "porosity": 0.2 - 0.01 * i, "strain_vol": 0.01 * i,
+                                                  "strain_axial": 0.01 * i, "strain_rate_vol_per_s": 1e-9}
+              for i, x in enumerate(t)]
+    plot_runlog(runlog, tmp_path, t_arrest=1e9)
+    for fig in figs[:2]:
+        labels = [line.get_label() for line in fig.axes[0].get_lines()]
+        assert "arrest (31.7 years)" in labels
