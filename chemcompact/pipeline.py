@@ -121,10 +121,9 @@ def check_out_dir(out: str | Path) -> Path:
 def lock_name(root: Path | None = None) -> str:
     """Header line of the dependency lock file at the repository root, or ``'unlocked'``."""
     root = Path(__file__).resolve().parents[1] if root is None else Path(root)
-    names = ["pylock.toml", "requirements.lock", "requirements-lock.txt", "uv.lock", "poetry.lock"]
-    found = [root / n for n in names if (root / n).is_file()]
-    found += sorted(f for f in root.glob("*.lock") if f.is_file() and f not in found)
-    found += sorted(f for f in root.glob("pylock.*.toml") if f.is_file() and f not in found)
+    preferred = ["pylock.toml", "requirements.lock", "requirements-lock.txt", "uv.lock", "poetry.lock"]
+    found = [root / n for n in preferred if (root / n).is_file()]
+    found += sorted(f for f in root.glob("*lock*") if f.is_file() and f not in found and not f.name.startswith("."))
     for f in found:
         with open(f, errors="replace") as fh:
             head = fh.readline().strip().lstrip("#").strip()

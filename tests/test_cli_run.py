@@ -116,7 +116,7 @@ def test_gmsh_leaves_ctrl_c_to_python_inside_the_pipeline():
 
 
 def test_ctrl_c_during_a_stokes_solve_prints_the_resume_hint_and_the_rerun_finishes(tmp_path):
-    cfg = _cfg(tmp_path, perm="stokes_resolution = 6.0")
+    cfg = _cfg(tmp_path, perm="stokes_resolution = 6.0\nstokes_stages = [0]")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "chemcompact.cli", "run", str(cfg), "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -136,8 +136,9 @@ def test_ctrl_c_during_a_stokes_solve_prints_the_resume_hint_and_the_rerun_finis
     rc, log = _run_cli(["run", str(cfg), "--out", str(out)], tty=False)
     assert rc == 0, log
     rows = read_csv(out / "results.csv")
-    assert [r["stage"] for r in rows] == [0, 1, 2] and all(r["k_stokes_y_m2"] > 0 for r in rows)
-    rc, log = _run_cli(["run", str(cfg), "--out", str(out), "--stokes-stages", "0"], tty=False)
+    assert [r["stage"] for r in rows] == [0, 1, 2] and rows[0]["k_stokes_y_m2"] > 0
+    assert all(r["k_stokes_y_m2"] != r["k_stokes_y_m2"] for r in rows[1:])     # NaN: Stokes at stage 0 only
+    rc, log = _run_cli(["run", str(cfg), "--out", str(out), "--stokes-stages", "1"], tty=False)
     assert rc == 2 and "different config (permeability: results.csv" in log   # Stokes settings are part of it
 
 

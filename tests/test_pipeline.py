@@ -255,3 +255,11 @@ def test_plot_says_what_it_skipped_and_why(tmp_path, capsys):
     assert "skipped permeability plots: no results.csv" in err and "skipped pack plots: no stage snapshots" in err
     assert main(["plot", str(tmp_path / "nothing")]) == 2
     assert "is not a study folder" in capsys.readouterr().err
+
+
+def test_lock_name_is_the_header_line_of_the_lock_file_or_unlocked(tmp_path):
+    from chemcompact.pipeline import lock_name
+
+    assert lock_name(tmp_path) == "unlocked"
+    (tmp_path / "requirements.lock").write_text("# chemcompact lock 2026-12-17, python 3.12\nnumpy==2.1.0\n")
+    assert lock_name(tmp_path) == "requirements.lock: chemcompact lock 2026-12-17, python 3.12"
