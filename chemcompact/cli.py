@@ -1,4 +1,4 @@
-"""The ``chemcompact`` command line.
+"""The chemcompact command line.
 
     chemcompact run CONFIG [--out DIR]          whole study (resumable: rerun to continue)
     chemcompact pack CONFIG [--out DIR]         only generate the pack

@@ -456,6 +456,10 @@ def validate(raw: dict, source: str = "<dict>") -> Config:
     if st["spacing"] == "log" and st["n_stages"] > 1:
         require(st["t_first"] < st["t_end"], f"{source}: [stages] t_first_s = {st['t_first']:g} s is not before "
                 f"t_end_years ({st['t_end'] / SECONDS_PER_YEAR:g} years): lower t_first_s")
+    bad = [k for k in out["permeability"]["stokes_stages"] if k > st["n_stages"] + 1]
+    if bad:
+        raise InputError(f"{source}: [permeability] stokes_stages names stage {bad[0]}, but the study has stages "
+                         f"0..{st['n_stages']} (and {st['n_stages'] + 1}, the end state, if the run stops early): drop it")
     cfg = Config(out, source, given, text=dump_toml(raw))
     cfg.resolved = {sec: {n: values[sec][n] for n, k in keys.items() if _used(k, sec, values)}
                     for sec, keys in SCHEMA.items()}

@@ -63,6 +63,7 @@ def test_linear_stiffness_reaches_the_material():
     ({"loading": {"temperature_C": -10.0}}, r"temperature_C = -10 °C is below the allowed range x >= 0 °C: the pore water would freeze"),
     ({"pack": {"shape": "cylinder"}}, r"shape = \"cylinder\" needs dim = 3"),
     ({"permeability": {"stokes_stages": [0.5]}}, r"stokes_stages = \[0.5\] is not a list of integers"),
+    ({"permeability": {"stokes_stages": [0, 9]}}, r"stokes_stages names stage 9, but the study has stages 0..4"),
 ])
 def test_bad_config_gives_one_line_error_naming_the_key(raw, match):
     with pytest.raises(InputError, match=match) as err:
