@@ -2,9 +2,17 @@
 
 Keys carry their unit in the name (``stress_MPa``, ``temperature_C``,
 ``d_lo_um``); :func:`load_config` converts everything to SI and returns plain
-dataclasses. Unknown sections or keys, wrong types and out-of-range values are
-rejected with a one-line :class:`~chemcompact.errors.InputError` that names the
-key and the fix (with a "did you mean" suggestion for typos).
+dataclasses. Unknown sections or keys, wrong types, values outside the physically
+plausible range (named with the key, its unit and the range, plus a hint such as
+"did you mean Pa?") and keys the chosen options ignore (``d_lo_um`` with
+``distribution = "bimodal"``) are rejected with a one-line
+:class:`~chemcompact.errors.InputError` that names the key and the fix.
+
+:data:`SCHEMA` is the one table of keys: it validates a config, fills in the
+defaults (:attr:`Config.resolved`, written to a study's ``resolved_config.toml``),
+lists the keys (``chemcompact keys``, :func:`keys_markdown` for the README) and
+says which keys each study step reads (:data:`STEP_INPUTS`, hashed into the
+folder's provenance).
 
 Example (``workflows/configs/demo.toml`` is a complete one)::
 
@@ -194,7 +202,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "bimodal_volume_fractions": Key(list, [0.3, 0.7], lo=0.0, hi=1.0, used_if=("distribution", ("bimodal",)),
                                         help="solid-volume fraction of each bimodal size (sum 1)"),
         "diameters_um": Key(list, [], si=UM, used_if=("distribution", ("list",)),
-                            help="explicit grain diameters, one per grain", **_D),
+                            help="grain diameters the pack draws its grains from (with replacement)", **_D),
         "n_grains": _i(300, lo=10, hi=10_000_000, used_if=("shape", ("box",)), help="number of grains in the box",
                        hint_lo="too few grains for a granular pack"),
         "porosity": _f(0.20, lo=0, hi={2: 0.25, 3: 0.45}, lo_open=True,
@@ -420,7 +428,10 @@ def validate(raw: dict, source: str = "<dict>") -> Config:
     for section, keys in SCHEMA.items():
         for name in raw.get(section, {}):
             require(name in keys, f"{source}: unknown key [{section}] {name}: {_suggest(name, keys)}")
-    dim = SCHEMA["pack"]["dim"].convert("pack", "dim", raw.get("pack", {}).get("dim", 2))
+    try:
+        dim = SCHEMA["pack"]["dim"].convert("pack", "dim", raw.get("pack", {}).get("dim", 2))
+    except InputError as exc:
+        raise InputError(f"{source}: {exc}") from None
     defaults = DEFAULTS_3D if dim == 3 else {}
     out: dict[str, dict[str, Any]] = {}
     given: dict[str, set] = {}
@@ -447,9 +458,7 @@ def validate(raw: dict, source: str = "<dict>") -> Config:
         require(abs(sum(fr) - 1) < 1e-9 and min(fr) >= 0,
                 f"{source}: [pack] bimodal_volume_fractions {fr} do not sum to 1: give fractions that sum to 1")
     if pack["distribution"] == "list":
-        require(len(pack["diameters"]) >= SCHEMA["pack"]["n_grains"].lo,
-                f"{source}: [pack] distribution 'list' needs diameters_um = [...] with at least "
-                f"{SCHEMA['pack']['n_grains'].lo} diameters (too few grains for a granular pack)")
+        require(len(pack["diameters"]) > 0, f"{source}: [pack] distribution 'list' needs diameters_um = [...]")
     require(pack["shape"] == "box" or dim == 3,
             f"{source}: [pack] shape = \"cylinder\" needs dim = 3: use shape = \"box\" in 2-D")
     st = out["stages"]
