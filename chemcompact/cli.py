@@ -110,7 +110,14 @@ def cmd_pack(args) -> int:
 
 
 def cmd_compact(args) -> int:
-    from chemcompact.pipeline import Paths, check_study, claim_folder, load_mechanically, make_pack, run_compaction
+    from chemcompact.pipeline import (
+        Paths,
+        check_study,
+        claim_folder,
+        load_mechanically,
+        make_pack,
+        run_compaction,
+    )
 
     cfg = _study_config(args)
     check_study(cfg)
@@ -125,10 +132,9 @@ def cmd_compact(args) -> int:
 
 
 def cmd_permeability(args) -> int:
+    from chemcompact.pipeline import python_sigint_during_gmsh, stage_row
     from porescale.snapshot import read_snapshot
     from porescale.stage import StageSettings, write_stage_vtk
-
-    from chemcompact.pipeline import python_sigint_during_gmsh, stage_row
 
     snap = read_snapshot(args.snapshot)
     if args.hydraulic_factor is not None:

@@ -108,7 +108,7 @@ class Key:
     item: type = float            # element type of a list key
 
     def bounds(self, dim: int):
-        pick = lambda b: b.get(dim) if isinstance(b, dict) else b  # noqa: E731
+        pick = lambda b: b.get(dim) if isinstance(b, dict) else b
         return pick(self.lo), pick(self.hi)
 
     def range_text(self, name: str, dim: int | None = None) -> str:
@@ -395,8 +395,8 @@ def unused_keys(raw: dict) -> list[tuple[str, str, str]]:
                 where, allowed = _ctrl_text(key, sec)
                 ref = key.used_if[0]
                 now = vals[ref[0]][ref[1]] if isinstance(ref, tuple) else vals[sec][ref]
-                out.append((sec, name, f"[{sec}] {name} is unused with {where} = {_toml_value(now)} "
-                                       f"(it needs {where} = {allowed})"))
+                out.append((sec, name, (f"[{sec}] {name} is unused with {where} = {_toml_value(now)} "
+                                        f"(it needs {where} = {allowed})")))
     return out
 
 

@@ -37,6 +37,7 @@ import os
 import signal
 import threading
 import time
+import warnings
 from dataclasses import asdict, dataclass, is_dataclass
 from pathlib import Path
 
@@ -44,7 +45,7 @@ import numpy as np
 
 from chemcompact.atomic import write_text
 from chemcompact.config import SECONDS_PER_YEAR, STEPS, Config, dump_toml
-from chemcompact.errors import InputError, require
+from chemcompact.errors import ImplausibleValueWarning, InputError, require
 from chemcompact.progress import Progress
 from chemcompact.results import RUNLOG_COLUMNS, Table, read_csv, stage_columns
 from porescale.snapshot import Snapshot, read_snapshot, write_snapshot
@@ -178,7 +179,7 @@ def _difference(old: dict, new: dict) -> str:
         a, b = old.get(sec, {}), new.get(sec, {})
         for k in list(b) + [x for x in a if x not in b]:
             if a.get(k, "(unset)") != b.get(k, "(unset)"):
-                fmt = lambda v: v if v == "(unset)" else _toml_value(v)  # noqa: E731
+                fmt = lambda v: v if v == "(unset)" else _toml_value(v)
                 return f"[{sec}] {k} = {fmt(a.get(k, '(unset)'))} there, {fmt(b.get(k, '(unset)'))} here"
     return "same keys, other version of the code"
 
@@ -329,18 +330,22 @@ def check_study(cfg: Config) -> None:
 
 
 def compaction_settings(cfg: Config, times):
+    """The chemical run's settings of a study (SI). The config's keys carry their units, so the
+    library's "meant in other units?" warning (e.g. t_end below a day) is not raised here."""
     from dem.compaction import CompactionSettings
 
     ld = cfg["loading"]
     nu = cfg["numerics"]
-    return CompactionSettings(temperature=ld["temperature"], stress=ld["stress"], system=ld["system"],
-                              exchange_rate=ld["exchange_rate"], pore_fluid=ld["pore_fluid"], loading=ld["mode"],
-                              t_end=cfg["stages"]["t_end"], stage_times=tuple(float(t) for t in times),
-                              frac_overlap=nu["chem_frac_overlap"], frac_stress=nu["chem_frac_stress"],
-                              relax_tol=nu["chem_relax_tol"], dt_resolve_fraction=nu["chem_resolve_fraction"],
-                              transient_fraction=nu["chem_transient_fraction"],
-                              pore_diffusivity=ld["pore_diffusivity"],
-                              pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ImplausibleValueWarning)
+        return CompactionSettings(temperature=ld["temperature"], stress=ld["stress"], system=ld["system"],
+                                  exchange_rate=ld["exchange_rate"], pore_fluid=ld["pore_fluid"], loading=ld["mode"],
+                                  t_end=cfg["stages"]["t_end"], stage_times=tuple(float(t) for t in times),
+                                  frac_overlap=nu["chem_frac_overlap"], frac_stress=nu["chem_frac_stress"],
+                                  relax_tol=nu["chem_relax_tol"], dt_resolve_fraction=nu["chem_resolve_fraction"],
+                                  transient_fraction=nu["chem_transient_fraction"],
+                                  pore_diffusivity=ld["pore_diffusivity"],
+                                  pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"])
 
 
 def snapshot_of(sim, cfg: Config, stage: int, t: float, porosity: float, metadata: dict | None = None) -> Snapshot:

@@ -32,7 +32,7 @@ class Progress:
         self.min_interval = min_interval
         self._screen = _screen if _screen is not None else {"dirty": False}
 
-    def child(self, label: str, total: float) -> "Progress":
+    def child(self, label: str, total: float) -> Progress:
         return Progress(label, total, self.quiet, self.stream, self.min_interval, self.tty, self._screen)
 
     def clear(self) -> None:

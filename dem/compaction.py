@@ -105,12 +105,12 @@ class CompactionSettings:
         # SI entry point: a value meant in °C, MPa or years runs without error, so say so once
         from chemcompact.errors import warn_implausible
 
-        checks = ((self.temperature, 200.0, f"temperature={self.temperature!r} K is below 200 K: CompactionSettings "
-                   "takes kelvin (300 °C is 573.15)"),
-                  (self.stress, 1e3, f"stress={self.stress!r} Pa is below 1 kPa: CompactionSettings takes pascal "
-                   "(20 MPa is 20e6)"),
-                  (self.t_end, 86400.0, f"t_end={self.t_end!r} s is below one day: CompactionSettings takes seconds "
-                   "(100 years is 3.156e9)"))
+        checks = ((self.temperature, 200.0, (f"temperature={self.temperature!r} K is below 200 K: CompactionSettings "
+                                             "takes kelvin (300 °C is 573.15)")),
+                  (self.stress, 1e3, (f"stress={self.stress!r} Pa is below 1 kPa: CompactionSettings takes pascal "
+                                      "(20 MPa is 20e6)")),
+                  (self.t_end, 86400.0, (f"t_end={self.t_end!r} s is below one day: CompactionSettings takes seconds "
+                                         "(100 years is 3.156e9)")))
         for value, low, msg in checks:
             if isinstance(value, (int, float)) and 0 < value < low:   # <= 0: check_settings refuses it
                 warn_implausible(msg, stacklevel=4)

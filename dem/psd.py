@@ -107,7 +107,7 @@ class Uniform(Distribution):
         object.__setattr__(self, "kind", "uniform")
 
     @classmethod
-    def from_diameters(cls, d: float) -> "Uniform":
+    def from_diameters(cls, d: float) -> Uniform:
         """From the grain diameter ``d`` [m] (the config's and the paper's size label)."""
         return cls(d / 2.0)
 
@@ -136,7 +136,7 @@ class Linear(Distribution):
         object.__setattr__(self, "kind", "linear")
 
     @classmethod
-    def from_diameters(cls, d_lo: float, d_hi: float) -> "Linear":
+    def from_diameters(cls, d_lo: float, d_hi: float) -> Linear:
         """From the smallest and largest grain diameter [m]."""
         return cls(d_lo / 2.0, d_hi / 2.0)
 
@@ -162,7 +162,7 @@ class Gaussian(Distribution):
         object.__setattr__(self, "kind", "gaussian")
 
     @classmethod
-    def from_diameters(cls, d_lo: float, d_hi: float) -> "Gaussian":
+    def from_diameters(cls, d_lo: float, d_hi: float) -> Gaussian:
         """From the diameter range [m] of Eq. 29: ``Gaussian.from_diameters(160e-6, 320e-6)`` is the
         paper's "160-320 µm" (radii 80-160 µm)."""
         return cls(d_lo / 2.0, d_hi / 2.0)
@@ -209,7 +209,7 @@ class Bimodal(Distribution):
         object.__setattr__(self, "kind", "bimodal")
 
     @classmethod
-    def from_diameters(cls, d_small: float, d_large: float, small_fraction: float) -> "Bimodal":
+    def from_diameters(cls, d_small: float, d_large: float, small_fraction: float) -> Bimodal:
         """From the two diameters [m] and the solid-volume fraction of the small grains (Table 2)."""
         return cls(d_small / 2.0, d_large / 2.0, small_fraction)
 
@@ -253,7 +253,7 @@ class RadiusList(Distribution):
         object.__setattr__(self, "kind", "list")
 
     @classmethod
-    def from_diameters(cls, diameters) -> "RadiusList":
+    def from_diameters(cls, diameters) -> RadiusList:
         """From a list of grain diameters [m]."""
         return cls(tuple(float(d) / 2.0 for d in np.ravel(np.asarray(diameters, dtype=float))))
 

@@ -105,7 +105,7 @@ class Snapshot:
     @classmethod
     def from_simulation(cls, sim, *, stage: int = 0, time: float = 0.0, porosity: float = float("nan"),
                         loading_axis: int | None = None, hydraulic_factor: float | None = None,
-                        metadata: dict | None = None) -> "Snapshot":
+                        metadata: dict | None = None) -> Snapshot:
         """Snapshot of a DEM state ``sim`` (a ``dem.simulation.Simulation``, used duck-typed:
         porescale does not import dem).
 

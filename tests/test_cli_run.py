@@ -8,8 +8,6 @@ import subprocess
 import sys
 import time
 
-import pytest
-
 from chemcompact.cli import main
 from chemcompact.progress import Progress
 from chemcompact.results import read_csv
@@ -67,7 +65,7 @@ def test_progress_bar_only_on_a_terminal_and_messages_never_on_its_tail():
 def _run_cli(args, tty: bool, timeout=600):
     cmd = [sys.executable, "-m", "chemcompact.cli", *args]
     if not tty:
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
         return r.returncode, r.stderr
     import pty
 

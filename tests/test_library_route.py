@@ -63,4 +63,5 @@ def test_snapshot_from_simulation_keeps_strains_and_the_loading_axis():
     np.testing.assert_array_equal(snap.centers, sim.positions)
     lo, hi = sim.box()
     np.testing.assert_array_equal(snap.lo, lo)
+    np.testing.assert_array_equal(snap.hi, hi)
     assert snap.shape == "box" and snap.hydraulic_factor == 1.0

@@ -5,7 +5,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import meshio
 import numpy as np
@@ -218,7 +217,7 @@ def test_version_and_keys(capsys):
     out = capsys.readouterr().out
     assert "stress_MPa" in out and "0 < x <= 1000 MPa" in out and "[permeability]" in out
     assert main(["keys", "--dim", "3"]) == 0
-    line = [x for x in capsys.readouterr().out.splitlines() if "chem_frac_overlap" in x][0]
+    line = next(x for x in capsys.readouterr().out.splitlines() if "chem_frac_overlap" in x)
     assert " 1.0 " in line                                                # the 3-D default
 
 
