@@ -463,20 +463,21 @@ def run_compaction(cfg: Config, sim, paths: Paths, log=print, progress: Progress
 
 
 # Stokes cost model for the one-line estimate before each solve (measured here on a loaded 2-core machine;
-# after the first solve of a run the measured unknowns and seconds per unknown replace the constants):
-# unknowns ~ C * (pore volume / r_med^dim) * resolution^p
-# (2-D: 60-150 disks at resolution 2-4, C 58-66, p from 2 -> 4; 3-D: 30 spheres at resolution 1 and 1.5,
-# C 1242-1249 -- the 3-D mesh is set by the grain surfaces and necks more than by the resolution; memory per
-# unknown from the README's Stokes benchmarks, 762 MB / 0.21 M in 2-D and 2.7 GB / 0.65 M in 3-D)
-STOKES_COST = {2: dict(C=62.0, p=1.6, bytes=3.6e3, s=7.5e-5), 3: dict(C=1245.0, p=0.52, bytes=4.2e3, s=3.5e-4)}
+# after each solve of a run its measured unknowns and seconds per unknown replace the constants):
+# unknowns ~ C * (box volume / r_med^dim) * resolution^p. Not proportional to the pore volume: a denser
+# stage has narrower channels, which the mesh refines (demo, 300 disks at resolution 2.5: 76 k unknowns
+# at porosity 0.196, 102 k at 0.139). 2-D: 60-150 disks at resolution 2-4 (C 11.7-13.2, p from 2 -> 4);
+# 3-D: 30 spheres at resolution 1 and 1.5 (C 473-475: the 3-D mesh is set by the grain surfaces and
+# necks more than by the resolution). Memory per unknown from the README's Stokes benchmarks
+# (762 MB / 0.21 M unknowns in 2-D, 2.7 GB / 0.65 M in 3-D).
+STOKES_COST = {2: dict(C=12.4, p=1.6, bytes=3.6e3, s=7.5e-5), 3: dict(C=474.0, p=0.52, bytes=4.2e3, s=3.5e-4)}
 
 
 def stokes_estimate(snap: Snapshot, resolution: float, measured: dict | None = None) -> dict:
     """Expected unknowns, memory [bytes] and wall time [s] of one Stokes solve of ``snap``."""
     c = dict(STOKES_COST[snap.dim])
     r_med = float(np.median(snap.hydraulic_radii))
-    phi = snap.porosity if math.isfinite(snap.porosity) else 0.3
-    x = phi * float(np.prod(snap.hi - snap.lo)) / r_med ** snap.dim * resolution ** c["p"]
+    x = float(np.prod(snap.hi - snap.lo)) / r_med ** snap.dim * resolution ** c["p"]
     n = c["C"] * x
     if measured and measured.get("x"):
         n = measured["n"] / measured["x"] * x

@@ -177,3 +177,25 @@ def test_run_flags_override_the_permeability_section_and_say_so(tmp_path, capsys
     rows = read_csv(out / "results.csv")
     assert all(r["k_stokes_x_m2"] != r["k_stokes_x_m2"] for r in rows)   # NaN: no Stokes solve
     assert main(["run", str(cfg), "--no-stokes", "--stokes-resolution", "2", "--out", str(tmp_path / "o2")]) == 2
+
+
+def test_stokes_estimate_before_each_axis_is_within_a_factor_two():
+    """The one-line estimate before a Stokes solve (issue 14: a 3-D solve ran minutes without a word).
+X
+    import re
+
+    from dem.packing import generate_pack
+    from dem.psd import Gaussian
+    from porescale.snapshot import Snapshot
+    from porescale.stage import StageSettings
+
+    from chemcompact.pipeline import stage_row
+
+    p = generate_pack(Gaussian.from_diameters(160e-6, 320e-6), porosity=0.2, dim=2, n=40, seed=4)
+    snap = Snapshot(centers=p.centers, radii=p.radii, lo=p.lo, hi=p.hi, porosity=p.porosity)
+    lines = []
+    sp = stage_row(snap, StageSettings(stokes_resolution=3.0), True, lines.append, measured=None)
+    est = [float(m.group(1)) for m in (re.search(r"~([0-9.e+]+) unknowns", s) for s in lines) if m]
+    assert len(est) == 2 and all("GB" in s for s in lines[::2])
+    for axis, e in enumerate(est):
+        assert 0.5 < e / sp.stokes[axis].n_unknowns < 2.0
