@@ -132,7 +132,7 @@ def cmd_compact(args) -> int:
 
 
 def cmd_permeability(args) -> int:
-    from chemcompact.pipeline import python_sigint_during_gmsh, stage_row
+    from chemcompact.pipeline import stage_row
     from porescale.snapshot import read_snapshot
     from porescale.stage import StageSettings, write_stage_vtk
 
@@ -140,8 +140,7 @@ def cmd_permeability(args) -> int:
     if args.hydraulic_factor is not None:
         snap.hydraulic_factor = args.hydraulic_factor
     settings = StageSettings(stokes=not args.no_stokes, stokes_resolution=args.resolution, converge=args.converge)
-    with python_sigint_during_gmsh():
-        sp = stage_row(snap, settings, not args.no_stokes, _logger(args), {})
+    sp = stage_row(snap, settings, not args.no_stokes, _logger(args), {})
     if args.vtk:
         write_stage_vtk(sp, args.vtk, snap.stage)
     for m in sp.messages:

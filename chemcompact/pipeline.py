@@ -31,12 +31,9 @@ folder never mixes two studies, and a folder that finished no step never blocks.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import signal
-import threading
 import time
 import warnings
 from dataclasses import asdict, dataclass, is_dataclass
@@ -487,36 +484,6 @@ def stokes_estimate(snap: Snapshot, resolution: float, measured: dict | None = N
     return dict(n=n, x=x, memory=n * c["bytes"], time=n * s_per)
 
 
-@contextlib.contextmanager
-def python_sigint_during_gmsh():
-    """Keep Ctrl-C a KeyboardInterrupt while gmsh runs.
-
-    ``gmsh.initialize()`` (interruptible by default) sets SIGINT to SIG_DFL, so a Ctrl-C during a
-    Stokes solve killed the process without a word. While this context is active each
-    ``gmsh.initialize`` is followed by restoring Python's handler (main thread only; signal
-    handlers cannot be set elsewhere), so the command line can print its resume hint.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    import gmsh
-
-    original = gmsh.initialize
-
-    def initialize(*args, **kwargs):
-        before = signal.getsignal(signal.SIGINT)
-        try:
-            return original(*args, **kwargs)
-        finally:
-            signal.signal(signal.SIGINT, before if callable(before) else signal.default_int_handler)
-
-    gmsh.initialize = initialize
-    try:
-        yield
-    finally:
-        gmsh.initialize = original
-
-
 def stage_row(snap: Snapshot, settings, stokes: bool, log=print, measured: dict | None = None):
     """Permeability of one stage: network first, then Stokes axis by axis with a cost estimate before each."""
     import dataclasses
@@ -578,34 +545,33 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
     wanted = set(pc["stokes_stages"]) if pc["stokes_stages"] else None
     bar = progress.child("permeability", len(todo)) if progress else None
     measured: dict = {}
-    with python_sigint_during_gmsh():
-        for f in todo:
-            snap = read_snapshot(f)
-            meta = {"arrested": int(snap.metadata.get("arrested", 0)),
-                    "time_nominal_s": float(snap.metadata.get("time_nominal_s", snap.time))}
-            prev = [g for g in files if stage_of[g] < snap.stage]
-            twin = read_snapshot(prev[-1]) if prev else None
-            rows = {int(r["stage"]): r for r in table.rows}
-            stokes = settings.stokes and (wanted is None or snap.stage in wanted)
-            twin_stokes = twin is not None and settings.stokes and (wanted is None or twin.stage in wanted)
-            if twin is not None and _same_grains(twin, snap) and twin.stage in rows and twin_stokes == stokes:
-                row = {k: v for k, v in rows[twin.stage].items() if k.startswith("k_")}
-                table.append({**row, "stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
-                              "strain_axial": snap.metadata.get("strain_axial", math.nan),
-                              "strain_vol": snap.metadata.get("strain_vol", math.nan), **meta})
-                log(f"stage {snap.stage}: grains unchanged since stage {twin.stage} (arrested at "
-                    f"t = {fmt_time(snap.time)}): permeability of stage {twin.stage}")
-            else:
-                sp = stage_row(snap, settings, stokes, log, measured)
-                if cfg["output"]["vtk"]:
-                    for p in write_stage_vtk(sp, paths.vtk, snap.stage):
-                        _register(paths.vtk / f"{p.stem.rsplit('_', 1)[0]}.pvd", snap.time, p)
-                write_stage_networks(sp, paths.networks, snap.stage)
-                table.append({**sp.row, **meta})
-                for m in sp.messages:
-                    log(f"stage {snap.stage}: {m}")
-            if bar:
-                bar.update()
+    for f in todo:
+        snap = read_snapshot(f)
+        meta = {"arrested": int(snap.metadata.get("arrested", 0)),
+                "time_nominal_s": float(snap.metadata.get("time_nominal_s", snap.time))}
+        prev = [g for g in files if stage_of[g] < snap.stage]
+        twin = read_snapshot(prev[-1]) if prev else None
+        rows = {int(r["stage"]): r for r in table.rows}
+        stokes = settings.stokes and (wanted is None or snap.stage in wanted)
+        twin_stokes = twin is not None and settings.stokes and (wanted is None or twin.stage in wanted)
+        if twin is not None and _same_grains(twin, snap) and twin.stage in rows and twin_stokes == stokes:
+            row = {k: v for k, v in rows[twin.stage].items() if k.startswith("k_")}
+            table.append({**row, "stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
+                          "strain_axial": snap.metadata.get("strain_axial", math.nan),
+                          "strain_vol": snap.metadata.get("strain_vol", math.nan), **meta})
+            log(f"stage {snap.stage}: grains unchanged since stage {twin.stage} (arrested at "
+                f"t = {fmt_time(snap.time)}): permeability of stage {twin.stage}")
+        else:
+            sp = stage_row(snap, settings, stokes, log, measured)
+            if cfg["output"]["vtk"]:
+                for p in write_stage_vtk(sp, paths.vtk, snap.stage):
+                    _register(paths.vtk / f"{p.stem.rsplit('_', 1)[0]}.pvd", snap.time, p)
+            write_stage_networks(sp, paths.networks, snap.stage)
+            table.append({**sp.row, **meta})
+            for m in sp.messages:
+                log(f"stage {snap.stage}: {m}")
+        if bar:
+            bar.update()
     if bar:
         bar.close()
     table.rows.sort(key=lambda r: int(r["stage"]))

@@ -98,21 +98,6 @@ def test_progress_on_a_tty_and_in_a_log_file(tmp_path):
             assert line.rsplit("\r\x1b[K", 1)[-1].startswith("stage 2: t = ")
 
 
-def test_gmsh_leaves_ctrl_c_to_python_inside_the_pipeline():
-    import gmsh
-
-    from chemcompact.pipeline import python_sigint_during_gmsh
-
-    before = signal.getsignal(signal.SIGINT)
-    with python_sigint_during_gmsh():
-        gmsh.initialize(["", "-nt", "1"], readConfigFiles=False)
-        try:
-            assert signal.getsignal(signal.SIGINT) is before          # gmsh alone sets SIG_DFL: a silent kill
-        finally:
-            gmsh.finalize()
-    assert gmsh.initialize.__module__ == "gmsh"                        # the wrapper is gone afterwards
-
-
 def test_ctrl_c_during_a_stokes_solve_prints_the_resume_hint_and_the_rerun_finishes(tmp_path):
     cfg = _cfg(tmp_path, perm="stokes_resolution = 6.0\nstokes_stages = [0]")
     out = tmp_path / "out"
