@@ -1,10 +1,22 @@
-"""Shared machinery of the paper-figure workflows (``workflows/fig*.py``).
+"""Shared machinery of the paper-figure workflows (``workflows/fig*.py``): seed ensembles and their verdicts.
 
-A figure is a set of *variants* of one base study (a raw config dict, as
-TOML would give). :func:`run_variants` runs each through
-:func:`chemcompact.pipeline.run_study` in its own folder (so figures are
-resumable too), :func:`compare_plot` overlays their curves, and
-:func:`verdict` prints ``PASS``/``FAIL`` for the paper's qualitative finding.
+A figure is a set of *variants* of one base study (a raw config dict, as TOML would give). Every
+variant runs once per pack seed: :func:`run_ensembles` sends the (variant, seed) studies through
+:func:`chemcompact.sweep.run_studies` (in parallel over a Dask LocalCluster, or in process for a
+single study), each into its own resumable folder ``<out>/<variant>/seed<N>``.
+:func:`ensemble_plot` draws each variant's mean over the seeds with a band from the lowest to the
+highest seed, :func:`ensemble_table` writes one CSV row per variant (mean, spread, per-seed values)
+and :func:`judge` prints the verdict of a paper finding on the ensemble.
+
+The verdict rule (:func:`compare`, :func:`judge`). Over the seeds of a variant, a quantity has a
+mean and a *spread* = max - min (the full range over the seeds; 0 for one seed or a constant).
+A claim "a > b" *holds* when mean_a - mean_b > max(spread_a, spread_b), is *violated* when
+mean_b - mean_a > max(spread_a, spread_b), and is *unresolved* otherwise (the difference lies
+within the seed-to-seed spread). A finding is a set of such pairwise claims (an ordering chain, or
+one variant against each other one): PASS when every pair holds, FAIL when any pair is violated,
+otherwise ``UNRESOLVED (spread ...)``. With one seed no spread is measured: the verdict is the
+plain comparison, marked ``(1 seed, spread not measured)``. A script exits 0 when no verdict is
+FAIL (UNRESOLVED does not fail the exit status: the ensemble could not decide) and 1 otherwise.
 """
 
 from __future__ import annotations
@@ -17,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact.config import SECONDS_PER_YEAR, validate
+from chemcompact.config import SECONDS_PER_YEAR
 from chemcompact.results import column, read_csv
 
 
@@ -31,13 +43,22 @@ def merge(base: dict, over: dict) -> dict:
 
 @dataclass
 class Outcome:
-    """What one variant produced."""
+    """What one (variant, seed) study produced."""
 
     label: str
     folder: Path
     runlog: list = field(default_factory=list)
     results: list = field(default_factory=list)
     summary: dict = field(default_factory=dict)
+
+    @classmethod
+    def load(cls, label: str, folder: str | Path) -> "Outcome":
+        from chemcompact.pipeline import Paths
+
+        p = Paths(folder)
+        return cls(label, p.root, read_csv(p.runlog) if p.runlog.exists() else [],
+                   read_csv(p.results) if p.results.exists() else [],
+                   json.loads(p.compaction_done.read_text()) if p.compaction_done.exists() else {})
 
     def col(self, name: str, table: str = "runlog") -> np.ndarray:
         return column(self.runlog if table == "runlog" else self.results, name)
@@ -47,35 +68,276 @@ class Outcome:
         phi = self.col("porosity")
         return float(phi[0] - phi[-1]) if phi.size else math.nan
 
-    def time_to_fraction(self, frac: float, of: float | None = None) -> float:
-        """Time [s] at which the porosity loss first reaches ``frac`` × ``of`` (default: its own final loss)."""
+    def time_to_fraction(self, frac: float, of: float | None = None, relative: bool = False) -> float:
+        """Time [s] at which the porosity loss first reaches ``frac`` × ``of`` (default: its own final loss);
+        ``relative``: the loss as a fraction of the initial porosity, 1 - φ/φ0."""
         phi, t = self.col("porosity"), self.col("time_s")
-        target = frac * (self.porosity_loss if of is None else of)
-        hit = np.flatnonzero(phi[0] - phi >= target)
+        if not phi.size:
+            return math.nan
+        loss = (phi[0] - phi) / (phi[0] if relative else 1.0)
+        target = frac * (loss[-1] if of is None else of)
+        hit = np.flatnonzero(loss >= target)
         return float(t[hit[0]]) if hit.size else math.inf
 
-
-def run_variants(variants: dict[str, dict], out_root: str | Path, log=print) -> dict[str, Outcome]:
-    """Run every variant (label -> raw config) into ``out_root/label``; return their outcomes."""
-    from chemcompact.pipeline import run_study
-
-    out_root = Path(out_root)
-    outcomes = {}
-    for label, raw in variants.items():
-        folder = out_root / label
-        cfg = validate(raw, f"{label}")
-        log(f"--- {label}")
-        paths = run_study(cfg, folder, log=log)
-        outcomes[label] = Outcome(label, folder, read_csv(paths.runlog) if paths.runlog.exists() else [],
-                                  read_csv(paths.results) if paths.results.exists() else [],
-                                  json.loads(paths.compaction_done.read_text()) if paths.compaction_done.exists() else {})
-    return outcomes
+    def at(self, name: str, t: float, table: str = "runlog") -> float:
+        """``name`` at time ``t`` [s] (see :func:`value_at`)."""
+        return value_at(self.col("time_s", table), self.col(name, table), t)
 
 
-def compare_plot(outcomes: dict[str, Outcome], path: str | Path, y: str = "porosity", x: str = "time_s",
-                 table: str = "runlog", ylabel: str | None = None, logx: bool = True, logy: bool = False,
-                 title: str = "") -> Path:
-    """Overlay ``y`` vs ``x`` of every variant (time in years on the x axis)."""
+def value_at(t: np.ndarray, y: np.ndarray, t_at: float) -> float:
+    """``y`` at time ``t_at``: linear in log t between the logged times t > 0, the last value held after
+    the run's end (a run stops at arrest, after which nothing changes), NaN before its first t > 0."""
+    ok = (t > 0) & np.isfinite(t) & np.isfinite(y)
+    t, y = t[ok], y[ok]
+    if not t.size or t_at < t[0] * (1 - 1e-12):
+        return math.nan
+    if t_at >= t[-1]:
+        return float(y[-1])
+    return float(np.interp(math.log(t_at), np.log(t), y))
+
+
+@dataclass
+class Ensemble:
+    """One variant over its seeds: seed -> :class:`Outcome`."""
+
+    label: str
+    runs: dict[int, Outcome]
+
+    @property
+    def seeds(self) -> list[int]:
+        return list(self.runs)
+
+    def values(self, fn) -> np.ndarray:
+        """``fn(outcome)`` for every seed, as a float array in seed order."""
+        return np.array([float(fn(o)) for o in self.runs.values()], float)
+
+
+def seed_folder(out_root: str | Path, label: str, seed: int) -> Path:
+    return Path(out_root) / label / f"seed{seed}"
+
+
+def run_ensembles(variants: dict[str, dict], out_root: str | Path, seeds, n_workers: int | None = None,
+                  log=print) -> dict[str, Ensemble]:
+    """Run every variant (label -> raw config) once per seed (``[pack] seed``) into
+    ``out_root/label/seed<N>``, all (variant, seed) studies in parallel; return label -> :class:`Ensemble`."""
+    from chemcompact.sweep import run_studies
+
+    seeds = [int(s) for s in seeds]
+    jobs = [(f"{label}/seed{s}", merge(raw, {"pack": {"seed": s}}), seed_folder(out_root, label, s))
+            for label, raw in variants.items() for s in seeds]
+    run_studies(jobs, n_workers=n_workers, log=log)
+    return {label: Ensemble(label, {s: Outcome.load(label, seed_folder(out_root, label, s)) for s in seeds})
+            for label in variants}
+
+
+# ---------------------------------------------------------------- verdicts
+
+def spread(v) -> float:
+    """max - min over the seeds (0 for one value); infinite when some values are infinite and others not."""
+    v = np.asarray(v, float)
+    v = v[~np.isnan(v)]
+    if v.size <= 1:
+        return 0.0
+    fin = np.isfinite(v)
+    if not fin.any():
+        return 0.0 if np.all(v == v[0]) else math.inf
+    return float(np.ptp(v[fin])) if fin.all() else math.inf
+
+
+def mean(v) -> float:
+    v = np.asarray(v, float)
+    v = v[~np.isnan(v)]
+    return float(np.mean(v)) if v.size else math.nan
+
+
+def compare(a, b, sense: str = ">") -> tuple[str, float, float]:
+    """Judge the claim mean(a) > mean(b) (``sense=">"``) or mean(a) < mean(b) (``"<"``) on per-seed values:
+    ``("holds" | "violated" | "unresolved", difference in the claimed sense, max(spread_a, spread_b))``."""
+    if sense not in (">", "<"):
+        raise ValueError(f"sense must be '>' or '<', not {sense!r}")
+    d = mean(a) - mean(b)
+    if sense == "<":
+        d = -d
+    s = max(spread(a), spread(b))
+    if math.isnan(d) or math.isnan(s):
+        return "unresolved", d, s
+    return ("holds" if d > s else "violated" if -d > s else "unresolved"), d, s
+
+
+def chain(labels) -> list[tuple[str, str]]:
+    """Consecutive pairs of an ordering claim: labels[0] ? labels[1], labels[1] ? labels[2], ..."""
+    labels = list(labels)
+    return list(zip(labels, labels[1:]))
+
+
+def first_vs_rest(labels) -> list[tuple[str, str]]:
+    """labels[0] ? every other label (an extremum claim)."""
+    labels = list(labels)
+    return [(labels[0], other) for other in labels[1:]]
+
+
+def _g(x: float, fmt: str) -> str:
+    return f"{x:{fmt}}" if math.isfinite(x) else str(x)
+
+
+def judge(name: str, where: str, values: dict[str, np.ndarray], pairs: list[tuple[str, str]], sense: str = ">",
+          fmt: str = ".4g", quantity: str = "", note: str = "") -> str:
+    """Print the verdict of a finding made of pairwise claims (a ``sense`` b for every pair) and return its
+    status, ``"PASS"``, ``"FAIL"`` or ``"UNRESOLVED"``; the rule is in the module docstring.
+
+    ``values``: label -> per-seed values (a constant is a one-element array); ``where``: when the
+    quantity is taken ("at arrest", "at t = 1 yr", ...), printed in brackets after ``name``; ``note`` ends the line.
+    """
+    res = [(a, b, *compare(values[a], values[b], sense)) for a, b in pairs]
+    n = max(len(np.atleast_1d(v)) for v in values.values())
+    if any(r[2] == "violated" for r in res):
+        status = head = "FAIL"
+    elif all(r[2] == "holds" for r in res):
+        status = head = "PASS"
+    else:
+        status = "UNRESOLVED"
+        worst = max((r for r in res if r[2] == "unresolved"),
+                    key=lambda r: r[4] - abs(r[3]) if math.isfinite(r[3]) and math.isfinite(r[4]) else math.inf)
+        head = (f"UNRESOLVED (spread {_g(worst[4], fmt)} >= |difference| {_g(abs(worst[3]), fmt)} "
+                f"for {worst[0]} {sense} {worst[1]})")
+    if n == 1:
+        head += " (1 seed, spread not measured)"
+    per = "; ".join(f"{k} {_g(mean(v), fmt)}" + (f" [{_g(np.nanmin(v), fmt)}, {_g(np.nanmax(v), fmt)}]"
+                                                  if np.size(v) > 1 else "") for k, v in values.items())
+    pr = "; ".join(f"{a} {sense} {b}: {r} (difference {_g(d, fmt)}, spread {_g(s, fmt)})" for a, b, r, d, s in res)
+    print(f"{head}: {name} [{where}]: {quantity + ' ' if quantity else ''}mean [min, max] over {n} seed"
+          f"{'s' if n > 1 else ''}: {per} | {pr}{'; ' + note if note else ''}")
+    return status
+
+
+def verdict(name: str, ok: bool, detail: str) -> str:
+    """Print a deterministic check (no seeds involved) as one ``PASS``/``FAIL`` line; return the status."""
+    status = "PASS" if ok else "FAIL"
+    print(f"{status}: {name}: {detail}")
+    return status
+
+
+def exit_code(statuses) -> int:
+    """0 when no verdict is FAIL (UNRESOLVED does not fail), 1 otherwise."""
+    return 1 if any(s == "FAIL" for s in statuses) else 0
+
+
+def fixed_times(ensembles: dict[str, Ensemble], n: int = 3) -> np.ndarray:
+    """``n`` log-spaced times [s] inside the span every run covers: after the latest first logged time
+    t > 0 and up to the earliest end (the first arrest), so every run is judged on its own history."""
+    runs = [o for e in ensembles.values() for o in e.runs.values()]
+    firsts, lasts = [], []
+    for o in runs:
+        t = o.col("time_s")
+        t = t[t > 0]
+        if t.size:
+            firsts.append(t[0])
+            lasts.append(t[-1])
+    if not firsts or min(lasts) <= max(firsts):
+        return np.array([])
+    return np.geomspace(max(firsts), min(lasts), n + 1)[1:]
+
+
+def years(t: float) -> str:
+    return f"t = {t / SECONDS_PER_YEAR:.3g} yr"
+
+
+def judge_history(name: str, ensembles: dict[str, Ensemble], at, pairs: list[tuple[str, str]], sense: str = ">",
+                  n_times: int = 3, fmt: str = ".4g", quantity: str = "") -> list[str]:
+    """:func:`judge` the finding at each of the :func:`fixed_times` on ``at(outcome, t)``; return the statuses
+    (none, with a printed NOTE, when the runs share no time span)."""
+    times = fixed_times(ensembles, n_times)
+    if not times.size:
+        print(f"NOTE: {name}: the runs share no logged time span, so it is not judged at fixed times")
+        return []
+    return [judge(name, years(t), {k: e.values(lambda o: at(o, t)) for k, e in ensembles.items()}, pairs, sense,
+                  fmt, quantity) for t in times]
+
+
+# ---------------------------------------------------------------- tables and plots
+
+def ensemble_table(ensembles: dict[str, Ensemble], path: str | Path, judged: dict | None = None) -> Path:
+    """One CSV row per variant: seeds, then for each quantity its mean, spread (max - min) and per-seed
+    values (``;``-separated): initial/final porosity, loss, time to half of the own loss, end time, and
+    every judged quantity (``judged``: name -> label -> per-seed values); the stop reasons last."""
+    from chemcompact.atomic import write_text
+
+    std = {"porosity_initial": lambda o: o.col("porosity")[0] if o.runlog else math.nan,
+           "porosity_final": lambda o: o.col("porosity")[-1] if o.runlog else math.nan,
+           "porosity_loss": lambda o: o.porosity_loss,
+           "t_half_loss_s": lambda o: o.time_to_fraction(0.5),
+           "t_end_s": lambda o: o.col("time_s")[-1] if o.runlog else math.nan}
+    quantities = {k: {lab: e.values(f) for lab, e in ensembles.items()} for k, f in std.items()}
+    quantities.update(judged or {})
+    cols = ["variant", "n_seeds", "seeds"]
+    for q in quantities:
+        cols += [f"{q}_mean", f"{q}_spread", f"{q}_per_seed"]
+    lines = [",".join(cols + ["stop_reasons"])]
+    for lab, e in ensembles.items():
+        row = [lab, str(len(e.seeds)), ";".join(map(str, e.seeds))]
+        for q in quantities.values():
+            v = np.atleast_1d(np.asarray(q[lab], float))
+            row += [repr(mean(v)), repr(spread(v)), ";".join(repr(float(x)) for x in v)]
+        row.append(";".join(str(o.summary.get("stop_reason", "")) for o in e.runs.values()))
+        lines.append(",".join(row))
+    write_text(path, "\n".join(lines) + "\n")
+    return Path(path)
+
+
+def band(ensemble: Ensemble, y: str, x: str = "time_s", table: str = "runlog", grid: np.ndarray | None = None,
+         norm=None, logy: bool = False):
+    """``(grid, mean, lo, hi)`` of ``y`` over the seeds on a common grid of ``x``: for time, log-spaced
+    from the first logged t > 0 to the last end, each run by :func:`value_at`; for another ``x``,
+    linear over the range every run covers. ``norm(outcome)`` divides each run's ``y``; ``logy``
+    averages log10 y (a geometric mean)."""
+    runs = list(ensemble.runs.values())
+    cols = []
+    for o in runs:
+        xs, ys = o.col(x, table), o.col(y, table)
+        if norm is not None:
+            ys = ys / norm(o)
+        if logy:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ys = np.where(ys > 0, np.log10(np.where(ys > 0, ys, 1.0)), np.nan)
+        cols.append((xs, ys))
+    if grid is None:
+        if x == "time_s":
+            pos = [xs[xs > 0] for xs, _ in cols if np.any(xs > 0)]
+            if not pos:
+                return np.array([]), np.array([]), np.array([]), np.array([])
+            grid = np.geomspace(min(p[0] for p in pos), max(p[-1] for p in pos), 200)
+        else:
+            fin = [xs[np.isfinite(xs)] for xs, _ in cols]
+            fin = [f for f in fin if f.size]
+            if not fin:
+                return np.array([]), np.array([]), np.array([]), np.array([])
+            lo, hi = max(f.min() for f in fin), min(f.max() for f in fin)
+            grid = np.linspace(lo, hi, 200) if hi > lo else np.array([lo])
+    rows = []
+    for xs, ys in cols:
+        if x == "time_s":
+            rows.append([value_at(xs, ys, g) for g in grid])
+        else:
+            ok = np.isfinite(xs) & np.isfinite(ys)
+            order = np.argsort(xs[ok], kind="stable")
+            rows.append(np.interp(grid, xs[ok][order], ys[ok][order]) if ok.any() else np.full(grid.size, np.nan))
+    a = np.asarray(rows, float)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            m, lo, hi = np.nanmean(a, axis=0), np.nanmin(a, axis=0), np.nanmax(a, axis=0)
+    if logy:
+        m, lo, hi = 10 ** m, 10 ** lo, 10 ** hi
+    return grid, m, lo, hi
+
+
+def ensemble_plot(ensembles: dict[str, Ensemble], path: str | Path, y: str = "porosity", x: str = "time_s",
+                  table: str = "runlog", ylabel: str | None = None, logx: bool = True, logy: bool = False,
+                  title: str = "", norm=None) -> Path:
+    """Each variant's mean ``y`` vs ``x`` over its seeds, with a band from the lowest to the highest seed
+    (time in years on the x axis)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -84,43 +346,27 @@ def compare_plot(outcomes: dict[str, Outcome], path: str | Path, y: str = "poros
     from chemcompact.atomic import atomic_path
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    for o in outcomes.values():
-        xs, ys = o.col(x, table), o.col(y, table)
-        if x == "time_s":
-            xs = xs / SECONDS_PER_YEAR
-        ok = np.isfinite(xs) & np.isfinite(ys) & ((xs > 0) if logx else True) & ((ys > 0) if logy else True)
-        ax.plot(xs[ok], ys[ok], marker="o" if table == "results" else None, ms=3, label=o.label)
+    n_max = 1
+    for e in ensembles.values():
+        g, m, lo, hi = band(e, y, x, table, norm=norm, logy=logy)
+        if not g.size:
+            continue
+        xs = g / SECONDS_PER_YEAR if x == "time_s" else g
+        n = len(e.seeds)
+        n_max = max(n_max, n)
+        (line,) = ax.plot(xs, m, marker="o" if table == "results" else None, ms=3,
+                          label=e.label if n == 1 else f"{e.label} ({n} seeds)")
+        if n > 1:
+            ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
     if logx:
         ax.set_xscale("log")
     if logy:
         ax.set_yscale("log")
-    ax.set(xlabel="time [years]" if x == "time_s" else x, ylabel=ylabel or y, title=title)
+    ax.set(xlabel="time [years]" if x == "time_s" else x, ylabel=ylabel or y,
+           title=title + ("\n(mean over seeds, band: min to max)" if n_max > 1 else ""))
     ax.legend(fontsize=8)
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
     plt.close(fig)
     return path
-
-
-def verdict(name: str, ok: bool, detail: str) -> bool:
-    """Print the paper-finding check as one ``PASS``/``FAIL`` line and return ``ok``."""
-    print(f"{'PASS' if ok else 'FAIL'}: {name}: {detail}")
-    return bool(ok)
-
-
-def summary_table(outcomes: dict[str, Outcome], path: str | Path, extra: dict | None = None) -> Path:
-    """One CSV row per variant: initial/final porosity, loss, arrest time, stop reason."""
-    from chemcompact.atomic import write_text
-
-    cols = ["variant", "porosity_initial", "porosity_final", "porosity_loss", "t_half_loss_s", "t_end_s", "stop_reason"]
-    extra_cols = sorted(next(iter(extra.values()))) if extra else []
-    lines = [",".join(cols + extra_cols)]
-    for label, o in outcomes.items():
-        phi, t = o.col("porosity"), o.col("time_s")
-        vals = [label, phi[0] if phi.size else math.nan, phi[-1] if phi.size else math.nan, o.porosity_loss,
-                o.time_to_fraction(0.5), t[-1] if t.size else math.nan, o.summary.get("stop_reason", "")]
-        vals += [extra[label][k] for k in extra_cols]
-        lines.append(",".join(repr(float(v)) if isinstance(v, float) else str(v) for v in vals))
-    write_text(path, "\n".join(lines) + "\n")
-    return Path(path)

@@ -1,5 +1,6 @@
-"""Command-line frame shared by the figure scripts: ``--quick``/``--medium``, ``--stiffness``, ``--out``,
-exit status = verdict.
+"""Command-line frame shared by the figure scripts: ``--quick``/``--medium``, ``--stiffness``, ``--seeds``,
+``--workers``, ``--out``; exit status 0 when no verdict is FAIL (chemcompact.experiments explains the
+ensemble verdicts: UNRESOLVED does not fail).
 
 The paper ran PFC's linear contact model (constant k_n, section 3.2), so ``--stiffness linear`` is the
 default of every figure; ``--stiffness deformability`` reruns one with k_n = E_c A / L for comparison.
@@ -20,16 +21,43 @@ def parse(doc: str, name: str, medium: bool = False):
         ap.add_argument("--medium", action="store_true", help="between --quick and the full mode (full is long)")
     ap.add_argument("--stiffness", choices=("linear", "deformability"), default="linear",
                     help="contact stiffness (default: PFC's linear model, as the paper)")
-    ap.add_argument("--seed", type=int, default=1, help="pack seed (rerun with others to see the noise)")
+    ap.add_argument("--seeds", type=_seeds, default=None,
+                    help="pack seeds of every variant: a count N (seeds 1..N) or a list '1,2,5' ('5,' for seed 5 "
+                         "alone); default 3 in the full and medium modes, 1 in --quick")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="parallel worker processes (default: one per (variant, seed) study, at most one per core)")
     ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-medium])")
     args = ap.parse_args()
     args.medium = bool(getattr(args, "medium", False)) and not args.quick
     args.mode = "quick" if args.quick else ("medium" if args.medium else "full")
     tag = "" if args.mode == "full" else f"-{args.mode}"
     tag += "" if args.stiffness == "linear" else f"-{args.stiffness}"
-    tag += "" if args.seed == 1 else f"-seed{args.seed}"
+    args.seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     args.out = Path(args.out or f"outputs/{name}{tag}")
     return args
+
+
+def _seeds(text: str) -> list[int]:
+    """``--seeds``: ``"3"`` -> [1, 2, 3]; ``"1,2,5"`` -> [1, 2, 5]; ``"5,"`` -> [5]."""
+    try:
+        if "," not in text:
+            n = int(text)
+            if n < 1:
+                raise ValueError
+            return list(range(1, n + 1))
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds {text!r}: give a count >= 1 (e.g. 3) or a list (e.g. 1,2,3)")
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"--seeds {text!r}: give distinct seeds, e.g. 1,2,3")
+    return seeds
+
+
+def run(args, variants: dict) -> dict:
+    """Every variant over ``args.seeds``, in parallel (chemcompact.experiments.run_ensembles)."""
+    from chemcompact.experiments import run_ensembles
+
+    return run_ensembles(variants, args.out, args.seeds, n_workers=args.workers)
 
 
 def base(args, **over) -> dict:
@@ -40,7 +68,7 @@ def base(args, **over) -> dict:
     quick = args.quick
     n = 40 if quick else (150 if getattr(args, "medium", False) else 400)
     raw = {"pack": {"dim": 2, "distribution": "gaussian", "d_lo_um": 160.0, "d_hi_um": 320.0,
-                    "n_grains": n, "porosity": 0.16 if not quick else 0.18, "seed": args.seed},
+                    "n_grains": n, "porosity": 0.16 if not quick else 0.18, "seed": args.seeds[0]},
            "mechanics": {"stiffness": args.stiffness},
            "loading": {"stress_MPa": 20.0, "temperature_C": 300.0, "system": "open"},
            "stages": {"t_end_years": 1.0e4, "n_stages": 3 if quick else 8, "t_first_s": 1.0e6},

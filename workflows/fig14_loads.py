@@ -1,34 +1,56 @@
 """Paper Fig. 14: Gaussian 160-350 µm at the loads A-E of Table 3 (10, 20, 30, 39, 50 MPa).
 
-Finding checked: strain grows and average permeability (Eq. 31) falls with compaction, and more so under higher load.
+Finding checked, on the seed ensemble (chemcompact.experiments): strain grows and average
+permeability (Eq. 31) falls with compaction, and more so under higher load. Strain: ordered by load
+at the end and at fixed times up to the first end. Permeability falls: per load, the largest
+stage-to-stage relative rise of k_avg must lie below 0 by more than its seed spread.
 """
 
-from _figure import base, parse
+import numpy as np
+from _figure import base, parse, run
 
-from chemcompact.experiments import compare_plot, merge, run_variants, summary_table, verdict
+from chemcompact.experiments import chain, ensemble_plot, ensemble_table, exit_code, judge, judge_history, merge
 
-args = parse(__doc__, "fig14", medium=True)
-loads = {"A": 10.0, "C": 30.0, "E": 50.0} if args.quick else {"A": 10.0, "B": 20.0, "C": 30.0, "D": 39.0, "E": 50.0}
-variants = {f"{k}-{int(s)}MPa": merge(base(args), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": s},
-                                                        "permeability": {"network": True}})
-            for k, s in loads.items()}
-out = run_variants(variants, args.out)
-summary_table(out, args.out / "fig14.csv")
-compare_plot(out, args.out / "fig14_strain.png", y="strain_axial", ylabel="vertical strain [-]", title="Fig. 14 (top)")
-compare_plot(out, args.out / "fig14_kavg.png", y="k_avg_eq31_m2", table="results", logy=True,
-             ylabel="average permeability (Eq. 31) [m²]", title="Fig. 14 (bottom)")
-labels = list(out)
-strain = [float(out[k].col("strain_axial")[-1]) for k in labels]
-kdrop = [all(a >= b for a, b in zip(kk, kk[1:])) for kk in (out[k].col("k_avg_eq31_m2", "results") for k in labels)]
-ok = verdict("Fig. 14 higher load -> more chemical strain", all(a < b for a, b in zip(strain, strain[1:])),
-             f"final axial strain {dict(zip(labels, strain))}")
-ok &= verdict("Fig. 14 average permeability falls as strain grows", all(kdrop), f"monotone per load {dict(zip(labels, kdrop))}")
-for k in labels:
-    kk, phi = out[k].col("k_avg_eq31_m2", "results"), out[k].col("porosity", "results")
-    for s in range(1, kk.size):
-        if kk[s] > kk[s - 1]:
-            print(f"NOTE: {k}: k_avg rises {kk[s] / kk[s - 1] - 1:+.2%} from stage {s - 1} to {s} while porosity "
-                  f"goes {phi[s - 1]:.4f} -> {phi[s]:.4f}. Eq. 31 is a mean over the active flow paths of the "
-                  "triangulation, which change as grains rearrange; in a small pack one path is a few per cent "
-                  "of the sum (docs/figures.md).")
-raise SystemExit(0 if ok else 1)
+
+def largest_rise(k: np.ndarray) -> float:
+    """max over consecutive stages of k[s]/k[s-1] - 1 (< 0: k falls at every stage)."""
+    ok = k[:-1] > 0
+    return float(np.max(k[1:][ok] / k[:-1][ok] - 1.0)) if ok.any() else float("nan")
+
+
+def main() -> int:
+    args = parse(__doc__, "fig14", medium=True)
+    loads = {"A": 10.0, "C": 30.0, "E": 50.0} if args.quick else {"A": 10.0, "B": 20.0, "C": 30.0, "D": 39.0, "E": 50.0}
+    variants = {f"{k}-{int(s)}MPa": merge(base(args), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": s},
+                                                            "permeability": {"network": True}})
+                for k, s in loads.items()}
+    out = run(args, variants)
+    labels = list(out)
+    more = [(b, a) for a, b in chain(labels)]   # the next (higher) load > the previous one
+    strain = {k: e.values(lambda o: o.col("strain_axial")[-1]) for k, e in out.items()}
+    rise = {k: e.values(lambda o: largest_rise(o.col("k_avg_eq31_m2", "results"))) for k, e in out.items()}
+    ensemble_table(out, args.out / "fig14.csv", {"strain_axial_final": strain, "k_avg_largest_stage_rise": rise})
+    ensemble_plot(out, args.out / "fig14_strain.png", y="strain_axial", ylabel="vertical strain [-]",
+                  title="Fig. 14 (top)")
+    ensemble_plot(out, args.out / "fig14_kavg.png", y="k_avg_eq31_m2", table="results", logy=True,
+                  ylabel="average permeability (Eq. 31) [m²]", title="Fig. 14 (bottom)")
+    st = [judge("Fig. 14 higher load -> more chemical strain", "at the end", strain, more, quantity="axial strain")]
+    st += judge_history("Fig. 14 higher load -> more chemical strain", out, lambda o, t: o.at("strain_axial", t),
+                        more, quantity="axial strain")
+    st.append(judge("Fig. 14 average permeability falls as strain grows", "every stage",
+                    {"no rise": np.array([0.0]), **rise}, [("no rise", k) for k in labels],
+                    quantity="largest stage-to-stage relative rise of k_avg"))
+    for k, e in out.items():
+        for seed, o in e.runs.items():
+            kk, phi = o.col("k_avg_eq31_m2", "results"), o.col("porosity", "results")
+            for s in range(1, kk.size):
+                if kk[s] > kk[s - 1]:
+                    print(f"NOTE: {k} seed {seed}: k_avg rises {kk[s] / kk[s - 1] - 1:+.2%} from stage {s - 1} to "
+                          f"{s} while porosity goes {phi[s - 1]:.4f} -> {phi[s]:.4f}. Eq. 31 is a mean over the "
+                          "active flow paths of the triangulation, which change as grains rearrange; in a small "
+                          "pack one path is a few per cent of the sum (docs/figures.md).")
+    return exit_code(st)
+
+
+if __name__ == "__main__":  # spawned Dask workers import this module again
+    raise SystemExit(main())

@@ -1,41 +1,74 @@
 """Paper Fig. 16: at 39 MPa, permeability parallel to loading > average (Eq. 31) > perpendicular.
 
-Checked for the network (Darcy experiment, Eq. 30) and for Stokes, at the last stage at which the
-pore space still percolates along some axis for that method: a 2-D pack of disks seals near the
-end of compaction, and k = 0 both ways says nothing about anisotropy. The paper itself also says
-(sec. 4.4) that the average is always above the global (Darcy) permeability; the model follows
-that statement, which contradicts parallel > average, so the printout names it.
+Checked for the network (Darcy experiment, Eq. 30) and for Stokes, for each seed at the last stage at
+which the pore space still percolates along some axis for that method: a 2-D pack of disks seals near
+the end of compaction, and k = 0 both ways says nothing about anisotropy. Each seed gives the
+contrast (k_a - k_b)/(k_a + k_b), in [-1, 1] and finite where one k is 0; a claim k_a > k_b is judged
+on the ensemble of contrasts against 0 (chemcompact.experiments). The paper itself also says (sec.
+4.4) that the average is always above the global (Darcy) permeability; the model follows that
+statement, which contradicts parallel > average, so the printout names it.
 """
 
-from _figure import base, parse
+import numpy as np
+from _figure import base, parse, run
 
-from chemcompact.experiments import merge, run_variants, verdict
+from chemcompact.experiments import ensemble_table, exit_code, judge, merge, mean, verdict
 from chemcompact.plots import plot_stages
 
-args = parse(__doc__, "fig16", medium=True)
-variants = {"39MPa": merge(base(args), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": 39.0},
-                                        "permeability": {"network": True, "stokes": True,
-                                                         "stokes_resolution": 2.5 if args.quick else 4.0}})}
-out = run_variants(variants, args.out)
-o = out["39MPa"]
-plot_stages(o.results, args.out, dim=2)  # k vs time and vs porosity, every method and direction
-for row in o.results:
-    print(f"stage {int(row['stage'])}: porosity {row['porosity']:.4f}  " + "  ".join(
-        f"{m} k_par={row[f'k_{m}_y_m2']:.3e} k_perp={row[f'k_{m}_x_m2']:.3e}" for m in ("eq28", "stokes"))
-        + f"  k_avg={row['k_avg_eq31_m2']:.3e} m2")
-ok = True
-for m in ("eq28", "stokes"):
-    flowing = [r for r in o.results if r[f"k_{m}_y_m2"] > 0 or r[f"k_{m}_x_m2"] > 0]
-    if not flowing:
-        ok &= verdict(f"Fig. 16 {m}: parallel > perpendicular", False, "the pore space percolates at no stage")
-        continue
-    last = flowing[-1]
-    par, perp, avg = last[f"k_{m}_y_m2"], last[f"k_{m}_x_m2"], last["k_avg_eq31_m2"]
-    at = f"stage {int(last['stage'])}, porosity {last['porosity']:.4f}"
-    ok &= verdict(f"Fig. 16 {m}: parallel > perpendicular", par > perp,
-                  f"{at}: k_par={par:.3e} k_perp={perp:.3e} m2")
-    if m == "eq28":
-        ok &= verdict("Fig. 16 eq28: parallel > average > perpendicular", par > avg > perp,
-                      f"{at}: k_par={par:.3e} k_avg={avg:.3e} k_perp={perp:.3e} m2"
-                      + ("" if par > avg else "; model: average > global k, as the paper's sec. 4.4 also states"))
-raise SystemExit(0 if ok else 1)
+
+def contrast(a: float, b: float) -> float:
+    return (a - b) / (a + b) if a + b > 0 else float("nan")
+
+
+def main() -> int:
+    args = parse(__doc__, "fig16", medium=True)
+    variants = {"39MPa": merge(base(args), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": 39.0},
+                                            "permeability": {"network": True, "stokes": True,
+                                                             "stokes_resolution": 2.5 if args.quick else 4.0}})}
+    ens = run(args, variants)["39MPa"]
+    for seed, o in ens.runs.items():
+        plot_stages(o.results, o.folder, dim=2)  # k vs time and vs porosity, every method and direction, per seed
+        for row in o.results:
+            print(f"seed {seed} stage {int(row['stage'])}: porosity {row['porosity']:.4f}  " + "  ".join(
+                f"{m} k_par={row[f'k_{m}_y_m2']:.3e} k_perp={row[f'k_{m}_x_m2']:.3e}" for m in ("eq28", "stokes"))
+                + f"  k_avg={row['k_avg_eq31_m2']:.3e} m2")
+    st, judged = [], {}
+    zero = {"0": np.array([0.0])}
+    for m in ("eq28", "stokes"):
+        last = {}
+        for seed, o in ens.runs.items():
+            flowing = [r for r in o.results if r[f"k_{m}_y_m2"] > 0 or r[f"k_{m}_x_m2"] > 0]
+            if flowing:
+                last[seed] = flowing[-1]
+            else:
+                print(f"NOTE: {m} seed {seed}: the pore space percolates at no stage; the seed is left out")
+        if not last:
+            st.append(verdict(f"Fig. 16 {m}: parallel > perpendicular", False, "the pore space percolates at no stage"))
+            continue
+        par = np.array([r[f"k_{m}_y_m2"] for r in last.values()])
+        perp = np.array([r[f"k_{m}_x_m2"] for r in last.values()])
+        avg = np.array([r["k_avg_eq31_m2"] for r in last.values()])
+        at = (f"last percolating stage, seeds {list(last)}: stages {[int(r['stage']) for r in last.values()]}, "
+              f"porosity {mean([r['porosity'] for r in last.values()]):.4f} (mean)")
+        c = np.array([contrast(a, b) for a, b in zip(par, perp)])
+        judged[f"{m}_contrast_par_perp"] = {"39MPa": c}
+        st.append(judge(f"Fig. 16 {m}: parallel > perpendicular", at, {"(k_par-k_perp)/(k_par+k_perp)": c, **zero},
+                        [("(k_par-k_perp)/(k_par+k_perp)", "0")],
+                        quantity=f"k_par {mean(par):.3e}, k_perp {mean(perp):.3e} m2 (means); contrast"))
+        if m == "eq28":
+            c1 = np.array([contrast(a, b) for a, b in zip(par, avg)])
+            c2 = np.array([contrast(a, b) for a, b in zip(avg, perp)])
+            judged["eq28_contrast_par_avg"] = {"39MPa": c1}
+            s = judge("Fig. 16 eq28: parallel > average > perpendicular", at,
+                      {"(k_par-k_avg)/(k_par+k_avg)": c1, "(k_avg-k_perp)/(k_avg+k_perp)": c2, **zero},
+                      [("(k_par-k_avg)/(k_par+k_avg)", "0"), ("(k_avg-k_perp)/(k_avg+k_perp)", "0")],
+                      quantity=f"k_par {mean(par):.3e}, k_avg {mean(avg):.3e}, k_perp {mean(perp):.3e} m2 (means); "
+                               "contrasts",
+                      note="" if mean(c1) > 0 else "model: average > global k, as the paper's sec. 4.4 also states")
+            st.append(s)
+    ensemble_table({"39MPa": ens}, args.out / "fig16.csv", judged)
+    return exit_code(st)
+
+
+if __name__ == "__main__":  # spawned Dask workers import this module again
+    raise SystemExit(main())

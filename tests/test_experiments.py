@@ -1,0 +1,165 @@
+"""The ensemble verdicts of the figure workflows (chemcompact.experiments), on synthetic seed values: no DEM."""
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from chemcompact.errors import InputError
+from chemcompact.experiments import (Ensemble, Outcome, band, chain, compare, ensemble_table, exit_code,
+                                     first_vs_rest, fixed_times, judge, judge_history, spread, value_at)
+from chemcompact.results import read_csv
+from chemcompact.sweep import run_studies
+
+ROOT = Path(__file__).resolve().parent.parent
+YEAR = 365.25 * 86400.0
+
+
+def _run(label, t, phi):
+    return Outcome(label, Path(label), runlog=[{"time_s": float(a), "porosity": float(b)} for a, b in zip(t, phi)])
+
+
+def test_compare_resolves_only_beyond_the_larger_seed_spread():
+    a = np.array([1.0, 1.1, 1.2])            # mean 1.1, spread 0.2
+    assert compare(a, np.array([0.5, 0.6, 0.7]))[0] == "holds"            # difference 0.5 > 0.2
+    assert compare(np.array([0.5, 0.6, 0.7]), a)[0] == "violated"
+    assert compare(a, np.array([1.0, 1.05, 0.95]))[0] == "unresolved"     # difference 0.1 < 0.2
+    # the larger of the two spreads counts: b's spread 0.6 swallows a difference of 0.5
+    assert compare(a, np.array([0.3, 0.6, 0.9]))[0] == "unresolved"
+    status, d, s = compare(a, np.array([0.8, 0.9, 1.0]))                  # difference 0.2 == spread: not beyond it
+    assert status == "unresolved" and d == pytest.approx(0.2) and s == pytest.approx(0.2)
+    assert compare(np.array([1.0, 1.1]), np.array([2.0, 2.1]), sense="<")[0] == "holds"
+    with pytest.raises(ValueError):
+        compare(a, a, sense=">=")
+
+
+def test_one_seed_is_a_plain_comparison_and_ties_stay_unresolved():
+    assert compare([2.0], [1.0])[0] == "holds"
+    assert compare([1.0], [2.0])[0] == "violated"
+    assert compare([1.0], [1.0])[0] == "unresolved"
+
+
+def test_spread_with_runs_that_never_reach_a_target():
+    """time_to_fraction gives inf for a run that never loses the target: all-inf has no spread, a mix is
+    unbounded, and a finite time is earlier than a never."""
+    assert spread([math.inf, math.inf]) == 0.0
+    assert spread([1.0, math.inf]) == math.inf
+    assert spread([3.0]) == 0.0 and spread([1.0, 4.0, 2.0]) == 3.0
+    assert compare([1e6, 2e6], [math.inf, math.inf], sense="<")[0] == "holds"
+    assert compare([1e6, 2e6], [3e6, math.inf], sense="<")[0] == "unresolved"
+
+
+def test_judge_prints_pass_fail_unresolved_with_the_spread(capsys):
+    v = {"fine": np.array([0.040, 0.042, 0.044]), "mid": np.array([0.030, 0.031, 0.032]),
+         "wide": np.array([0.041, 0.045, 0.049])}
+    assert judge("order", "at arrest", v, [("fine", "mid")]) == "PASS"
+    # fine > mid holds, fine > wide is reversed but within wide's spread 0.008 -> UNRESOLVED, not FAIL
+    assert judge("finest furthest", "at arrest", v, first_vs_rest(["fine", "mid", "wide"])) == "UNRESOLVED"
+    assert judge("mid furthest", "at t = 1 yr", v, first_vs_rest(["mid", "fine", "wide"])) == "FAIL"
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("PASS: order [at arrest]: ") and "over 3 seeds" in lines[0]
+    assert lines[1].startswith("UNRESOLVED (spread 0.008 >= |difference| 0.003 for fine > wide): finest furthest "
+                               "[at arrest]"), lines[1]
+    assert lines[2].startswith("FAIL: mid furthest [at t = 1 yr]")
+    assert "fine > mid: holds (difference 0.011, spread 0.004)" in lines[1]
+
+
+def test_judge_with_one_seed_says_the_spread_is_unknown(capsys):
+    assert judge("hotter faster", "time to lose 0.01", {"T150C": [2e7], "T300C": [1e7]}, chain(["T150C", "T300C"]))\
+        == "PASS"
+    assert judge("against a constant", "every stage", {"no rise": [0.0], "A": [0.01]}, [("no rise", "A")]) == "FAIL"
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("PASS (1 seed, spread not measured): hotter faster [time to lose 0.01]")
+    assert out[1].startswith("FAIL (1 seed, spread not measured): against a constant")
+
+
+def test_exit_code_fails_only_on_fail():
+    assert exit_code(["PASS", "UNRESOLVED", "PASS"]) == 0
+    assert exit_code(["PASS", "FAIL", "UNRESOLVED"]) == 1
+    assert exit_code([]) == 0
+
+
+def test_value_at_interpolates_in_log_time_and_holds_after_arrest():
+    t, y = np.array([0.0, 1.0, 100.0]), np.array([5.0, 1.0, 3.0])
+    assert value_at(t, y, 10.0) == pytest.approx(2.0)       # halfway in log t between 1 and 100
+    assert value_at(t, y, 1.0) == pytest.approx(1.0)
+    assert value_at(t, y, 1e4) == 3.0                       # after the run's end (arrest): the last value
+    assert math.isnan(value_at(t, y, 0.5))                  # before the first logged t > 0: not known
+
+
+def test_fixed_times_lie_in_the_span_every_run_covers_and_history_is_judged_there(capsys):
+    """Two variants, two seeds each; 'a' loses more than 'b' early on by far more than the spread, and
+    ends inside the spread: the fixed-time verdicts pass, the end one is unresolved."""
+    t1 = np.array([0.0, 1e5, 1e6, 1e7, 1e8])
+    t2 = np.array([0.0, 2e5, 3e6, 5e7])                     # first logged 2e5, arrests first at 5e7
+    runs = {"a": Ensemble("a", {1: _run("a", t1, [0.20, 0.15, 0.12, 0.11, 0.10]),
+                                2: _run("a", t2, [0.20, 0.15, 0.12, 0.105])}),
+            "b": Ensemble("b", {1: _run("b", t1, [0.20, 0.19, 0.18, 0.14, 0.104]),
+                                2: _run("b", t2, [0.20, 0.195, 0.18, 0.102])})}
+    times = fixed_times(runs, 3)
+    assert times.size == 3 and times[-1] == pytest.approx(5e7) and times[0] > 2e5
+    assert np.allclose(np.diff(np.log(np.r_[2e5, times])), math.log(5e7 / 2e5) / 3)
+    st = judge_history("a loses more", runs, lambda o, t: o.col("porosity")[0] - o.at("porosity", t), [("a", "b")])
+    assert st[:2] == ["PASS", "PASS"], capsys.readouterr().out
+    end = {k: e.values(lambda o: o.porosity_loss) for k, e in runs.items()}
+    assert judge("a loses more", "at arrest", end, [("a", "b")]) == "UNRESOLVED"
+    out = capsys.readouterr().out
+    assert "[t = " in out and " yr]" in out
+    # runs that share no time span are not judged at fixed times
+    apart = {"x": Ensemble("x", {1: _run("x", [0, 1, 2], [0.2, 0.1, 0.1])}),
+             "y": Ensemble("y", {1: _run("y", [0, 10, 20], [0.2, 0.1, 0.1])})}
+    assert fixed_times(apart).size == 0
+    assert judge_history("q", apart, lambda o, t: 0.0, [("x", "y")]) == []
+
+
+def test_band_is_the_mean_and_range_over_seeds_on_a_common_grid():
+    e = Ensemble("v", {1: _run("v", [0, 1, 100], [0.2, 0.2, 0.1]), 2: _run("v", [0, 1, 10], [0.2, 0.2, 0.16])})
+    g, m, lo, hi = band(e, "porosity")
+    assert g[0] == pytest.approx(1.0) and g[-1] == pytest.approx(100.0)
+    assert m[0] == pytest.approx(0.2) and lo[0] == hi[0] == pytest.approx(0.2)
+    # at t = 100: seed 1 at 0.1, seed 2 arrested at 0.16 (held)
+    assert (m[-1], lo[-1], hi[-1]) == pytest.approx((0.13, 0.1, 0.16))
+    # at t = 10: seed 1 halfway in log t from 0.2 to 0.1, seed 2 at its end value
+    k = np.argmin(np.abs(np.log(g / 10.0)))
+    assert lo[k] == pytest.approx(value_at(np.array([0, 1, 100.0]), np.array([0.2, 0.2, 0.1]), g[k]))
+    gn, mn, _, _ = band(e, "porosity", norm=lambda o: o.col("porosity")[0])
+    assert mn[0] == pytest.approx(1.0)
+
+
+def test_ensemble_table_has_mean_spread_and_every_seed(tmp_path):
+    e = {"a": Ensemble("a", {1: _run("a", [0, 1, 2], [0.2, 0.15, 0.10]), 2: _run("a", [0, 1, 2], [0.2, 0.16, 0.12])}),
+         "b": Ensemble("b", {1: _run("b", [0, 1, 2], [0.2, 0.18, 0.17]), 2: _run("b", [0, 1, 2], [0.2, 0.19, 0.16])})}
+    path = ensemble_table(e, tmp_path / "fig.csv", {"judged_x": {"a": np.array([1.0, 3.0]), "b": np.array([2.0, 2.0])}})
+    rows = read_csv(path)
+    assert [r["variant"] for r in rows] == ["a", "b"]
+    a = rows[0]
+    assert a["n_seeds"] == 2 and a["seeds"] == "1;2"
+    assert a["porosity_loss_mean"] == pytest.approx(0.09) and a["porosity_loss_spread"] == pytest.approx(0.02)
+    assert [float(x) for x in a["porosity_loss_per_seed"].split(";")] == pytest.approx([0.10, 0.08])
+    assert a["judged_x_mean"] == 2.0 and a["judged_x_spread"] == 2.0 and rows[1]["judged_x_spread"] == 0.0
+
+
+def test_run_studies_refuses_duplicate_jobs_before_running(tmp_path):
+    with pytest.raises(InputError):
+        run_studies([], log=lambda *a: None)
+    with pytest.raises(InputError, match="share a name"):
+        run_studies([("a", {}, tmp_path / "x"), ("a", {}, tmp_path / "y")])
+    with pytest.raises(InputError, match="share an output folder"):
+        run_studies([("a", {}, tmp_path / "x"), ("b", {}, tmp_path / "x")])
+    with pytest.raises(InputError):   # configs are validated before anything runs
+        run_studies([("a", {"pack": {"no_such_key": 1}}, tmp_path / "x"), ("b", {}, tmp_path / "y")])
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_seeds_option_takes_a_count_or_a_list():
+    spec = importlib.util.spec_from_file_location("_figure", ROOT / "workflows" / "_figure.py")
+    fig = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fig)
+    assert fig._seeds("3") == [1, 2, 3]
+    assert fig._seeds("1,2,5") == [1, 2, 5]
+    assert fig._seeds("5,") == [5]
+    for bad in ("0", "x", "1,1", ","):
+        with pytest.raises(Exception, match="--seeds"):
+            fig._seeds(bad)
