@@ -1,4 +1,8 @@
-"""Smoke tests of the paper-figure workflows in --quick mode (the scripts in workflows/)."""
+"""Smoke tests of the paper-figure workflows in --quick mode (the scripts in workflows/).
+
+--quick runs one seed per variant, so every verdict is a plain comparison marked "(1 seed, spread not
+measured)"; the fig13 test runs two seeds through the parallel (Dask) path and judges on their spread.
+Verdicts on time histories are printed at three fixed times ("[t = ... yr]") as well as at the end."""
 
 import subprocess
 import sys
@@ -7,27 +11,40 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _run(script: str, out: Path):
-    proc = subprocess.run([sys.executable, str(ROOT / "workflows" / script), "--quick", "--out", str(out)],
+def _run(script: str, out: Path, *extra: str):
+    proc = subprocess.run([sys.executable, str(ROOT / "workflows" / script), "--quick", "--out", str(out), *extra],
                           capture_output=True, text=True, timeout=900)
-    verdicts = [line for line in proc.stdout.splitlines() if line.startswith(("PASS", "FAIL"))]
+    verdicts = [line for line in proc.stdout.splitlines() if line.startswith(("PASS", "FAIL", "UNRESOLVED"))]
     return proc, verdicts
 
 
-def test_fig13_quick_reproduces_the_temperature_finding(tmp_path):
+def _one_seed(verdicts):
+    return all("(1 seed, spread not measured)" in v for v in verdicts)
+
+
+def test_fig13_quick_two_seeds_in_parallel_reproduce_the_temperature_finding(tmp_path):
+    """Two seeds per temperature through the Dask sweep, each in its own folder; the verdicts are judged
+    on the seed spread (at the end, at three fixed times, and the time to lose the same porosity)."""
     out = tmp_path / "fig13"
-    proc, verdicts = _run("fig13_temperature.py", out)
-    assert len(verdicts) == 2, proc.stdout + proc.stderr
-    assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
-    assert (out / "fig13.csv").read_text().count("\n") == 3  # header + two temperatures
+    proc, verdicts = _run("fig13_temperature.py", out, "--seeds", "2")
+    assert len(verdicts) == 5, proc.stdout + proc.stderr
+    assert sum("[t = " in v for v in verdicts) == 3, "\n".join(verdicts)
+    assert proc.returncode == 0 and all(v.startswith("PASS:") for v in verdicts), "\n".join(verdicts)
+    assert all("over 2 seeds" in v for v in verdicts), "\n".join(verdicts)
+    for t in ("T150C", "T300C"):
+        assert all((out / t / f"seed{s}" / "runlog.csv").exists() for s in (1, 2))
+    rows = (out / "fig13.csv").read_text().splitlines()
+    assert len(rows) == 3 and all(r.split(",")[1:3] == ["2", "1;2"] for r in rows[1:])  # header + two temperatures
     assert (out / "fig13_porosity.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_fig11_quick_more_fines_lose_more_porosity_and_permeability_faster(tmp_path):
     out = tmp_path / "fig11"
     proc, verdicts = _run("fig11_bimodal.py", out)
-    assert len(verdicts) == 3, proc.stdout + proc.stderr
+    assert len(verdicts) == 6, proc.stdout + proc.stderr   # porosity at arrest + 3 fixed times, k_avg, speed
+    assert sum("[t = " in v for v in verdicts) == 3, "\n".join(verdicts)
     assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
+    assert _one_seed(verdicts), "\n".join(verdicts)
     assert (out / "fig11.csv").read_text().count("\n") == 4  # header + uniform + two bimodal ratios
     assert (out / "fig11_kavg.png").read_bytes()[:4] == b"\x89PNG"
 
@@ -36,7 +53,8 @@ def test_fig12_quick_finer_grains_creep_faster_at_equal_strain(tmp_path):
     out = tmp_path / "fig12"
     proc, verdicts = _run("fig12_grain_size_rate.py", out)
     assert len(verdicts) == 1, proc.stdout + proc.stderr
-    assert proc.returncode == 0 and verdicts[0].startswith("PASS"), verdicts[0]
+    assert proc.returncode == 0 and verdicts[0].startswith("PASS (1 seed, spread not measured)"), verdicts[0]
+    assert (out / "fig12.csv").read_text().count("\n") == 3  # header + two sizes
     assert (out / "fig12_rate.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -47,6 +65,7 @@ def test_fig07_quick_dem_against_the_two_grain_model(tmp_path):
     proc, verdicts = _run("fig07_twograin.py", out)
     assert len(verdicts) == 2, proc.stdout + proc.stderr
     assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
+    assert "deterministic" in verdicts[0] and "(1 seed, spread not measured)" in verdicts[1], "\n".join(verdicts)
     assert (out / "fig07.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -61,7 +80,8 @@ def test_fig16_quick_permeability_parallel_to_loading_exceeds_perpendicular(tmp_
     assert len(par_perp) == 2 and all(v.startswith("PASS") for v in par_perp), "\n".join(verdicts)
     average = [v for v in verdicts if "average" in v]
     assert len(average) == 1 and "sec. 4.4" in average[0], average
-    assert (out / "permeability_vs_time.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "39MPa" / "seed1" / "permeability_vs_time.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "fig16.csv").read_text().count("\n") == 2  # header + the one variant
 
 
 def test_fig09_quick_scaled_pack_arrests_at_the_same_porosity(tmp_path):
@@ -73,7 +93,8 @@ def test_fig09_quick_scaled_pack_arrests_at_the_same_porosity(tmp_path):
 
     out = tmp_path / "fig09"
     proc, verdicts = _run("fig09_gaussian_gradation.py", out)
-    assert len(verdicts) == 2, proc.stdout + proc.stderr
+    assert len(verdicts) == 5, proc.stdout + proc.stderr   # furthest at arrest, fastest, lost most at 3 times
+    assert sum("[t = " in v for v in verdicts) == 3 and _one_seed(verdicts), "\n".join(verdicts)
     note = [line for line in proc.stdout.splitlines() if line.startswith("NOTE: model property")]
     assert len(note) == 1, proc.stdout
     m = re.search(r"arrests at porosity ([0-9.]+) against ([0-9.]+), and takes ([0-9.]+) times", note[0])
@@ -89,17 +110,20 @@ def test_fig14_quick_higher_load_gives_more_chemical_strain(tmp_path):
     in a 40-grain pack one flow path can move the mean by a few per cent (docs/figures.md)."""
     out = tmp_path / "fig14"
     proc, verdicts = _run("fig14_loads.py", out)
-    assert len(verdicts) == 2, proc.stdout + proc.stderr
+    assert len(verdicts) == 5, proc.stdout + proc.stderr
     strain = [v for v in verdicts if "more chemical strain" in v]
-    assert len(strain) == 1 and strain[0].startswith("PASS"), "\n".join(verdicts)
+    assert len(strain) == 4 and all(v.startswith("PASS") for v in strain), "\n".join(verdicts)  # end + 3 times
     assert (out / "fig14.csv").read_text().count("\n") == 4  # header + three loads
     assert (out / "fig14_kavg.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_fig18_quick_3d_loses_porosity_faster_than_2d(tmp_path):
+    """Both the time to lose the same porosity and the phi/phi0 control (same initial porosity)."""
     out = tmp_path / "fig18"
     proc, verdicts = _run("fig18_3d_vs_2d.py", out)
-    assert len(verdicts) == 1, proc.stdout + proc.stderr
-    assert proc.returncode == 0 and verdicts[0].startswith("PASS"), verdicts[0]
+    assert len(verdicts) == 2, proc.stdout + proc.stderr
+    assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
+    assert "phi/phi0" in verdicts[1], verdicts[1]
+    assert (out / "fig18_relative.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "fig18.csv").read_text().count("\n") == 3  # header + 2-D + 3-D
     assert (out / "fig18_porosity.png").read_bytes()[:4] == b"\x89PNG"
