@@ -287,7 +287,8 @@ def ensemble_table(ensembles: dict[str, Ensemble], path: str | Path, judged: dic
 def band(ensemble: Ensemble, y: str, x: str = "time_s", table: str = "runlog", grid: np.ndarray | None = None,
          norm=None, logy: bool = False):
     """``(grid, mean, lo, hi)`` of ``y`` over the seeds on a common grid of ``x``: for time, log-spaced
-    from the first logged t > 0 to the last end, each run by :func:`value_at`; for another ``x``,
+    from the first logged t > 0 to the last end (the stage times for the ``results`` table), each run by
+    :func:`value_at`; for another ``x``,
     linear over the range every run covers. ``norm(outcome)`` divides each run's ``y``; ``logy``
     averages log10 y (a geometric mean)."""
     runs = list(ensemble.runs.values())
@@ -305,7 +306,8 @@ def band(ensemble: Ensemble, y: str, x: str = "time_s", table: str = "runlog", g
             pos = [xs[xs > 0] for xs, _ in cols if np.any(xs > 0)]
             if not pos:
                 return np.array([]), np.array([]), np.array([]), np.array([])
-            grid = np.geomspace(min(p[0] for p in pos), max(p[-1] for p in pos), 200)
+            grid = (np.unique(np.concatenate(pos)) if table == "results"   # the stage times themselves
+                    else np.geomspace(min(p[0] for p in pos), max(p[-1] for p in pos), 200))
         else:
             fin = [xs[np.isfinite(xs)] for xs, _ in cols]
             fin = [f for f in fin if f.size]

@@ -126,6 +126,13 @@ def test_band_is_the_mean_and_range_over_seeds_on_a_common_grid():
     assert lo[k] == pytest.approx(value_at(np.array([0, 1, 100.0]), np.array([0.2, 0.2, 0.1]), g[k]))
     gn, mn, _, _ = band(e, "porosity", norm=lambda o: o.col("porosity")[0])
     assert mn[0] == pytest.approx(1.0)
+    # stage tables: the grid is the stage times; a run that arrested early holds its last stage; logy: geometric mean
+    st = [[{"time_s": 0.0, "k": 4.0}, {"time_s": 1.0, "k": 2.0}, {"time_s": 10.0, "k": 1.0}],
+          [{"time_s": 0.0, "k": 4.0}, {"time_s": 1.0, "k": 8.0}]]
+    e = Ensemble("k", {s + 1: Outcome("k", Path("k"), results=r) for s, r in enumerate(st)})
+    g, m, lo, hi = band(e, "k", table="results", logy=True)
+    assert list(g) == [1.0, 10.0] and m == pytest.approx([4.0, 8.0 ** 0.5]) and list(lo) == [2.0, 1.0]
+    assert list(hi) == pytest.approx([8.0, 8.0])
 
 
 def test_ensemble_table_has_mean_spread_and_every_seed(tmp_path):

@@ -33,7 +33,7 @@ def main() -> int:
                 f"{m} k_par={row[f'k_{m}_y_m2']:.3e} k_perp={row[f'k_{m}_x_m2']:.3e}" for m in ("eq28", "stokes"))
                 + f"  k_avg={row['k_avg_eq31_m2']:.3e} m2")
     st, judged = [], {}
-    zero = {"0": np.array([0.0])}
+    zero = {"zero": np.array([0.0])}
     for m in ("eq28", "stokes"):
         last = {}
         for seed, o in ens.runs.items():
@@ -53,7 +53,7 @@ def main() -> int:
         c = np.array([contrast(a, b) for a, b in zip(par, perp)])
         judged[f"{m}_contrast_par_perp"] = {"39MPa": c}
         st.append(judge(f"Fig. 16 {m}: parallel > perpendicular", at, {"(k_par-k_perp)/(k_par+k_perp)": c, **zero},
-                        [("(k_par-k_perp)/(k_par+k_perp)", "0")],
+                        [("(k_par-k_perp)/(k_par+k_perp)", "zero")],
                         quantity=f"k_par {mean(par):.3e}, k_perp {mean(perp):.3e} m2 (means); contrast"))
         if m == "eq28":
             c1 = np.array([contrast(a, b) for a, b in zip(par, avg)])
@@ -61,7 +61,7 @@ def main() -> int:
             judged["eq28_contrast_par_avg"] = {"39MPa": c1}
             s = judge("Fig. 16 eq28: parallel > average > perpendicular", at,
                       {"(k_par-k_avg)/(k_par+k_avg)": c1, "(k_avg-k_perp)/(k_avg+k_perp)": c2, **zero},
-                      [("(k_par-k_avg)/(k_par+k_avg)", "0"), ("(k_avg-k_perp)/(k_avg+k_perp)", "0")],
+                      [("(k_par-k_avg)/(k_par+k_avg)", "zero"), ("(k_avg-k_perp)/(k_avg+k_perp)", "zero")],
                       quantity=f"k_par {mean(par):.3e}, k_avg {mean(avg):.3e}, k_perp {mean(perp):.3e} m2 (means); "
                                "contrasts",
                       note="" if mean(c1) > 0 else "model: average > global k, as the paper's sec. 4.4 also states")
