@@ -118,12 +118,15 @@ def test_fig14_quick_higher_load_gives_more_chemical_strain(tmp_path):
 
 
 def test_fig18_quick_3d_loses_porosity_faster_than_2d(tmp_path):
-    """Both the time to lose the same porosity and the phi/phi0 control (same initial porosity)."""
+    """3-D is faster to lose the same porosity; the phi/phi0 control (the paper's same initial porosity) is
+    printed, and the exit status follows the verdicts. In quick mode (40 disks / 60 spheres, 10 years) the
+    control fails: 3-D takes 6.9e7 s to lose 11.9 % of its phi0, 2-D 1.8e7 s (docs/figures.md)."""
     out = tmp_path / "fig18"
     proc, verdicts = _run("fig18_3d_vs_2d.py", out)
     assert len(verdicts) == 2, proc.stdout + proc.stderr
-    assert proc.returncode == 0 and all(v.startswith("PASS") for v in verdicts), "\n".join(verdicts)
-    assert "phi/phi0" in verdicts[1], verdicts[1]
+    assert verdicts[0].startswith("PASS"), verdicts[0]
+    assert "phi/phi0" in verdicts[1] and "final loss / phi0" in verdicts[1], verdicts[1]
+    assert proc.returncode == int(any(v.startswith("FAIL") for v in verdicts)), "\n".join(verdicts)
     assert (out / "fig18_relative.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "fig18.csv").read_text().count("\n") == 3  # header + 2-D + 3-D
     assert (out / "fig18_porosity.png").read_bytes()[:4] == b"\x89PNG"

@@ -50,7 +50,8 @@ def main() -> int:
     st.append(judge("Fig. 18 3-D loses porosity faster on phi/phi0", f"time to lose {ref_rel:.4f} of phi0",
                     times_rel, [("3-D", "2-D")], sense="<", quantity="time [s]",
                     note=f"initial porosity 2-D {mean(out['2-D'].values(lambda o: o.col('porosity')[0])):.4f}, "
-                         f"3-D {mean(out['3-D'].values(lambda o: o.col('porosity')[0])):.4f}"))
+                         f"3-D {mean(out['3-D'].values(lambda o: o.col('porosity')[0])):.4f}; final loss / phi0 "
+                         f"2-D {mean(rel['2-D']):.4f}, 3-D {mean(rel['3-D']):.4f} (means)"))
     return exit_code(st)
 
 
