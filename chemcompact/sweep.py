@@ -135,6 +135,7 @@ def run_studies(jobs: list[tuple[str, dict, Path]], n_workers: int | None = None
             cluster.close()
     if failed:
         name, exc = failed[0]
-        raise RuntimeError(f"study {name} failed ({len(failed)} of {len(jobs)} failed; see its log.txt): "
+        raise RuntimeError(f"study {name} failed ({len(failed)} of {len(jobs)} failed; see its log.txt; the folders are "
+                           f"resumable: rerun, or with one worker to run in this process): "
                            f"{type(exc).__name__}: {exc}") from exc
     return folders
