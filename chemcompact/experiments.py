@@ -17,6 +17,10 @@ one variant against each other one): PASS when every pair holds, FAIL when any p
 otherwise ``UNRESOLVED (spread ...)``. With one seed no spread is measured: the verdict is the
 plain comparison, marked ``(1 seed, spread not measured)``. A script exits 0 when no verdict is
 FAIL (UNRESOLVED does not fail the exit status: the ensemble could not decide) and 1 otherwise.
+A claim about a time history is judged at the end and, by :func:`judge_history`, at fixed times
+(:func:`fixed_times`: log-spaced up to the first end of any run; values by :func:`value_at`, linear
+in log time). A time a run never reaches is inf: it is later than any finite time, and the spread of
+a mix of finite and infinite values is infinite.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -324,12 +329,9 @@ def band(ensemble: Ensemble, y: str, x: str = "time_s", table: str = "runlog", g
             order = np.argsort(xs[ok], kind="stable")
             rows.append(np.interp(grid, xs[ok][order], ys[ok][order]) if ok.any() else np.full(grid.size, np.nan))
     a = np.asarray(rows, float)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            m, lo, hi = np.nanmean(a, axis=0), np.nanmin(a, axis=0), np.nanmax(a, axis=0)
+    with warnings.catch_warnings():   # grid points before every run's first logged time are all-NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        m, lo, hi = np.nanmean(a, axis=0), np.nanmin(a, axis=0), np.nanmax(a, axis=0)
     if logy:
         m, lo, hi = 10 ** m, 10 ** lo, 10 ** hi
     return grid, m, lo, hi
