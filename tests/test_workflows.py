@@ -1,7 +1,7 @@
 """Smoke tests of the paper-figure workflows in --quick mode (the scripts in workflows/).
 
---quick runs one seed per variant, so every verdict is a plain comparison marked "(1 seed, spread not
-measured)"; the fig13 test runs two seeds through the parallel (Dask) path and judges on their spread.
+--quick runs one seed per variant in this process, so every verdict is a plain comparison marked "(1 seed,
+spread not measured)"; the fig13 test runs two seeds over two Dask workers and judges on their spread.
 Verdicts on time histories are printed at three fixed times ("[t = ... yr]") as well as at the end."""
 
 import subprocess
@@ -26,13 +26,15 @@ def test_fig13_quick_two_seeds_in_parallel_reproduce_the_temperature_finding(tmp
     """Two seeds per temperature through the Dask sweep, each in its own folder; the verdicts are judged
     on the seed spread (at the end, at three fixed times, and the time to lose the same porosity)."""
     out = tmp_path / "fig13"
-    proc, verdicts = _run("fig13_temperature.py", out, "--seeds", "2")
+    proc, verdicts = _run("fig13_temperature.py", out, "--seeds", "2", "--workers", "2")
     assert len(verdicts) == 5, proc.stdout + proc.stderr
     assert sum("[t = " in v for v in verdicts) == 3, "\n".join(verdicts)
     assert proc.returncode == 0 and all(v.startswith("PASS:") for v in verdicts), "\n".join(verdicts)
     assert all("over 2 seeds" in v for v in verdicts), "\n".join(verdicts)
+    assert "sweep: 4 studies on 2 local worker processes" in proc.stdout, proc.stdout
     for t in ("T150C", "T300C"):
         assert all((out / t / f"seed{s}" / "runlog.csv").exists() for s in (1, 2))
+        assert "compaction: stopped by" in (out / t / "seed1" / "log.txt").read_text()  # the worker's log
     rows = (out / "fig13.csv").read_text().splitlines()
     assert len(rows) == 3 and all(r.split(",")[1:3] == ["2", "1;2"] for r in rows[1:])  # header + two temperatures
     assert (out / "fig13_porosity.png").read_bytes()[:4] == b"\x89PNG"

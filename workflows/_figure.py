@@ -25,7 +25,8 @@ def parse(doc: str, name: str, medium: bool = False):
                     help="pack seeds of every variant: a count N (seeds 1..N) or a list '1,2,5' ('5,' for seed 5 "
                          "alone); default 3 in the full and medium modes, 1 in --quick")
     ap.add_argument("--workers", type=int, default=None,
-                    help="parallel worker processes (default: one per (variant, seed) study, at most one per core)")
+                    help="parallel worker processes (default: one per (variant, seed) study, at most one per core; "
+                         "1 in --quick, where starting the workers costs more than the small runs)")
     ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-medium])")
     args = ap.parse_args()
     args.medium = bool(getattr(args, "medium", False)) and not args.quick
@@ -33,6 +34,10 @@ def parse(doc: str, name: str, medium: bool = False):
     tag = "" if args.mode == "full" else f"-{args.mode}"
     tag += "" if args.stiffness == "linear" else f"-{args.stiffness}"
     args.seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
+    if args.workers is None and args.quick:
+        args.workers = 1
+    if args.workers is not None and args.workers < 1:
+        ap.error(f"--workers {args.workers}: give 1 or more worker processes")
     args.out = Path(args.out or f"outputs/{name}{tag}")
     return args
 
