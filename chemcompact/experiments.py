@@ -248,15 +248,22 @@ def years(t: float) -> str:
 
 
 def judge_history(name: str, ensembles: dict[str, Ensemble], at, pairs: list[tuple[str, str]], sense: str = ">",
-                  n_times: int = 3, fmt: str = ".4g", quantity: str = "") -> list[str]:
+                  n_times: int = 3, fmt: str = ".4g", quantity: str = "", record: dict | None = None,
+                  key: str = "value") -> list[str]:
     """:func:`judge` the finding at each of the :func:`fixed_times` on ``at(outcome, t)``; return the statuses
-    (none, with a printed NOTE, when the runs share no time span)."""
+    (none, with a printed NOTE, when the runs share no time span). ``record``: a dict (for
+    :func:`ensemble_table`) that gets ``<key>_at_<t>yr`` -> label -> per-seed values for each time."""
     times = fixed_times(ensembles, n_times)
     if not times.size:
         print(f"NOTE: {name}: the runs share no logged time span, so it is not judged at fixed times")
         return []
-    return [judge(name, years(t), {k: e.values(lambda o: at(o, t)) for k, e in ensembles.items()}, pairs, sense,
-                  fmt, quantity) for t in times]
+    out = []
+    for t in times:
+        values = {k: e.values(lambda o: at(o, t)) for k, e in ensembles.items()}
+        if record is not None:
+            record[f"{key}_at_{t / SECONDS_PER_YEAR:.3g}yr"] = values
+        out.append(judge(name, years(t), values, pairs, sense, fmt, quantity))
+    return out
 
 
 # ---------------------------------------------------------------- tables and plots

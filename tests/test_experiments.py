@@ -101,8 +101,12 @@ def test_fixed_times_lie_in_the_span_every_run_covers_and_history_is_judged_ther
     times = fixed_times(runs, 3)
     assert times.size == 3 and times[-1] == pytest.approx(5e7) and times[0] > 2e5
     assert np.allclose(np.diff(np.log(np.r_[2e5, times])), math.log(5e7 / 2e5) / 3)
-    st = judge_history("a loses more", runs, lambda o, t: o.col("porosity")[0] - o.at("porosity", t), [("a", "b")])
+    rec = {}
+    st = judge_history("a loses more", runs, lambda o, t: o.col("porosity")[0] - o.at("porosity", t), [("a", "b")],
+                       record=rec, key="loss")
     assert st[:2] == ["PASS", "PASS"], capsys.readouterr().out
+    assert len(rec) == 3 and all(k.startswith("loss_at_") and k.endswith("yr") for k in rec)
+    assert set(next(iter(rec.values()))) == {"a", "b"}
     end = {k: e.values(lambda o: o.porosity_loss) for k, e in runs.items()}
     assert judge("a loses more", "at arrest", end, [("a", "b")]) == "UNRESOLVED"
     out = capsys.readouterr().out

@@ -27,14 +27,16 @@ def main() -> int:
     # speed: time for each pack to lose the same porosity (half of the smallest mean final loss)
     ref = 0.5 * min(mean(v) for v in losses.values())
     times = {k: e.values(lambda o: o.time_to_fraction(1.0, of=ref)) for k, e in out.items()}
-    ensemble_table(out, args.out / "fig09.csv", {"loss_at_arrest": losses, "time_to_lose_ref_s": times})
     ensemble_plot({**out, "320-400 (x2)": scaled}, args.out / "fig09_porosity.png",
                   title="Fig. 9: porosity vs time by gradation")
     st = [judge("Fig. 9 finest compacts furthest", "at arrest", losses, pairs, quantity="porosity loss")]
     st += [judge("Fig. 9 finest compacts fastest", f"time to lose {ref:.4f}", times, pairs, sense="<",
                  quantity="time [s]")]
+    judged = {"loss_at_arrest": losses, "time_to_lose_ref_s": times}
     st += judge_history("Fig. 9 finest has lost the most porosity", out,
-                        lambda o, t: o.col("porosity")[0] - o.at("porosity", t), pairs, quantity="porosity loss")
+                        lambda o, t: o.col("porosity")[0] - o.at("porosity", t), pairs, quantity="porosity loss",
+                        record=judged, key="porosity_loss")
+    ensemble_table(out, args.out / "fig09.csv", judged)
     fine = out[labels[0]]
     phi_f, phi_s = (mean(e.values(lambda o: o.col("porosity")[-1])) for e in (fine, scaled))
     t_f, t_s = (mean(e.values(lambda o: o.time_to_fraction(0.5))) for e in (fine, scaled))

@@ -29,18 +29,19 @@ def main() -> int:
              for k, e in out.items()}
     ref = 0.5 * min(mean(v) for v in losses.values())
     times = {k: e.values(lambda o: o.time_to_fraction(1.0, of=ref)) for k, e in out.items()}
-    ensemble_table(out, args.out / "fig11.csv", {"loss_at_arrest": losses, "k_avg_initial_over_final": kloss,
-                                                 "time_to_lose_ref_s": times})
     ensemble_plot(out, args.out / "fig11_porosity.png", title="Fig. 11 (top): porosity")
     ensemble_plot(out, args.out / "fig11_kavg.png", y="k_avg_eq31_m2", table="results", logy=True,
                   ylabel="average permeability (Eq. 31) [m²]", title="Fig. 11 (bottom): average permeability")
+    judged = {"loss_at_arrest": losses, "k_avg_initial_over_final": kloss, "time_to_lose_ref_s": times}
     st = [judge("Fig. 11 more fines -> greater porosity loss", "at arrest", losses, more, quantity="porosity loss")]
     st += judge_history("Fig. 11 more fines -> greater porosity loss", out,
-                        lambda o, t: o.col("porosity")[0] - o.at("porosity", t), more, quantity="porosity loss")
+                        lambda o, t: o.col("porosity")[0] - o.at("porosity", t), more, quantity="porosity loss",
+                        record=judged, key="porosity_loss")
     st.append(judge("Fig. 11 more fines -> greater permeability loss", "at arrest", kloss, more,
                     quantity="k_avg initial/final"))
     st.append(judge("Fig. 11 more fines -> faster porosity loss", f"time to lose {ref:.4f}", times, more, sense="<",
                     quantity="time [s]"))
+    ensemble_table(out, args.out / "fig11.csv", judged)
     if any(s != "PASS" for s in st):
         half = {k: mean(e.values(lambda o: o.time_to_fraction(0.5))) for k, e in out.items()}
         print("NOTE: model differs from the paper: a 2-D pack of disks is scale-free, so how far a pack compacts is "

@@ -21,12 +21,13 @@ def main() -> int:
     final = {k: e.values(lambda o: o.col("porosity")[-1]) for k, e in out.items()}
     ref = 0.5 * min(mean(e.values(lambda o: o.porosity_loss)) for e in out.values())
     times = {k: e.values(lambda o: o.time_to_fraction(1.0, of=ref)) for k, e in out.items()}
-    ensemble_table(out, args.out / "fig13.csv", {"time_to_lose_ref_s": times})
     ensemble_plot(out, args.out / "fig13_porosity.png", title="Fig. 13: porosity vs time by temperature")
     st = [judge("Fig. 13 hotter -> lower final porosity", "at the end", final, pairs, quantity="porosity")]
+    judged = {"time_to_lose_ref_s": times}
     st += judge_history("Fig. 13 hotter -> lower porosity", out, lambda o, t: o.at("porosity", t), pairs,
-                        quantity="porosity")
+                        quantity="porosity", record=judged, key="porosity")
     st.append(judge("Fig. 13 hotter -> faster", f"time to lose {ref:.4f}", times, pairs, quantity="time [s]"))
+    ensemble_table(out, args.out / "fig13.csv", judged)
     return exit_code(st)
 
 

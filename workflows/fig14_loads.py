@@ -29,14 +29,15 @@ def main() -> int:
     more = [(b, a) for a, b in chain(labels)]   # the next (higher) load > the previous one
     strain = {k: e.values(lambda o: o.col("strain_axial")[-1]) for k, e in out.items()}
     rise = {k: e.values(lambda o: largest_rise(o.col("k_avg_eq31_m2", "results"))) for k, e in out.items()}
-    ensemble_table(out, args.out / "fig14.csv", {"strain_axial_final": strain, "k_avg_largest_stage_rise": rise})
     ensemble_plot(out, args.out / "fig14_strain.png", y="strain_axial", ylabel="vertical strain [-]",
                   title="Fig. 14 (top)")
     ensemble_plot(out, args.out / "fig14_kavg.png", y="k_avg_eq31_m2", table="results", logy=True,
                   ylabel="average permeability (Eq. 31) [m²]", title="Fig. 14 (bottom)")
     st = [judge("Fig. 14 higher load -> more chemical strain", "at the end", strain, more, quantity="axial strain")]
+    judged = {"strain_axial_final": strain, "k_avg_largest_stage_rise": rise}
     st += judge_history("Fig. 14 higher load -> more chemical strain", out, lambda o, t: o.at("strain_axial", t),
-                        more, quantity="axial strain")
+                        more, quantity="axial strain", record=judged, key="strain_axial")
+    ensemble_table(out, args.out / "fig14.csv", judged)
     st.append(judge("Fig. 14 average permeability falls as strain grows", "every stage",
                     {"no rise": np.array([0.0]), **rise}, [("no rise", k) for k in labels],
                     quantity="largest stage-to-stage relative rise of k_avg"))
