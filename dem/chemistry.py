@@ -12,8 +12,9 @@ A chemical step of the compaction driver, in order (see docs/chemistry.md):
 3. ``D2 = precipitation_conductance(...)`` per pore         (Eq. 12, 14).
 4. ``st = update_concentrations(dt, C_int, C_pore, ...)``   implicit, mass-conserving Eq. 13.
 5. ``U_dot = chemical_overlap_rate(st.dissolution_rate, law.area, rho_g)``; u_ch += U_dot·dt
-   (or the dashpot form, Eq. 24-25).
-6. ``dr, m = precipitation_delta_r(st.precipitated, ...)``  grain growth (Eq. 15-17).
+   (or the dashpot form, Eq. 24-25); ``creep_closure`` is the exact-lens form of U_dot·dt.
+6. ``dr, m = precipitation_delta_r(st.precipitated, ...)``  grain growth (Eq. 15-17);
+   ``scale_growth_to_volume`` makes the union (porosity) gain exactly the deposited volume.
 7. ``budget.record(st)``                                    mass budget check.
 """
 
@@ -25,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from chemcompact import geometry as _geo
 from chemcompact.errors import InputError, require
 from dem.params import R_GAS, QuartzParams
 
@@ -210,6 +212,51 @@ def chemical_overlap_rate(dissolution_rate, area, rho_g: float):
     out = np.zeros_like(s)
     m = A > 0
     out[m] = s[m] / (rho_g * A[m])
+    return out
+
+
+def creep_closure(dissolved_volume, r_i, r_j, d, dim: int, thickness: float = 1.0, weight=None):
+    """Approach Δu of each contact that removes exactly ``dissolved_volume`` (m³) of solid from the
+    union of the grains (Eq. 8-9, 19 to all orders): lens(d − Δu) − lens(d) = V / w, with the lens
+    area × t (2-D) or volume (3-D) at the given radii and centre distance d. ``weight`` w = 1 for
+    a pair, 1/2 for a wall half-contact (d = 2 × centre-to-wall distance, the mirror pair: the
+    wall cap is half the mirror lens). To first order Δu = V/(w A_c), the slab of Eq. 9; the exact
+    increment is smaller by about ½ Δu d ln A_c/dδ (lens widens as it deepens). Small increments
+    (Δu d ln A/dδ < 1e-4) use the quadratic series, larger ones Newton on the closed-form lens."""
+    V = np.asarray(dissolved_volume, dtype=float)
+    ri, rj, dd = _as_f64(r_i, "r_i"), _as_f64(r_j, "r_j"), _as_f64(d, "d")
+    w = np.ones_like(dd) if weight is None else np.asarray(weight, dtype=float)
+    require(V.shape == ri.shape == rj.shape == dd.shape == w.shape,
+            "dissolved_volume, r_i, r_j, d and weight differ in shape: give one entry per contact")
+    out = np.zeros_like(dd)
+    m = V > 0
+    if not np.any(m):
+        return out
+    ri, rj, dd, Vw = ri[m], rj[m], dd[m], V[m] / w[m]
+    _, A, _, dln = contact_geometry(ri, rj, dd, dim, thickness)
+    require(np.all(A > 0), "a contact dissolves without contact area: give overlapping grains")
+    u = Vw / A
+    x = u * np.where(np.isfinite(dln), dln, 0.0)
+    small = x < 1e-4
+    Ap = A * np.where(np.isfinite(dln), dln, 0.0)
+    u[small] = 2.0 * Vw[small] / (A[small] + np.sqrt(A[small] ** 2 + 2.0 * Ap[small] * Vw[small]))
+    big = ~small
+    if np.any(big):
+        a, b, s0, Vb = ri[big], rj[big], dd[big], Vw[big]
+        lens = ((lambda q: _geo.lens_volume(a, b, q)) if dim == 3 else
+                (lambda q: thickness * _geo.lens_area(a, b, q)))
+        L0 = lens(s0)
+        ub = u[big]
+        for _ in range(30):   # Δlens convex in Δu: from the slab value Newton decreases monotonically
+            q = np.maximum(s0 - ub, 1e-300)
+            _, Aq, _, _ = contact_geometry(a, b, q, dim, thickness)
+            f = (lens(q) - L0) - Vb
+            step = f / Aq
+            ub = ub - step
+            if np.all(np.abs(step) <= 1e-13 * ub):
+                break
+        u[big] = ub
+    out[m] = u
     return out
 
 
@@ -481,6 +528,7 @@ class MassBudget:
 
 
 # ----------------------------------------------------------------------------- reprecipitation
+GROWTH_MODES = ("union", "sphere", "eq17")   # precipitation_delta_r / CompactionSettings.growth_mode
 
 
 @njit(cache=True, inline="always")
@@ -550,7 +598,7 @@ def free_surface_area(radii, i, j, d, dim: int, thickness: float = 1.0):
 
 def precipitation_delta_r(mass_per_pore, radii, rho: float, dim: int, thickness: float = 1.0,
                           wall_grain=None, wall_pore=None, wall_area=None, free_area=None,
-                          mode: str = "sphere"):
+                          mode: str = "sphere"):  # dem.compaction defaults to "union"
     """Isotropic grain growth from the mass precipitated in each pore during Δt (Eq. 15-17).
 
     Pore p's mass is shared among the grains walling it in proportion to their free wall area
@@ -562,8 +610,13 @@ def precipitation_delta_r(mass_per_pore, radii, rho: float, dim: int, thickness:
     mode="eq17": Δr = M_i^T / (ρ ΣA_i) (Eq. 17), the deposit thickness on the free surface: it
     conserves the volume of the contact-truncated grains (∂V/∂r = free area) to first order in
     Δr — use it when porosity is computed from the truncated solid, as in dem.twograin.
+
+    mode="union": the Eq. 17 thickness as above (first order); a caller that can measure the solid
+    volume the porosity sees then scales it with :func:`scale_growth_to_volume` so that volume
+    gains exactly ΣM/ρ (dem.compaction does). "sphere" adds M/ρ to whole-grain volumes, so the
+    part of the deposit inside contact lenses is lost to the union (the porosity).
     """
-    require(mode in ("sphere", "eq17"), f"mode {mode!r} is unknown: use 'sphere' or 'eq17'")
+    require(mode in GROWTH_MODES, f"mode {mode!r} is unknown: use one of {', '.join(map(repr, GROWTH_MODES))}")
     rad = _as_f64(radii, "radii")
     _check_dim(dim)
     Mp = np.atleast_1d(_as_f64(mass_per_pore, "mass_per_pore"))
@@ -589,7 +642,7 @@ def precipitation_delta_r(mass_per_pore, radii, rho: float, dim: int, thickness:
     require(np.all((tot > 0) | (Mp == 0)), "a pore has precipitated mass but no free wall area: "
             "check wall_area")
     mg = np.bincount(wg, weights=Mp[wp] * share, minlength=rad.size)
-    if mode == "eq17":
+    if mode in ("eq17", "union"):
         Ag = np.bincount(wg, weights=wa, minlength=rad.size)
         dr = np.zeros_like(rad)
         ok = Ag > 0
@@ -608,6 +661,48 @@ def precipitation_delta_r(mass_per_pore, radii, rho: float, dim: int, thickness:
         require(np.all(V1 > 0), "precipitation would dissolve a grain entirely: reduce the time step")
         r1 = np.sqrt(V1)
         return (mg / (math.pi * thickness * rho)) / (r1 + rad), mg
+
+
+def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: float = 1e-10,
+                           max_iter: int = 12):
+    """Scale the growth shape ``dr`` (e.g. the Eq. 17 thickness, Σ A_free,i dr_i = volume to first
+    order) by λ so that the solid volume the porosity sees gains exactly ``volume`` (m³):
+    solid_volume(radii + λ dr) − solid_volume(radii) = volume to ``rel_tol`` of |volume|.
+
+    ``solid_volume(r)`` is the caller's measure at fixed centres (exact union area × t in 2-D;
+    the pairwise volume in 3-D). The deposit that falls inside contact lenses (Eq. 17 to second
+    order: the curvature of the free surface and the growth of the lenses) is so made up by a
+    common factor λ = 1 + O(Δr/r). Secant iteration on λ from the first-order slope ``volume``.
+    Returns (λ dr, achieved relative error, solid_volume(radii + λ dr) − solid_volume(radii))."""
+    r0 = np.asarray(radii, dtype=float)
+    g = np.asarray(dr, dtype=float)
+    require(g.shape == r0.shape, "dr and radii differ in shape")
+    require(math.isfinite(volume), f"growth volume {volume!r} m3 is not finite")
+    if volume == 0.0 or not np.any(g != 0.0):
+        return np.zeros_like(g), 0.0, 0.0
+    V0 = float(solid_volume(r0))
+
+    def f(lam):
+        r1 = r0 + lam * g
+        require(np.all(r1 > 0), "growth would dissolve a grain entirely: reduce the time step")
+        dv = float(solid_volume(r1)) - V0
+        return dv - volume, dv
+
+    lam0, (f0, dv0) = 1.0, f(1.0)
+    best = (abs(f0), lam0, dv0)
+    slope = volume                               # d(solid)/dλ at first order
+    for _ in range(max_iter):
+        if best[0] <= rel_tol * abs(volume):
+            break
+        lam1 = lam0 - f0 / slope
+        f1, dv1 = f(lam1)
+        if abs(f1) < best[0]:
+            best = (abs(f1), lam1, dv1)
+        if f1 != f0 and lam1 != lam0:
+            slope = (f1 - f0) / (lam1 - lam0)
+        lam0, f0 = lam1, f1
+    err, lam, dv = best
+    return lam * g, err / abs(volume), dv
 
 
 def grain_volume(radii, dim: int, thickness: float = 1.0):

@@ -59,8 +59,10 @@ COL_INIT = 1          # per-contact state column: 1.0 once the film is initialis
 N_STATE = 2
 DEFAULT_EXCHANGE_RATE = 1e-5   # 1/s, open-system flushing (residence ~1 day; as dem.twograin, assumed)
 GROWTH_CAP = 1.5
+GROWTH_REL_TOL = 1e-10   # growth_mode "union": seen solid gain = precipitated volume to this (2-D)
 CKPT_FORMAT = "chemcompact-compaction-checkpoint"
 CKPT_VERSION = 1
+LEGACY_GROWTH_MODE = "sphere"   # growth of a checkpoint whose settings do not record growth_mode
 
 
 class _Interrupt(Exception):
@@ -83,7 +85,7 @@ class CompactionSettings:
     frac_stress: float = 0.02
     relax_tol: float = 1e-4
     max_relax_steps: int = 200_000
-    growth_mode: str = "sphere"   # "sphere" | "eq17" (see dem.chemistry.precipitation_delta_r)
+    growth_mode: str = "union"    # "union" | "sphere" | "eq17" (dem.compaction._grow; "sphere" was the default before issue 11)
     params_overrides: dict | None = None
     # extensions (defaults keep the API above)
     loading: str = "auto"         # "auto" (isotropic in a box, oedometric in a cylinder) | "isotropic" | "oedometric"
@@ -144,7 +146,9 @@ class CompactionResult:
     mass_precipitated: float = 0.0
     mass_exported: float = 0.0
     mass_solution: float = 0.0
-    precipitated_solid_rel_error: float = 0.0   # |ρ·ΔV_grains − precipitated| / precipitated
+    precipitated_solid_rel_error: float = 0.0   # |ρ·ΔV_seen − precipitated| / precipitated, ΔV_seen the growth of
+    #                                             the solid the porosity sees (2-D union, 3-D pairwise) summed over steps
+    growth_volume_rel_error: float = 0.0        # the same, worst single step
     sigma_c: float = 0.0
     sigma_a_max_ratio: float = 0.0   # max σ_a/σ_c at the end
     n_relax_failures: int = 0
@@ -184,7 +188,7 @@ class ChemView:
 # ============================================================================ driver state
 _SCALARS = ("time", "dt_prev", "dt_nat", "V_p", "porosity", "porosity_initial", "C_pore", "eps_vol_prev",
             "b_initial", "b_solution", "b_dissolved", "b_precipitated", "b_exported", "b_scale",
-            "solid_added", "sample_volume0", "solid_exact", "solid_pair", "porosity_exact")
+            "solid_added", "sample_volume0", "solid_exact", "solid_pair", "porosity_exact", "growth_err_max")
 _INTS = ("step", "next_stage", "mech_total", "relax_failures", "finished", "arrested", "n_exact")
 
 
@@ -210,11 +214,13 @@ class _State:
     b_precipitated: float = 0.0
     b_exported: float = 0.0
     b_scale: float = 0.0
-    solid_added: float = 0.0       # kg, ρ × added grain volume (sum over steps)
+    solid_added: float = 0.0       # kg, ρ × growth of the solid the porosity sees (sum over steps;
+    #                                checkpoints before issue 11: ρ × whole-grain volume added)
     sample_volume0: float = 0.0
     solid_exact: float = 0.0       # m³, exact union volume at the last exact measurement (3-D)
     solid_pair: float = 0.0        # m³, pairwise solid volume at that measurement
     porosity_exact: float = 0.0    # porosity then
+    growth_err_max: float = 0.0    # worst step |seen solid gain − precipitated/ρ| / |precipitated/ρ| (older files: 0)
     n_exact: int = 0               # exact measurements so far
     de_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))   # strain increment of the last step
     wall_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
@@ -295,7 +301,8 @@ def _check_settings(s: CompactionSettings, P: QuartzParams) -> None:
             f"transient_fraction {s.transient_fraction!r} is outside [0, 1): use e.g. 1e-4 (0: off)")
     require(isinstance(s.dt_resolve_fraction, (int, float)) and 0 < s.dt_resolve_fraction <= 1,
             f"dt_resolve_fraction {s.dt_resolve_fraction!r} is outside (0, 1]: use e.g. 0.9 (1 = all contacts)")
-    require(s.growth_mode in ("sphere", "eq17"), f"growth_mode {s.growth_mode!r} is unknown: use 'sphere' or 'eq17'")
+    require(s.growth_mode in ch.GROWTH_MODES,
+            f"growth_mode {s.growth_mode!r} is unknown: use one of {', '.join(map(repr, ch.GROWTH_MODES))}")
     require(s.loading in ("auto", "isotropic", "oedometric"),
             f"loading {s.loading!r} is unknown: use 'auto', 'isotropic' or 'oedometric'")
     if s.C_inflow is not None:
@@ -363,18 +370,34 @@ def sample_porosity(sim, rel_tol: float = 1e-3) -> tuple[float, float]:
     return float(_geo.porosity_3d_cylinder(x, r, cxy, R, zlo, zhi, rel_tol=rel_tol)), vol
 
 
-def _pair_solid(sim, c, r) -> float:
+def _pair_solid(sim, c, r, r0=None) -> float:
     """Solid volume inside the sample to second order in the overlaps (3-D): Σ sphere volumes −
     Σ grain-grain lenses − Σ wall caps (the plane cap of depth = wall overlap, also on the
     cylinder). It neglects triple overlaps and the curvature of the cylinder wall, so only its
-    changes between exact measurements are used (:func:`_porosity`)."""
+    changes between exact measurements are used (:func:`_porosity`). With ``r0`` (the radii of
+    the contact list ``c``) the grains have radii ``r`` at the same centres (growth)."""
+    dr = np.zeros_like(r) if r0 is None else r - r0
     V = 4.0 / 3.0 * math.pi * float(np.sum(r ** 3))
     if len(c):
-        V -= float(np.sum(_geo.lens_volume(r[c.i], r[c.j], r[c.i] + r[c.j] - c.overlap)))
+        d = (r[c.i] - dr[c.i]) + (r[c.j] - dr[c.j]) - c.overlap
+        V -= float(np.sum(_geo.lens_volume(r[c.i], r[c.j], d)))
     wc = sim.wall_contacts
-    rp = r[wc["particle"]]
-    h = np.minimum(wc["overlap"], 2.0 * rp)
+    p = wc["particle"]
+    rp = r[p]
+    h = np.clip(wc["overlap"] + dr[p], 0.0, 2.0 * rp)
     return V - math.pi / 3.0 * float(np.sum(h * h * (3.0 * rp - h)))
+
+
+def _seen_solid(sim, c):
+    """r -> the solid volume the porosity sees with radii r at the current centres: the exact union
+    area × t inside the box (2-D, as :func:`sample_porosity`), the pairwise volume (3-D, what the
+    tracked porosity follows between exact measurements, :func:`_porosity`)."""
+    if sim.dim == 2:
+        _, lo, hi, _ = _sample(sim)
+        x, t = sim.positions.copy(), sim.mat.thickness
+        return lambda r: t * float(_geo.disk_union_area_in_rect(x, r, lo, hi))
+    r0 = sim.radii.copy()
+    return lambda r: _pair_solid(sim, c, r, r0)
 
 
 def _porosity(sim, s: CompactionSettings, st: _State, c, force_exact: bool = False) -> tuple[float, float]:
@@ -575,9 +598,6 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
         step = ch.update_concentrations(dt, snap.C_int, [st.C_pore], Vi if Vi.size else np.zeros(0), Vpc,
                                         law.D1 * snap.weight, S, law.C_eq_sigma, D2,
                                         law.C_eq_h, exchange_rate=q, C_inflow=cin)
-    # approach of the grain(s): pair = centre approach; wall = grain-to-wall (half the mirror value)
-    U = ch.chemical_overlap_rate(step.dissolution_rate, law.area, P.rho_g)
-    du = U * dt
     # films back into the engine state (before any rebuild) and the wall map
     if M:
         state = snap.c.state.copy()
@@ -587,9 +607,6 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     order = np.argsort(snap.wkeys, kind="stable")
     st.wall_keys = snap.wkeys[order].astype(np.int64)
     st.wall_C = step.C_int[M:][order].copy()
-    if snap.widx.size:
-        sim.add_wall_u_ch(du[M:], snap.widx)
-    sim.add_u_ch(du[:M], snap.c.index)            # Eq. 19; re-evaluates forces
     b = st.budget()
     b.record(step)
     st.store_budget(b)
@@ -604,13 +621,40 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
         prec = float(step.precipitated[0])
         onto = {"free_area": snap.A_free}
         grows = prec != 0.0 and A_tot > 0
-    if not grows:
-        return step, None
     r0 = sim.radii.copy()
-    dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, mode=s.growth_mode, **onto)
-    r1 = r0 + dr
-    st.solid_added += P.rho_g * float(np.sum(ch.grain_volume(r1, dim, t) - ch.grain_volume(r0, dim, t)))
+    r1 = None
+    if grows:
+        r1 = _grow(sim, P, s, st, snap, prec, r0, onto)
+    # creep (Eq. 9, 19): each contact closes by the Δu whose lens increment, at the grown radii and
+    # the current centres, is the dissolved volume (pair: centre approach; wall: the mirror approach,
+    # twice the grain-to-wall approach); u_ch carries it, the relaxation closes the contact
+    rr = r0 if r1 is None else r1
+    gi, gj = np.concatenate([snap.c.i, snap.wp]), np.concatenate([snap.c.j, snap.wp])
+    du = ch.creep_closure(step.dissolution_rate * dt / P.rho_g, rr[gi], rr[gj], snap.d, dim, t, weight=snap.weight)
+    if snap.widx.size:
+        sim.add_wall_u_ch(0.5 * du[M:], snap.widx)
+    sim.add_u_ch(du[:M], snap.c.index)            # Eq. 19; re-evaluates forces
     return step, r1
+
+
+def _grow(sim, P, s: CompactionSettings, st: _State, snap: _Snap, prec, r0, onto) -> np.ndarray:
+    """Radii after reprecipitation (Eq. 15-17), at the current centres. growth_mode "union": the
+    Eq. 17 deposit thickness scaled (:func:`dem.chemistry.scale_growth_to_volume`) so the solid the
+    porosity sees (:func:`_seen_solid`) gains exactly the precipitated volume; "sphere" / "eq17" as
+    :func:`dem.chemistry.precipitation_delta_r`. Books ρ × the seen gain in st.solid_added and the
+    step's worst relative miss in st.growth_err_max, for every mode."""
+    dim, t = sim.dim, sim.mat.thickness
+    dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, mode=s.growth_mode, **onto)
+    seen = _seen_solid(sim, snap.c)
+    target = float(np.sum(prec)) / P.rho_g
+    if s.growth_mode == "union":
+        dr, err, dv = ch.scale_growth_to_volume(r0, dr, target, seen, rel_tol=GROWTH_REL_TOL)
+    else:
+        dv = seen(r0 + dr) - seen(r0)
+        err = abs(dv - target) / abs(target) if target else 0.0
+    st.solid_added += P.rho_g * dv
+    st.growth_err_max = max(st.growth_err_max, err)
+    return r0 + dr
 
 
 def _predict(sim, st: _State, dt: float) -> bool:
@@ -883,7 +927,9 @@ def _load_checkpoint(path: Path):
     v = int(d["cc_version"])
     require(v == CKPT_VERSION, f"{path} has compaction checkpoint version {v}, this code reads {CKPT_VERSION}")
     sim = Simulation.load(path)
-    return sim, _State.from_arrays(d), json.loads(str(d["cc_settings"]))
+    key = json.loads(str(d["cc_settings"]))
+    key.setdefault("growth_mode", LEGACY_GROWTH_MODE)   # a file that does not record it grew as "sphere"
+    return sim, _State.from_arrays(d), key
 
 
 # ============================================================================ main entry
@@ -956,6 +1002,10 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
         loaded, st, key = _load_checkpoint(ckpt)
         want = json.loads(json.dumps(s.physics_key(), sort_keys=True, default=str))
         bad = sorted(k for k in want if want[k] != key.get(k))
+        if "growth_mode" in bad:
+            raise InputError(f"checkpoint {ckpt} was written with growth_mode {key['growth_mode']!r} (the default "
+                             f"before issue 11 was 'sphere', now 'union'): pass growth_mode={key['growth_mode']!r} "
+                             "to resume it, or delete the checkpoint")
         require(not bad, f"checkpoint {ckpt} was written with different settings ({', '.join(bad)}): "
                 "pass the same settings or delete the checkpoint")
         if sim is None:
@@ -1086,6 +1136,7 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
         porosity_initial=st.porosity_initial, porosity_final=por_final, budget_rel_error=b.relative_error(),
         strain_vol=ev, strain_axial=ea, mass_dissolved=st.b_dissolved, mass_precipitated=prec,
         mass_exported=st.b_exported, mass_solution=st.b_solution, precipitated_solid_rel_error=perr,
+        growth_volume_rel_error=st.growth_err_max,
         sigma_c=snap.law.sigma_c, sigma_a_max_ratio=snap.sigma_ratio_max, n_relax_failures=st.relax_failures,
         n_porosity_exact=st.n_exact, porosity_track_error=st.porosity - por_final,
         resumed_from_step=resumed, wall_time_s=_time.perf_counter() - wall0, sim=sim)
