@@ -389,3 +389,113 @@ def test_pore_without_contacts_and_large_system():
     st = ch.update_concentrations(1e7, C, Cp, Vi, Vp, D1, S, cap, D2, ceq)
     scale = max(st.mass_in_solution_before, st.dissolved.sum())
     assert abs(st.budget_residual) <= 1e-11 * scale
+
+
+# ------------------------------------------------------------------ solid the porosity sees (issue 11)
+def _overlapping_pack(dim, n, seed, porosity=0.2):
+    """Random grains with contact overlaps of a few 1e-3 of the radius inside a box (pairs, centre
+    distances), as the compaction driver sees them."""
+    from dem.packing import generate_pack
+    from dem.psd import distribution_from_diameters
+
+    pk = generate_pack(distribution_from_diameters("uniform", d=2e-4), porosity, dim=dim, n=n, seed=seed)
+    x, r = pk.centers, pk.radii
+    i, j = np.triu_indices(r.size, 1)
+    d = np.linalg.norm(x[i] - x[j], axis=1)
+    m = d < r[i] + r[j]
+    return pk, x, r, i[m], j[m], d[m]
+
+
+def _union(dim, x, r, lo, hi, t=1.0):
+    from chemcompact import geometry as geo
+
+    if dim == 2:
+        return t * geo.disk_union_area_in_rect(x, r, lo, hi)
+    return geo.sphere_union_volume_in_box(x, r, lo, hi, rel_tol=1e-11, breakpoints="events")[0]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_union_growth_adds_the_deposited_volume_to_the_exact_union_2d(seed):
+    """Eq. 17 thickness scaled by scale_growth_to_volume: the exact union area (what porosity_2d
+    measures) gains the deposited volume to 1e-10 of the deposit plus the round-off of the union
+    area, about 3e-15 of the solid (measured over seeds 1-3 and deposits 1e-6 to 1e-3 of the
+    solid: 5e-14 to 2e-10 of the deposit). Whole-grain ('sphere') growth loses the lens share:
+    measured 16-20 % of the deposit on these 36-grain packs (mean overlap 2.6-3.5 % of r). Plain
+    Eq. 17 undershoots at second order, by 3.0-3.3 × the deposit fraction (λ − 1 the same)."""
+    pk, x, r, i, j, d = _overlapping_pack(2, 36, seed)
+    t = 0.7
+    A = ch.free_surface_area(r, i, j, d, 2, t)
+    lo, hi = np.array(pk.lo) - 1.0, np.array(pk.hi) + 1.0      # no wall clipping (the driver: mirror caps)
+    seen = lambda rr: _union(2, x, rr, lo, hi, t)   # noqa: E731
+    solid = seen(r)
+    for frac in (1e-6, 1e-4, 1e-3):
+        M = frac * solid * 2650.0
+        V = M / 2650.0
+        dr, _ = ch.precipitation_delta_r([M], r, 2650.0, 2, t, free_area=A, mode="union")
+        assert np.sum(A * dr) == pytest.approx(V, rel=1e-13)            # Eq. 17: first order
+        dr2, err, dv = ch.scale_growth_to_volume(r, dr, V, seen)
+        tol = 1e-10 * V + 1e-14 * solid
+        assert abs((seen(r + dr2) - solid) - V) <= tol and abs(dv - V) <= tol
+        assert abs(np.max(dr2 / dr) - 1.0) < 10 * np.max(dr / r)      # λ = 1 + O(Δr/r)
+        drs, _ = ch.precipitation_delta_r([M], r, 2650.0, 2, t, free_area=A, mode="sphere")
+        missing = 1.0 - (seen(r + drs) - solid) / V
+        assert missing > 0.1                                         # the lens share is lost (16-20 %)
+    # shrinking (negative deposit, undersaturated pore) is symmetric
+    V = -1e-4 * solid
+    dr, _ = ch.precipitation_delta_r([V * 2650.0], r, 2650.0, 2, t, free_area=A, mode="union")
+    dr2, err, _ = ch.scale_growth_to_volume(r, dr, V, seen)
+    assert abs((seen(r + dr2) - solid) - V) <= 1e-10 * abs(V) + 1e-14 * solid
+
+
+def test_union_growth_3d_pairwise_against_exact_union():
+    """3-D: the driver scales the growth on the pairwise volume (spheres − lenses), which the
+    tracked porosity follows between exact union measurements. Against the exact union
+    (breakpoint quadrature, rel_tol 1e-11) the gain matches the deposit to the pairwise volume's
+    neglect of triple overlaps; this 40-sphere pack (mean overlap 5 % of r) has none: measured
+    1e-13. Whole-sphere growth misses 6.8 % of the deposit here."""
+    pk, x, r, i, j, d = _overlapping_pack(3, 40, 5, porosity=0.4)
+    from chemcompact import geometry as geo
+
+    A = ch.free_surface_area(r, i, j, d, 3)
+
+    def pair(rr):
+        return 4.0 / 3.0 * math.pi * np.sum(rr ** 3) - np.sum(geo.lens_volume(rr[i], rr[j], d))
+
+    M = 1e-3 * pair(r) * 2650.0
+    dr, _ = ch.precipitation_delta_r([M], r, 2650.0, 3, free_area=A, mode="union")
+    dr2, err, dv = ch.scale_growth_to_volume(r, dr, M / 2650.0, pair)
+    assert err <= 1e-10
+    big = np.array(pk.lo) - 3 * r.max(), np.array(pk.hi) + 3 * r.max()   # no wall clipping: all grains
+    gain = _union(3, x, r + dr2, *big) - _union(3, x, r, *big)
+    assert gain == pytest.approx(M / 2650.0, rel=1e-9)
+    drs, _ = ch.precipitation_delta_r([M], r, 2650.0, 3, free_area=A, mode="sphere")
+    assert 1.0 - (_union(3, x, r + drs, *big) - _union(3, x, r, *big)) / (M / 2650.0) > 0.03
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_creep_closure_removes_exactly_the_dissolved_volume_from_the_union(dim):
+    """Two grains approaching by creep_closure's Δu lose exactly V from their union (lens
+    increment, to 1e-10 of V plus the round-off of the closed-form lens), for increments from 1e-9 to 0.5 of the overlap; the first-order slab
+    V/A_c (Eq. 9) overestimates the approach by ½ Δu d ln A/dδ. A wall half-contact (weight ½,
+    mirror distance) removes V from the grain's cap."""
+    from chemcompact import geometry as geo
+
+    r = np.array([1e-4, 1.3e-4])
+    d0 = 0.99 * r.sum()
+    lens = (lambda dd: geo.lens_volume(r[0], r[1], dd)) if dim == 3 else (lambda dd: geo.lens_area(r[0], r[1], dd))
+    for frac in (1e-9, 1e-4, 1e-2, 0.5):
+        V = frac * (lens(d0) if frac < 0.5 else lens(d0) * 0.5)
+        du = ch.creep_closure(np.array([V]), r[:1], r[1:], np.array([d0]), dim)[0]
+        # abs: the round-off of the closed-form lens (arccos terms of size r², 2-D)
+        assert lens(d0 - du) - lens(d0) == pytest.approx(V, rel=1e-10, abs=1e-14 * r.sum() ** dim)
+        _, A, _, dln = ch.contact_geometry(r[:1], r[1:], np.array([d0]), dim)
+        slab = V / A[0]
+        assert slab >= du and (slab - du) / du == pytest.approx(0.5 * du * dln[0], rel=0.05, abs=1e-9)
+    # wall: grain of radius r0 at centre-to-wall distance xw; the cap of depth h = r0 - xw
+    xw = 0.98 * r[0]
+    cap = (lambda h: math.pi * h * h * (3 * r[0] - h) / 3) if dim == 3 else \
+        (lambda h: r[0] ** 2 * math.acos((r[0] - h) / r[0]) - (r[0] - h) * math.sqrt(2 * r[0] * h - h * h))
+    V = 0.05 * cap(r[0] - xw)
+    du = ch.creep_closure(np.array([V]), r[:1], r[:1], np.array([2 * xw]), dim, weight=np.array([0.5]))[0]
+    assert cap(r[0] - xw + 0.5 * du) - cap(r[0] - xw) == pytest.approx(V, rel=1e-10)
+    assert np.all(ch.creep_closure(np.zeros(3), np.ones(3), np.ones(3), np.full(3, 3.0), dim) == 0.0)
