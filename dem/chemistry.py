@@ -664,7 +664,7 @@ def precipitation_delta_r(mass_per_pore, radii, rho: float, dim: int, thickness:
 
 
 def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: float = 1e-10,
-                           max_iter: int = 12):
+                           max_iter: int = 12, floor_rel: float = 1e-14):
     """Scale the growth shape ``dr`` (e.g. the Eq. 17 thickness, Σ A_free,i dr_i = volume to first
     order) by λ so that the solid volume the porosity sees gains exactly ``volume`` (m³):
     solid_volume(radii + λ dr) − solid_volume(radii) = volume to ``rel_tol`` of |volume|.
@@ -673,7 +673,11 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     the pairwise volume in 3-D). The deposit that falls inside contact lenses (Eq. 17 to second
     order: the curvature of the free surface and the growth of the lenses) is so made up by a
     common factor λ = 1 + O(Δr/r). Secant iteration on λ from the first-order slope ``volume``.
-    Returns (λ dr, achieved relative error, solid_volume(radii + λ dr) − solid_volume(radii))."""
+    The miss is counted beyond floor_rel × solid_volume(radii), the round-off of the measure (about
+    3e-15 of the solid for the exact 2-D union, 5e-17 for the 3-D pairwise volume), which a tiny
+    step cannot resolve: iteration stops at |miss| <= rel_tol |volume| + floor, and the returned
+    error is max(|miss| − floor, 0)/|volume|.
+    Returns (λ dr, that error, solid_volume(radii + λ dr) − solid_volume(radii))."""
     r0 = np.asarray(radii, dtype=float)
     g = np.asarray(dr, dtype=float)
     require(g.shape == r0.shape, "dr and radii differ in shape")
@@ -681,6 +685,7 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     if volume == 0.0 or not np.any(g != 0.0):
         return np.zeros_like(g), 0.0, 0.0
     V0 = float(solid_volume(r0))
+    floor = floor_rel * abs(V0)
 
     def f(lam):
         r1 = r0 + lam * g
@@ -692,7 +697,7 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     best = (abs(f0), lam0, dv0)
     slope = volume                               # d(solid)/dλ at first order
     for _ in range(max_iter):
-        if best[0] <= rel_tol * abs(volume):
+        if best[0] <= rel_tol * abs(volume) + floor:
             break
         lam1 = lam0 - f0 / slope
         f1, dv1 = f(lam1)
@@ -702,7 +707,7 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
             slope = (f1 - f0) / (lam1 - lam0)
         lam0, f0 = lam1, f1
     err, lam, dv = best
-    return lam * g, err / abs(volume), dv
+    return lam * g, max(err - floor, 0.0) / abs(volume), dv
 
 
 def grain_volume(radii, dim: int, thickness: float = 1.0):
