@@ -147,6 +147,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "chem_transient_fraction": _f(0.0, lo=0, hi=1, hi_open=True,
                                       help="chemical step: contacts whose creep time is below this x t do not set "
                                            "the step (fast transients; 3-D default 1e-4)"),
+        "growth_mode": _s("union", ("union", "sphere", "eq17"),
+                          help="reprecipitation: 'union' keeps the porosity mass-consistent (docs/chemistry.md 4); "
+                               "'sphere' was the default before issue 11 (resume such checkpoints with it)"),
         "chem_resolve_fraction": _f(0.9, lo=0, hi=1, lo_open=True,
                                     help="chemical step: resolve the contacts carrying this fraction of the creep work "
                                          "(3-D default 0.3)"),

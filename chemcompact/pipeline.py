@@ -142,7 +142,7 @@ def compaction_settings(cfg: Config, times):
                               t_end=cfg["stages"]["t_end"], stage_times=tuple(float(t) for t in times),
                               frac_overlap=nu["chem_frac_overlap"], frac_stress=nu["chem_frac_stress"],
                               relax_tol=nu["chem_relax_tol"], dt_resolve_fraction=nu["chem_resolve_fraction"],
-                              transient_fraction=nu["chem_transient_fraction"],
+                              transient_fraction=nu["chem_transient_fraction"], growth_mode=nu["growth_mode"],
                               pore_diffusivity=ld["pore_diffusivity"],
                               pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"])
 

@@ -14,9 +14,11 @@ One chemical step (docs/compaction.md, docs/chemistry.md §7):
 1. per contact: geometry, σ_a, rates, D1, C_eq^σ (``contact_law``, Eq. 3-7, 10, 11, 14);
 2. Δt (``chemical_time_step``), clipped to the growth cap, the next stage time and t_end;
 3. implicit mass-conserving concentrations of films and pore (``update_concentrations``, Eq. 13);
-4. u_ch += U̇ch Δt with U̇ch = s/(ρ_g A_c) (the mass actually dissolved, Eq. 9, 19);
-5. grain growth from the precipitated mass (``precipitation_delta_r``, Eq. 15-17),
-   ``sim.set_radii(..., compensate=True)``;
+4. grain growth from the precipitated mass (``precipitation_delta_r``, Eq. 15-17) at fixed
+   centres; growth_mode "union" scales it so the solid the porosity sees gains exactly the
+   precipitated volume (``scale_growth_to_volume``); ``sim.set_radii(..., compensate=True)``;
+5. u_ch += Δu, the closure whose lens increment is the dissolved volume s Δt/ρ_g (``creep_closure``;
+   to first order U̇ch Δt with U̇ch = s/(ρ_g A_c), Eq. 9, 19);
 6. ``sim.relax`` (servo holds the stress);
 7. reconcile: porosity → pore volume V_p; contacts that appeared get the pore concentration,
    films of lost contacts mix into the pore; the change of V_p drains fluid at its own
@@ -133,7 +135,7 @@ class CompactionSettings:
 
 @dataclass
 class CompactionResult:
-    stop_reason: str              # "t_end" | "arrested" | "max_steps"
+    stop_reason: str              # "t_end" | "arrested" | "saturated" | "max_steps"
     time: float                   # s
     n_chem_steps: int
     mech_steps_per_chem_step: float
@@ -189,7 +191,7 @@ class ChemView:
 _SCALARS = ("time", "dt_prev", "dt_nat", "V_p", "porosity", "porosity_initial", "C_pore", "eps_vol_prev",
             "b_initial", "b_solution", "b_dissolved", "b_precipitated", "b_exported", "b_scale",
             "solid_added", "sample_volume0", "solid_exact", "solid_pair", "porosity_exact", "growth_err_max")
-_INTS = ("step", "next_stage", "mech_total", "relax_failures", "finished", "arrested", "n_exact")
+_INTS = ("step", "next_stage", "mech_total", "relax_failures", "finished", "arrested", "n_exact", "saturated")
 
 
 @dataclass
@@ -222,6 +224,7 @@ class _State:
     porosity_exact: float = 0.0    # porosity then
     growth_err_max: float = 0.0    # worst step |seen solid gain − precipitated/ρ| / |precipitated/ρ| (older files: 0)
     n_exact: int = 0               # exact measurements so far
+    saturated: int = 0             # compaction stopped by a saturated pore fluid (_saturated; older files: 0)
     de_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))   # strain increment of the last step
     wall_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     wall_C: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -592,12 +595,14 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     U_lim = _limited_rate(law, snap.elastic, dt, s.frac_overlap)
     S = P.rho_g * law.area * U_lim * snap.weight
     if st.pore is not None:
-        step, walls_of_pore = _domain_step(sim, P, s, st, snap, dt, q, cin, Vi, Vpc, S)
+        step, walls_of_pore, cp_film = _domain_step(sim, P, s, st, snap, dt, q, cin, Vi, Vpc, S)
     else:
         D2 = ch.precipitation_conductance(P, s.temperature, st.V_p, A_free=A_tot)
         step = ch.update_concentrations(dt, snap.C_int, [st.C_pore], Vi if Vi.size else np.zeros(0), Vpc,
                                         law.D1 * snap.weight, S, law.C_eq_sigma, D2,
                                         law.C_eq_h, exchange_rate=q, C_inflow=cin)
+        cp_film = np.full(S.size, float(step.C_pore[0]))
+    st.saturated = int(_saturated(law, S, step.dissolution_rate, cp_film, s.arrest_tol))
     # films back into the engine state (before any rebuild) and the wall map
     if M:
         state = snap.c.state.copy()
@@ -635,6 +640,20 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
         sim.add_wall_u_ch(0.5 * du[M:], snap.widx)
     sim.add_u_ch(du[:M], snap.c.index)            # Eq. 19; re-evaluates forces
     return step, r1
+
+
+def _saturated(law: ch.ContactLaw, S: np.ndarray, s: np.ndarray, cp_film: np.ndarray, tol: float) -> bool:
+    """True when the pore fluid, not the stress, holds the compaction (paper sec. 2, Fig. 2): every
+    contact above σ_c (1 + tol) borders pore fluid within tol of its C_eq^σ, measured on the
+    driving difference C_eq^σ − C_eq^h, and together they dissolve at most tol of their (limited)
+    kinetic rate S. What remains is the creep that precipitation elsewhere allows."""
+    over = (law.sigma_a > law.sigma_c * (1.0 + tol)) & (S > 0)
+    if not np.any(over):
+        return False
+    ceq = np.asarray(law.C_eq_sigma)[over]
+    full = ceq - float(law.C_eq_h)
+    wet = np.all(ceq - cp_film[over] <= tol * full)
+    return bool(wet and float(s[over].sum()) <= tol * float(S[over].sum()))
 
 
 def _grow(sim, P, s: CompactionSettings, st: _State, snap: _Snap, prec, r0, onto) -> np.ndarray:
@@ -814,7 +833,7 @@ def _domain_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt, q, 
                                              s.pore_diffusivity * pd.g_geom, exchange_rate=q, C_inflow=cin)
     pd.C = step.C_pore.copy()
     st.C_pore = float(np.dot(pd.share, pd.C))
-    return step, walls
+    return step, walls, np.bincount(rows, ws * pd.C[doms], S.size)
 
 
 def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
@@ -977,6 +996,14 @@ def _log(runlog, row: dict, flush: bool) -> None:
         runlog.flush()
 
 
+def _stop_reason(st: _State, s: CompactionSettings) -> str:
+    if st.arrested:
+        return "arrested"
+    if st.saturated and st.time < s.t_end:
+        return "saturated"
+    return "t_end" if st.time >= s.t_end else "max_steps"
+
+
 def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=None, checkpoint=None,
             checkpoint_every: int = 50, progress=None) -> CompactionResult:
     """Run chemical compaction of ``sim`` under ``settings`` until t_end or arrest.
@@ -1053,6 +1080,8 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
         if snap.n_over == 0:
             st.arrested = 1
             break
+        if st.saturated:
+            break
         if st.time >= s.t_end or st.step >= s.max_chem_steps:
             break
         # ---- time step (Fig. 2): overlap and stress fractions, growth cap, stage and end times
@@ -1116,7 +1145,7 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
 
     if not st.finished:
         # stages after an arrest: the state no longer changes
-        while st.next_stage < len(stages) and st.arrested:
+        while st.next_stage < len(stages) and (st.arrested or st.saturated):
             st.next_stage += 1
             if on_stage is not None:
                 on_stage(st.next_stage, stages[st.next_stage - 1], sim, _view(sim, snap, st, stages[st.next_stage - 1]))
@@ -1134,7 +1163,7 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
     # the tracked 3-D porosity against an exact measurement of the final state (report only)
     por_final = st.porosity if sim.dim == 2 or s.porosity_refresh <= 0 else sample_porosity(sim, s.porosity_rel_tol)[0]
     return CompactionResult(
-        stop_reason="arrested" if st.arrested else ("t_end" if st.time >= s.t_end else "max_steps"), time=st.time, n_chem_steps=st.step,
+        stop_reason=_stop_reason(st, s), time=st.time, n_chem_steps=st.step,
         mech_steps_per_chem_step=st.mech_total / st.step if st.step else 0.0,
         porosity_initial=st.porosity_initial, porosity_final=por_final, budget_rel_error=b.relative_error(),
         strain_vol=ev, strain_axial=ea, mass_dissolved=st.b_dissolved, mass_precipitated=prec,
