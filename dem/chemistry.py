@@ -672,7 +672,8 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     ``solid_volume(r)`` is the caller's measure at fixed centres (exact union area × t in 2-D;
     the pairwise volume in 3-D). The deposit that falls inside contact lenses (Eq. 17 to second
     order: the curvature of the free surface and the growth of the lenses) is so made up by a
-    common factor λ = 1 + O(Δr/r). Secant iteration on λ from the first-order slope ``volume``.
+    common factor λ = 1 + O(Δr/r), found by iterating on λ with the first-order slope ``volume``
+    (kept in [0.5, 2]).
     The miss is counted beyond floor_rel × solid_volume(radii), the round-off of the measure (about
     3e-15 of the solid for the exact 2-D union, 5e-17 for the 3-D pairwise volume), which a tiny
     step cannot resolve: iteration stops at |miss| <= rel_tol |volume| + floor, and the returned
@@ -693,19 +694,17 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
         dv = float(solid_volume(r1)) - V0
         return dv - volume, dv
 
-    lam0, (f0, dv0) = 1.0, f(1.0)
-    best = (abs(f0), lam0, dv0)
-    slope = volume                               # d(solid)/dλ at first order
+    lam, (f0, dv) = 1.0, f(1.0)
+    best = (abs(f0), lam, dv)
     for _ in range(max_iter):
         if best[0] <= rel_tol * abs(volume) + floor:
             break
-        lam1 = lam0 - f0 / slope
-        f1, dv1 = f(lam1)
-        if abs(f1) < best[0]:
-            best = (abs(f1), lam1, dv1)
-        if f1 != f0 and lam1 != lam0:
-            slope = (f1 - f0) / (lam1 - lam0)
-        lam0, f0 = lam1, f1
+        # fixed first-order slope d(solid)/dλ = volume: converges by the factor |λ − 1| = O(Δr/r)
+        # per iteration and, unlike a secant, cannot be thrown off by round-off in f
+        lam = min(max(lam - f0 / volume, 0.5), 2.0)
+        f0, dv = f(lam)
+        if abs(f0) < best[0]:
+            best = (abs(f0), lam, dv)
     err, lam, dv = best
     return lam * g, max(err - floor, 0.0) / abs(volume), dv
 
