@@ -675,9 +675,9 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     common factor λ = 1 + O(Δr/r), found by iterating on λ with the first-order slope ``volume``
     (kept in [0.5, 2]).
     The miss is counted beyond floor_rel × solid_volume(radii), the round-off of the measure (about
-    3e-15 of the solid for the exact 2-D union, 5e-17 for the 3-D pairwise volume), which a tiny
-    step cannot resolve: iteration stops at |miss| <= rel_tol |volume| + floor, and the returned
-    error is max(|miss| − floor, 0)/|volume|.
+    3e-15 of the solid for the exact 2-D union, 1e-16 for the 3-D pairwise volume), which a tiny
+    step cannot resolve: iteration stops at |miss| <= rel_tol |volume| + floor/10 (or after
+    max_iter, keeping the best λ), and the returned error is max(|miss| − floor, 0)/|volume|.
     Returns (λ dr, that error, solid_volume(radii + λ dr) − solid_volume(radii))."""
     r0 = np.asarray(radii, dtype=float)
     g = np.asarray(dr, dtype=float)
@@ -697,7 +697,7 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     lam, (f0, dv) = 1.0, f(1.0)
     best = (abs(f0), lam, dv)
     for _ in range(max_iter):
-        if best[0] <= rel_tol * abs(volume) + floor:
+        if best[0] <= rel_tol * abs(volume) + 0.1 * floor:   # a little below the floor: best of a few tries
             break
         # fixed first-order slope d(solid)/dλ = volume: converges by the factor |λ − 1| = O(Δr/r)
         # per iteration and, unlike a secant, cannot be thrown off by round-off in f

@@ -662,12 +662,12 @@ def _grow(sim, P, s: CompactionSettings, st: _State, snap: _Snap, prec, r0, onto
     porosity sees (:func:`_seen_solid`) gains exactly the precipitated volume; "sphere" / "eq17" as
     :func:`dem.chemistry.precipitation_delta_r`. Books ρ × the seen gain in st.solid_added and the
     worst step's miss in st.growth_err_max (relative to the step's volume, beyond the round-off of
-    the measure: 1e-14 of the solid for the 2-D union, 1e-16 for the 3-D pairwise volume)."""
+    the measure: 1e-14 of the solid for the 2-D union, 1e-15 for the 3-D pairwise volume)."""
     dim, t = sim.dim, sim.mat.thickness
     dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, mode=s.growth_mode, **onto)
     seen = _seen_solid(sim, snap.c)
     target = float(np.sum(prec)) / P.rho_g
-    floor = 1e-14 if dim == 2 else 1e-16     # round-off of the measure per unit solid (union / pairwise)
+    floor = 1e-14 if dim == 2 else 1e-15     # round-off of the measure per unit solid (union / pairwise)
     if s.growth_mode == "union":
         dr, err, dv = ch.scale_growth_to_volume(r0, dr, target, seen, rel_tol=GROWTH_REL_TOL, floor_rel=floor)
     else:

@@ -166,7 +166,7 @@ def test_3d_steps_change_the_union_to_the_pairwise_accuracy(tmp_path):
     assert res.n_chem_steps == 60 and np.all(prec > 0)
     assert np.all(np.abs(grow - prec) <= 1e-6 * prec)
     assert np.all(np.abs(creep - diss) <= 1e-6 * diss)
-    assert res.growth_volume_rel_error <= 1e-9      # on the pairwise volume itself (beyond 1e-14 of the solid)
+    assert res.growth_volume_rel_error <= 1e-9      # on the pairwise volume itself (beyond 1e-15 of the solid)
 
 
 def test_old_checkpoint_without_growth_mode_resumes_as_sphere(tmp_path):
