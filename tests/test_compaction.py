@@ -86,7 +86,7 @@ def test_mass_budget_closes_over_a_run(open_run):
     assert res.n_chem_steps > 50
     assert res.budget_rel_error <= 1e-9
     assert np.all(_col(tb, "mass_error_rel") <= 1e-9)
-    # precipitated mass = rho x added grain volume
+    # precipitated mass = rho x the growth of the solid the porosity sees (exact 2-D union, growth_mode "union")
     assert res.mass_precipitated > 0 and res.precipitated_solid_rel_error <= 1e-9
     dis, sol, pre, exp_ = (_col(tb, c) for c in ("mass_dissolved_kg", "mass_solution_kg", "mass_precipitated_kg",
                                                     "mass_exported_kg"))
