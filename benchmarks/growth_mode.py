@@ -21,9 +21,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from chemcompact.config import validate  # noqa: E402
-from chemcompact.experiments import merge  # noqa: E402
-from chemcompact.pipeline import run_study  # noqa: E402
+from chemcompact.config import validate
+from chemcompact.experiments import merge
+from chemcompact.pipeline import run_study
 
 
 def study(name: str, n: int | None) -> dict:

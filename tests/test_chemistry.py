@@ -426,7 +426,7 @@ def test_union_growth_adds_the_deposited_volume_to_the_exact_union_2d(seed):
     t = 0.7
     A = ch.free_surface_area(r, i, j, d, 2, t)
     lo, hi = np.array(pk.lo) - 1.0, np.array(pk.hi) + 1.0      # no wall clipping (the driver: mirror caps)
-    seen = lambda rr: _union(2, x, rr, lo, hi, t)   # noqa: E731
+    seen = lambda rr: _union(2, x, rr, lo, hi, t)
     solid = seen(r)
     for frac in (1e-6, 1e-4, 1e-3):
         M = frac * solid * 2650.0
@@ -443,7 +443,7 @@ def test_union_growth_adds_the_deposited_volume_to_the_exact_union_2d(seed):
     # shrinking (negative deposit, undersaturated pore) is symmetric
     V = -1e-4 * solid
     dr, _ = ch.precipitation_delta_r([V * 2650.0], r, 2650.0, 2, t, free_area=A, mode="union")
-    dr2, err, _ = ch.scale_growth_to_volume(r, dr, V, seen)
+    dr2, _, _ = ch.scale_growth_to_volume(r, dr, V, seen)
     assert abs((seen(r + dr2) - solid) - V) <= 1e-10 * abs(V) + 1e-14 * solid
 
 
@@ -463,7 +463,7 @@ def test_union_growth_3d_pairwise_against_exact_union():
 
     M = 1e-3 * pair(r) * 2650.0
     dr, _ = ch.precipitation_delta_r([M], r, 2650.0, 3, free_area=A, mode="union")
-    dr2, err, dv = ch.scale_growth_to_volume(r, dr, M / 2650.0, pair)
+    dr2, err, _ = ch.scale_growth_to_volume(r, dr, M / 2650.0, pair)
     assert err <= 1e-10
     big = np.array(pk.lo) - 3 * r.max(), np.array(pk.hi) + 3 * r.max()   # no wall clipping: all grains
     gain = _union(3, x, r + dr2, *big) - _union(3, x, r, *big)

@@ -50,10 +50,10 @@ extra = {k: {"precipitated_over_dissolved": _frac(o, "mass_precipitated"),
          for k, o in out.items()}
 summary_table(out, args.out / "closed_system.csv", extra=extra)
 
-import matplotlib  # noqa: E402
+import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex="col", sharey="row")
 for col, T in enumerate(T_END_YEARS):
