@@ -13,7 +13,10 @@ from chemcompact.experiments import merge, run_variants, verdict
 from chemcompact.plots import plot_stages
 
 args = parse(__doc__, "fig16", medium=True)
+# quick: 5 stages, not 3: with the mass-consistent growth (issue 11) the 40-disk pack no longer
+# percolates at 5.6e8 s (porosity 0.065), so the last flowing stage must come between 1e6 s and then
 variants = {"39MPa": merge(base(args), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": 39.0},
+                                        "stages": {"n_stages": 5 if args.quick else 8},
                                         "permeability": {"network": True, "stokes": True,
                                                          "stokes_resolution": 2.5 if args.quick else 4.0}})}
 out = run_variants(variants, args.out)
