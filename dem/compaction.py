@@ -14,9 +14,11 @@ One chemical step (docs/compaction.md, docs/chemistry.md §7):
 1. per contact: geometry, σ_a, rates, D1, C_eq^σ (``contact_law``, Eq. 3-7, 10, 11, 14);
 2. Δt (``chemical_time_step``), clipped to the growth cap, the next stage time and t_end;
 3. implicit mass-conserving concentrations of films and pore (``update_concentrations``, Eq. 13);
-4. u_ch += U̇ch Δt with U̇ch = s/(ρ_g A_c) (the mass actually dissolved, Eq. 9, 19);
-5. grain growth from the precipitated mass (``precipitation_delta_r``, Eq. 15-17),
-   ``sim.set_radii(..., compensate=True)``;
+4. grain growth from the precipitated mass (``precipitation_delta_r``, Eq. 15-17) at fixed
+   centres; growth_mode "union" scales it so the solid the porosity sees gains exactly the
+   precipitated volume (``scale_growth_to_volume``); ``sim.set_radii(..., compensate=True)``;
+5. u_ch += Δu, the closure whose lens increment is the dissolved volume s Δt/ρ_g (``creep_closure``;
+   to first order U̇ch Δt with U̇ch = s/(ρ_g A_c), Eq. 9, 19);
 6. ``sim.relax`` (servo holds the stress);
 7. reconcile: porosity → pore volume V_p; contacts that appeared get the pore concentration,
    films of lost contacts mix into the pore; the change of V_p drains fluid at its own
@@ -59,8 +61,10 @@ COL_INIT = 1          # per-contact state column: 1.0 once the film is initialis
 N_STATE = 2
 DEFAULT_EXCHANGE_RATE = 1e-5   # 1/s, open-system flushing (residence ~1 day; as dem.twograin, assumed)
 GROWTH_CAP = 1.5
+GROWTH_REL_TOL = 1e-10   # growth_mode "union": seen solid gain = precipitated volume to this (2-D)
 CKPT_FORMAT = "chemcompact-compaction-checkpoint"
 CKPT_VERSION = 1
+LEGACY_GROWTH_MODE = "sphere"   # growth of a checkpoint whose settings do not record growth_mode
 
 
 class _Interrupt(Exception):
@@ -83,7 +87,7 @@ class CompactionSettings:
     frac_stress: float = 0.02
     relax_tol: float = 1e-4
     max_relax_steps: int = 200_000
-    growth_mode: str = "sphere"   # "sphere" | "eq17" (see dem.chemistry.precipitation_delta_r)
+    growth_mode: str = "union"    # "union" | "sphere" | "eq17" (dem.compaction._grow; "sphere" was the default before issue 11)
     params_overrides: dict | None = None
     # extensions (defaults keep the API above)
     loading: str = "auto"         # "auto" (isotropic in a box, oedometric in a cylinder) | "isotropic" | "oedometric"
@@ -155,7 +159,7 @@ class CompactionSettings:
 
 @dataclass
 class CompactionResult:
-    stop_reason: str              # "t_end" | "arrested" | "max_steps"
+    stop_reason: str              # "t_end" | "arrested" | "saturated" | "max_steps"
     time: float                   # s
     n_chem_steps: int
     mech_steps_per_chem_step: float
@@ -168,7 +172,9 @@ class CompactionResult:
     mass_precipitated: float = 0.0
     mass_exported: float = 0.0
     mass_solution: float = 0.0
-    precipitated_solid_rel_error: float = 0.0   # |ρ·ΔV_grains − precipitated| / precipitated
+    precipitated_solid_rel_error: float = 0.0   # |ρ·ΔV_seen − precipitated| / precipitated, ΔV_seen the growth of
+    #                                             the solid the porosity sees (2-D union, 3-D pairwise) summed over steps
+    growth_volume_rel_error: float = 0.0        # the same, worst single step
     sigma_c: float = 0.0
     sigma_a_max_ratio: float = 0.0   # max σ_a/σ_c at the end
     n_relax_failures: int = 0
@@ -208,8 +214,8 @@ class ChemView:
 # ============================================================================ driver state
 _SCALARS = ("time", "dt_prev", "dt_nat", "V_p", "porosity", "porosity_initial", "C_pore", "eps_vol_prev",
             "b_initial", "b_solution", "b_dissolved", "b_precipitated", "b_exported", "b_scale",
-            "solid_added", "sample_volume0", "solid_exact", "solid_pair", "porosity_exact")
-_INTS = ("step", "next_stage", "mech_total", "relax_failures", "finished", "arrested", "n_exact")
+            "solid_added", "sample_volume0", "solid_exact", "solid_pair", "porosity_exact", "growth_err_max")
+_INTS = ("step", "next_stage", "mech_total", "relax_failures", "finished", "arrested", "n_exact", "saturated")
 
 
 @dataclass
@@ -234,12 +240,15 @@ class _State:
     b_precipitated: float = 0.0
     b_exported: float = 0.0
     b_scale: float = 0.0
-    solid_added: float = 0.0       # kg, ρ × added grain volume (sum over steps)
+    solid_added: float = 0.0       # kg, ρ × growth of the solid the porosity sees (sum over steps;
+    #                                checkpoints before issue 11: ρ × whole-grain volume added)
     sample_volume0: float = 0.0
     solid_exact: float = 0.0       # m³, exact union volume at the last exact measurement (3-D)
     solid_pair: float = 0.0        # m³, pairwise solid volume at that measurement
     porosity_exact: float = 0.0    # porosity then
+    growth_err_max: float = 0.0    # worst step |seen solid gain − precipitated/ρ| / |precipitated/ρ| (older files: 0)
     n_exact: int = 0               # exact measurements so far
+    saturated: int = 0             # compaction stopped by a saturated pore fluid (_saturated; older files: 0)
     de_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))   # strain increment of the last step
     wall_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     wall_C: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -319,7 +328,8 @@ def _check_settings(s: CompactionSettings, P: QuartzParams) -> None:
             f"transient_fraction {s.transient_fraction!r} is outside [0, 1): use e.g. 1e-4 (0: off)")
     require(isinstance(s.dt_resolve_fraction, (int, float)) and 0 < s.dt_resolve_fraction <= 1,
             f"dt_resolve_fraction {s.dt_resolve_fraction!r} is outside (0, 1]: use e.g. 0.9 (1 = all contacts)")
-    require(s.growth_mode in ("sphere", "eq17"), f"growth_mode {s.growth_mode!r} is unknown: use 'sphere' or 'eq17'")
+    require(s.growth_mode in ch.GROWTH_MODES,
+            f"growth_mode {s.growth_mode!r} is unknown: use one of {', '.join(map(repr, ch.GROWTH_MODES))}")
     require(s.loading in ("auto", "isotropic", "oedometric"),
             f"loading {s.loading!r} is unknown: use 'auto', 'isotropic' or 'oedometric'")
     if s.C_inflow is not None:
@@ -387,18 +397,34 @@ def sample_porosity(sim, rel_tol: float = 1e-3) -> tuple[float, float]:
     return float(_geo.porosity_3d_cylinder(x, r, cxy, R, zlo, zhi, rel_tol=rel_tol)), vol
 
 
-def _pair_solid(sim, c, r) -> float:
+def _pair_solid(sim, c, r, r0=None) -> float:
     """Solid volume inside the sample to second order in the overlaps (3-D): Σ sphere volumes −
     Σ grain-grain lenses − Σ wall caps (the plane cap of depth = wall overlap, also on the
     cylinder). It neglects triple overlaps and the curvature of the cylinder wall, so only its
-    changes between exact measurements are used (:func:`_porosity`)."""
+    changes between exact measurements are used (:func:`_porosity`). With ``r0`` (the radii of
+    the contact list ``c``) the grains have radii ``r`` at the same centres (growth)."""
+    dr = np.zeros_like(r) if r0 is None else r - r0
     V = 4.0 / 3.0 * math.pi * float(np.sum(r ** 3))
     if len(c):
-        V -= float(np.sum(_geo.lens_volume(r[c.i], r[c.j], r[c.i] + r[c.j] - c.overlap)))
+        d = (r[c.i] - dr[c.i]) + (r[c.j] - dr[c.j]) - c.overlap
+        V -= float(np.sum(_geo.lens_volume(r[c.i], r[c.j], d)))
     wc = sim.wall_contacts
-    rp = r[wc["particle"]]
-    h = np.minimum(wc["overlap"], 2.0 * rp)
+    p = wc["particle"]
+    rp = r[p]
+    h = np.clip(wc["overlap"] + dr[p], 0.0, 2.0 * rp)
     return V - math.pi / 3.0 * float(np.sum(h * h * (3.0 * rp - h)))
+
+
+def _seen_solid(sim, c):
+    """r -> the solid volume the porosity sees with radii r at the current centres: the exact union
+    area × t inside the box (2-D, as :func:`sample_porosity`), the pairwise volume (3-D, what the
+    tracked porosity follows between exact measurements, :func:`_porosity`)."""
+    if sim.dim == 2:
+        _, lo, hi, _ = _sample(sim)
+        x, t = sim.positions.copy(), sim.mat.thickness
+        return lambda r: t * float(_geo.disk_union_area_in_rect(x, r, lo, hi))
+    r0 = sim.radii.copy()
+    return lambda r: _pair_solid(sim, c, r, r0)
 
 
 def _porosity(sim, s: CompactionSettings, st: _State, c, force_exact: bool = False) -> tuple[float, float]:
@@ -593,15 +619,14 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     U_lim = _limited_rate(law, snap.elastic, dt, s.frac_overlap)
     S = P.rho_g * law.area * U_lim * snap.weight
     if st.pore is not None:
-        step, walls_of_pore = _domain_step(sim, P, s, st, snap, dt, q, cin, Vi, Vpc, S)
+        step, walls_of_pore, cp_film = _domain_step(sim, P, s, st, snap, dt, q, cin, Vi, Vpc, S)
     else:
         D2 = ch.precipitation_conductance(P, s.temperature, st.V_p, A_free=A_tot)
         step = ch.update_concentrations(dt, snap.C_int, [st.C_pore], Vi if Vi.size else np.zeros(0), Vpc,
                                         law.D1 * snap.weight, S, law.C_eq_sigma, D2,
                                         law.C_eq_h, exchange_rate=q, C_inflow=cin)
-    # approach of the grain(s): pair = centre approach; wall = grain-to-wall (half the mirror value)
-    U = ch.chemical_overlap_rate(step.dissolution_rate, law.area, P.rho_g)
-    du = U * dt
+        cp_film = np.full(S.size, float(step.C_pore[0]))
+    st.saturated = int(_saturated(law, S, step.dissolution_rate, cp_film, s.arrest_tol))
     # films back into the engine state (before any rebuild) and the wall map
     if M:
         state = snap.c.state.copy()
@@ -611,9 +636,6 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     order = np.argsort(snap.wkeys, kind="stable")
     st.wall_keys = snap.wkeys[order].astype(np.int64)
     st.wall_C = step.C_int[M:][order].copy()
-    if snap.widx.size:
-        sim.add_wall_u_ch(du[M:], snap.widx)
-    sim.add_u_ch(du[:M], snap.c.index)            # Eq. 19; re-evaluates forces
     b = st.budget()
     b.record(step)
     st.store_budget(b)
@@ -628,13 +650,57 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
         prec = float(step.precipitated[0])
         onto = {"free_area": snap.A_free}
         grows = prec != 0.0 and A_tot > 0
-    if not grows:
-        return step, None
     r0 = sim.radii.copy()
-    dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, mode=s.growth_mode, **onto)
-    r1 = r0 + dr
-    st.solid_added += P.rho_g * float(np.sum(ch.grain_volume(r1, dim, t) - ch.grain_volume(r0, dim, t)))
+    r1 = None
+    if grows:
+        r1 = _grow(sim, P, s, st, snap, prec, r0, onto)
+    # creep (Eq. 9, 19): each contact closes by the Δu whose lens increment, at the grown radii and
+    # the current centres, is the dissolved volume (pair: centre approach; wall: the mirror approach,
+    # twice the grain-to-wall approach); u_ch carries it, the relaxation closes the contact
+    rr = r0 if r1 is None else r1
+    gi, gj = np.concatenate([snap.c.i, snap.wp]), np.concatenate([snap.c.j, snap.wp])
+    du = ch.creep_closure(step.dissolution_rate * dt / P.rho_g, rr[gi], rr[gj], snap.d, dim, t, weight=snap.weight)
+    if snap.widx.size:
+        sim.add_wall_u_ch(0.5 * du[M:], snap.widx)
+    sim.add_u_ch(du[:M], snap.c.index)            # Eq. 19; re-evaluates forces
     return step, r1
+
+
+def _saturated(law: ch.ContactLaw, S: np.ndarray, s: np.ndarray, cp_film: np.ndarray, tol: float) -> bool:
+    """True when the pore fluid, not the stress, holds the compaction (paper sec. 2, Fig. 2): every
+    contact above σ_c (1 + tol) borders pore fluid within tol of its C_eq^σ, measured on the
+    driving difference C_eq^σ − C_eq^h, and together they dissolve at most tol of their (limited)
+    kinetic rate S. What remains is the creep that precipitation elsewhere allows."""
+    over = (law.sigma_a > law.sigma_c * (1.0 + tol)) & (S > 0)
+    if not np.any(over):
+        return False
+    ceq = np.asarray(law.C_eq_sigma)[over]
+    full = ceq - float(law.C_eq_h)
+    wet = np.all(ceq - cp_film[over] <= tol * full)
+    return bool(wet and float(s[over].sum()) <= tol * float(S[over].sum()))
+
+
+def _grow(sim, P, s: CompactionSettings, st: _State, snap: _Snap, prec, r0, onto) -> np.ndarray:
+    """Radii after reprecipitation (Eq. 15-17), at the current centres. growth_mode "union": the
+    Eq. 17 deposit thickness scaled (:func:`dem.chemistry.scale_growth_to_volume`) so the solid the
+    porosity sees (:func:`_seen_solid`) gains exactly the precipitated volume; "sphere" / "eq17" as
+    :func:`dem.chemistry.precipitation_delta_r`. Books ρ × the seen gain in st.solid_added and the
+    worst step's miss in st.growth_err_max (relative to the step's volume, beyond the round-off of
+    the measure: 1e-14 of the solid for the 2-D union, 1e-15 for the 3-D pairwise volume)."""
+    dim, t = sim.dim, sim.mat.thickness
+    dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, mode=s.growth_mode, **onto)
+    seen = _seen_solid(sim, snap.c)
+    target = float(np.sum(prec)) / P.rho_g
+    floor = 1e-14 if dim == 2 else 1e-15     # round-off of the measure per unit solid (union / pairwise)
+    if s.growth_mode == "union":
+        dr, err, dv = ch.scale_growth_to_volume(r0, dr, target, seen, rel_tol=GROWTH_REL_TOL, floor_rel=floor)
+    else:
+        v0 = seen(r0)
+        dv = seen(r0 + dr) - v0
+        err = max(abs(dv - target) - floor * v0, 0.0) / abs(target) if target else 0.0
+    st.solid_added += P.rho_g * dv
+    st.growth_err_max = max(st.growth_err_max, err)
+    return r0 + dr
 
 
 def _predict(sim, st: _State, dt: float) -> bool:
@@ -791,7 +857,7 @@ def _domain_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt, q, 
                                              s.pore_diffusivity * pd.g_geom, exchange_rate=q, C_inflow=cin)
     pd.C = step.C_pore.copy()
     st.C_pore = float(np.dot(pd.share, pd.C))
-    return step, walls
+    return step, walls, np.bincount(rows, ws * pd.C[doms], S.size)
 
 
 def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
@@ -907,7 +973,9 @@ def _load_checkpoint(path: Path):
     v = int(d["cc_version"])
     require(v == CKPT_VERSION, f"{path} has compaction checkpoint version {v}, this code reads {CKPT_VERSION}")
     sim = Simulation.load(path)
-    return sim, _State.from_arrays(d), json.loads(str(d["cc_settings"]))
+    key = json.loads(str(d["cc_settings"]))
+    key.setdefault("growth_mode", LEGACY_GROWTH_MODE)   # a file that does not record it grew as "sphere"
+    return sim, _State.from_arrays(d), key
 
 
 # ============================================================================ main entry
@@ -952,6 +1020,14 @@ def _log(runlog, row: dict, flush: bool) -> None:
         runlog.flush()
 
 
+def _stop_reason(st: _State, s: CompactionSettings) -> str:
+    if st.arrested:
+        return "arrested"
+    if st.saturated and st.time < s.t_end:
+        return "saturated"
+    return "t_end" if st.time >= s.t_end else "max_steps"
+
+
 def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=None, checkpoint=None,
             checkpoint_every: int = 50, progress=None) -> CompactionResult:
     """Run chemical compaction of ``sim`` under ``settings`` until t_end or arrest.
@@ -980,6 +1056,10 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
         loaded, st, key = _load_checkpoint(ckpt)
         want = json.loads(json.dumps(s.physics_key(), sort_keys=True, default=str))
         bad = sorted(k for k in want if want[k] != key.get(k))
+        if "growth_mode" in bad:
+            raise InputError(f"checkpoint {ckpt} was written with growth_mode {key['growth_mode']!r} (the default "
+                             f"before issue 11 was 'sphere', now 'union'): pass growth_mode={key['growth_mode']!r} "
+                             "to resume it, or delete the checkpoint")
         require(not bad, f"checkpoint {ckpt} was written with different settings ({', '.join(bad)}): "
                 "pass the same settings or delete the checkpoint")
         if sim is None:
@@ -1023,6 +1103,8 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
     while not st.finished:
         if snap.n_over == 0:
             st.arrested = 1
+            break
+        if st.saturated:
             break
         if st.time >= s.t_end or st.step >= s.max_chem_steps:
             break
@@ -1087,7 +1169,7 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
 
     if not st.finished:
         # stages after an arrest: the state no longer changes
-        while st.next_stage < len(stages) and st.arrested:
+        while st.next_stage < len(stages) and (st.arrested or st.saturated):
             st.next_stage += 1
             if on_stage is not None:
                 on_stage(st.next_stage, stages[st.next_stage - 1], sim, _view(sim, snap, st, stages[st.next_stage - 1]))
@@ -1105,11 +1187,12 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
     # the tracked 3-D porosity against an exact measurement of the final state (report only)
     por_final = st.porosity if sim.dim == 2 or s.porosity_refresh <= 0 else sample_porosity(sim, s.porosity_rel_tol)[0]
     return CompactionResult(
-        stop_reason="arrested" if st.arrested else ("t_end" if st.time >= s.t_end else "max_steps"), time=st.time, n_chem_steps=st.step,
+        stop_reason=_stop_reason(st, s), time=st.time, n_chem_steps=st.step,
         mech_steps_per_chem_step=st.mech_total / st.step if st.step else 0.0,
         porosity_initial=st.porosity_initial, porosity_final=por_final, budget_rel_error=b.relative_error(),
         strain_vol=ev, strain_axial=ea, mass_dissolved=st.b_dissolved, mass_precipitated=prec,
         mass_exported=st.b_exported, mass_solution=st.b_solution, precipitated_solid_rel_error=perr,
+        growth_volume_rel_error=st.growth_err_max,
         sigma_c=snap.law.sigma_c, sigma_a_max_ratio=snap.sigma_ratio_max, n_relax_failures=st.relax_failures,
         n_porosity_exact=st.n_exact, porosity_track_error=st.porosity - por_final,
         resumed_from_step=resumed, wall_time_s=_time.perf_counter() - wall0, sim=sim)
