@@ -46,22 +46,22 @@ def _col(tb, name):
 
 
 @pytest.fixture(scope="module")
-def pack36():
-    return _pack()
+def pack36(perturbation):
+    return perturbation.pack(_pack())
 
 
 @pytest.fixture(scope="module")
-def open_run(pack36, tmp_path_factory):
+def open_run(pack36, perturbation, tmp_path_factory):
     tb = _log(tmp_path_factory.mktemp("open"), "open")
     stages = []
     sim = _sim(pack36)
     s = CompactionSettings(temperature=573.15, stress=10e6, stage_times=(1e6, 1e8), **FAST)
     res = compact(sim, None, s, runlog=tb, on_stage=lambda k, t, sm, chem: stages.append((k, t, chem)))
-    return sim, res, tb, stages
+    return sim, res, tb, stages, perturbation
 
 
-def test_input_errors(pack36):
-    sim = _sim(pack36)
+def test_input_errors():
+    sim = _sim(_pack())
     bad = [{"temperature": 2000.0, "stress": 1e7}, {"temperature": 573.15, "stress": 0.0},
            {"temperature": 573.15, "stress": -1e6}, {"temperature": 573.15, "stress": 1e7, "system": "leaky"},
            {"temperature": 573.15, "stress": 1e7, "growth_mode": "cubes"},
@@ -81,10 +81,12 @@ def test_input_errors(pack36):
         compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, frac_overlap=2.5))
 
 
+@pytest.mark.trajectory
 def test_mass_budget_closes_over_a_run(open_run):
     _, res, tb, _ = open_run
-    assert res.n_chem_steps > 50
-    assert res.budget_rel_error <= 1e-9
+    pt = open_run[4]
+    assert pt.measure("n_chem_steps", res.n_chem_steps) > 50
+    assert pt.measure("budget_rel_error", res.budget_rel_error) <= 1e-9
     assert np.all(_col(tb, "mass_error_rel") <= 1e-9)
     # precipitated mass = rho x added grain volume
     assert res.mass_precipitated > 0 and res.precipitated_solid_rel_error <= 1e-9
@@ -95,28 +97,30 @@ def test_mass_budget_closes_over_a_run(open_run):
     assert len(tb.rows) == res.n_chem_steps + 1
 
 
+@pytest.mark.trajectory
 def test_compaction_arrests_at_critical_stress(open_run):
-    sim, res, tb, stages = open_run
+    sim, res, tb, stages, pt = open_run
     assert res.stop_reason == "arrested"
-    assert res.porosity_final < res.porosity_initial - 0.02
+    assert pt.measure("porosity_loss", res.porosity_initial - res.porosity_final) > 0.02
     _k, t, chem = stages[-1]
     sig = chem.sigma_a
     # every contact at or below sigma_c; the load-bearing ones at sigma_c within a few %
-    assert sig.max() <= chem.sigma_c * 1.03
+    assert pt.measure("sigma_max/sigma_c", sig.max() / chem.sigma_c) <= 1.03
     strong = sig[sig > 0.5 * chem.sigma_c]
     f = sim.contacts.fn
     heavy = sig[f >= np.quantile(f, 0.75)]
-    assert strong.size >= 0.3 * sig.size
-    assert np.median(heavy) >= 0.9 * chem.sigma_c
+    assert pt.measure("strong_fraction", strong.size / sig.size) >= 0.3
+    assert pt.measure("median_heavy/sigma_c", np.median(heavy) / chem.sigma_c) >= 0.9
     # time and porosity: log-spaced steps, porosity non-increasing on the whole
     t = _col(tb, "time_s")
     assert np.all(np.diff(t) > 0) and t[-1] > 1e3 * t[1]
     por = _col(tb, "porosity")
-    assert por[-1] < por[0] and np.all(np.diff(por) < 2e-4)
+    assert por[-1] < por[0] and pt.measure("max_porosity_rise", np.diff(por).max()) < 2e-4
 
 
+@pytest.mark.trajectory
 def test_stages_are_hit_exactly(open_run):
-    _, res, tb, stages = open_run
+    _, res, tb, stages, _ = open_run
     ks = [s[0] for s in stages]
     assert ks == [0, 1, 2, 3]
     assert stages[0][1] == 0.0 and stages[1][1] == 1e6
@@ -126,14 +130,15 @@ def test_stages_are_hit_exactly(open_run):
     assert stages[1][2].C_int.shape == stages[1][2].sigma_a.shape and stages[1][2].C_pore.shape == (1,)
 
 
-def test_nothing_happens_below_critical_stress(pack36, tmp_path):
+@pytest.mark.trajectory
+def test_nothing_happens_below_critical_stress(pack36, perturbation, tmp_path):
     sim = _sim(pack36)
     tb = _log(tmp_path, "low")
     res = compact(sim, None, CompactionSettings(temperature=573.15, stress=5e4, **FAST), runlog=tb)
     assert res.stop_reason == "arrested" and res.n_chem_steps == 0
     assert res.porosity_final == res.porosity_initial
     assert res.mass_dissolved == 0.0 and len(tb.rows) == 1
-    assert res.sigma_a_max_ratio < 1.0
+    assert perturbation.measure("sigma_a_max_ratio", res.sigma_a_max_ratio) < 1.0
 
 
 def _strain_rate_at(tb, ev_target):
@@ -144,21 +149,23 @@ def _strain_rate_at(tb, ev_target):
     return float(np.median(rate[max(k - 2, 1):k + 3]))
 
 
-def test_finer_grains_compact_faster_at_same_strain(tmp_path):
+@pytest.mark.trajectory
+def test_finer_grains_compact_faster_at_same_strain(perturbation, tmp_path):
     """Fig. 12: at equal volumetric strain the finer uniform pack creeps faster."""
     rates = {}
     for d in (120e-6, 180e-6):
         tb = _log(tmp_path, f"d{d}")
         s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e8, **FAST)
-        compact(_sim(_pack(d=d)), None, s, runlog=tb)
+        compact(_sim(perturbation.pack(_pack(d=d))), None, s, runlog=tb)
         rates[d] = [_strain_rate_at(tb, e) for e in (0.005, 0.01)]
     for a, b in zip(rates[120e-6], rates[180e-6]):
         # Eq. 6-7: U_ch = eps_dot d does not depend on size at similar geometry, so the sample
         # strain rate U_ch/d goes as 1/d: expected ratio 1.5 (film diffusion, growth not scale-free)
-        assert 1.25 * b < a < 2.0 * b
+        assert 1.25 * b < perturbation.measure("rate_ratio", a / b) * b < 2.0 * b
 
 
-def test_higher_temperature_compacts_faster_and_further(pack36, tmp_path):
+@pytest.mark.trajectory
+def test_higher_temperature_compacts_faster_and_further(pack36, perturbation, tmp_path):
     """Fig. 13: higher T compacts faster and further (open system)."""
     out = {}
     for T in (473.15, 573.15):
@@ -168,34 +175,38 @@ def test_higher_temperature_compacts_faster_and_further(pack36, tmp_path):
         assert res.stop_reason == "arrested"
         out[T] = (res, tb)
     lo, hi = out[473.15][0], out[573.15][0]
-    assert hi.porosity_final < lo.porosity_final
-    assert hi.strain_vol > lo.strain_vol
+    assert perturbation.measure("porosity_lo-hi", lo.porosity_final - hi.porosity_final) > 0
+    assert perturbation.measure("strain_hi/lo", hi.strain_vol / lo.strain_vol) > 1
     # faster: porosity at the high-T arrest time is lower at high T
     t_hi = hi.time
     tl, pl = _col(out[473.15][1], "time_s"), _col(out[473.15][1], "porosity")
-    assert hi.porosity_final < np.interp(t_hi, tl, pl)
+    assert perturbation.measure("porosity_lo_at_t_hi-hi", np.interp(t_hi, tl, pl) - hi.porosity_final) > 0
 
 
-def test_closed_system_compacts_less_than_open(pack36, tmp_path):
+@pytest.mark.trajectory
+def test_closed_system_compacts_less_than_open(pack36, perturbation, tmp_path):
     strains = {}
     for system in ("open", "closed"):
         s = CompactionSettings(temperature=573.15, stress=10e6, system=system, exchange_rate=1e-2, **FAST)
         res = compact(_sim(pack36), None, s)
-        assert res.budget_rel_error <= 1e-9
+        assert perturbation.measure(f"budget_rel_error_{system}", res.budget_rel_error) <= 1e-9
         strains[system] = res
-    assert strains["closed"].strain_vol < strains["open"].strain_vol
+    assert perturbation.measure("strain_closed/open", strains["closed"].strain_vol / strains["open"].strain_vol) < 1
     # closed: no flushing, only the fluid the shrinking pore space expels (drained) leaves
-    assert strains["closed"].mass_exported < 0.01 * strains["open"].mass_exported
+    assert perturbation.measure("export_closed/open", strains["closed"].mass_exported
+                                / strains["open"].mass_exported) < 0.01
 
 
-def test_regular_packing_reproduces_two_grain_model(tmp_path):
+@pytest.mark.trajectory
+def test_regular_packing_reproduces_two_grain_model(perturbation, tmp_path):
     """2-D square lattice of equal disks, frictionless, isotropic servo (tributary = current
     spacing, walls as mirror planes) against run_twograin: porosity vs time within 2 %."""
     n, r, E, T, sig = 4, 50e-6, 1e10, 423.15, 25e6
     L = 2 * r
     xs = (np.arange(n) + 0.5) * L
     X, Y = np.meshgrid(xs, xs)
-    sim = Simulation((np.c_[X.ravel(), Y.ravel()], np.full(n * n, r)), Walls.box([0, 0], [n * L, n * L]),
+    sim = Simulation((perturbation.jitter(np.c_[X.ravel(), Y.ravel()]), np.full(n * n, r)),
+                     Walls.box([0, 0], [n * L, n * L]),
                      Material(friction=0.0, E_c=E), n_contact_state=2)
     s = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.02, frac_stress=0.02,
                            stress_tol=1e-3, t_end=3.15e10)
@@ -206,13 +217,14 @@ def test_regular_packing_reproduces_two_grain_model(tmp_path):
     tg = run_twograin(2 * r, sig, T, P, t_end=res.time * 1.5, n_out=300, open_system=True, dim=2, u0=u0,
                       tributary="current")
     t, ph = _col(tb, "time_s"), _col(tb, "porosity")
-    assert abs(ph[0] - tg.porosity[0]) < 1e-6
+    assert perturbation.measure("initial_porosity_diff", abs(ph[0] - tg.porosity[0])) < 1e-6
     m = t > 0
     ref = np.interp(np.log(t[m]), np.log(tg.t[1:]), tg.porosity[1:])
-    assert np.max(np.abs(ph[m] - ref) / ref) < 0.02
-    assert ph[-1] < 0.8 * ph[0]       # it really compacted
+    assert perturbation.measure("max_rel_dev", np.max(np.abs(ph[m] - ref) / ref)) < 0.02
+    assert perturbation.measure("final/initial", ph[-1] / ph[0]) < 0.8       # it really compacted
 
 
+@pytest.mark.trajectory
 def test_restart_from_checkpoint_is_bit_identical(pack36, tmp_path):
     s = CompactionSettings(temperature=573.15, stress=10e6, t_end=2e8, stage_times=(3e6,), **FAST)
     ref_sim = _sim(pack36)
@@ -242,14 +254,15 @@ def test_restart_from_checkpoint_is_bit_identical(pack36, tmp_path):
         compact(None, None, dataclasses.replace(s, temperature=500.0), checkpoint=ck)
 
 
-def test_regular_packing_3d_reproduces_two_grain_model(tmp_path):
+@pytest.mark.trajectory
+def test_regular_packing_3d_reproduces_two_grain_model(perturbation, tmp_path):
     """3-D: 2 x 2 x 2 simple cubic spheres in a box (walls as mirror planes), isotropic servo,
     against run_twograin(dim=3): porosity vs time within 2 %."""
     n, r, E, T, sig = 2, 50e-6, 1e10, 423.15, 8e6
     L = 2 * r
     xs = (np.arange(n) + 0.5) * L
     X, Y, Z = np.meshgrid(xs, xs, xs)
-    sim = Simulation((np.c_[X.ravel(), Y.ravel(), Z.ravel()], np.full(n ** 3, r)),
+    sim = Simulation((perturbation.jitter(np.c_[X.ravel(), Y.ravel(), Z.ravel()]), np.full(n ** 3, r)),
                      Walls.box([0, 0, 0], [n * L] * 3), Material(friction=0.0, E_c=E), n_contact_state=2)
     s = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.02, frac_stress=0.02,
                            stress_tol=1e-3, t_end=3.15e11)
@@ -264,8 +277,8 @@ def test_regular_packing_3d_reproduces_two_grain_model(tmp_path):
     t, ph = _col(tb, "time_s"), _col(tb, "porosity")
     m = t > 0
     ref = np.interp(np.log(t[m]), np.log(tg.t[1:]), tg.porosity[1:])
-    assert np.max(np.abs(ph[m] - ref) / ref) < 0.02
-    assert ph[-1] < 0.85 * ph[0]
+    assert perturbation.measure("max_rel_dev", np.max(np.abs(ph[m] - ref) / ref)) < 0.02
+    assert perturbation.measure("final/initial", ph[-1] / ph[0]) < 0.85
 
 
 def test_creep_limiter_caps_each_increment():

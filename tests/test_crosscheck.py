@@ -52,43 +52,54 @@ def _rows(snaps):
 
 
 @pytest.fixture(scope="module")
-def oedometric():
-    return _rows(oedometric_sequence(dem_pack(60, 0.2, seed=7, psd="gaussian"), stresses=(2e7, 6e7)))
+def oedometric(perturbation):
+    pack = perturbation.pack(dem_pack(60, 0.2, seed=7, psd="gaussian"))
+    return _rows(oedometric_sequence(pack, stresses=(2e7, 6e7)))
 
 
 @pytest.fixture(scope="module")
-def chemical():
-    return _rows(chemical_sequence(dem_pack(60, 0.2, seed=8, psd="uniform"), stress=20e6,
-                                   temperature=573.15, stage_times=(1e7,), t_end=1e8))
+def chemical(perturbation):
+    pack = perturbation.pack(dem_pack(60, 0.2, seed=8, psd="uniform"))
+    return _rows(chemical_sequence(pack, stress=20e6, temperature=573.15, stage_times=(1e7,), t_end=1e8))
 
 
 @pytest.fixture(params=["oedometric", "chemical"])
-def sequence(request):
+def sequence(request, perturbation):     # perturbation: declared, the variant reaches the parametrisation
     return request.getfixturevalue(request.param)
 
 
-def test_dem_sequence_compacts(sequence):
+def _measure(request, name, value):
+    """Record ``value`` for the perturbation spread summary, per sequence."""
+    seq = request.node.callspec.params.get("sequence", "oedometric")
+    return request.getfixturevalue("perturbation").measure(f"{seq}:{name}", value)
+
+
+@pytest.mark.trajectory
+def test_dem_sequence_compacts(sequence, request):
     snaps, _ = sequence
     phi = [s.porosity for s in snaps]
     eps = [s.metadata["strain_axial"] for s in snaps]
-    assert phi[0] > phi[1] > phi[2] and phi[0] - phi[2] > 0.04
+    assert phi[0] > phi[1] > phi[2] and _measure(request, "porosity_loss", phi[0] - phi[2]) > 0.04
     assert 0 < eps[1] < eps[2]
     # uniaxial strain: lateral walls held, only the top (loading axis y) moved
     np.testing.assert_array_equal(snaps[2].hi[0], snaps[0].hi[0])
     assert snaps[2].hi[1] < snaps[0].hi[1]
 
 
-def test_network_and_stokes_decrease_with_compaction(sequence):
+@pytest.mark.trajectory
+def test_network_and_stokes_decrease_with_compaction(sequence, request):
     _, rows = sequence
     for key in ("k_stokes_x", "k_stokes_y", "k_eq28_x", "k_eq28_y", "k_hr_x", "k_hr_y", "k_avg_eq31"):
         k = [r[key] for r in rows]
         assert all(v > 0 for v in k), key
         assert k[0] > k[1] > k[2], f"{key} does not decrease: {k}"
+        _measure(request, f"{key}_min_stage_ratio", max(k[1] / k[0], k[2] / k[1]))
     # and strongly: the last stage has lost more than half of the Stokes permeability along x
-    assert rows[2]["k_stokes_x"] < 0.5 * rows[0]["k_stokes_x"]
+    assert _measure(request, "k_stokes_x_last/first", rows[2]["k_stokes_x"] / rows[0]["k_stokes_x"]) < 0.5
 
 
-def test_ordering_of_directions(sequence):
+@pytest.mark.trajectory
+def test_ordering_of_directions(sequence, request):
     """Oedometric compaction: k parallel to the load (y) > perpendicular (x), Fig. 16.
 
     Stokes, the hydraulic-radius network and the lubrication network agree on the ordering
@@ -99,17 +110,22 @@ def test_ordering_of_directions(sequence):
     """
     _, rows = sequence
     first, last = rows[0], rows[-1]
-    c_stokes = last["k_stokes_y"] / last["k_stokes_x"]
+    c_stokes = _measure(request, "stokes_y/x_last", last["k_stokes_y"] / last["k_stokes_x"])
     assert c_stokes > 1.5
     for m in ("hr", "lub"):
-        assert last[f"k_{m}_y"] / last[f"k_{m}_x"] > 1.2, m
+        assert _measure(request, f"{m}_y/x_last", last[f"k_{m}_y"] / last[f"k_{m}_x"]) > 1.2, m
     # anisotropy grows with uniaxial strain
     assert first["k_stokes_y"] / first["k_stokes_x"] < c_stokes
     assert first["k_hr_y"] / first["k_hr_x"] < last["k_hr_y"] / last["k_hr_x"]
 
 
-def test_ratio_in_established_band(sequence):
+@pytest.mark.trajectory
+def test_ratio_in_established_band(sequence, request):
     _, rows = sequence
+    for tag in BAND:
+        v = [row[f"ratio_{tag}_{ax}"] for row in rows for ax in "xy"]
+        _measure(request, f"ratio_{tag}_min", min(v))
+        _measure(request, f"ratio_{tag}_max", max(v))
     for row in rows:
         for tag, (lo, hi) in BAND.items():
             for ax in "xy":
@@ -121,14 +137,16 @@ def test_ratio_in_established_band(sequence):
             assert abs(math.log(row[f"ratio_lub_{ax}"])) < abs(math.log(row[f"ratio_hr_{ax}"]))
 
 
-def test_stokes_resolution_is_adequate(oedometric):
+@pytest.mark.trajectory
+def test_stokes_resolution_is_adequate(oedometric, perturbation):
     """The most compacted stage along x (narrowest throats): resolution 1.5 vs 3 within 2 %."""
     snaps, rows = oedometric
     fine = stokes_permeability(snaps[-1], 0, resolution=2 * RES, keep_fields=False)
-    assert fine.k == pytest.approx(rows[-1]["k_stokes_x"], rel=0.02)
+    assert perturbation.measure("fine/coarse-1", abs(fine.k / rows[-1]["k_stokes_x"] - 1)) <= 0.02
     assert fine.n_unknowns > rows[-1]["stokes_unknowns_x"]
 
 
+@pytest.mark.trajectory
 def test_non_percolating_gives_zero_for_both(oedometric):
     snaps, _ = oedometric
     s = snaps[-1]

@@ -16,10 +16,11 @@ def _state(sim):
     return {k: np.array(a, copy=True) for k, a in out.items()}
 
 
+@pytest.mark.trajectory
 @pytest.mark.parametrize("dim,n_side", [(2, 10), (3, 5)])
-def test_checkpoint_restart_is_bit_identical(dim, n_side, tmp_path):
+def test_checkpoint_restart_is_bit_identical(dim, n_side, perturbation, tmp_path):
     sim = servo_sim(dim, n_side, stress=1e6, mode="isotropic" if dim == 3 else "oedometric",
-                    opts={"n_contact_state": 2})
+                    seed=perturbation.seed(0), opts={"n_contact_state": 2})
     sim.step(300)
     c = sim.contacts
     sim.add_u_ch(np.full(len(c), 1e-9))
@@ -48,9 +49,10 @@ def _save(sim, path):
     return path
 
 
+@pytest.mark.trajectory
 @pytest.mark.parametrize("dim,n_side", [(2, 10), (3, 5)])
-def test_set_radii_keeps_contact_forces(dim, n_side):
-    sim = servo_sim(dim, n_side, stress=1e6)
+def test_set_radii_keeps_contact_forces(dim, n_side, perturbation):
+    sim = servo_sim(dim, n_side, stress=1e6, seed=perturbation.seed(0))
     sim.relax(tol=1e-3, max_steps=100_000)
     before = sim.contacts
     wf_before = sim.wall_contacts
@@ -76,12 +78,13 @@ def test_set_radii_keeps_contact_forces(dim, n_side):
     np.testing.assert_array_equal(sim.p.inertia, inertia)
 
 
-def test_small_growth_keeps_the_neighbour_lists_and_the_same_physics(tmp_path):
+@pytest.mark.trajectory
+def test_small_growth_keeps_the_neighbour_lists_and_the_same_physics(perturbation, tmp_path):
     """Grain growth below GROWTH_SKIN of the skin skips the rebuild; the Verlet check then uses the
     skin left, so stepping gives the same contacts and motion as with a rebuild."""
     from dem.simulation import GROWTH_SKIN
 
-    sim = servo_sim(3, 5, stress=1e6)
+    sim = servo_sim(3, 5, stress=1e6, seed=perturbation.seed(0))
     sim.relax(tol=1e-3, max_steps=100_000)
     sim.set_positions(sim.positions.copy())           # lists built now: all the skin is left
     ref = Simulation.load(_save(sim, tmp_path / "sim.npz"))
@@ -101,8 +104,9 @@ def test_small_growth_keeps_the_neighbour_lists_and_the_same_physics(tmp_path):
     assert sim.n_rebuilds > nreb
 
 
-def test_scale_radii_expands_without_compensation():
-    sim = servo_sim(3, 5, stress=1e6)
+@pytest.mark.trajectory
+def test_scale_radii_expands_without_compensation(perturbation):
+    sim = servo_sim(3, 5, stress=1e6, seed=perturbation.seed(0))
     sim.relax(tol=1e-3, max_steps=100_000)
     c0 = sim.contacts
     sim.scale_radii(1.001)
@@ -116,11 +120,12 @@ def test_scale_radii_expands_without_compensation():
     sim.relax(tol=1e-3, max_steps=100_000)
 
 
+@pytest.mark.trajectory
 @pytest.mark.parametrize("dim,n_side", [(2, 8), (3, 4)])
-def test_threaded_and_serial_paths_are_identical(dim, n_side):
+def test_threaded_and_serial_paths_are_identical(dim, n_side, perturbation):
     """Parallel kernels write per row and sum in a fixed order: same bits as the serial loops."""
-    a = servo_sim(dim, n_side, stress=1e6, opts={"serial": True})
-    b = servo_sim(dim, n_side, stress=1e6, opts={"serial": False})
+    a = servo_sim(dim, n_side, stress=1e6, seed=perturbation.seed(0), opts={"serial": True})
+    b = servo_sim(dim, n_side, stress=1e6, seed=perturbation.seed(0), opts={"serial": False})
     a.step(250)
     b.step(250)
     assert a.n_rebuilds == b.n_rebuilds > 2
@@ -129,9 +134,10 @@ def test_threaded_and_serial_paths_are_identical(dim, n_side):
         assert np.array_equal(sa[k], sb[k]), k
 
 
-def test_checkpoint_without_linear_kn_loads_as_deformability(tmp_path):
+@pytest.mark.trajectory
+def test_checkpoint_without_linear_kn_loads_as_deformability(perturbation, tmp_path):
     """Checkpoints written before the linear-stiffness option (no k_n slot) still load."""
-    sim = servo_sim(2, 6, stress=1e6, mode="oedometric", opts={})
+    sim = servo_sim(2, 6, stress=1e6, mode="oedometric", seed=perturbation.seed(0), opts={})
     sim.step(100)
     sim.save(tmp_path / "new.npz")
     with np.load(tmp_path / "new.npz") as z:

@@ -14,14 +14,15 @@ from dem.state import Material
 from dem.walls import Walls
 
 
-def _loaded3():
-    sim = servo_sim(3, 3, stress=2e6)
+def _loaded3(perturbation):
+    sim = servo_sim(3, 3, stress=2e6, seed=perturbation.seed(0))
     sim.relax(tol=1e-3)
     return sim
 
 
-def test_add_wall_u_ch_relaxes_wall_forces_only():
-    sim = _loaded3()
+@pytest.mark.trajectory
+def test_add_wall_u_ch_relaxes_wall_forces_only(perturbation):
+    sim = _loaded3(perturbation)
     wc = sim.wall_contacts
     assert wc["index"].size > 4 and np.all(wc["overlap"] > 0)
     fn_pairs = sim.contacts.fn.copy()
@@ -39,8 +40,9 @@ def test_add_wall_u_ch_relaxes_wall_forces_only():
         sim.add_wall_u_ch(np.zeros(2), wc["index"])
 
 
-def test_set_positions_moves_walls_and_can_defer_the_rebuild():
-    sim = _loaded3()
+@pytest.mark.trajectory
+def test_set_positions_moves_walls_and_can_defer_the_rebuild(perturbation):
+    sim = _loaded3(perturbation)
     lo, hi = sim.box()
     c = 0.5 * (lo + hi)
     f = 0.999
@@ -55,7 +57,7 @@ def test_set_positions_moves_walls_and_can_defer_the_rebuild():
     np.testing.assert_array_equal(sim.walls.pos, pos)
     sim.set_radii(sim.radii.copy(), compensate=True)      # overlaps of the moved state (at most one rebuild)
     assert sim.n_rebuilds <= nreb + 1
-    ref = _loaded3()
+    ref = _loaded3(perturbation)
     ref.set_positions(x, wall_positions=pos)              # default: rebuild at once
     np.testing.assert_allclose(np.sort(sim.wall_contacts["overlap"]), np.sort(ref.wall_contacts["overlap"]))
     # moving the walls past the grains is refused and leaves the walls as they were
@@ -109,14 +111,15 @@ def test_pairwise_solid_volume_tracks_exact_union_increments():
     assert abs((P1 - P0) - dV) < 0.005 * dV       # tracked to 0.5 % of the change (measured 0.16 %)
 
 
-def test_3d_restart_with_tracked_porosity_is_bit_identical(tmp_path):
+@pytest.mark.trajectory
+def test_3d_restart_with_tracked_porosity_is_bit_identical(perturbation, tmp_path):
     """3-D: the porosity reference of the tracking (exact measurement + pairwise volume) is part of
     the checkpoint, so a run cut between two exact measurements resumes bit-identically; the
     tracked porosity matches an exact measurement at the end."""
     from chemcompact.results import RUNLOG_COLUMNS, Table
     from dem.compaction import CompactionSettings, compact
 
-    x, r, lo, hi = lattice_pack(3, 3, spread=0.15, gap=1.0, seed=2)
+    x, r, lo, hi = lattice_pack(3, 3, spread=0.15, gap=1.0, seed=perturbation.seed(2))
     r = r * 1.25
 
     def sim():
@@ -125,8 +128,9 @@ def test_3d_restart_with_tracked_porosity_is_bit_identical(tmp_path):
     s = CompactionSettings(temperature=573.15, stress=20e6, t_end=3e6, frac_overlap=0.3, frac_stress=0.05,
                            relax_tol=1e-3, porosity_refresh=2e-3)
     ref = compact(sim(), None, s, runlog=Table(tmp_path / "ref.csv", RUNLOG_COLUMNS))
-    assert ref.n_chem_steps > 30 and ref.n_porosity_exact >= 3
-    assert abs(ref.porosity_track_error) < 1e-4
+    assert perturbation.measure("n_chem_steps", ref.n_chem_steps) > 30
+    assert perturbation.measure("n_porosity_exact", ref.n_porosity_exact) >= 3
+    assert perturbation.measure("porosity_track_error", abs(ref.porosity_track_error)) < 1e-4
 
     ck = tmp_path / "run.ckpt.npz"
     with pytest.raises(Crash):

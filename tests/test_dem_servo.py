@@ -21,9 +21,10 @@ def _hold(sim, walls, steps=3000, every=100):
     return worst
 
 
+@pytest.mark.trajectory
 @pytest.mark.parametrize("dim,n_side", [(2, 14), (3, 6)])
-def test_oedometric_servo_reaches_and_holds_target(dim, n_side):
-    sim = servo_sim(dim, n_side, stress=TARGET, mode="oedometric")
+def test_oedometric_servo_reaches_and_holds_target(dim, n_side, perturbation):
+    sim = servo_sim(dim, n_side, stress=TARGET, mode="oedometric", seed=perturbation.seed(0))
     top = "y+" if dim == 2 else "z+"
     lo0, hi0 = sim.box()
     res = sim.relax(tol=1e-3, stress_tol=5e-3, max_steps=100_000)
@@ -34,27 +35,29 @@ def test_oedometric_servo_reaches_and_holds_target(dim, n_side):
     np.testing.assert_array_equal(lo, lo0)
     np.testing.assert_array_equal(hi[:-1], hi0[:-1])
     assert hi[-1] < hi0[-1] and sim.strain()[-1] > 0
-    assert _hold(sim, [top]) < 5e-3
+    assert perturbation.measure("hold_error", _hold(sim, [top])) < 5e-3
     # the bottom wall carries the same load (+/- gravity-free dynamics)
     s = sim.wall_stress()
     bottom = "y-" if dim == 2 else "z-"
-    assert s[bottom] == pytest.approx(s[top], rel=2e-2)
+    assert perturbation.measure("bottom/top-1", abs(s[bottom] / s[top] - 1)) < 2e-2
     # force balance on the top wall: stress * area equals the summed wall force
     f = sim.wall_forces()[top]
     area = np.prod((hi - lo)[:-1]) * (sim.mat.thickness if dim == 2 else 1.0)
     assert f[-1] == pytest.approx(s[top] * area, rel=1e-9)
 
 
-def test_isotropic_servo_3d():
-    sim = servo_sim(3, 6, stress=TARGET, mode="isotropic")
+@pytest.mark.trajectory
+def test_isotropic_servo_3d(perturbation):
+    sim = servo_sim(3, 6, stress=TARGET, mode="isotropic", seed=perturbation.seed(0))
     res = sim.relax(tol=1e-3, max_steps=100_000)
     assert res.converged
-    assert _hold(sim, sim.walls.names, steps=1000) < 5e-3
+    assert perturbation.measure("hold_error", _hold(sim, sim.walls.names, steps=1000)) < 5e-3
 
 
-def test_cylinder_with_servoed_platen():
+@pytest.mark.trajectory
+def test_cylinder_with_servoed_platen(perturbation):
     """Fig. 17 geometry scaled down: spheres in a cylinder, top platen servoed."""
-    x, r, lo, hi = lattice_pack(3, 6)
+    x, r, lo, hi = lattice_pack(3, 6, seed=perturbation.seed(0))
     R = (hi[0] - lo[0]) / 2
     c = (lo[:2] + hi[:2]) / 2
     keep = np.hypot(x[:, 0] - c[0], x[:, 1] - c[1]) < R - 1.2e-4
@@ -63,13 +66,14 @@ def test_cylinder_with_servoed_platen():
     res = sim.relax(tol=1e-3, max_steps=100_000)
     assert res.converged
     s = sim.wall_stress()
-    assert abs(s["z+"] - TARGET) / TARGET < 5e-3 and s["cyl"] > 0
+    assert perturbation.measure("stress_error", abs(s["z+"] - TARGET) / TARGET) < 5e-3 and s["cyl"] > 0
     rho = np.hypot(sim.positions[:, 0] - c[0], sim.positions[:, 1] - c[1]) + sim.radii
-    assert rho.max() < R * 1.001
+    assert perturbation.measure("max_rho/R", rho.max() / R) < 1.001
 
 
-def test_relax_reports_non_convergence():
-    sim = servo_sim(2, 8, stress=TARGET)
+@pytest.mark.trajectory
+def test_relax_reports_non_convergence(perturbation):
+    sim = servo_sim(2, 8, stress=TARGET, seed=perturbation.seed(0))
     res = sim.relax(max_steps=50, on_fail="return")
     assert not res.converged and res.steps == 50 and not res
     with pytest.raises(ConvergenceError) as e:

@@ -22,9 +22,11 @@ def _pair(dim, n_side, seed=1):
     return sims
 
 
+@pytest.mark.trajectory
 @pytest.mark.parametrize("dim,n_side", [(2, 14), (3, 5)])
-def test_sorting_leaves_trajectory_and_contacts_unchanged(dim, n_side, tmp_path):
-    a, b = _pair(dim, n_side)
+def test_sorting_leaves_trajectory_and_contacts_unchanged(dim, n_side, perturbation, tmp_path):
+    seed = perturbation.seed(1)
+    a, b = _pair(dim, n_side, seed)
     ids = b.ids
     assert np.array_equal(np.sort(ids), np.arange(a.n)) and not np.array_equal(ids, np.arange(a.n))
     assert np.array_equal(a.ids, np.arange(a.n))
@@ -42,7 +44,7 @@ def test_sorting_leaves_trajectory_and_contacts_unchanged(dim, n_side, tmp_path)
     r = a.radii.min()
     # forces are summed in another order: equal to round-off, not bit for bit
     np.testing.assert_allclose(b.positions, a.positions[ids], rtol=0, atol=1e-9 * r)
-    moved = np.abs(a.positions - lattice_pack(dim, n_side, seed=1)[0][np.random.default_rng(1).permutation(a.n)]).max()
+    moved = np.abs(a.positions - lattice_pack(dim, n_side, seed=seed)[0][np.random.default_rng(seed).permutation(a.n)]).max()
     assert moved > 1e3 * 1e-9 * r                            # the comparison is not trivial
     ca, cb = a.contacts, b.contacts
     ka = {(min(i, j), max(i, j)): f for i, j, f in zip(ca.i, ca.j, ca.fn)}

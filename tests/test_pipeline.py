@@ -19,7 +19,7 @@ TINY = """
 dim = 2
 n_grains = 30
 porosity = 0.2
-seed = 3
+seed = {seed}
 [loading]
 stress_MPa = 30.0
 temperature_C = 300.0
@@ -35,20 +35,21 @@ plots = {plots}
 """
 
 
-def _config(tmp_path, name="tiny", t_end=0.05, plots="true"):
+def _config(tmp_path, name="tiny", t_end=0.05, plots="true", seed=3):
     p = tmp_path / f"{name}.toml"
-    p.write_text(TINY.format(t_end=t_end, plots=plots))
+    p.write_text(TINY.format(t_end=t_end, plots=plots, seed=seed))
     return p
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
+def study(tmp_path_factory, perturbation):
     tmp = tmp_path_factory.mktemp("study")
-    cfg = _config(tmp)
+    cfg = _config(tmp, seed=perturbation.seed(3))
     assert main(["run", str(cfg), "--out", str(tmp / "out"), "--quiet"]) == 0
     return tmp / "out"
 
 
+@pytest.mark.trajectory
 def test_study_writes_every_stage_with_all_methods(study):
     rows = read_csv(study / "results.csv")
     assert [r["stage"] for r in rows] == list(range(len(rows))) and len(rows) >= 3
@@ -63,6 +64,7 @@ def test_study_writes_every_stage_with_all_methods(study):
     assert max(abs(r["mass_error_rel"]) for r in runlog) <= 1e-9
 
 
+@pytest.mark.trajectory
 def test_paraview_series_read_back_with_expected_arrays(study):
     import pyvista as pv
 
@@ -80,6 +82,7 @@ def test_paraview_series_read_back_with_expected_arrays(study):
     assert sorted((study / "plots").glob("*.png"))
 
 
+@pytest.mark.trajectory
 def test_rerun_skips_finished_stages(study):
     before = {p: p.stat().st_mtime_ns for p in (study / "results.csv", study / "runlog.csv")}
     t0 = time.perf_counter()
@@ -109,14 +112,16 @@ def test_settings_the_chemistry_refuses_fail_before_any_work(tmp_path, capsys, b
     assert not (tmp_path / "o" / "pack.npz").exists()
 
 
-def test_a_different_config_cannot_overwrite_a_study(study, tmp_path, capsys):
-    other = _config(tmp_path, "other", t_end=0.2)
+@pytest.mark.trajectory
+def test_a_different_config_cannot_overwrite_a_study(study, perturbation, tmp_path, capsys):
+    other = _config(tmp_path, "other", t_end=0.2, seed=perturbation.seed(3))
     assert main(["run", str(other), "--out", str(study)]) == 2
     assert "different config" in capsys.readouterr().err
 
 
-def test_sigkill_mid_run_resumes_to_identical_results(tmp_path):
-    cfg = _config(tmp_path, t_end=2.0, plots="false")
+@pytest.mark.trajectory
+def test_sigkill_mid_run_resumes_to_identical_results(perturbation, tmp_path):
+    cfg = _config(tmp_path, t_end=2.0, plots="false", seed=perturbation.seed(3))
     env = dict(os.environ, PYTHONHASHSEED="0")
     cmd = [sys.executable, "-m", "chemcompact.cli", "compact", str(cfg), "--quiet"]
     full = tmp_path / "full"

@@ -195,8 +195,8 @@ def test_remap_conserves_dissolved_mass_exactly():
 
 # ============================================================================ driver
 @pytest.fixture(scope="module")
-def runs2d(tmp_path_factory):
-    pk = _pack(2, n=36)
+def runs2d(perturbation, tmp_path_factory):
+    pk = perturbation.pack(_pack(2, n=36))
     out = {}
     d = tmp_path_factory.mktemp("pf")
     for name, kw in (("well-mixed", {}), ("per-domain", {"pore_fluid": "per-domain", "pore_domain_rebuild_steps": 7}),
@@ -205,37 +205,46 @@ def runs2d(tmp_path_factory):
         tb = Table(d / f"{name}.csv", RUNLOG_COLUMNS)
         s = CompactionSettings(temperature=573.15, stress=10e6, t_end=2e8, **FAST, **kw)
         out[name] = (compact(_sim(pk), None, s, runlog=tb), tb, s)
-    return pk, out
+    return pk, out, perturbation
 
 
+@pytest.mark.trajectory
 def test_driver_per_domain_budget_and_run_log(runs2d):
-    _, out = runs2d
+    _, out, pt = runs2d
     for name in ("per-domain", "fast", "slow"):
         res, tb, _ = out[name]
-        assert res.n_chem_steps > 40 and res.porosity_final < res.porosity_initial - 0.005
-        assert res.budget_rel_error <= 1e-9 and np.all(_col(tb, "mass_error_rel") <= 1e-9)
-        assert res.mass_precipitated != 0 and res.precipitated_solid_rel_error <= 1e-9
+        assert pt.measure(f"n_chem_steps_{name}", res.n_chem_steps) > 40
+        assert pt.measure(f"porosity_loss_{name}", res.porosity_initial - res.porosity_final) > 0.005
+        assert res.budget_rel_error <= 1e-9
+        assert pt.measure(f"max_mass_error_rel_{name}", _col(tb, "mass_error_rel").max()) <= 1e-9
+        assert res.mass_precipitated != 0
+        assert pt.measure(f"precipitated_solid_rel_error_{name}", res.precipitated_solid_rel_error) <= 1e-9
         lo, mean, hi = (_col(tb, c) for c in ("c_pore_min_kg_m3", "c_pore_kg_m3", "c_pore_max_kg_m3"))
         assert np.all(lo <= mean * (1 + 1e-12)) and np.all(mean <= hi * (1 + 1e-12))
     # slow inter-domain diffusion leaves a real spread; realistic and fast exchange almost none
     sp = {k: np.max((_col(out[k][1], "c_pore_max_kg_m3") - _col(out[k][1], "c_pore_min_kg_m3"))
                     / _col(out[k][1], "c_pore_kg_m3")) for k in ("slow", "per-domain", "fast")}
+    for k in sp:
+        pt.measure(f"c_spread_{k}", sp[k])
     assert sp["slow"] > 1e-3 and sp["slow"] > 10 * sp["per-domain"] > 10 * sp["fast"]
 
 
+@pytest.mark.trajectory
 def test_driver_fast_exchange_reduces_to_the_well_mixed_reservoir(runs2d):
-    _, out = runs2d
+    _, out, pt = runs2d
     wm, fast = out["well-mixed"][0], out["fast"][0]
     assert wm.stop_reason == fast.stop_reason == "arrested"
-    assert abs(fast.porosity_final - wm.porosity_final) <= 2e-4 * wm.porosity_final
-    assert abs(fast.mass_dissolved - wm.mass_dissolved) <= 2e-3 * wm.mass_dissolved
+    assert pt.measure("porosity_rel_diff", abs(fast.porosity_final - wm.porosity_final) / wm.porosity_final) <= 2e-4
+    assert pt.measure("dissolved_rel_diff", abs(fast.mass_dissolved - wm.mass_dissolved) / wm.mass_dissolved) <= 2e-3
     cw, cf = _col(out["well-mixed"][1], "c_pore_kg_m3"), _col(out["fast"][1], "c_pore_kg_m3")
-    assert abs(cw[1] - cf[1]) <= 1e-9 * cw[1]          # first step: identical state, identical chemistry
-    assert abs(cw[-1] - cf[-1]) <= 1e-4 * cw[-1]
+    # first step: identical state, identical chemistry
+    assert pt.measure("c_pore_first_rel_diff", abs(cw[1] - cf[1]) / cw[1]) <= 1e-9
+    assert pt.measure("c_pore_last_rel_diff", abs(cw[-1] - cf[-1]) / cw[-1]) <= 1e-4
 
 
+@pytest.mark.trajectory
 def test_per_domain_restart_is_bit_identical(runs2d, tmp_path):
-    pk, out = runs2d
+    pk, out, _ = runs2d
     ref, ref_tb, s = out["per-domain"]
 
     ck = tmp_path / "run.ckpt.npz"
@@ -257,16 +266,19 @@ def test_per_domain_restart_is_bit_identical(runs2d, tmp_path):
         compact(None, None, dataclasses.replace(s, pore_diffusivity=2e-9), checkpoint=ck)
 
 
-def test_driver_per_domain_3d(tmp_path):
-    pk = _pack(3, n=30, seed=2)
+@pytest.mark.trajectory
+def test_driver_per_domain_3d(perturbation, tmp_path):
+    pk = perturbation.pack(_pack(3, n=30, seed=2))
     tb = Table(tmp_path / "log3.csv", RUNLOG_COLUMNS)
     s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e7, max_chem_steps=30, pore_fluid="per-domain",
                            pore_domain_rebuild_steps=5, pore_diffusivity=1e-16, **FAST)
     res = compact(_sim(pk), None, s, runlog=tb)
-    assert res.n_chem_steps == 30 and res.porosity_final < res.porosity_initial
-    assert res.budget_rel_error <= 1e-9 and np.all(_col(tb, "mass_error_rel") <= 1e-9)
-    assert res.precipitated_solid_rel_error <= 1e-9
-    assert np.max(_col(tb, "c_pore_max_kg_m3") - _col(tb, "c_pore_min_kg_m3")) > 0
+    assert res.n_chem_steps == 30
+    assert perturbation.measure("porosity_loss", res.porosity_initial - res.porosity_final) > 0
+    assert res.budget_rel_error <= 1e-9
+    assert perturbation.measure("max_mass_error_rel", _col(tb, "mass_error_rel").max()) <= 1e-9
+    assert perturbation.measure("precipitated_solid_rel_error", res.precipitated_solid_rel_error) <= 1e-9
+    assert perturbation.measure("c_spread", np.max(_col(tb, "c_pore_max_kg_m3") - _col(tb, "c_pore_min_kg_m3"))) > 0
 
 
 def test_config_accepts_per_domain_and_rejects_bad_values():
@@ -292,17 +304,19 @@ def test_config_accepts_per_domain_and_rejects_bad_values():
         assert "\n" not in str(e.value)
 
 
-def test_driver_per_domain_3d_cylinder():
+@pytest.mark.trajectory
+def test_driver_per_domain_3d_cylinder(perturbation):
     """Cylinder sample: domains outside the mantle are dropped, wall contacts on the mantle map to
     a domain, the budget closes and on_stage sees one concentration per domain."""
     dist = distribution_from_diameters("gaussian", d_lo=180e-6, d_hi=250e-6)
     R, H = 0.5e-3, 1.0e-3
     pk = generate_pack(dist, 0.40, dim=3, shape="cylinder", cylinder_radius=R, cylinder_height=H, seed=1)
+    pk = perturbation.pack(pk)
     sim = Simulation((pk.centers, pk.radii), Walls.cylinder(R, pk.lo[2], pk.hi[2], center=tuple(pk.center_xy)),
                      Material(friction=0.5), n_contact_state=2)
     seen = []
     s = CompactionSettings(temperature=573.15, stress=10e6, max_chem_steps=6, pore_fluid="per-domain",
                            pore_domain_rebuild_steps=3, frac_overlap=0.3, frac_stress=0.05, relax_tol=1e-3)
     res = compact(sim, None, s, on_stage=lambda k, t, sm, chem: seen.append(chem.C_pore.size))
-    assert res.n_chem_steps == 6 and res.budget_rel_error <= 1e-9
+    assert res.n_chem_steps == 6 and perturbation.measure("budget_rel_error", res.budget_rel_error) <= 1e-9
     assert seen[0] > sim.n and len(seen) == 2

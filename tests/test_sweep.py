@@ -2,6 +2,8 @@
 
 import csv
 
+import pytest
+
 from chemcompact.cli import main
 from chemcompact.results import read_csv
 
@@ -26,9 +28,11 @@ plots = false
 """
 
 
-def test_sweep_on_two_worker_local_cluster_merges_tables(tmp_path):
+@pytest.mark.trajectory
+def test_sweep_on_two_worker_local_cluster_merges_tables(perturbation, tmp_path):
     configs = []
-    for name, seed, temp in (("cool", 1, 150.0), ("hot", 1, 300.0)):
+    seed = perturbation.seed(1)
+    for name, temp in (("cool", 150.0), ("hot", 300.0)):
         p = tmp_path / f"{name}.toml"
         p.write_text(CFG.format(seed=seed, temp=temp))
         configs.append(str(p))
