@@ -234,6 +234,8 @@ def test_driver_fast_exchange_reduces_to_the_well_mixed_reservoir(runs2d):
     _, out, pt = runs2d
     wm, fast = out["well-mixed"][0], out["fast"][0]
     assert wm.stop_reason == fast.stop_reason == "arrested"
+    pt.measure("porosity_final_well-mixed", wm.porosity_final)
+    pt.measure("porosity_final_fast", fast.porosity_final)
     assert pt.measure("porosity_rel_diff", abs(fast.porosity_final - wm.porosity_final) / wm.porosity_final) <= 2e-4
     assert pt.measure("dissolved_rel_diff", abs(fast.mass_dissolved - wm.mass_dissolved) / wm.mass_dissolved) <= 2e-3
     cw, cf = _col(out["well-mixed"][1], "c_pore_kg_m3"), _col(out["fast"][1], "c_pore_kg_m3")
