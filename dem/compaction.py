@@ -771,12 +771,13 @@ def _domain_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt, q, 
 
 
 def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
-    """_reconcile for the per-domain pore fluid. New films start at their domains' mean
-    concentration. The paper's films share V_p/4 evenly, so a change of the contact set re-sizes
-    every film; the mass this shuffles (lost films, new films, re-sized films) is given to or taken
-    from the domains by one common factor, which keeps their concentration pattern. Then the
-    drained volume change; every ``pore_domain_rebuild_steps`` the domains are rebuilt and the
-    concentrations remapped (dissolved mass conserved exactly)."""
+    """_reconcile for the per-domain pore fluid. The paper's films share V_p/4 evenly, so a change
+    of the contact set re-sizes every film; the mass this shuffles (lost films, re-sized films) is
+    given to or taken from the domains and the new films by one common factor, which keeps the
+    domains' concentration pattern; a new film starts at its domains' mean concentration after that
+    mixing (with one uniform domain field: the pore value, as _reconcile does for the well-mixed
+    reservoir). Then the drained volume change; every ``pore_domain_rebuild_steps`` the domains are
+    rebuilt and the concentrations remapped (dissolved mass conserved exactly)."""
     pd = st.pore
     m_old, V_old = st.b_solution, st.V_p
     c, wc, wkeys, por, V_new, weight, surv, C = _films_after_relax(sim, s, st)
@@ -788,11 +789,13 @@ def _reconcile_domains(sim, s: CompactionSettings, st: _State) -> None:
     rows, doms, ws = _film_map(sim, c, wc["particle"], wc["wall"], pd)
     Cb = np.bincount(rows, ws * pd.C[doms], nf)
     C[~surv] = Cb[~surv]
-    m_dom = float(np.dot(VdA, pd.C))
-    m_films = m_old - m_dom                       # films before the change (their old volumes)
-    left = m_dom + m_films - float(np.dot(ViA, C))
-    if m_dom > 0 and left >= 0.0:
-        Cd = pd.C * (left / m_dom)
+    # what the surviving films do not hold (lost films' mass included) goes to the domains and the
+    # new films, one factor for all of them
+    left = m_old - float(np.dot(ViA[surv], C[surv]))
+    scaled = float(np.dot(VdA, pd.C)) + float(np.dot(ViA[~surv], C[~surv]))
+    if scaled > 0 and left >= 0.0:
+        Cd = pd.C * (left / scaled)
+        C[~surv] *= left / scaled
     else:    # pathological re-partitioning: mix everything uniformly
         Cd = np.full(pd.n_domains, m_old / (float(ViA.sum()) + float(VdA.sum())))
         C[:] = Cd[0]
