@@ -90,7 +90,7 @@ class Perturbation:
         """Record a quantity the test asserts on (for the spread summary); returns it as a float."""
         value = float(value)
         test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
-        test = re.sub(r"-?p\d+(?=\])", "", test).replace("[]", "")
+        test = re.sub(r"\[p\d+\]|(?<=\[)p\d+-|-p\d+(?=\])", "", test)
         _MEASURED[(test, name)][self.index] = value
         return value
 

@@ -83,8 +83,7 @@ def test_input_errors():
 
 @pytest.mark.trajectory
 def test_mass_budget_closes_over_a_run(open_run):
-    _, res, tb, _ = open_run
-    pt = open_run[4]
+    _, res, tb, _, pt = open_run
     assert pt.measure("n_chem_steps", res.n_chem_steps) > 50
     assert pt.measure("budget_rel_error", res.budget_rel_error) <= 1e-9
     assert np.all(_col(tb, "mass_error_rel") <= 1e-9)
@@ -99,6 +98,11 @@ def test_mass_budget_closes_over_a_run(open_run):
 
 @pytest.mark.trajectory
 def test_compaction_arrests_at_critical_stress(open_run):
+    """Measured over 5 variants (1e-12 jitter of the 36-disk pack, p0-p4): porosity loss
+    0.03485 .. 0.03508 (> 0.02); largest sigma_a / sigma_c 1.0039 .. 1.0058 (<= 1.03, 5x the excess);
+    contacts above sigma_c / 2: 0.917 .. 0.95 of all (>= 0.75, 5x the spread below); median of the
+    heaviest quarter 1.0004 .. 1.0017 sigma_c (>= 0.99); largest porosity change per step
+    -8.9e-6 .. -6.4e-6, every step loses porosity (< 1e-5)."""
     sim, res, tb, stages, pt = open_run
     assert res.stop_reason == "arrested"
     assert pt.measure("porosity_loss", res.porosity_initial - res.porosity_final) > 0.02
@@ -109,13 +113,13 @@ def test_compaction_arrests_at_critical_stress(open_run):
     strong = sig[sig > 0.5 * chem.sigma_c]
     f = sim.contacts.fn
     heavy = sig[f >= np.quantile(f, 0.75)]
-    assert pt.measure("strong_fraction", strong.size / sig.size) >= 0.3
-    assert pt.measure("median_heavy/sigma_c", np.median(heavy) / chem.sigma_c) >= 0.9
+    assert pt.measure("strong_fraction", strong.size / sig.size) >= 0.75
+    assert pt.measure("median_heavy/sigma_c", np.median(heavy) / chem.sigma_c) >= 0.99
     # time and porosity: log-spaced steps, porosity non-increasing on the whole
     t = _col(tb, "time_s")
     assert np.all(np.diff(t) > 0) and t[-1] > 1e3 * t[1]
     por = _col(tb, "porosity")
-    assert por[-1] < por[0] and pt.measure("max_porosity_rise", np.diff(por).max()) < 2e-4
+    assert por[-1] < por[0] and pt.measure("max_porosity_rise", np.diff(por).max()) < 1e-5
 
 
 @pytest.mark.trajectory
@@ -151,7 +155,10 @@ def _strain_rate_at(tb, ev_target):
 
 @pytest.mark.trajectory
 def test_finer_grains_compact_faster_at_same_strain(perturbation, tmp_path):
-    """Fig. 12: at equal volumetric strain the finer uniform pack creeps faster."""
+    """Fig. 12: at equal volumetric strain the finer uniform pack creeps faster.
+
+    Rate ratio measured over 5 variants (1e-12 jitter, p0-p4): 1.476 .. 1.522 at both strains
+    (expected 1.5); bounds (1.35, 1.65): 4x the largest deviation from p0 (0.030) each side."""
     rates = {}
     for d in (120e-6, 180e-6):
         tb = _log(tmp_path, f"d{d}")
@@ -161,12 +168,16 @@ def test_finer_grains_compact_faster_at_same_strain(perturbation, tmp_path):
     for a, b in zip(rates[120e-6], rates[180e-6]):
         # Eq. 6-7: U_ch = eps_dot d does not depend on size at similar geometry, so the sample
         # strain rate U_ch/d goes as 1/d: expected ratio 1.5 (film diffusion, growth not scale-free)
-        assert 1.25 * b < perturbation.measure("rate_ratio", a / b) * b < 2.0 * b
+        assert 1.35 < perturbation.measure("rate_ratio", a / b) < 1.65
 
 
 @pytest.mark.trajectory
 def test_higher_temperature_compacts_faster_and_further(pack36, perturbation, tmp_path):
-    """Fig. 13: higher T compacts faster and further (open system)."""
+    """Fig. 13: higher T compacts faster and further (open system).
+
+    Measured over 5 variants (1e-12 jitter, p0-p4): final porosity 0.0035 .. 0.0044 lower at 300 C
+    (spread 8.7e-4), volumetric strain ratio 1.100 .. 1.131 (spread 0.03, margin 3.3x), at the
+    300 C arrest time the 200 C run is 0.0149 .. 0.0155 higher (spread 4.3e-4)."""
     out = {}
     for T in (473.15, 573.15):
         tb = _log(tmp_path, f"T{T}")
@@ -185,6 +196,9 @@ def test_higher_temperature_compacts_faster_and_further(pack36, perturbation, tm
 
 @pytest.mark.trajectory
 def test_closed_system_compacts_less_than_open(pack36, perturbation, tmp_path):
+    """Measured over 5 variants (1e-12 jitter, p0-p4): strain closed / open 0.922 .. 0.936 (spread
+    0.014, margin to 1 4.7x); exported mass closed / open 1.61e-3 .. 1.64e-3 (< 1 %); mass budget
+    error <= 9.3e-14 (conservation: 1e-9)."""
     strains = {}
     for system in ("open", "closed"):
         s = CompactionSettings(temperature=573.15, stress=10e6, system=system, exchange_rate=1e-2, **FAST)
@@ -200,7 +214,11 @@ def test_closed_system_compacts_less_than_open(pack36, perturbation, tmp_path):
 @pytest.mark.trajectory
 def test_regular_packing_reproduces_two_grain_model(perturbation, tmp_path):
     """2-D square lattice of equal disks, frictionless, isotropic servo (tributary = current
-    spacing, walls as mirror planes) against run_twograin: porosity vs time within 2 %."""
+    spacing, walls as mirror planes) against run_twograin: porosity vs time within 2 %.
+
+    A regular lattice is no chaotic path: over 5 variants (1e-12 jitter, p0-p4) the largest
+    deviation from the two-grain model is 1.8934e-3 .. 1.8935e-3 and the final porosity ratio
+    0.711045 .. 0.711046. 2 % is the model-agreement claim (docs/compaction.md)."""
     n, r, E, T, sig = 4, 50e-6, 1e10, 423.15, 25e6
     L = 2 * r
     xs = (np.arange(n) + 0.5) * L
@@ -257,7 +275,10 @@ def test_restart_from_checkpoint_is_bit_identical(pack36, tmp_path):
 @pytest.mark.trajectory
 def test_regular_packing_3d_reproduces_two_grain_model(perturbation, tmp_path):
     """3-D: 2 x 2 x 2 simple cubic spheres in a box (walls as mirror planes), isotropic servo,
-    against run_twograin(dim=3): porosity vs time within 2 %."""
+    against run_twograin(dim=3): porosity vs time within 2 %.
+
+    Over 5 variants (1e-12 jitter, p0-p4): largest deviation 1.1708e-3 .. 1.1710e-3, final porosity
+    ratio 0.790729 .. 0.790737."""
     n, r, E, T, sig = 2, 50e-6, 1e10, 423.15, 8e6
     L = 2 * r
     xs = (np.arange(n) + 0.5) * L

@@ -231,17 +231,31 @@ def test_driver_per_domain_budget_and_run_log(runs2d):
 
 @pytest.mark.trajectory
 def test_driver_fast_exchange_reduces_to_the_well_mixed_reservoir(runs2d):
+    """Per-domain pore fluid with very fast inter-domain diffusion (1e3 m²/s) is the well-mixed
+    reservoir: from the same loaded pack both runs agree to round-off step by step until the
+    chaotic DEM path amplifies the round-off, and end within the spread that leaves.
+
+    Measured over 6 variants (1e-12 position jitter, p0-p5): step-by-step agreement to 1e-12 in
+    porosity and pore concentration for the first 13-47 steps (before the issue-10 fix of the new
+    films' concentration in _reconcile_domains: 7.5e-6 apart at step 3); at arrest (~400 steps)
+    porosity 4.8e-7 .. 1.9e-4 relative apart, dissolved mass 1.2e-5 .. 1.6e-3, last pore
+    concentration 1.8e-6 .. 8.1e-6. The path noise of the model itself is larger: the final porosity
+    of the well-mixed run alone spreads 3.3e-3 relative over the same variants (its dissolved mass
+    1.2e-2 between p0 and p1). Tolerances: 1e-12 over the first 10 steps; 5x the largest measured end difference."""
     _, out, pt = runs2d
     wm, fast = out["well-mixed"][0], out["fast"][0]
     assert wm.stop_reason == fast.stop_reason == "arrested"
     pt.measure("porosity_final_well-mixed", wm.porosity_final)
-    pt.measure("porosity_final_fast", fast.porosity_final)
-    assert pt.measure("porosity_rel_diff", abs(fast.porosity_final - wm.porosity_final) / wm.porosity_final) <= 2e-4
-    assert pt.measure("dissolved_rel_diff", abs(fast.mass_dissolved - wm.mass_dissolved) / wm.mass_dissolved) <= 2e-3
-    cw, cf = _col(out["well-mixed"][1], "c_pore_kg_m3"), _col(out["fast"][1], "c_pore_kg_m3")
-    # first step: identical state, identical chemistry
-    assert pt.measure("c_pore_first_rel_diff", abs(cw[1] - cf[1]) / cw[1]) <= 1e-9
-    assert pt.measure("c_pore_last_rel_diff", abs(cw[-1] - cf[-1]) / cw[-1]) <= 1e-4
+    pt.measure("dissolved_well-mixed", wm.mass_dissolved)
+    tw, tf = out["well-mixed"][1], out["fast"][1]
+    cw, cf = _col(tw, "c_pore_kg_m3"), _col(tf, "c_pore_kg_m3")
+    pw, pf_ = _col(tw, "porosity"), _col(tf, "porosity")
+    early = max(float(np.max(np.abs(cw[1:11] - cf[1:11]) / cw[1:11])),
+                float(np.max(np.abs(pw[1:11] - pf_[1:11]) / pw[1:11])))
+    assert pt.measure("first_10_steps_rel_diff", early) <= 1e-12
+    assert pt.measure("porosity_rel_diff", abs(fast.porosity_final - wm.porosity_final) / wm.porosity_final) <= 1e-3
+    assert pt.measure("dissolved_rel_diff", abs(fast.mass_dissolved - wm.mass_dissolved) / wm.mass_dissolved) <= 8e-3
+    assert pt.measure("c_pore_last_rel_diff", abs(cw[-1] - cf[-1]) / cw[-1]) <= 4e-5
 
 
 @pytest.mark.trajectory
