@@ -1,4 +1,8 @@
-"""Bit-identical restart from a checkpoint; set_radii keeps contact forces."""
+"""Bit-identical restart from a checkpoint; set_radii keeps contact forces.
+
+Every test here relaxes or steps a servoed lattice pack whose seed comes from the perturbation
+variant (seeds 0, 1000, ..). The equalities (restart, threaded vs serial, old checkpoints) are exact
+for every variant; the others compare two states of the same path to round-off."""
 
 import numpy as np
 import pytest

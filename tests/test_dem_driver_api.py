@@ -115,7 +115,11 @@ def test_pairwise_solid_volume_tracks_exact_union_increments():
 def test_3d_restart_with_tracked_porosity_is_bit_identical(perturbation, tmp_path):
     """3-D: the porosity reference of the tracking (exact measurement + pairwise volume) is part of
     the checkpoint, so a run cut between two exact measurements resumes bit-identically; the
-    tracked porosity matches an exact measurement at the end."""
+    tracked porosity matches an exact measurement at the end.
+
+    Over lattice seeds 2, 1002, .., 4002 (p0-p4): 201 .. 255 chemical steps (> 30), 24 .. 26 exact
+    measurements (>= 3), tracking error 0 .. 3.9e-6 (< 1e-4, 25x); the resume is bit-identical
+    for every seed."""
     from chemcompact.results import RUNLOG_COLUMNS, Table
     from dem.compaction import CompactionSettings, compact
 
