@@ -59,6 +59,12 @@ def pytest_collection_modifyitems(config, items):
                 f"{item.nodeid}: " + ("marked 'trajectory' but does not use the 'perturbation' fixture"
                                       if marked else "uses the 'perturbation' fixture but is not marked 'trajectory'")
                 + ": mark it and route its seed or positions through the fixture")
+        if marked and config.pluginmanager.hasplugin("xdist"):
+            # --dist loadgroup: one variant of one module on one worker, so a module fixture that
+            # runs a trajectory for several tests runs once per variant, not once per worker
+            spec = getattr(item, "callspec", None)
+            k = spec.params.get("perturbation", 0) if spec is not None else 0
+            item.add_marker(pytest.mark.xdist_group(f"{item.nodeid.split('::')[0]}::p{k}"))
 
 
 @dataclasses.dataclass(frozen=True)
