@@ -10,12 +10,15 @@ from dem.psd import distribution_from_diameters, grain_measure
 
 
 @pytest.fixture(scope="module")
-def gauss2d():
+def gauss2d(perturbation):
     g = distribution_from_diameters("gaussian", d_lo=160e-6, d_hi=320e-6)
-    return generate_pack(g, 0.16, n=300, seed=7)
+    return generate_pack(g, 0.16, n=300, seed=perturbation.seed(7))
 
 
-def test_2d_pack_reaches_target_porosity(gauss2d):
+@pytest.mark.trajectory
+def test_2d_pack_reaches_target_porosity(gauss2d, perturbation):
+    """Over seeds 7, 1007, .., 4007 (p0-p4): coordination 3.83 .. 4.05 (> 3), mean overlap
+    0.0146 .. 0.0181 (< 0.05); porosity and containment are generate_pack's stated tolerances."""
     p = gauss2d
     assert p.n == 300 and p.dim == 2 and p.shape == "box"
     # re-measured independently with the exact union area
@@ -24,24 +27,27 @@ def test_2d_pack_reaches_target_porosity(gauss2d):
     # keep="radii" (only n given): the radii are the sampled Gaussian radii, untouched
     assert p.radii.min() >= 80e-6 and p.radii.max() <= 160e-6
     # at 16 % the disks form a contact network (grains touch), overlaps stay small
-    assert p.coordination > 3.0 and p.mean_overlap < 0.05
+    assert perturbation.measure("coordination", p.coordination) > 3.0
+    assert perturbation.measure("mean_overlap", p.mean_overlap) < 0.05
     # every grain inside the box up to its overlap with the wall
     slack = 0.1 * p.radii
     assert np.all(p.centers - p.radii[:, None] >= p.lo - slack[:, None])
     assert np.all(p.centers + p.radii[:, None] <= p.hi + slack[:, None])
 
 
-def test_same_seed_same_pack_other_seed_other_pack(gauss2d):
+@pytest.mark.trajectory
+def test_same_seed_same_pack_other_seed_other_pack(gauss2d, perturbation):
     g = distribution_from_diameters("gaussian", d_lo=160e-6, d_hi=320e-6)
-    again = generate_pack(g, 0.16, n=300, seed=7)
+    again = generate_pack(g, 0.16, n=300, seed=perturbation.seed(7))
     assert np.array_equal(again.centers, gauss2d.centers) and np.array_equal(again.radii, gauss2d.radii)
-    other = generate_pack(g, 0.16, n=300, seed=8)
+    other = generate_pack(g, 0.16, n=300, seed=perturbation.seed(7) + 1)
     assert not np.allclose(other.radii, gauss2d.radii)
 
 
-def test_2d_box_given_bimodal_keeps_volume_fraction():
+@pytest.mark.trajectory
+def test_2d_box_given_bimodal_keeps_volume_fraction(perturbation):
     b = distribution_from_diameters("bimodal", diameters=[100e-6, 180e-6], fractions=[0.3, 0.7])
-    p = generate_pack(b, 0.20, hi=[2.5e-3, 2.5e-3], seed=3, thickness=1e-3)
+    p = generate_pack(b, 0.20, hi=[2.5e-3, 2.5e-3], seed=perturbation.seed(3), thickness=1e-3)
     assert abs(p.porosity - 0.20) <= 0.002
     assert np.allclose(p.hi - p.lo, 2.5e-3)  # keep="box": the region is as given
     small = p.radii == p.radii.min()
@@ -50,15 +56,20 @@ def test_2d_box_given_bimodal_keeps_volume_fraction():
     assert len(np.unique(p.radii)) == 2 and p.radii.max() / p.radii.min() == pytest.approx(1.8)
 
 
-def test_3d_cylinder_and_box_reach_target(tmp_path):
+@pytest.mark.trajectory
+def test_3d_cylinder_and_box_reach_target(perturbation, tmp_path):
+    """The wall overlap is generate_pack's stated tolerance (10 % of r). Measured before the
+    issue-10 packer fix over seeds 2, 1002, .., 4002 (p0-p4): 0.110 .. 0.137 (every seed failed)."""
     g = distribution_from_diameters("gaussian", d_lo=180e-6, d_hi=250e-6)
-    p = generate_pack(g, 0.38, dim=3, shape="cylinder", cylinder_radius=0.8e-3, cylinder_height=1.6e-3, seed=2)
+    p = generate_pack(g, 0.38, dim=3, shape="cylinder", cylinder_radius=0.8e-3, cylinder_height=1.6e-3,
+                      seed=perturbation.seed(2))
     assert 200 < p.n < 500
     phi = measure.porosity(p.centers, p.radii, p.lo, p.hi, shape="cylinder", cylinder_radius=p.cylinder_radius)
     assert abs(phi - 0.38) <= 0.002 + 1e-4
     rho = np.linalg.norm(p.centers[:, :2] - p.center_xy, axis=1)
-    assert np.all(rho + p.radii <= p.cylinder_radius + 0.1 * p.radii)  # wall overlap < 10 % of r
-    q = generate_pack(g, 0.37, dim=3, n=300, seed=2)
+    # wall overlap < 10 % of r
+    assert perturbation.measure("max_wall_overlap/r", np.max((rho + p.radii - p.cylinder_radius) / p.radii)) <= 0.1
+    q = generate_pack(g, 0.37, dim=3, n=300, seed=perturbation.seed(2))
     assert abs(q.porosity - 0.37) <= 0.002 and q.n == 300
     # save / load round trip
     q2 = Pack.load(q.save(tmp_path / "pack.npz"))
@@ -69,9 +80,10 @@ def test_3d_cylinder_and_box_reach_target(tmp_path):
     assert meshio.read(tmp_path / "walls.vtu").points[:, 2].max() == pytest.approx(p.hi[2])
 
 
-def test_config_section():
+@pytest.mark.trajectory
+def test_config_section(perturbation):
     cfg = {"dim": 2, "distribution": "linear", "d_lo": 160e-6, "d_hi": 320e-6, "n_grains": 120,
-           "porosity": 0.18, "seed": 1, "shape": "box", "aspect": 2.0, "thickness": 1.0}
+           "porosity": 0.18, "seed": perturbation.seed(1), "shape": "box", "aspect": 2.0, "thickness": 1.0}
     p = pack_from_config(cfg)
     assert p.n == 120 and abs(p.porosity - 0.18) <= 0.002
     w, h = p.hi - p.lo
@@ -105,7 +117,10 @@ def test_unknown_distribution_in_config():
         pack_from_config({"distribution": "weibull", "porosity": 0.2})
 
 
-def test_to_simulation_and_love_weber_equals_wall_stress(gauss2d):
+@pytest.mark.trajectory
+def test_to_simulation_and_love_weber_equals_wall_stress(gauss2d, perturbation):
+    """Over seeds 7, 1007, .., 4007 (p0-p4): porosity change under relax 1.8e-7 .. 1.0e-5
+    (tolerance 5e-5, 5x); Love-Weber vs wall stress 4.5e-6 .. 2.9e-5 relative (tolerance 1.5e-4, 5x)."""
     from dem.measure import simulation_particle_stress, simulation_stress
     from dem.state import Material
 
@@ -114,14 +129,15 @@ def test_to_simulation_and_love_weber_equals_wall_stress(gauss2d):
     lo, hi = sim.box()
     assert np.allclose(lo, gauss2d.lo) and np.allclose(hi, gauss2d.hi)
     # the DEM contact law keeps the pack where it is: porosity unchanged to 1e-3
-    assert abs(measure.porosity(sim.positions, sim.radii, lo, hi) - gauss2d.porosity) < 1e-3
+    assert perturbation.measure("porosity_change", abs(measure.porosity(sim.positions, sim.radii, lo, hi)
+                                                       - gauss2d.porosity)) < 5e-5
     # at equilibrium the Love-Weber average (grain + wall contacts) equals the wall stresses;
     # a 16 % pack is below jamming porosity, so it carries a prestress from its overlaps
     s = simulation_stress(sim)
     ws = sim.wall_stress()
     assert s[1, 1] > 0 and s[0, 0] > 0
-    assert s[1, 1] == pytest.approx(0.5 * (ws["y-"] + ws["y+"]), rel=0.01)
-    assert s[0, 0] == pytest.approx(0.5 * (ws["x-"] + ws["x+"]), rel=0.01)
+    assert perturbation.measure("love_weber_yy/walls-1", abs(s[1, 1] / (0.5 * (ws["y-"] + ws["y+"])) - 1)) < 1.5e-4
+    assert perturbation.measure("love_weber_xx/walls-1", abs(s[0, 0] / (0.5 * (ws["x-"] + ws["x+"])) - 1)) < 1.5e-4
     assert s[0, 1] == pytest.approx(s[1, 0], abs=0.01 * s[1, 1])  # moment balance: symmetric
     # per-grain stresses add up to the average: sum V_p sigma_p = V sigma
     sp = simulation_particle_stress(sim)
@@ -130,17 +146,20 @@ def test_to_simulation_and_love_weber_equals_wall_stress(gauss2d):
     assert np.allclose((vp[:, None, None] * sp).sum(0), V * s, rtol=1e-9, atol=1e-12 * V * s[1, 1])
 
 
-def test_radius_expansion_with_the_dem_engine():
+@pytest.mark.trajectory
+def test_radius_expansion_with_the_dem_engine(perturbation):
     from dem.state import Material
 
     g = distribution_from_diameters("linear", d_lo=160e-6, d_hi=240e-6)
-    p = generate_pack(g, 0.17, hi=[2e-3, 2e-3], seed=4, method="dem", material=Material(friction=0.4))
+    p = generate_pack(g, 0.17, hi=[2e-3, 2e-3], seed=perturbation.seed(4), method="dem",
+                      material=Material(friction=0.4))
     assert abs(p.porosity - 0.17) <= 0.002 and p.info["method"] == "dem"
     sim = p.simulation
     assert sim.mat.friction == 0.4 and sim.unbalanced_ratio() < 1e-3
     assert np.allclose(sim.positions, p.centers)
 
 
+@pytest.mark.trajectory
 def test_generation_overlaps_booked_as_chemical_overlap(gauss2d):
     from dem.state import Material
 
