@@ -10,13 +10,14 @@ seed (:meth:`Perturbation.seed`) or a 1e-12 relative jitter of its positions
 without the option only variant 0 runs, under the test's usual id. ``make test`` runs the suite
 with ``--perturb 3``. The tolerances of the marked tests come from the spread measured over such
 variants; each test's docstring gives it. A test hands the quantities it asserts on to
-:meth:`Perturbation.measure`; ``pytest --perturb N -p no:xdist`` prints their spread over the variants
-at the end (how the docstrings' spreads were measured).
+:meth:`Perturbation.measure`; ``pytest --perturb N`` prints their spread over the variants at the end
+(with ``--perturb-log PATH`` also under xdist); that is how the docstrings' spreads were measured.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import re
 from collections import defaultdict
@@ -32,6 +33,9 @@ def pytest_addoption(parser):
     parser.addoption("--perturb", type=int, default=0, metavar="N",
                      help="rerun the tests marked 'trajectory' with N perturbed variants (ids p0..pN; "
                           "p0 is the unperturbed test)")
+    parser.addoption("--perturb-log", default=None, metavar="PATH",
+                     help="append every quantity a trajectory test measures to PATH (JSON lines; also "
+                          "under xdist) and print their spread over the variants at the end")
 
 
 def pytest_configure(config):
@@ -72,6 +76,7 @@ class Perturbation:
     """Variant ``index`` of a trajectory test (0 = unperturbed); everything derives from the index."""
 
     index: int = 0
+    log: str | None = dataclasses.field(default=None, compare=False)
 
     def seed(self, base: int) -> int:
         """The seed of this variant for a test written with seed ``base`` (variant 0: ``base``)."""
@@ -98,15 +103,26 @@ class Perturbation:
         test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
         test = re.sub(r"\[p\d+\]|(?<=\[)p\d+-|-p\d+(?=\])", "", test)
         _MEASURED[(test, name)][self.index] = value
+        if self.log:
+            with open(self.log, "a") as fh:
+                fh.write(json.dumps({"test": test, "name": name, "variant": self.index, "value": value}) + "\n")
         return value
 
 
 def pytest_terminal_summary(terminalreporter, config):
-    if not _MEASURED or config.getoption("perturb") == 0:
+    measured = _MEASURED
+    log = config.getoption("perturb_log")
+    if log and os.path.exists(log):        # every worker's measurements (xdist)
+        measured = defaultdict(dict)
+        with open(log) as fh:
+            for line in fh:
+                m = json.loads(line)
+                measured[(m["test"], m["name"])][m["variant"]] = m["value"]
+    if not measured or config.getoption("perturb") == 0:
         return
     tr = terminalreporter
     tr.section("spread of the measured quantities over the perturbed variants")
-    for (test, name), by in sorted(_MEASURED.items()):
+    for (test, name), by in sorted(measured.items()):
         v = np.array([by[k] for k in sorted(by)])
         ref = by.get(0, v[0])
         dev = np.abs(v - ref).max()
@@ -118,4 +134,4 @@ def pytest_terminal_summary(terminalreporter, config):
 @pytest.fixture(scope="module")
 def perturbation(request) -> Perturbation:
     """The variant of a ``trajectory`` test (see the module docstring)."""
-    return Perturbation(int(getattr(request, "param", 0)))
+    return Perturbation(int(getattr(request, "param", 0)), request.config.getoption("perturb_log"))
