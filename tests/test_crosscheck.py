@@ -12,6 +12,14 @@ Every stage gets k from the network (Eq. 28, hydraulic radius), Eq. 31, and Stok
 use seeds (7, 8) that are NOT in the data set that fixed the bands (benchmarks/crosscheck.py,
 seeds 101/102, mechanical loading only): the chemical stages also test that the band carries
 over to the other compaction mechanism.
+
+Perturbed (``--perturb``: 1e-12 jitter of the generated pack), measured over p0-p3: porosity loss
+0.07057 .. 0.07066 (oedometric) and 0.0490 .. 0.0494 (chemical), > 0.04; k_Stokes,x last / first
+0.084 .. 0.085 and 0.176 .. 0.179 (< 0.5); the largest stage-to-stage ratio of any k 0.41 .. 0.85 (< 1);
+k_y / k_x at the last stage 2.41 .. 2.43 / 2.04 .. 2.05 (Stokes, > 1.5), 2.34 .. 2.37 (hr) and
+2.00 .. 2.13 (lub) (> 1.2); every ratio inside its band with the ranges eq28 0.134 .. 0.470,
+hr 0.231 .. 0.358, lub 0.752 .. 0.900 (spread <= 0.003 each); Stokes resolution 1.5 vs 3 differs by
+0.34 .. 0.49 % (< 2 %, 4x). The thresholds are the model claims above, far outside that spread.
 """
 
 import math
