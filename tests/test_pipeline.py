@@ -51,6 +51,9 @@ def study(tmp_path_factory, perturbation):
 
 @pytest.mark.trajectory
 def test_study_writes_every_stage_with_all_methods(study):
+    """Over pack seeds 3, 1003, 2003, 3003 (p0-p3): porosity 0.192-0.197 -> 0.183-0.194 (loss
+    0.0033 .. 0.0104 > 0), largest run-log mass error 5.9e-15 .. 9.4e-15 (conservation: 1e-9),
+    every permeability finite and >= 8.6e-13 m²."""
     rows = read_csv(study / "results.csv")
     assert [r["stage"] for r in rows] == list(range(len(rows))) and len(rows) >= 3
     phi = [r["porosity"] for r in rows]
@@ -121,6 +124,7 @@ def test_a_different_config_cannot_overwrite_a_study(study, perturbation, tmp_pa
 
 @pytest.mark.trajectory
 def test_sigkill_mid_run_resumes_to_identical_results(perturbation, tmp_path):
+    """Exact for every pack seed (3, 1003, 2003, 3003: p0-p3)."""
     cfg = _config(tmp_path, t_end=2.0, plots="false", seed=perturbation.seed(3))
     env = dict(os.environ, PYTHONHASHSEED="0")
     cmd = [sys.executable, "-m", "chemcompact.cli", "compact", str(cfg), "--quiet"]

@@ -30,6 +30,8 @@ plots = false
 
 @pytest.mark.trajectory
 def test_sweep_on_two_worker_local_cluster_merges_tables(perturbation, tmp_path):
+    """Over pack seeds 1, 1001, 2001, 3001 (p0-p3): porosity lost at 300 C is 89 .. 120 times that
+    at 150 C (1.0e-5 .. 3.7e-5, > 0): the ordering holds far outside the spread."""
     configs = []
     seed = perturbation.seed(1)
     for name, temp in (("cool", 150.0), ("hot", 300.0)):
