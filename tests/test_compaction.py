@@ -83,6 +83,8 @@ def test_input_errors():
 
 @pytest.mark.trajectory
 def test_mass_budget_closes_over_a_run(open_run):
+    """Over p0-p3 (1e-12 jitter of the 36-disk pack): 349 .. 372 chemical steps (> 50), budget error
+    1.5e-15 .. 1.0e-14 (conservation: 1e-9)."""
     _, res, tb, _, pt = open_run
     assert pt.measure("n_chem_steps", res.n_chem_steps) > 50
     assert pt.measure("budget_rel_error", res.budget_rel_error) <= 1e-9
@@ -136,6 +138,8 @@ def test_stages_are_hit_exactly(open_run):
 
 @pytest.mark.trajectory
 def test_nothing_happens_below_critical_stress(pack36, perturbation, tmp_path):
+    """Fails on this branch for p0-p4 alike (relax cannot reach 50 kPa: unbalanced ratio 6.4e-3 ..
+    2.2e-2 after 200,000 steps), a defect of relax, not of one path (fixed on branch pack)."""
     sim = _sim(pack36)
     tb = _log(tmp_path, "low")
     res = compact(sim, None, CompactionSettings(temperature=573.15, stress=5e4, **FAST), runlog=tb)
