@@ -139,7 +139,7 @@ def test_stages_are_hit_exactly(open_run):
 @pytest.mark.trajectory
 def test_nothing_happens_below_critical_stress(pack36, perturbation, tmp_path):
     """Fails on this branch for p0-p4 alike (relax cannot reach 50 kPa: unbalanced ratio 6.4e-3 ..
-    2.2e-2 after 200,000 steps), a defect of relax, not of one path (fixed on branch pack)."""
+    2.2e-2 after 200,000 steps), a defect of relax, not of one path (issue 10, branch pack)."""
     sim = _sim(pack36)
     tb = _log(tmp_path, "low")
     res = compact(sim, None, CompactionSettings(temperature=573.15, stress=5e4, **FAST), runlog=tb)
