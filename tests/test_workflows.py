@@ -2,7 +2,12 @@
 
 --quick runs one seed per variant in this process, so every verdict is a plain comparison marked "(1 seed,
 spread not measured)"; the fig13 test runs two seeds over two Dask workers and judges on their spread.
-Verdicts on time histories are printed at three fixed times ("[t = ... yr]") as well as at the end."""
+Verdicts on time histories are printed at three fixed times ("[t = ... yr]") as well as at the end.
+
+Not marked ``trajectory``: the eight scripts take about 10 min per variant on the loaded 2-core
+machine (fig07, fig09, fig14, fig16, fig18 1.5-2 min each), so three perturbed variants would
+overrun the 10-minute budget of ``make test``. Each script takes ``--seeds`` (pack seeds): the
+full and medium modes run three and judge on their spread."""
 
 import subprocess
 import sys
