@@ -122,6 +122,7 @@ def test_a_different_config_cannot_overwrite_a_study(study, perturbation, tmp_pa
     assert len(err) == 1 and "different config" in err[0] and "t_end_years = 0.05 there, 0.2 here" in err[0]
 
 
+@pytest.mark.trajectory
 def test_study_folder_says_what_made_it(study):
     """resolved_config.toml holds every used default, the version and lock; it replays to the same hashes."""
     import json
@@ -140,6 +141,7 @@ def test_study_folder_says_what_made_it(study):
     assert prov["software"]["chemcompact"] == chemcompact.__version__ and prov["lock"]
 
 
+@pytest.mark.trajectory
 def test_results_rows_after_arrest_carry_the_arrest_time(study):
     rows = read_csv(study / "results.csv")
     summary = __import__("json").loads((study / "compaction.json").read_text())
