@@ -38,6 +38,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from chemcompact.errors import InputError, require
@@ -142,66 +143,266 @@ def match_facets(facets: np.ndarray, nodesets: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- geometry
-def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, max_passes=60):
-    """Select grains meeting the box ``[lo, hi]`` and snap near-tangent pairs.
+SNAP_TARGET = 1.05    # a decided near pair ends at |gap| = SNAP_TARGET * g_min * min(r_i, r_j)
+BRIDGE_BELOW = 0.5    # open near pairs with gap < BRIDGE_BELOW * g_min * m are bridged, not opened
+WIDEN_MAX = 0.25      # snapping may widen another open throat by at most this fraction of its gap
+WIDEN_REACH = 10.0    # ... for throats narrower than WIDEN_REACH * g_min * min(r_i, r_j)
 
-    Returns ``(centers, radii, n_snapped)``. See the module docstring for the rule.
+
+@njit(cache=True)
+def _hildreth(ia, ib, ca, cb, h, w, tol, max_sweeps):
+    """Least change of the radii meeting every near-pair constraint (Hildreth's method).
+
+    Minimises ``sum(delta_k^2 / w_k)`` (``w_k = r_k^2``: relative changes) subject to
+    ``ca_l delta[ia_l] + cb_l delta[ib_l] <= h_l`` (``ib_l = -1``: one grain only) by
+    cyclic coordinate ascent on the dual (exact projection onto one half-space at a time,
+    convergent for any feasible set). Returns ``(delta, max violation, sweeps)``.
+    """
+    n = w.shape[0]
+    m = h.shape[0]
+    d = np.zeros(n)
+    lam = np.zeros(m)
+    viol = 0.0
+    sweeps = 0
+    for s in range(max_sweeps):
+        sweeps = s + 1
+        viol = 0.0
+        for l in range(m):
+            i, j = ia[l], ib[l]
+            g = ca[l] * d[i] - h[l]
+            q = ca[l] * ca[l] * w[i]
+            if j >= 0:
+                g += cb[l] * d[j]
+                q += cb[l] * cb[l] * w[j]
+            if g > viol:
+                viol = g
+            new = max(0.0, lam[l] + g / q)
+            dl = new - lam[l]
+            if dl != 0.0:
+                lam[l] = new
+                d[i] -= w[i] * ca[l] * dl
+                if j >= 0:
+                    d[j] -= w[j] * cb[l] * dl
+        if viol <= tol:
+            break
+    return d, viol, sweeps
+
+
+def _grain_pairs(centers, radii, lo, hi, reach, periodic):
+    """Grain pairs whose gap is below ``reach * min(r_i, r_j)``: ``(i, j, dist, centre of
+    j's copy)``; in a periodic cell through the nearest images, a grain paired with its
+    own image included."""
+    n = len(radii)
+    empty = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, centers.shape[1]))
+    if n == 0:
+        return empty
+    cut = 2 * radii.max() * (1 + reach) + 1e-300
+    if not periodic:
+        if n < 2:
+            return empty
+        pr = cKDTree(centers).query_pairs(cut, output_type="ndarray")
+        i, j = (pr[:, 0], pr[:, 1]) if len(pr) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        pj = centers[j]
+        dist = np.linalg.norm(centers[i] - pj, axis=1)
+    else:
+        span = hi - lo
+        dim = len(lo)
+        shifts = np.array([s for s in itertools.product((-1, 0, 1), repeat=dim)], float) * span
+        img = (centers[None, :, :] + shifts[:, None, :]).reshape(-1, dim)
+        owner = np.tile(np.arange(n), len(shifts))
+        sid = np.repeat(np.arange(len(shifts)), n)
+        zero = int(np.flatnonzero(np.all(shifts == 0, axis=1))[0])
+        lst = cKDTree(img).query_ball_point(centers, cut)
+        ii, kk = [], []
+        for a, nb in enumerate(lst):
+            nb = np.asarray(nb, np.int64)
+            ii.append(np.full(len(nb), a))
+            kk.append(nb)
+        i = np.concatenate(ii)
+        k = np.concatenate(kk)
+        j = owner[k]
+        # each unordered pair once: i < j, or a grain and its own image with the shift's
+        # index above the zero shift (the opposite shift is the same pair)
+        ok = (i < j) | ((i == j) & (sid[k] > zero))
+        i, j, k = i[ok], j[ok], k[ok]
+        pj = img[k]
+        dist = np.linalg.norm(centers[i] - pj, axis=1)
+    gap = dist - radii[i] - radii[j]
+    sel = gap < reach * np.minimum(radii[i], radii[j])
+    return i[sel], j[sel], dist[sel], pj[sel]
+
+
+def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodic=False,
+                   porosity=True, max_sweeps=5_000, max_rounds=20, bridge_below=None):
+    """Select the grains meeting the box ``[lo, hi]`` and snap near contacts, once.
+
+    A *near pair* is a grain pair, or a grain and a box face, with ``|gap| < g_min m``
+    (``m``: the smaller radius). Each near pair is decided once from the sign of its gap:
+    an open gap (>= 0; exact tangency opens) is opened to ``+SNAP_TARGET g_min m``, an
+    overlap is deepened to ``-SNAP_TARGET g_min m`` (contacts stay closed, throats stay
+    open). The radius changes are solved for *jointly* -- the least sum of ``(dr/r)^2``
+    that meets all those targets while no other pair enters the band or changes side
+    (:func:`_hildreth`) -- so the rule terminates and never flips a grain back. Where
+    radius changes cannot meet the decisions (a cycle of near pairs with alternating
+    sides), the violated near pair closest to tangency is given the other side and the
+    solve repeated (at most ``max_rounds``; counted in ``n_pairs_redecided``).
+
+    Face gaps: ``face_factor`` (one per axis or a scalar) times the grain-face distance
+    minus r: 2 for a symmetry plane (free-slip side, and inlet/outlet with normal inflow),
+    where the flow sees the gap to the grain's mirror image, 1 for a no-slip wall.
+    ``periodic=True``: centres are wrapped into the cell, pairs are found through the
+    periodic images (a grain and its own image too), faces are not constraints; images
+    built afterwards from the result are therefore changed consistently.
+
+    Returns ``(centers, radii, info)``; ``info``: ``n_grains_changed``, ``max_rel_dr``,
+    ``n_pairs_opened``, ``n_pairs_closed``, ``n_faces_snapped``, ``n_caps_dropped`` (grains
+    reaching into the box by less than ``g_min r``, left out), ``n_near_left`` (near pairs
+    still in the band: 0 unless the constraints were infeasible), and, with ``porosity``,
+    ``porosity_input``, ``porosity_meshed`` and ``porosity_change`` of the box (exact).
     """
     centers = np.asarray(centers, float)
     radii = np.asarray(radii, float).copy()
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
+    dim = len(lo)
     require(g_min >= 0, f"g_min {g_min} is negative: give g_min >= 0")
-    # distance from centre to box (0 inside)
-    d_out = np.linalg.norm(np.maximum(0, np.maximum(lo - centers, centers - hi)), axis=1)
-    keep = d_out < radii * (1 - g_min)
-    # grains covering the whole box are not handled (no pore space at all)
-    centers, radii = centers[keep], radii[keep]
-    n_snapped = 0
-    if len(radii) == 0:
-        return centers, radii, 0
-    tree = cKDTree(centers)
-    pairs = tree.query_pairs(2 * radii.max() * (1 + 2 * g_min) + 1e-300, output_type="ndarray")
-    if len(pairs):
-        dist = np.linalg.norm(centers[pairs[:, 0]] - centers[pairs[:, 1]], axis=1)
+    ff = np.broadcast_to(np.asarray(face_factor, float), (dim,))
+    require(bool(np.all(ff >= 0)), f"face_factor {face_factor} is negative: give 2 (symmetry plane), 1 (wall) or 0 (none)")
+    info = dict(n_grains_changed=0, max_rel_dr=0.0, n_pairs_opened=0, n_pairs_closed=0,
+                n_faces_snapped=0, n_caps_dropped=0, n_near_left=0, porosity_change=0.0, g_min=float(g_min))
+    if periodic:
+        centers = lo + np.mod(centers - lo, hi - lo)
     else:
-        dist = np.zeros(0)
-    for _ in range(max_passes):
-        changed = False
-        if len(pairs):
-            ri, rj = radii[pairs[:, 0]], radii[pairs[:, 1]]
-            gap = dist - ri - rj
-            tol = g_min * np.minimum(ri, rj)
-            bad = np.flatnonzero(np.abs(gap) < tol)
-            # one change per grain per pass (the others are re-checked next pass)
-            seen = set()
-            for b in bad:
-                i, j = pairs[b]
-                s = i if radii[i] <= radii[j] else j
-                if s in seen:
-                    continue
-                seen.add(s)
-                g = dist[b] - radii[i] - radii[j]
-                t = 1.05 * g_min * min(radii[i], radii[j])
-                radii[s] += (g - t) if g >= 0 else (g + t)
-                changed = True
-                n_snapped += 1
-        # grain / box-face near tangency
-        for a in range(centers.shape[1]):
+        # distance from centre to box (0 inside); a cap thinner than g_min r is left out
+        d_out = np.linalg.norm(np.maximum(0, np.maximum(lo - centers, centers - hi)), axis=1)
+        keep = d_out < radii * (1 - g_min)
+        info["n_caps_dropped"] = int(np.count_nonzero(~keep & (d_out < radii)))
+        centers, radii = centers[keep], radii[keep]
+    n = len(radii)
+    r0 = radii.copy()
+    if n == 0 or g_min == 0:
+        return centers, radii, info
+    reach = WIDEN_REACH * g_min               # pairs whose gap a change may matter to
+    gi, gj, dist, pj = _grain_pairs(centers, radii, lo, hi, reach, periodic)
+    gap = dist - radii[gi] - radii[gj]
+    m = np.minimum(radii[gi], radii[gj])
+    feet, reff = [centers[gi] + (pj - centers[gi]) * ((dist * dist + radii[gi] ** 2 - radii[gj] ** 2)
+                                                      / (2 * dist * dist))[:, None]], \
+        [radii[gi] * radii[gj] / (radii[gi] + radii[gj])]
+    ia, ib = [gi], [np.where(gi == gj, -1, gj)]
+    ca, cb = [np.where(gi == gj, 2.0, 1.0)], [np.ones(len(gi))]
+    gaps, ms = [gap], [m]
+    kinds = [np.zeros(len(gi), np.int64)]
+    if not periodic:
+        for a in range(dim):
+            if ff[a] == 0:
+                continue
             for face, sign in ((lo[a], 1.0), (hi[a], -1.0)):
-                gap = sign * (centers[:, a] - face) - radii
-                tol = g_min * radii
-                bad = np.flatnonzero(np.abs(gap) < tol)
-                if len(bad):
-                    g = gap[bad]
-                    t = 1.05 * g_min * radii[bad] / (1 + 1.05 * g_min)
-                    radii[bad] += np.where(g >= 0, g - t, g + t)
-                    changed = True
-                    n_snapped += len(bad)
-        if not changed:
+                d = sign * (centers[:, a] - face)
+                fg = ff[a] * (d - radii)
+                sel = np.flatnonzero((d > 0) & (np.abs(fg) < reach * radii))
+                ia.append(sel)
+                ib.append(np.full(len(sel), -1))
+                ca.append(np.full(len(sel), ff[a]))
+                cb.append(np.zeros(len(sel)))
+                gaps.append(fg[sel])
+                ms.append(radii[sel])
+                kinds.append(np.ones(len(sel), np.int64))
+                ft = centers[sel].copy()
+                ft[:, a] = face
+                feet.append(ft)
+                reff.append(radii[sel] / ff[a])
+    ia, ib, ca, cb, gap, m, kind, reff = (np.concatenate(x) for x in (ia, ib, ca, cb, gaps, ms, kinds, reff))
+    feet = np.vstack(feet)
+    side = np.where(gap >= 0, 1.0, -1.0)
+    near = np.abs(gap) < g_min * m
+    # side * (gap - a.delta) >= bound  <=>  side * a.delta <= side * gap - bound;
+    # a closed near pair only may not get shallower (it is bridged by a filler below)
+    bound = np.where(near, SNAP_TARGET, 1.0 + 1e-3) * g_min * m
+    if bridge_below is None:
+        bridge_below = BRIDGE_BELOW
+    # an open near pair narrower than bridge_below * g_min m is bridged, not opened
+    side = np.where(near & (gap < bridge_below * g_min * m), -1.0, side)
+    bound = np.where(near & (side < 0), -gap, bound)
+    tol = 1e-9 * float(np.min(m)) if len(m) else 0.0
+    n_redecided = 0
+    ia, ib = ia.astype(np.int64), ib.astype(np.int64)
+    # open throats outside the band may widen by at most WIDEN_MAX of their gap (a grain
+    # shrunk to open one near pair widens its other throats: that, not the near pair
+    # itself, is what moves k); where that cannot be met the near pair is bridged instead
+    wide = (~near) & (side > 0)
+    xa, xb = ia[wide], ib[wide]
+    xca, xcb, xh = -ca[wide], -cb[wide], WIDEN_MAX * gap[wide]
+    for _ in range(max_rounds if np.any(near) else 0):
+        delta, viol, sweeps = _hildreth(np.concatenate([ia, xa]), np.concatenate([ib, xb]),
+                                        np.concatenate([side * ca, xca]), np.concatenate([side * cb, xcb]),
+                                        np.concatenate([side * gap - bound, xh]), r0 * r0, tol, int(max_sweeps))
+        radii = r0 + delta
+        info.update(snap_sweeps=int(sweeps), snap_violation=float(viol))
+        if viol <= tol:
             break
+        # infeasible: radii alone cannot meet the decisions around a cycle of near pairs
+        # with alternating sides; the violated near pair closest to tangency takes the
+        # other side (the cheapest change), once, and the least change is solved again
+        v = (side * ca * delta[ia] + side * cb * np.where(ib >= 0, delta[np.maximum(ib, 0)], 0.0)
+             - (side * gap - bound))
+        cand = np.flatnonzero(near & (v > tol))
+        if len(cand) == 0:
+            break
+        f = cand[np.argmin(np.abs(gap[cand]) / m[cand])]
+        side[f] = -side[f]
+        bound[f] = -gap[f] if side[f] < 0 else SNAP_TARGET * g_min * m[f]
+        n_redecided += 1
+    info["n_pairs_redecided"] = n_redecided
     require(bool(np.all(radii > 0)), "snapping near-tangent grains produced a non-positive radius: lower g_min")
-    return centers, radii, n_snapped
+    delta = radii - r0
+    g1 = gap - (ca * delta[ia] + cb * np.where(ib >= 0, delta[np.maximum(ib, 0)], 0.0))
+    # a shallow contact (closed near pair) keeps its radii and gets a filler grain at the
+    # contact: it fills the cusp out to where the wedge is 2 g_min m wide (the flow there
+    # is negligible) and meets both grains at a large angle, so no sliver is left
+    bridge = near & (side < 0)
+    rho = np.sqrt(2 * reff[bridge] * (2 * g_min * m[bridge] - g1[bridge]))
+    fill_c = feet[bridge]
+    if periodic:
+        fill_c = lo + np.mod(fill_c - lo, hi - lo)
+    info["n_fillers"] = int(len(rho))
+    rel = np.abs(radii - r0) / r0
+    changed = rel > 1e-12
+    info.update(n_grains_changed=int(np.count_nonzero(changed)), max_rel_dr=float(rel.max()),
+                n_pairs_opened=int(np.count_nonzero(near & (side > 0) & (kind == 0))),
+                n_pairs_closed=int(np.count_nonzero(near & (side < 0) & (kind == 0))),
+                n_faces_snapped=int(np.count_nonzero(near & (kind == 1))))
+    # near pairs left: open ones still in the band, closed ones not bridged
+    info["n_near_left"] = int(np.count_nonzero((np.abs(g1) < 0.999 * g_min * m) & ~bridge))
+    centers = np.vstack([centers, fill_c])
+    radii = np.concatenate([radii, rho])
+    if porosity and (np.any(changed) or len(rho)):
+        phi0 = _box_porosity(centers[:n], r0, lo, hi, periodic)
+        phi1 = _box_porosity(centers, radii, lo, hi, periodic)
+        info.update(porosity_input=phi0, porosity_meshed=phi1, porosity_change=phi1 - phi0)
+    return centers, radii, info
+
+
+def _box_porosity(centers, radii, lo, hi, periodic):
+    """Exact porosity of the box (2-D union area; 3-D slab quadrature to 1e-5)."""
+    from chemcompact.geometry import porosity_2d, porosity_3d_box
+    if periodic:
+        centers, radii = periodic_images(centers, radii, lo, hi)
+    if len(lo) == 2:
+        return float(porosity_2d(centers, radii, lo, hi))
+    return float(porosity_3d_box(centers, radii, lo, hi, rel_tol=1e-5))
+
+
+def snap_message(info) -> str:
+    """One clause for a result's message when snapping changed the geometry ('' if not)."""
+    if not (info.get("n_grains_changed") or info.get("n_fillers")):
+        return ""
+    s = (f"near-contact snapping (g_min {info['g_min']:g}) changed {info['n_grains_changed']} grain radii "
+         f"(max |dr|/r {info['max_rel_dr']:.2g}) and bridged {info.get('n_fillers', 0)} shallow contacts "
+         f"with filler grains (porosity {info.get('porosity_change', 0.0):+.2g})")
+    if info.get("n_near_left"):
+        s += f", {info['n_near_left']} near pairs left in the band"
+    return s
 
 
 def find_necks(centers, radii, lo, hi, wmax, side_axes):
@@ -324,16 +525,21 @@ def _points_along(curve, hfun, n_probe):
     return curve(tt)
 
 
-def size_background_2d(C, R, L, side_axes, resolution):
+def size_background_2d(C, R, L, side_axes, resolution, C_size=None, R_size=None):
     """Background triangulation (points (m, 2), triangles (nt, 3), sizes (m,)) of
     :func:`channel_size_2d`: points on every grain circle and box edge spaced by the
     local size, plus a coarse grid in the pore bodies; gmsh interpolates it linearly
-    (a PostView field, one octree lookup per evaluation instead of many Distance fields)."""
+    (a PostView field, one octree lookup per evaluation instead of many Distance fields).
+    ``C_size, R_size`` (default ``C, R``): the grains the channel width is measured to --
+    in a periodic cell every image around it, so that the gap between a grain and the
+    neighbouring image across a face is refined even where that image is outside."""
     from scipy.spatial import Delaunay
-    tree = cKDTree(C) if len(R) else None
+    if C_size is None:
+        C_size, R_size = C, R
+    tree = cKDTree(C_size) if len(R_size) else None
 
     def hfun(x):
-        return channel_size_2d(x, C, R, L, side_axes, resolution, tree)
+        return channel_size_2d(x, C_size, R_size, L, side_axes, resolution, tree)
 
     pts = []
     n_probe = 256
@@ -361,7 +567,7 @@ def size_background_2d(C, R, L, side_axes, resolution):
     G = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
     if tree is not None:
         dd, ii = tree.query(G)
-        G = G[dd - R[ii] > 0.25 * hg]
+        G = G[dd - R_size[ii] > 0.25 * hg]
     pts.append(G)
     P = np.vstack(pts)
     P = np.unique(np.round(P, 9), axis=0)
@@ -376,13 +582,18 @@ def _on_face(bb, dim, a, value, eps):
 
 def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
                     side_axes=None, periodic=False, order_check=True, verbose=False,
-                    surface_refine: bool | None = None) -> PoreMesh:
+                    surface_refine: bool | None = None, side_bc: str = "free-slip") -> PoreMesh:
     """Mesh box ``[lo, hi]`` minus the grains (already at hydraulic radii).
 
     ``axis``: flow axis (inlet at ``lo[axis]``, outlet at ``hi[axis]``); regions not
-    touching both are dropped. With ``periodic=True`` (2-D only) the cell's opposite
-    faces get matching meshes (gmsh ``setPeriodic``); grains crossing a face must
-    already be imaged by the caller; only regions touching no face are dropped.
+    touching both are dropped. ``side_bc`` only sets how near-contact snapping judges
+    the gap at a side face (:func:`prepare_grains`: to the mirror image for
+    ``"free-slip"``, to the wall for ``"no-slip"``). With ``periodic=True`` (2-D only)
+    the grains are those of one cell: they are snapped through their periodic images,
+    imaged across the faces (:func:`periodic_images`), the size function sees every
+    image, and the opposite faces get matching meshes (gmsh ``setPeriodic``); only
+    regions touching no face are dropped. ``stats`` holds the snapping report
+    (:func:`prepare_grains`) and the message says when any grain was changed.
     """
     import gmsh
 
@@ -393,10 +604,18 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     require(dim in (2, 3), f"dimension {dim} is not supported: give 2-D or 3-D geometry")
     require(resolution > 0, f"resolution {resolution} is not positive: give elements per median radius > 0")
     require(periodic or 0 <= axis < dim, f"flow axis {axis} is out of range: use 0..{dim - 1}")
+    require(side_bc in ("free-slip", "no-slip"), f"side_bc {side_bc!r} is unknown: use 'free-slip' or 'no-slip'")
+    require(not periodic or dim == 2, "periodic meshes are 2-D only: use a flow-through solve in 3-D")
     if periodic:
-        c, r, n_snapped = prepare_grains(centers, radii, lo - 2 * np.max(radii), hi + 2 * np.max(radii), g_min)
+        c, r, snap = prepare_grains(centers, radii, lo, hi, g_min, periodic=True)
+        c_size, r_size = tile_images(c, r, lo, hi)      # what the size function sees
+        c, r = periodic_images(c, r, lo, hi)             # what is meshed
     else:
-        c, r, n_snapped = prepare_grains(centers, radii, lo, hi, g_min)
+        ff = np.full(dim, 2.0 if side_bc == "free-slip" else 1.0)
+        ff[axis] = 2.0            # inlet/outlet: normal inflow is a mirror condition
+        c, r, snap = prepare_grains(centers, radii, lo, hi, g_min, face_factor=ff)
+        c_size, r_size = c, r
+    snap_msg = snap_message(snap)
     r_med = float(np.median(radii)) if len(radii) else float(np.min(hi - lo)) / 10
     s = r_med                      # length scale of the OCC model
     C = (c - lo) / s
@@ -406,7 +625,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     n_gap = max(1.5, resolution / 2.0)
     if side_axes is None:
         side_axes = [] if periodic else [a for a in range(dim) if a != axis]
-    stats = dict(n_grains=int(len(r)), n_snapped=int(n_snapped), resolution=float(resolution), h0=h0 * s)
+    stats = dict(n_grains=int(len(r)), resolution=float(resolution), h0=h0 * s, **snap)
 
     gmsh.initialize(["", "-nt", "1"], readConfigFiles=False)
     try:
@@ -470,7 +689,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
                      n_slivers=n_sliver, t_geometry=time.perf_counter() - t0)
         if not keep:
             msg = (f"pore space does not percolate along axis {axis}: no pore region touches both "
-                   f"the inlet and the outlet face ({len(ents)} regions)")
+                   f"the inlet and the outlet face ({len(ents)} regions)" + (f"; {snap_msg}" if snap_msg else ""))
             return PoreMesh(np.zeros((dim, 0)), np.zeros((dim + 1, 0), int), {}, lo, hi, axis,
                             False, msg, stats)
         if drop:
@@ -491,7 +710,8 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         fld = gmsh.model.mesh.field
         if dim == 2:
             t_s = time.perf_counter()
-            P, tri, H = size_background_2d(C, R, L, side_axes, resolution)
+            P, tri, H = size_background_2d(C, R, L, side_axes, resolution,
+                                           (c_size - lo) / s, r_size / s)
             vtag = gmsh.view.add("size")
             nt = len(tri)
             data = np.column_stack([P[tri, 0], P[tri, 1], np.zeros((nt, 3)), H[tri]]).ravel()
@@ -566,7 +786,10 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     stats.update(n_nodes=int(pts.shape[1]), n_cells=int(t_.shape[1]), t_total=time.perf_counter() - t0)
     if quality is not None:
         stats.update(min_quality=float(quality.min()), q01=float(np.quantile(quality, 0.01)))
-    msg = "ok" if periodic else f"pore space percolates along axis {axis} ({len(keep)} of {len(ents)} regions kept)"
+    msg = ("periodic cell meshed" if periodic else
+           f"pore space percolates along axis {axis} ({len(keep)} of {len(ents)} regions kept)")
+    if snap_msg:
+        msg += f"; {snap_msg}"
     return PoreMesh(np.ascontiguousarray(pts), np.ascontiguousarray(t_), bfac, lo, hi,
                     None if periodic else axis, True, msg, stats, (c.copy(), r.copy()))
 
@@ -676,6 +899,15 @@ def periodic_images(centers, radii, lo, hi):
             cs.append(cc[ok])
             rs.append(radii[ok])
     return np.vstack(cs), np.concatenate(rs)
+
+
+def tile_images(centers, radii, lo, hi):
+    """The cell's grains and all 3^dim - 1 translated copies around it (periodic tiling)."""
+    centers = np.asarray(centers, float)
+    span = np.asarray(hi, float) - np.asarray(lo, float)
+    dim = len(span)
+    shifts = np.array(list(itertools.product((-1, 0, 1), repeat=dim)), float) * span
+    return (centers[None] + shifts[:, None]).reshape(-1, dim), np.tile(np.asarray(radii, float), len(shifts))
 
 
 def random_pack(n, dim=2, phi=0.5, r0=1e-4, polydispersity=0.3, max_overlap=0.1,

@@ -38,7 +38,7 @@ from scipy.sparse.linalg import spsolve
 
 from chemcompact.errors import ConvergenceError, InputError, require
 
-from .poremesh import PoreMesh, build_pore_mesh, periodic_images
+from .poremesh import PoreMesh, build_pore_mesh
 from .snapshot import Snapshot
 
 DIRECT_MAX_3D = 12_000      # unknowns up to which 3-D uses the direct solver (SuperLU fill explodes in 3-D)
@@ -214,25 +214,30 @@ def _pardiso():
 
 
 def direct_solve(K, b, rtol=1e-8):
-    """Sparse direct solve of ``K x = b``. Returns ``(x, solver name)``.
+    """Sparse direct solve of ``K x = b`` (``b``: (n,) or (n, m), one factorisation for
+    all columns). Returns ``(x, solver name)``.
 
     MKL PARDISO (``pypardiso``, x86_64 only) where installed: on a 0.2 M-unknown 2-D
     Taylor-Hood system it took 3.5 s CPU against SuperLU's 5.7 s. Its result is accepted
-    only if the relative residual is below ``rtol`` (PARDISO perturbs tiny pivots);
-    otherwise, or without pypardiso, SciPy ``spsolve`` (SuperLU, COLAMD ordering).
+    only if every column's relative residual is below ``rtol`` (PARDISO perturbs tiny
+    pivots); otherwise, or without pypardiso, SciPy ``spsolve`` (SuperLU, COLAMD ordering).
     """
+    b = np.asarray(b, float)
     ps = _pardiso()
     if ps is not None:
         try:
-            x = ps.solve(sp.csr_matrix(K), np.asarray(b, float))
+            x = ps.solve(sp.csr_matrix(K), b)
         except Exception:        # noqa: BLE001 -- any PARDISO failure falls back to SuperLU
             x = None
         finally:
             ps.free_memory(everything=True)
-        if x is not None and np.all(np.isfinite(x)) and \
-                np.linalg.norm(K @ x - b) <= rtol * max(np.linalg.norm(b), 1e-300):
-            return x, "PARDISO (MKL, pypardiso)"
+        if x is not None and np.all(np.isfinite(x)):
+            x = x.reshape(b.shape)
+            res = np.linalg.norm((K @ x - b).reshape(len(b), -1), axis=0)
+            if np.all(res <= rtol * np.maximum(np.linalg.norm(b.reshape(len(b), -1), axis=0), 1e-300)):
+                return x, "PARDISO (MKL, pypardiso)"
     x = spsolve(sp.csc_matrix(K), b)
+    x = np.asarray(x.toarray() if sp.issparse(x) else x).reshape(b.shape)
     require(bool(np.all(np.isfinite(x))), "Stokes system is singular: report this geometry as a bug")
     return x, "spsolve (SuperLU, COLAMD)"
 
@@ -415,7 +420,7 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
     require(snap.shape == "box", f"snapshot shape {snap.shape!r} is not supported by the Stokes solver: give a window inside the cylinder")
     lo, hi = _window(snap, window)
     pm = build_pore_mesh(snap.centers, snap.hydraulic_radii, lo, hi, axis=axis, resolution=resolution,
-                         g_min=G_MIN if g_min is None else g_min)
+                         g_min=G_MIN if g_min is None else g_min, side_bc=side_bc)
     if not pm.percolates:
         return StokesResult(0.0, 0.0, 0.0, 0, 0, False, pm.message, axis, dict(pm.stats),
                             time.perf_counter() - t0, "none")
@@ -479,7 +484,7 @@ def _periodic_map(X, lo, hi, axes, tol):
 
 
 def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float = 1e-3,
-                              return_info: bool = False):
+                              return_info: bool = False, curved: bool = True):
     """Full 2-D permeability tensor [m^2] of a periodic cell driven by a body force.
 
     ``snap_or_cell``: a :class:`Snapshot` (its box is the cell) or a tuple
@@ -488,12 +493,16 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
     periodic with gmsh ``setPeriodic`` and DOFs on opposite faces are identified. For a
     DEM snapshot (not periodic) this imposes periodicity by wrapping the pack.
     ``k_ij = mu <u_i> / f_j`` with ``<u>`` the superficial (cell-averaged) velocity for a
-    unit body force ``f = e_j``. One pressure DOF is pinned per connected pore region.
+    unit body force ``f = e_j``; both loads share one factorisation (:func:`direct_solve`,
+    PARDISO where installed). Grains are snapped once through their periodic images
+    (:func:`porescale.poremesh.prepare_grains`), so every image changes with its grain;
+    the mesh size sees all images. Walls are curved (``curved``, as in the flow-through
+    solve); pore regions that do not wrap around the cell (closed pockets) are removed
+    from the system (``u = 0``), one pressure DOF is pinned per open region.
     ``k`` does not depend on ``mu`` (kept for a uniform signature). A cell with no pore
     space, or only closed pockets, gives a zero tensor.
     """
-    from scipy.sparse.csgraph import connected_components
-    from skfem import Basis, LinearForm, asm
+    from skfem import LinearForm, asm
 
     t0 = time.perf_counter()
     if isinstance(snap_or_cell, Snapshot):
@@ -503,8 +512,7 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
         c, r, lo, hi = snap_or_cell
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
-    ci, ri = periodic_images(c, r, lo, hi)
-    pm = build_pore_mesh(ci, ri, lo, hi, axis=0, resolution=resolution, periodic=True)
+    pm = build_pore_mesh(c, r, lo, hi, axis=0, resolution=resolution, periodic=True)
     if not pm.percolates:                       # no pore space at all
         kt = np.zeros((2, 2))
         info = dict(n_unknowns=0, n_elements=0, n_regions=0, wall_time=time.perf_counter() - t0,
@@ -512,9 +520,7 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
         return (kt, info) if return_info else kt
     s = float((hi - lo).max())
     L_hat = (hi - lo) / s
-    # straight-sided here: only then does a P1 pressure balance a uniform body force
-    # exactly (u = 0 in a closed pocket); curved walls leave a spurious ~1e-10 k
-    mesh = pm.scaled(lo, s).to_skfem(curved=False)
+    mesh = pm.scaled(lo, s).to_skfem(curved=curved)
     bu, bp, A, B, Mp = _assemble(mesh, 2)
     tol = 1e-9
     # DOF identification, per velocity component via the scalar P2 layout
@@ -535,38 +541,110 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
     Ar = (Pu.T @ A @ Pu).tocsr()
     Br = (Pp.T @ B @ Pu).tocsr()
     nb = mesh.boundaries
-    D = np.unique(u_red[_velocity_dofs(bu, nb["grains"], (0, 1))]) if "grains" in nb else np.zeros(0, int)
-    # one pressure pin per connected region (vertex graph after identification)
-    tv = p_red[mesh.t]
-    rows = np.concatenate([tv[0], tv[1], tv[2]])
-    cols = np.concatenate([tv[1], tv[2], tv[0]])
-    G = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(pu), len(pu)))
-    ncomp, lab = connected_components(G, directed=False)
+    D = [u_red[_velocity_dofs(bu, nb["grains"], (0, 1))]] if "grains" in nb else []
+    # pore regions after identification; those that do not wrap around the cell (closed
+    # pockets) carry no flow: u = 0 and no pressure unknowns there, one pin per open region
+    lab, open_ = _periodic_regions(mesh, p_red, L_hat, tol)
+    ncomp = len(open_)
+    closed_p = np.flatnonzero(~open_[lab])
+    if len(closed_p):
+        cells_closed = np.flatnonzero(~open_[lab[p_red[mesh.t[0]]]])
+        D.append(u_red[np.unique(bu.element_dofs[:, cells_closed])])
+    D = np.unique(np.concatenate(D)) if D else np.zeros(0, int)
     _, pins = np.unique(lab, return_index=True)
-    keep_p = np.setdiff1d(np.arange(len(pu)), pins)
+    keep_p = np.setdiff1d(np.arange(len(pu)), np.concatenate([pins, closed_p]))
     Brk = Br[keep_p]
     free = np.setdiff1d(np.arange(len(uu)), D)
-    K = sp.bmat([[Ar[free][:, free], -Brk[:, free].T], [-Brk[:, free], None]], format="csc")
-    from scipy.sparse.linalg import splu
-    lu = splu(K)
     area = float(np.prod(L_hat))
     kt = np.zeros((2, 2))
-    for j in range(2):
-        @LinearForm
-        def body(v, w, j=j):
-            return v[j]
-        fr = Pu.T @ asm(body, bu)
-        x = lu.solve(np.concatenate([fr[free], np.zeros(len(keep_p))]))
-        ur = np.zeros(len(uu))
-        ur[free] = x[: len(free)]
-        u = Pu @ ur
-        for i in range(2):
+    solver = "none"
+    n_unknowns = 0
+    if len(free):
+        K = sp.bmat([[Ar[free][:, free], -Brk[:, free].T], [-Brk[:, free], None]], format="csr")
+        n_unknowns = K.shape[0]
+        F = np.zeros((K.shape[0], 2))
+        for j in range(2):
             @LinearForm
-            def ones_i(v, w, i=i):
-                return v[i]
-            kt[i, j] = float(asm(ones_i, bu) @ u) / area
+            def body(v, w, j=j):
+                return v[j]
+            F[: len(free), j] = (Pu.T @ asm(body, bu))[free]
+        with blas_threads(1):
+            x, solver = direct_solve(K, F)
+        for j in range(2):
+            ur = np.zeros(len(uu))
+            ur[free] = x[: len(free), j]
+            u = Pu @ ur
+            for i in range(2):
+                @LinearForm
+                def ones_i(v, w, i=i):
+                    return v[i]
+                kt[i, j] = float(asm(ones_i, bu) @ u) / area
     kt *= s * s                                       # k_hat (mu = f = 1) -> m^2
     if return_info:
-        return kt, dict(n_unknowns=int(K.shape[0]), n_elements=int(mesh.t.shape[1]), n_regions=int(ncomp),
-                        wall_time=time.perf_counter() - t0, mesh_stats=pm.stats)
+        return kt, dict(n_unknowns=int(n_unknowns), n_elements=int(mesh.t.shape[1]), n_regions=int(ncomp),
+                        n_regions_open=int(np.count_nonzero(open_)), solver=solver,
+                        wall_time=time.perf_counter() - t0, mesh_stats=pm.stats, message=pm.message)
     return kt
+
+
+def _periodic_regions(mesh, p_red, L_hat, tol):
+    """Pore regions of a periodic mesh and whether each one is open (wraps around the cell).
+
+    ``lab``: region of every identified vertex (``p_red`` numbering). A region is open when
+    following its pieces across the identified faces returns to a piece at another lattice
+    offset (a path of non-zero winding: fluid can cross the cell); a closed pocket cannot
+    carry a mean flow. Returns ``(lab (n_identified,), open (n_regions,) bool)``.
+    """
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+    nv = len(p_red)                  # P1 DOFs = the mesh vertices
+    t = mesh.t
+    rows = np.concatenate([t[0], t[1], t[2]])
+    cols = np.concatenate([t[1], t[2], t[0]])
+    G = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(nv, nv))
+    npiece, piece = connected_components(G, directed=False)
+    # links piece(hi vertex) -> piece(its lo partner), partner one cell over along +a
+    links = []
+    x = mesh.doflocs[:, :nv]
+    for a in range(2):
+        # the partner across this face only (mp_ maps a corner to (0, 0) in one go)
+        hi_v = np.flatnonzero(np.abs(x[a] - L_hat[a]) < tol)
+        lo_all = np.flatnonzero(np.abs(x[a]) < tol)
+        if len(hi_v) == 0 or len(lo_all) == 0:
+            continue
+        y = x[:, hi_v].copy()
+        y[a] -= L_hat[a]
+        _, jj = cKDTree(x[:, lo_all].T).query(y.T)
+        lo_v = lo_all[jj]
+        e = np.zeros((len(hi_v), 2), int)
+        e[:, a] = 1
+        links.append(np.column_stack([piece[hi_v], piece[lo_v], e]))
+    links = np.unique(np.vstack(links), axis=0) if links else np.zeros((0, 4), int)
+    off = np.full((npiece, 2), np.iinfo(np.int64).min)
+    region = np.full(npiece, -1)
+    open_r = []
+    adj = [[] for _ in range(npiece)]
+    for pa, pb, ex, ey in links:
+        adj[pa].append((pb, ex, ey))
+        adj[pb].append((pa, -ex, -ey))
+    for s0 in range(npiece):
+        if region[s0] >= 0:
+            continue
+        rid = len(open_r)
+        open_r.append(False)
+        region[s0] = rid
+        off[s0] = 0
+        stack = [s0]
+        while stack:
+            pa = stack.pop()
+            for pb, ex, ey in adj[pa]:
+                o = off[pa] + (ex, ey)
+                if region[pb] < 0:
+                    region[pb] = rid
+                    off[pb] = o
+                    stack.append(pb)
+                elif np.any(off[pb] != o):
+                    open_r[rid] = True
+    lab = np.zeros(int(p_red.max()) + 1, int)
+    lab[p_red[:nv]] = region[piece]
+    return lab, np.array(open_r, bool)

@@ -12,28 +12,54 @@ def _pair_gaps(c, r):
     return (d - r[i] - r[j]) / np.minimum(r[i], r[j])
 
 
-def test_snapping_clears_the_near_tangent_band():
-    # exact tangent, tiny gap, tiny overlap, and a clear overlap left alone
-    c = np.array([[0, 0], [2, 0], [0, 3], [2.005, 3], [0, 6], [1.995, 6], [0, 9], [1.8, 9.0]], float) + 5
-    r = np.ones(8)
-    c2, r2, n = prepare_grains(c, r, [0, 0], [20, 20])
-    g = _pair_gaps(c2, r2)
-    assert np.all(np.abs(g) >= G_MIN * 0.999)
-    assert n >= 3
-    assert r2[7] == 1.0 and r2[6] == 1.0             # the 10 % overlap was not touched
-    # signs kept: touching/overlapping pairs stay closed, the open gap stays open
-    assert _pair_gaps(c2[[0, 1]], r2[[0, 1]])[0] > 0          # exact tangency (gap 0) opens
-    assert _pair_gaps(c2[[2, 3]], r2[[2, 3]])[0] > 0
-    assert _pair_gaps(c2[[4, 5]], r2[[4, 5]])[0] < 0
+def test_snapping_decides_each_near_pair_once():
+    """Pairs (unit radii) at gap 0 (exact tangency), +0.005, +0.015, -0.005 and -0.2 (a
+    real contact): the narrow half of the band and shallow overlaps are bridged by a
+    filler grain (radii kept), the wide half is opened to +1.05 g_min, the contact is
+    left alone; the report counts exactly that."""
+    c = np.array([[0, 0], [2, 0], [0, 3], [2.005, 3], [0, 6], [2.015, 6], [0, 9], [1.995, 9],
+                  [0, 12], [1.8, 12]], float) + 5
+    r = np.ones(10)
+    c2, r2, info = prepare_grains(c, r, [0, 0], [30, 30])
+    assert info["n_fillers"] == 3 and info["n_pairs_closed"] == 3 and info["n_pairs_opened"] == 1
+    assert info["n_near_left"] == 0 and info["n_grains_changed"] == 2
+    assert np.all(r2[[0, 1, 2, 3, 6, 7, 8, 9]] == 1.0)          # bridged pairs and the contact keep their radii
+    gap45 = np.linalg.norm(c2[4] - c2[5]) - r2[4] - r2[5]
+    assert abs(gap45 - 1.05 * G_MIN * 1.0) < 1e-9          # opened (band of the input radius), split evenly
+    assert abs(r2[4] - r2[5]) < 1e-12
+    # each filler sits on its contact and overlaps both grains at a large angle
+    for f, (i, j) in zip(range(10, 13), [(0, 1), (2, 3), (6, 7)]):
+        for k in (i, j):
+            d = np.linalg.norm(c2[f] - c2[k])
+            assert d - r2[f] < r2[k] - 0.1 and d + r2[f] > r2[k] + 0.1    # crosses the circle, far from tangency
+    assert 0 < abs(info["porosity_change"]) < 1e-3          # exact box porosity, before vs after
+
+
+def test_snapping_terminates_on_dense_packs():
+    """The old pass-by-pass rule flipped the same grains until its pass limit (issue 12:
+    13 pairs of a 100-sphere pack never left the band). The joint solve ends with no
+    near pair left, changes every radius by < 1.2 g_min and is done in a few seconds."""
+    for dim, n in ((2, 1000), (3, 400)):
+        snap = random_pack(n, dim=dim, phi=0.45, seed=0, near_tangent=0.2, hydraulic_factor=1.0)
+        c, r, info = prepare_grains(snap.centers, snap.hydraulic_radii, snap.lo, snap.hi, porosity=False)
+        assert info["n_near_left"] == 0 and info["n_pairs_closed"] + info["n_pairs_opened"] > 20
+        assert info["max_rel_dr"] < 1.2 * G_MIN
+        assert info["n_grains_changed"] + info["n_fillers"] > 0
 
 
 def test_grains_outside_box_dropped_and_face_tangency_snapped():
-    c = np.array([[5, 5], [30, 5], [5, 1.0005], [5, -0.5]], float)
-    r = np.array([1, 1, 1, 1.0])
-    c2, r2, _ = prepare_grains(c, r, [0, 0], [10, 10])
-    assert len(r2) == 3                                 # the grain at x = 30 is gone
-    face_gap = c2[:, 1] - r2                             # distance to y = 0 face
-    assert np.all(np.abs(face_gap) >= G_MIN * r2 * 0.999)
+    c = np.array([[5, 5], [30, 5], [5, 1.0075], [5, -0.5], [8, 1.002]], float)
+    r = np.array([1, 1, 1, 1.0, 1])
+    c2, r2, info = prepare_grains(c, r, [0, 0], [10, 10])
+    assert info["n_fillers"] == 1 and info["n_faces_snapped"] == 2
+    assert len(r2) == 4 + 1                                  # the grain at x = 30 is gone, one filler
+    # at a symmetry plane the flow sees the gap to the mirror image: 2 x (distance - r)
+    mirror_gap = 2 * (c2[:, 1] - r2)
+    assert abs(mirror_gap[1] - 1.05 * G_MIN) < 1e-9          # 0.015 of the 0.02 band: opened
+    assert r2[3] == 1.0 and abs(c2[4, 1]) < 1e-12            # 0.004: bridged by a filler on the face
+    # a no-slip wall is judged on the grain-wall gap itself
+    c3, r3, _ = prepare_grains(np.array([[5, 1.015]]), np.ones(1), [0, 0], [10, 10], face_factor=1.0)
+    assert abs((c3[0, 1] - r3[0]) - 1.05 * G_MIN) < 1e-9
 
 
 @pytest.mark.parametrize("seed", range(4))

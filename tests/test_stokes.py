@@ -152,3 +152,34 @@ def test_periodic_cell_without_open_pores_gives_zero(rfac):
     L = 1e-4
     kt = stokes_tensor_periodic_2d((np.array([[L / 2, L / 2]]), np.array([rfac * L]), [0, 0], [L, L]), resolution=3)
     assert np.all(np.abs(kt) < 1e-12 * L * L)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_snapping_moves_k_by_less_than_one_percent(seed):
+    """Dense 2-D pack (30 grains, hydraulic factor 1, 30 % of them within 1 % of touching):
+    k with the default band g_min = 0.02 against a band ten times narrower (which changes
+    almost nothing). Measured on seeds 1, 2, 3: -0.44 %, +0.16 %, -0.01 % (the old
+    pass-by-pass rule: up to -2.4 %)."""
+    snap = random_pack(30, phi=0.55, seed=seed, near_tangent=0.3, max_overlap=0.1, hydraulic_factor=1.0)
+    r = stokes_permeability(snap, 0, resolution=3, keep_fields=False)
+    r_fine = stokes_permeability(snap, 0, resolution=3, g_min=0.002, keep_fields=False)
+    st = r.mesh_stats
+    assert st["n_grains_changed"] + st["n_fillers"] > 3 and st["n_near_left"] == 0
+    assert "near-contact snapping" in r.message and "porosity" in r.message
+    assert abs(r.k / r_fine.k - 1) < 0.01
+
+
+def test_symmetry_wall_gap_is_the_mirror_gap():
+    """Issue 12: one cell of a square array at c = 0.76 has a grain-wall distance of
+    0.0166 a, inside the old band, so the grain was shrunk and k came out +72 %. The gap
+    the flow sees is to the mirror image (0.033 a): nothing is snapped, and the
+    flow-through k equals the periodic-cell k. At c = 0.77 (mirror gap 0.0199 a) the
+    geometry is changed and the message says so."""
+    a = 1e-4
+    r = stokes_permeability(square_cell(a, 0.76), 0, resolution=6)
+    assert r.mesh_stats["n_grains_changed"] == 0 and "snapping" not in r.message
+    kt = stokes_tensor_periodic_2d(square_cell(a, 0.76), resolution=6)
+    assert abs(r.k / kt[0, 0] - 1) < 0.005
+    r77 = stokes_permeability(square_cell(a, 0.77), 0, resolution=6)
+    assert r77.mesh_stats["n_grains_changed"] == 1 and "changed 1 grain radii" in r77.message
+    assert r77.k < r.k
