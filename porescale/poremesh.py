@@ -398,7 +398,7 @@ def snap_message(info) -> str:
     if not (info.get("n_grains_changed") or info.get("n_fillers")):
         return ""
     s = (f"near-contact snapping (g_min {info['g_min']:g}) changed {info['n_grains_changed']} grain radii "
-         f"(max |dr|/r {info['max_rel_dr']:.2g}) and bridged {info.get('n_fillers', 0)} shallow contacts "
+         f"(max |dr|/r {info['max_rel_dr']:.2g}) and bridged {info.get('n_fillers', 0)} near contacts "
          f"with filler grains (porosity {info.get('porosity_change', 0.0):+.2g})")
     if info.get("n_near_left"):
         s += f", {info['n_near_left']} near pairs left in the band"
@@ -608,6 +608,9 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     require(not periodic or dim == 2, "periodic meshes are 2-D only: use a flow-through solve in 3-D")
     if periodic:
         c, r, snap = prepare_grains(centers, radii, lo, hi, g_min, periodic=True)
+        shift = periodic_shift(c, r, lo, hi, g_min)
+        c = lo + np.mod(c - lo - shift, hi - lo)
+        snap["periodic_shift"] = shift
         c_size, r_size = tile_images(c, r, lo, hi)      # what the size function sees
         c, r = periodic_images(c, r, lo, hi)             # what is meshed
     else:
@@ -688,8 +691,10 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         stats.update(n_regions=len(ents), n_regions_kept=len(keep), n_regions_isolated=n_isolated,
                      n_slivers=n_sliver, t_geometry=time.perf_counter() - t0)
         if not keep:
-            msg = (f"pore space does not percolate along axis {axis}: no pore region touches both "
-                   f"the inlet and the outlet face ({len(ents)} regions)" + (f"; {snap_msg}" if snap_msg else ""))
+            msg = ((f"no pore region of the periodic cell reaches a face ({len(ents)} closed regions)" if periodic
+                    else f"pore space does not percolate along axis {axis}: no pore region touches both "
+                         f"the inlet and the outlet face ({len(ents)} regions)")
+                   + (f"; {snap_msg}" if snap_msg else ""))
             return PoreMesh(np.zeros((dim, 0)), np.zeros((dim + 1, 0), int), {}, lo, hi, axis,
                             False, msg, stats)
         if drop:
@@ -899,6 +904,37 @@ def periodic_images(centers, radii, lo, hi):
             cs.append(cc[ok])
             rs.append(radii[ok])
     return np.vstack(cs), np.concatenate(rs)
+
+
+def periodic_shift(centers, radii, lo, hi, g_min=G_MIN, n_try=97):
+    """Translation of a periodic cell's grains that keeps every grain (and its images)
+    clear of tangency with the cell faces: ``|distance to a face line - r| >= 2 g_min r``.
+
+    The faces of a periodic cell are not walls, only where the mesh is cut, so moving the
+    cell changes nothing physical (the tensor is the same) but a grain almost tangent to a
+    face line would leave slivers and unmatched face curves. Returns the shift (dim,)
+    (zeros when none is needed; the least-bad of ``n_try`` trial shifts otherwise)."""
+    centers = np.asarray(centers, float)
+    radii = np.asarray(radii, float)
+    span = np.asarray(hi, float) - np.asarray(lo, float)
+    shift = np.zeros(len(span))
+    if len(radii) == 0:
+        return shift
+    for a in range(len(span)):
+        best, best_t = -np.inf, 0.0
+        for t in np.concatenate([[0.0], (np.arange(1, n_try) / n_try) * span[a]]):
+            u = np.mod(centers[:, a] - lo[a] - t, span[a])
+            k = np.arange(-2, 3)[:, None] * span[a]
+            # signed distances from the centre to every face line x = lo + k L
+            d = np.abs(np.concatenate([u[None] + k, u[None] - span[a] + k]))
+            clear = float(np.min(np.abs(d - radii[None]) / radii[None]))
+            if clear >= 2 * g_min:
+                best_t = t
+                break
+            if clear > best:
+                best, best_t = clear, t
+        shift[a] = best_t
+    return shift
 
 
 def tile_images(centers, radii, lo, hi):

@@ -516,7 +516,7 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
     if not pm.percolates:                       # no pore space at all
         kt = np.zeros((2, 2))
         info = dict(n_unknowns=0, n_elements=0, n_regions=0, wall_time=time.perf_counter() - t0,
-                    mesh_stats=pm.stats, message="no pore space in the periodic cell")
+                    n_regions_open=0, solver="none", mesh_stats=pm.stats, message=pm.message)
         return (kt, info) if return_info else kt
     s = float((hi - lo).max())
     L_hat = (hi - lo) / s

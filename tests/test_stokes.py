@@ -9,11 +9,18 @@ from porescale.snapshot import Snapshot
 from porescale.stokes import converged_permeability, stokes_permeability, stokes_tensor_periodic_2d
 
 
-def k_sangani_acrivos(a, c):
-    """Square array of cylinders, transverse flow: Sangani & Acrivos (1982, Int. J.
-    Multiphase Flow 8, 193) low-c series as written by Drummond & Tahir (1984, Int. J.
-    Multiphase Flow 10, 515): k/a^2 = (-ln c - 1.476 + 2c - 1.774c^2 + 4.076c^3) / (8c)."""
-    return a * a / (8 * c) * (-np.log(c) - 1.476 + 2 * c - 1.774 * c ** 2 + 4.076 * c ** 3)
+#: Sangani & Acrivos (1982, Int. J. Multiphase Flow 8, 343), Table 1: square array of
+#: cylinders, transverse flow, dimensionless drag per unit length F / (mu U) against the
+#: solid fraction c, U the superficial velocity (as tabulated in Basilisk's
+#: src/test/cylinders.c). Darcy: k = mu U L^2 / F, i.e. k / a^2 = (pi / c) / (F / mu U).
+SANGANI_ACRIVOS_SQUARE = {0.05: 15.56, 0.1: 24.83, 0.2: 51.53, 0.3: 102.90, 0.4: 217.89,
+                          0.5: 532.55, 0.6: 1.763e3, 0.7: 1.352e4, 0.75: 1.263e5}
+
+
+def k_square_array(a, c):
+    """Permeability [m^2] of the square array of cylinders of radius a at solid fraction c
+    (Sangani & Acrivos 1982, Table 1)."""
+    return a * a * (np.pi / c) / SANGANI_ACRIVOS_SQUARE[c]
 
 
 def square_cell(a, c):
@@ -42,25 +49,71 @@ def test_free_slip_slot_is_plug_flow_limit():
     assert k_free > 3 * k_noslip
 
 
-@pytest.mark.parametrize("c, tol", [(0.1, 0.005), (0.2, 0.02)])
-def test_square_array_vs_sangani_acrivos(c, tol):
+# Measured at the default resolution 6 (k / table - 1; flow-through one cell, periodic cell
+# with the grain centred / on the corner):
+#   c = 0.05 +0.012 / +0.012 / +0.012 %   0.1 -0.010 / -0.010 / -0.010 %   0.2 -0.000 / +0.000 / +0.000 %
+#   0.3 +0.002 / +0.003 / +0.005 %        0.4 -0.022 / -0.033 / -0.024 %   0.5 -0.014 / -0.040 / -0.028 %
+#   0.6 -0.043 / -0.060 / -0.074 %        0.7 +0.002 / -0.008 / -0.024 %   0.75 -0.967 / -0.965 / -0.976 %
+# At c = 0.75 (gap 0.047 a) the three agree with each other and are mesh-converged (periodic
+# corner cell at resolution 6 / 12 / 24 / 48: -0.976 / -0.966 / -0.966 / -0.966 %), so the
+# 1 % is the table's (its multipole series converges slowly near contact), not the mesh.
+TABLE_TOL = {0.75: 0.012}
+
+
+@pytest.mark.parametrize("c", [0.1, 0.3, 0.5, 0.6, 0.7, 0.75])
+def test_square_array_flow_through_vs_sangani_acrivos(c):
     """One cell of a square array (free-slip sides = symmetry planes, normal inflow =
-    exact periodic condition for this symmetric cell). Tolerance: the series is
-    truncated at O(c^4); our converged value is 0.003 % off at c = 0.1, 1.4 % at 0.2."""
+    exact periodic condition for this symmetric cell) at the default resolution."""
     a = 1e-4
-    r = stokes_permeability(square_cell(a, c), 0, resolution=8)
-    assert abs(r.k / k_sangani_acrivos(a, c) - 1) < tol
+    r = stokes_permeability(square_cell(a, c), 0, keep_fields=False)
+    assert abs(r.k / k_square_array(a, c) - 1) < TABLE_TOL.get(c, 0.005)
     assert r.flux_mismatch < 1e-8
+    assert r.mesh_stats["n_grains_changed"] == 0 and r.mesh_stats["n_fillers"] == 0
 
 
-def test_periodic_tensor_square_array():
-    """Truly periodic cell (gmsh setPeriodic + DOF identification) with a body force."""
-    a, c = 1e-4, 0.1
-    kt = stokes_tensor_periodic_2d(square_cell(a, c), resolution=8)
-    kref = k_sangani_acrivos(a, c)
-    assert abs(kt[0, 0] / kref - 1) < 0.005
-    assert abs(kt[1, 1] / kref - 1) < 0.005
-    assert abs(kt[0, 1]) < 1e-4 * kref
+@pytest.mark.parametrize("c", [0.2, 0.5, 0.7, 0.75])
+@pytest.mark.parametrize("where", ["centre", "corner"])
+def test_periodic_tensor_vs_sangani_acrivos(c, where):
+    """Truly periodic cell (gmsh setPeriodic + DOF identification, body force) at the
+    default resolution, grain in the centre or on the corner: the table to 0.5 %,
+    isotropic (k_xx = k_yy) to 0.1 %, k_xy ~ 0."""
+    a = 1e-4
+    L = np.sqrt(np.pi * a * a / c)
+    x = [L / 2, L / 2] if where == "centre" else [0.0, 0.0]
+    kt, info = stokes_tensor_periodic_2d((np.array([x]), np.array([a]), [0, 0], [L, L]), return_info=True)
+    kref = k_square_array(a, c)
+    assert abs(kt[0, 0] / kref - 1) < TABLE_TOL.get(c, 0.005)
+    assert abs(kt[1, 1] / kt[0, 0] - 1) < 1e-3
+    assert abs(kt[0, 1]) < 1e-4 * kref and abs(kt[0, 1] - kt[1, 0]) < 1e-6 * kref
+    assert info["solver"] in ("PARDISO (MKL, pypardiso)", "spsolve (SuperLU, COLAMD)")   # direct_solve, as flow-through
+
+
+@pytest.mark.parametrize("c, resolution", [(0.77, 16), (0.78, 6), (np.pi / 4, 6)])
+def test_periodic_tensor_near_touching_does_not_crash(c, resolution):
+    """Issue 12: c = 0.77 with the grain on the corner crashed ('periodic mesh faces do not
+    match': snapping changed 3 of the 4 corner images). Snapping through the periodic
+    images changes every image alike, up to touching (c = pi / 4); the message says so."""
+    a = 1e-4
+    L = np.sqrt(np.pi * a * a / c)
+    for x in ([0.0, 0.0], [L / 2, L / 2], [0.1 * L, 0.37 * L]):
+        kt, info = stokes_tensor_periodic_2d((np.array([x]), np.array([a]), [0, 0], [L, L]),
+                                             resolution=resolution, return_info=True)
+        assert np.all(np.isfinite(kt)) and kt[0, 0] >= 0
+        assert abs(kt[1, 1] - kt[0, 0]) <= 1e-3 * kt[0, 0] + 1e-14 * a * a
+        assert "near-contact snapping" in info["message"]
+
+
+def test_periodic_tensor_isotropic_wherever_the_grain_sits():
+    """Square cell, c = 0.6: the same tensor (to 0.1 %) whether the grain sits in the centre,
+    on the corner, on an edge or anywhere (the size function sees every periodic image)."""
+    a, c = 1e-4, 0.6
+    L = np.sqrt(np.pi * a * a / c)
+    ks = []
+    for x in ([L / 2, L / 2], [0, 0], [0.5 * L, 0.02 * L], [0.13 * L, 0.71 * L]):
+        kt = stokes_tensor_periodic_2d((np.array([x]), np.array([a]), [0, 0], [L, L]))
+        assert abs(kt[1, 1] / kt[0, 0] - 1) < 1e-3
+        ks.append(kt[0, 0])
+    assert np.ptp(ks) < 1e-3 * np.mean(ks)
 
 
 def test_periodic_tensor_oblique_cell_is_symmetric():
@@ -72,15 +125,6 @@ def test_periodic_tensor_oblique_cell_is_symmetric():
     assert abs(kt[0, 1]) > 0.02 * kt[0, 0]
     assert abs(kt[0, 1] - kt[1, 0]) < 1e-3 * abs(kt[0, 1])
     assert np.all(np.linalg.eigvalsh(0.5 * (kt + kt.T)) > 0)
-
-
-def test_periodic_tensor_grain_crossing_faces():
-    """A grain crossing the cell corner is imaged: same k as the centred cell."""
-    a, c = 1e-4, 0.1
-    L = np.sqrt(np.pi * a * a / c)
-    k_centre = stokes_tensor_periodic_2d(square_cell(a, c), resolution=6)
-    k_corner = stokes_tensor_periodic_2d((np.array([[0.1 * L, 0.2 * L]]), np.array([a]), [0, 0], [L, L]), resolution=6)
-    assert np.allclose(k_corner, k_centre, rtol=0.01, atol=1e-3 * k_centre[0, 0])
 
 
 def test_random_pack_flux_conservation_and_directions():
