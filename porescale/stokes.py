@@ -430,36 +430,132 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
     return res
 
 
-def converged_permeability(snap: Snapshot, axis: int, start_resolution: float = 4.0, rtol: float = 0.01,
-                           max_levels: int = 5, factor: float = 1.4, **kw) -> dict:
-    """Refine (``resolution *= factor``) until k changes by < ``rtol`` between levels.
+#: unknowns per grain per resolution^dim (measured: 2-D 1,000-disk pack at resolution 2,
+#: 0.206 M unknowns; 3-D 100-sphere pack at resolution 2, 0.65 M unknowns)
+UNKNOWNS_PER_GRAIN = {2: 51.0, 3: 812.0}
+#: peak memory per unknown [bytes] (measured: 2-D PARDISO 0.21 M unknowns 0.75 GB, SuperLU
+#: 0.5 M 2.2 GB; 3-D MINRES + AMG 0.65 M 2.7 GB, 1.15 M ~11 GB with meshing) -- upper values
+BYTES_PER_UNKNOWN = {2: 4.5e3, 3: 9.5e3}
+#: nominal convergence order of k in the resolution (used until three levels give the
+#: observed one): 3-D flat facets ~1.8 measured (simple cubic and 100-sphere pack), 2-D
+#: curved walls faster but not monotone at the coarsest levels
+NOMINAL_ORDER = {2: 2.0, 3: 1.8}
 
-    Returns ``dict(k, converged, resolutions, n_unknowns, k_levels, wall_levels, result)``;
-    ``k`` is the finest level's value. Non-percolating packs return k = 0 at once.
-    In 2-D (curved walls, channel-width grading) k is within ~0.5 % already at resolution
-    ~1.3-2, so ``start_resolution=4/3, factor=1.5`` usually converges in two levels.
+
+def _observed_order(h, ratio):
+    """Order p with ``(h1^p - h0^p) / (h2^p - h1^p) = ratio`` for sizes h0 > h1 > h2
+    (bisection on [1, 4]; the ends where the ratio is out of that range)."""
+    def f(p):
+        return (h[1] ** p - h[0] ** p) / (h[2] ** p - h[1] ** p) - ratio
+    lo_, hi_ = 1.0, 4.0
+    if f(lo_) * f(hi_) > 0:
+        return lo_ if abs(f(lo_)) < abs(f(hi_)) else hi_
+    for _ in range(60):
+        mid = 0.5 * (lo_ + hi_)
+        if f(lo_) * f(mid) <= 0:
+            hi_ = mid
+        else:
+            lo_ = mid
+    return 0.5 * (lo_ + hi_)
+
+
+def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | None = None, rtol: float = 0.005,
+                           max_levels: int = 5, factor: float | None = None, memory_gb: float = 8.0, **kw) -> dict:
+    """Refine the mesh (``resolution *= factor``) until the error estimate of k is < ``rtol``.
+
+    After each level ``l >= 1`` k is Richardson-extrapolated,
+    ``k_R = k_l + (k_l - k_{l-1}) / (factor^p - 1)``, with ``p`` the order observed on the
+    last three levels (``ln(d_{l-1} / d_l) / ln(factor)``, kept in [1, 4]) or, with two
+    levels or a non-monotone sequence, ``NOMINAL_ORDER``; the error estimate is the size of
+    the correction ``|k_R - k_l| / k_R``, and with three monotone levels also the change of
+    ``k_R`` between the last two extrapolations, whichever is larger. Where the levels are
+    not monotone no extrapolation is trusted: ``k`` is the finest level and the error the
+    last change. It stops when the estimate is below ``rtol``.
+
+    Memory: a level whose predicted size (``UNKNOWNS_PER_GRAIN`` x grains x resolution^dim,
+    later scaled from the last level) would need more than ``memory_gb``
+    (``BYTES_PER_UNKNOWN``) is not started; the default start (``start_resolution=None``)
+    is the largest that lets three levels fit (3-D: at most 3, factor 1.25; 2-D: 4/3,
+    factor 1.5), so a 100-sphere pack runs at 1.48 / 1.85 / 2.31 within 8 GB.
+
+    Returns ``dict(k, k_error, k_finest, order, extrapolated, converged, resolutions,
+    n_unknowns, k_levels, wall_levels, result, percolates, message)``.
+    Non-percolating packs return k = 0 at once.
     """
-    require(rtol > 0 and max_levels >= 2 and factor > 1,
-            "converged_permeability needs rtol > 0, max_levels >= 2 and factor > 1")
-    res_l, nu_l, k_l, t_l = [], [], [], []
+    dim = snap.dim
+    if factor is None:
+        factor = 1.25 if dim == 3 else 1.5
+    require(rtol > 0 and max_levels >= 2 and factor > 1 and memory_gb > 0,
+            "converged_permeability needs rtol > 0, max_levels >= 2, factor > 1 and memory_gb > 0")
+    n_grains = max(int(np.count_nonzero(np.all((snap.centers >= snap.lo) & (snap.centers <= snap.hi), axis=1))), 1)
+    n_budget = memory_gb * 1e9 / BYTES_PER_UNKNOWN[dim]
+
+    def fits(res):
+        return UNKNOWNS_PER_GRAIN[dim] * n_grains * res ** dim <= n_budget
+
+    if start_resolution is None:
+        r_fit = (n_budget / (UNKNOWNS_PER_GRAIN[dim] * n_grains)) ** (1 / dim) / factor ** 2
+        start_resolution = min(3.0, r_fit) if dim == 3 else min(4.0 / 3.0, r_fit)
+    res_l, nu_l, k_l, t_l, kr_l = [], [], [], [], []
     r = float(start_resolution)
     converged = False
     last = None
-    for _ in range(max_levels):
+    k_best, err, p_used, extrap = None, np.inf, NOMINAL_ORDER[dim], False
+    note = ""
+    for lev in range(max_levels):
+        if lev == 0 and not fits(r):
+            note = (f"; the start resolution {r:.3g} is predicted to need "
+                    f"~{UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim * BYTES_PER_UNKNOWN[dim] / 1e9:.1f} GB "
+                    f"> memory_gb {memory_gb:g}: lower start_resolution")
+        if lev > 0:
+            n_next = nu_l[-1] * factor ** dim
+            if n_next > n_budget:
+                note = (f"; stopped before resolution {r:.3g} (~{n_next / 1e6:.2f} M unknowns, "
+                        f"~{n_next * BYTES_PER_UNKNOWN[dim] / 1e9:.1f} GB > memory_gb {memory_gb:g})")
+                break
         last = stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
         res_l.append(r)
         nu_l.append(last.n_unknowns)
         k_l.append(last.k)
         t_l.append(last.wall_time)
         if not last.percolates:
-            converged = True
+            converged, k_best, err = True, 0.0, 0.0
             break
-        if len(k_l) >= 2 and abs(k_l[-1] - k_l[-2]) <= rtol * abs(k_l[-1]):
-            converged = True
-            break
+        if len(k_l) >= 2:
+            # mesh size from the unknowns (h ~ n^(-1/dim)): the size function does not
+            # refine every region by ``factor`` (necks are already resolved)
+            h = np.asarray(nu_l, float) ** (-1.0 / dim)
+            d1 = k_l[-1] - k_l[-2]
+            p_used, monotone = NOMINAL_ORDER[dim], len(k_l) >= 3
+            if len(k_l) >= 3:
+                d0 = k_l[-2] - k_l[-3]
+                monotone = d0 * d1 > 0 and abs(d1) < abs(d0) and h[-1] < h[-2] < h[-3]
+                if monotone:
+                    p_used = _observed_order(h[-3:], d0 / d1)
+            q = h[-2] / h[-1] if len(h) >= 2 and h[-1] < h[-2] else factor
+            if monotone:
+                kr = k_l[-1] + d1 / (q ** p_used - 1)
+                err = abs(kr - k_l[-1]) / abs(kr)
+                if len(kr_l) and kr_l[-1] is not None:
+                    err = max(err, abs(kr - kr_l[-1]) / abs(kr))
+                kr_l.append(kr)
+                k_best, extrap = kr, True
+            else:
+                # two levels, or not in the asymptotic range: no extrapolation trusted
+                kr_l.append(None)
+                k_best, extrap = k_l[-1], False
+                err = abs(d1) / abs(k_l[-1]) * max(1.0, 1.0 / (q ** NOMINAL_ORDER[dim] - 1))
+            if err <= rtol:
+                converged = True
+                break
         r *= factor
-    return dict(k=k_l[-1], converged=converged, resolutions=res_l, n_unknowns=nu_l, k_levels=k_l,
-                wall_levels=t_l, result=last, percolates=last.percolates, message=last.message)
+    if k_best is None:                       # one level only (memory): no error estimate
+        k_best = k_l[-1] if k_l else 0.0
+    msg = (last.message if last is not None else "no level run") + note
+    return dict(k=float(k_best), k_error=float(err), k_finest=float(k_l[-1]) if k_l else 0.0, order=float(p_used),
+                extrapolated=bool(extrap), converged=converged, resolutions=res_l, n_unknowns=nu_l, k_levels=k_l,
+                wall_levels=t_l, result=last, percolates=bool(last.percolates) if last is not None else False,
+                message=msg)
 
 
 # ----------------------------------------------------------------------------- periodic 2-D

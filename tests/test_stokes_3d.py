@@ -1,35 +1,55 @@
-"""3-D Stokes permeability: simple cubic array vs Hasimoto / Sangani & Acrivos / Zick & Homsy."""
+"""3-D Stokes permeability: simple cubic array vs Zick & Homsy (1982), Richardson convergence."""
 
 import numpy as np
 
 from porescale.poremesh import random_pack
 from porescale.snapshot import Snapshot
-from porescale.stokes import stokes_permeability
+from porescale.stokes import converged_permeability, stokes_permeability
+
+
+#: Zick & Homsy (1982, J. Fluid Mech. 115, 13), Table 2: simple cubic array of spheres,
+#: drag coefficient K = F / (6 pi mu a U) against the solid fraction c, U the superficial
+#: velocity (as tabulated in Basilisk's src/test/spheres.c). Darcy: k = 2 a^2 / (9 c K).
+ZICK_HOMSY_SC = {0.027: 2.008, 0.064: 2.810, 0.125: 4.292, 0.216: 7.442, 0.343: 15.4, 0.45: 28.1, 0.5236: 42.1}
 
 
 def k_simple_cubic(a, c):
-    """Simple cubic array of spheres of radius a at solid fraction c: drag
-    K = F/(6 pi mu a U) from Hasimoto (1959) / Sangani & Acrivos (1982) series,
-    1/K = 1 - 1.7601 c^(1/3) + c - 1.5593 c^2 + 3.9799 c^(8/3) - 3.0734 c^(10/3)
-    (K = 4.29 at c = 0.125, as Zick & Homsy 1982, Table 2: 4.292), and Darcy
-    k = 2 a^2 / (9 c K) with U the superficial velocity."""
-    K = 1 / (1 - 1.7601 * c ** (1 / 3) + c - 1.5593 * c ** 2 + 3.9799 * c ** (8 / 3) - 3.0734 * c ** (10 / 3))
-    return 2 * a * a / (9 * c * K)
+    """Permeability [m^2] of the simple cubic array of spheres of radius a at solid
+    fraction c (Zick & Homsy 1982, Table 2)."""
+    return 2 * a * a / (9 * c * ZICK_HOMSY_SC[c])
+
+
+def sc_cell(a, c):
+    L = (4 / 3 * np.pi * a ** 3 / c) ** (1 / 3)
+    return Snapshot(np.array([[L / 2] * 3]), np.array([a]), [0] * 3, [L] * 3)
 
 
 def test_simple_cubic_array_one_sphere():
     """One cell: free-slip sides are symmetry planes and normal inflow with p = p_ext
     on inlet/outlet is exact for this symmetric cell. Coarse mesh (resolution 3):
-    computed +1.0 % (resolution 4: +0.6 %, 6: +0.3 %); tolerance 2 %."""
+    computed +1.2 % at c = 0.125 (resolution 4: +0.7 %); tolerance 2 %."""
     a, c = 1e-4, 0.125
-    L = (4 / 3 * np.pi * a ** 3 / c) ** (1 / 3)
-    snap = Snapshot(np.array([[L / 2] * 3]), np.array([a]), [0] * 3, [L] * 3)
+    snap = sc_cell(a, c)
     r = stokes_permeability(snap, 0, resolution=3)
     assert abs(r.k / k_simple_cubic(a, c) - 1) < 0.02
     assert r.flux_mismatch < 1e-6
     # cubic symmetry: the same k along y and z
     for ax in (1, 2):
         assert abs(stokes_permeability(snap, ax, resolution=3).k / r.k - 1) < 1e-3
+
+
+def test_richardson_converged_k_vs_zick_homsy():
+    """k converges from above (flat facets); converged_permeability extrapolates (order
+    observed on the last three levels) and stops at an error estimate < 0.5 %. Measured at
+    c = 0.125: levels +2.58 / +1.70 / +1.11 / +0.77 % (resolution 2 ... 3.9), extrapolated
+    +0.31 %, estimate 0.47 %; at c = 0.343: +0.30 %, estimate 0.38 % (5 levels, 40 s, in
+    benchmarks/stokes.py). The estimate must bound the true error."""
+    a, c = 1e-4, 0.125
+    out = converged_permeability(sc_cell(a, c), 0, start_resolution=2.0, rtol=0.005)
+    err = abs(out["k"] / k_simple_cubic(a, c) - 1)
+    assert out["converged"] and out["extrapolated"] and out["k_error"] < 0.005
+    assert err < 0.005 and err <= out["k_error"] + 0.001            # table to 3-4 digits
+    assert out["k"] < out["k_finest"] < out["k_levels"][0]          # from above
 
 
 def test_small_random_3d_pack():
