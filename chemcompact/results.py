@@ -6,8 +6,11 @@ never lost. Columns are SI; the unit is in the column name.
 
 Stage table columns (one row per compaction stage)::
 
-    stage, time_s, porosity, strain_axial, strain_vol,
+    stage, time_s, porosity, hydraulic_factor, strain_axial, strain_vol,
     k_<method>_<axis>_m2   for method in eq28, hr, stokes and axis in x, y, z
+
+``hydraulic_factor`` is the radius factor the flow saw (every k of the row is for grains
+at ``radii x hydraulic_factor``; 2-D default 0.9).
     k_avg_eq31_m2
 
 Missing values are written as ``nan``.
@@ -29,7 +32,7 @@ METHODS = ("eq28", "hr", "stokes")
 
 
 def stage_columns(dim: int) -> list[str]:
-    cols = ["stage", "time_s", "porosity", "strain_axial", "strain_vol"]
+    cols = ["stage", "time_s", "porosity", "hydraulic_factor", "strain_axial", "strain_vol"]
     cols += [f"k_{m}_{a}_m2" for m in METHODS for a in AXES[:dim]]
     return cols + ["k_avg_eq31_m2"]
 

@@ -145,8 +145,9 @@ def compare(snap: Snapshot, resolution: float = 1.5, stokes: bool = True, mu: fl
     Keys: ``k_eq28_<ax>``, ``k_hr_<ax>``, ``k_stokes_<ax>`` [m^2], ``k_avg_eq31``,
     ``ratio_eq28_<ax>`` / ``ratio_hr_<ax>`` (network / Stokes, NaN when Stokes is 0),
     ``porosity`` (DEM radii), ``porosity_h`` (hydraulic radii, what the flow sees), and
-    wall times. ``converge=True`` uses :func:`porescale.stokes.converged_permeability`
-    (1 % between levels) from ``resolution``.
+    ``hydraulic_factor`` and wall times. ``converge=True`` uses
+    :func:`porescale.stokes.converged_permeability` from ``resolution`` (Richardson-extrapolated
+    k, its relative error estimate in ``stokes_k_error_<ax>``).
     """
     from dem.measure import porosity as measure
     from porescale.domains import build_domains
@@ -154,7 +155,7 @@ def compare(snap: Snapshot, resolution: float = 1.5, stokes: bool = True, mu: fl
 
     row = {"stage": snap.stage, "n": snap.n, "dim": snap.dim, "porosity": snap.porosity,
            "porosity_h": float(measure(snap.centers, snap.hydraulic_radii, snap.lo, snap.hi, rel_tol=1e-3)),
-           "loading_axis": snap.loading_axis}
+           "loading_axis": snap.loading_axis, "hydraulic_factor": snap.hydraulic_factor}
     row.update({k: v for k, v in snap.metadata.items() if isinstance(v, (int, float))})
     t0 = time.perf_counter()
     dom = build_domains(snap)
@@ -175,6 +176,7 @@ def compare(snap: Snapshot, resolution: float = 1.5, stokes: bool = True, mu: fl
                 row[f"stokes_levels_{AXES[a]}"] = len(c["k_levels"])
                 row[f"stokes_conv_change_{AXES[a]}"] = (abs(c["k_levels"][-1] - c["k_levels"][-2]) / c["k"]
                                                        if len(c["k_levels"]) >= 2 and c["k"] > 0 else 0.0)
+                row[f"stokes_k_error_{AXES[a]}"] = c["k_error"]
             else:
                 r = stokes_permeability(snap, a, resolution=resolution, mu=mu, keep_fields=False)
                 k, nu = r.k, r.n_unknowns

@@ -18,7 +18,8 @@ def write_flow_vtk(path, result) -> Path:
     """Write ``result`` (a :class:`porescale.stokes.StokesResult` with fields) to ``path``.
 
     Point data: ``velocity`` (n, 3) [m/s] (z = 0 in 2-D so ParaView glyphs work) and
-    ``pressure`` (n,) [Pa]; field data: ``permeability`` [m^2] and ``axis``.
+    ``pressure`` (n,) [Pa]; field data: ``permeability`` [m^2], ``axis`` and
+    ``hydraulic_factor`` (the grains the flow saw were the radii times this factor).
     """
     import meshio
 
@@ -35,8 +36,25 @@ def write_flow_vtk(path, result) -> Path:
     mesh = meshio.Mesh(
         pts, [(ctype, np.ascontiguousarray(result.cells.T))],
         point_data={"velocity": vel, "pressure": np.asarray(result.pressure, float)},
-        field_data={"permeability": np.array([result.k]), "axis": np.array([result.axis])},
+        field_data={"permeability": np.array([result.k]), "axis": np.array([result.axis]),
+                    "hydraulic_factor": np.array([result.hydraulic_factor])},
     )
     with atomic_path(path) as tmp:
         meshio.write(tmp, mesh, file_format="vtu" if path.suffix == ".vtu" else "vtk")
+        if path.suffix == ".vtu":
+            _add_vtu_field_data(tmp, mesh.field_data)
     return path
+
+
+def _add_vtu_field_data(path, data: dict) -> None:
+    """meshio's VTU writer drops ``field_data``: add it as a ``<FieldData>`` block (ascii
+    DataArrays of one tuple each) at the top of ``<UnstructuredGrid>``, where VTK reads it."""
+    arrays = "".join(
+        f'<DataArray type="{"Int64" if np.issubdtype(np.asarray(v).dtype, np.integer) else "Float64"}" '
+        f'Name="{k}" NumberOfTuples="{np.asarray(v).size}" format="ascii">'
+        f'{" ".join(repr(x) for x in np.asarray(v).ravel().tolist())}</DataArray>'
+        for k, v in data.items())
+    text = Path(path).read_text()
+    tag = "<UnstructuredGrid>"
+    require(tag in text, "meshio wrote no <UnstructuredGrid>: report this meshio version")
+    Path(path).write_text(text.replace(tag, f"{tag}\n<FieldData>{arrays}</FieldData>", 1))

@@ -101,6 +101,51 @@ class Snapshot:
         """Radii used for flow only (the same for network and Stokes)."""
         return self.radii * self.hydraulic_factor
 
+    def __repr__(self) -> str:
+        stored = np.isfinite(self.__dict__.get("_porosity", np.nan))
+        phi = f"{self.porosity:.4f}" + ("" if stored else " (computed)")
+        box = "x".join(f"{e:.3g}" for e in self.hi - self.lo)
+        return (f"Snapshot({self.dim}-D {self.shape}, {self.n} grains, box {box} m, stage {self.stage}, "
+                f"t={self.time:.3g} s, porosity {phi}, hydraulic_factor {self.hydraulic_factor:g} "
+                f"(flow sees radii x {self.hydraulic_factor:g}))")
+
+
+def _porosity_get(self) -> float:
+    """Porosity of the sample: the stored value, or -- when none was stored (NaN) -- the
+    exact porosity of the grains (actual radii) in the box or cylinder, computed on demand
+    (2-D: exact disk-union area; 3-D: slab quadrature to 1e-4) and cached for this geometry."""
+    v = self.__dict__.get("_porosity", float("nan"))
+    if np.isfinite(v):
+        return v
+    key = (self.centers.tobytes(), self.radii.tobytes(), self.lo.tobytes(), self.hi.tobytes(),
+           self.shape, self.cylinder_radius, self.loading_axis)
+    cache = self.__dict__.get("_porosity_cache")
+    if cache is not None and cache[0] == key:
+        return cache[1]
+    from chemcompact import geometry as g
+    if self.dim == 2:
+        phi = g.porosity_2d(self.centers, self.radii, self.lo, self.hi)
+    elif self.shape == "box":
+        phi = g.porosity_3d_box(self.centers, self.radii, self.lo, self.hi, rel_tol=1e-4)
+    else:
+        ax = self.loading_axis                 # cylinder axis: move it to z
+        perm = [a for a in range(3) if a != ax] + [ax]
+        c = self.centers[:, perm]
+        mid = 0.5 * (self.lo + self.hi)[perm]
+        phi = g.porosity_3d_cylinder(c, self.radii, mid[:2], self.cylinder_radius,
+                                     self.lo[ax], self.hi[ax], rel_tol=1e-4)
+    self.__dict__["_porosity_cache"] = (key, float(phi))
+    return float(phi)
+
+
+def _porosity_set(self, value) -> None:
+    self.__dict__["_porosity"] = float(value)
+
+
+# ``porosity`` stays an ordinary constructor argument (NaN = not measured); reading it
+# gives the stored value or the exact one computed from the geometry
+Snapshot.porosity = property(_porosity_get, _porosity_set)
+
 
 def write_snapshot(path: str | Path, snap: Snapshot) -> Path:
     """Write ``snap`` atomically to ``path`` (``.npz``) and return the path."""

@@ -48,6 +48,7 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None) ->
     """
     s = settings or StageSettings()
     row = {"stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
+           "hydraulic_factor": snap.hydraulic_factor,
            "strain_axial": snap.metadata.get("strain_axial", math.nan),
            "strain_vol": snap.metadata.get("strain_vol", math.nan)}
     out = StagePermeability(row)
@@ -71,7 +72,7 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None) ->
                 res = stokes_permeability(snap, axis, resolution=s.stokes_resolution, mu=s.mu)
             out.stokes[axis] = res
             row[f"k_stokes_{AXES[axis]}_m2"] = res.k
-            if not res.percolates:
+            if not res.percolates or "near-contact snapping" in res.message:
                 out.messages.append(f"stokes {AXES[axis]}: {res.message}")
     return out
 

@@ -59,11 +59,17 @@ class StokesResult:
     mesh_stats: dict = field(default_factory=dict)
     wall_time: float = 0.0
     solver: str = ""
+    hydraulic_factor: float = 1.0           # the grains the flow saw: radii x this factor
     # fields (None when the pore space does not percolate)
     points: np.ndarray | None = None        # (dim, n_nodes) mesh vertices [m]
     cells: np.ndarray | None = None         # (dim+1, n_cells)
     velocity: np.ndarray | None = None      # (n_nodes, dim) [m/s] at the vertices
     pressure: np.ndarray | None = None      # (n_nodes,) [Pa]
+
+    def __repr__(self) -> str:
+        return (f"StokesResult(k={self.k:.6g} m^2, axis={self.axis}, hydraulic_factor={self.hydraulic_factor:g}, "
+                f"percolates={self.percolates}, n_unknowns={self.n_unknowns}, flux_mismatch={self.flux_mismatch:.1e}, "
+                f"solver={self.solver!r}, message={self.message!r})")
 
     @property
     def flux_mismatch(self) -> float:
@@ -393,6 +399,11 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     return res
 
 
+def _factor_note(hf) -> str:
+    """Message clause when the flow did not see the radii as given (hydraulic factor != 1)."""
+    return "" if hf == 1 else f"; grains at {hf:g} x radii (snapshot hydraulic_factor)"
+
+
 def _window(snap: Snapshot, window):
     if window is None:
         return snap.lo.copy(), snap.hi.copy()
@@ -422,11 +433,14 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
     pm = build_pore_mesh(snap.centers, snap.hydraulic_radii, lo, hi, axis=axis, resolution=resolution,
                          g_min=G_MIN if g_min is None else g_min, side_bc=side_bc)
     if not pm.percolates:
-        return StokesResult(0.0, 0.0, 0.0, 0, 0, False, pm.message, axis, dict(pm.stats),
-                            time.perf_counter() - t0, "none")
+        return StokesResult(0.0, 0.0, 0.0, 0, 0, False, pm.message + _factor_note(snap.hydraulic_factor),
+                            axis, dict(pm.stats),
+                            time.perf_counter() - t0, "none", float(snap.hydraulic_factor))
     res = solve_on_mesh(pm, axis, mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc,
                         thickness=snap.thickness, keep_fields=keep_fields)
     res.wall_time = time.perf_counter() - t0
+    res.hydraulic_factor = float(snap.hydraulic_factor)
+    res.message += _factor_note(snap.hydraulic_factor)
     return res
 
 
@@ -555,7 +569,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     return dict(k=float(k_best), k_error=float(err), k_finest=float(k_l[-1]) if k_l else 0.0, order=float(p_used),
                 extrapolated=bool(extrap), converged=converged, resolutions=res_l, n_unknowns=nu_l, k_levels=k_l,
                 wall_levels=t_l, result=last, percolates=bool(last.percolates) if last is not None else False,
-                message=msg)
+                message=msg, hydraulic_factor=float(snap.hydraulic_factor))
 
 
 # ----------------------------------------------------------------------------- periodic 2-D
@@ -604,15 +618,17 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
     if isinstance(snap_or_cell, Snapshot):
         require(snap_or_cell.dim == 2, "stokes_tensor_periodic_2d needs a 2-D snapshot: use stokes_permeability in 3-D")
         c, r, lo, hi = snap_or_cell.centers, snap_or_cell.hydraulic_radii, snap_or_cell.lo, snap_or_cell.hi
+        hf = float(snap_or_cell.hydraulic_factor)
     else:
         c, r, lo, hi = snap_or_cell
+        hf = 1.0                                  # radii used as given
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
     pm = build_pore_mesh(c, r, lo, hi, axis=0, resolution=resolution, periodic=True)
     if not pm.percolates:                       # no pore space at all
         kt = np.zeros((2, 2))
         info = dict(n_unknowns=0, n_elements=0, n_regions=0, wall_time=time.perf_counter() - t0,
-                    n_regions_open=0, solver="none", mesh_stats=pm.stats, message=pm.message)
+                    n_regions_open=0, solver="none", mesh_stats=pm.stats, message=pm.message, hydraulic_factor=hf)
         return (kt, info) if return_info else kt
     s = float((hi - lo).max())
     L_hat = (hi - lo) / s
@@ -678,8 +694,9 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
     kt *= s * s                                       # k_hat (mu = f = 1) -> m^2
     if return_info:
         return kt, dict(n_unknowns=int(n_unknowns), n_elements=int(mesh.t.shape[1]), n_regions=int(ncomp),
-                        n_regions_open=int(np.count_nonzero(open_)), solver=solver,
-                        wall_time=time.perf_counter() - t0, mesh_stats=pm.stats, message=pm.message)
+                        n_regions_open=int(np.count_nonzero(open_)), solver=solver, hydraulic_factor=hf,
+                        wall_time=time.perf_counter() - t0, mesh_stats=pm.stats,
+                        message=pm.message + _factor_note(hf))
     return kt
 
 

@@ -227,3 +227,21 @@ def test_symmetry_wall_gap_is_the_mirror_gap():
     r77 = stokes_permeability(square_cell(a, 0.77), 0, resolution=6)
     assert r77.mesh_stats["n_grains_changed"] == 1 and "changed 1 grain radii" in r77.message
     assert r77.k < r.k
+
+
+def test_hydraulic_factor_and_porosity_are_shown():
+    """Issue 12: a 2-D Snapshot defaults to hydraulic factor 0.9 and its porosity was NaN
+    unless set. The factor now shows in the repr, in every result and its message; the
+    porosity is the exact one of the box when none was stored."""
+    from chemcompact.geometry import porosity_2d
+    a, c = 1e-4, 0.3
+    L = np.sqrt(np.pi * a * a / c)
+    snap = Snapshot(np.array([[L / 2, L / 2]]), np.array([a]), [0, 0], [L, L])
+    assert snap.hydraulic_factor == 0.9 and "hydraulic_factor 0.9" in repr(snap)
+    assert abs(snap.porosity - (1 - c)) < 1e-12 and "(computed)" in repr(snap)
+    assert Snapshot(snap.centers, snap.radii, snap.lo, snap.hi, porosity=0.25).porosity == 0.25
+    r = stokes_permeability(snap, 0, resolution=3, keep_fields=False)
+    assert r.hydraulic_factor == 0.9 and "0.9 x radii" in r.message and "hydraulic_factor=0.9" in repr(r)
+    _, info = stokes_tensor_periodic_2d(snap, resolution=3, return_info=True)
+    assert info["hydraulic_factor"] == 0.9 and "0.9 x radii" in info["message"]
+    assert abs(porosity_2d(snap.centers, snap.radii, snap.lo, snap.hi) - snap.porosity) < 1e-15
