@@ -266,7 +266,10 @@ def _solve_saddle(A, B, Mp, f, g, D, dim, comp=None, verbose=False):
     return u, x[len(free):], solver
 
 
-def _solve_minres(Af, Bf, Mp, f, g, comp=None, verbose=False, rtol=1e-9, maxiter=2000):
+FLUX_TOL = 1e-5     # 3-D MINRES: relative mass-balance error |Q_in - Q_out| / Q it is driven below
+
+
+def _solve_minres(Af, Bf, Mp, f, g, comp=None, verbose=False, rtol=1e-9, maxiter=2000, flux_tol=None):
     """MINRES with the block-diagonal preconditioner diag(AMG(A_c) per component, diag(Mp)).
 
     The vector Laplacian does not couple components, so each component block gets its
@@ -314,7 +317,21 @@ def _solve_minres(Af, Bf, Mp, f, g, comp=None, verbose=False, rtol=1e-9, maxiter
     x, info = minres(K, rhs, M=M, rtol=rtol, maxiter=maxiter, callback=cb)
     if info != 0:
         raise ConvergenceError(f"MINRES did not converge in {maxiter} iterations: lower the resolution or report the pack")
-    return x, f"{name} ({it[0]} it)"
+    # MINRES stops on the preconditioned residual; what the user sees is mass balance,
+    # Q_in - Q_out = -1^T B u (P1 holds the constants) against Q_in = f^T u: tighten
+    # (warm start, same preconditioner) until it is below flux_tol
+    ones = np.ones(Bf.shape[0])
+    flux_tol = FLUX_TOL if flux_tol is None else flux_tol
+
+    def mismatch(x):
+        return abs(ones @ (Bf @ x[:nuf])) / max(abs(f @ x[:nuf]), 1e-300)
+
+    while mismatch(x) > flux_tol and rtol > 1e-14:
+        rtol *= 1e-2
+        x, info = minres(K, rhs, x0=x, M=M, rtol=rtol, maxiter=maxiter, callback=cb)
+        if info != 0:
+            raise ConvergenceError(f"MINRES did not converge in {maxiter} iterations: lower the resolution or report the pack")
+    return x, f"{name} ({it[0]} it, rtol {rtol:.0e})"
 
 
 def _nodal_velocity(bu, u, dim, nverts):

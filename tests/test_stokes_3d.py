@@ -53,8 +53,20 @@ def test_richardson_converged_k_vs_zick_homsy():
 
 
 def test_small_random_3d_pack():
+    """MINRES stops on the preconditioned residual; the mass balance is then tightened
+    (warm restarts) to |Q_in - Q_out| / Q < FLUX_TOL = 1e-5 for both side conditions
+    (issue 12: 1.2-2.2e-3 with no-slip walls on a 100-sphere pack before)."""
+    import porescale.stokes as st
     snap = random_pack(8, dim=3, phi=0.35, seed=4, hydraulic_factor=1.0)
-    r = stokes_permeability(snap, 2, resolution=1.5)
-    assert r.percolates and r.k > 0
-    assert r.flux_mismatch < 1e-3
+    for bc in ("free-slip", "no-slip"):
+        r = stokes_permeability(snap, 2, resolution=1.5, side_bc=bc)
+        assert r.percolates and r.k > 0 and "MINRES" in r.solver
+        assert r.flux_mismatch < 1e-4
     assert r.velocity.shape == (r.points.shape[1], 3)
+    old = st.FLUX_TOL
+    try:                                   # a tighter target is met by tightening MINRES
+        st.FLUX_TOL = 1e-9
+        r2 = stokes_permeability(snap, 2, resolution=1.5, side_bc="no-slip", keep_fields=False)
+    finally:
+        st.FLUX_TOL = old
+    assert r2.flux_mismatch < 1e-9 and abs(r2.k / r.k - 1) < 1e-4
