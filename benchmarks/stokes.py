@@ -6,10 +6,17 @@
 (b) a 2-D 1,000-disk pack, mesh-converged k (rtol 1 %), target < 30 s;
 (c) a 3-D 100-sphere pack, target < 3 min;
 (r) not in the default parts: a much finer single solve of (b)'s pack, to check that
-    the converged k is honest (~0.6 M unknowns, ~3 GB, a few minutes).
+    the converged k is honest (~0.6 M unknowns, ~3 GB, a few minutes);
+(v) validation, 2-D: square arrays of cylinders c = 0.05 ... 0.75 against Sangani &
+    Acrivos (1982) Table 1, through the flow-through solver and the periodic tensor with
+    the grain centred and on the corner, at the default resolution;
+(z) validation, 3-D: simple cubic arrays of spheres against Zick & Homsy (1982) Table 2,
+    Richardson-extrapolated by converged_permeability (start 2, rtol 0.5 %);
+(m) not in the default parts: the 100-sphere pack of (c) through converged_permeability with
+    its memory-aware default (3 levels within memory_gb = 8): needs up to ~8 GB.
 
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.
-Usage: ``python benchmarks/stokes.py [--parts abc|b|br] [--n-packs 100] [--quick]``.
+Usage: ``python benchmarks/stokes.py [--parts abcvz|b|br|m] [--n-packs 100] [--quick]``.
 The last line printed is one JSON object.
 """
 
@@ -79,11 +86,12 @@ def part_b(n_grains=1000, start=4.0 / 3.0, factor=1.5):
     snap = _pack_b(n_grains)
     load0 = os.getloadavg()[0]
     t0, c0 = time.perf_counter(), time.process_time()
-    out = converged_permeability(snap, 0, start_resolution=start, rtol=0.01, max_levels=4, factor=factor)
+    out = converged_permeability(snap, 0, start_resolution=start, rtol=0.005, max_levels=4, factor=factor)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     r = out["result"]
-    print(f"(b) 2-D {n_grains}-disk pack, mesh convergence (rtol 1 %, start {start:.3g}, x{factor}): "
-          f"converged={out['converged']} in {len(out['k_levels'])} levels")
+    print(f"(b) 2-D {n_grains}-disk pack, mesh convergence (rtol 0.5 %, start {start:.3g}, x{factor}): "
+          f"converged={out['converged']} in {len(out['k_levels'])} levels, error estimate {out['k_error']:.2%}, "
+          f"extrapolated={out['extrapolated']}")
     for res, n, k, tl in zip(out["resolutions"], out["n_unknowns"], out["k_levels"], out["wall_levels"]):
         print(f"    resolution {res:5.2f}  unknowns {n:9d}  k = {k:.5e} m^2  ({tl:.1f} s)")
     st = r.mesh_stats
@@ -91,7 +99,8 @@ def part_b(n_grains=1000, start=4.0 / 3.0, factor=1.5):
           f"{load0:.1f} -> {os.getloadavg()[0]:.1f}; last level: geometry {st.get('t_geometry', 0):.1f} s, size "
           f"{st.get('t_size', 0):.1f} s, gmsh {st.get('t_mesh', 0):.1f} s, assembly+solve {st.get('t_solve', 0):.1f} s "
           f"[{r.solver}], peak {peak_mb():.0f} MB")
-    return dict(n_grains=n_grains, k=out["k"], converged=out["converged"], resolutions=out["resolutions"],
+    return dict(n_grains=n_grains, k=out["k"], k_error=out["k_error"], converged=out["converged"],
+                resolutions=out["resolutions"],
                 n_unknowns=out["n_unknowns"], k_levels=out["k_levels"], wall_levels=out["wall_levels"],
                 wall_s=round(wall, 2), cpu_s=round(cpu, 2), load=round(load0, 2), solver=r.solver,
                 peak_mb=round(peak_mb()))
@@ -128,9 +137,83 @@ def part_c(n_grains=100, resolution=2.0):
                 solver=r.solver, peak_mb=round(peak_mb()))
 
 
+def part_v(resolution=6.0, cs=None):
+    from porescale.stokes import stokes_permeability, stokes_tensor_periodic_2d
+    from porescale.snapshot import Snapshot
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
+    from test_stokes import SANGANI_ACRIVOS_SQUARE, k_square_array
+    a = 1e-4
+    rows = []
+    t_all = time.perf_counter()
+    for c in (cs or SANGANI_ACRIVOS_SQUARE):
+        kref = k_square_array(a, c)
+        L = np.sqrt(np.pi * a * a / c)
+        t0 = time.perf_counter()
+        r = stokes_permeability(Snapshot(np.array([[L / 2, L / 2]]), np.array([a]), [0, 0], [L, L],
+                                         hydraulic_factor=1.0), 0, resolution=resolution, keep_fields=False)
+        t1 = time.perf_counter()
+        kc, ic = stokes_tensor_periodic_2d((np.array([[L / 2, L / 2]]), np.array([a]), [0, 0], [L, L]),
+                                           resolution=resolution, return_info=True)
+        t2 = time.perf_counter()
+        kk, ik = stokes_tensor_periodic_2d((np.array([[0.0, 0.0]]), np.array([a]), [0, 0], [L, L]),
+                                           resolution=resolution, return_info=True)
+        t3 = time.perf_counter()
+        row = dict(c=c, flow=r.k / kref - 1, centre_xx=kc[0, 0] / kref - 1, centre_yy=kc[1, 1] / kref - 1,
+                   corner_xx=kk[0, 0] / kref - 1, corner_yy=kk[1, 1] / kref - 1,
+                   n_flow=r.n_unknowns, n_centre=ic["n_unknowns"], n_corner=ik["n_unknowns"],
+                   t_flow=round(t1 - t0, 2), t_centre=round(t2 - t1, 2), t_corner=round(t3 - t2, 2))
+        rows.append(row)
+        print(f"(v) c = {c:5.3f}: flow-through {row['flow']:+.3%} ({r.n_unknowns}, {t1 - t0:.1f} s), periodic "
+              f"centre {row['centre_xx']:+.3%} / {row['centre_yy']:+.3%} ({ic['n_unknowns']}, {t2 - t1:.1f} s), "
+              f"corner {row['corner_xx']:+.3%} / {row['corner_yy']:+.3%} ({ik['n_unknowns']}, {t3 - t2:.1f} s)",
+              flush=True)
+    worst = max(max(abs(r_[k]) for k in ("flow", "centre_xx", "centre_yy", "corner_xx", "corner_yy")) for r_ in rows)
+    return dict(resolution=resolution, rows=rows, max_abs_rel_err=worst, wall_s=round(time.perf_counter() - t_all, 2),
+                peak_mb=round(peak_mb()))
+
+
+def part_z(cs=(0.027, 0.125, 0.216, 0.343, 0.45)):
+    from porescale.stokes import converged_permeability
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
+    from test_stokes_3d import k_simple_cubic, sc_cell
+    a = 1e-4
+    rows = []
+    for c in cs:
+        t0 = time.perf_counter()
+        out = converged_permeability(sc_cell(a, c), 0, start_resolution=2.0, rtol=0.005)
+        kref = k_simple_cubic(a, c)
+        row = dict(c=c, k_rel_err=out["k"] / kref - 1, k_error_est=out["k_error"], order=out["order"],
+                   converged=out["converged"], levels=[k / kref - 1 for k in out["k_levels"]],
+                   resolutions=out["resolutions"], n_unknowns=out["n_unknowns"],
+                   flux_mismatch=out["result"].flux_mismatch, wall_s=round(time.perf_counter() - t0, 2))
+        rows.append(row)
+        print(f"(z) c = {c:5.3f}: extrapolated {row['k_rel_err']:+.3%} (estimate {row['k_error_est']:.3%}, "
+              f"order {row['order']:.2f}, converged {row['converged']}); levels "
+              + ", ".join(f"{x:+.2%}" for x in row["levels"])
+              + f" at {out['n_unknowns']} unknowns; {row['wall_s']:.0f} s, peak {peak_mb():.0f} MB", flush=True)
+    return dict(rows=rows, max_abs_rel_err=max(abs(r_["k_rel_err"]) for r_ in rows), peak_mb=round(peak_mb()))
+
+
+def part_m(n_grains=100):
+    from porescale.poremesh import random_pack
+    from porescale.stokes import converged_permeability
+    snap = random_pack(n_grains, dim=3, phi=0.45, seed=0, polydispersity=0.3, max_overlap=0.1,
+                       near_tangent=0.2, hydraulic_factor=1.0)
+    t0 = time.perf_counter()
+    out = converged_permeability(snap, 0)
+    wall = time.perf_counter() - t0
+    print(f"(m) 3-D {n_grains}-sphere pack, converged_permeability defaults: k = {out['k']:.5e} m^2 "
+          f"(error estimate {out['k_error']:.2%}, converged {out['converged']}), levels "
+          f"{[round(r_, 3) for r_ in out['resolutions']]} {out['n_unknowns']} unknowns, k {out['k_levels']}; "
+          f"{wall:.0f} s, peak {peak_mb():.0f} MB; {out['message']}")
+    return dict(n_grains=n_grains, k=out["k"], k_error=out["k_error"], converged=out["converged"],
+                resolutions=out["resolutions"], n_unknowns=out["n_unknowns"], k_levels=out["k_levels"],
+                wall_s=round(wall, 2), peak_mb=round(peak_mb()))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--parts", default="abc")
+    ap.add_argument("--parts", default="abcvz")
     ap.add_argument("--n-packs", type=int, default=100)
     ap.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
     ap.add_argument("--part", help=argparse.SUPPRESS)            # internal: run one part in-process
@@ -142,6 +225,12 @@ def main(argv=None):
             out = part_b(200 if args.quick else 1000)
         elif args.part == "r":
             out = part_r(200 if args.quick else 1000)
+        elif args.part == "v":
+            out = part_v(cs=(0.1, 0.5, 0.75) if args.quick else None)
+        elif args.part == "z":
+            out = part_z(cs=(0.125, 0.45) if args.quick else (0.027, 0.125, 0.216, 0.343, 0.45))
+        elif args.part == "m":
+            out = part_m(20 if args.quick else 100)
         else:
             out = part_c(20 if args.quick else 100)
         print("RESULT " + json.dumps(out))

@@ -8,10 +8,10 @@ same geometry the capillary network sees (Zheng & Elsworth 2012, sec. 3.3, 4.4).
 Robustness rules, applied in :func:`prepare_grains` before any boolean:
 
 * grains not intersecting the box are dropped;
-* near-tangent pairs (``|gap| < g_min * min(r_i, r_j)``, default ``g_min = 0.02``) are
-  snapped by changing the smaller radius: a small positive gap opens to ``+g_min r``,
-  a shallow overlap deepens to ``-g_min r`` (contacts stay closed). The same rule
-  applies between a grain and a box face. Iterated until no pair is in the band;
+* near contacts (``|gap| < g_min * min(r_i, r_j)``, default ``g_min = 0.02``; at a
+  symmetry face the gap to the mirror image) are decided once: the narrow half of the band
+  and shallow overlaps are bridged by a filler grain at the contact, the rest opened by a
+  joint least change of the radii (:func:`prepare_grains`); every change is reported;
 * after the boolean, fragments smaller than ``(0.05 r_min)^d`` are dropped, and pore
   regions that do not touch *both* the inlet and the outlet face are dropped
   (they carry no flow and make the Stokes matrix singular).
@@ -22,7 +22,7 @@ local channel width (distance to the nearest plus the second-nearest surface), c
 (:func:`channel_size_2d`, handed to gmsh as a background view). 3-D: ``h0 = r_med /
 resolution`` in the bulk, ``h0 / 2`` on grain surfaces (Distance + Threshold), and in each
 narrow neck of width ``w`` the size follows the local gap ``(w + s^2 / (2 R_eff)) / n_gap``
-with ``n_gap = max(1.5, resolution / 2)`` elements across (one Threshold per width class).
+with ``n_gap = max(1, 0.75 resolution)`` elements across (one Threshold per width class).
 
 Physical groups: ``inlet`` (face ``lo[axis]``), ``outlet`` (face ``hi[axis]``),
 ``walls`` (other box faces), ``grains`` (grain surfaces) and ``pore``.
@@ -174,8 +174,7 @@ def _hildreth(ia, ib, ca, cb, h, w, tol, max_sweeps):
             if j >= 0:
                 g += cb[l] * d[j]
                 q += cb[l] * cb[l] * w[j]
-            if g > viol:
-                viol = g
+            viol = max(viol, g)
             new = max(0.0, lam[l] + g / q)
             dl = new - lam[l]
             if dl != 0.0:
@@ -237,15 +236,22 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
     """Select the grains meeting the box ``[lo, hi]`` and snap near contacts, once.
 
     A *near pair* is a grain pair, or a grain and a box face, with ``|gap| < g_min m``
-    (``m``: the smaller radius). Each near pair is decided once from the sign of its gap:
-    an open gap (>= 0; exact tangency opens) is opened to ``+SNAP_TARGET g_min m``, an
-    overlap is deepened to ``-SNAP_TARGET g_min m`` (contacts stay closed, throats stay
-    open). The radius changes are solved for *jointly* -- the least sum of ``(dr/r)^2``
-    that meets all those targets while no other pair enters the band or changes side
-    (:func:`_hildreth`) -- so the rule terminates and never flips a grain back. Where
-    radius changes cannot meet the decisions (a cycle of near pairs with alternating
-    sides), the violated near pair closest to tangency is given the other side and the
-    solve repeated (at most ``max_rounds``; counted in ``n_pairs_redecided``).
+    (``m``: the smaller radius). Each near pair is decided once from its input gap:
+
+    * ``0 <= gap < bridge_below g_min m`` (default ``BRIDGE_BELOW = 0.5``) or an overlap
+      (``gap < 0``): *bridged* -- a filler grain on the contact (the radical point; the
+      foot point on a face) of radius ``sqrt(2 R_eff (2 g_min m - gap))`` fills the cusp
+      out to where the wedge is ``2 g_min m`` wide and meets both grains at a large angle;
+      the radii are kept (the flow in that cusp or sub-0.01 r throat is negligible);
+    * the upper half of the band: *opened* to ``+SNAP_TARGET g_min m`` by changing radii.
+
+    All radius changes are solved for *jointly*: the least ``sum((dr/r)^2)`` meeting every
+    opening target while no other pair enters the band or changes side, no bridged pair
+    gets shallower and no other open throat narrower than ``WIDEN_REACH g_min m`` widens by
+    more than ``WIDEN_MAX`` of its gap (:func:`_hildreth`) -- so the rule terminates and
+    never flips a grain back. Where radii alone cannot meet the decisions (a cycle of near
+    pairs with alternating sides), the violated near pair closest to tangency is given the
+    other side and the solve repeated (at most ``max_rounds``; ``n_pairs_redecided``).
 
     Face gaps: ``face_factor`` (one per axis or a scalar) times the grain-face distance
     minus r: 2 for a symmetry plane (free-slip side, and inlet/outlet with normal inflow),
@@ -255,7 +261,8 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
     built afterwards from the result are therefore changed consistently.
 
     Returns ``(centers, radii, info)``; ``info``: ``n_grains_changed``, ``max_rel_dr``,
-    ``n_pairs_opened``, ``n_pairs_closed``, ``n_faces_snapped``, ``n_caps_dropped`` (grains
+    ``n_fillers`` (appended after the grains in the returned arrays), ``n_pairs_opened``,
+    ``n_pairs_closed`` (bridged), ``n_faces_snapped``, ``n_caps_dropped`` (grains
     reaching into the box by less than ``g_min r``, left out), ``n_near_left`` (near pairs
     still in the band: 0 unless the constraints were infeasible), and, with ``porosity``,
     ``porosity_input``, ``porosity_meshed`` and ``porosity_change`` of the box (exact).
@@ -268,7 +275,7 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
     require(g_min >= 0, f"g_min {g_min} is negative: give g_min >= 0")
     ff = np.broadcast_to(np.asarray(face_factor, float), (dim,))
     require(bool(np.all(ff >= 0)), f"face_factor {face_factor} is negative: give 2 (symmetry plane), 1 (wall) or 0 (none)")
-    info = dict(n_grains_changed=0, max_rel_dr=0.0, n_pairs_opened=0, n_pairs_closed=0,
+    info = dict(n_grains_changed=0, max_rel_dr=0.0, n_fillers=0, n_pairs_opened=0, n_pairs_closed=0,
                 n_faces_snapped=0, n_caps_dropped=0, n_near_left=0, porosity_change=0.0, g_min=float(g_min))
     if periodic:
         centers = lo + np.mod(centers - lo, hi - lo)
@@ -625,7 +632,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     R = r / s
     L = (hi - lo) / s
     h0 = 1.0 / resolution
-    n_gap = max(1.5, resolution / 2.0)
+    n_gap = max(1.0, 0.75 * resolution)   # elements across a 3-D neck: in proportion, so levels refine alike
     if side_axes is None:
         side_axes = [] if periodic else [a for a in range(dim) if a != axis]
     stats = dict(n_grains=int(len(r)), resolution=float(resolution), h0=h0 * s, **snap)

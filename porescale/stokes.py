@@ -342,8 +342,7 @@ def _nodal_velocity(bu, u, dim, nverts):
 def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_bc="normal-flow",
                   thickness=1.0, keep_fields=True) -> StokesResult:
     """Directional Stokes solve on a :class:`PoreMesh` built for ``axis``."""
-    from skfem import FacetBasis, Functional, asm
-    from skfem import LinearForm
+    from skfem import FacetBasis, Functional, LinearForm, asm
     from skfem.helpers import dot
 
     t0 = time.perf_counter()
@@ -467,15 +466,18 @@ UNKNOWNS_PER_GRAIN = {2: 51.0, 3: 812.0}
 #: peak memory per unknown [bytes] (measured: 2-D PARDISO 0.21 M unknowns 0.75 GB, SuperLU
 #: 0.5 M 2.2 GB; 3-D MINRES + AMG 0.65 M 2.7 GB, 1.15 M ~11 GB with meshing) -- upper values
 BYTES_PER_UNKNOWN = {2: 4.5e3, 3: 9.5e3}
-#: nominal convergence order of k in the resolution (used until three levels give the
-#: observed one): 3-D flat facets ~1.8 measured (simple cubic and 100-sphere pack), 2-D
-#: curved walls faster but not monotone at the coarsest levels
-NOMINAL_ORDER = {2: 2.0, 3: 1.8}
+#: order of the extrapolation: P2 on piecewise-flat walls has an O(h^2) geometric error.
+#: The order observed on three levels is noisy on unstructured meshes (0.9-4 on the simple
+#: cubic array, where p = 2 extrapolated all five cases to within 0.15 % of the table); it
+#: is reported and enters the error estimate, not the value
+ORDER = 2.0
+#: safety factor on the order sensitivity (Roache's GCI factor for three or more levels)
+SAFETY = 1.25
 
 
 def _observed_order(h, ratio):
     """Order p with ``(h1^p - h0^p) / (h2^p - h1^p) = ratio`` for sizes h0 > h1 > h2
-    (bisection on [1, 4]; the ends where the ratio is out of that range)."""
+    (bisection on [1, 4]; the ends where the ratio is out of that range; the caller caps it)."""
     def f(p):
         return (h[1] ** p - h[0] ** p) / (h[2] ** p - h[1] ** p) - ratio
     lo_, hi_ = 1.0, 4.0
@@ -494,14 +496,16 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
                            max_levels: int = 5, factor: float | None = None, memory_gb: float = 8.0, **kw) -> dict:
     """Refine the mesh (``resolution *= factor``) until the error estimate of k is < ``rtol``.
 
-    After each level ``l >= 1`` k is Richardson-extrapolated,
-    ``k_R = k_l + (k_l - k_{l-1}) / (factor^p - 1)``, with ``p`` the order observed on the
-    last three levels (``ln(d_{l-1} / d_l) / ln(factor)``, kept in [1, 4]) or, with two
-    levels or a non-monotone sequence, ``NOMINAL_ORDER``; the error estimate is the size of
-    the correction ``|k_R - k_l| / k_R``, and with three monotone levels also the change of
-    ``k_R`` between the last two extrapolations, whichever is larger. Where the levels are
-    not monotone no extrapolation is trusted: ``k`` is the finest level and the error the
-    last change. It stops when the estimate is below ``rtol``.
+    After each level ``l >= 1`` k is Richardson-extrapolated with the order ``ORDER = 2``,
+    ``k_R = k_l + (k_l - k_{l-1}) / (factor^2 - 1)``. Error estimate (relative): with two
+    levels ``SAFETY`` x the correction ``|k_R - k_l|``; from three levels the larger of the
+    change of ``k_R`` since the previous level and ``SAFETY`` x its change when the order
+    observed on the last three levels (``order``; one unit lower if they are not monotone)
+    is used instead. In 2-D (curved walls, not monotone at coarse levels) k is extrapolated
+    only once three levels are monotone; before that ``k`` is the finest level and the error
+    its last change. The reported estimate is the larger of the last two levels' (it must
+    hold on two successive levels: on a simple cubic array at c = 0.45 three levels looked
+    converged to 0.05 % at +0.8 %); it stops when that is below ``rtol``.
 
     Memory: a level whose predicted size (``UNKNOWNS_PER_GRAIN`` x grains x resolution^dim,
     later scaled from the last level) would need more than ``memory_gb``
@@ -527,11 +531,11 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     if start_resolution is None:
         r_fit = (n_budget / (UNKNOWNS_PER_GRAIN[dim] * n_grains)) ** (1 / dim) / factor ** 2
         start_resolution = min(3.0, r_fit) if dim == 3 else min(4.0 / 3.0, r_fit)
-    res_l, nu_l, k_l, t_l, kr_l = [], [], [], [], []
+    res_l, nu_l, k_l, t_l, kr_l, err_l = [], [], [], [], [], []
     r = float(start_resolution)
     converged = False
     last = None
-    k_best, err, p_used, extrap = None, np.inf, NOMINAL_ORDER[dim], False
+    k_best, err, p_used, extrap = None, np.inf, float("nan"), False
     note = ""
     for lev in range(max_levels):
         if lev == 0 and not fits(r):
@@ -553,29 +557,37 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
             converged, k_best, err = True, 0.0, 0.0
             break
         if len(k_l) >= 2:
-            # mesh size from the unknowns (h ~ n^(-1/dim)): the size function does not
-            # refine every region by ``factor`` (necks are already resolved)
-            h = np.asarray(nu_l, float) ** (-1.0 / dim)
+            # every mesh size is proportional to 1 / resolution (necks included)
+            q = res_l[-1] / res_l[-2]
             d1 = k_l[-1] - k_l[-2]
-            p_used, monotone = NOMINAL_ORDER[dim], len(k_l) >= 3
+            kr = k_l[-1] + d1 / (q ** ORDER - 1)
+            kr_l.append(kr)
+            p_obs, monotone = float("nan"), False
             if len(k_l) >= 3:
                 d0 = k_l[-2] - k_l[-3]
-                monotone = d0 * d1 > 0 and abs(d1) < abs(d0) and h[-1] < h[-2] < h[-3]
+                monotone = d0 * d1 > 0 and abs(d1) < abs(d0)
                 if monotone:
-                    p_used = _observed_order(h[-3:], d0 / d1)
-            q = h[-2] / h[-1] if len(h) >= 2 and h[-1] < h[-2] else factor
-            if monotone:
-                kr = k_l[-1] + d1 / (q ** p_used - 1)
-                err = abs(kr - k_l[-1]) / abs(kr)
-                if len(kr_l) and kr_l[-1] is not None:
-                    err = max(err, abs(kr - kr_l[-1]) / abs(kr))
-                kr_l.append(kr)
+                    p_obs = _observed_order(1.0 / np.asarray(res_l[-3:]), d0 / d1)
+            if dim == 3 or monotone:
                 k_best, extrap = kr, True
+                if len(kr_l) >= 2:
+                    # consistency of the extrapolation between levels, and its sensitivity
+                    # to the order (observed on three monotone levels, else one unit)
+                    p_alt = p_obs if np.isfinite(p_obs) else ORDER - 1.0
+                    kr_alt = k_l[-1] + d1 / (q ** p_alt - 1)
+                    err = max(abs(kr - kr_l[-2]), SAFETY * abs(kr - kr_alt)) / abs(kr)
+                else:
+                    err = SAFETY * abs(kr - k_l[-1]) / abs(kr)    # two levels: the whole correction
             else:
-                # two levels, or not in the asymptotic range: no extrapolation trusted
-                kr_l.append(None)
+                # 2-D, not (yet) monotone: no extrapolation trusted
                 k_best, extrap = k_l[-1], False
-                err = abs(d1) / abs(k_l[-1]) * max(1.0, 1.0 / (q ** NOMINAL_ORDER[dim] - 1))
+                err = abs(d1) / abs(k_l[-1])
+            p_used = p_obs
+            # the estimate must hold on two successive levels: a pre-asymptotic plateau
+            # (3-D necks at coarse levels) can look converged on one
+            err_l.append(err)
+            if len(err_l) >= 2:
+                err = max(err_l[-2:])
             if err <= rtol:
                 converged = True
                 break
@@ -650,7 +662,7 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
     s = float((hi - lo).max())
     L_hat = (hi - lo) / s
     mesh = pm.scaled(lo, s).to_skfem(curved=curved)
-    bu, bp, A, B, Mp = _assemble(mesh, 2)
+    bu, bp, A, B, _ = _assemble(mesh, 2)
     tol = 1e-9
     # DOF identification, per velocity component via the scalar P2 layout
     X = bu.doflocs

@@ -41,7 +41,7 @@ def test_snapping_terminates_on_dense_packs():
     near pair left, changes every radius by < 1.2 g_min and is done in a few seconds."""
     for dim, n in ((2, 1000), (3, 400)):
         snap = random_pack(n, dim=dim, phi=0.45, seed=0, near_tangent=0.2, hydraulic_factor=1.0)
-        c, r, info = prepare_grains(snap.centers, snap.hydraulic_radii, snap.lo, snap.hi, porosity=False)
+        _, _, info = prepare_grains(snap.centers, snap.hydraulic_radii, snap.lo, snap.hi, porosity=False)
         assert info["n_near_left"] == 0 and info["n_pairs_closed"] + info["n_pairs_opened"] > 20
         assert info["max_rel_dr"] < 1.2 * G_MIN
         assert info["n_grains_changed"] + info["n_fillers"] > 0

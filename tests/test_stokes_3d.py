@@ -6,7 +6,6 @@ from porescale.poremesh import random_pack
 from porescale.snapshot import Snapshot
 from porescale.stokes import converged_permeability, stokes_permeability
 
-
 #: Zick & Homsy (1982, J. Fluid Mech. 115, 13), Table 2: simple cubic array of spheres,
 #: drag coefficient K = F / (6 pi mu a U) against the solid fraction c, U the superficial
 #: velocity (as tabulated in Basilisk's src/test/spheres.c). Darcy: k = 2 a^2 / (9 c K).
