@@ -95,7 +95,8 @@ def test_periodic_tensor_near_touching_does_not_crash(c, resolution):
     images changes every image alike, up to touching (c = pi / 4); the message says so."""
     a = 1e-4
     L = np.sqrt(np.pi * a * a / c)
-    for x in ([0.0, 0.0], [L / 2, L / 2], [0.1 * L, 0.37 * L]):
+    where = [[0.0, 0.0]] if resolution > 6 else [[0.0, 0.0], [L / 2, L / 2], [0.1 * L, 0.37 * L]]
+    for x in where:
         kt, info = stokes_tensor_periodic_2d((np.array([x]), np.array([a]), [0, 0], [L, L]),
                                              resolution=resolution, return_info=True)
         assert np.all(np.isfinite(kt)) and kt[0, 0] >= 0

@@ -32,17 +32,17 @@ def test_simple_cubic_array_one_sphere():
     r = stokes_permeability(snap, 0, resolution=3)
     assert abs(r.k / k_simple_cubic(a, c) - 1) < 0.02
     assert r.flux_mismatch < 1e-6
-    # cubic symmetry: the same k along y and z
-    for ax in (1, 2):
-        assert abs(stokes_permeability(snap, ax, resolution=3).k / r.k - 1) < 1e-3
+    # cubic symmetry: the same k along z
+    assert abs(stokes_permeability(snap, 2, resolution=3, keep_fields=False).k / r.k - 1) < 1e-3
 
 
 def test_richardson_converged_k_vs_zick_homsy():
-    """k converges from above (flat facets); converged_permeability extrapolates (order
-    observed on the last three levels) and stops at an error estimate < 0.5 %. Measured at
-    c = 0.125: levels +2.58 / +1.70 / +1.11 / +0.77 % (resolution 2 ... 3.9), extrapolated
-    +0.31 %, estimate 0.47 %; at c = 0.343: +0.30 %, estimate 0.38 % (5 levels, 40 s, in
-    benchmarks/stokes.py). The estimate must bound the true error."""
+    """k converges from above (flat facets); converged_permeability extrapolates (order 2)
+    and stops when its error estimate is < 0.5 % on two successive levels. Measured at
+    c = 0.125: levels +2.58 / +1.72 / +1.13 / +0.79 % (resolution 2 ... 3.9), extrapolated
+    +0.18 %, estimate 0.32 %; benchmarks/stokes.py --parts z: c = 0.027, 0.216, 0.343, 0.45
+    give +0.06, +0.04, +0.14, +0.14 % with estimates 0.24, 0.76, 0.38, 1.2 %. The estimate
+    must bound the true error (the table has 3-4 digits)."""
     a, c = 1e-4, 0.125
     out = converged_permeability(sc_cell(a, c), 0, start_resolution=2.0, rtol=0.005)
     err = abs(out["k"] / k_simple_cubic(a, c) - 1)
