@@ -353,9 +353,15 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     lo, hi = pm.lo, pm.hi
     ext = hi - lo
     s = float(ext[axis])                          # length scale
-    mesh = pm.scaled(lo, s).to_skfem()
+    pm_s = pm.scaled(lo, s)
+    mesh = pm_s.to_skfem()
     bu, bp, A, B, Mp = _assemble(mesh, dim)
     nb = mesh.boundaries
+    # inlet/outlet integrals on the straight-sided twin (same topology and DOFs): the box
+    # faces are flat, so the traces and normals are identical, and skfem's facet basis
+    # needs the inverse map, whose Newton iteration can fail in a strongly curved element
+    # where a grain meets the face
+    mesh_io = pm_s.to_skfem(curved=False) if type(mesh).__name__.endswith("2") else mesh
 
     # traction on inlet (p = 1) and outlet (p = 0): rhs = -p_ext (v . n)
     @LinearForm
@@ -363,7 +369,7 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
         return -dot(v, w.n)
 
     f = np.zeros(bu.N)
-    f += asm(trac, FacetBasis(mesh, bu.elem, facets=nb["inlet"], intorder=2)) * 1.0
+    f += asm(trac, FacetBasis(mesh_io, bu.elem, facets=nb["inlet"], intorder=2)) * 1.0
     g = np.zeros(bp.N)
 
     D = [np.zeros(0, dtype=np.int64)]
@@ -393,8 +399,8 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     def flux(w):
         return dot(w["u"], w.n)
 
-    fb_out = FacetBasis(mesh, bu.elem, facets=nb["outlet"], intorder=3)
-    fb_in = FacetBasis(mesh, bu.elem, facets=nb["inlet"], intorder=3)
+    fb_out = FacetBasis(mesh_io, bu.elem, facets=nb["outlet"], intorder=3)
+    fb_in = FacetBasis(mesh_io, bu.elem, facets=nb["inlet"], intorder=3)
     q_out = asm(flux, fb_out, u=fb_out.interpolate(u))
     q_in = -asm(flux, fb_in, u=fb_in.interpolate(u))
     A_hat = float(np.prod(np.delete(ext / s, axis)))
