@@ -6,9 +6,12 @@ never lost. Columns are SI; the unit is in the column name.
 
 Stage table columns (one row per compaction stage)::
 
-    stage, time_s, arrested, time_nominal_s, porosity, strain_axial, strain_vol,
+    stage, time_s, arrested, time_nominal_s, porosity, hydraulic_factor, strain_axial, strain_vol,
     k_<method>_<axis>_m2   for method in eq28, hr, stokes and axis in x, y, z
     k_avg_eq31_m2
+
+``hydraulic_factor`` is the radius factor the flow saw (every k of the row is for grains
+at ``radii x hydraulic_factor``; 2-D default 0.9).
 
 ``time_s`` is the time of the state the row describes; a stage after an arrest keeps the
 arrested state, so it has ``arrested = 1``, the arrest time in ``time_s`` and its nominal
@@ -31,7 +34,7 @@ METHODS = ("eq28", "hr", "stokes")
 
 
 def stage_columns(dim: int) -> list[str]:
-    cols = ["stage", "time_s", "arrested", "time_nominal_s", "porosity", "strain_axial", "strain_vol"]
+    cols = ["stage", "time_s", "arrested", "time_nominal_s", "porosity", "hydraulic_factor", "strain_axial", "strain_vol"]
     cols += [f"k_{m}_{a}_m2" for m in METHODS for a in AXES[:dim]]
     return cols + ["k_avg_eq31_m2"]
 

@@ -38,7 +38,7 @@ from scipy.sparse.linalg import spsolve
 
 from chemcompact.errors import ConvergenceError, InputError, require
 
-from .poremesh import PoreMesh, build_pore_mesh, periodic_images
+from .poremesh import PoreMesh, build_pore_mesh
 from .snapshot import Snapshot
 
 DIRECT_MAX_3D = 12_000      # unknowns up to which 3-D uses the direct solver (SuperLU fill explodes in 3-D)
@@ -59,11 +59,17 @@ class StokesResult:
     mesh_stats: dict = field(default_factory=dict)
     wall_time: float = 0.0
     solver: str = ""
+    hydraulic_factor: float = 1.0           # the grains the flow saw: radii x this factor
     # fields (None when the pore space does not percolate)
     points: np.ndarray | None = None        # (dim, n_nodes) mesh vertices [m]
     cells: np.ndarray | None = None         # (dim+1, n_cells)
     velocity: np.ndarray | None = None      # (n_nodes, dim) [m/s] at the vertices
     pressure: np.ndarray | None = None      # (n_nodes,) [Pa]
+
+    def __repr__(self) -> str:
+        return (f"StokesResult(k={self.k:.6g} m^2, axis={self.axis}, hydraulic_factor={self.hydraulic_factor:g}, "
+                f"percolates={self.percolates}, n_unknowns={self.n_unknowns}, flux_mismatch={self.flux_mismatch:.1e}, "
+                f"solver={self.solver!r}, message={self.message!r})")
 
     @property
     def flux_mismatch(self) -> float:
@@ -214,25 +220,30 @@ def _pardiso():
 
 
 def direct_solve(K, b, rtol=1e-8):
-    """Sparse direct solve of ``K x = b``. Returns ``(x, solver name)``.
+    """Sparse direct solve of ``K x = b`` (``b``: (n,) or (n, m), one factorisation for
+    all columns). Returns ``(x, solver name)``.
 
     MKL PARDISO (``pypardiso``, x86_64 only) where installed: on a 0.2 M-unknown 2-D
     Taylor-Hood system it took 3.5 s CPU against SuperLU's 5.7 s. Its result is accepted
-    only if the relative residual is below ``rtol`` (PARDISO perturbs tiny pivots);
-    otherwise, or without pypardiso, SciPy ``spsolve`` (SuperLU, COLAMD ordering).
+    only if every column's relative residual is below ``rtol`` (PARDISO perturbs tiny
+    pivots); otherwise, or without pypardiso, SciPy ``spsolve`` (SuperLU, COLAMD ordering).
     """
+    b = np.asarray(b, float)
     ps = _pardiso()
     if ps is not None:
         try:
-            x = ps.solve(sp.csr_matrix(K), np.asarray(b, float))
+            x = ps.solve(sp.csr_matrix(K), b)
         except Exception:        # noqa: BLE001 -- any PARDISO failure falls back to SuperLU
             x = None
         finally:
             ps.free_memory(everything=True)
-        if x is not None and np.all(np.isfinite(x)) and \
-                np.linalg.norm(K @ x - b) <= rtol * max(np.linalg.norm(b), 1e-300):
-            return x, "PARDISO (MKL, pypardiso)"
+        if x is not None and np.all(np.isfinite(x)):
+            x = x.reshape(b.shape)
+            res = np.linalg.norm((K @ x - b).reshape(len(b), -1), axis=0)
+            if np.all(res <= rtol * np.maximum(np.linalg.norm(b.reshape(len(b), -1), axis=0), 1e-300)):
+                return x, "PARDISO (MKL, pypardiso)"
     x = spsolve(sp.csc_matrix(K), b)
+    x = np.asarray(x.toarray() if sp.issparse(x) else x).reshape(b.shape)
     require(bool(np.all(np.isfinite(x))), "Stokes system is singular: report this geometry as a bug")
     return x, "spsolve (SuperLU, COLAMD)"
 
@@ -255,7 +266,10 @@ def _solve_saddle(A, B, Mp, f, g, D, dim, comp=None, verbose=False):
     return u, x[len(free):], solver
 
 
-def _solve_minres(Af, Bf, Mp, f, g, comp=None, verbose=False, rtol=1e-9, maxiter=2000):
+FLUX_TOL = 1e-5     # 3-D MINRES: relative mass-balance error |Q_in - Q_out| / Q it is driven below
+
+
+def _solve_minres(Af, Bf, Mp, f, g, comp=None, verbose=False, rtol=1e-9, maxiter=2000, flux_tol=None):
     """MINRES with the block-diagonal preconditioner diag(AMG(A_c) per component, diag(Mp)).
 
     The vector Laplacian does not couple components, so each component block gets its
@@ -303,7 +317,21 @@ def _solve_minres(Af, Bf, Mp, f, g, comp=None, verbose=False, rtol=1e-9, maxiter
     x, info = minres(K, rhs, M=M, rtol=rtol, maxiter=maxiter, callback=cb)
     if info != 0:
         raise ConvergenceError(f"MINRES did not converge in {maxiter} iterations: lower the resolution or report the pack")
-    return x, f"{name} ({it[0]} it)"
+    # MINRES stops on the preconditioned residual; what the user sees is mass balance,
+    # Q_in - Q_out = -1^T B u (P1 holds the constants) against Q_in = f^T u: tighten
+    # (warm start, same preconditioner) until it is below flux_tol
+    ones = np.ones(Bf.shape[0])
+    flux_tol = FLUX_TOL if flux_tol is None else flux_tol
+
+    def mismatch(x):
+        return abs(ones @ (Bf @ x[:nuf])) / max(abs(f @ x[:nuf]), 1e-300)
+
+    while mismatch(x) > flux_tol and rtol > 1e-14:
+        rtol *= 1e-2
+        x, info = minres(K, rhs, x0=x, M=M, rtol=rtol, maxiter=maxiter, callback=cb)
+        if info != 0:
+            raise ConvergenceError(f"MINRES did not converge in {maxiter} iterations: lower the resolution or report the pack")
+    return x, f"{name} ({it[0]} it, rtol {rtol:.0e})"
 
 
 def _nodal_velocity(bu, u, dim, nverts):
@@ -314,8 +342,7 @@ def _nodal_velocity(bu, u, dim, nverts):
 def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_bc="normal-flow",
                   thickness=1.0, keep_fields=True) -> StokesResult:
     """Directional Stokes solve on a :class:`PoreMesh` built for ``axis``."""
-    from skfem import FacetBasis, Functional, asm
-    from skfem import LinearForm
+    from skfem import FacetBasis, Functional, LinearForm, asm
     from skfem.helpers import dot
 
     t0 = time.perf_counter()
@@ -326,9 +353,15 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     lo, hi = pm.lo, pm.hi
     ext = hi - lo
     s = float(ext[axis])                          # length scale
-    mesh = pm.scaled(lo, s).to_skfem()
+    pm_s = pm.scaled(lo, s)
+    mesh = pm_s.to_skfem()
     bu, bp, A, B, Mp = _assemble(mesh, dim)
     nb = mesh.boundaries
+    # inlet/outlet integrals on the straight-sided twin (same topology and DOFs): the box
+    # faces are flat, so the traces and normals are identical, and skfem's facet basis
+    # needs the inverse map, whose Newton iteration can fail in a strongly curved element
+    # where a grain meets the face
+    mesh_io = pm_s.to_skfem(curved=False) if type(mesh).__name__.endswith("2") else mesh
 
     # traction on inlet (p = 1) and outlet (p = 0): rhs = -p_ext (v . n)
     @LinearForm
@@ -336,7 +369,7 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
         return -dot(v, w.n)
 
     f = np.zeros(bu.N)
-    f += asm(trac, FacetBasis(mesh, bu.elem, facets=nb["inlet"], intorder=2)) * 1.0
+    f += asm(trac, FacetBasis(mesh_io, bu.elem, facets=nb["inlet"], intorder=2)) * 1.0
     g = np.zeros(bp.N)
 
     D = [np.zeros(0, dtype=np.int64)]
@@ -366,8 +399,8 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     def flux(w):
         return dot(w["u"], w.n)
 
-    fb_out = FacetBasis(mesh, bu.elem, facets=nb["outlet"], intorder=3)
-    fb_in = FacetBasis(mesh, bu.elem, facets=nb["inlet"], intorder=3)
+    fb_out = FacetBasis(mesh_io, bu.elem, facets=nb["outlet"], intorder=3)
+    fb_in = FacetBasis(mesh_io, bu.elem, facets=nb["inlet"], intorder=3)
     q_out = asm(flux, fb_out, u=fb_out.interpolate(u))
     q_in = -asm(flux, fb_in, u=fb_in.interpolate(u))
     A_hat = float(np.prod(np.delete(ext / s, axis)))
@@ -386,6 +419,11 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
         res.pressure = dp * p[:nv] if len(p) >= nv else None
     res.mesh_stats["t_solve"] = time.perf_counter() - t0
     return res
+
+
+def _factor_note(hf) -> str:
+    """Message clause when the flow did not see the radii as given (hydraulic factor != 1)."""
+    return "" if hf == 1 else f"; grains at {hf:g} x radii (snapshot hydraulic_factor)"
 
 
 def _window(snap: Snapshot, window):
@@ -415,46 +453,158 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
     require(snap.shape == "box", f"snapshot shape {snap.shape!r} is not supported by the Stokes solver: give a window inside the cylinder")
     lo, hi = _window(snap, window)
     pm = build_pore_mesh(snap.centers, snap.hydraulic_radii, lo, hi, axis=axis, resolution=resolution,
-                         g_min=G_MIN if g_min is None else g_min)
+                         g_min=G_MIN if g_min is None else g_min, side_bc=side_bc)
     if not pm.percolates:
-        return StokesResult(0.0, 0.0, 0.0, 0, 0, False, pm.message, axis, dict(pm.stats),
-                            time.perf_counter() - t0, "none")
+        return StokesResult(0.0, 0.0, 0.0, 0, 0, False, pm.message + _factor_note(snap.hydraulic_factor),
+                            axis, dict(pm.stats),
+                            time.perf_counter() - t0, "none", float(snap.hydraulic_factor))
     res = solve_on_mesh(pm, axis, mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc,
                         thickness=snap.thickness, keep_fields=keep_fields)
     res.wall_time = time.perf_counter() - t0
+    res.hydraulic_factor = float(snap.hydraulic_factor)
+    res.message += _factor_note(snap.hydraulic_factor)
     return res
 
 
-def converged_permeability(snap: Snapshot, axis: int, start_resolution: float = 4.0, rtol: float = 0.01,
-                           max_levels: int = 5, factor: float = 1.4, **kw) -> dict:
-    """Refine (``resolution *= factor``) until k changes by < ``rtol`` between levels.
+#: unknowns per grain per resolution^dim (measured: 2-D 1,000-disk pack at resolution 2,
+#: 0.206 M unknowns; 3-D 100-sphere pack at resolution 2, 0.65 M unknowns)
+UNKNOWNS_PER_GRAIN = {2: 51.0, 3: 812.0}
+#: peak memory per unknown [bytes] (measured: 2-D PARDISO 0.21 M unknowns 0.75 GB, SuperLU
+#: 0.5 M 2.2 GB; 3-D MINRES + AMG 0.65 M 2.7 GB, 1.15 M ~11 GB with meshing) -- upper values
+BYTES_PER_UNKNOWN = {2: 4.5e3, 3: 9.5e3}
+#: order of the extrapolation: P2 on piecewise-flat walls has an O(h^2) geometric error.
+#: The order observed on three levels is noisy on unstructured meshes (0.9-4 on the simple
+#: cubic array, where p = 2 extrapolated all five cases to within 0.15 % of the table); it
+#: is reported and enters the error estimate, not the value
+ORDER = 2.0
+#: safety factor on the order sensitivity (Roache's GCI factor for three or more levels)
+SAFETY = 1.25
 
-    Returns ``dict(k, converged, resolutions, n_unknowns, k_levels, wall_levels, result)``;
-    ``k`` is the finest level's value. Non-percolating packs return k = 0 at once.
-    In 2-D (curved walls, channel-width grading) k is within ~0.5 % already at resolution
-    ~1.3-2, so ``start_resolution=4/3, factor=1.5`` usually converges in two levels.
+
+def _observed_order(h, ratio):
+    """Order p with ``(h1^p - h0^p) / (h2^p - h1^p) = ratio`` for sizes h0 > h1 > h2
+    (bisection on [1, 4]; the ends where the ratio is out of that range; the caller caps it)."""
+    def f(p):
+        return (h[1] ** p - h[0] ** p) / (h[2] ** p - h[1] ** p) - ratio
+    lo_, hi_ = 1.0, 4.0
+    if f(lo_) * f(hi_) > 0:
+        return lo_ if abs(f(lo_)) < abs(f(hi_)) else hi_
+    for _ in range(60):
+        mid = 0.5 * (lo_ + hi_)
+        if f(lo_) * f(mid) <= 0:
+            hi_ = mid
+        else:
+            lo_ = mid
+    return 0.5 * (lo_ + hi_)
+
+
+def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | None = None, rtol: float = 0.005,
+                           max_levels: int = 5, factor: float | None = None, memory_gb: float = 8.0, **kw) -> dict:
+    """Refine the mesh (``resolution *= factor``) until the error estimate of k is < ``rtol``.
+
+    After each level ``l >= 1`` k is Richardson-extrapolated with the order ``ORDER = 2``,
+    ``k_R = k_l + (k_l - k_{l-1}) / (factor^2 - 1)``. Error estimate (relative): with two
+    levels ``SAFETY`` x the correction ``|k_R - k_l|``; from three levels the larger of the
+    change of ``k_R`` since the previous level and ``SAFETY`` x its change when the order
+    observed on the last three levels (``order``; one unit lower if they are not monotone)
+    is used instead. In 2-D (curved walls, not monotone at coarse levels) k is extrapolated
+    only once three levels are monotone; before that ``k`` is the finest level and the error
+    its last change. The reported estimate is the larger of the last two levels' (it must
+    hold on two successive levels: on a simple cubic array at c = 0.45 three levels looked
+    converged to 0.05 % at +0.8 %); it stops when that is below ``rtol``.
+
+    Memory: a level whose predicted size (``UNKNOWNS_PER_GRAIN`` x grains x resolution^dim,
+    later scaled from the last level) would need more than ``memory_gb``
+    (``BYTES_PER_UNKNOWN``) is not started; the default start (``start_resolution=None``)
+    is the largest that lets three levels fit (3-D: at most 3, factor 1.25; 2-D: 4/3,
+    factor 1.5), so a 100-sphere pack runs at 1.48 / 1.85 / 2.31 within 8 GB.
+
+    Returns ``dict(k, k_error, k_finest, order, extrapolated, converged, resolutions,
+    n_unknowns, k_levels, wall_levels, result, percolates, message)``.
+    Non-percolating packs return k = 0 at once.
     """
-    require(rtol > 0 and max_levels >= 2 and factor > 1,
-            "converged_permeability needs rtol > 0, max_levels >= 2 and factor > 1")
-    res_l, nu_l, k_l, t_l = [], [], [], []
+    dim = snap.dim
+    if factor is None:
+        factor = 1.25 if dim == 3 else 1.5
+    require(rtol > 0 and max_levels >= 2 and factor > 1 and memory_gb > 0,
+            "converged_permeability needs rtol > 0, max_levels >= 2, factor > 1 and memory_gb > 0")
+    n_grains = max(int(np.count_nonzero(np.all((snap.centers >= snap.lo) & (snap.centers <= snap.hi), axis=1))), 1)
+    n_budget = memory_gb * 1e9 / BYTES_PER_UNKNOWN[dim]
+
+    def fits(res):
+        return UNKNOWNS_PER_GRAIN[dim] * n_grains * res ** dim <= n_budget
+
+    if start_resolution is None:
+        r_fit = (n_budget / (UNKNOWNS_PER_GRAIN[dim] * n_grains)) ** (1 / dim) / factor ** 2
+        start_resolution = min(3.0, r_fit) if dim == 3 else min(4.0 / 3.0, r_fit)
+    res_l, nu_l, k_l, t_l, kr_l, err_l = [], [], [], [], [], []
     r = float(start_resolution)
     converged = False
     last = None
-    for _ in range(max_levels):
+    k_best, err, p_used, extrap = None, np.inf, float("nan"), False
+    note = ""
+    for lev in range(max_levels):
+        if lev == 0 and not fits(r):
+            note = (f"; the start resolution {r:.3g} is predicted to need "
+                    f"~{UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim * BYTES_PER_UNKNOWN[dim] / 1e9:.1f} GB "
+                    f"> memory_gb {memory_gb:g}: lower start_resolution")
+        if lev > 0:
+            n_next = nu_l[-1] * factor ** dim
+            if n_next > n_budget:
+                note = (f"; stopped before resolution {r:.3g} (~{n_next / 1e6:.2f} M unknowns, "
+                        f"~{n_next * BYTES_PER_UNKNOWN[dim] / 1e9:.1f} GB > memory_gb {memory_gb:g})")
+                break
         last = stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
         res_l.append(r)
         nu_l.append(last.n_unknowns)
         k_l.append(last.k)
         t_l.append(last.wall_time)
         if not last.percolates:
-            converged = True
+            converged, k_best, err = True, 0.0, 0.0
             break
-        if len(k_l) >= 2 and abs(k_l[-1] - k_l[-2]) <= rtol * abs(k_l[-1]):
-            converged = True
-            break
+        if len(k_l) >= 2:
+            # every mesh size is proportional to 1 / resolution (necks included)
+            q = res_l[-1] / res_l[-2]
+            d1 = k_l[-1] - k_l[-2]
+            kr = k_l[-1] + d1 / (q ** ORDER - 1)
+            kr_l.append(kr)
+            p_obs, monotone = float("nan"), False
+            if len(k_l) >= 3:
+                d0 = k_l[-2] - k_l[-3]
+                monotone = d0 * d1 > 0 and abs(d1) < abs(d0)
+                if monotone:
+                    p_obs = _observed_order(1.0 / np.asarray(res_l[-3:]), d0 / d1)
+            if dim == 3 or monotone:
+                k_best, extrap = kr, True
+                if len(kr_l) >= 2:
+                    # consistency of the extrapolation between levels, and its sensitivity
+                    # to the order (observed on three monotone levels, else one unit)
+                    p_alt = p_obs if np.isfinite(p_obs) else ORDER - 1.0
+                    kr_alt = k_l[-1] + d1 / (q ** p_alt - 1)
+                    err = max(abs(kr - kr_l[-2]), SAFETY * abs(kr - kr_alt)) / abs(kr)
+                else:
+                    err = SAFETY * abs(kr - k_l[-1]) / abs(kr)    # two levels: the whole correction
+            else:
+                # 2-D, not (yet) monotone: no extrapolation trusted
+                k_best, extrap = k_l[-1], False
+                err = abs(d1) / abs(k_l[-1])
+            p_used = p_obs
+            # the estimate must hold on two successive levels: a pre-asymptotic plateau
+            # (3-D necks at coarse levels) can look converged on one
+            err_l.append(err)
+            if len(err_l) >= 2:
+                err = max(err_l[-2:])
+            if err <= rtol:
+                converged = True
+                break
         r *= factor
-    return dict(k=k_l[-1], converged=converged, resolutions=res_l, n_unknowns=nu_l, k_levels=k_l,
-                wall_levels=t_l, result=last, percolates=last.percolates, message=last.message)
+    if k_best is None:                       # one level only (memory): no error estimate
+        k_best = k_l[-1] if k_l else 0.0
+    msg = (last.message if last is not None else "no level run") + note
+    return dict(k=float(k_best), k_error=float(err), k_finest=float(k_l[-1]) if k_l else 0.0, order=float(p_used),
+                extrapolated=bool(extrap), converged=converged, resolutions=res_l, n_unknowns=nu_l, k_levels=k_l,
+                wall_levels=t_l, result=last, percolates=bool(last.percolates) if last is not None else False,
+                message=msg, hydraulic_factor=float(snap.hydraulic_factor))
 
 
 # ----------------------------------------------------------------------------- periodic 2-D
@@ -479,7 +629,7 @@ def _periodic_map(X, lo, hi, axes, tol):
 
 
 def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float = 1e-3,
-                              return_info: bool = False):
+                              return_info: bool = False, curved: bool = True):
     """Full 2-D permeability tensor [m^2] of a periodic cell driven by a body force.
 
     ``snap_or_cell``: a :class:`Snapshot` (its box is the cell) or a tuple
@@ -488,34 +638,37 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
     periodic with gmsh ``setPeriodic`` and DOFs on opposite faces are identified. For a
     DEM snapshot (not periodic) this imposes periodicity by wrapping the pack.
     ``k_ij = mu <u_i> / f_j`` with ``<u>`` the superficial (cell-averaged) velocity for a
-    unit body force ``f = e_j``. One pressure DOF is pinned per connected pore region.
+    unit body force ``f = e_j``; both loads share one factorisation (:func:`direct_solve`,
+    PARDISO where installed). Grains are snapped once through their periodic images
+    (:func:`porescale.poremesh.prepare_grains`), so every image changes with its grain;
+    the mesh size sees all images. Walls are curved (``curved``, as in the flow-through
+    solve); pore regions that do not wrap around the cell (closed pockets) are removed
+    from the system (``u = 0``), one pressure DOF is pinned per open region.
     ``k`` does not depend on ``mu`` (kept for a uniform signature). A cell with no pore
     space, or only closed pockets, gives a zero tensor.
     """
-    from scipy.sparse.csgraph import connected_components
-    from skfem import Basis, LinearForm, asm
+    from skfem import LinearForm, asm
 
     t0 = time.perf_counter()
     if isinstance(snap_or_cell, Snapshot):
         require(snap_or_cell.dim == 2, "stokes_tensor_periodic_2d needs a 2-D snapshot: use stokes_permeability in 3-D")
         c, r, lo, hi = snap_or_cell.centers, snap_or_cell.hydraulic_radii, snap_or_cell.lo, snap_or_cell.hi
+        hf = float(snap_or_cell.hydraulic_factor)
     else:
         c, r, lo, hi = snap_or_cell
+        hf = 1.0                                  # radii used as given
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
-    ci, ri = periodic_images(c, r, lo, hi)
-    pm = build_pore_mesh(ci, ri, lo, hi, axis=0, resolution=resolution, periodic=True)
+    pm = build_pore_mesh(c, r, lo, hi, axis=0, resolution=resolution, periodic=True)
     if not pm.percolates:                       # no pore space at all
         kt = np.zeros((2, 2))
         info = dict(n_unknowns=0, n_elements=0, n_regions=0, wall_time=time.perf_counter() - t0,
-                    mesh_stats=pm.stats, message="no pore space in the periodic cell")
+                    n_regions_open=0, solver="none", mesh_stats=pm.stats, message=pm.message, hydraulic_factor=hf)
         return (kt, info) if return_info else kt
     s = float((hi - lo).max())
     L_hat = (hi - lo) / s
-    # straight-sided here: only then does a P1 pressure balance a uniform body force
-    # exactly (u = 0 in a closed pocket); curved walls leave a spurious ~1e-10 k
-    mesh = pm.scaled(lo, s).to_skfem(curved=False)
-    bu, bp, A, B, Mp = _assemble(mesh, 2)
+    mesh = pm.scaled(lo, s).to_skfem(curved=curved)
+    bu, bp, A, B, _ = _assemble(mesh, 2)
     tol = 1e-9
     # DOF identification, per velocity component via the scalar P2 layout
     X = bu.doflocs
@@ -535,38 +688,111 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
     Ar = (Pu.T @ A @ Pu).tocsr()
     Br = (Pp.T @ B @ Pu).tocsr()
     nb = mesh.boundaries
-    D = np.unique(u_red[_velocity_dofs(bu, nb["grains"], (0, 1))]) if "grains" in nb else np.zeros(0, int)
-    # one pressure pin per connected region (vertex graph after identification)
-    tv = p_red[mesh.t]
-    rows = np.concatenate([tv[0], tv[1], tv[2]])
-    cols = np.concatenate([tv[1], tv[2], tv[0]])
-    G = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(pu), len(pu)))
-    ncomp, lab = connected_components(G, directed=False)
+    D = [u_red[_velocity_dofs(bu, nb["grains"], (0, 1))]] if "grains" in nb else []
+    # pore regions after identification; those that do not wrap around the cell (closed
+    # pockets) carry no flow: u = 0 and no pressure unknowns there, one pin per open region
+    lab, open_ = _periodic_regions(mesh, p_red, L_hat, tol)
+    ncomp = len(open_)
+    closed_p = np.flatnonzero(~open_[lab])
+    if len(closed_p):
+        cells_closed = np.flatnonzero(~open_[lab[p_red[mesh.t[0]]]])
+        D.append(u_red[np.unique(bu.element_dofs[:, cells_closed])])
+    D = np.unique(np.concatenate(D)) if D else np.zeros(0, int)
     _, pins = np.unique(lab, return_index=True)
-    keep_p = np.setdiff1d(np.arange(len(pu)), pins)
+    keep_p = np.setdiff1d(np.arange(len(pu)), np.concatenate([pins, closed_p]))
     Brk = Br[keep_p]
     free = np.setdiff1d(np.arange(len(uu)), D)
-    K = sp.bmat([[Ar[free][:, free], -Brk[:, free].T], [-Brk[:, free], None]], format="csc")
-    from scipy.sparse.linalg import splu
-    lu = splu(K)
     area = float(np.prod(L_hat))
     kt = np.zeros((2, 2))
-    for j in range(2):
-        @LinearForm
-        def body(v, w, j=j):
-            return v[j]
-        fr = Pu.T @ asm(body, bu)
-        x = lu.solve(np.concatenate([fr[free], np.zeros(len(keep_p))]))
-        ur = np.zeros(len(uu))
-        ur[free] = x[: len(free)]
-        u = Pu @ ur
-        for i in range(2):
+    solver = "none"
+    n_unknowns = 0
+    if len(free):
+        K = sp.bmat([[Ar[free][:, free], -Brk[:, free].T], [-Brk[:, free], None]], format="csr")
+        n_unknowns = K.shape[0]
+        F = np.zeros((K.shape[0], 2))
+        for j in range(2):
             @LinearForm
-            def ones_i(v, w, i=i):
-                return v[i]
-            kt[i, j] = float(asm(ones_i, bu) @ u) / area
+            def body(v, w, j=j):
+                return v[j]
+            F[: len(free), j] = (Pu.T @ asm(body, bu))[free]
+        with blas_threads(1):
+            x, solver = direct_solve(K, F)
+        for j in range(2):
+            ur = np.zeros(len(uu))
+            ur[free] = x[: len(free), j]
+            u = Pu @ ur
+            for i in range(2):
+                @LinearForm
+                def ones_i(v, w, i=i):
+                    return v[i]
+                kt[i, j] = float(asm(ones_i, bu) @ u) / area
     kt *= s * s                                       # k_hat (mu = f = 1) -> m^2
     if return_info:
-        return kt, dict(n_unknowns=int(K.shape[0]), n_elements=int(mesh.t.shape[1]), n_regions=int(ncomp),
-                        wall_time=time.perf_counter() - t0, mesh_stats=pm.stats)
+        return kt, dict(n_unknowns=int(n_unknowns), n_elements=int(mesh.t.shape[1]), n_regions=int(ncomp),
+                        n_regions_open=int(np.count_nonzero(open_)), solver=solver, hydraulic_factor=hf,
+                        wall_time=time.perf_counter() - t0, mesh_stats=pm.stats,
+                        message=pm.message + _factor_note(hf))
     return kt
+
+
+def _periodic_regions(mesh, p_red, L_hat, tol):
+    """Pore regions of a periodic mesh and whether each one is open (wraps around the cell).
+
+    ``lab``: region of every identified vertex (``p_red`` numbering). A region is open when
+    following its pieces across the identified faces returns to a piece at another lattice
+    offset (a path of non-zero winding: fluid can cross the cell); a closed pocket cannot
+    carry a mean flow. Returns ``(lab (n_identified,), open (n_regions,) bool)``.
+    """
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+    nv = len(p_red)                  # P1 DOFs = the mesh vertices
+    t = mesh.t
+    rows = np.concatenate([t[0], t[1], t[2]])
+    cols = np.concatenate([t[1], t[2], t[0]])
+    G = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(nv, nv))
+    npiece, piece = connected_components(G, directed=False)
+    # links piece(hi vertex) -> piece(its lo partner), partner one cell over along +a
+    links = []
+    x = mesh.doflocs[:, :nv]
+    for a in range(2):
+        # the partner across this face only (mp_ maps a corner to (0, 0) in one go)
+        hi_v = np.flatnonzero(np.abs(x[a] - L_hat[a]) < tol)
+        lo_all = np.flatnonzero(np.abs(x[a]) < tol)
+        if len(hi_v) == 0 or len(lo_all) == 0:
+            continue
+        y = x[:, hi_v].copy()
+        y[a] -= L_hat[a]
+        _, jj = cKDTree(x[:, lo_all].T).query(y.T)
+        lo_v = lo_all[jj]
+        e = np.zeros((len(hi_v), 2), int)
+        e[:, a] = 1
+        links.append(np.column_stack([piece[hi_v], piece[lo_v], e]))
+    links = np.unique(np.vstack(links), axis=0) if links else np.zeros((0, 4), int)
+    off = np.full((npiece, 2), np.iinfo(np.int64).min)
+    region = np.full(npiece, -1)
+    open_r = []
+    adj = [[] for _ in range(npiece)]
+    for pa, pb, ex, ey in links:
+        adj[pa].append((pb, ex, ey))
+        adj[pb].append((pa, -ex, -ey))
+    for s0 in range(npiece):
+        if region[s0] >= 0:
+            continue
+        rid = len(open_r)
+        open_r.append(False)
+        region[s0] = rid
+        off[s0] = 0
+        stack = [s0]
+        while stack:
+            pa = stack.pop()
+            for pb, ex, ey in adj[pa]:
+                o = off[pa] + (ex, ey)
+                if region[pb] < 0:
+                    region[pb] = rid
+                    off[pb] = o
+                    stack.append(pb)
+                elif np.any(off[pb] != o):
+                    open_r[rid] = True
+    lab = np.zeros(int(p_red.max()) + 1, int)
+    lab[p_red[:nv]] = region[piece]
+    return lab, np.array(open_r, bool)
