@@ -5,7 +5,7 @@ import pytest
 from test_dem_util import servo_sim
 
 from dem.simulation import Simulation
-from dem.state import mass_inertia
+from dem.state import kn_wall, mass_inertia
 
 
 def _state(sim):
@@ -50,6 +50,12 @@ def _save(sim, path):
 
 @pytest.mark.parametrize("dim,n_side", [(2, 10), (3, 5)])
 def test_set_radii_keeps_contact_forces(dim, n_side):
+    """Growth with compensation keeps every grain and wall contact force (exact, rtol 1e-9).
+
+    Wall contacts are matched by (particle, wall), not by sorted force: on some paths (e.g. the
+    AMD EPYC run of issue 10) a grain ends the relaxation closer to a wall than its growth
+    (up to 1e-3 r) and touches it afterwards -- a new, genuine contact whose force may exceed the
+    weakest old one, which shifted a sorted comparison by one entry."""
     sim = servo_sim(dim, n_side, stress=1e6)
     sim.relax(tol=1e-3, max_steps=100_000)
     before = sim.contacts
@@ -69,8 +75,21 @@ def test_set_radii_keeps_contact_forces(dim, n_side):
     dr = (r_new - r_old)[before.i[ib]] + (r_new - r_old)[before.j[ib]]
     grew = after.u_ch[ia] - before.u_ch[ib]
     assert np.all(grew > 0) and np.allclose(grew, dr, rtol=0.2)
+    # wall contacts matched by (particle, wall): every old one keeps its force; a grain that was
+    # within its growth of a wall touches it now (a real contact, not carried over): its overlap is
+    # at most the growth and its force the plain elastic one (nothing to compensate)
     wa = sim.wall_contacts
-    np.testing.assert_allclose(np.sort(wa["fn"])[-len(wf_before["fn"]):], np.sort(wf_before["fn"]), rtol=1e-9)
+    nw = sim.walls.n
+    kb = wf_before["particle"] * nw + wf_before["wall"]
+    ka = wa["particle"] * nw + wa["wall"]
+    common, ib, ia = np.intersect1d(kb, ka, return_indices=True)
+    assert common.size == kb.size
+    np.testing.assert_allclose(wa["fn"][ia], wf_before["fn"][ib], rtol=1e-9)
+    new = np.setdiff1d(np.arange(ka.size), ia)
+    pn = wa["particle"][new]
+    assert np.all(wa["overlap"][new] <= (r_new - r_old)[pn] * (1 + 1e-9))
+    kw = kn_wall(r_new[pn], dim, sim.mat.E_c, sim.mat.thickness, sim.mat.kn)
+    np.testing.assert_allclose(wa["fn"][new], kw * wa["overlap"][new], rtol=1e-9)
     m, inertia = mass_inertia(r_new, dim, sim.mat.density, sim.mat.thickness)
     np.testing.assert_array_equal(sim.p.m, m)
     np.testing.assert_array_equal(sim.p.inertia, inertia)
