@@ -51,6 +51,16 @@ from .neighbors import build_pairs_serial as _build_pairs
 from .psd import Distribution, distribution_from_config, grain_measure, make_rng, sample_radii
 
 
+# A grain against a wall is a grain against its mirror image: the DEM engine's wall contact is
+# twice as stiff as a pair of equal grains (dem.state.kn_wall = 2 kn_pair), and so is the
+# generation law's, so that a wall contact carrying a given force overlaps as much as each grain
+# of a pair does. A pack whose wall overlaps still exceed ``max_wall_overlap`` is relaxed again
+# with walls WALL_STIFFEN x stiffer (at most MAX_WALL_STIFFEN times) before generation gives up.
+WALL_STIFFNESS = 2.0
+WALL_STIFFEN = 4.0
+MAX_WALL_STIFFEN = 3
+
+
 # =============================================================================== kernels
 @njit(cache=True)
 def _cell_of(x, glo, h, ncell):
@@ -158,8 +168,8 @@ def _rsa_kernel(radii, lo, hi, is_cyl, cxy, R, cand, pos, state, head, nxt, glo,
 
 
 @njit(cache=True)
-def _forces(pos, radii, pi, pj, lo, hi, is_cyl, cxy, R, F):
-    """Linear repulsive springs (k = 1): grain-grain and grain-wall. Returns
+def _forces(pos, radii, pi, pj, lo, hi, is_cyl, cxy, R, kw, F):
+    """Linear repulsive springs: k = 1 grain-grain, ``kw`` grain-wall. Returns
     (number of grain contacts, sum of grain contact forces, max relative overlap)."""
     n, dim = pos.shape
     F[:] = 0.0
@@ -194,23 +204,45 @@ def _forces(pos, radii, pi, pj, lo, hi, is_cyl, cxy, R, F):
             rho = math.sqrt(dx * dx + dy * dy)
             ov = rho + r - R
             if ov > 0 and rho > 0:
-                F[i, 0] -= ov * dx / rho
-                F[i, 1] -= ov * dy / rho
+                F[i, 0] -= kw * ov * dx / rho
+                F[i, 1] -= kw * ov * dy / rho
             a0 = 2
         else:
             a0 = 0
         for a in range(a0, dim):
             ov = r - (pos[i, a] - lo[a])
             if ov > 0:
-                F[i, a] += ov
+                F[i, a] += kw * ov
             ov = r - (hi[a] - pos[i, a])
             if ov > 0:
-                F[i, a] -= ov
+                F[i, a] -= kw * ov
     return nc, fsum, omax
 
 
 @njit(cache=True)
-def _fire(pos, radii, mass, lo, hi, is_cyl, cxy, R, skin, ftol_abs, ftol_rel, max_iter):
+def _wall_overlap(pos, radii, lo, hi, is_cyl, cxy, R):
+    """(largest grain-wall overlap / the grain's radius, that grain); (0, -1) if none touches."""
+    n, dim = pos.shape
+    worst, k = 0.0, -1
+    for i in range(n):
+        r = radii[i]
+        a0 = 0
+        if is_cyl:
+            dx = pos[i, 0] - cxy[0]
+            dy = pos[i, 1] - cxy[1]
+            ov = (math.sqrt(dx * dx + dy * dy) + r - R) / r
+            if ov > worst:
+                worst, k = ov, i
+            a0 = 2
+        for a in range(a0, dim):
+            ov = max(r - (pos[i, a] - lo[a]), r - (hi[a] - pos[i, a])) / r
+            if ov > worst:
+                worst, k = ov, i
+    return worst, k
+
+
+@njit(cache=True)
+def _fire(pos, radii, mass, lo, hi, is_cyl, cxy, R, kw, skin, ftol_abs, ftol_rel, max_iter):
     """FIRE minimisation (Bitzek et al. 2006) of the overlap energy. Returns
     (iterations, converged, contacts, sum of contact forces, max relative overlap)."""
     n, dim = pos.shape
@@ -218,7 +250,7 @@ def _fire(pos, radii, mass, lo, hi, is_cyl, cxy, R, skin, ftol_abs, ftol_rel, ma
     v = np.zeros((n, dim))
     ref = pos.copy()
     pi, pj = _build_pairs(pos, radii, skin)
-    nc, fsum, omax = _forces(pos, radii, pi, pj, lo, hi, is_cyl, cxy, R, F)
+    nc, fsum, omax = _forces(pos, radii, pi, pj, lo, hi, is_cyl, cxy, R, kw, F)
     dt, dtmax = 0.05, 0.25
     alpha, alpha0 = 0.1, 0.1
     npos = 0
@@ -280,7 +312,7 @@ def _fire(pos, radii, mass, lo, hi, is_cyl, cxy, R, skin, ftol_abs, ftol_rel, ma
         if dmax2 > half2:
             pi, pj = _build_pairs(pos, radii, skin)
             ref[:, :] = pos
-        nc, fsum, omax = _forces(pos, radii, pi, pj, lo, hi, is_cyl, cxy, R, F)
+        nc, fsum, omax = _forces(pos, radii, pi, pj, lo, hi, is_cyl, cxy, R, kw, F)
         it += 1
     return it, conv, nc, fsum, omax
 
@@ -428,9 +460,9 @@ def _region(dim, shape, lo, hi, cylinder_radius, cylinder_height):
     return lo, hi, float(np.prod(hi - lo))
 
 
-def _relax(pos, radii, mass, lo, hi, is_cyl, cxy, R, ftol_rel, max_iter):
+def _relax(pos, radii, mass, lo, hi, is_cyl, cxy, R, kw, ftol_rel, max_iter):
     skin = 0.3 * float(radii.min())
-    return _fire(pos, radii, mass, lo, hi, is_cyl, cxy, R, skin, 1e-6, ftol_rel, max_iter)
+    return _fire(pos, radii, mass, lo, hi, is_cyl, cxy, R, kw, skin, 1e-6, ftol_rel, max_iter)
 
 
 def _measure(pos, radii, lo, hi, shape, R, cxy, rel_tol):
@@ -446,7 +478,7 @@ def generate_pack(dist: Distribution, porosity: float, *, dim: int = 2, n: int |
                   lo=None, hi=None, aspect: float = 1.0, shape: str = "box",
                   cylinder_radius: float | None = None, cylinder_height: float | None = None,
                   seed: int = 0, thickness: float = 1.0, tol: float = 0.002, keep: str | None = None,
-                  max_overlap: float = 0.1, initial_solid_fraction: float | None = None,
+                  max_overlap: float = 0.1, max_wall_overlap: float = 0.1, initial_solid_fraction: float | None = None,
                   n_growth_steps: int = 12, relax_tol: float = 1e-3, max_relax_iter: int = 20000,
                   max_tune: int = 12, rel_tol: float | None = None, method: str = "fire", material=None,
                   dem_options: dict | None = None, verbose: bool = False) -> Pack:
@@ -457,6 +489,10 @@ def generate_pack(dist: Distribution, porosity: float, *, dim: int = 2, n: int |
     or give only ``n`` and the box is sized for n grains with ``aspect`` = height / width
     (height along the last axis). ``relax_tol``: equilibrium when the largest net force on
     a grain is below ``relax_tol`` x the mean contact force.
+
+    Guarantee: no grain overlaps a wall (or the cylinder) by more than ``max_wall_overlap`` x
+    its radius (default 0.1); a pack over it is relaxed again with stiffer walls (and re-tuned),
+    and if that does not help generation stops with an InputError -- never a silent bad pack.
 
     ``method="fire"`` (default) relaxes with the built-in frictionless energy minimiser;
     ``method="dem"`` relaxes every expansion step with the DEM engine itself
@@ -471,6 +507,7 @@ def generate_pack(dist: Distribution, porosity: float, *, dim: int = 2, n: int |
     require(isinstance(dist, Distribution),
             f"distribution {dist!r} is not a dem.psd.Distribution: build one with dem.psd.make_distribution")
     require(tol > 0, f"porosity tolerance {tol!r} is not positive: give e.g. tol=0.002")
+    require(max_wall_overlap > 0, f"max_wall_overlap {max_wall_overlap!r} is not positive: give e.g. 0.1 (of the radius)")
     require(thickness > 0, f"thickness {thickness!r} m is not positive: give thickness > 0")
     rng = make_rng(seed)
     seed_int = int(seed) if not isinstance(seed, np.random.Generator) else -1
@@ -544,9 +581,11 @@ def generate_pack(dist: Distribution, porosity: float, *, dim: int = 2, n: int |
     t_place = _time.perf_counter() - t0
 
     # ---- radius expansion with frictionless relaxation
+    kw = [WALL_STIFFNESS]
     if method == "fire":
         def relax(rs):
-            it, conv, _, _, _ = _relax(pos, rs, mass, lo_n, hi_n, is_cyl, cxy_n, R_n, relax_tol, max_relax_iter)
+            it, conv, _, _, _ = _relax(pos, rs, mass, lo_n, hi_n, is_cyl, cxy_n, R_n, kw[0], relax_tol,
+                                       max_relax_iter)
             return it, conv
         sim_box = None
     else:
@@ -574,10 +613,27 @@ def generate_pack(dist: Distribution, porosity: float, *, dim: int = 2, n: int |
     history = []
     phi, perr = _measure(pos * L, s * r1 * L, lo, hi, shape, R, cxy, rtol)
     history.append((s, phi))
-    for k in range(max_tune):
+    secant_from = 0          # the secant uses only points of the current wall stiffness
+    n_stiffen = 0
+    k = 0
+    while True:
         if abs(phi - porosity) <= tol:
+            wov, _ = _wall_overlap(pos, s * r1, lo_n, hi_n, is_cyl, cxy_n, R_n)
+            if wov <= max_wall_overlap or method != "fire" or n_stiffen >= MAX_WALL_STIFFEN:
+                break
+            # guarantee: a grain pressed through a wall -> stiffer walls, relax, re-tune
+            n_stiffen += 1
+            kw[0] *= WALL_STIFFEN
+            it, conv = relax(s * r1)
+            total_iter += it
+            phi, perr = _measure(pos * L, s * r1 * L, lo, hi, shape, R, cxy, rtol)
+            history.append((s, phi))
+            secant_from = len(history) - 1
+            continue
+        if k >= max_tune:
             break
-        if len(history) >= 2 and abs(history[-1][1] - history[-2][1]) > 1e-12:
+        k += 1
+        if len(history) - secant_from >= 2 and abs(history[-1][1] - history[-2][1]) > 1e-12:
             (sa, pa), (sb, pb) = history[-2], history[-1]
             s_new = sb + (porosity - pb) * (sb - sa) / (pb - pa)
             s_new = min(max(s_new, 0.8 * sb), 1.25 * sb)
@@ -607,6 +663,11 @@ def generate_pack(dist: Distribution, porosity: float, *, dim: int = 2, n: int |
         history.append((s, phi))
     pairs, rel = _contact_stats(pos, rs, 0.0)
     mean_ov = float(rel.mean()) if rel.size else 0.0
+    wov, wk = _wall_overlap(pos, rs, lo_n, hi_n, is_cyl, cxy_n, R_n)
+    require(wov <= max_wall_overlap,
+            f"at porosity {porosity:g} grain {int(order[wk]) if wk >= 0 else -1} overlaps a wall by {wov:.3f} of its "
+            f"radius (limit max_wall_overlap={max_wall_overlap:g}, walls {kw[0] / WALL_STIFFNESS:g} x stiffened): "
+            f"raise the porosity or max_wall_overlap")
     require(mean_ov <= max_overlap,
             f"porosity {porosity:g} needs a mean grain overlap of {mean_ov:.2f} of the radius (limit "
             f"max_overlap={max_overlap:g}): raise the porosity or max_overlap")
@@ -630,7 +691,8 @@ def generate_pack(dist: Distribution, porosity: float, *, dim: int = 2, n: int |
     t_total = _time.perf_counter() - t0
     info = {"time_place_s": t_place, "time_grow_s": t_grow, "time_total_s": t_total,
             "relax_iterations": int(total_iter), "tuning": [list(map(float, h)) for h in history],
-            "keep": keep, "method": method, "relax_converged": bool(conv), "initial_scale": float(factors[0] if factors.size else s)}
+            "keep": keep, "method": method, "relax_converged": bool(conv), "max_wall_overlap": float(wov),
+            "wall_stiffness": float(kw[0]), "initial_scale": float(factors[0] if factors.size else s)}
     if verbose:
         print(f"pack: {len(r1)} grains, porosity {phi:.4f} (target {porosity}), {t_total:.2f} s, "
               f"{total_iter} relax iterations")
