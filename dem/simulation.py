@@ -50,6 +50,9 @@ from .walls import KIND_PLANE, Walls, area_tables, check_servo_target, servo, wa
 OPTIONS = ("serial", "sort", "skin", "dt_safety", "n_contact_state", "gravity", "mass_scaling", "servo_gain", "servo_vmax")
 RELAX_OPTIONS = ("check_every", "on_fail")
 GROWTH_SKIN = 0.1   # set_radii(compensate=True) rebuilds once grain growth since the last build exceeds this × skin
+# Servo targets whose contact strain (overlap / radius, ~σ/E_c) is below REARRANGE_STRAIN relax by way of
+# a higher stress when a direct relaxation stalls (see Simulation.relax).
+REARRANGE_STRAIN = 1e-3
 
 
 @dataclass
@@ -658,8 +661,27 @@ class Simulation:
                 err = max(err, abs(s[name] - tg) / tg)
         return err
 
+    def rearrangement_stress(self) -> float:
+        """Stress [Pa] at which a contact's elastic overlap is REARRANGE_STRAIN of the mean radius.
+
+        Per time step a grain moves about (net force / contact stiffness), i.e. a fraction of its
+        elastic overlap, and that overlap scales with the stress (δ/r ≈ σ/E_c). A pack that must
+        rearrange (re-jam after unloading, yield under a servo) by a fraction of a grain radius
+        therefore needs ~E_c/σ steps: at 10-100 kPa against E_c = 1e10 Pa that is 1e5-1e6 steps.
+        Above this stress rearrangement takes ~1e4 steps."""
+        rb = float(np.mean(self.p.r))
+        thick = self.mat.thickness if self.dim == 2 else 1.0
+        return REARRANGE_STRAIN * self.kref * rb / ((2.0 * rb) ** (self.dim - 1) * thick)
+
     def relax(self, tol: float = 1e-4, stress_tol: float = 5e-3, max_steps: int = 200_000, **options) -> RelaxResult:
         """Step until unbalanced ratio < ``tol`` and every servo stress is within ``stress_tol``.
+
+        Low servo stress (below :meth:`rearrangement_stress`, e.g. < ~1 MPa at E_c = 1e10 Pa):
+        if a direct relaxation has not converged within 1/20 of ``max_steps``, the servo
+        targets are raised to the rearrangement stress, where the pack re-jams quickly, and brought
+        back to the requested targets in decades, relaxing at each (a jammed frictional pack
+        unloads elastically, so each stage is short); the result is an equilibrium at the requested
+        targets. The remaining steps go to the final stage; the message says so if it fails.
 
         Options: ``check_every`` (steps between checks, 100), ``on_fail``: ``"raise"``
         (default, :class:`~chemcompact.errors.ConvergenceError`) or ``"return"``
@@ -676,6 +698,40 @@ class Simulation:
                     f"relax {name} {v!r} is invalid: give a positive tolerance")
         require(isinstance(max_steps, (int, np.integer)) and max_steps >= 1,
                 f"max_steps {max_steps!r} is invalid: give an integer >= 1")
+        max_steps = int(max_steps)
+        target = self.walls.target.copy()
+        servoed = target > 0
+        s_r = self.rearrangement_stress()
+        via = ""
+        if servoed.any() and float(target[servoed].max()) < s_r and max_steps >= 20 * every:
+            res = self._relax_steps(tol, stress_tol, max_steps // 20, every)
+            if not res.converged:
+                # stress continuation: re-jam at the rearrangement stress, unload in decades
+                factor = s_r / float(target[servoed].max())
+                stages = np.geomspace(factor, 1.0, int(math.ceil(2 * math.log10(factor))) + 1)[:-1]
+                done = res.steps
+                try:
+                    for f in stages:
+                        self.walls.target[servoed] = target[servoed] * f
+                        budget = (max_steps - done) // (len(stages) + 1)
+                        done += self._relax_steps(tol, stress_tol, max(budget, every), every).steps
+                finally:
+                    self.walls.target[:] = target
+                res = self._relax_steps(tol, stress_tol, max(max_steps - done, every), every)
+                res.steps += done
+                via = f", after a direct try and loading via {s_r:.3g} Pa (rearrangement stress)"
+        else:
+            res = self._relax_steps(tol, stress_tol, max_steps, every)
+        if res.converged:
+            return res
+        res.message = (f"relax did not converge in {res.steps} steps{via} (unbalanced ratio {res.ratio:.2e} vs tol "
+                       f"{tol:.0e}, stress error {res.stress_error:.2e} vs {stress_tol:.0e}): raise max_steps or loosen tol")
+        if on_fail == "raise":
+            raise ConvergenceError(res.message)
+        return res
+
+    def _relax_steps(self, tol, stress_tol, max_steps, every) -> RelaxResult:
+        """Step in blocks of ``every`` until converged (see :meth:`relax`) or ``max_steps`` are done."""
         done = 0
         ratio = self.unbalanced_ratio()
         serr = self.stress_error()
@@ -683,17 +739,12 @@ class Simulation:
             if ratio < tol and serr < stress_tol and done > 0:
                 return RelaxResult(True, done, ratio, serr, "converged")
             if done >= max_steps:
-                break
+                return RelaxResult(False, done, ratio, serr, "not converged")
             k = min(every, max_steps - done)
             self.step(k)
             done += k
             ratio = self.unbalanced_ratio()
             serr = self.stress_error()
-        msg = (f"relax did not converge in {done} steps (unbalanced ratio {ratio:.2e} vs tol {tol:.0e}, "
-               f"stress error {serr:.2e} vs {stress_tol:.0e}): raise max_steps or loosen tol")
-        if on_fail == "raise":
-            raise ConvergenceError(msg)
-        return RelaxResult(False, done, ratio, serr, msg)
 
     # ---------------------------------------------------------- checkpoint
     def save(self, path) -> None:

@@ -75,3 +75,47 @@ def test_relax_reports_non_convergence():
     with pytest.raises(ConvergenceError) as e:
         sim.relax(max_steps=50)
     assert "\n" not in str(e.value) and "max_steps" in str(e.value)
+
+
+@pytest.fixture(scope="module")
+def tiny_packs():
+    from dem.packing import generate_pack
+    from dem.psd import distribution_from_diameters
+
+    u2 = distribution_from_diameters("uniform", d=150e-6)
+    g3 = distribution_from_diameters("gaussian", d_lo=150e-6, d_hi=300e-6)
+    return {(2, s): generate_pack(u2, 0.2, dim=2, n=36, seed=s) for s in (3, 4)} | {
+        (3, s): generate_pack(g3, 0.42, dim=3, n=40, seed=s) for s in (3, 4)}
+
+
+@pytest.mark.parametrize("stress", [1e4, 5e4, 1e8])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_relax_converges_at_any_stress(tiny_packs, dim, stress):
+    """Isotropic servo from 10 kPa to 100 MPa (E_c = 1e10 Pa), 2 seeds, 2-D and 3-D tiny packs
+    (prestressed by their generation overlaps): relax reaches tol 1e-3 / stress_tol 5e-3 within
+    its default 200,000 steps and gives the requested targets back. Below the rearrangement
+    stress (1e-3 E_c) a stalled direct relaxation goes via that stress. Measured (seeds 3, 4):
+    2-D 18-30k steps at 10-50 kPa, 300-500 at 100 MPa; 3-D 46-104k at 10-50 kPa, 700-900 at
+    100 MPa. Direct relaxation only (the code before issue 10) on the same packs: 5 of the 8
+    low-stress cases took 60-180k steps and 3 did not converge in 200,000 (2-D seed 3 at 50 kPa,
+    ratio 3.8e-3; 2-D seed 4 and both 3-D seeds at 10 kPa, ratio 0.06-0.14)."""
+    for seed in (3, 4):
+        sim = tiny_packs[(dim, seed)].to_simulation({"friction": 0.5})
+        sim.set_loading("isotropic", stress)
+        target = sim.walls.target.copy()
+        res = sim.relax(tol=1e-3, stress_tol=5e-3)
+        assert res.converged, res.message
+        assert sim.unbalanced_ratio() < 1e-3 and sim.stress_error() < 5e-3
+        assert np.array_equal(sim.walls.target, target)
+        s = sim.wall_stress()
+        assert all(abs(v - stress) < 5e-3 * stress for v in s.values())
+
+
+def test_low_stress_relax_names_the_setting_when_out_of_steps():
+    """A low-stress relaxation that runs out of steps (also via the rearrangement stress) says
+    which setting to change, on one line; the requested targets are back in place."""
+    sim = servo_sim(2, 8, stress=1e4)
+    res = sim.relax(tol=1e-3, max_steps=4000, on_fail="return")
+    assert not res.converged and res.steps == 4000
+    assert "rearrangement stress" in res.message and "raise max_steps" in res.message
+    assert "\n" not in res.message and np.all(sim.walls.target[sim.walls.target > 0] == 1e4)
