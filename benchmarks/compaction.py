@@ -57,6 +57,7 @@ def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int |
         walls = Walls.cylinder(R, pk.lo[2], pk.hi[2], center=tuple(pk.center_xy))
     if cache and not Path(cache).exists():
         pk.save(cache)
+    pk.info["benchmark_generate_s"] = time.perf_counter() - t0      # 0-ish when read from the cache
     sim = Simulation((pk.centers, pk.radii), walls, Material(friction=0.5), n_contact_state=2, serial=serial)
     return sim, pk, time.perf_counter() - t0
 
@@ -107,7 +108,10 @@ def main(argv=None):
             setattr(a, name, numerics[key])
     sim, pk, t_pack = build(a.dim3, a.quick, a.seed, a.pack, a.n, a.radius,
                            {"auto": None, "serial": True, "threads": False}[a.kernels])
-    print(f"pack: {sim.n} grains, dim {sim.dim}, porosity {pk.porosity:.4f}, built in {t_pack:.1f} s", flush=True)
+    t_gen = pk.info["benchmark_generate_s"]
+    # on a fresh clone both parts are mostly Numba compilation (cached afterwards): benchmarks/packing.py
+    print(f"pack: {sim.n} grains, dim {sim.dim}, porosity {pk.porosity:.4f}, built in {t_pack:.1f} s "
+          f"(generation {t_gen:.1f} s, engine set-up {t_pack - t_gen:.1f} s)", flush=True)
     s = CompactionSettings(temperature=a.temperature, stress=a.stress, system="open", t_end=a.t_end,
                            frac_overlap=a.frac_overlap, frac_stress=a.frac_stress, max_chem_steps=a.max_steps,
                            relax_tol=a.relax_tol, stress_tol=a.stress_tol,
@@ -163,7 +167,8 @@ def main(argv=None):
         return
     why = {"arrested": "chemical arrest: every contact has sigma_a <= sigma_c (1 + arrest_tol)",
            "t_end": "reached t_end before arrest", "max_steps": "hit --max-steps before arrest"}[res.stop_reason]
-    out = {**run, "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "pack_s": round(t_pack, 2), "stop_reason": res.stop_reason,
+    out = {**run, "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "pack_s": round(t_pack, 2),
+           "pack_generate_s": round(pk.info["benchmark_generate_s"], 2), "stop_reason": res.stop_reason,
            "time_s": res.time, "time_years": res.time / 3.15576e7, "chem_steps": res.n_chem_steps,
            "mech_steps_per_chem_step": round(res.mech_steps_per_chem_step, 1),
            "porosity_initial": res.porosity_initial, "porosity_final": res.porosity_final,
