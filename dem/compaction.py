@@ -1026,7 +1026,7 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
         elif moved:
             sim.set_positions(sim.positions.copy())
         res = sim.relax(tol=s.relax_tol, stress_tol=s.stress_tol, max_steps=int(s.max_relax_steps), on_fail="return",
-                        check_every=int(s.relax_check_every))
+                        check_every=int(s.relax_check_every), rearrange=False)   # no overload mid-run
         if not res.converged:
             st.relax_failures += 1
             n_fail_run += 1

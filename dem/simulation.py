@@ -48,7 +48,7 @@ from .state import (
 from .walls import KIND_PLANE, Walls, area_tables, check_servo_target, servo, wall_area
 
 OPTIONS = ("serial", "sort", "skin", "dt_safety", "n_contact_state", "gravity", "mass_scaling", "servo_gain", "servo_vmax")
-RELAX_OPTIONS = ("check_every", "on_fail")
+RELAX_OPTIONS = ("check_every", "on_fail", "rearrange")
 GROWTH_SKIN = 0.1   # set_radii(compensate=True) rebuilds once grain growth since the last build exceeds this × skin
 # Servo targets whose contact strain (overlap / radius, ~σ/E_c) is below REARRANGE_STRAIN relax by way of
 # a higher stress when a direct relaxation stalls (see Simulation.relax).
@@ -64,6 +64,7 @@ class RelaxResult:
     ratio: float
     stress_error: float
     message: str = ""
+    via_stress: float = 0.0     # > 0: the stress [Pa] the servo targets went through (low-stress relax)
 
     def __bool__(self) -> bool:
         return self.converged
@@ -683,9 +684,13 @@ class Simulation:
         unloads elastically, so each stage is short); the result is an equilibrium at the requested
         targets. The remaining steps go to the final stage; the message says so if it fails.
 
+        The detour loads the pack above the requested stress, so it is part of the mechanical
+        history: ``result.via_stress`` says it was taken; ``rearrange=False`` forbids it (e.g. to
+        re-equilibrate during a compaction run, where an overload would compact the sample).
+
         Options: ``check_every`` (steps between checks, 100), ``on_fail``: ``"raise"``
         (default, :class:`~chemcompact.errors.ConvergenceError`) or ``"return"``
-        (a :class:`RelaxResult` with ``converged=False``).
+        (a :class:`RelaxResult` with ``converged=False``), ``rearrange`` (True).
         """
         for k in options:
             require(k in RELAX_OPTIONS, f"unknown relax option {k!r}: use one of {', '.join(RELAX_OPTIONS)}")
@@ -703,7 +708,8 @@ class Simulation:
         servoed = target > 0
         s_r = self.rearrangement_stress()
         via = ""
-        if servoed.any() and float(target[servoed].max()) < s_r and max_steps >= 20 * every:
+        if (options.get("rearrange", True) and servoed.any() and float(target[servoed].max()) < s_r
+                and max_steps >= 20 * every):
             res = self._relax_steps(tol, stress_tol, max_steps // 20, every)
             if not res.converged:
                 # stress continuation: re-jam at the rearrangement stress, unload in decades
@@ -719,10 +725,13 @@ class Simulation:
                     self.walls.target[:] = target
                 res = self._relax_steps(tol, stress_tol, max(max_steps - done, every), every)
                 res.steps += done
+                res.via_stress = s_r
                 via = f", after a direct try and loading via {s_r:.3g} Pa (rearrangement stress)"
         else:
             res = self._relax_steps(tol, stress_tol, max_steps, every)
         if res.converged:
+            if via:
+                res.message = f"converged{via}"
             return res
         res.message = (f"relax did not converge in {res.steps} steps{via} (unbalanced ratio {res.ratio:.2e} vs tol "
                        f"{tol:.0e}, stress error {res.stress_error:.2e} vs {stress_tol:.0e}): raise max_steps or loosen tol")

@@ -113,9 +113,16 @@ def test_relax_converges_at_any_stress(tiny_packs, dim, stress):
 
 def test_low_stress_relax_names_the_setting_when_out_of_steps():
     """A low-stress relaxation that runs out of steps (also via the rearrangement stress) says
-    which setting to change, on one line; the requested targets are back in place."""
+    which setting to change, on one line, and that it took the detour; the requested targets are
+    back in place. ``rearrange=False`` forbids the detour."""
     sim = servo_sim(2, 8, stress=1e4)
     res = sim.relax(tol=1e-3, max_steps=4000, on_fail="return")
     assert not res.converged and res.steps == 4000
     assert "rearrangement stress" in res.message and "raise max_steps" in res.message
     assert "\n" not in res.message and np.all(sim.walls.target[sim.walls.target > 0] == 1e4)
+    assert res.via_stress == pytest.approx(sim.rearrangement_stress())
+    # rearrange=False (compaction between chemical steps): no overload, the plain message
+    sim = servo_sim(2, 8, stress=1e4)
+    res = sim.relax(tol=1e-3, max_steps=4000, on_fail="return", rearrange=False)
+    assert not res.converged and res.via_stress == 0.0 and "rearrangement" not in res.message
+    assert "raise max_steps" in res.message
