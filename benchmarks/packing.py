@@ -40,12 +40,12 @@ CASES = {
 }
 
 
-def warm_up() -> float:
-    t0 = time.perf_counter()
+def warm_up() -> tuple[float, float]:
+    t0, c0 = time.perf_counter(), time.process_time()
     g = distribution_from_diameters("gaussian", d_lo=160e-6, d_hi=320e-6)
     generate_pack(g, 0.25, dim=2, n=20, seed=0)
     generate_pack(g, 0.45, dim=3, n=20, seed=0)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def run_case(name: str, seed: int | None) -> dict:
@@ -77,8 +77,9 @@ def main(argv=None):
         if s not in CASES:
             ap.error(f"unknown case {s!r}: use {', '.join(CASES)}")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    t_warm = warm_up()
-    print(f"warm-up (Numba compile on a fresh clone, else cache load): {t_warm:.1f} s", flush=True)
+    t_warm, c_warm = warm_up()
+    print(f"warm-up (Numba compile on a fresh clone, else cache load): {t_warm:.1f} s wall, {c_warm:.1f} s CPU",
+          flush=True)
     out = []
     for s in names:
         r = run_case(s, a.seed)
@@ -89,7 +90,7 @@ def main(argv=None):
               f"(target {r['target_porosity']}), mean/max overlap {r['mean_overlap']:.4f}/{r['max_overlap']:.3f}, "
               f"max wall overlap {r['max_wall_overlap']:.3f} (walls x{r['wall_stiffening']:g}); "
               f"target < {r['target_s']:g} s", flush=True)
-    print(json.dumps({"benchmark": "packing", "warmup_s": round(t_warm, 2), "cases": out,
+    print(json.dumps({"benchmark": "packing", "warmup_s": round(t_warm, 2), "warmup_cpu_s": round(c_warm, 2), "cases": out,
                       "load_average_1min": round(load, 2), "cpus": os.cpu_count(),
                       "machine": platform.processor() or platform.machine(),
                       "numba_threads": os.environ.get("NUMBA_NUM_THREADS")}))
