@@ -51,12 +51,13 @@ from .neighbors import build_pairs_serial as _build_pairs
 from .psd import Distribution, distribution_from_config, grain_measure, make_rng, sample_radii
 
 
-# A grain against a wall is a grain against its mirror image: the DEM engine's wall contact is
-# twice as stiff as a pair of equal grains (dem.state.kn_wall = 2 kn_pair), and so is the
-# generation law's, so that a wall contact carrying a given force overlaps as much as each grain
-# of a pair does. A pack whose wall overlaps still exceed ``max_wall_overlap`` is relaxed again
-# with walls WALL_STIFFEN x stiffer (at most MAX_WALL_STIFFEN times) before generation gives up.
-WALL_STIFFNESS = 2.0
+# Generation law: grain-wall springs as stiff as grain pairs (WALL_STIFFNESS), so a wall contact
+# carrying a pair's force overlaps the wall twice as much as each grain of the pair overlaps the
+# other (the engine's kn_wall is 2 kn_pair for that reason). Packs whose largest wall overlap is
+# within ``max_wall_overlap`` are left as they are; one over it is relaxed again with walls
+# WALL_STIFFEN x stiffer (at most MAX_WALL_STIFFEN times, re-tuning the porosity each time)
+# before generation gives up with an InputError.
+WALL_STIFFNESS = 1.0
 WALL_STIFFEN = 4.0
 MAX_WALL_STIFFEN = 3
 

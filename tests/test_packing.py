@@ -184,9 +184,9 @@ def test_no_grain_through_a_wall_for_any_seed():
     seeds each (tiny packs of 16-60 grains whose walls carry load). Every returned pack is on its
     porosity (tol 0.002) with no grain overlapping a wall by more than max_wall_overlap (0.1 of its
     radius); a target the packer cannot meet stops with a one-line InputError naming the setting
-    to change. Measured: 205 packs returned (26 of them after stiffened-wall re-relaxation), 5
-    refused; before the guarantee (walls as stiff as grain pairs, no check) 114 of 209 returned
-    packs had a wall overlap above 0.1 (worst 0.22)."""
+    to change. Measured: 206 packs returned (111 of them after stiffened-wall re-relaxation), 4
+    refused; before the guarantee (no check) 114 of 209 returned packs had a wall overlap above
+    0.1 (worst 0.22)."""
     from chemcompact.errors import InputError
     n_ok = 0
     for seed in range(210):
