@@ -669,7 +669,7 @@ class Simulation:
         elastic overlap, and that overlap scales with the stress (δ/r ≈ σ/E_c). A pack that must
         rearrange (re-jam after unloading, yield under a servo) by a fraction of a grain radius
         therefore needs ~E_c/σ steps: at 10-100 kPa against E_c = 1e10 Pa that is 1e5-1e6 steps.
-        Above this stress rearrangement takes ~1e4 steps."""
+        At this stress rearrangement takes ~1e3-1e4 steps (measured on tiny packs)."""
         rb = float(np.mean(self.p.r))
         thick = self.mat.thickness if self.dim == 2 else 1.0
         return REARRANGE_STRAIN * self.kref * rb / ((2.0 * rb) ** (self.dim - 1) * thick)
@@ -677,12 +677,13 @@ class Simulation:
     def relax(self, tol: float = 1e-4, stress_tol: float = 5e-3, max_steps: int = 200_000, **options) -> RelaxResult:
         """Step until unbalanced ratio < ``tol`` and every servo stress is within ``stress_tol``.
 
-        Low servo stress (below :meth:`rearrangement_stress`, e.g. < ~1 MPa at E_c = 1e10 Pa):
-        if a direct relaxation has not converged within 1/20 of ``max_steps``, the servo
-        targets are raised to the rearrangement stress, where the pack re-jams quickly, and brought
-        back to the requested targets in decades, relaxing at each (a jammed frictional pack
-        unloads elastically, so each stage is short); the result is an equilibrium at the requested
-        targets. The remaining steps go to the final stage; the message says so if it fails.
+        Low servo stress (below :meth:`rearrangement_stress`: 10 MPa in 2-D, 7.9 MPa in 3-D at
+        E_c = 1e10 Pa): if a direct relaxation has not converged within 1/20 of ``max_steps``, the
+        servo targets are raised to the rearrangement stress, where the pack re-jams within a few
+        thousand steps, and brought back to the requested targets in half-decades, relaxing at
+        each (a jammed frictional pack unloads almost elastically, so each stage is short); the
+        result is an equilibrium at the requested targets. The final stage gets the remaining
+        steps; the message says the detour was taken.
 
         The detour loads the pack above the requested stress, so it is part of the mechanical
         history: ``result.via_stress`` says it was taken; ``rearrange=False`` forbids it (e.g. to
@@ -712,7 +713,7 @@ class Simulation:
                 and max_steps >= 20 * every):
             res = self._relax_steps(tol, stress_tol, max_steps // 20, every)
             if not res.converged:
-                # stress continuation: re-jam at the rearrangement stress, unload in decades
+                # stress continuation: re-jam at the rearrangement stress, unload in half-decades
                 factor = s_r / float(target[servoed].max())
                 stages = np.geomspace(factor, 1.0, int(math.ceil(2 * math.log10(factor))) + 1)[:-1]
                 done = res.steps
