@@ -50,7 +50,7 @@ def test_snapshot_from_simulation_keeps_strains_and_the_loading_axis():
     from dem.packing import generate_pack
     from porescale.snapshot import Snapshot
 
-    pack = generate_pack(Gaussian.from_diameters(160e-6, 320e-6), porosity=0.4, dim=3, n=20, seed=2)
+    pack = generate_pack(Gaussian.from_diameters(160e-6, 320e-6), porosity=0.42, dim=3, n=40, seed=2)
     sim = pack.to_simulation()
     sim.set_strain_reference()
     sim.set_loading("oedometric", 5e6)

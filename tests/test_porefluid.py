@@ -241,7 +241,15 @@ def test_driver_fast_exchange_reduces_to_the_well_mixed_reservoir(runs2d):
     porosity 4.8e-7 .. 1.9e-4 relative apart, dissolved mass 1.2e-5 .. 1.6e-3, last pore
     concentration 1.8e-6 .. 8.1e-6. The path noise of the model itself is larger: the final porosity
     of the well-mixed run alone spreads 3.3e-3 relative over the same variants (its dissolved mass
-    1.2e-2 between p0 and p1). Tolerances: 1e-12 over the first 10 steps; 5x the largest measured end difference."""
+    1.2e-2 between p0 and p1). With the mass-consistent growth (growth_mode "union", issue 11) the
+    two paths part earlier: its λ iteration stops within 1e-10 of each step's deposit, so the growths
+    differ at that level and the chaotic path amplifies it from step 6-11 on (measured p0 >= 14, p1 7,
+    p2 11, p3 8, p4 6; first 5 steps <= 1.8e-13 for p0-p4). At arrest, union growth, p0-p5: porosity
+    4.7e-6 .. 1.16e-3 relative apart, dissolved mass 6.7e-5 .. 8.2e-3, last pore concentration
+    1.8e-6 .. 7.7e-6; the well-mixed run alone spreads 3.5e-3 (porosity) and 2.4e-2 (dissolved) over
+    the same variants. Tolerances: 1e-12 over the first 5 steps; at arrest, two paths of one model
+    after the round-off has been amplified differ by at most the model's own path spread: porosity
+    3.5e-3, dissolved mass 2.4e-2 (those spreads), pore concentration 4e-5 (5x its largest difference)."""
     _, out, pt = runs2d
     wm, fast = out["well-mixed"][0], out["fast"][0]
     assert wm.stop_reason == fast.stop_reason == "arrested"
@@ -250,12 +258,13 @@ def test_driver_fast_exchange_reduces_to_the_well_mixed_reservoir(runs2d):
     tw, tf = out["well-mixed"][1], out["fast"][1]
     cw, cf = _col(tw, "c_pore_kg_m3"), _col(tf, "c_pore_kg_m3")
     pw, pf_ = _col(tw, "porosity"), _col(tf, "porosity")
-    early = max(float(np.max(np.abs(cw[1:11] - cf[1:11]) / cw[1:11])),
-                float(np.max(np.abs(pw[1:11] - pf_[1:11]) / pw[1:11])))
-    assert pt.measure("first_10_steps_rel_diff", early) <= 1e-12
-    assert pt.measure("porosity_rel_diff", abs(fast.porosity_final - wm.porosity_final) / wm.porosity_final) <= 1e-3
-    assert pt.measure("dissolved_rel_diff", abs(fast.mass_dissolved - wm.mass_dissolved) / wm.mass_dissolved) <= 8e-3
-    assert pt.measure("c_pore_last_rel_diff", abs(cw[-1] - cf[-1]) / cw[-1]) <= 4e-5
+    early = max(float(np.max(np.abs(cw[1:6] - cf[1:6]) / cw[1:6])),
+                float(np.max(np.abs(pw[1:6] - pf_[1:6]) / pw[1:6])))
+    assert pt.measure("first_5_steps_rel_diff", early) <= 1e-12
+    pr = pt.measure("porosity_rel_diff", abs(fast.porosity_final - wm.porosity_final) / wm.porosity_final)
+    dr = pt.measure("dissolved_rel_diff", abs(fast.mass_dissolved - wm.mass_dissolved) / wm.mass_dissolved)
+    cr = pt.measure("c_pore_last_rel_diff", abs(cw[-1] - cf[-1]) / cw[-1])
+    assert pr <= 3.5e-3 and dr <= 2.4e-2 and cr <= 4e-5
 
 
 @pytest.mark.trajectory
