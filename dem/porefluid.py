@@ -375,7 +375,8 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
     (S_max below C_eq^σ, else held at C_eq^σ, 0 <= s_k <= S_max). Eliminating the films leaves a
     symmetric M-matrix in the domain concentrations; the film states (kinetic / held / off) are
     found by an active-set iteration (exact piecewise-linear solve, no tolerance), and a
-    uniform correction of the domains (the mode that fast exchange leaves ill-conditioned) makes ΔM_solution = dissolved − precipitated − exported
+    uniform correction of the domains (the mode that fast exchange leaves ill-conditioned; solved
+    exactly on the piece of the piecewise-linear balance that holds its root) makes ΔM_solution = dissolved − precipitated − exported
     hold to round-off whatever the conditioning (the inter-domain terms cancel exactly in the sum).
     """
     require(isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0,
@@ -415,25 +416,61 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
         s = np.clip(need, 0.0, S)
         return (a * Ci + s + d1 * Cb) / (a + d1), s, (need > 0) & (need < S)
 
+    rsum = np.asarray(Wm.sum(axis=1)).ravel()     # 1 to round-off: Cbar moves by rsum·δ
+
     def mean_corrected(Cn):
-        """Uniform shift δ of the domains that closes the global mass balance E(δ) = 0 (monotone,
-        piecewise linear: free films dC'/dδ = β, held films ds/dδ = −D1). The mean is the mode the
-        inter-domain Laplacian leaves ill-conditioned when G Δt ≫ V; the inter-domain terms cancel
-        exactly from E, so this holds mass to round-off whatever G."""
-        prev = None
-        for _ in range(30):
-            Cf, s, held = films(np.asarray(Wm @ Cn).ravel())
-            m1 = float(np.dot(Vi, Cf) + np.dot(Vp, Cn))
-            ds, dp, dx = float(np.sum(s)) * dt, float(np.sum(d2 * (Cn - ceq))) * dt, float(np.sum(X * (Cn - cin))) * dt
-            E = (m1 - m0) - (ds - dp - dx)
-            if abs(E) <= 1e-15 * max(m0, abs(m1), abs(ds), abs(dp), abs(dx)) or \
-                    (prev is not None and np.array_equal(held, prev)):
-                break    # at round-off, or the last (exact, linear) step stayed on one piece
-            slope = float(np.sum(Vp) + dt * np.sum(d2 + X) + np.sum(np.where(held, 0.0, Vi * d1 / (a + d1)))
-                          + dt * np.sum(np.where(held, d1, 0.0)))
-            Cn = Cn - E / slope
-            prev = held
-        return Cn
+        """Uniform shift δ of the domains that closes the global mass balance E(δ) = 0. The mean is
+        the mode the inter-domain Laplacian leaves ill-conditioned when G Δt ≫ V; the inter-domain
+        terms cancel exactly from E, so this holds mass to round-off whatever G. E is monotone and
+        piecewise linear in δ (free films dC'/dδ = β, held films ds/dδ = −D1), with kinks where a
+        film's need crosses S or 0. The piece that holds the root is found by bisection over the
+        sorted kinks and solved exactly: a Newton step that jumps over a whole held interval (a
+        film from s = S straight to s = 0) is not on one linear piece and lost mass."""
+        def E_of(dl):
+            Cs = Cn + dl
+            Cf, s, _ = films(np.asarray(Wm @ Cs).ravel())
+            m1 = float(np.dot(Vi, Cf) + np.dot(Vp, Cs))
+            ds, dp, dx = float(np.sum(s)) * dt, float(np.sum(d2 * (Cs - ceq))) * dt, float(np.sum(X * (Cs - cin))) * dt
+            return (m1 - m0) - (ds - dp - dx), 1e-15 * max(m0, abs(m1), abs(ds), abs(dp), abs(dx))
+
+        def slope_at(dl):
+            held = states(np.asarray(Wm @ (Cn + dl)).ravel())[0] == 1
+            return float(np.sum(Vp) + dt * np.sum(d2 + X) + np.sum(np.where(held, 0.0, Vi * d1 * rsum / (a + d1)))
+                         + dt * np.sum(np.where(held, d1 * rsum, 0.0)))
+
+        E0, tol = E_of(0.0)
+        if abs(E0) <= tol:
+            return Cn
+        _, need0 = states(np.asarray(Wm @ Cn).ravel())
+        g = d1 * rsum                   # need(δ) = need0 − g δ
+        k = g > 0
+        kinks = np.unique(np.concatenate([need0[k] / g[k], (need0[k] - S[k]) / g[k]]))
+        lo, hi = 0, kinks.size          # root between kinks[lo - 1] and kinks[lo] after the search
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if E_of(float(kinks[mid]))[0] <= 0.0:
+                lo = mid + 1
+            else:
+                hi = mid
+        left = float(kinks[lo - 1]) if lo > 0 else -math.inf
+        right = float(kinks[lo]) if lo < kinks.size else math.inf
+        if math.isfinite(left) and math.isfinite(right):
+            inner, end = 0.5 * (left + right), left
+        elif math.isfinite(left):
+            inner, end = left + 1.0 + abs(left), left
+        elif math.isfinite(right):
+            inner, end = right - 1.0 - abs(right), right
+        else:
+            inner, end = 0.0, 0.0
+        dl = end - E_of(end)[0] / slope_at(inner)
+        best = (math.inf, dl)
+        for _ in range(3):              # round-off polish on the same piece; keep the smallest residual
+            E, tol = E_of(dl)
+            best = min(best, (abs(E), dl))
+            if abs(E) <= tol:
+                break
+            dl -= E / slope_at(dl)
+        return Cn + best[1]
 
     st, _ = states(np.asarray(Wm @ Cp).ravel())
     seen = set()

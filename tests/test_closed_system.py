@@ -34,13 +34,16 @@ def _run(system, pore_fluid="well-mixed", seed=3, **kw):
     return res, views[-1]
 
 
-@pytest.mark.parametrize("pore_fluid,seed", [("well-mixed", 3), ("well-mixed", 5), ("per-domain", 3)])
+@pytest.mark.parametrize("pore_fluid,seed", [("well-mixed", 3), ("well-mixed", 5), ("per-domain", 3),
+                                             ("per-domain", 5)])
 def test_closed_system_stops_when_the_pore_fluid_saturates(pore_fluid, seed):
-    """Closed, 20 °C, 20 MPa: stops as 'saturated' long before t_end (measured 13-14 steps, t =
-    8.8e10-9.4e10 s, porosity loss 0.0011-0.0012, seeds 3 and 5, both pore-fluid models) with
-    contacts still at σ_a up to 6.6-6.9 σ_c; every over-stressed contact then borders pore fluid at
+    """Closed, 20 °C, 20 MPa: stops as 'saturated' long before t_end (measured 9-13 steps, t =
+    5.8e10-8.8e10 s, porosity loss 7.7e-4 .. 1.2e-3, seeds 3/5/7/9, both pore-fluid models) with
+    contacts still at σ_a up to 6.5-6.9 σ_c; every over-stressed contact then borders pore fluid at
     or above its C_eq^σ (within arrest_tol of C_eq^σ − C_eq^h; the pore holds 137-180 × C_eq^h), and
-    the mass budget closes to 1e-9."""
+    the mass budget closes to 1e-9 (measured, seeds 3/5/7/9: per-domain 3e-14 .. 1.1e-13,
+    well-mixed 4e-13 .. 1.4e-11). ("per-domain", 5) covers the per-domain solve's mean correction
+    that jumped films across their held interval and lost 2.7 % of the dissolved mass."""
     res, chem = _run("closed", pore_fluid, seed)
     assert res.stop_reason == "saturated" and res.time < 1e-2 * 3.15e13
     assert res.sigma_a_max_ratio > 1.5                       # not a stress arrest
