@@ -128,6 +128,29 @@ def test_domain_step_conserves_mass_to_round_off_for_any_dt(dt):
         assert st.C_pore.min() >= lo * (1 - 1e-12) and st.C_pore.max() <= hi * (1 + 1e-12)
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_domain_step_conserves_mass_when_films_cross_their_held_interval(seed):
+    """The regime of a closed, saturating per-domain run (long steps: V_int/Δt ≪ D1, G Δt ≫ V):
+    the mean correction moves many films from s = S_max across their held interval to s = 0. A
+    Newton step that stopped when no film changed between held and free lost 0.77 .. 1.9e4 × the
+    mass in solution here (7 of seeds 0-7) and 2-6 % of the dissolved mass in the closed compaction
+    runs. The residual left is the round-off of the held films' dissolution D1 Δt (C_eq^σ − C̄):
+    bound eps × (largest term + Δt Σ D1 C_int); measured at most 0.027 of that bound over 40 seeds
+    (3e-14 .. 2.8e-12 of the mass in solution)."""
+    rng = np.random.default_rng(seed)
+    M, D, dt, C0 = 60, 30, 6.5e9, 0.6
+    rows = np.repeat(np.arange(M), 2)
+    doms = rng.integers(0, D, 2 * M)
+    d1 = 10 ** rng.uniform(-14, -12.5, M)
+    st = pf.update_concentrations_domains(
+        dt, np.full(M, C0), np.full(D, C0), rng.uniform(4e-10, 9e-10, M), rng.uniform(0.5, 1.5, D) * 1e-9, d1,
+        10 ** rng.uniform(-15, -12, M) * (rng.random(M) < 0.5), C0 + rng.uniform(0.0, 2.0, M), np.zeros(D), 0.265,
+        rows, doms, np.full(2 * M, 0.5), np.array([[k, k + 1] for k in range(D - 1)]),
+        rng.uniform(1e-11, 1e-9, D - 1))
+    scale = max(st.mass_in_solution_before, st.mass_in_solution_after, st.dissolved.sum())
+    assert abs(st.budget_residual) <= np.finfo(float).eps * (scale + dt * float(np.sum(d1 * st.C_int)))
+
+
 def test_one_domain_is_the_well_mixed_reservoir_and_fast_exchange_reduces_to_it(geom):
     pk, pd, i, _j, _d, rows, doms, ws = geom
     rng = np.random.default_rng(1)
