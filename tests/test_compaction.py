@@ -276,18 +276,18 @@ def test_restart_from_checkpoint_is_bit_identical(pack36, tmp_path):
         compact(None, None, dataclasses.replace(s, temperature=500.0), checkpoint=ck)
 
 
-@pytest.mark.trajectory
-def test_regular_packing_3d_reproduces_two_grain_model(perturbation, tmp_path):
+def test_regular_packing_3d_reproduces_two_grain_model(tmp_path):
     """3-D: 2 x 2 x 2 simple cubic spheres in a box (walls as mirror planes), isotropic servo,
     against run_twograin(dim=3): porosity vs time within 2 %.
 
     Over 5 variants (1e-12 jitter, p0-p4): largest deviation 1.1708e-3 .. 1.1710e-3, final porosity
-    ratio 0.790729 .. 0.790737."""
+    ratio 0.790729 .. 0.790737. The symmetric lattice stays symmetric under a jitter, so its variants
+    carry no information (spread 2e-7) while costing ~25 s each: it is not rerun by --perturb."""
     n, r, E, T, sig = 2, 50e-6, 1e10, 423.15, 8e6
     L = 2 * r
     xs = (np.arange(n) + 0.5) * L
     X, Y, Z = np.meshgrid(xs, xs, xs)
-    sim = Simulation((perturbation.jitter(np.c_[X.ravel(), Y.ravel(), Z.ravel()]), np.full(n ** 3, r)),
+    sim = Simulation((np.c_[X.ravel(), Y.ravel(), Z.ravel()], np.full(n ** 3, r)),
                      Walls.box([0, 0, 0], [n * L] * 3), Material(friction=0.0, E_c=E), n_contact_state=2)
     s = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.02, frac_stress=0.02,
                            stress_tol=1e-3, t_end=3.15e11)
@@ -302,8 +302,8 @@ def test_regular_packing_3d_reproduces_two_grain_model(perturbation, tmp_path):
     t, ph = _col(tb, "time_s"), _col(tb, "porosity")
     m = t > 0
     ref = np.interp(np.log(t[m]), np.log(tg.t[1:]), tg.porosity[1:])
-    assert perturbation.measure("max_rel_dev", np.max(np.abs(ph[m] - ref) / ref)) < 0.02
-    assert perturbation.measure("final/initial", ph[-1] / ph[0]) < 0.85
+    assert np.max(np.abs(ph[m] - ref) / ref) < 0.02
+    assert ph[-1] / ph[0] < 0.85
 
 
 def test_creep_limiter_caps_each_increment():
