@@ -489,30 +489,22 @@ def stage_row(snap: Snapshot, settings, stokes: bool, log=print, measured: dict 
     import dataclasses
 
     from porescale.stage import AXES, stage_permeability
-    from porescale.stokes import converged_permeability, stokes_permeability
 
-    sp = stage_permeability(snap, dataclasses.replace(settings, stokes=False))
-    if not stokes:
-        return sp
-    for axis in range(snap.dim):
-        est = stokes_estimate(snap, settings.stokes_resolution, measured)
+    est = {}
+
+    def before(axis):
+        est.update(stokes_estimate(snap, settings.stokes_resolution, measured))
         log(f"stage {snap.stage} stokes {AXES[axis]}: ~{est['n']:.2g} unknowns, ~{est['memory'] / 1e9:.2g} GB, "
             f"~{est['time']:.2g} s (estimate; resolution {settings.stokes_resolution:g})"
             + (" x up to 5 levels (converge)" if settings.converge else ""))
-        t0 = time.perf_counter()
-        if settings.converge:
-            res = converged_permeability(snap, axis, start_resolution=settings.stokes_resolution, mu=settings.mu)["result"]
-        else:
-            res = stokes_permeability(snap, axis, resolution=settings.stokes_resolution, mu=settings.mu)
-        wall = time.perf_counter() - t0
-        sp.stokes[axis] = res
-        sp.row[f"k_stokes_{AXES[axis]}_m2"] = res.k
-        if not res.percolates:
-            sp.messages.append(f"stokes {AXES[axis]}: {res.message}")
-        elif measured is not None and res.n_unknowns and not settings.converge:
+
+    def after(axis, res, wall):
+        if res.percolates and measured is not None and res.n_unknowns and not settings.converge:
             measured.update(n=float(res.n_unknowns), x=est["x"], s=wall)
         log(f"stage {snap.stage} stokes {AXES[axis]}: k = {res.k:.3e} m² ({res.n_unknowns} unknowns, {wall:.1f} s)")
-    return sp
+
+    return stage_permeability(snap, dataclasses.replace(settings, stokes=stokes), before_stokes=before,
+                              after_stokes=after)
 
 
 def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | None = None) -> Table:

@@ -9,6 +9,7 @@ hydraulic geometry (``snap.hydraulic_radii``).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,10 +42,13 @@ class StagePermeability:
     messages: list = field(default_factory=list)
 
 
-def stage_permeability(snap: Snapshot, settings: StageSettings | None = None) -> StagePermeability:
+def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *, before_stokes=None,
+                       after_stokes=None) -> StagePermeability:
     """Network (Eq. 28, hydraulic radius) and Stokes permeability along every axis of ``snap``.
 
-    Non-percolating directions give k = 0 and a message, never an exception.
+    Non-percolating directions give k = 0 and a message, never an exception. ``before_stokes(axis)``
+    and ``after_stokes(axis, result, wall_s)`` are called around each axis's Stokes solve (progress
+    and cost estimates of the command line).
     """
     s = settings or StageSettings()
     row = {"stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
@@ -65,11 +69,16 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None) ->
         from porescale.stokes import converged_permeability, stokes_permeability
 
         for axis in range(snap.dim):
+            if before_stokes is not None:
+                before_stokes(axis)
+            t0 = time.perf_counter()
             if s.converge:
                 conv = converged_permeability(snap, axis, start_resolution=s.stokes_resolution, mu=s.mu)
                 res = conv["result"]
             else:
                 res = stokes_permeability(snap, axis, resolution=s.stokes_resolution, mu=s.mu)
+            if after_stokes is not None:
+                after_stokes(axis, res, time.perf_counter() - t0)
             out.stokes[axis] = res
             row[f"k_stokes_{AXES[axis]}_m2"] = res.k
             if not res.percolates or "near-contact snapping" in res.message:
