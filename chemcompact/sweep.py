@@ -86,7 +86,7 @@ def _run_study_job(raw: dict, name: str, out_dir: str, numba_threads: int) -> st
     numba.set_num_threads(max(1, min(numba_threads, numba.config.NUMBA_NUM_THREADS)))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "log.txt", "a") as fh:
+    with _STUDY_LOCK, open(out / "log.txt", "a") as fh:
         run_study(validate(raw, name), out, log=lambda *a, **k: print(*a, file=fh, flush=True))
     return out_dir
 
