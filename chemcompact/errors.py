@@ -22,6 +22,10 @@ class ConvergenceError(ChemcompactError):
     """An iterative procedure did not reach its tolerance within its budget."""
 
 
+class StudyError(ChemcompactError, RuntimeError):
+    """A study of a sweep failed (the others finished; its folder is resumable)."""
+
+
 class ImplausibleValueWarning(UserWarning):
     """A value given to an SI entry point of the library is legal but implausible in SI units
     (e.g. ``temperature=300``, meant as °C): the computation goes on, with one warning."""

@@ -63,6 +63,10 @@ TWO_PI = 2.0 * math.pi
 
 # --------------------------------------------------------------------------------------
 # Numba kernels: angular interval bookkeeping
+# _NOT_LITERAL: a jitted caller that passes a constant (``m = 0`` before a loop of ``m = _push(..m..)``,
+# or a ``False`` flag) makes Numba compile the callee, and everything it calls, once more for
+# Literal[int](0) / Literal[bool](False). ``int(0)`` and ``bool(False)`` are plain int64 / bool: one
+# compile per kernel (tests/test_numba_compile.py checks that no kernel has a literal signature).
 # --------------------------------------------------------------------------------------
 @njit(cache=True)
 def _arc(cx, cy, r, a, b):
@@ -346,7 +350,7 @@ def _union_area_ws(x, y, r, px, py, disk_mode, Cx, Cy, R, wf, wi):
         if not alive[i]:
             continue
         ri = r[i]
-        m = 0
+        m = int(0)  # not a literal 0: see _NOT_LITERAL
         skip = False
         for p in range(deg[i], deg[i + 1]):
             j = nbr[p]
@@ -391,7 +395,7 @@ def _union_area_ws(x, y, r, px, py, disk_mode, Cx, Cy, R, wf, wi):
             A = ex * ex + ey * ey
             if A <= 0.0:
                 continue
-            m = 0
+            m = int(0)  # not a literal 0: see _NOT_LITERAL
             for i in range(n):
                 if not alive[i]:
                     continue
@@ -434,7 +438,7 @@ def _union_area_ws(x, y, r, px, py, disk_mode, Cx, Cy, R, wf, wi):
                     cb = b
         total = min(total, poly_area)
     else:
-        m = 0
+        m = int(0)  # not a literal 0: see _NOT_LITERAL
         for i in range(n):
             if not alive[i]:
                 continue
@@ -459,7 +463,7 @@ def _intersection_area_core(x, y, r):
     hi = np.empty(2 * n + 2)
     total = 0.0
     for k in range(n):
-        m = 0
+        m = int(0)  # not a literal 0: see _NOT_LITERAL
         skip = False
         for j in range(n):
             if j == k:
@@ -567,7 +571,7 @@ def _triangles_kernel(x, y, r, V, x0, y0, h, gx, gy, start, items, rmax):
         lx = x[sel] - ox
         ly = y[sel] - oy
         lr = r[sel]
-        out[p] = _union_area_core(lx, ly, lr, px, py, False, 0.0, 0.0, 0.0)
+        out[p] = _union_area_core(lx, ly, lr, px, py, bool(False), 0.0, 0.0, 0.0)
     return out
 
 
@@ -1147,7 +1151,7 @@ def _tet_slice_area(V, edges, cx, cy, cz, cr, zz, wq, wf, wi):
                 ly[cnt] = cy[i] - oy
                 lr[cnt] = rr
                 cnt += 1
-    return _union_area_ws(lx[:cnt], ly[:cnt], lr[:cnt], px[:m], py[:m], False, 0.0, 0.0, 0.0, wf, wi)
+    return _union_area_ws(lx[:cnt], ly[:cnt], lr[:cnt], px[:m], py[:m], bool(False), 0.0, 0.0, 0.0, wf, wi)
 
 
 @njit(cache=True)

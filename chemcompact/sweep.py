@@ -5,8 +5,9 @@ Each config runs :func:`chemcompact.pipeline.run_study` in its own folder
 merged table (``<out>/sweep.csv``) has one row per stage of every study, with
 the study name in the first column.
 
-Every study runs in a Dask worker thread, never the main thread (gmsh is initialised
-non-interruptibly for that, porescale/poremesh.py), and one at a time per worker process: for
+One study, or one worker, runs in this process; otherwise every study runs in a Dask worker thread,
+not the main thread (gmsh is initialised non-interruptibly for that, porescale/poremesh.py), and one
+at a time per worker process: for
 studies in parallel on one machine, start workers as ``dask worker ADDRESS --nworkers N
 --nthreads 1`` (the default LocalCluster does this).
 """
@@ -17,7 +18,7 @@ import threading
 from pathlib import Path
 
 from chemcompact.atomic import write_text
-from chemcompact.errors import require
+from chemcompact.errors import StudyError, require
 from chemcompact.results import read_csv, stage_columns
 
 # One study at a time per worker process: gmsh is one global session per process and Numba's
@@ -26,74 +27,62 @@ from chemcompact.results import read_csv, stage_columns
 _STUDY_LOCK = threading.Lock()
 
 
-def _run_one(config_path: str, out_dir: str) -> str:
-    """Run one study in a Dask worker (a worker thread, not the main one); return its results.csv."""
-    from chemcompact.config import load_config
-    from chemcompact.pipeline import run_study
-
-    cfg = load_config(config_path)
-    with _STUDY_LOCK:
-        return str(run_study(cfg, out_dir, log=lambda *a, **k: None).results)
-
-
 def run_sweep(configs: list[Path], out: Path, scheduler: str | None = None, n_workers: int = 2,
-              threads_per_worker: int = 1, log=print) -> Path:
-    """Run every config (a LocalCluster by default, or the Dask scheduler at ``scheduler``)."""
-    from distributed import Client, LocalCluster
+              log=print) -> Path:
+    """Run every study config file (:func:`run_studies`: a LocalCluster of ``n_workers`` processes, or
+    the Dask scheduler at ``scheduler``) into ``<out>/<config stem>``; return the merged ``sweep.csv``.
 
+    Each study keeps its file's own text (comments included) as its config.toml.
+    """
     from chemcompact.config import load_config
 
     require(len(configs) > 0, "sweep got no configs: give one or more study TOML files")
-    names = [Path(c).stem for c in configs]
+    configs = [Path(c) for c in configs]
+    names = [c.stem for c in configs]
     require(len(set(names)) == len(names), "two sweep configs share a file name: give every config a unique name")
     dims = {load_config(c)["pack"]["dim"] for c in configs}  # validates every config before starting
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, processes=True,
-                               dashboard_address=None)
-        client = Client(cluster)
-    try:
-        futures = [client.submit(_run_one, str(Path(c).resolve()), str((out / n).resolve()), key=f"study-{n}", pure=False)
-                   for c, n in zip(configs, names)]
-        results = client.gather(futures)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    folders = run_studies([(n, c.resolve(), out / n) for n, c in zip(names, configs)], n_workers=n_workers,
+                          scheduler=scheduler, log=log)
     cols = ["study"] + stage_columns(max(dims))
     lines = [",".join(cols)]
-    for name, res in zip(names, results):
-        for row in read_csv(res):
+    for name, folder in zip(names, folders):
+        for row in read_csv(folder / "results.csv"):
             lines.append(",".join([name] + [repr(row[c]) if isinstance(row.get(c), float) else str(row.get(c, "nan"))
                                             for c in cols[1:]]))
-        log(f"sweep: {name} done")
     table = out / "sweep.csv"
     write_text(table, "\n".join(lines) + "\n")
     return table
 
 
-def _run_study_job(raw: dict, name: str, out_dir: str, numba_threads: int) -> str:
-    """One study from a raw config dict into ``out_dir`` (a Dask task); its log goes to ``out_dir/log.txt``."""
+def _config(raw, name: str):
+    """A study config from a raw dict, or from a TOML file (its text kept for config.toml)."""
+    from chemcompact.config import load_config, validate
+
+    return load_config(raw) if isinstance(raw, (str, Path)) else validate(raw, name)
+
+
+def _run_study_job(raw, name: str, out_dir: str, numba_threads: int) -> str:
+    """One study (raw config dict or TOML path) into ``out_dir`` (a Dask task); its log goes to ``out_dir/log.txt``."""
     import numba
 
-    from chemcompact.config import validate
     from chemcompact.pipeline import run_study
 
     numba.set_num_threads(max(1, min(numba_threads, numba.config.NUMBA_NUM_THREADS)))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     with _STUDY_LOCK, open(out / "log.txt", "a") as fh:
-        run_study(validate(raw, name), out, log=lambda *a, **k: print(*a, file=fh, flush=True))
+        run_study(_config(raw, name), out, log=lambda *a, **k: print(*a, file=fh, flush=True))
     return out_dir
 
 
-def run_studies(jobs: list[tuple[str, dict, Path]], n_workers: int | None = None, scheduler: str | None = None,
-                log=print) -> list[Path]:
-    """Run study jobs ``(name, raw config dict, folder)``; return their folders in the order given.
+def run_studies(jobs: list[tuple[str, dict | Path, Path]], n_workers: int | None = None,
+                scheduler: str | None = None, log=print) -> list[Path]:
+    """Run study jobs ``(name, config, folder)``; return their folders in the order given.
+
+    ``config`` is a raw config dict, or the path of a study TOML file (whose text, comments included,
+    the study keeps as its config.toml).
 
     One job, or ``n_workers=1``, runs in this process, one job after the other (log to ``log``); more run
     over a LocalCluster of ``n_workers`` processes (default: one per job, at most one per CPU core; numba
@@ -105,7 +94,6 @@ def run_studies(jobs: list[tuple[str, dict, Path]], n_workers: int | None = None
     """
     import os
 
-    from chemcompact.config import validate
     from chemcompact.pipeline import run_study
 
     require(len(jobs) > 0, "run_studies got no jobs: give one or more (name, config, folder)")
@@ -114,11 +102,21 @@ def run_studies(jobs: list[tuple[str, dict, Path]], n_workers: int | None = None
     folders = [Path(folder) for _, _, folder in jobs]
     require(len(set(f.resolve() for f in folders)) == len(folders),
             "two study jobs share an output folder: give every job its own folder")
-    cfgs = [validate(raw, name) for name, raw, _ in jobs]
-    if scheduler is None and (len(jobs) == 1 or n_workers == 1):
-        for (name, _, _), cfg, folder in zip(jobs, cfgs, folders):
+    cfgs = [_config(raw, name) for name, raw, _ in jobs]
+    if scheduler is None and len(jobs) == 1:
+        log(f"--- {names[0]}")
+        run_study(cfgs[0], folders[0], log=log)
+        return folders
+    failed = []
+    if scheduler is None and n_workers == 1:
+        for k, (name, cfg, folder) in enumerate(zip(names, cfgs, folders), 1):
             log(f"--- {name}")
-            run_study(cfg, folder, log=log)
+            try:
+                run_study(cfg, folder, log=log)
+            except Exception as exc:        # the others still run; the first failure is raised below
+                failed.append((name, exc))
+                log(f"sweep: {name} FAILED ({k}/{len(jobs)}): {exc}")
+        _raise_first(failed, len(jobs), "see the log above")
         return folders
     from distributed import Client, LocalCluster, as_completed
 
@@ -136,7 +134,6 @@ def run_studies(jobs: list[tuple[str, dict, Path]], n_workers: int | None = None
         futures = {client.submit(_run_study_job, raw, name, str(folder.resolve()), threads,
                                  key=f"study-{i}-{name}", pure=False): name
                    for i, (name, raw, folder) in enumerate(jobs)}
-        failed = []
         for k, fut in enumerate(as_completed(futures), 1):
             if fut.status == "error":
                 failed.append((futures[fut], fut.exception()))
@@ -147,9 +144,13 @@ def run_studies(jobs: list[tuple[str, dict, Path]], n_workers: int | None = None
         client.close()
         if cluster is not None:
             cluster.close()
+    _raise_first(failed, len(jobs), "see its log.txt, or rerun with one worker to run it in this process")
+    return folders
+
+
+def _raise_first(failed: list, n_jobs: int, where: str) -> None:
+    """One line for the first failed study (the folders are resumable: a rerun redoes only the failed)."""
     if failed:
         name, exc = failed[0]
-        raise RuntimeError(f"study {name} failed ({len(failed)} of {len(jobs)} failed; see its log.txt; the folders are "
-                           f"resumable: rerun, or with one worker to run in this process): "
-                           f"{type(exc).__name__}: {exc}") from exc
-    return folders
+        raise StudyError(f"study {name} failed ({len(failed)} of {n_jobs} failed; {where}; the folders are "
+                         f"resumable: rerun to redo only the failed): {type(exc).__name__}: {exc}") from exc

@@ -184,12 +184,12 @@ def _pair_lists(x, r, skin, serial):
         rs[q] = r[order[q]]
     cnt = np.zeros(n, np.int64)
     dummy = np.zeros(1, np.int64)
-    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, dummy, dummy, False, serial)
+    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, dummy, dummy, bool(False), serial)  # bool(): one compile, not one per literal
     offs = np.zeros(n + 1, np.int64)
     for i in range(n):
         offs[i + 1] = offs[i] + cnt[i]
     pj = np.empty(offs[n], np.int64)
-    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, pj, True, serial)
+    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, pj, bool(True), serial)
     return offs, pj
 
 
@@ -213,9 +213,9 @@ def build_pairs(x: np.ndarray, r: np.ndarray, skin: float, serial: bool | None =
 @njit(cache=True)
 def build_pairs_serial(x, r, skin):
     """:func:`build_pairs` for Numba callers (the pack generator's FIRE loop): serial, same pairs."""
-    offs, pj = _pair_lists(x, r, skin, True)
+    offs, pj = _pair_lists(x, r, skin, bool(True))   # bool(): the same compile as pair_lists's
     pi = np.empty(pj.size, np.int64)
-    _expand_rows(offs, pi, True)
+    _expand_rows(offs, pi, bool(True))
     return pi, pj
 
 

@@ -80,7 +80,7 @@ def _forces(x, v, w, f, t, r, m, inertia, xref, chunk,
                  wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wkind, waxis, wside, wpos, wvel, wcen,
                  params, 0.0, serial)
     _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
-                          wdelta, wfvec, wcvec, woffs, gravity, 0.0, 0.0, True, False, False, serial)
+                          wdelta, wfvec, wcvec, woffs, gravity, 0.0, 0.0, bool(True), bool(False), bool(False), serial)
     wall_sums(r, wp, ww, wdelta, wfn, params, x.shape[1], wforce, wstiff, wcount)
 
 
@@ -106,7 +106,7 @@ def _advance(nsteps, resume, dt, alpha, skin, x, v, w, f, t, r, m, inertia, xref
     s = 0
     if not resume:
         d2 = _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
-                                   wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, False, False, True, serial)
+                                   wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, bool(False), bool(False), bool(True), serial)
         wd = _wall_drift(wpos, wvel, wref, dt)
         if d2 > lim2 or wd > 0.5 * skin:
             return 0, True
@@ -116,7 +116,7 @@ def _advance(nsteps, resume, dt, alpha, skin, x, v, w, f, t, r, m, inertia, xref
                      params, dt, serial)
         last = s + 1 == nsteps
         d2 = _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
-                                   wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, True, True, not last, serial)
+                                   wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, bool(True), bool(True), not last, serial)
         wall_sums(r, wp, ww, wdelta, wfn, params, dim, wforce, wstiff, wcount)
         servo(wkind, waxis, wside, wpos, wvel, target, vmax, gain, kref, wforce, wstiff,
               lo_idx, hi_idx, cyl, dim, thick, dt)

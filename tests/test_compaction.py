@@ -176,6 +176,29 @@ def test_finer_grains_compact_faster_at_same_strain(perturbation, tmp_path):
 
 
 @pytest.mark.trajectory
+def test_a_2d_pack_scaled_x2_arrests_at_the_same_porosity_more_slowly(pack36, perturbation, tmp_path):
+    """Fig. 9's model property (workflows/fig09 prints it as a NOTE): in 2-D the force per contact grows
+    with the grain size as fast as the contact width, so the contact stresses, and hence the arrest
+    porosity, do not depend on the scale of the pack; the creep rates go as 1/d, so the x2 pack is slower.
+
+    Measured over 5 variants (1e-12 jitter, p0-p4): arrest porosity x2 minus x1 TBD, time ratio TBD."""
+    runs = {}
+    for f in (1.0, 2.0):
+        pk = dataclasses.replace(pack36, centers=pack36.centers * f, radii=pack36.radii * f, lo=pack36.lo * f,
+                                 hi=pack36.hi * f)
+        tb = _log(tmp_path, f"x{f}")
+        res = compact(_sim(pk), None, CompactionSettings(temperature=573.15, stress=10e6, t_end=3e10, **FAST),
+                      runlog=tb)
+        assert res.stop_reason == "arrested"
+        t, phi = _col(tb, "time_s"), _col(tb, "porosity")
+        half = phi[0] - 0.5 * (phi[0] - phi[-1])
+        runs[f] = (res.porosity_final, float(t[np.argmax(phi <= half)]))
+    d_phi = perturbation.measure("phi_x2-phi_x1", runs[2.0][0] - runs[1.0][0])
+    assert abs(d_phi) < 0.02 * runs[1.0][0]
+    assert perturbation.measure("t_half_x2/x1", runs[2.0][1] / runs[1.0][1]) > 1.2
+
+
+@pytest.mark.trajectory
 def test_higher_temperature_compacts_faster_and_further(pack36, perturbation, tmp_path):
     """Fig. 13: higher T compacts faster and further (open system).
 

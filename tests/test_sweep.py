@@ -4,6 +4,11 @@ Run the way users run it: the CLI in its own process, once against a ``dask sche
 ``dask worker`` started as separate processes on 127.0.0.1, once through the default
 LocalCluster. Dask runs every task outside the main thread, where gmsh used to fail
 (``signal only works in main thread``). Each study: 40 disks, one stage, coarse Stokes mesh.
+
+Not marked ``trajectory`` (two Dask clusters and four Stokes studies per variant would cost ~1 min
+more each): what they assert is plumbing (each merged row is its own study's row) plus one ordering
+that tells the two studies apart, the 300 C study losing more porosity than the 150 C one, which no
+path can reverse: the dissolution rate constant differs 185-fold (k+ 5.7e-8 against 3.1e-10).
 """
 
 import contextlib
@@ -163,3 +168,23 @@ def test_pore_mesh_in_a_worker_thread_keeps_pythons_sigint_handler():
     main = build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=2.0)
     assert signal.getsignal(signal.SIGINT) is handler is signal.default_int_handler
     assert in_thread.points.shape == main.points.shape and main.points.shape[1] > 0
+
+
+def test_sweep_in_process_runs_every_study_and_names_the_failed_one_in_one_line(tmp_path, capsys):
+    """--workers 1 runs the studies in this process; a study that fails (a 3-D porosity the packer cannot
+    reach, found only when its pack is built) does not stop the other, and the command ends with one
+    line naming it (exit status 2). The finished study keeps its file's text, comment included."""
+    from chemcompact.cli import main
+
+    no_stokes = CFG.format(temp=300.0).replace("stokes = true", "stokes = false").replace("stokes_resolution = 1.5\n", "")
+    good = tmp_path / "good.toml"
+    good.write_text("# the user's comment\n" + no_stokes.replace("n_grains = 40", "n_grains = 20"))
+    bad = tmp_path / "bad.toml"
+    bad.write_text(no_stokes.replace("dim = 2", "dim = 3"))
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(bad), str(good), "--out", str(out), "--workers", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: study bad failed (1 of 2 failed;"), err
+    assert "unreachable" in err[0] and "rerun" in err[0], err
+    assert len(read_csv(out / "good" / "results.csv")) == 2
+    assert (out / "good" / "config.toml").read_text() == good.read_text()

@@ -1,0 +1,51 @@
+"""Every Numba kernel is compiled once per argument-type signature, never for a literal constant.
+
+A jitted caller that passes a constant (``f(x, True)``, or ``m = 0`` before a loop ``m = g(.., m, ..)``)
+makes Numba compile the callee, with everything it calls, again for ``Literal[bool](True)`` /
+``Literal[int](0)``. On a cold cache that cost a third of the start-up compile (measured on the 2-D
+pipeline: update_particles three times, the neighbour scan four times, the 2-D union area twice), in
+every fresh process: every test worker, every workflow script, every user's first run. Callers pass
+``bool(True)`` / ``int(0)`` instead (chemcompact/geometry.py, _NOT_LITERAL).
+"""
+
+import sys
+
+import pytest
+from numba.core import types
+from numba.core.registry import CPUDispatcher
+
+PACKAGES = ("dem", "porescale", "chemcompact")
+
+
+def _kernels():
+    seen = {}
+    for name, mod in list(sys.modules.items()):
+        if mod is None or name.split(".")[0] not in PACKAGES:
+            continue
+        for obj in list(vars(mod).values()):
+            if isinstance(obj, CPUDispatcher):
+                seen[id(obj)] = obj
+    return list(seen.values())
+
+
+def _literal(sig) -> bool:
+    return any(isinstance(a, types.Literal) for a in sig)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_no_kernel_is_compiled_for_a_literal_argument(dim, tmp_path):
+    """A small study through the pipeline (pack, loading, chemistry, porosity, networks), then every
+    kernel this process has compiled or loaded so far: none has a literal in its signature."""
+    from chemcompact.config import validate
+    from chemcompact.pipeline import run_study
+
+    raw = {"pack": {"dim": dim, "n_grains": 20 if dim == 2 else 30, "porosity": 0.2 if dim == 2 else 0.42, "seed": 1},
+           "loading": {"stress_MPa": 20.0, "temperature_C": 300.0},
+           "stages": {"t_end_years": 0.2, "n_stages": 1, "t_first_s": 1e6},
+           "permeability": {"stokes": False}, "output": {"vtk": False, "plots": False}}
+    run_study(validate(raw, "literal-check"), tmp_path / "study", log=lambda *a, **k: None)
+    kernels = _kernels()
+    assert sum(len(k.signatures) for k in kernels) > 20, "the study compiled almost nothing: the scan is broken"
+    bad = [f"{k.py_func.__module__}.{k.py_func.__qualname__}{tuple(str(a) for a in sig)}"
+           for k in kernels for sig in k.signatures if _literal(sig)]
+    assert bad == [], "kernels compiled for a literal argument (pass bool(..)/int(..)):\n" + "\n".join(bad)
