@@ -181,7 +181,9 @@ def test_a_2d_pack_scaled_x2_arrests_at_the_same_porosity_more_slowly(pack36, pe
     with the grain size as fast as the contact width, so the contact stresses, and hence the arrest
     porosity, do not depend on the scale of the pack; the creep rates go as 1/d, so the x2 pack is slower.
 
-    Measured over 5 variants (1e-12 jitter, p0-p4): arrest porosity x2 minus x1 TBD, time ratio TBD."""
+    Measured over 5 variants (1e-12 jitter, p0-p4): arrest porosity of the x2 pack minus the x1 pack
+    -0.00118 .. -0.00019 (bound 2 % of the x1 arrest porosity, ~0.003: 2.7x the largest); the x2 pack takes
+    3.11 .. 3.36 times as long to lose half its loss (bound > 1.2; 1/d creep rates alone would give 2)."""
     runs = {}
     for f in (1.0, 2.0):
         pk = dataclasses.replace(pack36, centers=pack36.centers * f, radii=pack36.radii * f, lo=pack36.lo * f,
