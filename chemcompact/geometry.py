@@ -1401,7 +1401,7 @@ def _tets_kernel(x, y, z, r, TV, x0, y0, z0, h, gx, gy, gz, start, items, rmax, 
                 sb[top] = a + (b - a) * (q + 1) / npc
                 sd[top] = 0
                 top += 1
-        nwf, nwi = _ws_size(cr.shape[0], 4)
+        nwf, nwi = _ws_size(cr.shape[0], int(4))  # int(): see _NOT_LITERAL
         wf = np.empty(nwf)
         wi = np.empty(nwi, np.int64)
         wq = np.empty(24 + 3 * cr.shape[0])
