@@ -43,6 +43,44 @@ def pytest_configure(config):
         raise pytest.UsageError(f"--perturb {config.getoption('perturb')} is negative: give N >= 0 variants")
 
 
+def pytest_sessionstart(session):
+    """Under xdist (``-n 2``), compile the Numba kernels once before the workers start (tests/warm_numba.py):
+    two disjoint halves in parallel, then the rest; otherwise each worker compiles all of them.
+    Skipped when the engine's main kernel is already cached (a warm cache: nothing to gain) and with
+    ``CHEMCOMPACT_WARM=0``."""
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    config = session.config
+    if hasattr(config, "workerinput") or not (config.getoption("numprocesses", None) or 0) >= 2 \
+            or os.environ.get("CHEMCOMPACT_WARM", "1") == "0":
+        return
+    root = Path(__file__).resolve().parent.parent
+    if any((root / "dem" / "__pycache__").glob("simulation._advance-*.nbi")):
+        return
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    script = str(root / "tests" / "warm_numba.py")
+    t0 = time.perf_counter()
+    failed = []
+    for parts in (("engine", "geometry"), ("study",)):
+        procs = {p: subprocess.Popen([sys.executable, script, p], cwd=root, env=env, stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.PIPE, text=True) for p in parts}
+        for p, proc in procs.items():
+            try:
+                _, err = proc.communicate(timeout=900)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                err = "timed out"
+            if proc.returncode:
+                failed.append(f"{p}: {(err or '').strip().splitlines()[-1:] or '?'}")
+    tr = config.pluginmanager.get_plugin("terminalreporter")
+    if tr is not None:
+        tr.write_line(f"numba warm-up (tests/warm_numba.py): {time.perf_counter() - t0:.0f} s"
+                      + (f"; failed, the tests compile for themselves: {'; '.join(failed)}" if failed else ""))
+
+
 def pytest_generate_tests(metafunc):
     if "perturbation" not in metafunc.fixturenames:
         return
