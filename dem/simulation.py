@@ -72,11 +72,11 @@ class RelaxResult:
 
 @njit(cache=True)
 def _forces(x, v, w, f, t, r, m, inertia, xref, chunk,
-            pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, offs, entries,
+            pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, offs, entries,
             wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, woffs,
             wkind, waxis, wside, wpos, wvel, wcen, params, gravity, wforce, wstiff, wcount, serial):
     """Forces of the current configuration without advancing history (dt = 0)."""
-    contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec,
+    contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec,
                  wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wkind, waxis, wside, wpos, wvel, wcen,
                  params, 0.0, serial)
     _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
@@ -86,7 +86,7 @@ def _forces(x, v, w, f, t, r, m, inertia, xref, chunk,
 
 @njit(cache=True)
 def _advance(nsteps, resume, dt, alpha, skin, x, v, w, f, t, r, m, inertia, xref, chunk,
-             pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, offs, entries,
+             pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, offs, entries,
              wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, woffs,
              wkind, waxis, wside, wpos, wvel, wcen, wref, target, vmax, gain, kref, lo_idx, hi_idx, cyl,
              params, gravity, wforce, wstiff, wcount, serial):
@@ -111,7 +111,7 @@ def _advance(nsteps, resume, dt, alpha, skin, x, v, w, f, t, r, m, inertia, xref
         if d2 > lim2 or wd > 0.5 * skin:
             return 0, True
     while True:
-        contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec,
+        contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec,
                      wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wkind, waxis, wside, wpos, wvel, wcen,
                      params, dt, serial)
         last = s + 1 == nsteps
@@ -316,7 +316,7 @@ class Simulation:
     def _kernel_args(self):
         p, P, W, wl = self.p, self.pairs, self.wc, self.walls
         return (p.x, p.v, p.w, p.f, p.t, p.r, p.m, p.inertia, self.xref, self._chunk,
-                P.i, P.j, P.delta, P.fn, P.us, P.u_ch, P.bond, P.bfn, P.bfs, P.state, P.fvec, P.cvec,
+                P.i, P.j, P.delta, P.fn, P.us, P.u_ch, P.bond, P.bfn, P.bfs, P.barea, P.state, P.fvec, P.cvec,
                 self.csr_offs, self.csr_entries, W.p, W.w, W.delta, W.fn, W.us, W.u_ch, W.fvec, W.cvec, self.woffs,
                 wl.kind, wl.axis, wl.side, wl.pos, wl.vel, wl.center)
 
@@ -337,7 +337,7 @@ class Simulation:
             a = self._kernel_args()
             # grain growth since the build used up part of the Verlet skin (set_radii without a rebuild)
             k, need = _advance(n - done, resume, self._dt, self.mat.local_damping, self.skin - 2.0 * self._grown, *a[:10],
-                               *a[10:33], *a[33:39], self.wref, wl.target, wl.vmax, wl.gain, self.kref,
+                               *a[10:34], *a[34:40], self.wref, wl.target, wl.vmax, wl.gain, self.kref,
                                lo_idx, hi_idx, cyl, self.params, self.gravity, self.wforce, self.wstiff,
                                self.wcount, self.serial)
             done += k
@@ -435,18 +435,51 @@ class Simulation:
     def bond(self, max_gap: float = 0.0) -> int:
         """Install parallel bonds (Eq. 18) on every pair with gap <= ``max_gap``; returns the number of new bonds."""
         require(math.isfinite(max_gap) and max_gap >= 0, f"max_gap {max_gap!r} is invalid: give a gap >= 0 m")
-        if not self.with_bonds:
-            self.with_bonds = True
-            m = len(self.pairs.i)
-            self.pairs.bfn = np.zeros(m)
-            self.pairs.bfs = np.zeros((m, self.dim))
+        self._enable_bonds()
         P = self.pairs
         sel = (P.delta > -max_gap) & (P.bond == 0)
         P.bond[sel] = BOND_INTACT
         P.bfn[sel] = 0.0
         P.bfs[sel] = 0.0
+        P.barea[sel] = 0.0
         self._eval_forces()
         return int(sel.sum())
+
+    def _enable_bonds(self) -> None:
+        if not self.with_bonds:
+            self.with_bonds = True
+            m = len(self.pairs.i)
+            self.pairs.bfn = np.zeros(m)
+            self.pairs.bfs = np.zeros((m, self.dim))
+            self.pairs.barea = np.zeros(m)
+
+    def set_bond_areas(self, area, index=None) -> int:
+        """Parallel bonds (Eq. 18) of cross-section ``area`` [m²] on the contacts of ``sim.contacts``
+        (same order, or their ``index``): a contact with area > 0 and no bond gets an intact bond with
+        zero initial force (a stress-free cement); an intact bond gets the new area (its force is kept:
+        Eq. 18 is incremental); area 0 leaves a contact as it is, broken bonds stay broken.
+        Returns the number of new bonds. (``sim.bond`` bonds use A from λ·min(r_i, r_j) instead.)"""
+        idx, a = self._check_aligned(area, "bond area", None if index is None else np.asarray(index, np.int64))
+        require(bool(np.all(a >= 0)), f"bond area {a.min():.3e} m2 is negative: give areas >= 0")
+        self._enable_bonds()
+        P = self.pairs
+        on = a > 0
+        new = idx[on & (P.bond[idx] == 0)]
+        grow = idx[on & (P.bond[idx] != 2)]
+        P.bond[new] = BOND_INTACT
+        P.bfn[new] = 0.0
+        P.bfs[new] = 0.0
+        P.barea[grow] = a[on & (P.bond[idx] != 2)]
+        self._eval_forces()
+        return int(new.size)
+
+    def bond_areas(self) -> np.ndarray:
+        """Cross-section [m²] of the intact bond of each contact of ``sim.contacts`` (0: none)."""
+        P = self.pairs
+        idx = self._active()
+        if not self.with_bonds:
+            return np.zeros(idx.size)
+        return np.where(P.bond[idx] == BOND_INTACT, P.barea[idx], 0.0)
 
     @property
     def n_bonds(self) -> int:

@@ -196,7 +196,7 @@ class PairStore:
     One row per candidate pair i < j within the Verlet cutoff; a row is a contact
     when its geometric overlap > 0 or it carries an intact bond. History columns
     (``us`` tangential spring displacement, ``u_ch`` chemical overlap, ``bond``,
-    bond forces ``bfn``/``bfs``, ``state``) are reset when a contact is lost and
+    bond forces ``bfn``/``bfs``, bond cross-section ``barea`` (0: the λ rule), ``state``) are reset when a contact is lost and
     carried across neighbour rebuilds by pair key i*N + j.
     ``fvec`` is the force on i, ``cvec`` = n × fvec (torque per unit lever arm).
     """
@@ -213,6 +213,11 @@ class PairStore:
     state: np.ndarray
     fvec: np.ndarray
     cvec: np.ndarray
+    barea: np.ndarray | None = None   # bond cross-section per pair [m²] (bonds only); None: older checkpoints
+
+    def __post_init__(self):
+        if self.barea is None and self.bfn is not None:   # a checkpoint written before per-pair bond areas
+            self.barea = np.zeros(len(self.bfn))
 
     @classmethod
     def empty(cls, m: int, dim: int, n_state: int, with_bonds: bool) -> PairStore:
@@ -221,9 +226,9 @@ class PairStore:
         return cls(i=np.zeros(m, np.int64), j=np.zeros(m, np.int64), delta=np.zeros(m), fn=np.zeros(m),
                    us=np.zeros((m, dim)), u_ch=np.zeros(m), bond=np.zeros(m, np.int8), bfn=np.zeros(mb),
                    bfs=np.zeros((mb, dim)), state=np.zeros((m, n_state)), fvec=np.zeros((m, dim)),
-                   cvec=np.zeros((m, nrot)))
+                   cvec=np.zeros((m, nrot)), barea=np.zeros(mb))
 
-    HISTORY = ("us", "u_ch", "bond", "bfn", "bfs", "state")
+    HISTORY = ("us", "u_ch", "bond", "bfn", "bfs", "barea", "state")
 
     def arrays(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}

@@ -72,7 +72,7 @@ def _store_rot(a, k, dim, c0, c1, c2):
 
 
 @njit(cache=True, inline="always")
-def _reset_row(k, dim, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, with_bonds):
+def _reset_row(k, dim, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, with_bonds):
     fn[k] = 0.0
     u_ch[k] = 0.0
     bond[k] = 0
@@ -85,12 +85,13 @@ def _reset_row(k, dim, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, with_bon
         state[k, a] = 0.0
     if with_bonds:
         bfn[k] = 0.0
+        barea[k] = 0.0
         for a in range(dim):
             bfs[k, a] = 0.0
 
 
 @njit(cache=True, inline="always")
-def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, params, dt):
+def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, params, dt):
     dim = x.shape[1]
     E_c = params[0]
     thick = params[1]
@@ -117,7 +118,7 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, sta
     bonded = bond[k] == 1
     if dist2 >= sr * sr and not bonded:
         delta[k] = sr - math.sqrt(dist2)
-        _reset_row(k, dim, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, with_bonds)
+        _reset_row(k, dim, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, with_bonds)
         return
     dist = math.sqrt(dist2)
     n0 = d0 / dist
@@ -172,7 +173,7 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, sta
     f1 = -fnt * n1 + fs1
     f2 = -fnt * n2 + fs2
     if bonded:
-        area = bond_area(lam * min(ri, rj), dim, thick)
+        area = barea[k] if barea[k] > 0.0 else bond_area(lam * min(ri, rj), dim, thick)
         b0, b1, b2 = _load3(bfs, k, dim)
         b0, b1, b2 = _tang.rotate_into_plane(b0, b1, b2, n0, n1, n2)
         bn, b0, b1, b2 = _bond.increment(bfn[k], b0, b1, b2, vn, vt0, vt1, vt2, dt, area, kbn, kbs)
@@ -338,7 +339,7 @@ def _wall_row(k, x, v, w, r, m, wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wk
 
 
 @njit(parallel=True, cache=True)
-def contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec,
+def contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec,
                  wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wkind, waxis, wside, wpos, wvel, wcen,
                  params, dt, serial):
     """All contact rows, particle pairs then particle–wall, in one (parallel) loop.
@@ -351,14 +352,14 @@ def contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, sta
     if serial:
         for k in range(tot):
             if k < mp:
-                _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, params, dt)
+                _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, params, dt)
             else:
                 _wall_row(k - mp, x, v, w, r, m, wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wkind, waxis, wside,
                           wpos, wvel, wcen, params, dt)
     else:
         for k in prange(tot):
             if k < mp:
-                _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, params, dt)
+                _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, params, dt)
             else:
                 _wall_row(k - mp, x, v, w, r, m, wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wkind, waxis, wside,
                           wpos, wvel, wcen, params, dt)
