@@ -237,6 +237,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "friction": _f(0.5, lo=0, hi=2.0, help="grain friction coefficient"),
         "local_damping": _f(0.7, lo=0, hi=1, hi_open=True, help="PFC local damping of the DEM"),
         "relax_tol": _f(1e-4, lo=0, hi=0.1, lo_open=True, help="unbalanced-force ratio of the mechanical loading"),
+        "cementation": Key(bool, False, help="the reprecipitated solid near each contact becomes its cement: a "
+                                             "parallel bond (Eq. 18) installed stress-free when the chemical run "
+                                             "ends (dem/cementation.py)"),
+        "cement_fraction": _f(1.0, lo=0, hi=1, used_if=("cementation", (True,)),
+                              help="share of a contact's tributary deposit (Eq. 15) that lies in its neck"),
+        "cement_tensile_strength_MPa": _f(48.0, 1e6, lo=0, hi=10_000.0, lo_open=True, used_if=("cementation", (True,)),
+                                          help="bond tensile strength; default: fused-quartz design value (assumed)"),
+        "cement_shear_strength_MPa": _f(48.0, 1e6, lo=0, hi=10_000.0, lo_open=True, used_if=("cementation", (True,)),
+                                        help="bond shear strength (assumed equal to the tensile strength)"),
     },
     "loading": {
         "stress_MPa": _f(20.0, 1e6, lo=0, hi=1000.0, lo_open=True,

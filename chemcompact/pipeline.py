@@ -283,8 +283,14 @@ def material_from_config(cfg: Config, pack):
 
     m = cfg["mechanics"]
     kn = m["normal_stiffness"] if m["stiffness"] == "linear" else 0.0
-    return Material(E_c=m["contact_modulus"], kn=kn, kappa=m["stiffness_ratio"], friction=m["friction"],
-                    local_damping=m["local_damping"], thickness=pack.thickness)
+    mat = Material(E_c=m["contact_modulus"], kn=kn, kappa=m["stiffness_ratio"], friction=m["friction"],
+                   local_damping=m["local_damping"], thickness=pack.thickness)
+    if m["cementation"]:
+        from dem.cementation import cement_material
+
+        mat = cement_material(mat, pack.radii, cfg["pack"]["dim"], m["cement_tensile_strength"],
+                              m["cement_shear_strength"])
+    return mat
 
 
 def load_mechanically(cfg: Config, pack, paths: Paths, log=print):
@@ -344,7 +350,9 @@ def compaction_settings(cfg: Config, times):
                                   relax_tol=nu["chem_relax_tol"], dt_resolve_fraction=nu["chem_resolve_fraction"],
                                   transient_fraction=nu["chem_transient_fraction"], growth_mode=nu["growth_mode"],
                                   pore_diffusivity=ld["pore_diffusivity"],
-                                  pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"])
+                                  pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"],
+                                  cementation=cfg["mechanics"]["cementation"],
+                                  cement_fraction=cfg["mechanics"]["cement_fraction"])
 
 
 def snapshot_of(sim, cfg: Config, stage: int, t: float, porosity: float, metadata: dict | None = None) -> Snapshot:

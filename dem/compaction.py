@@ -59,6 +59,7 @@ from dem.params import QuartzParams, load_params
 COL_CINT = 0          # per-contact state column: film concentration C_int (kg/m³)
 COL_INIT = 1          # per-contact state column: 1.0 once the film is initialised
 N_STATE = 2
+COL_CEMENT = 2        # per-contact state column with cementation: cement volume in the neck (m³, dem.cementation)
 DEFAULT_EXCHANGE_RATE = 1e-5   # 1/s, open-system flushing (residence ~1 day; as dem.twograin, assumed)
 GROWTH_CAP = 1.5
 GROWTH_REL_TOL = 1e-10   # growth_mode "union": seen solid gain = precipitated volume to this (2-D)
@@ -104,6 +105,8 @@ class CompactionSettings:
     transient_fraction: float = 0.0   # contacts whose creep time δ_e/U̇ < this × t are left to the limiter (0: none)
     pore_diffusivity: float = _pf.DEFAULT_PORE_DIFFUSIVITY   # m²/s, per-domain: Fick between domains
     pore_domain_rebuild_steps: int = _pf.DEFAULT_REBUILD_STEPS  # per-domain: chemical steps between rebuilds
+    cementation: bool = False     # the deposit near each contact is its cement; bonds (Eq. 18) installed at the end
+    cement_fraction: float = 1.0  # cementation: share of a contact's tributary deposit in its neck (dem.cementation)
 
     def __post_init__(self):
         # SI entry point: a value meant in °C, MPa or years runs without error, so say so once
@@ -154,6 +157,8 @@ class CompactionSettings:
             keys += ("transient_fraction",)
         if self.pore_fluid == "per-domain":   # only then: well-mixed checkpoints of older runs still resume
             keys += ("pore_diffusivity", "pore_domain_rebuild_steps")
+        if self.cementation:                  # only then: checkpoints of older runs still resume
+            keys += ("cementation", "cement_fraction")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -175,6 +180,9 @@ class CompactionResult:
     precipitated_solid_rel_error: float = 0.0   # |ρ·ΔV_seen − precipitated| / precipitated, ΔV_seen the growth of
     #                                             the solid the porosity sees (2-D union, 3-D pairwise) summed over steps
     growth_volume_rel_error: float = 0.0        # the same, worst single step
+    n_bonds: int = 0                 # cementation: intact parallel bonds installed at the end (Eq. 18)
+    cement_volume: float = 0.0       # m³, cementation: cement in the necks of the bonded contacts
+    cement_deposit_volume: float = 0.0  # m³, cementation: what the apportioning gave to all contacts over the run
     sigma_c: float = 0.0
     sigma_a_max_ratio: float = 0.0   # max σ_a/σ_c at the end
     n_relax_failures: int = 0
@@ -214,7 +222,8 @@ class ChemView:
 # ============================================================================ driver state
 _SCALARS = ("time", "dt_prev", "dt_nat", "V_p", "porosity", "porosity_initial", "C_pore", "eps_vol_prev",
             "b_initial", "b_solution", "b_dissolved", "b_precipitated", "b_exported", "b_scale",
-            "solid_added", "sample_volume0", "solid_exact", "solid_pair", "porosity_exact", "growth_err_max")
+            "solid_added", "sample_volume0", "solid_exact", "solid_pair", "porosity_exact", "growth_err_max",
+            "cement_added")
 _INTS = ("step", "next_stage", "mech_total", "relax_failures", "finished", "arrested", "n_exact", "saturated")
 
 
@@ -247,6 +256,7 @@ class _State:
     solid_pair: float = 0.0        # m³, pairwise solid volume at that measurement
     porosity_exact: float = 0.0    # porosity then
     growth_err_max: float = 0.0    # worst step |seen solid gain − precipitated/ρ| / |precipitated/ρ| (older files: 0)
+    cement_added: float = 0.0      # m³, cementation: cement volume apportioned to grain-grain contacts so far
     n_exact: int = 0               # exact measurements so far
     saturated: int = 0             # compaction stopped by a saturated pore fluid (_saturated; older files: 0)
     de_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))   # strain increment of the last step
@@ -334,6 +344,9 @@ def _check_settings(s: CompactionSettings, P: QuartzParams) -> None:
             f"loading {s.loading!r} is unknown: use 'auto', 'isotropic' or 'oedometric'")
     if s.C_inflow is not None:
         require(math.isfinite(s.C_inflow) and s.C_inflow >= 0, f"C_inflow {s.C_inflow!r} kg/m3 is invalid: give >= 0")
+    require(isinstance(s.cementation, (bool, np.bool_)), f"cementation {s.cementation!r} is not a bool: give True or False")
+    require(isinstance(s.cement_fraction, (int, float)) and 0 <= s.cement_fraction <= 1,
+            f"cement_fraction {s.cement_fraction!r} is outside [0, 1]: give the share of the deposit (e.g. 1.0)")
 
 
 def check_settings(settings: CompactionSettings, params=None) -> None:
@@ -654,6 +667,8 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     r1 = None
     if grows:
         r1 = _grow(sim, P, s, st, snap, prec, r0, onto)
+        if s.cementation and M:
+            _cement(sim, P, s, st, snap, prec, r0, onto, state)
     # creep (Eq. 9, 19): each contact closes by the Δu whose lens increment, at the grown radii and
     # the current centres, is the dissolved volume (pair: centre approach; wall: the mirror approach,
     # twice the grain-to-wall approach); u_ch carries it, the relaxation closes the contact
@@ -701,6 +716,27 @@ def _grow(sim, P, s: CompactionSettings, st: _State, snap: _Snap, prec, r0, onto
     st.solid_added += P.rho_g * dv
     st.growth_err_max = max(st.growth_err_max, err)
     return r0 + dr
+
+
+def _cement(sim, P, s: CompactionSettings, st: _State, snap: _Snap, prec, r0, onto, state) -> None:
+    """Cementation (dem.cementation): the step's deposit per grain (Eq. 15-16, the masses the growth
+    books) apportioned to the grain's contacts; each grain-grain contact's share is added to its
+    cement volume (state column COL_CEMENT, clipped at 0 where pore walls dissolve)."""
+    from dem import cementation as _cem
+
+    _, mg = ch.precipitation_delta_r(prec, r0, P.rho_g, sim.dim, sim.mat.thickness, mode=s.growth_mode, **onto)
+    dv, _ = _cem.apportion(mg, snap.c.i, snap.c.j, sim.wall_contacts["particle"], P.rho_g, s.cement_fraction)
+    st.cement_added += float(dv.sum())
+    state[:, COL_CEMENT] = np.maximum(state[:, COL_CEMENT] + dv, 0.0)
+    sim.set_contact_state(state, snap.c.index)
+
+
+def _install_cement_bonds(sim) -> dict:
+    """At the end of a cemented run: a stress-free parallel bond on every contact with cement."""
+    from dem import cementation as _cem
+
+    c = sim.contacts
+    return _cem.install_bonds(sim, c.state[:, COL_CEMENT] if len(c) else np.zeros(0), c)
 
 
 def _predict(sim, st: _State, dt: float) -> bool:
@@ -1078,6 +1114,8 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
 
         require(isinstance(sim, Simulation), f"sim is a {type(sim).__name__}: give a dem.simulation.Simulation")
         _ensure_state_columns(sim)
+        if s.cementation:
+            sim.add_contact_state_columns(max(sim.n_state, COL_CEMENT + 1))
         mode = s.loading
         if mode == "auto":
             mode = "oedometric" if sim.walls.geometry == "cylinder" else "isotropic"
@@ -1179,6 +1217,8 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
         if on_stage is not None:
             on_stage(len(stages) + 1, st.time, sim, _view(sim, snap, st, st.time))
         st.finished = 1
+        if s.cementation:
+            _install_cement_bonds(sim)
         if ckpt is not None:
             _save_checkpoint(ckpt, sim, st, s)
     if runlog is not None:
@@ -1198,6 +1238,9 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
         growth_volume_rel_error=st.growth_err_max,
         sigma_c=snap.law.sigma_c, sigma_a_max_ratio=snap.sigma_ratio_max, n_relax_failures=st.relax_failures,
         n_porosity_exact=st.n_exact, porosity_track_error=st.porosity - por_final,
+        n_bonds=int(sim.n_bonds) if s.cementation else 0,
+        cement_volume=float(np.sum(sim.contacts.state[:, COL_CEMENT][sim.contacts.bond == 1])) if s.cementation else 0.0,
+        cement_deposit_volume=st.cement_added,
         resumed_from_step=resumed, wall_time_s=_time.perf_counter() - wall0, sim=sim)
 
 

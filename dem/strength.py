@@ -1,0 +1,126 @@
+"""Unconfined compression (UCS) of a pack in a box: free sides, axial platen at a slow strain rate.
+
+Procedure (on a copy; the simulation passed in is not changed):
+
+1. servos off, every wall held; the lateral walls (every planar wall not normal to the last axis)
+   are moved out by ``clearance`` box widths, so the sides are free (2-D: the x walls; 3-D: x, y);
+2. ``settle_steps`` steps with the platens held: the pack expands sideways and the lateral
+   stress locked in by the loading relaxes (an uncemented pack loses its strength here; a
+   cemented one holds it by bond tension);
+3. the top platen backs off at the loading rate until the axial stress left after step 2 fell to
+   ``unload_fraction`` of its value (the test starts from an unloaded sample);
+4. the top platen moves down at the axial strain rate ε̇ (bottom fixed); every ``sample_every``
+   steps the axial stress σ = (F_top + F_bottom)/2 / (W0 t) (2-D; W0 the sample width before
+   step 1, engineering stress; 3-D: / (W0x W0y)) and the strain (H0 − H)/H0 are recorded, H0
+   the platen distance when loading starts;
+5. it stops at ``max_strain`` or when, past the peak, σ fell below ``stop_fraction`` × peak.
+
+Quasi-static check: the inertial number I = ε̇ d̄ √(ρ/σ_peak) is reported (≪ 1e-3 is
+quasi-static; d̄ the mean grain diameter, ρ the grain density of the material).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from chemcompact.errors import require
+
+
+@dataclass
+class UCSResult:
+    """Outcome of :func:`unconfined_compression` (SI)."""
+
+    peak_stress: float        # Pa, largest axial stress
+    strain_at_peak: float     # -, axial strain there
+    strain: np.ndarray        # -, the recorded axial strain
+    stress: np.ndarray        # Pa, the recorded axial stress
+    strain_rate: float        # 1/s, platen strain rate
+    inertial_number: float    # ε̇ d̄ √(ρ/σ_peak) (inf for σ_peak <= 0)
+    n_bonds_initial: int      # intact bonds of the pack given
+    n_bonds_start: int        # intact bonds when loading started (after the sides were freed)
+    n_bonds_end: int
+    stop_reason: str          # "max_strain" | "post_peak"
+    residual_stress: float    # Pa, axial stress after freeing the sides, before the unloading (step 3)
+    steps: int
+
+
+def _stress(sim, top: str, bot: str, area: float, axis: int) -> float:
+    f = sim.wall_forces()
+    return 0.5 * (float(f[top][axis]) - float(f[bot][axis])) / area
+
+
+def unconfined_compression(sim, strain_rate: float | None = None, max_strain: float = 0.01,
+                           stop_fraction: float = 0.5, settle_steps: int = 2000, sample_every: int = 20,
+                           clearance: float = 10.0, strain_per_step: float = 2e-7,
+                           unload_fraction: float = 0.01) -> UCSResult:
+    """UCS of the pack of ``sim`` (a box; see the module docstring). ``strain_rate`` [1/s]; None:
+    ``strain_per_step`` of axial strain per time step (2e-7: 5000 steps per 0.1 % of strain)."""
+    from dem.walls import KIND_PLANE
+
+    require(sim.walls.geometry == "box", "unconfined compression needs a box sample: build the walls with Walls.box")
+    require(0 < max_strain < 0.5, f"max_strain {max_strain!r} is outside (0, 0.5): use e.g. 0.01")
+    require(0 <= stop_fraction < 1, f"stop_fraction {stop_fraction!r} is outside [0, 1): use e.g. 0.5")
+    for name, v in (("settle_steps", settle_steps), ("sample_every", sample_every)):
+        require(isinstance(v, (int, np.integer)) and v >= (0 if name == "settle_steps" else 1),
+                f"{name} {v!r} is invalid: give a whole number of steps")
+    s = copy.deepcopy(sim)
+    n_init = int(s.n_bonds)
+    wl = s.walls
+    dim, ax = s.dim, s.dim - 1
+    lo, hi = s.box()
+    width = hi - lo
+    area = float(np.prod(width[:ax])) * (s.mat.thickness if dim == 2 else 1.0)
+    top, bot = f"{'xyz'[ax]}+", f"{'xyz'[ax]}-"
+    s.clear_servo()
+    pos = wl.pos.copy()
+    for k in range(wl.n):
+        require(wl.kind[k] == KIND_PLANE, "unconfined compression needs planar walls only")
+        a = int(wl.axis[k])
+        if a != ax:
+            pos[k] += wl.side[k] * clearance * width[a]
+    s.set_positions(s.positions.copy(), wall_positions=pos)
+    s.step(int(settle_steps))
+    lo, hi = s.box()
+    H0 = float(hi[ax] - lo[ax])
+    rate = float(strain_per_step / s.dt) if strain_rate is None else float(strain_rate)
+    require(math.isfinite(rate) and rate > 0, f"strain_rate {strain_rate!r} 1/s is not positive: give > 0")
+    # unload: the platen backs off at the same rate until the axial stress left by the loading is gone
+    s0 = _stress(s, top, bot, area, ax)
+    if s0 > 0:
+        s.set_wall_velocity(top, rate * H0)
+        unload = 0
+        while _stress(s, top, bot, area, ax) > unload_fraction * s0 and unload < max_strain / strain_per_step:
+            s.step(int(sample_every))
+            unload += int(sample_every)
+        s.set_wall_velocity(top, 0.0)
+    lo, hi = s.box()
+    H0 = float(hi[ax] - lo[ax])
+    s.set_wall_velocity(top, -rate * H0)
+    n0 = int(s.n_bonds)
+    eps, sig = [0.0], [_stress(s, top, bot, area, ax)]
+    peak, ipk, steps, reason = sig[0], 0, 0, "max_strain"
+    while True:
+        s.step(int(sample_every))
+        steps += int(sample_every)
+        lo, hi = s.box()
+        e = (H0 - float(hi[ax] - lo[ax])) / H0
+        v = _stress(s, top, bot, area, ax)
+        eps.append(e)
+        sig.append(v)
+        if v > peak:
+            peak, ipk = v, len(sig) - 1
+        if e >= max_strain:
+            break
+        if peak > 0 and ipk < len(sig) - 1 and v < stop_fraction * peak and e > 2.0 * eps[ipk]:
+            reason = "post_peak"
+            break
+    d = 2.0 * float(np.mean(s.radii))
+    inertial = rate * d * math.sqrt(s.mat.density / peak) if peak > 0 else math.inf
+    return UCSResult(peak_stress=float(peak), strain_at_peak=float(eps[ipk]), strain=np.array(eps),
+                     stress=np.array(sig), strain_rate=rate, inertial_number=inertial, n_bonds_initial=n_init, n_bonds_start=n0,
+                     n_bonds_end=int(s.n_bonds), stop_reason=reason, steps=steps,
+                     residual_stress=float(s0))
