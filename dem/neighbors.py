@@ -340,14 +340,17 @@ def rebuild_pairs(x, r, skin, old: PairStore, n_state: int, with_bonds: bool, se
     nrot = 1 if dim == 2 else 3
     old.delta = old.fn = old.fvec = old.cvec = None
     new = PairStore(i=pi, j=pj, delta=np.zeros(m), fn=np.zeros(m), us=None, u_ch=None, bond=None,
-                    bfn=None, bfs=None, state=None, fvec=np.zeros((m, dim)), cvec=np.zeros((m, nrot)), barea=None)
+                    bfn=None, bfs=None, state=None, fvec=np.zeros((m, dim)),
+                    cvec=np.zeros((m, nrot * (2 if with_bonds else 1))), barea=None)
     # history is carried field by field, freeing each old field at once (keeps the peak memory low);
     # delta, fn, fvec and cvec are recomputed by the force pass that always follows a rebuild
     mb = m if with_bonds else 0
     for name, shape, dtype in (("us", (m, dim), float), ("u_ch", (m,), float), ("bond", (m,), np.int8),
-                               ("state", (m, n_state), float), ("bfn", (mb,), float), ("bfs", (mb, dim), float),
+                               ("state", (m, n_state), float), ("bfn", (mb,), float), ("bfs", (mb, dim + nrot), float),
                                ("barea", (mb,), float)):
         oa = getattr(old, name)
+        if oa is not None and oa.ndim == 2 and len(shape) == 2 and oa.shape[1] < shape[1]:
+            oa = np.pad(oa, ((0, 0), (0, shape[1] - oa.shape[1])))   # older checkpoint: no bond moment yet
         if (mb or name not in ("bfn", "bfs", "barea")) and oa is not None and len(oa) and shape[-1:] != (0,):
             arr = np.empty(shape, dtype)
             cols = shape[1] if len(shape) > 1 else 1

@@ -367,7 +367,7 @@ class Simulation:
         force = P.fvec[idx]
         ft = force + P.fn[idx, None] * normal
         if self.with_bonds:
-            ft -= P.bfn[idx, None] * normal + P.bfs[idx]
+            ft -= P.bfn[idx, None] * normal + P.bfs[idx, : self.dim]
         return Contacts(i=i.copy(), j=j.copy(), normal=normal, branch=branch, overlap=P.delta[idx].copy(),
                         u_ch=P.u_ch[idx].copy(), fn=P.fn[idx].copy(), ft=ft, force=force.copy(),
                         kn=kn_pair(self.p.r[i], self.p.r[j], self.dim, self.mat.E_c, self.mat.thickness, self.mat.kn),
@@ -450,8 +450,10 @@ class Simulation:
             self.with_bonds = True
             m = len(self.pairs.i)
             self.pairs.bfn = np.zeros(m)
-            self.pairs.bfs = np.zeros((m, self.dim))
+            nrot = 1 if self.dim == 2 else 3
+            self.pairs.bfs = np.zeros((m, self.dim + nrot))     # shear force, then the bond moment
             self.pairs.barea = np.zeros(m)
+            self.pairs.cvec = np.zeros((m, 2 * nrot))           # n × f, then the bond moment on i
 
     def set_bond_areas(self, area, index=None) -> int:
         """Parallel bonds (Eq. 18) of cross-section ``area`` [m²] on the contacts of ``sim.contacts``

@@ -196,9 +196,11 @@ class PairStore:
     One row per candidate pair i < j within the Verlet cutoff; a row is a contact
     when its geometric overlap > 0 or it carries an intact bond. History columns
     (``us`` tangential spring displacement, ``u_ch`` chemical overlap, ``bond``,
-    bond forces ``bfn``/``bfs``, bond cross-section ``barea`` (0: the λ rule), ``state``) are reset when a contact is lost and
+    bond forces ``bfn``/``bfs`` (``bfs``: shear force, then the bond moment on i), bond cross-section
+    ``barea`` (0: the λ rule), ``state``) are reset when a contact is lost and
     carried across neighbour rebuilds by pair key i*N + j.
-    ``fvec`` is the force on i, ``cvec`` = n × fvec (torque per unit lever arm).
+    ``fvec`` is the force on i, ``cvec`` = n × fvec (torque per unit lever arm), with bonds followed
+    by the bond moment on i.
     """
 
     i: np.ndarray
@@ -225,8 +227,8 @@ class PairStore:
         mb = m if with_bonds else 0
         return cls(i=np.zeros(m, np.int64), j=np.zeros(m, np.int64), delta=np.zeros(m), fn=np.zeros(m),
                    us=np.zeros((m, dim)), u_ch=np.zeros(m), bond=np.zeros(m, np.int8), bfn=np.zeros(mb),
-                   bfs=np.zeros((mb, dim)), state=np.zeros((m, n_state)), fvec=np.zeros((m, dim)),
-                   cvec=np.zeros((m, nrot)), barea=np.zeros(mb))
+                   bfs=np.zeros((mb, dim + nrot)), state=np.zeros((m, n_state)), fvec=np.zeros((m, dim)),
+                   cvec=np.zeros((m, nrot * (2 if with_bonds else 1))), barea=np.zeros(mb))
 
     HISTORY = ("us", "u_ch", "bond", "bfn", "bfs", "barea", "state")
 

@@ -79,8 +79,9 @@ def test_rebuild_carries_every_history_column_exactly(serial):
     old.state[:] = rng.normal(size=(m, ns))
     old.bond[:] = rng.integers(0, 3, m)
     old.bfn[:] = rng.normal(size=m)
-    old.bfs[:] = rng.normal(size=(m, dim))
-    ref = {f: getattr(old, f).copy() for f in ("i", "j", "us", "u_ch", "state", "bond", "bfn", "bfs")}
+    old.bfs[:] = rng.normal(size=(m, dim + 1))                 # shear force and (2-D) bond moment
+    old.barea[:] = rng.uniform(size=m)
+    ref = {f: getattr(old, f).copy() for f in ("i", "j", "us", "u_ch", "state", "bond", "bfn", "bfs", "barea")}
     x2 = x + rng.normal(scale=0.3e-4, size=x.shape)          # enough to change the list
     new = rebuild_pairs(x2, r, skin, old, ns, True, serial)
     oldkey = {(a, b): k for k, (a, b) in enumerate(zip(ref["i"], ref["j"]))}
@@ -93,7 +94,7 @@ def test_rebuild_carries_every_history_column_exactly(serial):
     assert np.all(np.diff(keys) > 0)                           # sorted by (i, j)
     for k, key in enumerate(zip(new.i, new.j)):
         o = oldkey.get(key)
-        for f in ("us", "u_ch", "state", "bond", "bfn", "bfs"):
+        for f in ("us", "u_ch", "state", "bond", "bfn", "bfs", "barea"):
             got = getattr(new, f)[k]
             want = ref[f][o] if o is not None else np.zeros_like(ref[f][0])
             assert np.array_equal(got, want), (f, key)

@@ -2,7 +2,9 @@
 
 ``contact_rows`` runs in parallel over neighbour-list rows (pairs, then
 particle–wall rows) and each row writes only to itself (force on i ``fvec``,
-``cvec`` = n × fvec, overlap, history), so it is deterministic. ``_acc_row``
+``cvec`` = n × fvec, overlap, history), so it is deterministic. With bonds ``bfs`` holds the
+bond shear force (dim columns) and the bond moment on i (nrot columns), and ``cvec`` the bond
+moment after n × fvec (``_acc_row`` adds +M to i and −M to j). ``_acc_row``
 sums the rows of one particle through its CSR list in a fixed order (used by
 the per-particle update in :mod:`dem.integrate`); ``wall_sums`` adds up the
 wall rows serially.
@@ -86,7 +88,7 @@ def _reset_row(k, dim, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, w
     if with_bonds:
         bfn[k] = 0.0
         barea[k] = 0.0
-        for a in range(dim):
+        for a in range(bfs.shape[1]):
             bfs[k, a] = 0.0
 
 
@@ -172,25 +174,60 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, bar
     f0 = -fnt * n0 + fs0
     f1 = -fnt * n1 + fs1
     f2 = -fnt * n2 + fs2
+    nrot = 1 if dim == 2 else 3
+    moments = bfs.shape[1] > dim and cvec.shape[1] > nrot   # bond moments (older checkpoints: none)
+    q0 = 0.0
+    q1 = 0.0
+    q2 = 0.0
     if bonded:
         area = barea[k] if barea[k] > 0.0 else bond_area(lam * min(ri, rj), dim, thick)
         b0, b1, b2 = _load3(bfs, k, dim)
         b0, b1, b2 = _tang.rotate_into_plane(b0, b1, b2, n0, n1, n2)
         bn, b0, b1, b2 = _bond.increment(bfn[k], b0, b1, b2, vn, vt0, vt1, vt2, dt, area, kbn, kbs)
-        if _bond.broken(bn, b0, b1, b2, area, sig_c, tau_c):
+        mb = 0.0
+        mt = 0.0
+        rb, inert, polar = _bond.section(area, dim, thick)
+        if moments:
+            if dim == 3:
+                q0, q1, q2 = bfs[k, 3], bfs[k, 4], bfs[k, 5]
+            else:
+                q2 = bfs[k, 2]
+            q0, q1, q2 = _bond.moment_increment(q0, q1, q2, wj0 - wi0, wj1 - wi1, wj2 - wi2, n0, n1, n2, dt,
+                                                inert, polar, kbn, kbs)
+            qn = q0 * n0 + q1 * n1 + q2 * n2
+            mt = abs(qn)
+            mb = math.sqrt(max(q0 * q0 + q1 * q1 + q2 * q2 - qn * qn, 0.0))
+        if _bond.broken(bn, b0, b1, b2, area, sig_c, tau_c, mb, mt, rb, inert, polar):
             bond[k] = 2
             bfn[k] = 0.0
-            for a in range(dim):
+            for a in range(bfs.shape[1]):
                 bfs[k, a] = 0.0
+            q0 = 0.0
+            q1 = 0.0
+            q2 = 0.0
         else:
             bfn[k] = bn
             _store3(bfs, k, dim, b0, b1, b2)
+            if moments:
+                if dim == 3:
+                    bfs[k, 3] = q0
+                    bfs[k, 4] = q1
+                    bfs[k, 5] = q2
+                else:
+                    bfs[k, 2] = q2
             f0 += bn * n0 + b0
             f1 += bn * n1 + b1
             f2 += bn * n2 + b2
     _store3(fvec, k, dim, f0, f1, f2)
     c0, c1, c2 = _cross(n0, n1, n2, f0, f1, f2)
     _store_rot(cvec, k, dim, c0, c1, c2)
+    if cvec.shape[1] > nrot:            # bond moment on i (−M on j), added by _acc_row without lever
+        if dim == 3:
+            cvec[k, 3] = q0
+            cvec[k, 4] = q1
+            cvec[k, 5] = q2
+        else:
+            cvec[k, 1] = q2
 
 
 @njit(cache=True, inline="always")
@@ -219,8 +256,14 @@ def _acc_row(p, r, delta, fvec, cvec, offs, entries, wdelta, wfvec, wcvec, woffs
             t0 += lev * cvec[k, 0]
             t1 += lev * cvec[k, 1]
             t2 += lev * cvec[k, 2]
+            if cvec.shape[1] > 3:           # parallel-bond moment: +M on i, −M on j
+                t0 += s * cvec[k, 3]
+                t1 += s * cvec[k, 4]
+                t2 += s * cvec[k, 5]
         else:
             t0 += lev * cvec[k, 0]
+            if cvec.shape[1] > 1:
+                t0 += s * cvec[k, 1]
     for k in range(woffs[p], woffs[p + 1]):
         a0 += wfvec[k, 0]
         a1 += wfvec[k, 1]

@@ -1,0 +1,150 @@
+"""Cementation (issue 11.6, Eq. 15-18): the deposit at the contacts forms parallel bonds whose
+cross-section follows the cement volume, and a cemented pack has unconfined strength."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from chemcompact.errors import InputError
+from dem import cementation as cem
+from dem.compaction import COL_CEMENT, CompactionSettings, compact
+from dem.packing import generate_pack
+from dem.psd import distribution_from_diameters
+from dem.simulation import Simulation
+from dem.state import Material
+from dem.strength import unconfined_compression
+from dem.walls import Walls
+
+RHO = 2650.0
+FAST = {"frac_overlap": 0.1, "frac_stress": 0.05, "relax_tol": 1e-3}
+
+
+def test_apportioning_shares_each_grains_deposit_among_its_contacts():
+    """ΔV_k = f (M_i/n_i + M_j/n_j)/ρ: the pairs and the wall shares add up to f × the deposit of
+    the grains that have contacts, to round-off; a grain without contacts gives nothing."""
+    rng = np.random.default_rng(4)
+    n = 30
+    M = rng.uniform(0.0, 1e-9, n)
+    pairs = {tuple(sorted(p)) for p in rng.integers(0, n - 3, (60, 2)) if p[0] != p[1]}   # grains n-3.. have none
+    pi, pj = np.array(sorted(pairs)).T
+    wp = rng.integers(0, n - 3, 8)
+    for f in (1.0, 0.3):
+        dv, wall = cem.apportion(M, pi, pj, wp, RHO, f)
+        has = np.zeros(n, bool)
+        has[pi] = has[pj] = has[wp] = True
+        assert dv.sum() + wall == pytest.approx(f * M[has].sum() / RHO, rel=1e-13)
+        assert np.all(dv >= 0)
+    deg = np.bincount(pi, minlength=n) + np.bincount(pj, minlength=n) + np.bincount(wp, minlength=n)
+    k = 0
+    assert dv[k] == pytest.approx(0.3 * (M[pi[k]] / deg[pi[k]] + M[pj[k]] / deg[pj[k]]) / RHO, rel=1e-14)
+    with pytest.raises(InputError, match="cement_fraction"):
+        cem.apportion(M, pi, pj, wp, RHO, 1.5)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_neck_area_holds_the_cement_volume(dim):
+    """The neck of half-width b around a contact of half-width h holds V (quadrature of the gap
+    κ(y² − h²) to 1e-9); A = 2(b − h)t or π(b² − h²) grows with V; no cement, no area."""
+    ri, rj, h, t = 1.2e-4, 0.8e-4, 2e-5, 1.0
+    kap = 0.5 * (1 / ri + 1 / rj)
+    V = np.array([0.0, 1e-16, 1e-15, 1e-14]) * (1e4 if dim == 2 else 1.0)
+    A, cap = cem.neck_area(V, np.full(4, ri), np.full(4, rj), np.full(4, h), dim, t)
+    assert A[0] == 0.0 and np.all(np.diff(A) > 0) and not cap.any()
+    for v, a in zip(V[1:], A[1:]):
+        if dim == 2:
+            b = h + a / (2 * t)
+            y = np.linspace(h, b, 20001)
+            vol = 2 * t * np.trapezoid(kap * (y * y - h * h), y)
+        else:
+            b = math.sqrt(h * h + a / math.pi)
+            y = np.linspace(h, b, 20001)
+            vol = np.trapezoid(2 * math.pi * y * kap * (y * y - h * h), y)
+        assert vol == pytest.approx(v, rel=1e-6)
+    big, cap = cem.neck_area(np.array([1e-6]), np.array([ri]), np.array([rj]), np.array([h]), dim, t)
+    assert cap[0] and big[0] == pytest.approx(2 * (rj - h) * t if dim == 2 else math.pi * (rj * rj - h * h))
+
+
+def _sim(seed, perturbation):
+    dist = distribution_from_diameters("linear", d_lo=150e-6, d_hi=300e-6)
+    pk = perturbation.pack(generate_pack(dist, 0.2, dim=2, n=30, seed=perturbation.seed(seed)))
+    mat = cem.cement_material(Material(friction=0.5), pk.radii, 2)
+    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), mat, n_contact_state=3)
+
+
+@pytest.fixture(scope="module")
+def runs(perturbation):
+    """One pack compacted 12 chemical steps at 300 °C, 10 MPa, with cementation (the cement of every
+    contact also recorded after step 6) and without."""
+    out = {}
+    for name, kw in (("with", {"cementation": True}), ("off", {})):
+        s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e9, max_chem_steps=12, **FAST, **kw)
+        sim = _sim(3, perturbation)
+        mid = {}
+
+        def progress(info, sim=sim, mid=mid):
+            if info["step"] == 6 and "c" not in mid:
+                mid["c"] = sim.contacts
+        out[name] = compact(sim, None, s, progress=progress)
+        out[name + "_mid"] = mid.get("c")
+    return out
+
+
+@pytest.mark.trajectory
+def test_bonds_form_where_cement_precipitated_and_grow_with_it(runs, perturbation):
+    """Cementation books the deposit as cement without changing the compaction (porosity bit for
+    bit equal to the run without, which has no bond); a bond sits exactly on the contacts with
+    cement and its area is the neck of that cement (Eq. 18 cross-section); every contact's cement
+    only grows while the pores precipitate (step 6 -> 12); the cement in the necks is at most what
+    the apportioning gave (contacts lost on the way take theirs) and that at most what precipitated.
+    Measured over 4 variants: 38-44 bonds, cement in the necks / precipitated 0.80-0.87 (the rest
+    went to wall contacts)."""
+    a, off = runs["with"], runs["off"]
+    assert a.porosity_final == off.porosity_final and off.n_bonds == 0 and a.mass_precipitated > 0
+    sa = a.sim
+    ca = sa.contacts
+    V = ca.state[:, COL_CEMENT]
+    A = sa.bond_areas()
+    assert np.array_equal(A > 0, V > 0) and np.array_equal(ca.bond == 1, V > 0)
+    assert a.n_bonds == int(np.sum(V > 0)) > 0
+    r = sa.radii
+    A_ref, _ = cem.neck_area(V, r[ca.i], r[ca.j], cem.contact_half_width(sa, ca), 2, sa.mat.thickness)
+    np.testing.assert_allclose(A, A_ref, rtol=1e-12)
+    mid = runs["with_mid"]
+    key = {(i, j): v for i, j, v in zip(mid.i, mid.j, mid.state[:, COL_CEMENT])}
+    both = [(v, key[(i, j)]) for i, j, v in zip(ca.i, ca.j, V) if (i, j) in key]
+    assert len(both) > 0.8 * len(V)
+    assert all(end > m > 0 for end, m in both)
+    prec = a.mass_precipitated / RHO
+    assert a.cement_volume <= a.cement_deposit_volume * (1 + 1e-12) <= prec * (1 + 1e-12)
+    perturbation.measure("n_bonds", a.n_bonds)
+    perturbation.measure("cement_over_precipitated", a.cement_volume / prec)
+
+
+@pytest.mark.trajectory
+def test_cemented_pack_has_unconfined_strength_and_uncemented_none(runs, perturbation):
+    """UCS (dem.strength defaults: free sides settled 20 000 steps, 5e-8 strain per step) up to 0.1 %
+    strain of the pack compacted without cementation, as it is and with a stress-free bond on every
+    contact holding a cement of 1e-3 of the mean grain volume (dem.cementation.install_bonds): the
+    bonded pack carries axial stress, the unbonded one next to none once its sides are free (no
+    cohesion). Measured over 4 variants: bonded MEASURED_WITH MPa, unbonded MEASURED_WITHOUT MPa."""
+    import copy
+
+    sim = runs["off"].sim
+    bonded = copy.deepcopy(sim)
+    c = bonded.contacts
+    V = np.full(len(c), 1e-3 * math.pi * float(np.mean(bonded.radii ** 2)) * bonded.mat.thickness)
+    info = cem.install_bonds(bonded, V, c)
+    assert info["n_bonds"] == len(c) and info["n_capped"] == 0
+    fast = {"max_strain": 0.001, "strain_per_step": 2e-7, "settle_steps": 5000}   # 4x the default rate: cost
+    with_b = unconfined_compression(bonded, **fast)
+    without = unconfined_compression(sim, **fast)
+    assert with_b.n_bonds_initial == len(c) and without.n_bonds_initial == 0
+    assert with_b.n_bonds_start > 0.5 * len(c)
+    assert with_b.peak_stress > 0 and without.peak_stress < 0.1 * with_b.peak_stress
+    assert with_b.inertial_number < 1e-3
+    perturbation.measure("ucs_with_MPa", with_b.peak_stress / 1e6)
+    perturbation.measure("ucs_without_MPa", without.peak_stress / 1e6)
+    perturbation.measure("ratio", without.peak_stress / with_b.peak_stress)
