@@ -11,7 +11,9 @@ compacted packs. Before compaction nothing has precipitated, so there is no ceme
 "with cementation" value before compaction is the same pack as "without" (measured once).
 
 Findings checked on the seed ensemble (chemcompact.experiments.judge, PASS only beyond the spread):
-* a cemented compacted pack is stronger than the uncemented one (UCS > 0 against ≈ 0);
+* a cemented compacted pack is stronger than the uncemented one (UCS > 0 against ≈ 0), judged on
+  the UCS and on log10 UCS (the claim is about a ratio: the cemented strength varies by a factor of
+  a few between seeds, which on the linear scale can exceed the difference to ≈ 0);
 * cementation does not change the compaction itself (final porosity equal; the bonds are installed
   after the run) -- a deterministic check per seed.
 
@@ -131,6 +133,10 @@ plt.close(fig)
 statuses = [judge("cemented compacted pack is stronger than the uncemented one", "after compaction",
                   {"with bonds": col("ucs_after_with_MPa"), "without": col("ucs_after_without_MPa")},
                   [("with bonds", "without")], quantity="UCS [MPa]"),
+            judge("cemented compacted pack is stronger than the uncemented one, by orders of magnitude",
+                  "after compaction", {"with bonds": np.log10(col("ucs_after_with_MPa")),
+                                       "without": np.log10(np.maximum(col("ucs_after_without_MPa"), 1e-9))},
+                  [("with bonds", "without")], quantity="log10 UCS [MPa]"),
             verdict("cementation leaves the compaction unchanged (bonds installed after the run)",
                     bool(np.all(col("porosity_final_with") == col("porosity_final_without"))),
                     f"final porosity with - without: max |difference| "
