@@ -181,7 +181,7 @@ def test_old_checkpoint_without_growth_mode_resumes_as_sphere(tmp_path):
     key = json.loads(str(d["cc_settings"]))
     del key["growth_mode"]
     d["cc_settings"] = np.array(json.dumps(key, sort_keys=True))
-    d["cc_scalars"] = d["cc_scalars"][:-1]          # no growth_err_max: an older file
+    d["cc_scalars"] = d["cc_scalars"][:-2]          # no growth_err_max (nor cement_added): an older file
     d["cc_ints"][4] = 0                              # not finished: resume it
     np.savez(ck, **d)
     _, state = resume_simulation(ck)
