@@ -166,3 +166,24 @@ def test_cemented_pack_has_unconfined_strength_and_uncemented_none(perturbation)
     assert with_b.inertial_number < 1e-3
     perturbation.measure("ucs_with_MPa", with_b.peak_stress / 1e6)
     perturbation.measure("ucs_without_MPa", without.peak_stress / 1e6)
+
+
+def test_config_switches_cementation_on_and_sets_the_cement_material():
+    """[mechanics] cementation reaches CompactionSettings and the bond constants of the material;
+    the cement keys are refused while cementation is off (never silently ignored)."""
+    from chemcompact.config import validate
+    from chemcompact.pipeline import compaction_settings, material_from_config
+    from dem.packing import pack_from_config
+
+    raw = {"pack": {"n_grains": 12, "porosity": 0.25}, "mechanics": {"stiffness": "linear", "cementation": True,
+                                                                       "cement_tensile_strength_MPa": 30.0}}
+    cfg = validate(raw)
+    s = compaction_settings(cfg, [])
+    assert s.cementation is True and s.cement_fraction == 1.0
+    assert compaction_settings(validate({}), []).cementation is False
+    pack = pack_from_config(cfg["pack"], max_overlap=cfg["pack"]["max_overlap"])
+    mat = material_from_config(cfg, pack)
+    assert mat.bond_tensile_strength == 30e6 and mat.bond_shear_strength == cem.QUARTZ_CEMENT_STRENGTH
+    assert mat.bond_kn == pytest.approx(1e10 / pack.thickness / (2 * pack.radii.mean()))   # E = k_n / t (2-D)
+    with pytest.raises(InputError, match="cement_fraction is unused"):
+        validate({"mechanics": {"cement_fraction": 0.5}})
