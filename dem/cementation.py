@@ -44,7 +44,6 @@ import numpy as np
 from chemcompact.errors import require
 from dem import chemistry as ch
 
-
 #: Pa, tensile strength of the quartz cement: the design tensile strength of fused quartz, 4.8e7 Pa
 #: (7000 psi; manufacturers' data, e.g. Momentive/GE and Heraeus fused-quartz property tables).
 #: Assumption: the cement is as strong as bulk silica glass (crystalline overgrowths are stronger,

@@ -132,7 +132,7 @@ def unconfined_compression(sim, strain_rate: float | None = None, max_strain: fl
     s.set_wall_velocity(top, -rate * H0)
     n0 = int(s.n_bonds)
     every = int(sample_every)
-    w = max(1, int(round(smooth_strain / (strain_per_step if strain_rate is None else rate * s.dt) / every)))
+    w = max(1, round(smooth_strain / (strain_per_step if strain_rate is None else rate * s.dt) / every))
     eps, sig = [0.0], [_stress(s, top, bot, area, ax)]
     run = [sig[0]]
     peak, ipk, steps, reason = run[0], 0, 0, "max_strain"

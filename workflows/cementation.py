@@ -25,14 +25,18 @@ import copy
 import json
 import time
 
-from _figure import base, parse
-
 import numpy as np
+from _figure import base, parse
 
 from chemcompact.atomic import atomic_path, write_text
 from chemcompact.config import SECONDS_PER_YEAR, validate
 from chemcompact.experiments import exit_code, judge, mean, merge, spread, verdict
-from chemcompact.pipeline import compaction_settings, material_from_config, stage_times, study_params
+from chemcompact.pipeline import (
+    compaction_settings,
+    material_from_config,
+    stage_times,
+    study_params,
+)
 from dem.compaction import compact
 from dem.packing import pack_from_config
 from dem.strength import unconfined_compression
