@@ -90,6 +90,7 @@ class Key:
     are appended to the error when a value falls below/above it (e.g. "did you mean Pa?").
     ``used_if = (key, values)`` (same section) or ``((section, key), values)``: the key is only read
     when that key has one of ``values``; given otherwise it is rejected (never silently ignored).
+    ``later``: see the field.
     """
 
     kind: type | tuple
@@ -106,6 +107,9 @@ class Key:
     hint_lo: str = ""
     hint_hi: str = ""
     item: type = float            # element type of a list key
+    #: added after study folders existed, with a default that is what they did: at its default the key is
+    #: left out of the step hashes, so a folder made before the key existed still resumes
+    later: bool = False
 
     def bounds(self, dim: int):
         pick = lambda b: b.get(dim) if isinstance(b, dict) else b
@@ -237,7 +241,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "friction": _f(0.5, lo=0, hi=2.0, help="grain friction coefficient"),
         "local_damping": _f(0.7, lo=0, hi=1, hi_open=True, help="PFC local damping of the DEM"),
         "relax_tol": _f(1e-4, lo=0, hi=0.1, lo_open=True, help="unbalanced-force ratio of the mechanical loading"),
-        "cementation": Key(bool, False, help="the reprecipitated solid near each contact becomes its cement: a "
+        "cementation": Key(bool, False, later=True, help="the reprecipitated solid near each contact becomes its cement: a "
                                              "parallel bond (Eq. 18) installed stress-free when the chemical run "
                                              "ends (dem/cementation.py)"),
         "cement_fraction": _f(1.0, lo=0, hi=1, used_if=("cementation", (True,)),
@@ -363,7 +367,8 @@ class Config:
         out = {}
         for sec, keys in STEP_INPUTS[step]:
             vals = self.resolved.get(sec, {})
-            out[sec] = {k: v for k, v in vals.items() if keys is None or k in keys}
+            out[sec] = {k: v for k, v in vals.items() if (keys is None or k in keys)
+                        and not (SCHEMA[sec][k].later and v == SCHEMA[sec][k].default)}
         params = self.sections["chemistry"]["parameters"]
         if step in ("compact", "permeability") and params != "quartz" and Path(params).exists():
             out["chemistry"] = dict(out["chemistry"], parameters_sha256=hashlib.sha256(Path(params).read_bytes()).hexdigest())

@@ -140,3 +140,19 @@ def test_key_listing_covers_the_schema_and_matches_the_readme():
             assert f"`[{sec}] {name}`" in keys_markdown()
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert keys_markdown() in readme, "README key table is stale: paste `chemcompact keys --markdown` into it"
+
+
+def test_a_key_added_later_leaves_old_study_folders_resumable_at_its_default():
+    """``Key.later``: at its default (what studies did before the key existed) a later key is not in the
+    step hashes, so a folder made before it resumes; set to anything else, it changes them."""
+    from chemcompact.config import SCHEMA
+
+    later = [(sec, k) for sec, keys in SCHEMA.items() for k, key in keys.items() if key.later]
+    assert ("mechanics", "cementation") in later
+    base = validate({})
+    on = validate({"mechanics": {"cementation": True}})
+    for sec, k in later:
+        assert k not in base.step_inputs("permeability").get(sec, {}), (sec, k)
+    assert on.step_inputs("compact")["mechanics"]["cementation"] is True
+    assert on.step_hash("compact") != base.step_hash("compact")
+    assert on.step_hash("pack") == base.step_hash("pack")
