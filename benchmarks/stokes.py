@@ -142,7 +142,7 @@ def part_v(resolution=6.0, cs=None):
     from porescale.snapshot import Snapshot
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
     from test_stokes import SANGANI_ACRIVOS_SQUARE, k_square_array
-    a = 1e-4
+    a = 1e-4            # reference: the table; at c = 0.75 the fundamental-solution value (tests/test_stokes.py)
     rows = []
     t_all = time.perf_counter()
     for c in (cs or SANGANI_ACRIVOS_SQUARE):
@@ -161,12 +161,14 @@ def part_v(resolution=6.0, cs=None):
         row = dict(c=c, flow=r.k / kref - 1, centre_xx=kc[0, 0] / kref - 1, centre_yy=kc[1, 1] / kref - 1,
                    corner_xx=kk[0, 0] / kref - 1, corner_yy=kk[1, 1] / kref - 1,
                    n_flow=r.n_unknowns, n_centre=ic["n_unknowns"], n_corner=ik["n_unknowns"],
-                   t_flow=round(t1 - t0, 2), t_centre=round(t2 - t1, 2), t_corner=round(t3 - t2, 2))
+                   t_flow=round(t1 - t0, 2), t_centre=round(t2 - t1, 2), t_corner=round(t3 - t2, 2),
+                   flow_vs_table=r.k / (a * a * (np.pi / c) / SANGANI_ACRIVOS_SQUARE[c]) - 1)
         rows.append(row)
         print(f"(v) c = {c:5.3f}: flow-through {row['flow']:+.3%} ({r.n_unknowns}, {t1 - t0:.1f} s), periodic "
               f"centre {row['centre_xx']:+.3%} / {row['centre_yy']:+.3%} ({ic['n_unknowns']}, {t2 - t1:.1f} s), "
-              f"corner {row['corner_xx']:+.3%} / {row['corner_yy']:+.3%} ({ik['n_unknowns']}, {t3 - t2:.1f} s)",
-              flush=True)
+              f"corner {row['corner_xx']:+.3%} / {row['corner_yy']:+.3%} ({ik['n_unknowns']}, {t3 - t2:.1f} s)"
+              + (f"; flow-through against the table {row['flow_vs_table']:+.3%}"
+                 if abs(row['flow_vs_table'] - row['flow']) > 1e-4 else ""), flush=True)
     worst = max(max(abs(r_[k]) for k in ("flow", "centre_xx", "centre_yy", "corner_xx", "corner_yy")) for r_ in rows)
     return dict(resolution=resolution, rows=rows, max_abs_rel_err=worst, wall_s=round(time.perf_counter() - t_all, 2),
                 peak_mb=round(peak_mb()))

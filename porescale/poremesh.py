@@ -683,7 +683,9 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             mass = occ.getMass(*e)
             bnd = gmsh.model.getBoundary([e], combined=False, oriented=False, recursive=False)
             names = {classify(*b) for b in bnd}
-            if mass < tiny:
+            # periodic: a small piece on a face is part of a pore wrapped across the cell (a grain
+            # passing near a corner); dropping it would leave its face curves unmatched
+            if mass < tiny and not (periodic and any(n != "grains" for n in names)):
                 drop.append(e)
                 n_sliver += 1
             elif periodic:
@@ -917,7 +919,8 @@ def periodic_images(centers, radii, lo, hi):
 
 def periodic_shift(centers, radii, lo, hi, g_min=G_MIN, n_try=97):
     """Translation of a periodic cell's grains that keeps every grain (and its images)
-    clear of tangency with the cell faces: ``|distance to a face line - r| >= 2 g_min r``.
+    clear of tangency with the cell faces, ``|distance to a face line - r| >= 2 g_min r``,
+    and in 2-D of the cell corners, ``|distance to a corner - r| >= 2 g_min r``.
 
     The faces of a periodic cell are not walls, only where the mesh is cut, so moving the
     cell changes nothing physical (the tensor is the same) but a grain almost tangent to a
@@ -925,7 +928,8 @@ def periodic_shift(centers, radii, lo, hi, g_min=G_MIN, n_try=97):
     (zeros when none is needed; the least-bad of ``n_try`` trial shifts otherwise)."""
     centers = np.asarray(centers, float)
     radii = np.asarray(radii, float)
-    span = np.asarray(hi, float) - np.asarray(lo, float)
+    lo = np.asarray(lo, float)
+    span = np.asarray(hi, float) - lo
     shift = np.zeros(len(span))
     if len(radii) == 0:
         return shift
@@ -937,6 +941,13 @@ def periodic_shift(centers, radii, lo, hi, g_min=G_MIN, n_try=97):
             # signed distances from the centre to every face line x = lo + k L
             d = np.abs(np.concatenate([u[None] + k, u[None] - span[a] + k]))
             clear = float(np.min(np.abs(d - radii[None]) / radii[None]))
+            if len(span) == 2 and a == 1:
+                # and clear of the cell corners: a circle through a corner leaves a piece of
+                # pore too small to mesh alike on both faces
+                uc = np.column_stack([np.mod(centers[:, 0] - lo[0] - shift[0], span[0]), u])
+                kc = np.array(list(itertools.product(range(-1, 3), repeat=2)), float) * span
+                dc = np.linalg.norm(uc[:, None, :] - kc[None], axis=2)
+                clear = min(clear, float(np.min(np.abs(dc - radii[:, None]) / radii[:, None])))
             if clear >= 2 * g_min:
                 best_t = t
                 break

@@ -1,11 +1,14 @@
 """2-D Stokes permeability: analytic and published checks (porescale.stokes)."""
 
+import functools
+
 import numpy as np
 import pytest
 
 from chemcompact.errors import InputError
 from porescale.poremesh import random_pack
 from porescale.snapshot import Snapshot
+from porescale.square_array import square_array_drag
 from porescale.stokes import converged_permeability, stokes_permeability, stokes_tensor_periodic_2d
 
 
@@ -17,10 +20,33 @@ SANGANI_ACRIVOS_SQUARE = {0.05: 15.56, 0.1: 24.83, 0.2: 51.53, 0.3: 102.90, 0.4:
                           0.5: 532.55, 0.6: 1.763e3, 0.7: 1.352e4, 0.75: 1.263e5}
 
 
+@functools.lru_cache
+def drag_square_array(c):
+    """Reference F / (mu U): the table, except at c = 0.75, where the table's 1.263e5 is
+    0.975 % low (test_square_array_reference_solution) and the independent fundamental-
+    solution value (porescale.square_array, converged to 7 digits: 1.275316e5) is used."""
+    return square_array_drag(c)[0] if c == 0.75 else SANGANI_ACRIVOS_SQUARE[c]
+
+
 def k_square_array(a, c):
-    """Permeability [m^2] of the square array of cylinders of radius a at solid fraction c
-    (Sangani & Acrivos 1982, Table 1)."""
-    return a * a * (np.pi / c) / SANGANI_ACRIVOS_SQUARE[c]
+    """Permeability [m^2] of the square array of cylinders of radius a at solid fraction c."""
+    return a * a * (np.pi / c) / drag_square_array(c)
+
+
+def test_square_array_reference_solution():
+    """The fundamental-solution reference (porescale.square_array: no mesh, no FE) reproduces
+    Sangani & Acrivos' Table 1 to its 4 digits (measured at all nine c: |dF/F| <= 3.3e-4,
+    0.6: +3.3e-4 = the table's rounding of 1763.57), except at c = 0.75, where the table is
+    0.975 % below it (1.263e5 against 1.27532e5; the FE solver, mesh-converged to 1e-5,
+    gives 1.27532e5 too): the reason the FE tests use this value there. Converged: 16 and 24
+    singularities per circle agree to 5e-5 at c = 0.75 (40 per circle: 1.275316e5)."""
+    for c in (0.3, 0.7):
+        K, res = square_array_drag(c, n_src=12, n_col=80)
+        assert abs(K / SANGANI_ACRIVOS_SQUARE[c] - 1) < 5e-4 and res < 1e-5
+    K16 = square_array_drag(0.75, n_src=16, n_col=120)[0]
+    K = drag_square_array(0.75)
+    assert abs(K16 / K - 1) < 1e-4
+    assert 0.0095 < K / SANGANI_ACRIVOS_SQUARE[0.75] - 1 < 0.0100
 
 
 def square_cell(a, c):
@@ -49,15 +75,12 @@ def test_free_slip_slot_is_plug_flow_limit():
     assert k_free > 3 * k_noslip
 
 
-# Measured at the default resolution 6 (k / table - 1; flow-through one cell, periodic cell
+# Measured at the default resolution 6 (k / reference - 1; flow-through one cell, periodic cell
 # with the grain centred / on the corner):
 #   c = 0.05 +0.012 / +0.012 / +0.012 %   0.1 -0.010 / -0.010 / -0.010 %   0.2 -0.000 / +0.000 / +0.000 %
 #   0.3 +0.002 / +0.003 / +0.005 %        0.4 -0.022 / -0.033 / -0.024 %   0.5 -0.014 / -0.040 / -0.028 %
-#   0.6 -0.043 / -0.060 / -0.074 %        0.7 +0.002 / -0.008 / -0.024 %   0.75 -0.967 / -0.965 / -0.976 %
-# At c = 0.75 (gap 0.047 a) the three agree with each other and are mesh-converged (periodic
-# corner cell at resolution 6 / 12 / 24 / 48: -0.976 / -0.966 / -0.966 / -0.966 %), so the
-# 1 % is the table's (its multipole series converges slowly near contact), not the mesh.
-TABLE_TOL = {0.75: 0.012}
+#   0.6 -0.043 / -0.060 / -0.074 %        0.7 +0.002 / -0.008 / -0.024 %   0.75 -0.002 / -0.015 / -0.010 %
+# (0.75 against the fundamental-solution value; against the table it is -0.97 %).
 
 
 @pytest.mark.parametrize("c", [0.1, 0.3, 0.5, 0.6, 0.7, 0.75])
@@ -66,7 +89,7 @@ def test_square_array_flow_through_vs_sangani_acrivos(c):
     exact periodic condition for this symmetric cell) at the default resolution."""
     a = 1e-4
     r = stokes_permeability(square_cell(a, c), 0, keep_fields=False)
-    assert abs(r.k / k_square_array(a, c) - 1) < TABLE_TOL.get(c, 0.005)
+    assert abs(r.k / k_square_array(a, c) - 1) < 0.005
     assert r.flux_mismatch < 1e-8
     assert r.mesh_stats["n_grains_changed"] == 0 and r.mesh_stats["n_fillers"] == 0
 
@@ -82,7 +105,7 @@ def test_periodic_tensor_vs_sangani_acrivos(c, where):
     x = [L / 2, L / 2] if where == "centre" else [0.0, 0.0]
     kt, info = stokes_tensor_periodic_2d((np.array([x]), np.array([a]), [0, 0], [L, L]), return_info=True)
     kref = k_square_array(a, c)
-    assert abs(kt[0, 0] / kref - 1) < TABLE_TOL.get(c, 0.005)
+    assert abs(kt[0, 0] / kref - 1) < 0.005
     assert abs(kt[1, 1] / kt[0, 0] - 1) < 1e-3
     assert abs(kt[0, 1]) < 1e-4 * kref and abs(kt[0, 1] - kt[1, 0]) < 1e-6 * kref
     assert info["solver"] in ("PARDISO (MKL, pypardiso)", "spsolve (SuperLU, COLAMD)")   # direct_solve, as flow-through
@@ -104,17 +127,24 @@ def test_periodic_tensor_near_touching_does_not_crash(c, resolution):
         assert "near-contact snapping" in info["message"]
 
 
-def test_periodic_tensor_isotropic_wherever_the_grain_sits():
-    """Square cell, c = 0.6: the same tensor (to 0.1 %) whether the grain sits in the centre,
-    on the corner, on an edge or anywhere (the size function sees every periodic image)."""
-    a, c = 1e-4, 0.6
+@pytest.mark.parametrize("c", [0.3, 0.75])
+def test_periodic_tensor_isotropic_wherever_the_grain_sits(c):
+    """Square cell: the same tensor (to 0.1 %) whether the grain sits in the centre, on the
+    corner, on an edge, anywhere or with its circle through a cell corner (the size function
+    sees every periodic image; the cell is shifted off corner tangencies, and a small pore
+    piece on a face is kept: c = 0.3 at (0.13, 0.71) L and through a corner crashed with
+    unmatched face curves). Measured: |k_yy / k_xx - 1| <= 5e-5, spread of k_xx 5e-5."""
+    a = 1e-4
     L = np.sqrt(np.pi * a * a / c)
+    rl = a / L
     ks = []
-    for x in ([L / 2, L / 2], [0, 0], [0.5 * L, 0.02 * L], [0.13 * L, 0.71 * L]):
-        kt = stokes_tensor_periodic_2d((np.array([x]), np.array([a]), [0, 0], [L, L]))
+    where = [[0.5, 0.5], [0.13, 0.71], [0.2, 1 - np.sqrt(rl ** 2 - 0.04)]] + ([[0, 0], [0.5, 0.02]] if c > 0.5 else [])
+    for x in where:
+        kt = stokes_tensor_periodic_2d((np.array([x]) * L, np.array([a]), [0, 0], [L, L]))
         assert abs(kt[1, 1] / kt[0, 0] - 1) < 1e-3
         ks.append(kt[0, 0])
     assert np.ptp(ks) < 1e-3 * np.mean(ks)
+    assert abs(np.mean(ks) / k_square_array(a, c) - 1) < 0.005
 
 
 def test_periodic_tensor_oblique_cell_is_symmetric():
