@@ -36,7 +36,7 @@ def k_square_array(a, c):
 def test_square_array_reference_solution():
     """The fundamental-solution reference (porescale.square_array: no mesh, no FE) reproduces
     Sangani & Acrivos' Table 1 to its 4 digits (measured at all nine c: |dF/F| <= 3.3e-4,
-    0.6: +3.3e-4 = the table's rounding of 1763.57), except at c = 0.75, where the table is
+    the largest at 0.6: 1763.57 against 1.763e3), except at c = 0.75, where the table is
     0.975 % below it (1.263e5 against 1.27532e5; the FE solver, mesh-converged to 1e-5,
     gives 1.27532e5 too): the reason the FE tests use this value there. Converged: 16 and 24
     singularities per circle agree to 5e-5 at c = 0.75 (40 per circle: 1.275316e5)."""
