@@ -133,7 +133,8 @@ def test_periodic_tensor_isotropic_wherever_the_grain_sits(c):
     corner, on an edge, anywhere or with its circle through a cell corner (the size function
     sees every periodic image; the cell is shifted off corner tangencies, and a small pore
     piece on a face is kept: c = 0.3 at (0.13, 0.71) L and through a corner crashed with
-    unmatched face curves). Measured: |k_yy / k_xx - 1| <= 5e-5, spread of k_xx 5e-5."""
+    unmatched face curves). Measured (all five positions, c = 0.3 and 0.75):
+    |k_yy / k_xx - 1| <= 2.8e-5, spread of k_xx <= 5.3e-5."""
     a = 1e-4
     L = np.sqrt(np.pi * a * a / c)
     rl = a / L
