@@ -335,6 +335,7 @@ def compaction_settings(cfg: Config, times):
 
     ld = cfg["loading"]
     nu = cfg["numerics"]
+    ch = cfg["chemistry"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ImplausibleValueWarning)
         return CompactionSettings(temperature=ld["temperature"], stress=ld["stress"], system=ld["system"],
@@ -344,7 +345,9 @@ def compaction_settings(cfg: Config, times):
                                   relax_tol=nu["chem_relax_tol"], dt_resolve_fraction=nu["chem_resolve_fraction"],
                                   transient_fraction=nu["chem_transient_fraction"], growth_mode=nu["growth_mode"],
                                   pore_diffusivity=ld["pore_diffusivity"],
-                                  pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"])
+                                  pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"],
+                                  load_by=ld["load_by"], fixed_dt=nu["chem_fixed_dt"],
+                                  contact_area=ch["contact_area"], eq9_force_length=ch["eq9_force_length"])
 
 
 def snapshot_of(sim, cfg: Config, stage: int, t: float, porosity: float, metadata: dict | None = None) -> Snapshot:

@@ -37,7 +37,8 @@ def save(sim, path) -> Path:
     for k, a in sim.wc.arrays().items():
         d["wc_" + k] = a
     d.update(sim.walls.arrays())
-    d.update(material=sim.mat.as_array(), params=sim.params, gravity=sim.gravity,
+    d.update(material=sim.mat.as_array(), params=sim.params, gravity=sim.gravity, fext=sim.fext, top_loaded=sim.top_loaded,
+             top_weight=sim.top_weight,
              ids=sim.ids, csr_offs=sim.csr_offs, csr_entries=sim.csr_entries, woffs=sim.woffs, xref=sim.xref, wref=sim.wref,
              wforce=sim.wforce, wstiff=sim.wstiff, wcount=sim.wcount, ref_lo=sim._ref_lo, ref_hi=sim._ref_hi,
              scalars=np.array([sim._dt, sim.skin, sim.dt_safety, sim._time_base, sim.kref]),
@@ -79,6 +80,9 @@ def load(path):
     require(np.array_equal(sim.params[:d["params"].size], d["params"]),
             f"{path} holds kernel parameters that differ from its material: re-save it with this code")
     sim.gravity = d["gravity"].copy()
+    sim.fext = d["fext"].copy() if "fext" in d else np.zeros((sim.p.n, 3))   # older files: no applied force
+    sim.top_loaded = d["top_loaded"].astype(np.int64) if "top_loaded" in d else np.zeros(0, np.int64)
+    sim.top_weight = d["top_weight"].copy() if "top_weight" in d else np.zeros(0)
     sim.ids = d["ids"].copy() if "ids" in d else np.arange(sim.p.n, dtype=np.int64)
     sim.csr_offs = d["csr_offs"].copy()
     sim.csr_entries = d["csr_entries"].copy()

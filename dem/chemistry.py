@@ -141,15 +141,36 @@ class ContactLaw:
     thickness: float
 
 
+CONTACT_AREAS = ("chord", "eq9")
+"""Contact area of σ_a in 2-D: "chord" (default) the strip d_c·t of two disks of thickness t;
+"eq9" the paper's literal (π/4) d_c² (Eq. 9) with the force normalisation of :func:`contact_law`.
+In 3-D both are π d_c²/4."""
+DEFAULT_EQ9_FORCE_LENGTH = 180e-6
+"""m, ℓ_F of the "eq9" area: the out-of-plane length over which a 2-D contact's line force F/t is
+taken as a point force, fixed for every pack (the paper's reference grain, 180 µm, Figs. 10-11)."""
+
+
 def contact_law(params: QuartzParams, T: float, F_n, r_i, r_j, d, dim: int,
-                thickness: float | None = None) -> ContactLaw:
+                thickness: float | None = None, contact_area: str = "chord",
+                force_length: float = DEFAULT_EQ9_FORCE_LENGTH) -> ContactLaw:
     """Evaluate geometry, stresses and rates of every contact (Eq. 3-7, 10, 11, 14).
 
     F_n: normal contact force (N, compression positive; per thickness t in 2-D the force is the
     force on a disk of thickness t). r_i, r_j: radii; d: centre distance.
+
+    ``contact_area="eq9"`` (2-D only; 3-D is unchanged): σ_a = F_eq / ((π/4) d_c²), the literal
+    Eq. 9 area, with the stated force normalisation F_eq = (F/t) · ℓ_F: the contact's line force
+    F/t (N/m) acts over the fixed length ``force_length`` ℓ_F (m), the same for every grain size.
+    φ = (d_c/2r_min)² (Eq. 3, area over the great circle) and d ln A/dδ follow that area. The
+    dissolved mass stays that of the 2-D approach, S = ρ_g (d_c t) U̇ (``area``), so the mass
+    budget and the creep closure are those of the disks; D1 keeps its 2-D strip form. Against the
+    default this multiplies σ_a by (4/π) ℓ_F/d_c: a contact narrower than ℓ_F is stressed more,
+    so under the same stress a finer pack must grow relatively wider contacts to arrest.
     """
     T = params.check_T_water(T)
     t = params.thickness_2d if thickness is None else float(thickness)
+    require(contact_area in CONTACT_AREAS,
+            f"contact_area {contact_area!r} is unknown: use one of {', '.join(map(repr, CONTACT_AREAS))}")
     F = _as_f64(F_n, "F_n")
     require(np.all(F >= 0), f"a normal force is negative (min {F.min() if F.size else 0:g} N): "
             "give compressive forces >= 0")
@@ -161,7 +182,14 @@ def contact_law(params: QuartzParams, T: float, F_n, r_i, r_j, d, dim: int,
     sig = np.empty_like(F)
     udot = np.empty_like(F)
     smax = np.empty_like(F)
-    _rate_kernel(F, area, r_i, r_j, d, sc, pref, params.rho_g, sig, udot, smax)
+    if contact_area == "eq9" and dim == 2:
+        require(isinstance(force_length, (int, float)) and math.isfinite(force_length) and force_length > 0,
+                f"force_length {force_length!r} m is not positive: give the eq9 force length > 0 (e.g. 180e-6)")
+        _, a9, phi, dln = contact_geometry(r_i, r_j, d, 3, t)   # (π/4) d_c², (d_c/2 r_min)², its d ln A/dδ
+        _rate_kernel(F * (float(force_length) / t), a9, r_i, r_j, d, sc, pref, params.rho_g, sig, udot, smax)
+        smax = params.rho_g * area * udot                       # mass of the 2-D approach (strip d_c·t)
+    else:
+        _rate_kernel(F, area, r_i, r_j, d, sc, pref, params.rho_g, sig, udot, smax)
     D1 = np.empty_like(F)
     _d1_kernel(0.5 * d_c, int(dim), t, params.omega, params.D_b(T), params.a, D1)
     ceq = params.solubility(T)

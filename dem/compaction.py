@@ -65,6 +65,7 @@ GROWTH_REL_TOL = 1e-10   # growth_mode "union": seen solid gain = precipitated v
 CKPT_FORMAT = "chemcompact-compaction-checkpoint"
 CKPT_VERSION = 1
 LEGACY_GROWTH_MODE = "sphere"   # growth of a checkpoint whose settings do not record growth_mode
+LOAD_BY = ("servo", "top-particles")   # CompactionSettings.load_by
 
 
 class _Interrupt(Exception):
@@ -104,6 +105,11 @@ class CompactionSettings:
     transient_fraction: float = 0.0   # contacts whose creep time δ_e/U̇ < this × t are left to the limiter (0: none)
     pore_diffusivity: float = _pf.DEFAULT_PORE_DIFFUSIVITY   # m²/s, per-domain: Fick between domains
     pore_domain_rebuild_steps: int = _pf.DEFAULT_REBUILD_STEPS  # per-domain: chemical steps between rebuilds
+    # mechanism switches (issue 11, docs/figures.md "Mechanism switches"); the defaults are the model's
+    contact_area: str = "chord"   # 2-D σ_a area: "chord" (d_c·t) | "eq9" ((π/4) d_c², force (F/t)·eq9_force_length)
+    eq9_force_length: float = ch.DEFAULT_EQ9_FORCE_LENGTH   # m, ℓ_F of contact_area "eq9"
+    load_by: str = "servo"        # "servo" (top wall held at stress) | "top-particles" (fixed force σ·A on the top grains)
+    fixed_dt: float = 0.0         # s, > 0: the paper's fixed explicit chemical step, no limiter (0: adaptive)
 
     def __post_init__(self):
         # SI entry point: a value meant in °C, MPa or years runs without error, so say so once
@@ -154,6 +160,12 @@ class CompactionSettings:
             keys += ("transient_fraction",)
         if self.pore_fluid == "per-domain":   # only then: well-mixed checkpoints of older runs still resume
             keys += ("pore_diffusivity", "pore_domain_rebuild_steps")
+        if self.contact_area != "chord":    # mechanism switches: only when switched on (older checkpoints resume)
+            keys += ("contact_area", "eq9_force_length")
+        if self.load_by != "servo":
+            keys += ("load_by",)
+        if self.fixed_dt:
+            keys += ("fixed_dt",)
         return {k: getattr(self, k) for k in keys}
 
 
@@ -334,6 +346,17 @@ def _check_settings(s: CompactionSettings, P: QuartzParams) -> None:
             f"loading {s.loading!r} is unknown: use 'auto', 'isotropic' or 'oedometric'")
     if s.C_inflow is not None:
         require(math.isfinite(s.C_inflow) and s.C_inflow >= 0, f"C_inflow {s.C_inflow!r} kg/m3 is invalid: give >= 0")
+    require(s.contact_area in ch.CONTACT_AREAS,
+            f"contact_area {s.contact_area!r} is unknown: use one of {', '.join(map(repr, ch.CONTACT_AREAS))}")
+    require(isinstance(s.eq9_force_length, (int, float)) and math.isfinite(s.eq9_force_length)
+            and s.eq9_force_length > 0,
+            f"eq9_force_length {s.eq9_force_length!r} m is not positive: give a length > 0 (e.g. 180e-6)")
+    require(s.load_by in LOAD_BY, f"load_by {s.load_by!r} is unknown: use one of {', '.join(map(repr, LOAD_BY))}")
+    require(s.load_by == "servo" or s.loading != "isotropic",
+            "load_by 'top-particles' replaces the top wall's servo and needs fixed lateral walls: "
+            "use loading 'oedometric' (or 'auto' in a cylinder)")
+    require(isinstance(s.fixed_dt, (int, float)) and math.isfinite(s.fixed_dt) and s.fixed_dt >= 0,
+            f"fixed_dt {s.fixed_dt!r} s is invalid: give a step > 0 s, or 0 for the adaptive step")
 
 
 def check_settings(settings: CompactionSettings, params=None) -> None:
@@ -516,7 +539,8 @@ def _evaluate(sim, P, s: CompactionSettings, st: _State) -> _Snap:
     rj = np.concatenate([r[c.j], r[wp]])
     d = np.concatenate([r[c.i] + r[c.j] - c.overlap, 2.0 * xw])
     F = np.maximum(np.concatenate([c.fn, wc["fn"]]), 0.0)
-    law = ch.contact_law(P, T, F, ri, rj, d, dim, thickness=t)
+    law = ch.contact_law(P, T, F, ri, rj, d, dim, thickness=t, contact_area=s.contact_area,
+                         force_length=s.eq9_force_length)
     weight = np.concatenate([np.ones(M), np.full(widx.size, 0.5)])
     elastic = np.concatenate([np.maximum(c.overlap - c.u_ch, 0.0),
                               2.0 * np.maximum(wc["overlap"] - wc["u_ch"], 0.0)])
@@ -616,7 +640,8 @@ def _chem_step(sim, P, s: CompactionSettings, st: _State, snap: _Snap, dt: float
     A_tot = float(snap.A_free.sum())
     # constant-force relaxation limiter (stiff small contacts); the dissolution source follows it,
     # so dissolved mass and overlap stay consistent
-    U_lim = _limited_rate(law, snap.elastic, dt, s.frac_overlap)
+    # (fixed_dt: the paper's explicit step, U̇ Δt as it comes; a contact may overshoot σ_c or unload)
+    U_lim = law.U_dot_kinetic if s.fixed_dt > 0 else _limited_rate(law, snap.elastic, dt, s.frac_overlap)
     S = P.rho_g * law.area * U_lim * snap.weight
     if st.pore is not None:
         step, walls_of_pore, cp_film = _domain_step(sim, P, s, st, snap, dt, q, cin, Vi, Vpc, S)
@@ -1023,6 +1048,26 @@ def _log(runlog, row: dict, flush: bool) -> None:
         runlog.flush()
 
 
+def _load_top_particles(sim, s: CompactionSettings, mode: str) -> None:
+    """Table 3 loading: after the servo has loaded the sample to σ, the top wall's force is
+    replaced by the fixed total force F = σ·A (A: the top wall's area now, W·t in 2-D), shared
+    equally by the grains pressing on that wall (:meth:`Simulation.set_top_force`), and the pack
+    re-equilibrates under it (no rearrangement detour: that would overload it)."""
+    from dem.walls import area_tables, wall_area
+
+    require(mode == "oedometric", "load_by 'top-particles' needs fixed lateral walls: use loading 'oedometric'")
+    wl = sim.walls
+    k = wl.index(f"{'xyz'[sim.dim - 1]}+")
+    lo_idx, hi_idx, cyl = area_tables(wl)
+    area = wall_area(k, wl.kind, wl.axis, wl.pos, lo_idx, hi_idx, cyl, sim.dim, sim.mat.thickness)
+    sim.set_top_force(float(s.stress) * area)
+    res = sim.relax(tol=s.relax_tol, stress_tol=s.stress_tol, max_steps=max(int(s.max_relax_steps), 1000),
+                    on_fail="return", rearrange=False)
+    if not res.converged:
+        raise ConvergenceError(f"re-equilibration under the top-particle force {sim.top_force:g} N did not "
+                               f"converge: {res.message}")
+
+
 def _stop_reason(st: _State, s: CompactionSettings) -> str:
     if st.arrested:
         return "arrested"
@@ -1086,6 +1131,8 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
                         on_fail="return")
         if not res.converged:
             raise ConvergenceError(f"mechanical loading to {s.stress:g} Pa did not equilibrate: {res.message}")
+        if s.load_by == "top-particles":
+            _load_top_particles(sim, s, mode)
         sim.set_strain_reference()
         st = _State()
         _initialise(sim, P, s, st)
@@ -1112,9 +1159,12 @@ def compact(sim, params, settings: CompactionSettings, runlog=None, on_stage=Non
         if st.time >= s.t_end or st.step >= s.max_chem_steps:
             break
         # ---- time step (Fig. 2): overlap and stress fractions, growth cap, stage and end times
-        dt = _time_step(snap.law, snap.elastic, snap.F, s, st.time)
-        if math.isfinite(st.dt_nat):
-            dt = min(dt, GROWTH_CAP * st.dt_nat)
+        if s.fixed_dt > 0:
+            dt = float(s.fixed_dt)    # the paper's fixed explicit step (still clipped to stage times and t_end)
+        else:
+            dt = _time_step(snap.law, snap.elastic, snap.F, s, st.time)
+            if math.isfinite(st.dt_nat):
+                dt = min(dt, GROWTH_CAP * st.dt_nat)
         dt_nat = dt
         target = s.t_end
         if st.next_stage < len(stages):

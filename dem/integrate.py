@@ -43,7 +43,7 @@ def _kick_row(p, v, w, f, t, m, inertia, alpha, hdt):
 
 @njit(cache=True, inline="always")
 def _chunk(c, nc, x, v, w, f, t, r, m, inertia, xref, chunk_max, delta, fvec, cvec, offs, entries,
-           wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, gather, kick2, advance):
+           wdelta, wfvec, wcvec, woffs, gravity, fext, alpha, dt, gather, kick2, advance):
     n, dim = x.shape
     lo = c * n // nc
     hi = (c + 1) * n // nc
@@ -51,7 +51,7 @@ def _chunk(c, nc, x, v, w, f, t, r, m, inertia, xref, chunk_max, delta, fvec, cv
     mx = 0.0
     for p in range(lo, hi):
         if gather:
-            _acc_row(p, r, delta, fvec, cvec, offs, entries, wdelta, wfvec, wcvec, woffs, f, t, gravity, m)
+            _acc_row(p, r, delta, fvec, cvec, offs, entries, wdelta, wfvec, wcvec, woffs, f, t, gravity, m, fext)
         if kick2:
             _kick_row(p, v, w, f, t, m, inertia, alpha, hdt)
         if advance:
@@ -67,8 +67,9 @@ def _chunk(c, nc, x, v, w, f, t, r, m, inertia, xref, chunk_max, delta, fvec, cv
 
 @njit(parallel=True, cache=True)
 def update_particles(x, v, w, f, t, r, m, inertia, xref, chunk_max, delta, fvec, cvec, offs, entries,
-                     wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, gather, kick2, advance, serial):
-    """One pass over particles, in chunks: gather contact rows into F, T (CSR order, + m g);
+                     wdelta, wfvec, wcvec, woffs, gravity, fext, alpha, dt, gather, kick2, advance, serial):
+    """One pass over particles, in chunks: gather contact rows into F, T (CSR order, + m g + fext,
+    the applied external force per particle, (N, 3));
     closing half kick of this step; opening half kick and drift of the next step.
 
     Returns the max squared displacement since the last neighbour build (0 if not advancing).
@@ -79,11 +80,11 @@ def update_particles(x, v, w, f, t, r, m, inertia, xref, chunk_max, delta, fvec,
     if serial:
         for c in range(nc):
             _chunk(c, nc, x, v, w, f, t, r, m, inertia, xref, chunk_max, delta, fvec, cvec, offs, entries,
-                   wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, gather, kick2, advance)
+                   wdelta, wfvec, wcvec, woffs, gravity, fext, alpha, dt, gather, kick2, advance)
     else:
         for c in prange(nc):
             _chunk(c, nc, x, v, w, f, t, r, m, inertia, xref, chunk_max, delta, fvec, cvec, offs, entries,
-                   wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, gather, kick2, advance)
+                   wdelta, wfvec, wcvec, woffs, gravity, fext, alpha, dt, gather, kick2, advance)
     mx = 0.0
     for c in range(nc):
         mx = max(mx, chunk_max[c])

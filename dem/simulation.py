@@ -74,13 +74,13 @@ class RelaxResult:
 def _forces(x, v, w, f, t, r, m, inertia, xref, chunk,
             pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, offs, entries,
             wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, woffs,
-            wkind, waxis, wside, wpos, wvel, wcen, params, gravity, wforce, wstiff, wcount, serial):
+            wkind, waxis, wside, wpos, wvel, wcen, params, gravity, fext, wforce, wstiff, wcount, serial):
     """Forces of the current configuration without advancing history (dt = 0)."""
     contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec,
                  wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wkind, waxis, wside, wpos, wvel, wcen,
                  params, 0.0, serial)
     _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
-                          wdelta, wfvec, wcvec, woffs, gravity, 0.0, 0.0, True, False, False, serial)
+                          wdelta, wfvec, wcvec, woffs, gravity, fext, 0.0, 0.0, True, False, False, serial)
     wall_sums(r, wp, ww, wdelta, wfn, params, x.shape[1], wforce, wstiff, wcount)
 
 
@@ -89,7 +89,7 @@ def _advance(nsteps, resume, dt, alpha, skin, x, v, w, f, t, r, m, inertia, xref
              pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, state, fvec, cvec, offs, entries,
              wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, woffs,
              wkind, waxis, wside, wpos, wvel, wcen, wref, target, vmax, gain, kref, lo_idx, hi_idx, cyl,
-             params, gravity, wforce, wstiff, wcount, serial):
+             params, gravity, fext, wforce, wstiff, wcount, serial):
     """Run up to ``nsteps`` velocity-Verlet steps; stop early (mid-step) when a rebuild is due.
 
     Two passes per step: all contact rows (parallel), then one per-particle pass
@@ -106,7 +106,7 @@ def _advance(nsteps, resume, dt, alpha, skin, x, v, w, f, t, r, m, inertia, xref
     s = 0
     if not resume:
         d2 = _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
-                                   wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, False, False, True, serial)
+                                   wdelta, wfvec, wcvec, woffs, gravity, fext, alpha, dt, False, False, True, serial)
         wd = _wall_drift(wpos, wvel, wref, dt)
         if d2 > lim2 or wd > 0.5 * skin:
             return 0, True
@@ -116,7 +116,7 @@ def _advance(nsteps, resume, dt, alpha, skin, x, v, w, f, t, r, m, inertia, xref
                      params, dt, serial)
         last = s + 1 == nsteps
         d2 = _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
-                                   wdelta, wfvec, wcvec, woffs, gravity, alpha, dt, True, True, not last, serial)
+                                   wdelta, wfvec, wcvec, woffs, gravity, fext, alpha, dt, True, True, not last, serial)
         wall_sums(r, wp, ww, wdelta, wfn, params, dim, wforce, wstiff, wcount)
         servo(wkind, waxis, wside, wpos, wvel, target, vmax, gain, kref, wforce, wstiff,
               lo_idx, hi_idx, cyl, dim, thick, dt)
@@ -136,6 +136,36 @@ def _wall_drift(wpos, wvel, wref, dt):
         dd = abs(wpos[k] - wref[k])
         wd = max(wd, dd)
     return wd
+
+
+def top_layer(x, r, walls: Walls, n_samples: int = 4000):
+    """The grains of the top layer and their share of the top face: at ``n_samples`` points of
+    the face (2-D: evenly along x; 3-D: a grid, inside the cylinder if any) the grain whose surface
+    is highest there; each grain's share is its fraction of the points. Returns (indices, shares)."""
+    lo, hi = walls.bounds()
+    dim = x.shape[1]
+    zt = x[:, -1] + r
+    cand = np.flatnonzero(zt >= zt.max() - 4.0 * float(r.max()))   # only grains near the top can be topmost
+    if dim == 2:
+        pts = lo[0] + (np.arange(n_samples) + 0.5) / n_samples * (hi[0] - lo[0])
+        rho2 = (pts[None, :] - x[cand, 0][:, None]) ** 2
+    else:
+        m = int(math.ceil(math.sqrt(n_samples)))
+        g = (np.arange(m) + 0.5) / m
+        px, py = np.meshgrid(lo[0] + g * (hi[0] - lo[0]), lo[1] + g * (hi[1] - lo[1]))
+        px, py = px.ravel(), py.ravel()
+        cyl = np.flatnonzero(walls.kind == 1)
+        if cyl.size:
+            c, R = walls.center[cyl[0]], walls.pos[cyl[0]]
+            keep = (px - c[0]) ** 2 + (py - c[1]) ** 2 < R * R
+            px, py = px[keep], py[keep]
+        rho2 = (px[None, :] - x[cand, 0][:, None]) ** 2 + (py[None, :] - x[cand, 1][:, None]) ** 2
+    h2 = r[cand][:, None] ** 2 - rho2
+    surf = np.where(h2 >= 0, x[cand, -1][:, None] + np.sqrt(np.maximum(h2, 0.0)), -np.inf)
+    hit = np.isfinite(surf.max(axis=0))
+    owner = cand[np.argmax(surf[:, hit], axis=0)]
+    p, count = np.unique(owner, return_counts=True)
+    return p.astype(np.int64), count / count.sum()
 
 
 def _as_particles(particles) -> Particles:
@@ -208,6 +238,9 @@ class Simulation:
                     f"gravity {options['gravity']!r} is invalid: give a finite vector of length {self.dim}")
             g[: self.dim] = gg
         self.gravity = g
+        self.fext = np.zeros((self.n, 3))            # applied external force per particle (set_top_force)
+        self.top_loaded = np.zeros(0, np.int64)      # particles carrying it; they set the sample top (box)
+        self.top_weight = np.zeros(0)                # their shares of the force
         self.mass_scaling = bool(options.get("mass_scaling", False))
         ser = options.get("serial")
         self.serial = bool(self.n < _nb.SERIAL_BELOW if ser is None else ser)
@@ -322,7 +355,8 @@ class Simulation:
 
     def _eval_forces(self):
         """Forces of the current configuration without advancing history (dt = 0)."""
-        _forces(*self._kernel_args(), self.params, self.gravity, self.wforce, self.wstiff, self.wcount, self.serial)
+        _forces(*self._kernel_args(), self.params, self.gravity, self.fext, self.wforce, self.wstiff, self.wcount,
+                self.serial)
 
     # ------------------------------------------------------------------ step
     def step(self, n: int = 1) -> None:
@@ -338,7 +372,7 @@ class Simulation:
             # grain growth since the build used up part of the Verlet skin (set_radii without a rebuild)
             k, need = _advance(n - done, resume, self._dt, self.mat.local_damping, self.skin - 2.0 * self._grown, *a[:10],
                                *a[10:33], *a[33:39], self.wref, wl.target, wl.vmax, wl.gain, self.kref,
-                               lo_idx, hi_idx, cyl, self.params, self.gravity, self.wforce, self.wstiff,
+                               lo_idx, hi_idx, cyl, self.params, self.gravity, self.fext, self.wforce, self.wstiff,
                                self.wcount, self.serial)
             done += k
             self.nsteps += k
@@ -592,6 +626,57 @@ class Simulation:
             top = f"{'xyz'[self.dim - 1]}+"
             self.set_servo(top, stress)
 
+    def set_top_force(self, total_force: float, particles=None, weights=None) -> np.ndarray:
+        """Table 3 loading (paper: "Loading Applied on the Top Particles"): a fixed total force
+        [N] along −(last axis) on the top particles instead of the top wall's stress servo.
+
+        Default particles: the top layer, every grain that is the topmost one somewhere over the
+        top face (:func:`top_layer`), each with the share of the force of the width (2-D) or area
+        (3-D) of the face it covers, so the load is a uniform pressure σ = F/A on the free
+        surface; ``particles`` (engine indices) with ``weights`` (default equal) set it by hand.
+        The top wall stops being servoed and is moved up out of reach (2 r_max + skin), and
+        :meth:`box` takes the sample top as the share-weighted mean top (centre + radius) of the
+        loaded grains: porosity and strain are measured below that surface. Oedometric only
+        (fixed lateral walls: a lateral servo would take its area from the moved wall).
+        ``total_force = 0`` removes the load (the wall stays where it is). Returns the loaded
+        particles."""
+        require(isinstance(total_force, (int, float, np.floating)) and math.isfinite(total_force)
+                and total_force >= 0, f"total force {total_force!r} N is invalid: give a force >= 0 N")
+        wl = self.walls
+        a = self.dim - 1
+        top = wl.index(f"{'xyz'[a]}+")
+        other = np.delete(wl.target, top)
+        require(not np.any(other > 0), "top-particle loading needs fixed lateral walls: use oedometric loading "
+                "(no other wall servoed)")
+        self.fext[:] = 0.0
+        if total_force == 0:
+            self.top_loaded, self.top_weight = np.zeros(0, np.int64), np.zeros(0)
+            self._eval_forces()
+            return self.top_loaded
+        if particles is None:
+            p, w = top_layer(self.p.x, self.p.r, wl)
+        else:
+            p = np.asarray(particles, dtype=np.int64)
+            require(p.size > 0 and np.unique(p).size == p.size, "top particles are empty or repeated: give "
+                    "distinct particle indices")
+            w = np.ones(p.size) if weights is None else np.asarray(weights, dtype=float)
+            require(w.shape == p.shape and bool(np.all(w > 0)), "top-particle weights must be positive, one "
+                    "per particle")
+        require(p.min() >= 0 and p.max() < self.n, f"top particles out of range: give indices 0..{self.n - 1}")
+        w = w / w.sum()
+        self.fext[p, a] = -float(total_force) * w
+        self.top_loaded, self.top_weight = p, w
+        self.clear_servo(top)
+        pos = wl.pos.copy()
+        pos[top] += 2.0 * float(self.p.r.max()) + self.skin
+        self.set_positions(self.p.x.copy(), wall_positions=pos)
+        return p
+
+    @property
+    def top_force(self) -> float:
+        """Total applied external force on the top particles [N] (0: servo or no load)."""
+        return float(-self.fext[:, self.dim - 1].sum())
+
     def wall_stress(self) -> dict:
         """Compressive normal stress on each wall [Pa], by name (2-D: force / (length × thickness))."""
         lo_idx, hi_idx, cyl = area_tables(self.walls)
@@ -611,8 +696,13 @@ class Simulation:
         return out
 
     def box(self):
-        """(lo, hi) sample bounds from the wall positions."""
-        return self.walls.bounds()
+        """(lo, hi) sample bounds from the wall positions; under top-particle loading
+        (:meth:`set_top_force`) the top is the mean top (centre + radius) of the loaded particles."""
+        lo, hi = self.walls.bounds()
+        if self.top_loaded.size:
+            p = self.top_loaded
+            hi[self.dim - 1] = float(np.dot(self.top_weight, self.p.x[p, self.dim - 1] + self.p.r[p]))
+        return lo, hi
 
     def strain(self) -> np.ndarray:
         """Compressive strain per axis, (L0 − L)/L0, relative to :meth:`set_strain_reference`."""

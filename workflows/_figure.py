@@ -1,5 +1,5 @@
 """Command-line frame shared by the figure scripts: ``--quick``/``--medium``, ``--stiffness``, ``--seeds``,
-``--workers``, ``--out``; exit status 0 when no verdict is FAIL (chemcompact.experiments explains the
+``--workers``, ``--mechanism``, ``--out``; exit status 0 when no verdict is FAIL (chemcompact.experiments explains the
 ensemble verdicts: UNRESOLVED does not fail).
 
 The paper ran PFC's linear contact model (constant k_n, section 3.2), so ``--stiffness linear`` is the
@@ -27,12 +27,18 @@ def parse(doc: str, name: str, medium: bool = False):
     ap.add_argument("--workers", type=int, default=None,
                     help="parallel worker processes (default: one per (variant, seed) study, at most one per core; "
                          "1 in --quick, where starting the workers costs more than the small runs)")
+    ap.add_argument("--mechanism", type=_mechanism, default=None, metavar="NAME[=VALUE]",
+                    help="opt-in mechanism switch of every variant (docs/figures.md, Mechanism switches): "
+                         "'eq9[=LENGTH_um]' the literal Eq. 9 contact area (force length, default 180 µm), "
+                         "'top-force' Table 3's fixed force on the top particles, 'fixed-dt=SECONDS' the "
+                         "paper's fixed explicit chemical step")
     ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-medium])")
     args = ap.parse_args()
     args.medium = bool(getattr(args, "medium", False)) and not args.quick
     args.mode = "quick" if args.quick else ("medium" if args.medium else "full")
     tag = "" if args.mode == "full" else f"-{args.mode}"
     tag += "" if args.stiffness == "linear" else f"-{args.stiffness}"
+    tag += "" if args.mechanism is None else f"-{args.mechanism[0]}"
     args.seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     if args.workers is None and args.quick:
         args.workers = 1
@@ -58,6 +64,35 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+MECHANISMS = {   # --mechanism NAME: (config keys, the key its =VALUE sets, default value or None = required)
+    "eq9": ({"chemistry": {"contact_area": "eq9"}}, ("chemistry", "eq9_force_length_um"), 180.0),
+    "top-force": ({"loading": {"load_by": "top-particles"}}, None, None),
+    "fixed-dt": ({}, ("numerics", "chem_fixed_dt_s"), None),
+}
+
+
+def _mechanism(text: str):
+    """``--mechanism``: ``"eq9"``, ``"eq9=100"``, ``"top-force"``, ``"fixed-dt=1e5"`` -> (tag, config keys)."""
+    name, _, value = text.partition("=")
+    if name not in MECHANISMS:
+        raise argparse.ArgumentTypeError(f"--mechanism {text!r}: use one of {', '.join(MECHANISMS)}")
+    keys, slot, default = MECHANISMS[name]
+    if slot is None and value:
+        raise argparse.ArgumentTypeError(f"--mechanism {name} takes no value: drop '={value}'")
+    over = {sec: dict(kv) for sec, kv in keys.items()}
+    if slot is not None:
+        try:
+            v = float(value) if value else default
+        except ValueError:
+            v = None
+        if v is None or not v > 0:
+            raise argparse.ArgumentTypeError(f"--mechanism {text!r}: give {name}=VALUE with a number > 0 "
+                                             f"({slot[1]}), e.g. {name}={default or '1e5'}")
+        over.setdefault(slot[0], {})[slot[1]] = v
+        name = f"{name}{value}" if value else name
+    return name, over
+
+
 def run(args, variants: dict) -> dict:
     """Every variant over ``args.seeds``, in parallel (chemcompact.experiments.run_ensembles)."""
     from chemcompact.experiments import run_ensembles
@@ -79,4 +114,6 @@ def base(args, **over) -> dict:
            "stages": {"t_end_years": 1.0e4, "n_stages": 3 if quick else 8, "t_first_s": 1.0e6},
            "permeability": {"stokes": False},
            "output": {"vtk": not quick, "plots": False}}
+    if getattr(args, "mechanism", None) is not None:
+        raw = merge(raw, args.mechanism[1])
     return merge(raw, over)

@@ -193,11 +193,11 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, sta
 
 
 @njit(cache=True, inline="always")
-def _acc_row(p, r, delta, fvec, cvec, offs, entries, wdelta, wfvec, wcvec, woffs, f, t, gravity, m):
+def _acc_row(p, r, delta, fvec, cvec, offs, entries, wdelta, wfvec, wcvec, woffs, f, t, gravity, m, fext):
     dim = f.shape[1]
-    a0 = m[p] * gravity[0]
-    a1 = m[p] * gravity[1]
-    a2 = m[p] * gravity[2] if dim == 3 else 0.0
+    a0 = m[p] * gravity[0] + fext[p, 0]      # body force + applied external force (top-particle loading)
+    a1 = m[p] * gravity[1] + fext[p, 1]
+    a2 = m[p] * gravity[2] + fext[p, 2] if dim == 3 else 0.0
     t0 = 0.0
     t1 = 0.0
     t2 = 0.0
