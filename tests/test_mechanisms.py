@@ -133,6 +133,7 @@ def test_switches_are_config_keys_and_default_off():
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "workflows"))
     from _figure import _mechanism
 
-    assert _mechanism("eq9=100") == ("eq9100", {"chemistry": {"contact_area": "eq9", "eq9_force_length_um": 100.0}})
+    name, keys = _mechanism("eq9=100")
+    assert name == "eq9100" and keys["chemistry"] == {"contact_area": "eq9", "eq9_force_length_um": 100.0}
     assert _mechanism("fixed-dt=1e5")[1] == {"numerics": {"chem_fixed_dt_s": 1e5}}
     assert _mechanism("top-force")[1] == {"loading": {"load_by": "top-particles"}}

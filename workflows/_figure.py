@@ -29,7 +29,8 @@ def parse(doc: str, name: str, medium: bool = False):
                          "1 in --quick, where starting the workers costs more than the small runs)")
     ap.add_argument("--mechanism", type=_mechanism, default=None, metavar="NAME[=VALUE]",
                     help="opt-in mechanism switch of every variant (docs/figures.md, Mechanism switches): "
-                         "'eq9[=LENGTH_um]' the literal Eq. 9 contact area (force length, default 180 µm), "
+                         "'eq9[=LENGTH_um]' the literal Eq. 9 contact area (force length, default 180 µm; "
+                         "with the 3-D step settings), "
                          "'top-force' Table 3's fixed force on the top particles, 'fixed-dt=SECONDS' the "
                          "paper's fixed explicit chemical step")
     ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-medium])")
@@ -80,6 +81,12 @@ def _mechanism(text: str):
     if slot is None and value:
         raise argparse.ArgumentTypeError(f"--mechanism {name} takes no value: drop '={value}'")
     over = {sec: dict(kv) for sec, kv in keys.items()}
+    if name == "eq9":
+        # the step settings of a 3-D study: with the Eq. 9 area a fresh contact starts at a high sigma_a whatever
+        # its overlap, as a 3-D one does; the 2-D settings took ~2 s a chemical step on 40 grains
+        from chemcompact.config import NUMERICS_3D
+
+        over["numerics"] = dict(NUMERICS_3D)
     if slot is not None:
         try:
             v = float(value) if value else default
