@@ -66,8 +66,8 @@ def test_top_particle_force_replaces_the_servo(perturbation, tmp_path):
     acts on the top layer (shares = the width each grain covers, summing to 1), the top wall is out of
     reach (no force on it) and, in equilibrium, the bottom wall carries the applied force. The box top
     is the share-weighted mean top of the loaded grains, and a checkpoint keeps the load.
-    Measured over 5 variants (1e-12 jitter, p0-p4): bottom-wall force / applied 0.99991 .. 1.00008
-    (relax_tol 1e-3); 8 loaded grains covering the 0.889 mm width in every variant."""
+    Measured over 5 variants (1e-12 jitter, p0-p4): bottom-wall force / applied force
+    after one chemical step and a relax to 1e-4: 0.99967 .. 0.99999 (bound 1e-3)."""
     sim = _sim(perturbation)
     W = float(np.diff(sim.box()[0][:1].tolist() + sim.box()[1][:1].tolist())[0])
     s = CompactionSettings(temperature=T, stress=10e6, load_by="top-particles", max_chem_steps=1, **FAST)
@@ -78,7 +78,7 @@ def test_top_particle_force_replaces_the_servo(perturbation, tmp_path):
     np.testing.assert_allclose(sim.top_weight.sum(), 1.0, rtol=1e-12)
     assert np.all(sim.fext[sim.top_loaded, 1] < 0) and np.count_nonzero(sim.fext) == sim.top_loaded.size
     assert sim.wall_stress()["y+"] == 0.0
-    sim.relax(tol=1e-5, rearrange=False)
+    sim.relax(tol=1e-4, rearrange=False)
     bottom = -sim.wall_forces()["y-"][1]
     assert abs(perturbation.measure("bottom/applied", bottom / F) - 1.0) < 1e-3
     x, r = sim.positions, sim.radii
@@ -94,15 +94,20 @@ def test_top_particle_force_replaces_the_servo(perturbation, tmp_path):
 
 
 @pytest.mark.trajectory
-def test_fixed_explicit_step_has_no_limiter(perturbation):
+def test_fixed_explicit_step_has_no_limiter(perturbation, tmp_path):
     """fixed_dt: every chemical step is the given Δt and the creep is the forward-Euler U̇Δt with no
-    limiter, so one step's dissolved mass is proportional to Δt (film far from saturation) even where
-    U̇Δt exceeds the elastic overlap (Δt = 1e6 s: ~3x at the most loaded contacts); the adaptive
-    driver's limiter caps those increments. Measured over 5 variants (p0-p4): dissolved(1e6 s) /
-    dissolved(1e5 s) = 9.9999 .. 10.0000 with fixed_dt; 2.6 .. 2.9 with the limiter at the same steps."""
+    limiter, so one step's dissolved mass is proportional to Δt (film far from saturation) although
+    at Δt = 1e6 s U̇Δt is 16-18x (median) to 23.5x (max) the elastic overlap of the creeping contacts.
+    Measured over 5 variants (p0-p4): dissolved(1e6 s) / dissolved(1e5 s) = 10 to 5e-15 with
+    fixed_dt; the driver's constant-force limiter (_limited_rate) would give 1.091 .. 1.096 at the
+    same two steps (measured by hand on the same packs)."""
     out = {}
+    sim = _sim(perturbation)
+    sim.set_loading("oedometric", 10e6)
+    sim.relax(tol=FAST["relax_tol"])
+    sim.save(tmp_path / "loaded.npz")            # both runs start from the same loaded pack
     for dt in (1e5, 1e6):
-        sim = _sim(perturbation)
+        sim = Simulation.load(tmp_path / "loaded.npz")
         res = compact(sim, None, CompactionSettings(temperature=T, stress=10e6, fixed_dt=dt, max_chem_steps=1,
                                                     **FAST))
         assert res.n_chem_steps == 1 and res.time == dt
