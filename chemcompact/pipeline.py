@@ -341,6 +341,7 @@ def compaction_settings(cfg: Config, times):
 
     ld = cfg["loading"]
     nu = cfg["numerics"]
+    ch = cfg["chemistry"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ImplausibleValueWarning)
         return CompactionSettings(temperature=ld["temperature"], stress=ld["stress"], system=ld["system"],
@@ -352,7 +353,9 @@ def compaction_settings(cfg: Config, times):
                                   pore_diffusivity=ld["pore_diffusivity"],
                                   pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"],
                                   cementation=cfg["mechanics"]["cementation"],
-                                  cement_fraction=cfg["mechanics"]["cement_fraction"])
+                                  cement_fraction=cfg["mechanics"]["cement_fraction"],
+                                  load_by=ld["load_by"], fixed_dt=nu["chem_fixed_dt"],
+                                  contact_area=ch["contact_area"], eq9_force_length=ch["eq9_force_length"])
 
 
 def snapshot_of(sim, cfg: Config, stage: int, t: float, porosity: float, metadata: dict | None = None) -> Snapshot:
