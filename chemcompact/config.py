@@ -268,7 +268,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                         help="per-domain: Fick diffusivity between domains (assumed)"),
         "pore_domain_rebuild_steps": _i(20, lo=1, used_if=("pore_fluid", ("per-domain",)),
                                         help="per-domain: chemical steps between domain rebuilds"),
-        "load_by": _s("servo", ("servo", "top-particles"),
+        "load_by": _s("servo", ("servo", "top-particles"), later=True,
                       help="mechanism switch: 'servo' holds the top wall at the stress; 'top-particles' applies "
                            "Table 3's fixed force (stress x top area) shared equally by the top grains "
                            "(oedometric only; docs/figures.md, Mechanism switches)"),
@@ -288,12 +288,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                "'sphere' was the default before issue 11 (resume such checkpoints with it)"),
         "chem_resolve_fraction": _f(_STEPS[2]["dt_resolve_fraction"], lo=0, hi=1, lo_open=True,
                                     help="chemical step: resolve the contacts carrying this fraction of the creep work"),
-        "chem_fixed_dt_s": _f(0.0, lo=0, hi=1e10, help="mechanism switch: > 0 is the paper's fixed explicit chemical "
+        "chem_fixed_dt_s": _f(0.0, lo=0, hi=1e10, later=True, help="mechanism switch: > 0 is the paper's fixed explicit chemical "
                               "step (no step control, no creep limiter); 0: the adaptive step"),
     },
     "chemistry": {
         "parameters": _s("quartz", help="\"quartz\" (dem/data/quartz.toml) or a TOML file overriding it"),
-        "contact_area": _s("chord", ("chord", "eq9"), used_if=(("pack", "dim"), (2,)),
+        "contact_area": _s("chord", ("chord", "eq9"), later=True, used_if=(("pack", "dim"), (2,)),
                            help="mechanism switch, 2-D contact area of sigma_a: 'chord' d_c t, or 'eq9' the literal "
                                 "(pi/4) d_c^2 with the force (F/t) x eq9_force_length_um (docs/chemistry.md 2)"),
         # default = dem.chemistry.DEFAULT_EQ9_FORCE_LENGTH (tests/test_mechanisms.py)
