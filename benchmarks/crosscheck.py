@@ -2,7 +2,8 @@
 
 For every pack (PSD x generated porosity x seed) the DEM compacts it oedometrically
 (top wall servoed to each stress, lateral walls fixed, ``porescale.crosscheck``);
-every stage gets k_eq28, k_hr (network, Eq. 28 / hydraulic radius), k_avg (Eq. 31),
+every stage gets k_cal (Stokes-calibrated network, porescale.throats), k_eq28, k_hr
+(network, Eq. 28 / hydraulic radius), k_avg (Eq. 31),
 k_lub (network with lubrication throats, diagnostic) and k_Stokes along x and y.
 Prints one row per stage and direction, then band statistics; the last line is one
 JSON object.
@@ -10,6 +11,7 @@ JSON object.
     .venv/bin/python benchmarks/crosscheck.py                # 18 packs x 4 stages, ~15 min on 2 cores
     .venv/bin/python benchmarks/crosscheck.py --quick        # 3 packs
     .venv/bin/python benchmarks/crosscheck.py --converge 2   # + mesh convergence on the first 2 packs
+    .venv/bin/python benchmarks/crosscheck.py --skip2d --dim3 1 --n3 100   # 3-D: 100 spheres, 2 stages x 3 axes
 """
 
 from __future__ import annotations
@@ -32,7 +34,6 @@ from porescale.crosscheck import (
     dem_pack,
     lubrication_permeability,
     oedometric_sequence,
-    snapshot_of,
 )
 
 PSDS = ("gaussian", "uniform", "bimodal")
@@ -61,7 +62,13 @@ def main(argv=None):
                     help="also N pressure-solution sequences per PSD (20 MPa, 300 C, stages 0/1e7/1e8 s; not in the band)")
     ap.add_argument("--skip2d", action="store_true", help="no 2-D packs (with --dim3)")
     ap.add_argument("--dim3", type=int, default=0,
-                    help="also N small 3-D packs (40 spheres, porosity 0.40, Stokes along z only; ~2 min each)")
+                    help="also N 3-D packs (--n3 spheres, porosity 0.40; stage 0 and oedometric --stress3; Stokes on "
+                         "every axis at --resolution3)")
+    ap.add_argument("--n3", type=int, default=100, help="spheres per 3-D pack")
+    ap.add_argument("--stress3", type=float, default=6e7, help="oedometric stress of the 3-D stage 1 [Pa]")
+    ap.add_argument("--resolution3", type=float, default=2.0, help="3-D Stokes elements per median radius")
+    ap.add_argument("--side-bc", default="free-slip", choices=("free-slip", "no-slip"),
+                    help="side walls of Stokes and the calibrated network")
     a = ap.parse_args(argv)
     configs = ([("gaussian", 0.2, s) for s in (101, 102, 103)] if a.quick else
                [(p, phi, s) for p in PSDS for phi in POROSITIES for s in a.seeds])
@@ -70,7 +77,7 @@ def main(argv=None):
     rows, skipped, conv = [], [], []
     t_all = time.perf_counter()
     hdr = (f"{'psd':8s} {'phi0':>5s} {'seed':>4s} {'st':>2s} {'ax':>2s} {'phi':>6s} {'phi_h':>6s} "
-           f"{'k_stokes':>9s} {'eq28/S':>7s} {'hr/S':>6s} {'lub/S':>6s} {'avg31/S':>7s}")
+           f"{'k_stokes':>9s} {'cal/S':>6s} {'eq28/S':>7s} {'hr/S':>6s} {'lub/S':>6s} {'avg31/S':>7s}")
     print(hdr)
     for ip, (psd, phi0, seed) in enumerate(configs):
         try:
@@ -81,7 +88,7 @@ def main(argv=None):
             print(f"# skipped {psd} {phi0} {seed}: {exc}")
             continue
         for s in snaps:
-            r = compare(s, resolution=a.resolution)
+            r = compare(s, resolution=a.resolution, side_bc=a.side_bc)
             r.update(psd=psd, phi0=phi0, seed=seed)
             for ax in range(s.dim):
                 kl = lubrication_permeability(s, ax)
@@ -90,7 +97,8 @@ def main(argv=None):
                 r[f"ratio_lub_{AXES[ax]}"] = kl / ks if ks > 0 else math.nan
                 r[f"ratio_avg_{AXES[ax]}"] = r["k_avg_eq31"] / ks if ks > 0 else math.nan
                 print(f"{psd:8s} {phi0:5.2f} {seed:4d} {s.stage:2d} {AXES[ax]:>2s} {r['porosity']:6.3f} "
-                      f"{r['porosity_h']:6.3f} {ks:9.3e} {r[f'ratio_eq28_{AXES[ax]}']:7.3f} "
+                      f"{r['porosity_h']:6.3f} {ks:9.3e} {r[f'ratio_cal_{AXES[ax]}']:6.3f} "
+                      f"{r[f'ratio_eq28_{AXES[ax]}']:7.3f} "
                       f"{r[f'ratio_hr_{AXES[ax]}']:6.3f} {r[f'ratio_lub_{AXES[ax]}']:6.3f} "
                       f"{r[f'ratio_avg_{AXES[ax]}']:7.3f}", flush=True)
             rows.append(r)
@@ -109,7 +117,7 @@ def main(argv=None):
         for seed in range(201, 201 + a.chemical):
             snaps = chemical_sequence(dem_pack(a.n, 0.2, seed=seed, psd=psd))
             for s in snaps:
-                r = compare(s, resolution=a.resolution)
+                r = compare(s, resolution=a.resolution, side_bc=a.side_bc)
                 r.update(psd=psd, phi0=0.2, seed=seed, mechanism="chemical")
                 for ax in range(s.dim):
                     kl = lubrication_permeability(s, ax)
@@ -117,24 +125,29 @@ def main(argv=None):
                     r[f"ratio_lub_{AXES[ax]}"] = kl / r[f"k_stokes_{AXES[ax]}"]
                     print(f"chem {psd:8s} {seed:4d} {s.stage:2d} {AXES[ax]:>2s} {r['porosity']:6.3f} "
                           f"{r['porosity_h']:6.3f} {r[f'k_stokes_{AXES[ax]}']:9.3e} "
-                          f"{r[f'ratio_eq28_{AXES[ax]}']:7.3f} {r[f'ratio_hr_{AXES[ax]}']:6.3f} "
+                          f"{r[f'ratio_cal_{AXES[ax]}']:6.3f} {r[f'ratio_eq28_{AXES[ax]}']:7.3f} {r[f'ratio_hr_{AXES[ax]}']:6.3f} "
                           f"{r[f'ratio_lub_{AXES[ax]}']:6.3f}", flush=True)
                 rows_ch.append(r)
     rows3 = []
     for seed in range(1, a.dim3 + 1):
-        from porescale.stokes import stokes_permeability
-        pack = dem_pack(40, 0.40, seed=seed, dim=3)
-        s3 = snapshot_of(pack.centers, pack.radii, pack.lo, pack.hi)
-        r = compare(s3, stokes=False)
-        st = stokes_permeability(s3, 2, resolution=a.resolution, keep_fields=False)
-        r.update(seed=seed, k_stokes_z=st.k, t_stokes_s=st.wall_time, stokes_unknowns_z=st.n_unknowns,
-                 ratio_eq28_z=r["k_eq28_z"] / st.k, ratio_hr_z=r["k_hr_z"] / st.k)
-        rows3.append(r)
-        print(f"3-D seed {seed}: phi {r['porosity']:.3f}, k_stokes_z {st.k:.3e} ({st.n_unknowns} unknowns, "
-              f"{st.wall_time:.0f} s), eq28/S {r['ratio_eq28_z']:.3f}, hr/S {r['ratio_hr_z']:.3f}", flush=True)
+        pack = dem_pack(a.n3, 0.40, seed=seed, dim=3)
+        for s3 in oedometric_sequence(pack, (a.stress3,)):
+            r = compare(s3, resolution=a.resolution3, side_bc=a.side_bc)
+            r.update(seed=seed)
+            rows3.append(r)
+            la = AXES[s3.loading_axis]
+            perp = [x for x in AXES[:3] if x != la]
+            for m in ("cal", "eq28", "hr", "stokes"):
+                r[f"aniso_{m}"] = r[f"k_{m}_{la}"] / np.mean([r[f"k_{m}_{x}"] for x in perp])
+            print(f"3-D seed {seed} stage {s3.stage}: phi {r['porosity']:.3f}, strain {r.get('strain_axial', 0):.3f}, "
+                  + ", ".join(f"{x}: k_S {r[f'k_stokes_{x}']:.3e} ({r[f'stokes_unknowns_{x}']} unk) "
+                              f"cal/S {r[f'ratio_cal_{x}']:.3f} eq28/S {r[f'ratio_eq28_{x}']:.3f} "
+                              f"hr/S {r[f'ratio_hr_{x}']:.3f}" for x in AXES[:3])
+                  + f"; k_par/k_perp: Stokes {r['aniso_stokes']:.3f} cal {r['aniso_cal']:.3f} "
+                    f"eq28 {r['aniso_eq28']:.3f} hr {r['aniso_hr']:.3f} ({r['t_stokes_s']:.0f} s)", flush=True)
     if a.out:
         with open(a.out, "w") as fh:
-            for r in rows + rows_ch:
+            for r in rows + rows_ch + rows3:
                 fh.write(json.dumps(r, default=float) + "\n")
 
     # ---- statistics
@@ -143,13 +156,13 @@ def main(argv=None):
 
     out = {"benchmark": "crosscheck", "n_grains": a.n, "n_packs": len(configs) - len(skipped),
            "n_stages": len(rows), "resolution": a.resolution, "wall_s": time.perf_counter() - t_all}
-    for tag in ("eq28", "hr", "lub", "avg"):
+    for tag in ("cal", "eq28", "hr", "lub", "avg"):
         out[f"ratio_{tag}"] = _stats(collect(tag))
         out[f"ratio_{tag}_stage0"] = _stats(collect(tag, lambda r, ax: r["stage"] == 0))
     # monotonic decrease along each sequence and ordering of directions (parallel = y vs perpendicular = x)
-    mono = {m: 0 for m in ("eq28", "hr", "lub", "stokes")}
+    mono = {m: 0 for m in ("cal", "eq28", "hr", "lub", "stokes")}
     nseq = 0
-    agree = {m: 0 for m in ("eq28", "hr", "lub")}
+    agree = {m: 0 for m in ("cal", "eq28", "hr", "lub")}
     nord = 0
     keyf = lambda r: (r["psd"], r["phi0"], r["seed"])
     seqs = {}
@@ -172,21 +185,28 @@ def main(argv=None):
                 agree[m] += int((r[f"k_{m}_y"] > r[f"k_{m}_x"]) == (ks > 1))
     out["monotonic"] = {m: f"{v}/{nseq}" for m, v in mono.items()}
     out["ordering_agrees"] = {m: f"{v}/{nord}" for m, v in agree.items()}
+    # anisotropy k_y / k_x (parallel / perpendicular) network vs Stokes, on the stages where Stokes sees >= 20 %
+    an = [(r["k_cal_y"] / r["k_cal_x"]) / (r["k_stokes_y"] / r["k_stokes_x"]) for r in rows
+          if r["k_stokes_x"] > 0 and r["k_cal_x"] > 0]
+    out["anisotropy_cal_over_stokes"] = _stats(an)
     out["stokes_convergence_max_rel_diff"] = max((c["rel_diff"] for c in conv), default=None)
     out["skipped"] = skipped
     if rows_ch:
         out["chemical"] = {f"ratio_{t}": _stats([r[f"ratio_{t}_{ax}"] for r in rows_ch for ax in "xy"])
-                           for t in ("eq28", "hr", "lub")}
+                           for t in ("cal", "eq28", "hr", "lub")}
         last = [r for r in rows_ch if r["stage"] == 2]
         out["chemical"]["ordering_agrees_last_stage"] = {
             m: f"{sum((r[f'k_{m}_y'] > r[f'k_{m}_x']) == (r['k_stokes_y'] > r['k_stokes_x']) for r in last)}/{len(last)}"
-            for m in ("eq28", "hr", "lub")}
+            for m in ("cal", "eq28", "hr", "lub")}
         out["chemical"]["stokes_y_over_x_last_stage"] = _stats([r["k_stokes_y"] / r["k_stokes_x"] for r in last])
     if rows3:
-        out["dim3"] = {"n_packs": len(rows3), "ratio_eq28_z": _stats([r["ratio_eq28_z"] for r in rows3]),
-                       "ratio_hr_z": _stats([r["ratio_hr_z"] for r in rows3])}
+        out["dim3"] = {"n_packs": a.dim3, "n_spheres": a.n3, "resolution": a.resolution3, "side_bc": a.side_bc,
+                       **{f"ratio_{t}": _stats([r[f"ratio_{t}_{x}"] for r in rows3 for x in AXES[:3]])
+                          for t in ("cal", "eq28", "hr")},
+                       **{f"aniso_{m}_over_stokes": _stats([r[f"aniso_{m}"] / r["aniso_stokes"] for r in rows3])
+                          for m in ("cal", "eq28", "hr")}}
     print()
-    for tag in ("eq28", "hr", "lub", "avg"):
+    for tag in ("cal", "eq28", "hr", "lub", "avg"):
         s = out[f"ratio_{tag}"]
         if s["count"]:
             print(f"k_{tag}/k_stokes: {s['count']} values, min {s['min']:.3f}  p05 {s['p05']:.3f}  median "

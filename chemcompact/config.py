@@ -285,7 +285,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "checkpoint_every": _i(50, lo=1, help="chemical steps between restart checkpoints"),
     },
     "permeability": {
-        "network": Key(bool, True, help="capillary-network permeability (Eq. 28 and hydraulic radius)"),
+        "network": Key(bool, True, help="network permeability: Stokes-calibrated (default model) beside the paper's "
+                                         "Eq. 28 and the hydraulic-radius network"),
         "stokes": Key(bool, True, help="Stokes permeability on the meshed pore space (gmsh + scikit-fem)"),
         "stokes_resolution": _f(4.0, lo=0, hi=20.0, lo_open=True, used_if=("stokes", (True,)),
                                 help="Stokes mesh: elements per median grain radius (cost grows as its dim-th power)"),
@@ -296,6 +297,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "hydraulic_factor": _f(0.9, lo=0, hi=1, lo_open=True, used_if=(("pack", "dim"), (2,)),
                                help="2-D: grains shrunk by this factor for flow (touching disks seal the pores); 3-D uses 1"),
         "viscosity_Pa_s": _f(1e-3, lo=0, lo_open=True, help="pore-fluid viscosity"),
+        "side_bc": _s("free-slip", ("free-slip", "no-slip"),
+                      help="side walls of the flow experiments (Stokes and calibrated network): symmetry planes or walls"),
     },
     "output": {
         "vtk": Key(bool, True, help="ParaView files of particles, contacts, flow and networks"),

@@ -519,7 +519,7 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
     begin_step(cfg, paths, "permeability")
     pc = cfg["permeability"]
     settings = StageSettings(network=pc["network"], stokes=pc["stokes"], stokes_resolution=pc["stokes_resolution"],
-                             converge=pc["converge"], mu=pc["viscosity"])
+                             converge=pc["converge"], mu=pc["viscosity"], side_bc=pc["side_bc"])
     files = sorted(paths.snapshots.glob("stage_*.npz"))
     require(files, f"no stage snapshots in {paths.snapshots}: run the compaction step first")
     dim = read_snapshot(files[0]).dim

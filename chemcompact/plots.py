@@ -20,7 +20,7 @@ from chemcompact.atomic import atomic_path  # noqa: E402
 from chemcompact.config import SECONDS_PER_YEAR  # noqa: E402
 from chemcompact.results import AXES, METHODS, column  # noqa: E402
 
-METHOD_LABEL = {"eq28": "network (Eq. 28)", "hr": "network (hydraulic radius)", "stokes": "Stokes"}
+METHOD_LABEL = {"cal": "network (Stokes-calibrated)", "eq28": "network (Eq. 28)", "hr": "network (hydraulic radius)", "stokes": "Stokes"}
 AXIS_STYLE = {"x": "-", "y": "--", "z": ":"}
 
 
@@ -73,7 +73,7 @@ def plot_runlog(rows: list[dict], out_dir: str | Path, label: str = "", t_arrest
     return paths
 
 
-METHOD_COLOR = {"eq28": "C0", "hr": "C1", "stokes": "C2"}
+METHOD_COLOR = {"cal": "C3", "eq28": "C0", "hr": "C1", "stokes": "C2"}
 
 
 def plot_stages(rows: list[dict], out_dir: str | Path, dim: int, t_arrest: float | None = None,
@@ -138,6 +138,7 @@ def plot_stages(rows: list[dict], out_dir: str | Path, dim: int, t_arrest: float
             skipped.append("stage 0 (t = 0) in permeability_vs_time.png: t = 0 is not on a log time axis "
                            "(it is in permeability_vs_porosity.png)")
         why = {"stokes": "no Stokes values (stokes = false, or no percolating solve)",
+               "cal": "no calibrated network values (network = false, or not percolating)",
                "eq28": "no network values (network = false, or not percolating)",
                "hr": "no hydraulic-radius network values (network = false, or not percolating)"}
         skipped.extend(f"{METHOD_LABEL[m]} in the permeability plots: {why[m]}" for m in METHODS if m not in shown)

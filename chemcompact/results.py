@@ -7,7 +7,8 @@ never lost. Columns are SI; the unit is in the column name.
 Stage table columns (one row per compaction stage)::
 
     stage, time_s, arrested, time_nominal_s, porosity, hydraulic_factor, strain_axial, strain_vol,
-    k_<method>_<axis>_m2   for method in eq28, hr, stokes and axis in x, y, z
+    k_<method>_<axis>_m2   for method in cal (Stokes-calibrated network, the default), eq28, hr, stokes
+                           and axis in x, y, z
     k_avg_eq31_m2
 
 ``hydraulic_factor`` is the radius factor the flow saw (every k of the row is for grains
@@ -30,7 +31,7 @@ import numpy as np
 from chemcompact.atomic import write_text
 
 AXES = "xyz"
-METHODS = ("eq28", "hr", "stokes")
+METHODS = ("cal", "eq28", "hr", "stokes")
 
 
 def stage_columns(dim: int) -> list[str]:

@@ -138,12 +138,15 @@ def chemical_sequence(pack, stress: float = 20e6, temperature: float = 573.15, s
     return snaps
 
 
-def compare(snap: Snapshot, resolution: float = 1.5, stokes: bool = True, mu: float = 1e-3,
-            converge: bool = False) -> dict:
-    """One cross-check row: porosity, network (Eq. 28, hydraulic radius), Eq. 31, Stokes, ratios.
+NET_TAGS = (("calibrated", "cal"), ("eq28", "eq28"), ("hydraulic_radius", "hr"))
 
-    Keys: ``k_eq28_<ax>``, ``k_hr_<ax>``, ``k_stokes_<ax>`` [m^2], ``k_avg_eq31``,
-    ``ratio_eq28_<ax>`` / ``ratio_hr_<ax>`` (network / Stokes, NaN when Stokes is 0),
+
+def compare(snap: Snapshot, resolution: float = 1.5, stokes: bool = True, mu: float = 1e-3,
+            converge: bool = False, side_bc: str = "free-slip", axes=None) -> dict:
+    """One cross-check row: porosity, network (calibrated, Eq. 28, hydraulic radius), Eq. 31, Stokes, ratios.
+
+    Keys: ``k_cal_<ax>``, ``k_eq28_<ax>``, ``k_hr_<ax>``, ``k_stokes_<ax>`` [m^2], ``k_avg_eq31``,
+    ``ratio_cal_<ax>`` / ``ratio_eq28_<ax>`` / ``ratio_hr_<ax>`` (network / Stokes, NaN when Stokes is 0),
     ``porosity`` (DEM radii), ``porosity_h`` (hydraulic radii, what the flow sees), and
     ``hydraulic_factor`` and wall times. ``converge=True`` uses
     :func:`porescale.stokes.converged_permeability` from ``resolution`` (Richardson-extrapolated
@@ -155,41 +158,41 @@ def compare(snap: Snapshot, resolution: float = 1.5, stokes: bool = True, mu: fl
 
     row = {"stage": snap.stage, "n": snap.n, "dim": snap.dim, "porosity": snap.porosity,
            "porosity_h": float(measure(snap.centers, snap.hydraulic_radii, snap.lo, snap.hi, rel_tol=1e-3)),
-           "loading_axis": snap.loading_axis, "hydraulic_factor": snap.hydraulic_factor}
+           "loading_axis": snap.loading_axis, "hydraulic_factor": snap.hydraulic_factor, "side_bc": side_bc}
     row.update({k: v for k, v in snap.metadata.items() if isinstance(v, (int, float))})
     t0 = time.perf_counter()
     dom = build_domains(snap)
-    net = network_permeabilities(domains=dom, models=("eq28", "hydraulic_radius"), mu=mu)
+    net = network_permeabilities(domains=dom, models=tuple(m for m, _ in NET_TAGS), mu=mu, side_bc=side_bc)
     row["t_network_s"] = time.perf_counter() - t0
     row["k_avg_eq31"] = net["eq28"][0].k_avg_eq31
     for a in range(snap.dim):
-        row[f"k_eq28_{AXES[a]}"] = net["eq28"][a].k
-        row[f"k_hr_{AXES[a]}"] = net["hydraulic_radius"][a].k
+        for m, tag in NET_TAGS:
+            row[f"k_{tag}_{AXES[a]}"] = net[m][a].k
     if stokes:
         from porescale.stokes import converged_permeability, stokes_permeability
 
         t0 = time.perf_counter()
-        for a in range(snap.dim):
+        for a in (range(snap.dim) if axes is None else axes):
             if converge:
-                c = converged_permeability(snap, a, start_resolution=resolution, mu=mu)
+                c = converged_permeability(snap, a, start_resolution=resolution, mu=mu, side_bc=side_bc)
                 k, nu = c["k"], c["n_unknowns"][-1]
                 row[f"stokes_levels_{AXES[a]}"] = len(c["k_levels"])
                 row[f"stokes_conv_change_{AXES[a]}"] = (abs(c["k_levels"][-1] - c["k_levels"][-2]) / c["k"]
                                                        if len(c["k_levels"]) >= 2 and c["k"] > 0 else 0.0)
                 row[f"stokes_k_error_{AXES[a]}"] = c["k_error"]
             else:
-                r = stokes_permeability(snap, a, resolution=resolution, mu=mu, keep_fields=False)
+                r = stokes_permeability(snap, a, resolution=resolution, mu=mu, keep_fields=False, side_bc=side_bc)
                 k, nu = r.k, r.n_unknowns
             row[f"k_stokes_{AXES[a]}"] = k
             row[f"stokes_unknowns_{AXES[a]}"] = nu
-            for tag in ("eq28", "hr"):
+            for _, tag in NET_TAGS:
                 row[f"ratio_{tag}_{AXES[a]}"] = row[f"k_{tag}_{AXES[a]}"] / k if k > 0 else math.nan
         row["t_stokes_s"] = time.perf_counter() - t0
     return row
 
 
 def ratios(rows, tag: str) -> np.ndarray:
-    """All finite k_network/k_Stokes ratios of model ``tag`` ("eq28" or "hr") in ``rows``."""
+    """All finite k_network/k_Stokes ratios of model ``tag`` ("cal", "eq28" or "hr") in ``rows``."""
     out = [v for r in rows for k, v in r.items() if k.startswith(f"ratio_{tag}_") and np.isfinite(v)]
     return np.asarray(out, float)
 

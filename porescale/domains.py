@@ -82,6 +82,12 @@ class Domains:
     ``hyd_coeff`` (sum over facets of A_open R_h^2 / alpha, for the
     hydraulic-radius conductance), ``d0`` (pre-deformation centre distance of
     the facet's grain pairs), ``length`` (centroid distance).
+    Per facet (``F``, the pieces of the paths; the calibrated conductance of
+    :mod:`porescale.throats` works on them): ``facet_verts`` (F, dim) vertex
+    indices, ``facet_path`` (F,) path index, ``facet_open`` (F,) A_v of the facet,
+    ``facet_gap3`` (F,) 2-D sum of cubed open gaps (0 in 3-D); per vertex:
+    ``point_radius`` (hydraulic radius, 0 for wall points) and ``point_bits``
+    (faces the vertex lies on, bit ``2*axis + side``).
     """
 
     dim: int
@@ -111,6 +117,12 @@ class Domains:
     cylinder_radius: float = 0.0
     loading_axis: int = 0
     timings: dict = field(default_factory=dict)
+    facet_verts: np.ndarray = field(default=None, repr=False)
+    facet_path: np.ndarray = field(default=None, repr=False)
+    facet_open: np.ndarray = field(default=None, repr=False)
+    facet_gap3: np.ndarray = field(default=None, repr=False)
+    point_radius: np.ndarray = field(default=None, repr=False)
+    point_bits: np.ndarray = field(default=None, repr=False)
 
     @property
     def n_domains(self) -> int:
@@ -351,6 +363,7 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
     fs, fn, fverts = fs[inner], fn[inner], fverts[inner]
     if dim == 2:
         w, w3 = _facet_sections_2d(pts, fverts, snap.centers, rh)  # open length (A_v / t), sum of gap^3
+        gap3 = w3
         farea = np.linalg.norm(pts[fverts[:, 0]] - pts[fverts[:, 1]], axis=1) * thick
         oarea = w * thick
         hyd = w3 * thick / 12.0  # slits: R_h = w/2, alpha = 3  ->  sum w^3 t / 12
@@ -359,6 +372,7 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
         rh_iso = np.sqrt(oarea / np.pi) / 2.0  # largest R_h any shape of that area can have (a disk)
         rhf = np.where(per > 0, np.minimum(oarea / np.maximum(per, 1e-300), rh_iso), rh_iso)
         hyd = oarea * rhf ** 2 / 2.0  # circular tube: alpha = 2
+        gap3 = np.zeros(len(oarea))
     # d0: pre-deformation contact distance r0_i + r0_j of the facet's grain pairs (mean over pairs);
     # wall points act as mirrors (d0 = 2 r0 of the grain); facets of wall points only: mean 2 r0.
     isg = fverts < ng
@@ -391,4 +405,6 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
         facet_area=facet_area, open_area=open_area, hyd_coeff=hyd_coeff, d0=d0, length=length,
         shape=snap.shape, cylinder_radius=float(snap.cylinder_radius), loading_axis=axis,
         timings={"triangulation_s": t1 - t0, "geometry_s": (t2 - t1) + (t3 - t2)},
+        facet_verts=fverts.astype(np.int64), facet_path=inv.astype(np.int64), facet_open=oarea, facet_gap3=gap3,
+        point_radius=rad, point_bits=bits,
     )

@@ -3,7 +3,16 @@
 Pipeline: :func:`porescale.domains.build_domains` tiles the sample with fluid
 domains (triangles / tetrahedra of grain centres); adjacent domains are joined
 by a flow path across their shared facet. Each path gets a conductance
-``g`` (volumetric flow ``q = g * dp``) from one of two models:
+``g`` (volumetric flow ``q = g * dp``) from one of three models:
+
+``"calibrated"`` (default; Stokes-calibrated, :mod:`porescale.throats`)
+    Every facet is a pore body - throat - pore body conduit from one domain centroid to
+    the other; its resistance integrates the facet's own cross-sections along the normal
+    (2-D: Reynolds with the exact aperture between the two disks; 3-D: hydraulic radius of
+    the sections of the three-sphere constriction), times hydraulic size factors tabulated
+    once from FEM Stokes solves of canonical throats (``porescale/data/throat_factors.json``,
+    made by ``benchmarks/throat_factors.py``). Side walls as in the Stokes solver
+    (``side_bc``: free-slip = mirror, no-slip = wall throats).
 
 ``"eq28"`` (the paper)
     Local permeability per domain, Eq. 28, ``k = n V_void / (24 pi d0)``,
@@ -51,7 +60,8 @@ from scipy.sparse.linalg import spsolve
 from chemcompact.errors import require
 from porescale.domains import Domains, build_domains
 
-MODELS = ("eq28", "hydraulic_radius")
+MODELS = ("calibrated", "eq28", "hydraulic_radius")
+DEFAULT_MODEL = "calibrated"
 AXIS_NAMES = "xyz"
 
 
@@ -71,7 +81,7 @@ class NetworkResult:
     k_avg_eq31: float        # mean local permeability over active paths, Eq. 31 [m^2]
     pressures: np.ndarray    # (D,) domain pressures [Pa], NaN where not solved
     axis: int = 0
-    model: str = "eq28"
+    model: str = DEFAULT_MODEL
     mu: float = 1e-3
     Q_in: float = 0.0
     L_sample: float = 0.0
@@ -83,6 +93,7 @@ class NetworkResult:
     k_local: np.ndarray = field(default=None, repr=False)      # (P,) path permeability [m^2]
     domains: Domains = field(default=None, repr=False)
     timings: dict = field(default_factory=dict)
+    side_bc: str = "free-slip"
 
     def summary(self) -> dict:
         """JSON-friendly scalars."""
@@ -90,7 +101,7 @@ class NetworkResult:
                 "dp": self.dp, "L": self.L, "L_sample": self.L_sample, "A": self.A, "mu": self.mu,
                 "n_domains": self.n_domains, "n_domains_total": self.n_domains_total,
                 "n_paths_active": self.n_paths_active, "percolates": self.percolates,
-                "message": self.message, "k_avg_eq31": self.k_avg_eq31}
+                "message": self.message, "k_avg_eq31": self.k_avg_eq31, "side_bc": self.side_bc}
 
 
 # ----------------------------------------------------------------------------- local permeability
@@ -114,11 +125,21 @@ def local_permeability_eq28(dom: Domains, eq28_2d: str = "section") -> np.ndarra
     return np.where(dom.open_area > 0, k, 0.0)
 
 
-def path_conductance(dom: Domains, model: str = "eq28", mu: float = 1e-3, eq28_2d: str = "section"):
-    """Conductance g (P,) [m^3/(s Pa)] and equivalent local permeability (P,) [m^2] of every path."""
+def path_conductance(dom: Domains, model: str = DEFAULT_MODEL, mu: float = 1e-3, eq28_2d: str = "section",
+                     axis: int = 0, side_bc: str = "free-slip"):
+    """Conductance g (P,) [m^3/(s Pa)] and equivalent local permeability (P,) [m^2] of every path.
+
+    ``axis`` and ``side_bc`` matter only to ``"calibrated"`` with no-slip side walls (the walls of
+    the other axes bound the boundary throats); Eq. 28 and the hydraulic radius know no walls.
+    """
     require(model in MODELS, f"network model {model!r} is unknown: use one of {', '.join(MODELS)}")
     require(mu > 0, f"viscosity mu={mu} Pa s is not positive: give mu > 0 (water 1e-3)")
-    if model == "eq28":
+    if model == "calibrated":
+        from porescale.throats import calibrated_conductance
+
+        g = np.where(dom.open_area > 0, calibrated_conductance(dom, axis, mu, side_bc), 0.0)
+        k = g * mu * dom.length / np.maximum(dom.facet_area, 1e-300)
+    elif model == "eq28":
         k = local_permeability_eq28(dom, eq28_2d)
         g = k * dom.facet_area / (mu * dom.length)
     else:
@@ -224,9 +245,10 @@ def _darcy(n, pair, g, inl, out, p_in, p_out):
     return p, Q_in, Q_out, keep
 
 
-def network_permeability(snap=None, axis: int = 0, model: str = "eq28", mu: float = 1e-3, *,
+def network_permeability(snap=None, axis: int = 0, model: str = DEFAULT_MODEL, mu: float = 1e-3, *,
                          triangulation: str = "regular", p_in: float = 1e6, p_out: float = 0.0,
-                         eq28_2d: str = "section", domains: Domains | None = None) -> NetworkResult:
+                         eq28_2d: str = "section", side_bc: str = "free-slip",
+                         domains: Domains | None = None) -> NetworkResult:
     """Darcy flow-through permeability along ``axis`` (Eq. 30) and the Eq. 31 average.
 
     Give ``snap`` (a :class:`porescale.snapshot.Snapshot`) or prebuilt ``domains``
@@ -240,7 +262,7 @@ def network_permeability(snap=None, axis: int = 0, model: str = "eq28", mu: floa
             f"flow axis {axis!r} is out of range: use 0..{dom.dim - 1}")
     require(p_in != p_out, f"p_in = p_out = {p_in} Pa gives no flow: give different pressures")
     t0 = time.perf_counter()
-    g, kl = path_conductance(dom, model, mu, eq28_2d)
+    g, kl = path_conductance(dom, model, mu, eq28_2d, axis, side_bc)
     sel, inl, out, A, Ls = flow_faces(dom, axis)
     # restrict paths to the sample region
     insel = sel[dom.pair[:, 0]] & sel[dom.pair[:, 1]]
@@ -255,7 +277,8 @@ def network_permeability(snap=None, axis: int = 0, model: str = "eq28", mu: floa
     name = AXIS_NAMES[axis]
     base = {"dp": dp, "A": A, "n_paths_active": n_act, "k_avg_eq31": k_avg, "axis": int(axis), "model": model,
             "mu": mu, "L_sample": Ls, "n_domains_total": int(sel.sum()), "n_inlet": int(inl.sum()),
-            "n_outlet": int(out.sum()), "conductance": gs, "k_local": np.where(insel, kl, 0.0), "domains": dom}
+            "n_outlet": int(out.sum()), "conductance": gs, "k_local": np.where(insel, kl, 0.0), "domains": dom,
+            "side_bc": side_bc}
     if not inl.any() or not out.any():
         return NetworkResult(k=0.0, Q=0.0, L=Ls, n_domains=0, percolates=False,
                              message=f"no domain touches the {name}-faces: k_{name} = 0 (sample too small?)",

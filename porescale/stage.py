@@ -1,9 +1,10 @@
 """Permeability of one compaction stage: every method, every direction, one table row.
 
-This is the cross-check the project exists for: the paper's capillary network
-(Eq. 28 conductances and the hydraulic-radius variant, Darcy experiment Eq. 30,
-average Eq. 31) beside a Stokes solve on the real pore space, all on the SAME
-hydraulic geometry (``snap.hydraulic_radii``).
+This is the cross-check the project exists for: the Stokes-calibrated network (default,
+:mod:`porescale.throats`) and the paper's capillary network (Eq. 28 conductances and the
+hydraulic-radius variant, Darcy experiment Eq. 30, average Eq. 31) beside a Stokes solve on
+the real pore space, all on the SAME hydraulic geometry (``snap.hydraulic_radii``) and the
+same side walls (``side_bc``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from porescale.domains import build_domains
 from porescale.snapshot import Snapshot
 
 AXES = "xyz"
+#: network models of every stage row and their column tags (k_<tag>_<axis>_m2), the default first
+NETWORK_TAGS = (("calibrated", "cal"), ("eq28", "eq28"), ("hydraulic_radius", "hr"))
 
 
 @dataclass
@@ -30,6 +33,7 @@ class StageSettings:
     converge: bool = False          # refine the Stokes mesh until k changes < 1 %
     mu: float = 1e-3
     triangulation: str = "regular"
+    side_bc: str = "free-slip"      # side walls of network (calibrated) and Stokes: "free-slip" or "no-slip"
 
 
 @dataclass
@@ -44,7 +48,7 @@ class StagePermeability:
 
 def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *, before_stokes=None,
                        after_stokes=None) -> StagePermeability:
-    """Network (Eq. 28, hydraulic radius) and Stokes permeability along every axis of ``snap``.
+    """Network (calibrated, Eq. 28, hydraulic radius) and Stokes permeability along every axis of ``snap``.
 
     Non-percolating directions give k = 0 and a message, never an exception. ``before_stokes(axis)``
     and ``after_stokes(axis, result, wall_s)`` are called around each axis's Stokes solve (progress
@@ -58,8 +62,9 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
     out = StagePermeability(row)
     if s.network:
         dom = build_domains(snap, s.triangulation)
-        out.network = network_permeabilities(domains=dom, models=("eq28", "hydraulic_radius"), mu=s.mu)
-        for model, tag in (("eq28", "eq28"), ("hydraulic_radius", "hr")):
+        out.network = network_permeabilities(domains=dom, models=tuple(m for m, _ in NETWORK_TAGS), mu=s.mu,
+                                              side_bc=s.side_bc)
+        for model, tag in NETWORK_TAGS:
             for axis, res in out.network[model].items():
                 row[f"k_{tag}_{AXES[axis]}_m2"] = res.k
                 if not res.percolates:
@@ -73,10 +78,11 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
                 before_stokes(axis)
             t0 = time.perf_counter()
             if s.converge:
-                conv = converged_permeability(snap, axis, start_resolution=s.stokes_resolution, mu=s.mu)
+                conv = converged_permeability(snap, axis, start_resolution=s.stokes_resolution, mu=s.mu,
+                                              side_bc=s.side_bc)
                 res = conv["result"]
             else:
-                res = stokes_permeability(snap, axis, resolution=s.stokes_resolution, mu=s.mu)
+                res = stokes_permeability(snap, axis, resolution=s.stokes_resolution, mu=s.mu, side_bc=s.side_bc)
             if after_stokes is not None:
                 after_stokes(axis, res, time.perf_counter() - t0)
             out.stokes[axis] = res
@@ -96,7 +102,7 @@ def write_stage_vtk(result: StagePermeability, out_dir: str | Path, stage: int) 
     for axis, res in result.stokes.items():
         if res.percolates and res.velocity is not None:
             paths.append(write_flow_vtk(out_dir / f"stokes_{AXES[axis]}_{stage:04d}.vtu", res))
-    for axis, res in result.network.get("eq28", {}).items():
+    for axis, res in result.network.get(NETWORK_TAGS[0][0], {}).items():
         paths.append(write_network_vtk(out_dir / f"network_{AXES[axis]}_{stage:04d}.vtu", res))
     return paths
 

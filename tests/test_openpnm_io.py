@@ -95,7 +95,7 @@ def test_openpnm_stokes_flow_returns_the_project_network_k(snap):
 def test_stage_writes_one_network_file_per_model_and_axis(tmp_path):
     sp = stage_permeability(jittered_pack_2d(), StageSettings(stokes=False))
     paths = write_stage_networks(sp, tmp_path, stage=3)
-    assert sorted(p.name for p in paths) == [f"network_{m}_{a}_0003.npz" for m in ("eq28", "hydraulic_radius")
+    assert sorted(p.name for p in paths) == [f"network_{m}_{a}_0003.npz" for m in sorted(("calibrated", "eq28", "hydraulic_radius"))
                                              for a in "xy"]
     for p in paths:
         net = load_openpnm(p)

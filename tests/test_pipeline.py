@@ -58,7 +58,7 @@ def test_study_writes_every_stage_with_all_methods(study):
     phi = [r["porosity"] for r in rows]
     assert all(0 < p < 1 for p in phi) and phi[-1] < phi[0]  # compaction removes porosity
     for r in rows:
-        for m in ("eq28", "hr", "stokes"):
+        for m in ("cal", "eq28", "hr", "stokes"):
             for a in "xy":
                 assert np.isfinite(r[f"k_{m}_{a}_m2"]) and r[f"k_{m}_{a}_m2"] >= 0
     runlog = read_csv(study / "runlog.csv")

@@ -1,0 +1,377 @@
+"""Stokes-calibrated throat conductances: pore body - throat - pore body conduits.
+
+The ``"calibrated"`` network model (docs/network.md). Every facet between two fluid domains
+is a conduit from the centroid of domain ``a`` through the throat (the facet) to the centroid
+of domain ``b``. Its resistance is the sum of two halves, one per pore body, each the
+resistance from the throat plane out to the centroid's normal distance ``l`` (``l_a``, ``l_b``):
+
+    g_facet = 1 / (R_a + R_b),   R_half(l) = R_base(l) / C(shape, l)
+
+``R_base`` integrates the cross-sections of the conduit along the facet normal ``s`` (a
+lubrication / hydraulic-radius integral of the facet's own geometry):
+
+* 2-D (gap between two disks, thickness ``t``): ``R_base = int_0^l 12 mu / (t h(s)^3) ds`` with
+  the exact aperture ``h(s) = d - sqrt(r1^2 - s^2) - sqrt(r2^2 - s^2)`` (Reynolds);
+* 3-D (constriction between three spheres): ``R_base = int_0^l 2 mu P(s)^2 / A(s)^3 ds`` with
+  ``A`` the open area and ``P`` the wetted perimeter of the section of the facet triangle at
+  height ``s`` (vertex circles of radius ``sqrt(r_k^2 - s^2)``; a circular tube has
+  ``R_h = A / P``, ``alpha = 2``).
+
+``C`` is the hydraulic size factor: the ratio of the conductance of a canonical throat computed
+by a FEM Stokes solve (:mod:`porescale.stokes`, Taylor-Hood P2-P1) to ``1 / (2 R_base(l))`` of
+the same symmetric cell. It is obtained once by ``benchmarks/throat_factors.py`` on
+
+* 2-D: two disks ``r1 <= r2`` at gap ``w`` with centres on the free-slip walls of a channel
+  ``|x| <= l`` (a mirror-symmetric row of throats), as a function of ``w / r1``, ``r2 / r1``,
+  ``l / r1``; and a disk at gap ``w`` from a no-slip wall (``w / r``, ``l / r``);
+* 3-D: a layer of equal spheres on a triangular lattice (the rectangular mirror cell holds
+  one triangular throat), as a function of ``x = sqrt(A_v / pi) / r`` (equivalent throat
+  radius over the sphere radius) and ``l / r``;
+
+and stored with its FEM settings in ``porescale/data/throat_factors.json``. Between table
+points ``log C`` is interpolated linearly; outside, it is held at the nearest edge (as the
+gap closes, ``C`` tends to 1: lubrication theory becomes exact).
+
+Side walls (``side_bc``, as the Stokes solver): a throat between a grain and a wall point
+on a free-slip wall (and on the inlet/outlet faces, where the Stokes solve imposes normal
+flow) is half of the mirrored two-grain throat of gap ``2 w``; on a no-slip side wall it is
+the disk-wall throat (2-D); in 3-D a no-slip wall adds the facet edges lying on it to the
+wetted perimeter.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from chemcompact.errors import require
+
+TABLE_PATH = Path(__file__).with_name("data") / "throat_factors.json"
+SIDE_BCS = ("free-slip", "no-slip")
+L_MIN = 0.05          # smallest conduit half-length, fraction of the grain radius (flat simplices)
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(48)
+
+
+# ----------------------------------------------------------------------------- base integrals
+def _stretched_nodes(scale, ell):
+    """Quadrature nodes (F, n) and weights on [0, ell] clustered within ``scale`` of s = 0.
+
+    Substitution ``s = scale tan(theta)``, Gauss-Legendre in theta: resolves the aperture
+    minimum of a narrow throat (width ~ sqrt(2 R w)) and the slow growth further out.
+    """
+    scale = np.maximum(scale, 1e-12 * np.maximum(ell, 1e-300))
+    tmax = np.arctan(ell / scale)
+    th = 0.5 * tmax[:, None] * (_GL_X[None, :] + 1.0)
+    s = scale[:, None] * np.tan(th)
+    ws = 0.5 * tmax[:, None] * _GL_W[None, :] * scale[:, None] / np.cos(th) ** 2
+    return s, ws
+
+
+def aperture_2d(s, w, r1, r2):
+    """Aperture h(s) of the gap between two disks (radii r1, r2, gap w) at distance s from the throat."""
+    c1 = np.sqrt(np.maximum(r1 * r1 - s * s, 0.0))
+    c2 = np.sqrt(np.maximum(r2 * r2 - s * s, 0.0))
+    return w + r1 + r2 - c1 - c2
+
+
+def base_resistance_2d(w, r1, r2, ell):
+    """Reynolds half-conduit resistance ``int_0^l 12 / h^3 ds`` (mu = 1, unit thickness), (F,).
+
+    ``r2 = inf`` is a flat no-slip wall (``h = w + r1 - sqrt(r1^2 - s^2)``).
+    """
+    w, r1, r2, ell = (np.atleast_1d(np.asarray(v, float)) for v in (w, r1, r2, ell))
+    flat = ~np.isfinite(r2)
+    reff = np.where(flat, r1, r1 * r2 / np.where(flat, 1.0, r1 + r2))
+    s, ws = _stretched_nodes(np.sqrt(2.0 * reff * np.maximum(w, 1e-300)), ell)
+    r2f = np.where(flat, 0.0, r2)[:, None]
+    h = aperture_2d(s, w[:, None], r1[:, None], r2f)
+    h = np.where(flat[:, None], w[:, None] + r1[:, None] - np.sqrt(np.maximum(r1[:, None] ** 2 - s * s, 0.0)), h)
+    return np.sum(ws * 12.0 / h ** 3, axis=1)
+
+
+def _lens(d, a, b):
+    """Area of the intersection of two disks of radii a, b at centre distance d (vectorised)."""
+    d = np.maximum(d, 1e-300)
+    full = d <= np.abs(a - b)
+    none = d >= a + b
+    ca = np.clip((d * d + a * a - b * b) / (2 * d * np.maximum(a, 1e-300)), -1, 1)
+    cb = np.clip((d * d + b * b - a * a) / (2 * d * np.maximum(b, 1e-300)), -1, 1)
+    k = (-d + a + b) * (d + a - b) * (d - a + b) * (d + a + b)
+    lens = a * a * np.arccos(ca) + b * b * np.arccos(cb) - 0.5 * np.sqrt(np.maximum(k, 0.0))
+    return np.where(none, 0.0, np.where(full, np.pi * np.minimum(a, b) ** 2, lens))
+
+
+def triangle_section(side, angle, rho, wall_edge=None):
+    """Open area and wetted perimeter of a triangle minus disks centred on its vertices.
+
+    ``side`` (..., 3): length of the edge opposite... no: edge ``k`` joins vertices ``k`` and
+    ``k+1``; ``angle`` (..., 3) interior angles at the vertices; ``rho`` (..., 3) disk radii.
+    Sectors ``theta_k rho_k^2 / 2`` minus half of each pairwise lens (the lens straddles the
+    edge); perimeter = arcs inside the triangle outside the neighbour disks, plus the open
+    part of every edge flagged in ``wall_edge`` (a no-slip wall).
+    """
+    tri_area = 0.5 * side[..., 0] * side[..., 2] * np.sin(angle[..., 0])
+    cov = 0.5 * np.sum(angle * rho * rho, axis=-1)
+    per = np.zeros(np.shape(tri_area))
+    cut = np.zeros(np.shape(rho))
+    for k in range(3):
+        j = (k + 1) % 3
+        d = side[..., k]
+        a, b = rho[..., k], rho[..., j]
+        cov = cov - 0.5 * _lens(d, a, b)
+        # half-angle of the arc of disk k inside disk j (and vice versa)
+        ov = (a + b > d) & (a > 0) & (b > 0)
+        cka = np.where(ov, np.arccos(np.clip((d * d + a * a - b * b) / np.maximum(2 * d * a, 1e-300), -1, 1)), 0.0)
+        ckb = np.where(ov, np.arccos(np.clip((d * d + b * b - a * a) / np.maximum(2 * d * b, 1e-300), -1, 1)), 0.0)
+        cut[..., k] += cka
+        cut[..., j] += ckb
+        if wall_edge is not None:
+            per = per + np.where(wall_edge[..., k], np.maximum(d - a - b, 0.0), 0.0)
+    per = per + np.sum(rho * np.maximum(angle - cut, 0.0), axis=-1)
+    return np.maximum(tri_area - cov, 0.0), per
+
+
+def _triangle_shape(P):
+    """Edge lengths (F, 3) (edge k = vertex k to k+1) and interior angles (F, 3) of triangles P (F, 3, 3)."""
+    e = np.stack([P[:, (k + 1) % 3] - P[:, k] for k in range(3)], axis=1)
+    side = np.linalg.norm(e, axis=2)
+    ang = np.zeros_like(side)
+    for k in range(3):
+        u, v = e[:, k], -e[:, (k - 1) % 3]
+        ang[:, k] = np.arccos(np.clip(np.einsum("ij,ij->i", u, v)
+                                      / np.maximum(side[:, k] * side[:, (k - 1) % 3], 1e-300), -1, 1))
+    return side, ang
+
+
+def base_resistance_3d(side, angle, r, ell, area_scale=None, wall_edge=None):
+    """Hydraulic-radius half-conduit resistance ``int_0^l 2 P^2 / A^3 ds`` (mu = 1), (F,).
+
+    ``r`` (F, 3) vertex sphere radii (0: wall point); ``area_scale`` (F,) multiplies every
+    section's open area (the exact A_v at the facet over this vertex-disk estimate: grains
+    other than the three vertices that cross the facet); ``wall_edge`` (F, 3) no-slip wall edges.
+    """
+    a0, p0 = triangle_section(side, angle, r, wall_edge)
+    xeq = np.sqrt(np.maximum(a0, 1e-300) / np.pi)
+    rbar = np.maximum(r.max(axis=1), 1e-300)
+    s, ws = _stretched_nodes(np.sqrt(2.0 * rbar * xeq), ell)
+    rho = np.sqrt(np.maximum(r[:, None, :] ** 2 - s[:, :, None] ** 2, 0.0))
+    A, P = triangle_section(side[:, None, :], angle[:, None, :], rho,
+                            None if wall_edge is None else wall_edge[:, None, :])
+    if area_scale is not None:
+        A = A * area_scale[:, None]
+    return np.sum(ws * 2.0 * P * P / np.maximum(A, 1e-300) ** 3, axis=1)
+
+
+# ----------------------------------------------------------------------------- table
+@lru_cache(maxsize=4)
+def load_table(path: str | None = None) -> dict:
+    """The size-factor table (``porescale/data/throat_factors.json``) with its interpolators."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    p = Path(path) if path else TABLE_PATH
+    require(p.exists(), f"throat size-factor table {p} is missing: run benchmarks/throat_factors.py to make it")
+    t = json.loads(p.read_text())
+    out = {"raw": t}
+    for name, axes in (("pair_2d", ("log_w", "rho", "ell")), ("wall_2d", ("log_w", "ell")),
+                       ("lattice_3d", ("log_x", "ell"))):
+        if name not in t:
+            continue
+        tab = t[name]
+        grid = tuple(np.log(tab[a[4:]]) if a.startswith("log_") else np.asarray(tab[a], float) for a in axes)
+        vals = np.log(np.asarray(tab["C"], float))
+        f = RegularGridInterpolator(grid, vals, method="linear", bounds_error=False, fill_value=None)
+        out[name] = (f, grid)
+    return out
+
+
+def size_factor(name: str, *coords) -> np.ndarray:
+    """Interpolated size factor C of table ``name`` at ``coords`` (first coordinate given linear, taken log)."""
+    tab = load_table()
+    require(name in tab, f"throat size-factor table has no {name!r} part: run benchmarks/throat_factors.py")
+    f, grid = tab[name]
+    cols = []
+    for k, (c, g) in enumerate(zip(coords, grid)):
+        c = np.asarray(c, float)
+        c = np.log(np.maximum(c, 1e-300)) if k == 0 else c
+        cols.append(np.clip(c, g[0], g[-1]))
+    return np.exp(f(np.column_stack(cols)))
+
+
+# ----------------------------------------------------------------------------- conductance
+def _facet_lengths(dom):
+    """Normal distances (F,), (F,) from each facet to the centroids of its two domains, and the facet points."""
+    P = dom.points[dom.facet_verts]
+    pa, pb = dom.pair[dom.facet_path, 0], dom.pair[dom.facet_path, 1]
+    if dom.dim == 2:
+        u = P[:, 1] - P[:, 0]
+        n = np.column_stack([-u[:, 1], u[:, 0]])
+    else:
+        n = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+    n = n / np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+    la = np.abs(np.einsum("ij,ij->i", dom.centroid[pa] - P[:, 0], n))
+    lb = np.abs(np.einsum("ij,ij->i", dom.centroid[pb] - P[:, 0], n))
+    return la, lb, P
+
+
+def _side_wall_mask(dom, axis, side_bc):
+    """(N,) bool: the vertex is a wall point on a no-slip side wall of flow ``axis``."""
+    if side_bc == "free-slip":
+        return np.zeros(len(dom.points), bool)
+    side_bits = 0
+    for a in range(dom.dim):
+        if a != axis:
+            side_bits |= (1 << (2 * a)) | (1 << (2 * a + 1))
+    wall = np.arange(len(dom.points)) >= dom.n_grains
+    return wall & ((dom.point_bits & side_bits) != 0)
+
+
+def facet_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free-slip") -> np.ndarray:
+    """Calibrated conductance (F,) [m^3/(s Pa)] of every facet of ``dom`` (:class:`porescale.domains.Domains`)."""
+    require(side_bc in SIDE_BCS, f"side_bc {side_bc!r} is unknown: use 'free-slip' or 'no-slip'")
+    require(dom.facet_verts is not None, "domains carry no facet data: build them with porescale.domains.build_domains")
+    la, lb, P = _facet_lengths(dom)
+    rv = dom.point_radius[dom.facet_verts]
+    noslip = _side_wall_mask(dom, axis, side_bc)[dom.facet_verts]
+    g = np.zeros(len(la))
+    open_ = dom.facet_open > 0
+    if dom.dim == 2:
+        t = dom.thickness
+        w = np.cbrt(dom.facet_gap3)
+        r1, r2 = rv.min(axis=1), rv.max(axis=1)
+        pair = open_ & (r1 > 0)
+        wall = open_ & (r1 == 0) & (r2 > 0)
+        wns = wall & noslip.any(axis=1)
+        wsl = wall & ~wns
+        both_wall = open_ & (r2 == 0)
+        R = np.zeros(len(la))
+        for m, rr1, rr2, ww, tab in ((pair, r1, r2, w, "pair"), (wsl, r2, r2, 2 * w, "pair"),
+                                     (wns, r2, np.inf, w, "wall")):
+            if not m.any():
+                continue
+            a1, a2, aw = rr1[m], (rr2[m] if np.ndim(rr2) else np.full(m.sum(), rr2)), ww[m]
+            res = 0.0
+            for ell in (la[m], lb[m]):
+                ell = np.maximum(ell, L_MIN * a1)
+                base = base_resistance_2d(aw, a1, a2, ell)
+                if tab == "pair":
+                    c = size_factor("pair_2d", aw / a1, a2 / a1, ell / a1)
+                else:
+                    c = size_factor("wall_2d", aw / a1, ell / a1)
+                res = res + base / c
+            R[m] = res
+        g[pair | wns] = t / (mu * R[pair | wns])
+        g[wsl] = 0.5 * t / (mu * R[wsl])          # half of the mirrored throat of gap 2w
+        # facets joining two wall points (no grain on either end): a slit over the conduit length
+        if both_wall.any():
+            L = la[both_wall] + lb[both_wall]
+            g[both_wall] = dom.facet_gap3[both_wall] * t / (12.0 * mu * np.maximum(L, 1e-300))
+        return g
+    side, ang = _triangle_shape(P)
+    wall_edge = np.stack([noslip[:, k] & noslip[:, (k + 1) % 3] for k in range(3)], axis=1)
+    a0, _ = triangle_section(side, ang, rv, wall_edge)
+    scale = np.clip(dom.facet_open / np.maximum(a0, 1e-300), 0.0, 1.0)
+    m = open_ & (a0 > 0)
+    rbar = np.where(rv > 0, rv, np.nan)
+    rbar = np.where(np.isfinite(rbar).any(axis=1), np.nanmean(np.where(rv > 0, rv, np.nan), axis=1), 0.0) \
+        if rv.size else np.zeros(0)
+    has_grain = rbar > 0
+    mg = m & has_grain
+    R = np.zeros(len(la))
+    xeq = np.sqrt(dom.facet_open / np.pi) / np.where(has_grain, rbar, 1.0)
+    for ell in (la, lb):
+        e = np.maximum(ell[mg], L_MIN * rbar[mg])
+        base = base_resistance_3d(side[mg], ang[mg], rv[mg], e, scale[mg], wall_edge[mg])
+        R[mg] += base / size_factor("lattice_3d", xeq[mg], e / rbar[mg])
+    g[mg] = 1.0 / (mu * R[mg])
+    # facets of wall points only (no grain): a tube of the facet's open area over the conduit length
+    mw = m & ~has_grain
+    if mw.any():
+        aw = dom.facet_open[mw]
+        g[mw] = aw * aw / (8.0 * np.pi * mu * np.maximum(la[mw] + lb[mw], 1e-300))
+    return g
+
+
+def calibrated_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free-slip") -> np.ndarray:
+    """Path conductance (P,) [m^3/(s Pa)]: the facets of each path in parallel (:func:`facet_conductance`)."""
+    g = facet_conductance(dom, axis, mu, side_bc)
+    return np.bincount(dom.facet_path, g, dom.n_paths)
+
+
+# ----------------------------------------------------------------------------- canonical throats (FEM)
+def canonical_pair_2d(w: float, rho: float, ell: float, r1: float = 1.0):
+    """Snapshot of the 2-D canonical throat: disks r1, rho r1 at gap w r1 on the walls of a channel |x| <= ell r1."""
+    from porescale.snapshot import Snapshot
+
+    r2 = rho * r1
+    d = r1 + r2 + w * r1
+    return Snapshot(centers=np.array([[0.0, 0.0], [0.0, d]]), radii=np.array([r1, r2]),
+                    lo=np.array([-ell * r1, 0.0]), hi=np.array([ell * r1, d]), loading_axis=0, hydraulic_factor=1.0)
+
+
+def canonical_wall_2d(w: float, ell: float, r: float = 1.0):
+    """Snapshot of a disk r centred in a channel |x| <= ell r, |y| <= r + w r (two disk - wall throats)."""
+    from porescale.snapshot import Snapshot
+
+    h = r + w * r
+    return Snapshot(centers=np.array([[0.0, 0.0]]), radii=np.array([r]), lo=np.array([-ell * r, -h]),
+                    hi=np.array([ell * r, h]), loading_axis=0, hydraulic_factor=1.0)
+
+
+def throat_radius_3d(d: float, r: float = 1.0) -> float:
+    """Equivalent throat radius ``sqrt(A_v / pi)`` of equal spheres r at centre distance d (equilateral)."""
+    a, _ = triangle_section(np.full((1, 3), d), np.full((1, 3), np.pi / 3), np.full((1, 3), r))
+    return float(np.sqrt(a[0] / np.pi))
+
+
+def canonical_lattice_3d(d: float, ell: float, r: float = 1.0):
+    """Snapshot of the 3-D canonical throat: the mirror cell [0, d/2] x [0, d sqrt(3)/2] x [-ell, ell] (units
+    of r) of a triangular layer of spheres r at centre distance d r; it holds one triangular throat in z = 0."""
+    from porescale.snapshot import Snapshot
+
+    d = d * r
+    ij = np.array([(i, j) for i in range(-2, 4) for j in range(-2, 4)], float)
+    c = np.column_stack([ij[:, 0] * d + ij[:, 1] * d / 2, ij[:, 1] * d * np.sqrt(3) / 2, np.zeros(len(ij))])
+    lo = np.array([0.0, 0.0, -ell * r])
+    hi = np.array([d / 2, d * np.sqrt(3) / 2, ell * r])
+    gap = np.linalg.norm(np.maximum(0, np.maximum(lo[:2] - c[:, :2], c[:, :2] - hi[:2])), axis=1)
+    keep = gap < r * (1 - 1e-6)
+    return Snapshot(centers=c[keep], radii=np.full(int(keep.sum()), r), lo=lo, hi=hi, loading_axis=2,
+                    hydraulic_factor=1.0)
+
+
+def fem_conductance(snap, resolution: float, side_bc: str = "free-slip") -> tuple[float, int]:
+    """Conductance per throat of a canonical cell by the FEM Stokes solve (mu = 1): (g, unknowns).
+
+    2-D per unit thickness; the one-disk wall cell holds two throats (halved; ``side_bc="no-slip"``
+    for the no-slip wall throat). ``g = k A / L`` with the cell's cross-section ``A`` and length
+    ``L`` (mu = dp = 1); no near-contact snapping (``g_min = 0``): the gaps are meshed as they are.
+    """
+    from porescale.stokes import stokes_permeability
+
+    ax = snap.loading_axis
+    res = stokes_permeability(snap, ax, resolution=resolution, mu=1.0, g_min=0.0, keep_fields=False,
+                              side_bc=side_bc)
+    ext = snap.hi - snap.lo
+    A = float(np.prod(np.delete(ext, ax)))
+    g = res.k * A / float(ext[ax])
+    if snap.dim == 2 and snap.n == 1:
+        g *= 0.5
+    return g, res.n_unknowns
+
+
+def base_conductance_canonical(kind: str, w_or_d: float, rho: float, ell: float) -> float:
+    """``1 / (2 R_base(ell))`` of a canonical cell (r = 1, mu = 1): the denominator of the size factor.
+
+    ``w_or_d``: the gap w / r1 (2-D) or the centre distance d / r (3-D lattice)."""
+    if kind == "pair_2d":
+        R = base_resistance_2d(w_or_d, 1.0, rho, ell)[0]
+    elif kind == "wall_2d":
+        R = base_resistance_2d(w_or_d, 1.0, np.inf, ell)[0]
+    else:
+        R = base_resistance_3d(np.full((1, 3), w_or_d), np.full((1, 3), np.pi / 3), np.ones((1, 3)),
+                               np.array([ell]))[0]
+    return 1.0 / (2.0 * R)
