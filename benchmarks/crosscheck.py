@@ -67,6 +67,7 @@ def main(argv=None):
     ap.add_argument("--n3", type=int, default=100, help="spheres per 3-D pack")
     ap.add_argument("--stress3", type=float, default=6e7, help="oedometric stress of the 3-D stage 1 [Pa]")
     ap.add_argument("--resolution3", type=float, default=2.0, help="3-D Stokes elements per median radius")
+    ap.add_argument("--save-snapshots", default="", help="write the 3-D stage snapshots (.npz) to this folder")
     ap.add_argument("--side-bc", default="free-slip", choices=("free-slip", "no-slip"),
                     help="side walls of Stokes and the calibrated network")
     a = ap.parse_args(argv)
@@ -132,6 +133,9 @@ def main(argv=None):
     for seed in range(1, a.dim3 + 1):
         pack = dem_pack(a.n3, 0.40, seed=seed, dim=3)
         for s3 in oedometric_sequence(pack, (a.stress3,)):
+            if a.save_snapshots:
+                from porescale.snapshot import write_snapshot
+                write_snapshot(Path(a.save_snapshots) / f"pack3d_{a.n3}_{seed}_{s3.stage}.npz", s3)
             r = compare(s3, resolution=a.resolution3, side_bc=a.side_bc)
             r.update(seed=seed)
             rows3.append(r)

@@ -11,6 +11,8 @@ the same cell, porescale.throats) with every FEM setting to porescale/data/throa
 
     .venv/bin/python benchmarks/throat_factors.py            # all (~15-30 min on 2 cores)
     .venv/bin/python benchmarks/throat_factors.py --only 2d  # the 2-D tables (~5 min)
+    .venv/bin/python benchmarks/throat_factors.py --rebase   # C from the stored g_fem and the current
+                                                             # base integrals (no FEM; after editing them)
 
 Last line: JSON summary (points, C ranges, extrapolation corrections, wall time).
 """
@@ -77,6 +79,7 @@ def build(kind, verbose=True):
     shape = [len(spec[first])] + ([len(rhos)] if "rho" in spec else []) + [len(spec["ell"])]
     C = np.zeros(shape)
     corr = np.zeros(shape)
+    G = np.zeros(shape)
     t0 = time.perf_counter()
     for i, a in enumerate(spec[first]):
         for j, rho in enumerate(rhos):
@@ -84,6 +87,7 @@ def build(kind, verbose=True):
                 g, g1, g2, nu, base, res = solve_point(kind, a, rho, ell)
                 idx = (i, j, k) if "rho" in spec else (i, k)
                 C[idx] = g / base
+                G[idx] = g
                 corr[idx] = abs(g - g2) / g
                 if verbose:
                     print(f"{kind} {first}={a:g} rho={rho:g} ell={ell:g}: g_fem={g:.5e} (res {res[0]:g}: {g1:.5e}, "
@@ -92,6 +96,7 @@ def build(kind, verbose=True):
     if kind == "lattice_3d":
         out["x"] = [throat_radius_3d(d) for d in spec["d"]]
     out["C"] = C.tolist()
+    out["g_fem"] = G.tolist()
     out["richardson_correction"] = corr.tolist()
     out["fem"] = {"solver": "porescale.stokes.stokes_permeability", "elements": "Taylor-Hood P2-P1",
                   "resolutions": [list(resolutions(kind, a)) for a in spec[first]],
@@ -102,16 +107,32 @@ def build(kind, verbose=True):
     return out
 
 
+def rebase(kind, tab):
+    """Recompute C = g_fem / g_base of a stored table with the current base integrals (no FEM)."""
+    first = "d" if kind == "lattice_3d" else "w"
+    G = np.asarray(tab["g_fem"], float)
+    C = np.zeros_like(G)
+    rhos = tab.get("rho", [1.0])
+    for i, a in enumerate(tab[first]):
+        for j, rho in enumerate(rhos):
+            for k, ell in enumerate(tab["ell"]):
+                idx = (i, j, k) if "rho" in tab else (i, k)
+                C[idx] = G[idx] / base_conductance_canonical(kind, a, rho, ell)
+    tab["C"] = C.tolist()
+    return tab
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=("2d", "3d"), default=None)
     ap.add_argument("--out", default=str(TABLE_PATH))
+    ap.add_argument("--rebase", action="store_true", help="recompute C from the stored g_fem (no FEM)")
     a = ap.parse_args(argv)
     path = Path(a.out)
     table = json.loads(path.read_text()) if path.exists() else {}
     kinds = [k for k in GRID if a.only is None or k.endswith(a.only)]
     for kind in kinds:
-        table[kind] = build(kind)
+        table[kind] = rebase(kind, table[kind]) if a.rebase else build(kind)
         table["about"] = ("Hydraulic size factors C = g_FEM / g_base of canonical throats (porescale.throats); "
                           "made by benchmarks/throat_factors.py; see each table's 'fem' for the settings")
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -52,6 +52,7 @@ from chemcompact.errors import require
 TABLE_PATH = Path(__file__).with_name("data") / "throat_factors.json"
 SIDE_BCS = ("free-slip", "no-slip")
 L_MIN = 0.05          # smallest conduit half-length, fraction of the grain radius (flat simplices)
+P_FLOOR = 0.25        # 3-D section perimeter floor, fraction of the perimeter of a disk of the same area
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(48)
 
@@ -105,14 +106,15 @@ def _lens(d, a, b):
     return np.where(none, 0.0, np.where(full, np.pi * np.minimum(a, b) ** 2, lens))
 
 
-def triangle_section(side, angle, rho, wall_edge=None):
+def triangle_section(side, angle, rho, wall_edge=None, clip=True):
     """Open area and wetted perimeter of a triangle minus disks centred on its vertices.
 
     ``side`` (..., 3): length of the edge opposite... no: edge ``k`` joins vertices ``k`` and
     ``k+1``; ``angle`` (..., 3) interior angles at the vertices; ``rho`` (..., 3) disk radii.
     Sectors ``theta_k rho_k^2 / 2`` minus half of each pairwise lens (the lens straddles the
     edge); perimeter = arcs inside the triangle outside the neighbour disks, plus the open
-    part of every edge flagged in ``wall_edge`` (a no-slip wall).
+    part of every edge flagged in ``wall_edge`` (a no-slip wall). ``clip=False`` returns the
+    area unclipped (negative where the estimate over-counts overlaps).
     """
     tri_area = 0.5 * side[..., 0] * side[..., 2] * np.sin(angle[..., 0])
     cov = 0.5 * np.sum(angle * rho * rho, axis=-1)
@@ -132,7 +134,7 @@ def triangle_section(side, angle, rho, wall_edge=None):
         if wall_edge is not None:
             per = per + np.where(wall_edge[..., k], np.maximum(d - a - b, 0.0), 0.0)
     per = per + np.sum(rho * np.maximum(angle - cut, 0.0), axis=-1)
-    return np.maximum(tri_area - cov, 0.0), per
+    return (np.maximum(tri_area - cov, 0.0) if clip else tri_area - cov), per
 
 
 def _triangle_shape(P):
@@ -147,23 +149,28 @@ def _triangle_shape(P):
     return side, ang
 
 
-def base_resistance_3d(side, angle, r, ell, area_scale=None, wall_edge=None):
+def base_resistance_3d(side, angle, r, ell, open_area=None, wall_edge=None):
     """Hydraulic-radius half-conduit resistance ``int_0^l 2 P^2 / A^3 ds`` (mu = 1), (F,).
 
-    ``r`` (F, 3) vertex sphere radii (0: wall point); ``area_scale`` (F,) multiplies every
-    section's open area (the exact A_v at the facet over this vertex-disk estimate: grains
-    other than the three vertices that cross the facet); ``wall_edge`` (F, 3) no-slip wall edges.
+    ``r`` (F, 3) vertex sphere radii (0: wall point); ``wall_edge`` (F, 3) no-slip wall edges.
+    ``open_area`` (F,): the exact A_v of the facet (every grain crossing it, overlaps once); the
+    sections are then ``A(s) = A_v + a(s) - a(0)`` with ``a`` the vertex-disk estimate, so the
+    facet itself has its exact area and the conduit opens as the vertex circles shrink. Areas are
+    floored at 1e-12 (give lengths in units of the grain radius); the perimeter at ``P_FLOOR``
+    times that of a disk of the section's area (only sections whose vertex arcs vanish -- heavy
+    overlaps, or the spheres' ends -- reach it; it keeps the integrand finite).
     """
-    a0, p0 = triangle_section(side, angle, r, wall_edge)
-    xeq = np.sqrt(np.maximum(a0, 1e-300) / np.pi)
+    a0, _ = triangle_section(side, angle, r, wall_edge, clip=False)
+    A0 = np.maximum(a0, 0.0) if open_area is None else open_area
+    xeq = np.sqrt(np.maximum(A0, 1e-12) / np.pi)
     rbar = np.maximum(r.max(axis=1), 1e-300)
     s, ws = _stretched_nodes(np.sqrt(2.0 * rbar * xeq), ell)
     rho = np.sqrt(np.maximum(r[:, None, :] ** 2 - s[:, :, None] ** 2, 0.0))
     A, P = triangle_section(side[:, None, :], angle[:, None, :], rho,
-                            None if wall_edge is None else wall_edge[:, None, :])
-    if area_scale is not None:
-        A = A * area_scale[:, None]
-    return np.sum(ws * 2.0 * P * P / np.maximum(A, 1e-300) ** 3, axis=1)
+                            None if wall_edge is None else wall_edge[:, None, :], clip=False)
+    A = np.maximum(A0[:, None] + (A - a0[:, None]), 1e-12)
+    P = np.maximum(P, P_FLOOR * 2.0 * np.sqrt(np.pi * A))   # sections whose vertex arcs vanish
+    return np.sum(ws * 2.0 * P * P / A ** 3, axis=1)
 
 
 # ----------------------------------------------------------------------------- table
@@ -255,12 +262,13 @@ def facet_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free
             a1, a2, aw = rr1[m], (rr2[m] if np.ndim(rr2) else np.full(m.sum(), rr2)), ww[m]
             res = 0.0
             for ell in (la[m], lb[m]):
-                ell = np.maximum(ell, L_MIN * a1)
-                base = base_resistance_2d(aw, a1, a2, ell)
+                # dimensionless (lengths / r1) so that tiny gaps cannot under- or overflow
+                e = np.maximum(ell / a1, L_MIN)
+                base = base_resistance_2d(aw / a1, 1.0, a2 / a1, e) / a1 ** 2
                 if tab == "pair":
-                    c = size_factor("pair_2d", aw / a1, a2 / a1, ell / a1)
+                    c = size_factor("pair_2d", aw / a1, a2 / a1, e)
                 else:
-                    c = size_factor("wall_2d", aw / a1, ell / a1)
+                    c = size_factor("wall_2d", aw / a1, e)
                 res = res + base / c
             R[m] = res
         g[pair | wns] = t / (mu * R[pair | wns])
@@ -272,20 +280,20 @@ def facet_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free
         return g
     side, ang = _triangle_shape(P)
     wall_edge = np.stack([noslip[:, k] & noslip[:, (k + 1) % 3] for k in range(3)], axis=1)
-    a0, _ = triangle_section(side, ang, rv, wall_edge)
-    scale = np.clip(dom.facet_open / np.maximum(a0, 1e-300), 0.0, 1.0)
-    m = open_ & (a0 > 0)
-    rbar = np.where(rv > 0, rv, np.nan)
-    rbar = np.where(np.isfinite(rbar).any(axis=1), np.nanmean(np.where(rv > 0, rv, np.nan), axis=1), 0.0) \
-        if rv.size else np.zeros(0)
+    m = open_
+    ng = (rv > 0).sum(axis=1)
+    rbar = np.where(ng > 0, rv.sum(axis=1) / np.maximum(ng, 1), 0.0)
     has_grain = rbar > 0
     mg = m & has_grain
     R = np.zeros(len(la))
-    xeq = np.sqrt(dom.facet_open / np.pi) / np.where(has_grain, rbar, 1.0)
+    rb = rbar[mg]
+    xeq = np.sqrt(dom.facet_open[mg] / np.pi) / rb
     for ell in (la, lb):
-        e = np.maximum(ell[mg], L_MIN * rbar[mg])
-        base = base_resistance_3d(side[mg], ang[mg], rv[mg], e, scale[mg], wall_edge[mg])
-        R[mg] += base / size_factor("lattice_3d", xeq[mg], e / rbar[mg])
+        # dimensionless (lengths / rbar): R = R_hat / rbar^3; a section area is floored at 1e-12 rbar^2
+        e = np.maximum(ell[mg] / rb, L_MIN)
+        base = base_resistance_3d(side[mg] / rb[:, None], ang[mg], rv[mg] / rb[:, None], e,
+                                  dom.facet_open[mg] / rb ** 2, wall_edge[mg]) / rb ** 3
+        R[mg] += base / size_factor("lattice_3d", xeq, e)
     g[mg] = 1.0 / (mu * R[mg])
     # facets of wall points only (no grain): a tube of the facet's open area over the conduit length
     mw = m & ~has_grain

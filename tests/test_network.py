@@ -60,7 +60,7 @@ def test_square_lattice_matches_series_parallel_resistors(triangulation):
         assert rx.Q == pytest.approx(q_exact, rel=1e-10)
         assert rx.k == pytest.approx(k_exact, rel=1e-10)
         assert ry.k == pytest.approx(rx.k, rel=1e-12)
-    assert network_permeability(axis=0, domains=dom).k == pytest.approx(k_loc, rel=1e-10)
+    assert network_permeability(axis=0, model="eq28", domains=dom).k == pytest.approx(k_loc, rel=1e-10)
 
 
 def test_offset_lattice_is_isotropic_and_tiles_the_box():
@@ -251,6 +251,6 @@ def test_2d_permeability_does_not_depend_on_disk_thickness_but_on_hydraulic_radi
                         hydraulic_factor=f)
         res = network_permeabilities(snap)
         ks[t, f] = {m: res[m][0].k for m in res}
-    for m in ("eq28", "hydraulic_radius"):
+    for m in ("calibrated", "eq28", "hydraulic_radius"):
         assert ks[1e-3, 0.9][m] == pytest.approx(ks[1.0, 0.9][m], rel=1e-9)
         assert ks[1.0, 0.8][m] > ks[1.0, 0.9][m]  # thinner grains for flow: more permeable
