@@ -7,7 +7,7 @@ uniaxial strain (lateral walls fixed, top wall servoed):
 * ``chemical``: uniform pack, pressure-solution compaction at 20 MPa, 300 C, open system,
   stages at 0, 1e7 s and 1e8 s (dem.compaction.compact, Eq. 3-25).
 
-Every stage gets k from the network (Eq. 28, hydraulic radius), Eq. 31, and Stokes
+Every stage gets k from the network (Stokes-calibrated, Eq. 28, hydraulic radius), Eq. 31, and Stokes
 (Taylor-Hood, resolution 1.5 elements per median radius, shown adequate below). The packs
 use seeds (7, 8) that are NOT in the data set that fixed the bands (benchmarks/crosscheck.py,
 seeds 101/102, mechanical loading only): the chemical stages also test that the band carries
@@ -97,7 +97,8 @@ def test_dem_sequence_compacts(sequence, request):
 @pytest.mark.trajectory
 def test_network_and_stokes_decrease_with_compaction(sequence, request):
     _, rows = sequence
-    for key in ("k_stokes_x", "k_stokes_y", "k_eq28_x", "k_eq28_y", "k_hr_x", "k_hr_y", "k_avg_eq31"):
+    for key in ("k_stokes_x", "k_stokes_y", "k_cal_x", "k_cal_y", "k_eq28_x", "k_eq28_y", "k_hr_x", "k_hr_y",
+                "k_avg_eq31"):
         k = [r[key] for r in rows]
         assert all(v > 0 for v in k), key
         assert k[0] > k[1] > k[2], f"{key} does not decrease: {k}"
@@ -120,7 +121,7 @@ def test_ordering_of_directions(sequence, request):
     first, last = rows[0], rows[-1]
     c_stokes = _measure(request, "stokes_y/x_last", last["k_stokes_y"] / last["k_stokes_x"])
     assert c_stokes > 1.5
-    for m in ("hr", "lub"):
+    for m in ("cal", "hr", "lub"):
         assert _measure(request, f"{m}_y/x_last", last[f"k_{m}_y"] / last[f"k_{m}_x"]) > 1.2, m
     # anisotropy grows with uniaxial strain
     assert first["k_stokes_y"] / first["k_stokes_x"] < c_stokes
@@ -145,6 +146,31 @@ def test_ratio_in_established_band(sequence, request):
             assert abs(math.log(row[f"ratio_lub_{ax}"])) < abs(math.log(row[f"ratio_hr_{ax}"]))
 
 
+# issue 13.2 goal for the Stokes-calibrated network (porescale.throats): every ratio within 0.8 .. 1.25 and
+# the anisotropy k_y / k_x within 15 % of Stokes. Measured on the 18-pack benchmark set (144 ratios):
+# 0.929 .. 0.996 (median 0.968), anisotropy network / Stokes 0.975 .. 1.035 (docs/crosscheck.md).
+CAL_BAND = (0.8, 1.25)
+CAL_ANISO = 0.15
+
+
+@pytest.mark.trajectory
+def test_calibrated_network_matches_stokes(sequence, request):
+    """The calibrated network gives Stokes' k on every stage and axis, and its anisotropy.
+
+    Unlike the bands above this is the goal itself, not a measured envelope: the network's
+    throats are sized by FEM solves of canonical throats, never fitted to these packs. Measured
+    here (p0-p3): ratios 0.915 .. 0.972 (oedometric) and 0.95 .. 0.98 (chemical); anisotropy
+    network / Stokes 0.96 .. 1.00.
+    """
+    _, rows = sequence
+    for row in rows:
+        for ax in "xy":
+            v = _measure(request, f"ratio_cal_{ax}_stage{row['stage']}", row[f"ratio_cal_{ax}"])
+            assert CAL_BAND[0] <= v <= CAL_BAND[1], f"stage {row['stage']} {ax}: k_cal / k_Stokes = {v:.3f}"
+        a = (row["k_cal_y"] / row["k_cal_x"]) / (row["k_stokes_y"] / row["k_stokes_x"])
+        assert abs(_measure(request, f"aniso_cal_stage{row['stage']}", a) - 1) <= CAL_ANISO
+
+
 @pytest.mark.trajectory
 def test_stokes_resolution_is_adequate(oedometric, perturbation):
     """The most compacted stage along x (narrowest throats): resolution 1.5 vs 3 within 2 %."""
@@ -162,9 +188,10 @@ def test_non_percolating_gives_zero_for_both(oedometric):
     net = network_permeabilities(closed)
     row = compare(closed, resolution=RES)
     for a, ax in enumerate("xy"):
-        for model in ("eq28", "hydraulic_radius"):
+        for model in ("calibrated", "eq28", "hydraulic_radius"):
             assert net[model][a].k == 0.0 and not net[model][a].percolates and net[model][a].message
         st = stokes_permeability(closed, a, resolution=RES, keep_fields=False)
         assert st.k == 0.0 and not st.percolates and st.message
         assert row[f"k_stokes_{ax}"] == 0.0 and row[f"k_eq28_{ax}"] == 0.0 and row[f"k_hr_{ax}"] == 0.0
-        assert math.isnan(row[f"ratio_eq28_{ax}"])
+        assert row[f"k_cal_{ax}"] == 0.0
+        assert math.isnan(row[f"ratio_eq28_{ax}"]) and math.isnan(row[f"ratio_cal_{ax}"])
