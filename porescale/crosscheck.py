@@ -252,7 +252,7 @@ def lubrication_domains(snap: Snapshot, dom=None):
                      w3 * t / (12.0 * L))   # [m^3 / (s Pa)] * mu
     g_lub = np.where(w_open > 0, g_lub, 0.0)
     coeff = np.bincount(path, g_lub * L, dom.n_paths)
-    return replace(dom, hyd_coeff=coeff)
+    return replace(dom, hyd_coeff=coeff, cache={})
 
 
 def lubrication_permeability(snap: Snapshot, axis: int, mu: float = 1e-3, dom=None) -> float:

@@ -123,6 +123,7 @@ class Domains:
     facet_gap3: np.ndarray = field(default=None, repr=False)
     point_radius: np.ndarray = field(default=None, repr=False)
     point_bits: np.ndarray = field(default=None, repr=False)
+    cache: dict = field(default_factory=dict, repr=False)   # derived per-path arrays (porescale.throats)
 
     @property
     def n_domains(self) -> int:

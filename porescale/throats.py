@@ -54,7 +54,9 @@ SIDE_BCS = ("free-slip", "no-slip")
 L_MIN = 0.05          # smallest conduit half-length, fraction of the grain radius (flat simplices)
 P_FLOOR = 0.25        # 3-D section perimeter floor, fraction of the perimeter of a disk of the same area
 
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(48)
+#: Gauss-Legendre nodes of the conduit integrals: 24 are within 0.15 % of 200 on the canonical cells
+#: (the size factors are rebased on the same quadrature, so the table stays consistent)
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
 
 
 # ----------------------------------------------------------------------------- base integrals
@@ -304,9 +306,16 @@ def facet_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free
 
 
 def calibrated_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free-slip") -> np.ndarray:
-    """Path conductance (P,) [m^3/(s Pa)]: the facets of each path in parallel (:func:`facet_conductance`)."""
-    g = facet_conductance(dom, axis, mu, side_bc)
-    return np.bincount(dom.facet_path, g, dom.n_paths)
+    """Path conductance (P,) [m^3/(s Pa)]: the facets of each path in parallel (:func:`facet_conductance`).
+
+    Kept in ``dom.cache`` per (mu, side_bc[, axis]): with free-slip walls it does not depend on the
+    axis, so the experiments along every axis share one evaluation.
+    """
+    key = ("calibrated", float(mu), side_bc) + ((int(axis),) if side_bc != "free-slip" else ())
+    if key not in dom.cache:
+        g = facet_conductance(dom, axis, mu, side_bc)
+        dom.cache[key] = np.bincount(dom.facet_path, g, dom.n_paths)
+    return dom.cache[key]
 
 
 # ----------------------------------------------------------------------------- canonical throats (FEM)
