@@ -29,8 +29,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from porescale.throats import (TABLE_PATH, base_conductance_canonical, canonical_lattice_3d,  # noqa: E402
-                               canonical_pair_2d, canonical_wall_2d, fem_conductance, throat_radius_3d)
+from porescale.throats import (
+    TABLE_PATH,
+    base_conductance_canonical,
+    canonical_lattice_3d,
+    canonical_pair_2d,
+    canonical_wall_2d,
+    fem_conductance,
+    throat_radius_3d,
+)
 
 GRID = {
     "pair_2d": {"w": [0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.7, 1.2], "rho": [1.0, 2.0, 3.0],
@@ -66,7 +73,7 @@ def solve_point(kind, a, rho, ell):
     else:
         snap, bc = canonical_lattice_3d(a, ell), "free-slip"
     res = resolutions(kind, a)
-    (g1, n1), (g2, n2) = (fem_conductance(snap, r, bc) for r in res)
+    (g1, _), (g2, n2) = (fem_conductance(snap, r, bc) for r in res)
     g = richardson(g1, g2, *res)
     base = base_conductance_canonical(kind, a, rho, ell)
     return g, g1, g2, n2, base, res

@@ -111,8 +111,8 @@ def _lens(d, a, b):
 def triangle_section(side, angle, rho, wall_edge=None, clip=True):
     """Open area and wetted perimeter of a triangle minus disks centred on its vertices.
 
-    ``side`` (..., 3): length of the edge opposite... no: edge ``k`` joins vertices ``k`` and
-    ``k+1``; ``angle`` (..., 3) interior angles at the vertices; ``rho`` (..., 3) disk radii.
+    ``side`` (..., 3): edge lengths, edge ``k`` joining vertices ``k`` and ``k+1``; ``angle``
+    (..., 3): interior angles at the vertices; ``rho`` (..., 3): disk radii.
     Sectors ``theta_k rho_k^2 / 2`` minus half of each pairwise lens (the lens straddles the
     edge); perimeter = arcs inside the triangle outside the neighbour disks, plus the open
     part of every edge flagged in ``wall_edge`` (a no-slip wall). ``clip=False`` returns the

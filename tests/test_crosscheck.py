@@ -121,7 +121,7 @@ def test_ordering_of_directions(sequence, request):
     first, last = rows[0], rows[-1]
     c_stokes = _measure(request, "stokes_y/x_last", last["k_stokes_y"] / last["k_stokes_x"])
     assert c_stokes > 1.5
-    for m in ("cal", "hr", "lub"):
+    for m in ("cal", "hr", "lub"):     # cal: 2.44 / 2.02 measured (p0)
         assert _measure(request, f"{m}_y/x_last", last[f"k_{m}_y"] / last[f"k_{m}_x"]) > 1.2, m
     # anisotropy grows with uniaxial strain
     assert first["k_stokes_y"] / first["k_stokes_x"] < c_stokes
@@ -159,8 +159,10 @@ def test_calibrated_network_matches_stokes(sequence, request):
 
     Unlike the bands above this is the goal itself, not a measured envelope: the network's
     throats are sized by FEM solves of canonical throats, never fitted to these packs. Measured
-    here (p0-p3): ratios 0.915 .. 0.972 (oedometric) and 0.95 .. 0.98 (chemical); anisotropy
-    network / Stokes 0.96 .. 1.00.
+    on the unperturbed sequences (p0): ratios 0.916 .. 0.972 (oedometric) and 0.965 .. 0.973
+    (chemical); anisotropy network / Stokes 0.961 .. 0.999 and 1.003 .. 1.004. The perturbed
+    spread was not rerun for these; the other ratios of these fixtures move by <= 0.003 (above),
+    two orders below the distance to the band edges.
     """
     _, rows = sequence
     for row in rows:
