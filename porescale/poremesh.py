@@ -46,7 +46,9 @@ from chemcompact.errors import InputError, require
 G_MIN = 0.02          # near-tangent band, fraction of the smaller radius
 SURFACE_REFINE = {2: True, 3: True}    # h0/2 on grain surfaces (False: curvature rule, more nodes)
 SLIVER = 0.05         # fragments smaller than (SLIVER * r_min)^dim are dropped
-CURVED = {2: True, 3: False}           # quadratic (curved-wall) solver mesh, see PoreMesh.to_skfem
+CURVED = {2: True, 3: False}
+ALGORITHM_3D = 1
+ALGORITHM_2D = {2: 5, 3: 6}           # quadratic (curved-wall) solver mesh, see PoreMesh.to_skfem
 
 
 @dataclass
@@ -745,13 +747,15 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         else:
             _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution,
                             surface_refine, stats)
-        gmsh.option.setNumber("Mesh.Algorithm", 5 if dim == 2 else 6)
-        gmsh.option.setNumber("Mesh.Algorithm3D", 1)
+        gmsh.option.setNumber("Mesh.Algorithm", ALGORITHM_2D[dim])
+        gmsh.option.setNumber("Mesh.Algorithm3D", ALGORITHM_3D)
         gmsh.option.setNumber("Mesh.Optimize", 1)
         gmsh.option.setNumber("Mesh.SaveAll", 0)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
+        gmsh.model.mesh.generate(dim - 1)
+        stats.update(t_mesh_surface=time.perf_counter() - t1, cpu_mesh_surface=time.process_time() - c1)
         gmsh.model.mesh.generate(dim)
-        stats["t_mesh"] = time.perf_counter() - t1
+        stats.update(t_mesh=time.perf_counter() - t1, cpu_mesh=time.process_time() - c1)
 
         # ---- extract (only the kept pore entities)
         ntags, coords, _ = gmsh.model.mesh.getNodes()

@@ -248,90 +248,186 @@ def direct_solve(K, b, rtol=1e-8):
     return x, "spsolve (SuperLU, COLAMD)"
 
 
-def _solve_saddle(A, B, Mp, f, g, D, dim, comp=None, verbose=False):
-    """Solve [[A, -B^T], [-B, 0]] [u; p] = [f; g] with u[D] = 0. Returns (u, p, solver)."""
+def _solve_saddle(A, B, f, g, D):
+    """2-D: solve [[A, -B^T], [-B, 0]] [u; p] = [f; g] with u[D] = 0 directly. Returns (u, p, solver)."""
     nu = A.shape[0]
-    npp = B.shape[0]
     free = np.setdiff1d(np.arange(nu), D)
-    Af = A[free][:, free]
-    Bf = B[:, free]
-    n = len(free) + npp
-    if dim == 2 or n <= DIRECT_MAX_3D:
-        K = sp.bmat([[Af, -Bf.T], [-Bf, None]], format="csr")
-        x, solver = direct_solve(K, np.concatenate([f[free], g]))
-    else:
-        x, solver = _solve_minres(Af, Bf, Mp, f[free], g, None if comp is None else comp[free], verbose)
+    K = sp.bmat([[A[free][:, free], -B[:, free].T], [-B[:, free], None]], format="csr")
+    x, solver = direct_solve(K, np.concatenate([f[free], g]))
     u = np.zeros(nu)
     u[free] = x[: len(free)]
     return u, x[len(free):], solver
 
 
 FLUX_TOL = 1e-5     # 3-D MINRES: relative mass-balance error |Q_in - Q_out| / Q it is driven below
+RES_TOL = 1e-6      # 3-D MINRES: and relative residual |K x - b| / |b| below this
+ASM_CHUNK = 100_000  # 3-D assembly: elements per chunk (bounds the quadrature/COO transient)
 
 
-def _solve_minres(Af, Bf, Mp, f, g, comp=None, verbose=False, rtol=1e-9, maxiter=2000, flux_tol=None):
-    """MINRES with the block-diagonal preconditioner diag(AMG(A_c) per component, diag(Mp)).
+class _Stop(Exception):
+    """Raised from the MINRES callback when the flux test is met (carries the iterate)."""
 
-    The vector Laplacian does not couple components, so each component block gets its
-    own scalar smoothed-aggregation hierarchy (pyamg); without pyamg, an exact LU of
-    each block (SuperLU, symmetric minimum-degree ordering).
-    The pressure mass matrix (lumped) is spectrally equivalent to the Schur complement
-    B A^-1 B^T for Stokes (mu = 1 in the scaled units).
+    def __init__(self, x):
+        super().__init__()
+        self.x = x
+
+
+def _assemble_blocks(mesh, chunk=ASM_CHUNK):
+    """3-D: scalar P2 Laplacian ``As``, divergence blocks ``B_c`` (P1 x P2, one per
+    component), P1 mass ``Mp`` and the scalar P2 / P1 ``Dofs``.
+
+    The vector Laplacian of Stokes in gradient form is ``diag(As, As, As)``, so only the
+    scalar matrix is built, and each velocity component is a block of its own. Assembled in
+    element chunks of ``chunk`` with only the scalar bases: the vector P2 basis that
+    ``_assemble`` evaluates holds 30 functions x 12 values per quadrature point
+    (1.7 GB at 0.5 M unknowns, kept through the solve); here the transient is bounded by the
+    chunk and what stays is the matrices.
+    """
+    from skfem import Basis, BilinearForm, asm
+    from skfem.assembly import Dofs
+    eu, ep = _elements(3)
+    es = eu.elem
+    ds, dp_ = Dofs(mesh, es), Dofs(mesh, ep)
+
+    @BilinearForm
+    def lap(u, v, w):
+        return u.grad[0] * v.grad[0] + u.grad[1] * v.grad[1] + u.grad[2] * v.grad[2]
+
+    @BilinearForm
+    def mass(p, q, w):
+        return p * q
+
+    forms = []
+    for c in range(3):
+        @BilinearForm
+        def dvc(u, q, w, c=c):
+            return u.grad[c] * q
+        forms.append(dvc)
+    As, Mp, Bs = None, None, [None] * 3
+    for start in range(0, mesh.nelements, chunk):
+        el = np.arange(start, min(start + chunk, mesh.nelements))
+        bs = Basis(mesh, es, intorder=2, elements=el, dofs=ds, disable_doflocs=True)
+        bp = Basis(mesh, ep, quadrature=bs.quadrature, elements=el, dofs=dp_, disable_doflocs=True)
+        a_, m_ = asm(lap, bs).tocsr(), asm(mass, bp).tocsr()
+        As = a_ if As is None else As + a_
+        Mp = m_ if Mp is None else Mp + m_
+        for c in range(3):
+            b_ = asm(forms[c], bs, bp).tocsr()
+            Bs[c] = b_ if Bs[c] is None else Bs[c] + b_
+        del bs, bp, a_, m_, b_
+    return ds, dp_, As, Bs, Mp
+
+
+def _solve_3d(As, Bs, Mp, f, D, verbose=False):
+    """Solve the 3-D Stokes system in component blocks: ``u = (u_0, u_1, u_2)`` on the
+    scalar P2 DOFs, ``f`` (3, Ns) the load, ``D`` three arrays of fixed (zero) DOFs.
+
+    Up to ``DIRECT_MAX_3D`` unknowns one direct solve of the assembled saddle matrix;
+    above, MINRES (:func:`_solve_minres`) on the blocks without assembling the saddle
+    matrix. Returns ``(u (3, Ns), p (Np,), solver)``.
+    """
+    Ns = As.shape[0]
+    free = [np.setdiff1d(np.arange(Ns), d) for d in D]
+    Ab = [As[fr][:, fr].tocsr() for fr in free]
+    Bf = sp.hstack([Bs[c][:, free[c]] for c in range(3)], format="csr")
+    ff = np.concatenate([f[c][free[c]] for c in range(3)])
+    n = Bf.shape[1] + Bf.shape[0]
+    if n <= DIRECT_MAX_3D:
+        K = sp.bmat([[sp.block_diag(Ab), -Bf.T], [-Bf, None]], format="csr")
+        x, solver = direct_solve(K, np.concatenate([ff, np.zeros(Bf.shape[0])]))
+    else:
+        x, solver = _solve_minres(Ab, Bf, Mp, ff, verbose=verbose)
+    u = np.zeros((3, Ns))
+    o = 0
+    for c in range(3):
+        u[c, free[c]] = x[o:o + len(free[c])]
+        o += len(free[c])
+    return u, x[o:], solver
+
+
+def _solve_minres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
+    """MINRES on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]`` with the block-diagonal
+    preconditioner ``diag(AMG(A_c) per component, diag(Mp))``.
+
+    The operator is applied block by block (the saddle matrix is never assembled: memory is
+    the blocks, linear in unknowns). Each component block gets its own scalar
+    smoothed-aggregation hierarchy (pyamg, one V-cycle); without pyamg, an exact LU of each
+    block (SuperLU, symmetric minimum-degree ordering). The lumped pressure mass matrix is
+    spectrally equivalent to the Schur complement ``B A^-1 B^T`` (mu = 1 in scaled units).
+
+    Stopping: what the user sees is mass balance, ``Q_in - Q_out = -1^T B u`` (P1 holds
+    the constants) against ``Q_in = f^T u``. MINRES runs until the mismatch is below
+    ``flux_tol`` and ``Q_in`` changed by less than ``flux_tol`` over the last 10
+    iterations and the relative residual is below ``RES_TOL`` (measured on a 100-sphere pack: Q_in settles to 1e-5 some 40 iterations
+    before the mismatch does; the residual-based rtol 1e-9 + rtol 1e-11 restart used
+    before needed 296 iterations for what this reaches in ~190).
     """
     from scipy.sparse.linalg import LinearOperator, minres
-    nuf = Af.shape[0]
-    K = sp.bmat([[Af, -Bf.T], [-Bf, None]], format="csr")
-    blocks = [np.arange(nuf)] if comp is None else [np.flatnonzero(comp == c) for c in np.unique(comp)]
+    sizes = [a.shape[0] for a in Ab]
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    nuf, npp = int(off[-1]), Bf.shape[0]
+    BT = Bf.T.tocsr()
+
+    def kmv(x):
+        u, p = x[:nuf], x[nuf:]
+        y = np.empty_like(x)
+        for c, a in enumerate(Ab):
+            y[off[c]:off[c + 1]] = a @ u[off[c]:off[c + 1]]
+        y[:nuf] -= BT @ p
+        y[nuf:] = -(Bf @ u)
+        return y
+
     try:
         import pyamg
-        solvers = []
-        for ix in blocks:
-            ml = pyamg.smoothed_aggregation_solver(Af[ix][:, ix].tocsr(), symmetry="hermitian", max_coarse=1000)
-            solvers.append(ml.aspreconditioner(cycle="V"))
+        solvers = [pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=1000)
+                   .aspreconditioner(cycle="V") for a in Ab]
         name = "MINRES + pyamg SA-AMG per velocity component / lumped Mp"
     except ImportError:
-        # exact LU of each scalar velocity block (symmetric ordering): far more
-        # memory than AMG, but robust (ILU is not symmetric and stalls MINRES)
         from scipy.sparse.linalg import splu
         solvers = []
-        for ix in blocks:
-            lu = splu(Af[ix][:, ix].tocsc(), permc_spec="MMD_AT_PLUS_A")
-            solvers.append(LinearOperator((len(ix), len(ix)), lu.solve))
+        for a in Ab:
+            lu = splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A")
+            solvers.append(LinearOperator(a.shape, lu.solve))
         name = "MINRES + LU per velocity component / lumped Mp (install pyamg for speed)"
     mpd = 1.0 / np.asarray(Mp.sum(axis=1)).ravel()
 
     def prec(x):
         y = np.empty_like(x)
-        for ix, M_ in zip(blocks, solvers):
-            y[ix] = M_ @ x[ix]
+        for c, M_ in enumerate(solvers):
+            y[off[c]:off[c + 1]] = M_ @ x[off[c]:off[c + 1]]
         y[nuf:] = mpd * x[nuf:]
         return y
 
-    M = LinearOperator(K.shape, prec)
-    rhs = np.concatenate([f, g])
-    it = [0]
+    n = nuf + npp
+    K = LinearOperator((n, n), kmv, dtype=float)
+    M = LinearOperator((n, n), prec, dtype=float)
+    rhs = np.concatenate([f, np.zeros(npp)])
+    w = np.asarray(Bf.sum(axis=0)).ravel()          # 1^T B: mass-balance functional
+    flux_tol = FLUX_TOL if flux_tol is None else flux_tol
+    hist = []
 
     def cb(xk):
-        it[0] += 1
+        u = xk[:nuf]
+        q = float(f @ u)
+        hist.append(q)
+        if len(hist) > 10 and abs(q) > 0:
+            if abs(w @ u) <= flux_tol * abs(q) and abs(q - hist[-11]) <= flux_tol * abs(q):
+                # and the true residual (one product, only when the flux test holds): a
+                # flux that looks settled early must not end the solve
+                if np.linalg.norm(kmv(xk) - rhs) <= RES_TOL * np.linalg.norm(rhs):
+                    raise _Stop(xk.copy())
 
-    x, info = minres(K, rhs, M=M, rtol=rtol, maxiter=maxiter, callback=cb)
-    if info != 0:
-        raise ConvergenceError(f"MINRES did not converge in {maxiter} iterations: lower the resolution or report the pack")
-    # MINRES stops on the preconditioned residual; what the user sees is mass balance,
-    # Q_in - Q_out = -1^T B u (P1 holds the constants) against Q_in = f^T u: tighten
-    # (warm start, same preconditioner) until it is below flux_tol
-    ones = np.ones(Bf.shape[0])
-    flux_tol = FLUX_TOL if flux_tol is None else flux_tol
-
-    def mismatch(x):
-        return abs(ones @ (Bf @ x[:nuf])) / max(abs(f @ x[:nuf]), 1e-300)
-
-    while mismatch(x) > flux_tol and rtol > 1e-14:
-        rtol *= 1e-2
-        x, info = minres(K, rhs, x0=x, M=M, rtol=rtol, maxiter=maxiter, callback=cb)
+    try:
+        x, info = minres(K, rhs, M=M, rtol=1e-14, maxiter=maxiter, callback=cb)
         if info != 0:
-            raise ConvergenceError(f"MINRES did not converge in {maxiter} iterations: lower the resolution or report the pack")
-    return x, f"{name} ({it[0]} it, rtol {rtol:.0e})"
+            raise ConvergenceError(f"MINRES did not reach |Q_in - Q_out|/Q < {flux_tol:g} in {maxiter} "
+                                   "iterations: lower the resolution or report the pack")
+    except _Stop as stop:
+        x = stop.x
+    res = np.linalg.norm(kmv(x) - rhs) / np.linalg.norm(rhs)
+    if verbose:
+        print(f"MINRES: {len(hist)} iterations, relative residual {res:.1e}")
+    return x, f"{name} ({len(hist)} it, residual {res:.0e})"
 
 
 def _nodal_velocity(bu, u, dim, nverts):
@@ -339,9 +435,36 @@ def _nodal_velocity(bu, u, dim, nverts):
     return np.column_stack([u[bu.nodal_dofs[c]] for c in range(dim)])[:nverts]
 
 
+def _fixed_dofs(nb, mesh, lo, hi, dim, axis, side_bc, io_bc, dofs_of):
+    """Per velocity component, the DOFs fixed to zero: grains (all), side walls (no-slip:
+    all; free-slip: the normal component), inlet/outlet (normal-flow: the tangential ones).
+    ``dofs_of(facets, comps)`` gives the DOFs of those components on those facets."""
+    D = [np.zeros(0, dtype=np.int64)]
+    if "grains" in nb and len(nb["grains"]):
+        D.append(dofs_of(nb["grains"], range(dim)))
+    if "walls" in nb and len(nb["walls"]):
+        wf = np.asarray(nb["walls"])
+        if side_bc == "no-slip":
+            D.append(dofs_of(wf, range(dim)))
+        else:
+            ax = _facet_axis(mesh, wf, lo, hi)
+            for a in range(dim):
+                if np.any(ax == a):
+                    D.append(dofs_of(wf[ax == a], [a]))
+    if io_bc == "normal-flow":
+        tang = [a for a in range(dim) if a != axis]
+        for name in ("inlet", "outlet"):
+            D.append(dofs_of(nb[name], tang))
+    return D
+
+
 def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_bc="normal-flow",
-                  thickness=1.0, keep_fields=True) -> StokesResult:
-    """Directional Stokes solve on a :class:`PoreMesh` built for ``axis``."""
+                  thickness=1.0, keep_fields=True, verbose=False) -> StokesResult:
+    """Directional Stokes solve on a :class:`PoreMesh` built for ``axis``.
+
+    ``mesh_stats`` gains ``t_assemble``, ``t_linear`` (the linear solve) and ``t_solve``
+    (everything here) [s].
+    """
     from skfem import FacetBasis, Functional, LinearForm, asm
     from skfem.helpers import dot
 
@@ -355,70 +478,103 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     s = float(ext[axis])                          # length scale
     pm_s = pm.scaled(lo, s)
     mesh = pm_s.to_skfem()
-    bu, bp, A, B, Mp = _assemble(mesh, dim)
     nb = mesh.boundaries
     # inlet/outlet integrals on the straight-sided twin (same topology and DOFs): the box
     # faces are flat, so the traces and normals are identical, and skfem's facet basis
     # needs the inverse map, whose Newton iteration can fail in a strongly curved element
     # where a grain meets the face
     mesh_io = pm_s.to_skfem(curved=False) if type(mesh).__name__.endswith("2") else mesh
+    if dim == 3:
+        u, p, solver, n_unk, q_in, q_out, t_asm, t_lin = _solve_on_mesh_3d(mesh, nb, lo / s, hi / s, axis,
+                                                                          side_bc, io_bc, verbose)
+        u_nodal = u[:, :mesh.nvertices].T
+    else:
+        t_a = time.perf_counter()
+        bu, bp, A, B, Mp = _assemble(mesh, dim)
+        t_asm = time.perf_counter() - t_a
 
-    # traction on inlet (p = 1) and outlet (p = 0): rhs = -p_ext (v . n)
-    @LinearForm
-    def trac(v, w):
-        return -dot(v, w.n)
+        # traction on inlet (p = 1) and outlet (p = 0): rhs = -p_ext (v . n)
+        @LinearForm
+        def trac(v, w):
+            return -dot(v, w.n)
 
-    f = np.zeros(bu.N)
-    f += asm(trac, FacetBasis(mesh_io, bu.elem, facets=nb["inlet"], intorder=2)) * 1.0
-    g = np.zeros(bp.N)
+        f = np.zeros(bu.N)
+        f += asm(trac, FacetBasis(mesh_io, bu.elem, facets=nb["inlet"], intorder=2)) * 1.0
+        g = np.zeros(bp.N)
+        D = _fixed_dofs(nb, mesh, lo, hi, dim, axis, side_bc, io_bc, lambda fc, cs: _velocity_dofs(bu, fc, cs))
+        D = np.unique(np.concatenate(D))
+        t_l = time.perf_counter()
+        with blas_threads(1):
+            u, p, solver = _solve_saddle(A, B, f, g, D)
+        t_lin = time.perf_counter() - t_l
 
-    D = [np.zeros(0, dtype=np.int64)]
-    if "grains" in nb and len(nb["grains"]):
-        D.append(_velocity_dofs(bu, nb["grains"], range(dim)))
-    if "walls" in nb and len(nb["walls"]):
-        wf = np.asarray(nb["walls"])
-        if side_bc == "no-slip":
-            D.append(_velocity_dofs(bu, wf, range(dim)))
-        else:
-            ax = _facet_axis(mesh, wf, lo, hi)
-            for a in range(dim):
-                if np.any(ax == a):
-                    D.append(_velocity_dofs(bu, wf[ax == a], [a]))
-    if io_bc == "normal-flow":
-        tang = [a for a in range(dim) if a != axis]
-        for name in ("inlet", "outlet"):
-            D.append(_velocity_dofs(bu, nb[name], tang))
-    D = np.unique(np.concatenate(D))
-    comp = np.empty(bu.N, dtype=np.int64)
-    for c_, ix in enumerate(bu.split_indices()):
-        comp[ix] = c_
-    with blas_threads(1):
-        u, p, solver = _solve_saddle(A, B, Mp, f, g, D, dim, comp)
+        @Functional
+        def flux(w):
+            return dot(w["u"], w.n)
 
-    @Functional
-    def flux(w):
-        return dot(w["u"], w.n)
-
-    fb_out = FacetBasis(mesh_io, bu.elem, facets=nb["outlet"], intorder=3)
-    fb_in = FacetBasis(mesh_io, bu.elem, facets=nb["inlet"], intorder=3)
-    q_out = asm(flux, fb_out, u=fb_out.interpolate(u))
-    q_in = -asm(flux, fb_in, u=fb_in.interpolate(u))
+        fb_out = FacetBasis(mesh_io, bu.elem, facets=nb["outlet"], intorder=3)
+        fb_in = FacetBasis(mesh_io, bu.elem, facets=nb["inlet"], intorder=3)
+        q_out = asm(flux, fb_out, u=fb_out.interpolate(u))
+        q_in = -asm(flux, fb_in, u=fb_in.interpolate(u))
+        n_unk = int(bu.N + bp.N - len(D))
+        u_nodal = _nodal_velocity(bu, u, dim, mesh.nvertices) if keep_fields else None
     A_hat = float(np.prod(np.delete(ext / s, axis)))
     k_hat = q_out * 1.0 / (A_hat * 1.0)          # L_hat = 1, mu = dP = 1
     U = dp * s / mu
     qscale = U * s ** (dim - 1) * (thickness if dim == 2 else 1.0)
     res = StokesResult(
         k=float(k_hat * s * s), Q_in=float(q_in * qscale), Q_out=float(q_out * qscale),
-        n_unknowns=int(bu.N + bp.N - len(D)), n_elements=int(mesh.t.shape[1]), percolates=True,
+        n_unknowns=int(n_unk), n_elements=int(mesh.t.shape[1]), percolates=True,
         message=pm.message, axis=axis, mesh_stats=dict(pm.stats), solver=solver,
     )
     if keep_fields:
         nv = mesh.nvertices
         res.points, res.cells = pm.points, pm.cells
-        res.velocity = U * _nodal_velocity(bu, u, dim, nv)
+        res.velocity = U * u_nodal
         res.pressure = dp * p[:nv] if len(p) >= nv else None
-    res.mesh_stats["t_solve"] = time.perf_counter() - t0
+    res.mesh_stats.update(t_assemble=t_asm, t_linear=t_lin, t_solve=time.perf_counter() - t0)
     return res
+
+
+def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False):
+    """3-D solve in component blocks (:func:`_assemble_blocks`, :func:`_solve_3d`) on the
+    scaled mesh. Returns ``(u (3, Ns), p, solver, n_unknowns, Q_in, Q_out, t_assemble, t_linear)``."""
+    from skfem import FacetBasis, LinearForm, asm
+    t_a = time.perf_counter()
+    ds, dp_, As, Bs, Mp = _assemble_blocks(mesh)
+    es = _elements(3)[0].elem
+
+    def normal_forms(facets, sign):
+        fb = FacetBasis(mesh, es, facets=facets, intorder=2, dofs=ds, disable_doflocs=True)
+        out = []
+        for c in range(3):
+            @LinearForm
+            def nc(v, w, c=c):
+                return sign * v * w.n[c]
+            out.append(asm(nc, fb))
+        return np.array(out)                          # (3, Ns)
+
+    # traction on inlet (p = 1) and outlet (p = 0): rhs = -p_ext (v . n)
+    f = normal_forms(nb["inlet"], -1.0)
+    comps = [[] for _ in range(3)]
+
+    def dofs_of(facets, cs):
+        d = ds.get_facet_dofs(np.asarray(facets)).all()
+        for c in cs:
+            comps[c].append(d)
+        return d
+
+    _fixed_dofs(nb, mesh, lo, hi, 3, axis, side_bc, io_bc, dofs_of)
+    D = [np.unique(np.concatenate(cl)) if cl else np.zeros(0, np.int64) for cl in comps]
+    t_asm = time.perf_counter() - t_a
+    t_l = time.perf_counter()
+    with blas_threads(1):
+        u, p, solver = _solve_3d(As, Bs, Mp, f, D, verbose=verbose)
+    t_lin = time.perf_counter() - t_l
+    q_in = float(np.sum(f * u))                      # = -int_inlet u.n (f is -int v.n)
+    q_out = float(np.sum(normal_forms(nb["outlet"], 1.0) * u))
+    n_unk = int(sum(As.shape[0] - len(d) for d in D) + Bs[0].shape[0])
+    return u, p, solver, n_unk, q_in, q_out, t_asm, t_lin
 
 
 def _factor_note(hf) -> str:

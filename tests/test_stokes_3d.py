@@ -29,9 +29,10 @@ def test_simple_cubic_array_one_sphere():
     computed +1.2 % at c = 0.125 (resolution 4: +0.7 %); tolerance 2 %."""
     a, c = 1e-4, 0.125
     snap = sc_cell(a, c)
+    import porescale.stokes as st
     r = stokes_permeability(snap, 0, resolution=3)
     assert abs(r.k / k_simple_cubic(a, c) - 1) < 0.02
-    assert r.flux_mismatch < 1e-6
+    assert r.flux_mismatch < st.FLUX_TOL
     # cubic symmetry: the same k along z
     assert abs(stokes_permeability(snap, 2, resolution=3, keep_fields=False).k / r.k - 1) < 1e-3
 
