@@ -47,8 +47,12 @@ G_MIN = 0.02          # near-tangent band, fraction of the smaller radius
 SURFACE_REFINE = {2: True, 3: True}    # h0/2 on grain surfaces (False: curvature rule, more nodes)
 SLIVER = 0.05         # fragments smaller than (SLIVER * r_min)^dim are dropped
 CURVED = {2: True, 3: False}
+#: gmsh 3-D algorithm: 1 Delaunay. HXT (10) meshed a 100-sphere pack with ~25 % less CPU and
+#: 13 % fewer tets, but its levels refine less regularly: on the simple cubic array
+#: (c = 0.125) converged_permeability's error estimate stayed at 0.63 % after 5 levels
+#: (Delaunay: 0.32 % after 4), so Richardson needs more levels and the saving is lost
 ALGORITHM_3D = 1
-ALGORITHM_2D = {2: 5, 3: 6}           # quadratic (curved-wall) solver mesh, see PoreMesh.to_skfem
+ALGORITHM_2D = {2: 5, 3: 6}          # gmsh 2-D / surface algorithm per dimension           # quadratic (curved-wall) solver mesh, see PoreMesh.to_skfem
 
 
 @dataclass

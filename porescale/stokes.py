@@ -583,12 +583,68 @@ def _factor_note(hf) -> str:
 
 
 def _window(snap: Snapshot, window):
+    """The box to mesh: the sample box, or ``window`` checked to lie inside the sample
+    (a cylinder: every corner of the window's cross-section within the radius)."""
     if window is None:
+        require(snap.shape == "box", f"snapshot shape {snap.shape!r} needs a window: give window=(lo, hi) inside "
+                                     "the cylinder (porescale.stokes.cylinder_window makes one)")
         return snap.lo.copy(), snap.hi.copy()
     wlo, whi = (np.asarray(w, float) for w in window)
     require(wlo.shape == (snap.dim,) and whi.shape == (snap.dim,) and bool(np.all(whi > wlo)),
             "window is invalid: give (lo, hi) with one entry per dimension and lo < hi")
+    tol = 1e-9 * float(np.max(snap.hi - snap.lo))
+    require(bool(np.all(wlo >= snap.lo - tol) and np.all(whi <= snap.hi + tol)),
+            f"window {wlo.tolist()}..{whi.tolist()} leaves the sample box: give a window inside it")
+    if snap.shape == "cylinder":
+        ax = snap.loading_axis
+        perp = [a for a in range(snap.dim) if a != ax]
+        mid = 0.5 * (snap.lo + snap.hi)
+        corner = np.maximum(np.abs(wlo[perp] - mid[perp]), np.abs(whi[perp] - mid[perp]))
+        require(float(np.linalg.norm(corner)) <= snap.cylinder_radius * (1 + 1e-9),
+                f"window reaches {np.linalg.norm(corner):.4g} m from the cylinder axis > radius "
+                f"{snap.cylinder_radius:.4g} m: give a window inside the cylinder (cylinder_window)")
     return wlo, whi
+
+
+def cylinder_window(snap: Snapshot, n_grains: int = 500):
+    """A window ``(lo, hi)`` inside a cylindrical snapshot holding at least ``n_grains``
+    grain centres: a cube on the cylinder axis at mid-height (every axis alike, for k along
+    all three), grown until it holds ``n_grains``; where the cube would leave the inscribed
+    square cross-section (side ``R sqrt 2``), a square prism of that cross-section grown
+    along the cylinder axis. Its faces cut grains: a window k is that of the sub-box with
+    the solve's side condition (free-slip: symmetry planes; no-slip: walls) on its faces,
+    not the whole sample's. Raises when the whole inscribed prism holds fewer grains.
+    """
+    require(snap.shape == "cylinder" and snap.dim == 3, "cylinder_window needs a 3-D cylinder snapshot")
+    require(n_grains >= 1, f"n_grains {n_grains} must be >= 1")
+    ax = snap.loading_axis
+    perp = [a for a in range(3) if a != ax]
+    mid = 0.5 * (snap.lo + snap.hi)
+    half_sq = snap.cylinder_radius / np.sqrt(2.0)
+    half_h = 0.5 * float(snap.hi[ax] - snap.lo[ax])
+    d = np.abs(snap.centers - mid)
+
+    def count(hs, hh):
+        inside = (np.max(d[:, perp], axis=1) <= hs) & (d[:, ax] <= hh)
+        return int(np.count_nonzero(inside))
+
+    require(count(half_sq, half_h) >= n_grains,
+            f"the inscribed square prism of the cylinder holds {count(half_sq, half_h)} < {n_grains} grains: "
+            "ask for fewer grains")
+    a_ = np.sort(np.maximum(np.max(d[:, perp], axis=1), d[:, ax]))      # cube half-sides
+    h = float(a_[n_grains - 1]) if n_grains <= len(a_) else np.inf
+    if h <= min(half_sq, half_h):
+        hs = hh = h
+    else:
+        hs = half_sq
+        ok = np.sort(d[np.max(d[:, perp], axis=1) <= hs, ax])
+        hh = float(ok[n_grains - 1])
+    wl, wh = mid.copy(), mid.copy()
+    wl[perp] -= hs
+    wh[perp] += hs
+    wl[ax] -= hh
+    wh[ax] += hh
+    return wl, wh
 
 
 def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: float = 1e-3,
@@ -606,7 +662,6 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
     if not isinstance(snap, Snapshot):
         raise InputError(f"snap is a {type(snap).__name__}: give a porescale.snapshot.Snapshot")
     require(0 <= axis < snap.dim, f"flow axis {axis} is out of range: use 0..{snap.dim - 1}")
-    require(snap.shape == "box", f"snapshot shape {snap.shape!r} is not supported by the Stokes solver: give a window inside the cylinder")
     lo, hi = _window(snap, window)
     pm = build_pore_mesh(snap.centers, snap.hydraulic_radii, lo, hi, axis=axis, resolution=resolution,
                          g_min=G_MIN if g_min is None else g_min, side_bc=side_bc)
@@ -684,7 +739,8 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         factor = 1.25 if dim == 3 else 1.5
     require(rtol > 0 and max_levels >= 2 and factor > 1 and memory_gb > 0,
             "converged_permeability needs rtol > 0, max_levels >= 2, factor > 1 and memory_gb > 0")
-    n_grains = max(int(np.count_nonzero(np.all((snap.centers >= snap.lo) & (snap.centers <= snap.hi), axis=1))), 1)
+    wlo, whi = _window(snap, kw.get("window"))
+    n_grains = max(int(np.count_nonzero(np.all((snap.centers >= wlo) & (snap.centers <= whi), axis=1))), 1)
     n_budget = memory_gb * 1e9 / BYTES_PER_UNKNOWN[dim]
 
     def fits(res):

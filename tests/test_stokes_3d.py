@@ -70,3 +70,33 @@ def test_small_random_3d_pack():
     finally:
         st.FLUX_TOL = old
     assert r2.flux_mismatch < 1e-9 and abs(r2.k / r.k - 1) < 1e-4
+
+
+def test_window_in_cylinder():
+    """A Stokes k on a window of a cylinder snapshot (issue 13: the 3-D pipeline needs one):
+    the window must lie inside the cylinder, ``cylinder_window`` gives one holding the
+    grains asked for, and the window k is the k of the sub-box (free-slip faces): the same
+    as a box snapshot of the window with the same grains (same geometry and mesh; 3e-9
+    measured, the MINRES stop; ~10 s CPU)."""
+    import pytest
+
+    from chemcompact.errors import InputError
+    from porescale.stokes import cylinder_window
+    box = random_pack(60, dim=3, phi=0.35, seed=2, hydraulic_factor=1.0)
+    mid = 0.5 * (box.lo + box.hi)
+    R = 0.5 * float(box.hi[0] - box.lo[0])
+    cyl = Snapshot(box.centers, box.radii, box.lo, box.hi, loading_axis=2, shape="cylinder", cylinder_radius=R,
+                   hydraulic_factor=1.0)
+    with pytest.raises(InputError, match="window"):
+        stokes_permeability(cyl, 0)                                   # a cylinder needs a window
+    with pytest.raises(InputError, match="cylinder"):
+        stokes_permeability(cyl, 0, window=(box.lo, box.hi))          # corners outside the radius
+    wl, wh = cylinder_window(cyl, 8)
+    inside = np.all((cyl.centers >= wl) & (cyl.centers <= wh), axis=1)
+    assert np.count_nonzero(inside) >= 8
+    assert np.linalg.norm(np.maximum(np.abs(wl - mid), np.abs(wh - mid))[:2]) <= R
+    r = stokes_permeability(cyl, 0, resolution=1.2, window=(wl, wh), keep_fields=False)
+    sub = Snapshot(box.centers, box.radii, wl, wh, hydraulic_factor=1.0)
+    r_box = stokes_permeability(sub, 0, resolution=1.2, keep_fields=False)
+    assert r.percolates and r.k > 0 and r.flux_mismatch < 1e-4
+    assert abs(r.k / r_box.k - 1) < 1e-6        # measured 3e-9 (iterative solve, same mesh)
