@@ -14,9 +14,17 @@
     Richardson-extrapolated by converged_permeability (start 2, rtol 0.5 %);
 (m) not in the default parts: the 100-sphere pack of (c) through converged_permeability with
     its memory-aware default (3 levels within memory_gb = 8): needs up to ~8 GB.
+(n) not in the default parts: 3-D scaling, random packs of ``--sizes`` spheres (default 100;
+    issue 13 asks 100, 1,000, 3,000) through converged_permeability (start ``--start``,
+    ``--levels`` levels at most, rtol 1 %), each size in its own process: per level unknowns,
+    wall and CPU time per phase (geometry = snapping + OCC boolean, gmsh, assembly, linear
+    solve), unknowns per second, and the process's peak RSS per unknown; converged k with
+    its Richardson error. Issue 13's target: 1,000 spheres converged to 1 % in <= 10 min
+    and <= 12 GB on 2 cores. Check ``free -g`` first: 1,000 spheres needs several GB.
 
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.
-Usage: ``python benchmarks/stokes.py [--parts abcvz|b|br|m] [--n-packs 100] [--quick]``.
+Usage: ``python benchmarks/stokes.py [--parts abcvz|b|br|m|n] [--n-packs 100] [--quick]
+[--sizes 100,1000] [--start 1.2] [--levels 3]``.
 The last line printed is one JSON object.
 """
 
@@ -211,15 +219,80 @@ def part_m(n_grains=100):
                 wall_s=round(wall, 2), peak_mb=round(peak_mb()))
 
 
+def _pack_n(n_grains):
+    from porescale.poremesh import random_pack
+    return random_pack(n_grains, dim=3, phi=0.45, seed=0, polydispersity=0.3, max_overlap=0.1,
+                       near_tangent=0.2, hydraulic_factor=1.0)
+
+
+def part_n1(n_grains, start, levels):
+    """One size of (n), in its own process (its peak RSS is its own)."""
+    from porescale.stokes import converged_permeability
+    snap = _pack_n(n_grains)
+    load0 = os.getloadavg()[0]
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = converged_permeability(snap, 0, start_resolution=start, rtol=0.01, max_levels=levels, memory_gb=12.0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    peak = peak_mb()
+    rows = []
+    for res, n, k, tl, st in zip(out["resolutions"], out["n_unknowns"], out["k_levels"], out["wall_levels"],
+                                 out["stats_levels"]):
+        row = dict(resolution=round(res, 3), n_unknowns=n, k=k, wall_s=round(tl, 1),
+                   geometry_s=round(st.get("t_geometry", 0), 1), gmsh_s=round(st.get("t_mesh", 0), 1),
+                   gmsh_cpu_s=round(st.get("cpu_mesh", 0), 1), assemble_s=round(st.get("t_assemble", 0), 1),
+                   linear_s=round(st.get("t_linear", 0), 1), n_cells=st.get("n_cells", 0),
+                   unknowns_per_s=round(n / max(tl, 1e-9)), flux_mismatch=st.get("flux_mismatch", 0),
+                   solver=st.get("solver", ""))
+        rows.append(row)
+        print(f"(n) {n_grains} spheres, resolution {res:.3g}: {n} unknowns, {row['n_cells']} tets, k = {k:.5e} m^2, "
+              f"wall {tl:.0f} s (geometry {row['geometry_s']} s, gmsh {row['gmsh_s']} s [{row['gmsh_cpu_s']} s CPU], "
+              f"assembly {row['assemble_s']} s, linear {row['linear_s']} s [{row['solver']}]), "
+              f"{row['unknowns_per_s']} unknowns/s, |Qin-Qout|/Q {row['flux_mismatch']:.1e}", flush=True)
+    nmax = max(out["n_unknowns"], default=0)
+    bpu = peak * 2 ** 20 / max(nmax, 1)
+    print(f"(n) {n_grains} spheres: k = {out['k']:.5e} m^2, Richardson error {out['k_error']:.2%}, converged (1 %) "
+          f"{out['converged']}; total wall {wall:.0f} s, CPU {cpu:.0f} s, peak RSS {peak:.0f} MB = {bpu:.0f} bytes "
+          f"per unknown at the finest level; load {load0:.1f} -> {os.getloadavg()[0]:.1f} (shared 2-core machine)",
+          flush=True)
+    return dict(n_grains=n_grains, k=out["k"], k_error=out["k_error"], converged=out["converged"], levels=rows,
+                wall_s=round(wall, 1), cpu_s=round(cpu, 1), peak_mb=round(peak), bytes_per_unknown=round(bpu),
+                load=round(load0, 1), message=out["message"])
+
+
+def part_n(sizes, start, levels):
+    res = {}
+    for n in sizes:
+        cmd = [sys.executable, __file__, "--part", "n1", "--sizes", str(n), "--start", str(start),
+               "--levels", str(levels)]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        for line in proc.stdout.splitlines():
+            if line.startswith("RESULT "):
+                res[str(n)] = json.loads(line[7:])
+            else:
+                print(line, flush=True)
+        if proc.returncode != 0:
+            print(proc.stderr[-3000:], flush=True)
+            res[str(n)] = dict(error=f"{n} spheres: exit status {proc.returncode}")
+    return res
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", default="abcvz")
     ap.add_argument("--n-packs", type=int, default=100)
     ap.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
+    ap.add_argument("--sizes", default="100", help="(n): sphere counts, comma-separated")
+    ap.add_argument("--start", type=float, default=1.2, help="(n): start resolution")
+    ap.add_argument("--levels", type=int, default=3, help="(n): most levels")
     ap.add_argument("--part", help=argparse.SUPPRESS)            # internal: run one part in-process
     args = ap.parse_args(argv)
+    sizes = [int(x) for x in args.sizes.split(",")]
     if args.part:
-        if args.part == "a":
+        if args.part == "n1":
+            out = part_n1(sizes[0], args.start, args.levels)
+        elif args.part == "n":
+            out = part_n(sizes, args.start, args.levels)
+        elif args.part == "a":
             out = part_a(args.n_packs if not args.quick else 10)
         elif args.part == "b":
             out = part_b(200 if args.quick else 1000)
@@ -237,7 +310,8 @@ def main(argv=None):
         return
     results = {}
     for p in args.parts:
-        cmd = [sys.executable, __file__, "--part", p, "--n-packs", str(args.n_packs)] + (["--quick"] if args.quick else [])
+        cmd = ([sys.executable, __file__, "--part", p, "--n-packs", str(args.n_packs), "--sizes", args.sizes,
+                "--start", str(args.start), "--levels", str(args.levels)] + (["--quick"] if args.quick else []))
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():
             if line.startswith("RESULT "):

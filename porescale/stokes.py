@@ -731,7 +731,8 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     factor 1.5), so a 100-sphere pack runs at 1.48 / 1.85 / 2.31 within 8 GB.
 
     Returns ``dict(k, k_error, k_finest, order, extrapolated, converged, resolutions,
-    n_unknowns, k_levels, wall_levels, result, percolates, message)``.
+    n_unknowns, k_levels, wall_levels, stats_levels, result, percolates, message)``
+    (``stats_levels``: each level's ``mesh_stats`` with its phase times, solver and flux mismatch).
     Non-percolating packs return k = 0 at once.
     """
     dim = snap.dim
@@ -749,7 +750,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     if start_resolution is None:
         r_fit = (n_budget / (UNKNOWNS_PER_GRAIN[dim] * n_grains)) ** (1 / dim) / factor ** 2
         start_resolution = min(3.0, r_fit) if dim == 3 else min(4.0 / 3.0, r_fit)
-    res_l, nu_l, k_l, t_l, kr_l, err_l = [], [], [], [], [], []
+    res_l, nu_l, k_l, t_l, kr_l, err_l, st_l = [], [], [], [], [], [], []
     r = float(start_resolution)
     converged = False
     last = None
@@ -771,6 +772,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         nu_l.append(last.n_unknowns)
         k_l.append(last.k)
         t_l.append(last.wall_time)
+        st_l.append(dict(last.mesh_stats, solver=last.solver, flux_mismatch=last.flux_mismatch))
         if not last.percolates:
             converged, k_best, err = True, 0.0, 0.0
             break
@@ -815,7 +817,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     msg = (last.message if last is not None else "no level run") + note
     return dict(k=float(k_best), k_error=float(err), k_finest=float(k_l[-1]) if k_l else 0.0, order=float(p_used),
                 extrapolated=bool(extrap), converged=converged, resolutions=res_l, n_unknowns=nu_l, k_levels=k_l,
-                wall_levels=t_l, result=last, percolates=bool(last.percolates) if last is not None else False,
+                wall_levels=t_l, stats_levels=st_l, result=last, percolates=bool(last.percolates) if last is not None else False,
                 message=msg, hydraulic_factor=float(snap.hydraulic_factor))
 
 

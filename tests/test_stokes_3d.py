@@ -100,3 +100,19 @@ def test_window_in_cylinder():
     r_box = stokes_permeability(sub, 0, resolution=1.2, keep_fields=False)
     assert r.percolates and r.k > 0 and r.flux_mismatch < 1e-4
     assert abs(r.k / r_box.k - 1) < 1e-6        # measured 3e-9 (iterative solve, same mesh)
+
+
+def test_chunked_block_assembly_equals_vector_assembly():
+    """The 3-D component-block assembly (scalar P2 Laplacian, one divergence block per
+    component, element chunks) equals skfem's vector-element assembly, block by block."""
+    from skfem import Basis, MeshTet
+
+    from porescale.stokes import _assemble_blocks, _assemble_vector, _elements
+    m = MeshTet().refined(2)
+    A2, B2 = _assemble_vector(m, 3)
+    split = Basis(m, _elements(3)[0], intorder=2).split_indices()
+    _, _, As, Bs, Mp = _assemble_blocks(m, chunk=37)             # several uneven chunks
+    for c, ix in enumerate(split):
+        assert abs(A2[ix][:, ix] - As).max() < 1e-12
+        assert abs(B2[:, ix] - Bs[c]).max() < 1e-12
+    assert abs(Mp.sum() - 1.0) < 1e-12                            # unit cube volume
