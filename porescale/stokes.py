@@ -17,9 +17,11 @@ exact on the faces; ``io_bc="traction"`` leaves the tangential velocity free.
 The system is solved in units of the sample length with mu = dP = 1 and scaled back
 (``k = s^2 k_hat``, ``u = dP s / mu u_hat``). 2-D: a sparse direct solve (MKL PARDISO via
 pypardiso where installed, else SciPy SuperLU with COLAMD), on a quadratic (curved-wall) mesh.
-3-D: ``spsolve`` for small systems, else MINRES with a block-diagonal preconditioner
-(AMG on the velocity Laplacian via pyamg if installed, else incomplete LU; pressure
-mass matrix / mu on the Schur block) -- see docs/stokes.md.
+3-D: assembled in velocity-component blocks (scalar P2 Laplacian, one divergence block
+per component, element chunks: memory linear in unknowns); ``direct_solve`` up to
+``DIRECT_MAX_3D`` unknowns, else MINRES on the blocks with a block-diagonal preconditioner
+(SA-AMG per velocity component via pyamg if installed, else exact LU; lumped pressure mass
+on the Schur block), stopped on mass balance -- see docs/stokes.md.
 """
 
 from __future__ import annotations
@@ -410,12 +412,12 @@ def _solve_minres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
         u = xk[:nuf]
         q = float(f @ u)
         hist.append(q)
-        if len(hist) > 10 and abs(q) > 0:
-            if abs(w @ u) <= flux_tol * abs(q) and abs(q - hist[-11]) <= flux_tol * abs(q):
-                # and the true residual (one product, only when the flux test holds): a
-                # flux that looks settled early must not end the solve
-                if np.linalg.norm(kmv(xk) - rhs) <= RES_TOL * np.linalg.norm(rhs):
-                    raise _Stop(xk.copy())
+        # and the true residual (one product, only when the flux tests hold): a flux that
+        # looks settled early must not end the solve
+        if (len(hist) > 10 and abs(q) > 0 and abs(w @ u) <= flux_tol * abs(q)
+                and abs(q - hist[-11]) <= flux_tol * abs(q)
+                and np.linalg.norm(kmv(xk) - rhs) <= RES_TOL * np.linalg.norm(rhs)):
+            raise _Stop(xk.copy())
 
     try:
         x, info = minres(K, rhs, M=M, rtol=1e-14, maxiter=maxiter, callback=cb)
@@ -490,7 +492,7 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
         u_nodal = u[:, :mesh.nvertices].T
     else:
         t_a = time.perf_counter()
-        bu, bp, A, B, Mp = _assemble(mesh, dim)
+        bu, bp, A, B, _ = _assemble(mesh, dim)
         t_asm = time.perf_counter() - t_a
 
         # traction on inlet (p = 1) and outlet (p = 0): rhs = -p_ext (v . n)
@@ -541,7 +543,7 @@ def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False):
     scaled mesh. Returns ``(u (3, Ns), p, solver, n_unknowns, Q_in, Q_out, t_assemble, t_linear)``."""
     from skfem import FacetBasis, LinearForm, asm
     t_a = time.perf_counter()
-    ds, dp_, As, Bs, Mp = _assemble_blocks(mesh)
+    ds, _, As, Bs, Mp = _assemble_blocks(mesh)
     es = _elements(3)[0].elem
 
     def normal_forms(facets, sign):
