@@ -45,6 +45,9 @@ import traceback  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+# measure the checkout this script lives in (the venv may hold another one)
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
 
 def peak_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
