@@ -73,6 +73,16 @@ class Outcome:
         phi = self.col("porosity")
         return float(phi[0] - phi[-1]) if phi.size else math.nan
 
+    @property
+    def initial_overlap(self) -> float:
+        """Mean grain-grain overlap / smaller radius of the generated pack (``pack.npz``, before loading): the
+        overlap a pack denser than jamming needs, booked as stress-free (chemical) overlap when ``[pack]
+        initial_overlap = "chemical"`` (the default); 0 for a pack generated above jamming."""
+        from dem.packing import Pack
+
+        f = self.folder / "pack.npz"
+        return float(Pack.load(f).mean_overlap) if f.exists() else math.nan
+
     def time_to_fraction(self, frac: float, of: float | None = None, relative: bool = False) -> float:
         """Time [s] at which the porosity loss first reaches ``frac`` × ``of`` (default: its own final loss);
         ``relative``: the loss as a fraction of the initial porosity, 1 - φ/φ0."""
@@ -275,13 +285,15 @@ def judge_history(name: str, ensembles: dict[str, Ensemble], at, pairs: list[tup
 
 def ensemble_table(ensembles: dict[str, Ensemble], path: str | Path, judged: dict | None = None) -> Path:
     """One CSV row per variant: seeds, then for each quantity its mean, spread (max - min) and per-seed
-    values (``;``-separated): initial/final porosity, loss, time to half of the own loss, end time, and
-    every judged quantity (``judged``: name -> label -> per-seed values); the stop reasons last."""
+    values (``;``-separated): initial/final porosity, loss, the pack's mean initial overlap, time to half of the own loss, end time, and
+    every judged quantity (``judged``: name -> label -> per-seed values; NaN for a variant a quantity was not
+    judged on); the stop reasons last."""
     from chemcompact.atomic import write_text
 
     std = {"porosity_initial": lambda o: o.col("porosity")[0] if o.runlog else math.nan,
            "porosity_final": lambda o: o.col("porosity")[-1] if o.runlog else math.nan,
            "porosity_loss": lambda o: o.porosity_loss,
+           "pack_mean_overlap": lambda o: o.initial_overlap,
            "t_half_loss_s": lambda o: o.time_to_fraction(0.5),
            "t_end_s": lambda o: o.col("time_s")[-1] if o.runlog else math.nan}
     quantities = {k: {lab: e.values(f) for lab, e in ensembles.items()} for k, f in std.items()}
@@ -293,7 +305,7 @@ def ensemble_table(ensembles: dict[str, Ensemble], path: str | Path, judged: dic
     for lab, e in ensembles.items():
         row = [lab, str(len(e.seeds)), ";".join(map(str, e.seeds))]
         for q in quantities.values():
-            v = np.atleast_1d(np.asarray(q[lab], float))
+            v = np.atleast_1d(np.asarray(q.get(lab, [math.nan]), float))   # NaN: not judged for this variant
             row += [repr(mean(v)), repr(spread(v)), ";".join(repr(float(x)) for x in v)]
         row.append(";".join(str(o.summary.get("stop_reason", "")) for o in e.runs.values()))
         lines.append(",".join(row))

@@ -174,3 +174,28 @@ def test_seeds_option_takes_a_count_or_a_list():
     for bad in ("0", "x", "1,1", ","):
         with pytest.raises(Exception, match="--seeds"):
             fig._seeds(bad)
+
+
+def test_initial_overlap_is_the_packs_and_zero_above_jamming(tmp_path):
+    """The Fig. 9/11 controls rest on this: a pack generated above jamming (40 grains, Gaussian 160-320 µm,
+    porosity 0.24, the quick mode's control porosity: mean overlap 0 for seeds 1-3; walls make small packs
+    jam looser, 0.029 at 0.20) has no grain overlap to book as stress-free creep, one below jamming (0.15)
+    has some (1.4-2.6 % of the smaller radius at 400 grains, docs/figures.md). Outcome reads
+    it from the study's pack.npz; ensemble_table writes it, and NaN for a variant a quantity was not judged on."""
+    from dem.packing import generate_pack
+    from dem.psd import distribution_from_diameters
+
+    g = distribution_from_diameters("gaussian", d_lo=160e-6, d_hi=320e-6)
+    runs = {}
+    for label, phi in (("loose", 0.24), ("dense", 0.15)):
+        folder = tmp_path / label
+        folder.mkdir()
+        generate_pack(g, phi, n=40, seed=1).save(folder / "pack.npz")
+        runs[label] = Outcome(label, folder, runlog=[{"time_s": 0.0, "porosity": phi}, {"time_s": 1.0, "porosity": phi}])
+    assert runs["loose"].initial_overlap < 1e-5   # 4.6e-7: touching grains the relaxation left
+    assert runs["dense"].initial_overlap > 0.005
+    assert math.isnan(_run("none", [0, 1], [0.2, 0.1]).initial_overlap)   # no pack file: not measured
+    e = {k: Ensemble(k, {1: o}) for k, o in runs.items()}
+    rows = read_csv(ensemble_table(e, tmp_path / "t.csv", {"x": {"loose": np.array([1.0])}}))
+    assert rows[0]["pack_mean_overlap_mean"] < 1e-5 and rows[1]["pack_mean_overlap_mean"] > 0.005
+    assert rows[0]["x_mean"] == 1.0 and math.isnan(float(rows[1]["x_mean"]))

@@ -1,5 +1,5 @@
 """Command-line frame shared by the figure scripts: ``--quick``/``--medium``, ``--stiffness``, ``--seeds``,
-``--workers``, ``--out``; exit status 0 when no verdict is FAIL (chemcompact.experiments explains the
+``--workers``, ``--controls`` (figs. 9, 11), ``--out``; exit status 0 when no verdict is FAIL (chemcompact.experiments explains the
 ensemble verdicts: UNRESOLVED does not fail).
 
 The paper ran PFC's linear contact model (constant k_n, section 3.2), so ``--stiffness linear`` is the
@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def parse(doc: str, name: str, medium: bool = False):
+def parse(doc: str, name: str, medium: bool = False, controls: bool = False):
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="small packs, for a smoke test (minutes)")
     if medium:
@@ -27,12 +27,16 @@ def parse(doc: str, name: str, medium: bool = False):
     ap.add_argument("--workers", type=int, default=None,
                     help="parallel worker processes (default: one per (variant, seed) study, at most one per core; "
                          "1 in --quick, where starting the workers costs more than the small runs)")
+    if controls:
+        ap.add_argument("--controls", choices=("on", "off"), default=None,
+                        help="also run the control variants (default: on in the full and medium modes, off in --quick)")
     ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-medium])")
     args = ap.parse_args()
     args.medium = bool(getattr(args, "medium", False)) and not args.quick
     args.mode = "quick" if args.quick else ("medium" if args.medium else "full")
     tag = "" if args.mode == "full" else f"-{args.mode}"
     tag += "" if args.stiffness == "linear" else f"-{args.stiffness}"
+    args.controls = (args.mode != "quick") if getattr(args, "controls", None) is None else args.controls == "on"
     args.seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     if args.workers is None and args.quick:
         args.workers = 1
@@ -80,3 +84,12 @@ def base(args, **over) -> dict:
            "permeability": {"stokes": False},
            "output": {"vtk": not quick, "plots": False}}
     return merge(raw, over)
+
+
+def no_overlap_porosity(args) -> float:
+    """Porosity at which the control packs of figs. 9 and 11 are generated: above jamming, so generation
+    needs no grain overlap (none booked as stress-free creep) and the load compacts them mechanically.
+    Small packs jam looser (walls): the largest mean overlap / radius over seeds 1-3 of uniform 180, bimodal
+    5:5 and Gaussian 160-200 ... 160-640 µm packs was 0.0194 at 0.22 and 0.0019 at 0.24 with 40 grains,
+    0.0041 at 0.20 and 0 at 0.22 with 150 grains, 0 at 0.20 with 400 grains (seed 1)."""
+    return 0.24 if args.mode == "quick" else 0.22 if args.mode == "medium" else 0.20

@@ -5,39 +5,107 @@ ensemble (chemcompact.experiments: PASS/FAIL only where the difference exceeds t
 furthest at arrest (the final porosity loss) and, since the paper's claim is about the time history,
 also on the porosity lost by fixed times up to the first arrest; fastest as the time to lose the same
 porosity (half of the smallest mean final loss).
+
+Controls (``--controls``, on in the full and medium modes; written to fig09_controls.csv/.png):
+* the finest pack scaled x2 (320-400 µm, same seeds): is the model scale-free?
+* every gradation at the same stress-free initial overlap: the packs at the base porosity (0.16) lie
+  below jamming, so generation overlaps their grains, and that overlap, booked as stress-free
+  (chemical) overlap, differs between gradations (1.4-2.6 % of the smaller radius at 400 grains).
+  The control generates every pack above jamming (_figure.no_overlap_porosity: no overlap) and lets the
+  20 MPa load compact it mechanically before the chemistry starts; the same findings are judged;
+* a pair that separates the two things a gradation changes at once: mean size at fixed width
+  (160-320 against 320-480 µm, width 160 µm) and width at fixed mean (320-480 against 160-640 µm,
+  mean 400 µm), judged in both settings.
 """
 
-from _figure import base, parse, run
+from _figure import base, no_overlap_porosity, parse, run
 
 from chemcompact.experiments import (ensemble_plot, ensemble_table, exit_code, first_vs_rest, judge,
                                      judge_history, merge, mean)
 
+NO_OV = " above-jamming"     # label suffix of the control variants
 
-def main() -> int:
-    args = parse(__doc__, "fig09", medium=True)
-    his = (200.0, 320.0, 480.0) if args.quick else (200.0, 320.0, 480.0, 640.0)
-    variants = {f"160-{int(h)}": merge(base(args), {"pack": {"d_hi_um": h}}) for h in his}
-    # the finest pack scaled x2 (same seed, same shape of the distribution): tests whether the model is scale-free
-    variants["320-400 (x2)"] = merge(base(args), {"pack": {"d_lo_um": 320.0, "d_hi_um": 400.0}})
-    out = run(args, variants)
-    scaled = out.pop("320-400 (x2)")
-    labels = list(out)
-    pairs = first_vs_rest(labels)
+
+def gradation_findings(name: str, out: dict, judged: dict) -> list[str]:
+    """Furthest at arrest, fastest (time to lose half of the smallest mean loss), lost most at fixed times."""
+    pairs = first_vs_rest(list(out))
     losses = {k: e.values(lambda o: o.porosity_loss) for k, e in out.items()}
-    # speed: time for each pack to lose the same porosity (half of the smallest mean final loss)
     ref = 0.5 * min(mean(v) for v in losses.values())
     times = {k: e.values(lambda o: o.time_to_fraction(1.0, of=ref)) for k, e in out.items()}
-    ensemble_plot({**out, "320-400 (x2)": scaled}, args.out / "fig09_porosity.png",
-                  title="Fig. 9: porosity vs time by gradation")
-    st = [judge("Fig. 9 finest compacts furthest", "at arrest", losses, pairs, quantity="porosity loss")]
-    st += [judge("Fig. 9 finest compacts fastest", f"time to lose {ref:.4f}", times, pairs, sense="<",
+    st = [judge(f"{name} finest compacts furthest", "at arrest", losses, pairs, quantity="porosity loss")]
+    st += [judge(f"{name} finest compacts fastest", f"time to lose {ref:.4f}", times, pairs, sense="<",
                  quantity="time [s]")]
-    judged = {"loss_at_arrest": losses, "time_to_lose_ref_s": times}
-    st += judge_history("Fig. 9 finest has lost the most porosity", out,
+    judged.update({"loss_at_arrest": losses, "time_to_lose_ref_s": times})
+    st += judge_history(f"{name} finest has lost the most porosity", out,
                         lambda o, t: o.col("porosity")[0] - o.at("porosity", t), pairs, quantity="porosity loss",
                         record=judged, key="porosity_loss")
+    return st
+
+
+def pair_findings(name: str, out: dict, sfx: str, judged: dict) -> list[str]:
+    """Mean size at fixed width (160-320 > 320-480) and width at fixed mean (320-480 > 160-640): the
+    paper's reading (finer, narrower -> further and faster), at arrest."""
+    sub = {k: out[k + sfx] for k in ("160-320", "320-480", "160-640")}
+    losses = {k: e.values(lambda o: o.porosity_loss) for k, e in sub.items()}
+    ref = 0.5 * min(mean(v) for v in losses.values())
+    times = {k: e.values(lambda o: o.time_to_fraction(1.0, of=ref)) for k, e in sub.items()}
+    judged.update({f"pair{sfx.replace(' ', '_')}_loss_at_arrest": {k + sfx: v for k, v in losses.items()},
+                   f"pair{sfx.replace(' ', '_')}_time_to_lose_ref_s": {k + sfx: v for k, v in times.items()}})
+    st = []
+    for what, pair in (("smaller mean size at fixed width 160 um", ("160-320", "320-480")),
+                       ("narrower at fixed mean size 400 um", ("320-480", "160-640"))):
+        st.append(judge(f"{name} {what} compacts further", "at arrest", losses, [pair], quantity="porosity loss"))
+        st.append(judge(f"{name} {what} compacts faster", f"time to lose {ref:.4f}", times, [pair], sense="<",
+                        quantity="time [s]"))
+    return st
+
+
+def overlap_note(name: str, out: dict) -> None:
+    ov = {k: mean(e.values(lambda o: o.initial_overlap)) for k, e in out.items()}
+    phi0 = {k: mean(e.values(lambda o: o.col("porosity")[0])) for k, e in out.items()}
+    print(f"NOTE: {name}: mean initial grain overlap / smaller radius of the generated packs (booked as stress-free "
+          "chemical overlap) and porosity after loading, means over seeds: "
+          + "; ".join(f"{k} {ov[k]:.4f}, phi0 {phi0[k]:.4f}" for k in out))
+
+
+def main() -> int:
+    args = parse(__doc__, "fig09", medium=True, controls=True)
+    his = (200.0, 320.0, 480.0) if args.quick else (200.0, 320.0, 480.0, 640.0)
+    grad = {f"160-{int(h)}": {"pack": {"d_hi_um": h}} for h in his}
+    variants = {k: merge(base(args), v) for k, v in grad.items()}
+    # the finest pack scaled x2 (same seed, same shape of the distribution): tests whether the model is scale-free
+    variants["320-400 (x2)"] = merge(base(args), {"pack": {"d_lo_um": 320.0, "d_hi_um": 400.0}})
+    pair = args.controls and "160-640" in grad
+    phi_c = no_overlap_porosity(args)
+    if args.controls:
+        if pair:
+            grad["320-480"] = {"pack": {"d_lo_um": 320.0, "d_hi_um": 480.0}}
+            variants["320-480"] = merge(base(args), grad["320-480"])
+        for k, v in grad.items():
+            variants[k + NO_OV] = merge(base(args), merge(v, {"pack": {"porosity": phi_c}}))
+    res = run(args, variants)
+    scaled = res["320-400 (x2)"]
+    out = {k: res[k] for k in grad if k != "320-480"}
+    ensemble_plot({**out, "320-400 (x2)": scaled}, args.out / "fig09_porosity.png",
+                  title="Fig. 9: porosity vs time by gradation")
+    judged = {}
+    st = gradation_findings("Fig. 9", out, judged)
     ensemble_table(out, args.out / "fig09.csv", judged)
-    fine = out[labels[0]]
+    overlap_note("Fig. 9", out)
+    if args.controls:
+        ctrl = {k: res[k + NO_OV] for k in grad if k != "320-480"}
+        name = f"Fig. 9 control (no initial overlap: packs generated at porosity {phi_c:g}, loaded)"
+        cj = {}
+        st += gradation_findings(name, {k + NO_OV: e for k, e in ctrl.items()}, cj)
+        if pair:
+            st += pair_findings("Fig. 9 pair", res, "", cj)
+            st += pair_findings("Fig. 9 pair, no initial overlap,", res, NO_OV, cj)
+        both = {k: res[k] for k in res if k.endswith(NO_OV) or k == "320-480"}
+        ensemble_table(both, args.out / "fig09_controls.csv", cj)
+        ensemble_plot({k: res[k] for k in res if k.endswith(NO_OV)}, args.out / "fig09_controls.png",
+                      title=f"Fig. 9 control: packs from porosity {phi_c:g} (no initial overlap)")
+        overlap_note("Fig. 9 controls", both)
+    fine = out[list(out)[0]]
     phi_f, phi_s = (mean(e.values(lambda o: o.col("porosity")[-1])) for e in (fine, scaled))
     t_f, t_s = (mean(e.values(lambda o: o.time_to_fraction(0.5))) for e in (fine, scaled))
     print(f"NOTE: model property: the 160-200 pack scaled x2 arrests at porosity {phi_s:.5f} against {phi_f:.5f}, "

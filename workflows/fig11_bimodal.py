@@ -4,24 +4,25 @@ Findings checked, on the seed ensemble (chemcompact.experiments): more fines -> 
 porosity (at arrest and, the paper's curves being a time history, at fixed times up to the first
 arrest), greater loss of average permeability (Eq. 31, initial/final), and faster loss ("faster":
 the time to lose the same porosity, half of the smallest mean final loss).
+
+Control (``--controls``, on in the full and medium modes; fig11_controls.csv/.png): the same findings with every
+pack at the same stress-free initial overlap. At 15 % the packs lie below jamming, so generation
+overlaps their grains, and that overlap (booked as stress-free chemical overlap) depends on the
+packer, not on the fines: 1.35 % of the smaller radius (uniform), 2.57 % (9:1), 2.09 % (5:5) at 400
+grains, seed 1. The control generates every pack above jamming (_figure.no_overlap_porosity: no overlap) and lets
+the 20 MPa load compact it mechanically before the chemistry starts.
 """
 
-from _figure import base, parse, run
+from _figure import base, no_overlap_porosity, parse, run
 
 from chemcompact.experiments import (chain, ensemble_plot, ensemble_table, exit_code, judge, judge_history,
                                      merge, mean)
 
+NO_OV = " above-jamming"     # label suffix of the control variants
 
-def main() -> int:
-    args = parse(__doc__, "fig11")
-    common = {"pack": {"porosity": 0.18 if args.quick else 0.15}, "permeability": {"network": True, "stokes": False}}
-    variants = {"uniform-180": merge(base(args), merge(common, {"pack": {"distribution": "uniform", "d_um": 180.0}}))}
-    ratios = ((9, 1), (5, 5)) if args.quick else ((9, 1), (7, 3), (5, 5))
-    for big, small in ratios:
-        variants[f"bimodal-{big}:{small}"] = merge(base(args), merge(common, {"pack": {
-            "distribution": "bimodal", "bimodal_d_um": [100.0, 180.0],
-            "bimodal_volume_fractions": [small / 10, big / 10]}}))
-    out = run(args, variants)
+
+def fines_findings(name: str, out: dict, judged: dict) -> list[str]:
+    """More fines -> greater porosity loss (at arrest, at fixed times), greater k_avg loss, faster loss."""
     labels = list(out)
     more = [(b, a) for a, b in chain(labels)]   # the next variant (more fines) > the previous one
     losses = {k: e.values(lambda o: o.porosity_loss) for k, e in out.items()}
@@ -29,24 +30,62 @@ def main() -> int:
              for k, e in out.items()}
     ref = 0.5 * min(mean(v) for v in losses.values())
     times = {k: e.values(lambda o: o.time_to_fraction(1.0, of=ref)) for k, e in out.items()}
+    judged.update({"loss_at_arrest": losses, "k_avg_initial_over_final": kloss, "time_to_lose_ref_s": times})
+    st = [judge(f"{name} more fines -> greater porosity loss", "at arrest", losses, more, quantity="porosity loss")]
+    st += judge_history(f"{name} more fines -> greater porosity loss", out,
+                        lambda o, t: o.col("porosity")[0] - o.at("porosity", t), more, quantity="porosity loss",
+                        record=judged, key="porosity_loss")
+    st.append(judge(f"{name} more fines -> greater permeability loss", "at arrest", kloss, more,
+                    quantity="k_avg initial/final"))
+    st.append(judge(f"{name} more fines -> faster porosity loss", f"time to lose {ref:.4f}", times, more, sense="<",
+                    quantity="time [s]"))
+    return st
+
+
+def overlap_note(name: str, out: dict) -> None:
+    ov = {k: mean(e.values(lambda o: o.initial_overlap)) for k, e in out.items()}
+    phi0 = {k: mean(e.values(lambda o: o.col("porosity")[0])) for k, e in out.items()}
+    print(f"NOTE: {name}: mean initial grain overlap / smaller radius of the generated packs (booked as stress-free "
+          "chemical overlap) and porosity after loading, means over seeds: "
+          + "; ".join(f"{k} {ov[k]:.4f}, phi0 {phi0[k]:.4f}" for k in out))
+
+
+def main() -> int:
+    args = parse(__doc__, "fig11", medium=True, controls=True)
+    common = {"pack": {"porosity": 0.18 if args.quick else 0.15}, "permeability": {"network": True, "stokes": False}}
+    packs = {"uniform-180": {"pack": {"distribution": "uniform", "d_um": 180.0}}}
+    ratios = ((9, 1), (5, 5)) if args.quick else ((9, 1), (7, 3), (5, 5))
+    for big, small in ratios:
+        packs[f"bimodal-{big}:{small}"] = {"pack": {"distribution": "bimodal", "bimodal_d_um": [100.0, 180.0],
+                                                    "bimodal_volume_fractions": [small / 10, big / 10]}}
+    variants = {k: merge(base(args), merge(common, v)) for k, v in packs.items()}
+    phi_c = no_overlap_porosity(args)
+    if args.controls:
+        for k, v in packs.items():
+            variants[k + NO_OV] = merge(variants[k], {"pack": {"porosity": phi_c}})
+    res = run(args, variants)
+    out = {k: res[k] for k in packs}
     ensemble_plot(out, args.out / "fig11_porosity.png", title="Fig. 11 (top): porosity")
     ensemble_plot(out, args.out / "fig11_kavg.png", y="k_avg_eq31_m2", table="results", logy=True,
                   ylabel="average permeability (Eq. 31) [m²]", title="Fig. 11 (bottom): average permeability")
-    judged = {"loss_at_arrest": losses, "k_avg_initial_over_final": kloss, "time_to_lose_ref_s": times}
-    st = [judge("Fig. 11 more fines -> greater porosity loss", "at arrest", losses, more, quantity="porosity loss")]
-    st += judge_history("Fig. 11 more fines -> greater porosity loss", out,
-                        lambda o, t: o.col("porosity")[0] - o.at("porosity", t), more, quantity="porosity loss",
-                        record=judged, key="porosity_loss")
-    st.append(judge("Fig. 11 more fines -> greater permeability loss", "at arrest", kloss, more,
-                    quantity="k_avg initial/final"))
-    st.append(judge("Fig. 11 more fines -> faster porosity loss", f"time to lose {ref:.4f}", times, more, sense="<",
-                    quantity="time [s]"))
+    judged = {}
+    st = fines_findings("Fig. 11", out, judged)
     ensemble_table(out, args.out / "fig11.csv", judged)
+    overlap_note("Fig. 11", out)
     if any(s != "PASS" for s in st):
         half = {k: mean(e.values(lambda o: o.time_to_fraction(0.5))) for k, e in out.items()}
         print("NOTE: model differs from the paper: a 2-D pack of disks is scale-free, so how far a pack compacts is "
               "set by its structure, not its grain size (docs/figures.md); time to half of each pack's own loss [s], "
               f"mean over seeds: {half}")
+    if args.controls:
+        ctrl = {k + NO_OV: res[k + NO_OV] for k in packs}
+        cj = {}
+        st += fines_findings(f"Fig. 11 control (no initial overlap: packs generated at porosity "
+                             f"{phi_c:g}, loaded)", ctrl, cj)
+        ensemble_table(ctrl, args.out / "fig11_controls.csv", cj)
+        ensemble_plot(ctrl, args.out / "fig11_controls.png",
+                      title=f"Fig. 11 control: packs from porosity {phi_c:g} (no initial overlap)")
+        overlap_note("Fig. 11 control", ctrl)
     return exit_code(st)
 
 
