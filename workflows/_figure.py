@@ -93,3 +93,15 @@ def no_overlap_porosity(args) -> float:
     5:5 and Gaussian 160-200 ... 160-640 µm packs was 0.0194 at 0.22 and 0.0019 at 0.24 with 40 grains,
     0.0041 at 0.20 and 0 at 0.22 with 150 grains, 0 at 0.20 with 400 grains (seed 1)."""
     return 0.24 if args.mode == "quick" else 0.22 if args.mode == "medium" else 0.20
+
+
+def overlap_note(name: str, out: dict) -> None:
+    """Print each variant's mean initial grain overlap / smaller radius (booked as stress-free creep) and its
+    porosity after loading, means over the seeds: the confound the controls of figs. 9 and 11 remove."""
+    from chemcompact.experiments import mean
+
+    ov = {k: mean(e.values(lambda o: o.initial_overlap)) for k, e in out.items()}
+    phi0 = {k: mean(e.values(lambda o: o.col("porosity")[0])) for k, e in out.items()}
+    print(f"NOTE: {name}: mean initial grain overlap / smaller radius of the generated packs (booked as stress-free "
+          "chemical overlap) and porosity after loading, means over seeds: "
+          + "; ".join(f"{k} {ov[k]:.4f}, phi0 {phi0[k]:.4f}" for k in out))

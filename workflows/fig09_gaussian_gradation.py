@@ -18,7 +18,7 @@ Controls (``--controls``, on in the full and medium modes; written to fig09_cont
   mean 400 µm), judged in both settings.
 """
 
-from _figure import base, no_overlap_porosity, parse, run
+from _figure import base, no_overlap_porosity, overlap_note, parse, run
 
 from chemcompact.experiments import (ensemble_plot, ensemble_table, exit_code, first_vs_rest, judge,
                                      judge_history, merge, mean)
@@ -58,14 +58,6 @@ def pair_findings(name: str, out: dict, sfx: str, judged: dict) -> list[str]:
         st.append(judge(f"{name} {what} compacts faster", f"time to lose {ref:.4f}", times, [pair], sense="<",
                         quantity="time [s]"))
     return st
-
-
-def overlap_note(name: str, out: dict) -> None:
-    ov = {k: mean(e.values(lambda o: o.initial_overlap)) for k, e in out.items()}
-    phi0 = {k: mean(e.values(lambda o: o.col("porosity")[0])) for k, e in out.items()}
-    print(f"NOTE: {name}: mean initial grain overlap / smaller radius of the generated packs (booked as stress-free "
-          "chemical overlap) and porosity after loading, means over seeds: "
-          + "; ".join(f"{k} {ov[k]:.4f}, phi0 {phi0[k]:.4f}" for k in out))
 
 
 def main() -> int:

@@ -13,7 +13,7 @@ grains, seed 1. The control generates every pack above jamming (_figure.no_overl
 the 20 MPa load compact it mechanically before the chemistry starts.
 """
 
-from _figure import base, no_overlap_porosity, parse, run
+from _figure import base, no_overlap_porosity, overlap_note, parse, run
 
 from chemcompact.experiments import (chain, ensemble_plot, ensemble_table, exit_code, judge, judge_history,
                                      merge, mean)
@@ -40,14 +40,6 @@ def fines_findings(name: str, out: dict, judged: dict) -> list[str]:
     st.append(judge(f"{name} more fines -> faster porosity loss", f"time to lose {ref:.4f}", times, more, sense="<",
                     quantity="time [s]"))
     return st
-
-
-def overlap_note(name: str, out: dict) -> None:
-    ov = {k: mean(e.values(lambda o: o.initial_overlap)) for k, e in out.items()}
-    phi0 = {k: mean(e.values(lambda o: o.col("porosity")[0])) for k, e in out.items()}
-    print(f"NOTE: {name}: mean initial grain overlap / smaller radius of the generated packs (booked as stress-free "
-          "chemical overlap) and porosity after loading, means over seeds: "
-          + "; ".join(f"{k} {ov[k]:.4f}, phi0 {phi0[k]:.4f}" for k in out))
 
 
 def main() -> int:
