@@ -65,16 +65,16 @@ def main() -> int:
     his = (200.0, 320.0, 480.0) if args.quick else (200.0, 320.0, 480.0, 640.0)
     grad = {f"160-{int(h)}": {"pack": {"d_hi_um": h}} for h in his}
     variants = {k: merge(base(args), v) for k, v in grad.items()}
-    # the finest pack scaled x2 (same seed, same shape of the distribution): tests whether the model is scale-free
-    variants["320-400 (x2)"] = merge(base(args), {"pack": {"d_lo_um": 320.0, "d_hi_um": 400.0}})
     pair = args.controls and "160-640" in grad
     phi_c = no_overlap_porosity(args)
-    if args.controls:
+    if args.controls:   # (the order is the run order of a single worker: controls before the pair)
+        variants.update({k + NO_OV: merge(base(args), merge(v, {"pack": {"porosity": phi_c}})) for k, v in grad.items()})
         if pair:
             grad["320-480"] = {"pack": {"d_lo_um": 320.0, "d_hi_um": 480.0}}
             variants["320-480"] = merge(base(args), grad["320-480"])
-        for k, v in grad.items():
-            variants[k + NO_OV] = merge(base(args), merge(v, {"pack": {"porosity": phi_c}}))
+            variants["320-480" + NO_OV] = merge(variants["320-480"], {"pack": {"porosity": phi_c}})
+    # the finest pack scaled x2 (same seed, same shape of the distribution): tests whether the model is scale-free
+    variants["320-400 (x2)"] = merge(base(args), {"pack": {"d_lo_um": 320.0, "d_hi_um": 400.0}})
     res = run(args, variants)
     scaled = res["320-400 (x2)"]
     out = {k: res[k] for k in grad if k != "320-480"}
