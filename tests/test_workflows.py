@@ -131,7 +131,9 @@ def test_fig18_quick_judges_3d_against_2d_and_the_phi_phi0_control(tmp_path):
     mass-consistent growth (issue 11) it passed by 4 % (3-D 5.49e7 s against 2-D 5.70e7 s to lose 0.040);
     with it the 2-D pack loses more (0.089 against 0.080) and 3-D takes 6.44e7 s against 5.60e7 s to lose
     0.0447: a FAIL of one small seed, which is why the claim is judged on full-mode ensembles
-    (docs/figures.md)."""
+    (docs/figures.md). Over seeds 1-3 (issue 11) the first verdict is UNRESOLVED (3-D 5.3e7-8.5e7 s,
+    2-D 3.4e7-6.4e7 s to lose 0.0478): seed spread; the phi/phi0 control FAILs for every seed, since the
+    60-sphere box needs a mean initial overlap of 0.08-0.10 of the radius to reach 0.38 (the disks 0.04-0.05)."""
     out = tmp_path / "fig18"
     proc, verdicts = _run("fig18_3d_vs_2d.py", out)
     assert len(verdicts) == 2, proc.stdout + proc.stderr
