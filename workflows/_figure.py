@@ -1,5 +1,5 @@
 """Command-line frame shared by the figure scripts: ``--quick``/``--medium``, ``--stiffness``, ``--seeds``,
-``--workers``, ``--mechanism``, ``--out``; exit status 0 when no verdict is FAIL (chemcompact.experiments explains the
+``--workers``, ``--mechanism``, ``--controls`` (figs. 9, 11), ``--out``; exit status 0 when no verdict is FAIL (chemcompact.experiments explains the
 ensemble verdicts: UNRESOLVED does not fail).
 
 The paper ran PFC's linear contact model (constant k_n, section 3.2), so ``--stiffness linear`` is the
@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def parse(doc: str, name: str, medium: bool = False):
+def parse(doc: str, name: str, medium: bool = False, controls: bool = False):
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="small packs, for a smoke test (minutes)")
     if medium:
@@ -33,6 +33,9 @@ def parse(doc: str, name: str, medium: bool = False):
                          "with the 3-D step settings), "
                          "'top-force' Table 3's fixed force on the top particles, 'fixed-dt=SECONDS' the "
                          "paper's fixed explicit chemical step")
+    if controls:
+        ap.add_argument("--controls", choices=("on", "off"), default=None,
+                        help="also run the control variants (default: on in the full and medium modes, off in --quick)")
     ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-medium])")
     args = ap.parse_args()
     args.medium = bool(getattr(args, "medium", False)) and not args.quick
@@ -40,6 +43,7 @@ def parse(doc: str, name: str, medium: bool = False):
     tag = "" if args.mode == "full" else f"-{args.mode}"
     tag += "" if args.stiffness == "linear" else f"-{args.stiffness}"
     tag += "" if args.mechanism is None else f"-{args.mechanism[0]}"
+    args.controls = (args.mode != "quick") if getattr(args, "controls", None) is None else args.controls == "on"
     args.seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     if args.workers is None and args.quick:
         args.workers = 1
@@ -124,3 +128,24 @@ def base(args, **over) -> dict:
     if getattr(args, "mechanism", None) is not None:
         raw = merge(raw, args.mechanism[1])
     return merge(raw, over)
+
+
+def no_overlap_porosity(args) -> float:
+    """Porosity at which the control packs of figs. 9 and 11 are generated: above jamming, so generation
+    needs no grain overlap (none booked as stress-free creep) and the load compacts them mechanically.
+    Small packs jam looser (walls): the largest mean overlap / radius over seeds 1-3 of uniform 180, bimodal
+    5:5 and Gaussian 160-200 ... 160-640 µm packs was 0.0194 at 0.22 and 0.0019 at 0.24 with 40 grains,
+    0.0041 at 0.20 and 0 at 0.22 with 150 grains, 0 at 0.20 with 400 grains (seed 1)."""
+    return 0.24 if args.mode == "quick" else 0.22 if args.mode == "medium" else 0.20
+
+
+def overlap_note(name: str, out: dict) -> None:
+    """Print each variant's mean initial grain overlap / smaller radius (booked as stress-free creep) and its
+    porosity after loading, means over the seeds: the confound the controls of figs. 9 and 11 remove."""
+    from chemcompact.experiments import mean
+
+    ov = {k: mean(e.values(lambda o: o.initial_overlap)) for k, e in out.items()}
+    phi0 = {k: mean(e.values(lambda o: o.col("porosity")[0])) for k, e in out.items()}
+    print(f"NOTE: {name}: mean initial grain overlap / smaller radius of the generated packs (booked as stress-free "
+          "chemical overlap) and porosity after loading, means over seeds: "
+          + "; ".join(f"{k} {ov[k]:.4f}, phi0 {phi0[k]:.4f}" for k in out))
