@@ -318,6 +318,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                 help="Stokes mesh: elements per median grain radius (cost grows as its dim-th power)"),
         "stokes_stages": Key(list, [], item=int, lo=0, used_if=("stokes", (True,)),
                              help="stages that get a Stokes solve, e.g. [0, 4] ([]: every stage)"),
+        "stokes_window_grains": _i(500, lo=1, used_if=("stokes", (True,)), later=True,
+                                   help="3-D cylinder: Stokes on a cube window on the axis holding this many grain "
+                                        "centres (every axis; the row reports it)"),
+        "stokes_window_box": Key(bool, False, used_if=("stokes", (True,)), later=True,
+                                 help="a box too gets a Stokes window of stokes_window_grains at its centre "
+                                      "(false: the whole box)"),
         "converge": Key(bool, False, used_if=("stokes", (True,)),
                         help="refine the Stokes mesh until k changes < 1 %"),
         "hydraulic_factor": _f(0.9, lo=0, hi=1, lo_open=True, used_if=(("pack", "dim"), (2,)),

@@ -483,11 +483,13 @@ def run_compaction(cfg: Config, sim, paths: Paths, log=print, progress: Progress
 STOKES_COST = {2: dict(C=12.4, p=1.6, bytes=3.6e3, s=7.5e-5), 3: dict(C=474.0, p=0.52, bytes=4.2e3, s=3.5e-4)}
 
 
-def stokes_estimate(snap: Snapshot, resolution: float, measured: dict | None = None) -> dict:
-    """Expected unknowns, memory [bytes] and wall time [s] of one Stokes solve of ``snap``."""
+def stokes_estimate(snap: Snapshot, resolution: float, measured: dict | None = None, box=None) -> dict:
+    """Expected unknowns, memory [bytes] and wall time [s] of one Stokes solve of ``snap``
+    (of the window ``box = (lo, hi)`` when given)."""
     c = dict(STOKES_COST[snap.dim])
     r_med = float(np.median(snap.hydraulic_radii))
-    x = float(np.prod(snap.hi - snap.lo)) / r_med ** snap.dim * resolution ** c["p"]
+    lo, hi = (snap.lo, snap.hi) if box is None else box
+    x = float(np.prod(np.asarray(hi) - np.asarray(lo))) / r_med ** snap.dim * resolution ** c["p"]
     n = c["C"] * x
     if measured and measured.get("x"):
         n = measured["n"] / measured["x"] * x
@@ -499,12 +501,24 @@ def stage_row(snap: Snapshot, settings, stokes: bool, log=print, measured: dict 
     """Permeability of one stage: network first, then Stokes axis by axis with a cost estimate before each."""
     import dataclasses
 
-    from porescale.stage import AXES, stage_permeability
+    from porescale.stage import AXES, stage_permeability, stokes_domain
 
     est = {}
+    dom = None
+    if stokes:
+        try:
+            dom = stokes_domain(snap, settings)
+        except InputError as exc:
+            raise InputError(f"stage {snap.stage}: [permeability] stokes_window_grains = "
+                             f"{settings.stokes_window_grains}: {exc}") from None
+        if dom["window"] is not None:
+            log(f"stage {snap.stage} stokes: window of {dom['n_grains']} grains, "
+                f"{' x '.join(f'{e * 1e3:.3g}' for e in dom['hi'] - dom['lo'])} mm at the sample centre "
+                f"({settings.side_bc} faces; [permeability] stokes_window_grains)")
 
     def before(axis):
-        est.update(stokes_estimate(snap, settings.stokes_resolution, measured))
+        est.update(stokes_estimate(snap, settings.stokes_resolution, measured,
+                                   None if dom is None else (dom["lo"], dom["hi"])))
         log(f"stage {snap.stage} stokes {AXES[axis]}: ~{est['n']:.2g} unknowns, ~{est['memory'] / 1e9:.2g} GB, "
             f"~{est['time']:.2g} s (estimate; resolution {settings.stokes_resolution:g})"
             + (" x up to 5 levels (converge)" if settings.converge else ""))
@@ -531,6 +545,9 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
     pc = cfg["permeability"]
     settings = StageSettings(network=pc["network"], stokes=pc["stokes"], stokes_resolution=pc["stokes_resolution"],
                              converge=pc["converge"], mu=pc["viscosity"], side_bc=pc["side_bc"])
+    if settings.stokes:
+        settings.stokes_window_grains = pc["stokes_window_grains"]
+        settings.stokes_window_box = pc["stokes_window_box"]
     files = sorted(paths.snapshots.glob("stage_*.npz"))
     require(files, f"no stage snapshots in {paths.snapshots}: run the compaction step first")
     dim = read_snapshot(files[0]).dim
@@ -558,7 +575,8 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
         stokes = settings.stokes and (wanted is None or snap.stage in wanted)
         twin_stokes = twin is not None and settings.stokes and (wanted is None or twin.stage in wanted)
         if twin is not None and _same_grains(twin, snap) and twin.stage in rows and twin_stokes == stokes:
-            row = {k: v for k, v in rows[twin.stage].items() if k.startswith("k_") or k == "hydraulic_factor"}
+            row = {k: v for k, v in rows[twin.stage].items()
+                   if k.startswith(("k_", "stokes_window")) or k in ("hydraulic_factor", "side_bc")}
             table.append({**row, "stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
                           "strain_axial": snap.metadata.get("strain_axial", math.nan),
                           "strain_vol": snap.metadata.get("strain_vol", math.nan), **meta})

@@ -14,12 +14,14 @@ from chemcompact.atomic import atomic_path
 from chemcompact.errors import require
 
 
-def write_flow_vtk(path, result) -> Path:
+def write_flow_vtk(path, result, domain: dict | None = None) -> Path:
     """Write ``result`` (a :class:`porescale.stokes.StokesResult` with fields) to ``path``.
 
     Point data: ``velocity`` (n, 3) [m/s] (z = 0 in 2-D so ParaView glyphs work) and
     ``pressure`` (n,) [Pa]; field data: ``permeability`` [m^2], ``axis`` and
-    ``hydraulic_factor`` (the grains the flow saw were the radii times this factor).
+    ``hydraulic_factor`` (the grains the flow saw were the radii times this factor); with
+    ``domain`` (:func:`porescale.stage.stokes_domain`) also ``domain_lo``, ``domain_hi`` [m],
+    ``window`` (1: a window of the sample, 0: the whole sample) and ``window_grains``.
     """
     import meshio
 
@@ -39,6 +41,10 @@ def write_flow_vtk(path, result) -> Path:
         field_data={"permeability": np.array([result.k]), "axis": np.array([result.axis]),
                     "hydraulic_factor": np.array([result.hydraulic_factor])},
     )
+    if domain is not None:
+        mesh.field_data.update(domain_lo=np.asarray(domain["lo"], float), domain_hi=np.asarray(domain["hi"], float),
+                               window=np.array([int(domain["window"] is not None)]),
+                               window_grains=np.array([int(domain["n_grains"])]))
     with atomic_path(path) as tmp:
         meshio.write(tmp, mesh, file_format="vtu" if path.suffix == ".vtu" else "vtk")
         if path.suffix == ".vtu":

@@ -14,6 +14,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from porescale.network import network_permeabilities
 from porescale.domains import build_domains
 from porescale.snapshot import Snapshot
@@ -34,6 +36,26 @@ class StageSettings:
     mu: float = 1e-3
     triangulation: str = "regular"
     side_bc: str = "free-slip"      # side walls of network (calibrated) and Stokes: "free-slip" or "no-slip"
+    #: grain centres of the Stokes window: a 3-D cylinder is always solved on a window
+    #: (:func:`porescale.stokes.cylinder_window`); a box only when ``stokes_window_box``
+    #: (:func:`porescale.stokes.box_window`), else whole
+    stokes_window_grains: int = 500
+    stokes_window_box: bool = False
+
+
+def stokes_domain(snap: Snapshot, settings: StageSettings) -> dict:
+    """The box the stage's Stokes solves mesh: ``dict(window, lo, hi, n_grains)``; ``window`` is
+    ``None`` for the whole sample (a box), else the ``(lo, hi)`` handed to the solver."""
+    from porescale.stokes import box_window, cylinder_window
+
+    window = None
+    if snap.shape == "cylinder":
+        window = cylinder_window(snap, n_grains=settings.stokes_window_grains)
+    elif settings.stokes_window_box:
+        window = box_window(snap, settings.stokes_window_grains)
+    lo, hi = (snap.lo, snap.hi) if window is None else window
+    n = int(np.count_nonzero(np.all((snap.centers >= lo) & (snap.centers <= hi), axis=1)))
+    return dict(window=window, lo=np.asarray(lo, float), hi=np.asarray(hi, float), n_grains=n)
 
 
 @dataclass
@@ -43,6 +65,7 @@ class StagePermeability:
     row: dict
     network: dict = field(default_factory=dict)   # {model: {axis: NetworkResult}}
     stokes: dict = field(default_factory=dict)    # {axis: StokesResult}
+    stokes_domain: dict | None = None             # :func:`stokes_domain` of the Stokes solves
     messages: list = field(default_factory=list)
 
 
@@ -52,13 +75,16 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
 
     Non-percolating directions give k = 0 and a message, never an exception. ``before_stokes(axis)``
     and ``after_stokes(axis, result, wall_s)`` are called around each axis's Stokes solve (progress
-    and cost estimates of the command line).
+    and cost estimates of the command line). Stokes meshes :func:`stokes_domain`: a 3-D cylinder
+    a window of ``stokes_window_grains`` grain centres, reported in the row (``stokes_window``
+    1/0, ``stokes_window_grains``, edges ``stokes_window_<axis>_m``) beside the
+    side condition ``side_bc`` -- a window k is that of the sub-box with ``side_bc`` on its faces.
     """
     s = settings or StageSettings()
     row = {"stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
            "hydraulic_factor": snap.hydraulic_factor,
            "strain_axial": snap.metadata.get("strain_axial", math.nan),
-           "strain_vol": snap.metadata.get("strain_vol", math.nan)}
+           "strain_vol": snap.metadata.get("strain_vol", math.nan), "side_bc": s.side_bc}
     out = StagePermeability(row)
     if s.network:
         dom = build_domains(snap, s.triangulation)
@@ -73,16 +99,22 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
     if s.stokes:
         from porescale.stokes import converged_permeability, stokes_permeability
 
+        dom = out.stokes_domain = stokes_domain(snap, s)
+        row["stokes_window"] = int(dom["window"] is not None)
+        row["stokes_window_grains"] = dom["n_grains"]
+        for a in range(snap.dim):
+            row[f"stokes_window_{AXES[a]}_m"] = float(dom["hi"][a] - dom["lo"][a])
         for axis in range(snap.dim):
             if before_stokes is not None:
                 before_stokes(axis)
             t0 = time.perf_counter()
             if s.converge:
                 conv = converged_permeability(snap, axis, start_resolution=s.stokes_resolution, mu=s.mu,
-                                              side_bc=s.side_bc)
+                                              side_bc=s.side_bc, window=dom["window"])
                 res = conv["result"]
             else:
-                res = stokes_permeability(snap, axis, resolution=s.stokes_resolution, mu=s.mu, side_bc=s.side_bc)
+                res = stokes_permeability(snap, axis, resolution=s.stokes_resolution, mu=s.mu, side_bc=s.side_bc,
+                                          window=dom["window"])
             if after_stokes is not None:
                 after_stokes(axis, res, time.perf_counter() - t0)
             out.stokes[axis] = res
@@ -101,7 +133,8 @@ def write_stage_vtk(result: StagePermeability, out_dir: str | Path, stage: int) 
     paths = []
     for axis, res in result.stokes.items():
         if res.percolates and res.velocity is not None:
-            paths.append(write_flow_vtk(out_dir / f"stokes_{AXES[axis]}_{stage:04d}.vtu", res))
+            paths.append(write_flow_vtk(out_dir / f"stokes_{AXES[axis]}_{stage:04d}.vtu", res,
+                                        domain=result.stokes_domain))
     for axis, res in result.network.get(NETWORK_TAGS[0][0], {}).items():
         paths.append(write_network_vtk(out_dir / f"network_{AXES[axis]}_{stage:04d}.vtu", res))
     return paths

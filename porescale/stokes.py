@@ -649,6 +649,31 @@ def cylinder_window(snap: Snapshot, n_grains: int = 500):
     return wl, wh
 
 
+def box_window(snap: Snapshot, n_grains: int):
+    """A window ``(lo, hi)`` inside a box snapshot holding at least ``n_grains`` grain centres:
+    a cube (square in 2-D) at the box centre, grown until it holds ``n_grains``; an axis the
+    cube would leave gets the box's whole extent and the others grow on. Same face caveat as
+    :func:`cylinder_window`. Raises when the box holds fewer grains."""
+    require(snap.shape == "box", "box_window needs a box snapshot: use cylinder_window for a cylinder")
+    require(1 <= n_grains <= len(snap.centers),
+            f"the box holds {len(snap.centers)} grains, the window asks for {n_grains}: ask for fewer grains")
+    mid, half = 0.5 * (snap.lo + snap.hi), 0.5 * (snap.hi - snap.lo)
+    d = np.abs(snap.centers - mid)
+    full = np.zeros(snap.dim, bool)                  # axes that already span the box
+    while True:
+        free = ~full
+        h = float(np.sort(np.max(d[:, free], axis=1))[n_grains - 1])
+        out = free & (half < h)
+        if not out.any():
+            break
+        full |= out
+        if full.all():
+            h = 0.0
+            break
+    hw = np.where(full, half, h)
+    return mid - hw, mid + hw
+
+
 def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: float = 1e-3,
                         side_bc: str = "free-slip", window=None, dp: float = 1.0,
                         io_bc: str = "normal-flow", g_min: float | None = None,
