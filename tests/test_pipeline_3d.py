@@ -1,0 +1,69 @@
+"""A 3-D cylinder study (the Fig. 17 geometry, tiny) through the whole pipeline: Stokes on a
+window of the cylinder on every axis, reported in the stage row and written to VTK."""
+
+import math
+
+import meshio
+import numpy as np
+import pytest
+
+from chemcompact.cli import main
+from chemcompact.results import read_csv
+
+CYLINDER = """
+[pack]
+dim = 3
+shape = "cylinder"
+cylinder_radius_mm = 0.55
+cylinder_height_mm = 1.0
+seed = {seed}
+[loading]
+stress_MPa = 30.0
+temperature_C = 300.0
+[stages]
+t_end_years = 0.01
+n_stages = 1
+t_first_s = 1.0e5
+[permeability]
+stokes_resolution = 1.0
+stokes_window_grains = 8
+stokes_stages = [0]
+[output]
+plots = false
+"""
+
+
+@pytest.mark.trajectory
+def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(perturbation, tmp_path):
+    """75 spheres in a 0.55 x 1 mm cylinder, Stokes at stage 0 only on the cube window holding
+    8 grain centres (resolution 1: 10-24 k unknowns per axis, 2.6-5.4 s each; whole test 15.8 s at
+    load average ~4 on the shared 2-core machine, most of it the three Stokes solves).
+
+    Asserted are properties, not values of one path: k > 0 and finite on all 3 axes, the window
+    inside the cylinder (half cross-section diagonal <= R) with >= 8 centres, the row's window the
+    VTK mesh's box and its k the file's, and a stage without Stokes has no window. Measured
+    (seed 3): k_stokes 2.3e-11 / 1.9e-11 / 1.3e-11 m^2 (x / y / z) on a 0.458 mm cube of 8 grains; network k of the whole
+    cylinder beside it (another domain: walls, all 75 grains).
+    """
+    cfg = tmp_path / "cyl.toml"
+    cfg.write_text(CYLINDER.format(seed=perturbation.seed(3)))
+    out = tmp_path / "out"
+    assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
+    rows = read_csv(out / "results.csv")
+    r0, r1 = rows[0], rows[1]
+    R = 0.55e-3
+    assert r0["stokes_window"] == 1 and r0["stokes_window_grains"] >= 8 and r0["side_bc"] == "free-slip"
+    edges = np.array([r0[f"stokes_window_{a}_m"] for a in "xyz"])
+    assert np.ptp(edges) <= 1e-9 * edges.max()                                 # a cube, the same for every axis
+    assert math.hypot(edges[0] / 2, edges[1] / 2) <= R * (1 + 1e-9)            # inside the cylinder
+    for a, ax in zip(range(3), "xyz"):
+        k = r0[f"k_stokes_{ax}_m2"]
+        assert math.isfinite(k) and k > 0
+        m = meshio.read(out / "vtk" / f"stokes_{ax}_0000.vtu")
+        lo, hi = m.points.min(axis=0), m.points.max(axis=0)
+        assert np.allclose(hi - lo, edges, rtol=1e-6)                           # the mesh is the window
+        assert set(m.point_data) >= {"velocity", "pressure"} and m.cells[0].type == "tetra"
+        assert np.mean(m.point_data["velocity"][:, a]) > 0                      # flow from inlet (p = 1) to outlet
+        assert (out / "vtk" / f"stokes_{ax}.pvd").read_text().count("stokes_") == 1
+        assert math.isfinite(r0[f"k_cal_{ax}_m2"]) and r0[f"k_cal_{ax}_m2"] > 0
+    assert math.isnan(r1["k_stokes_x_m2"]) and math.isnan(r1["stokes_window"])  # stokes_stages = [0]
