@@ -41,9 +41,9 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(perturbatio
 
     Asserted are properties, not values of one path: k > 0 and finite on all 3 axes, the window
     inside the cylinder (half cross-section diagonal <= R) with >= 8 centres, the row's window the
-    VTK mesh's box and its k the file's, and a stage without Stokes has no window. Measured
-    (seed 3): k_stokes 2.3e-11 / 1.9e-11 / 1.3e-11 m^2 (x / y / z) on a 0.458 mm cube of 8 grains; network k of the whole
-    cylinder beside it (another domain: walls, all 75 grains).
+    VTK mesh's box, mean velocity along the flow axis, and a stage without Stokes has no window.
+    Measured (seed 3): k_stokes 2.3e-11 / 1.9e-11 / 1.3e-11 m^2 (x / y / z) on a 0.458 mm cube of
+    8 grains; the network k beside it is of the whole cylinder (another domain: walls, 75 grains).
     """
     cfg = tmp_path / "cyl.toml"
     cfg.write_text(CYLINDER.format(seed=perturbation.seed(3)))
@@ -67,3 +67,39 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(perturbatio
         assert (out / "vtk" / f"stokes_{ax}.pvd").read_text().count("stokes_") == 1
         assert math.isfinite(r0[f"k_cal_{ax}_m2"]) and r0[f"k_cal_{ax}_m2"] > 0
     assert math.isnan(r1["k_stokes_x_m2"]) and math.isnan(r1["stokes_window"])  # stokes_stages = [0]
+
+
+def _random_snapshot(shape, n=200, seed=0):
+    from porescale.snapshot import Snapshot
+
+    rng = np.random.default_rng(seed)
+    lo, hi = np.zeros(3), np.array([1.0, 1.0, 2.0])
+    x = lo + rng.random((n, 3)) * (hi - lo)
+    kw = dict(shape="cylinder", cylinder_radius=0.5, loading_axis=2) if shape == "cylinder" else dict(loading_axis=2)
+    if shape == "cylinder":
+        x = x[np.hypot(x[:, 0] - 0.5, x[:, 1] - 0.5) <= 0.45]
+    return Snapshot(x, np.full(len(x), 0.05), lo, hi, **kw)
+
+
+def test_stokes_domain_is_the_whole_box_unless_asked_and_a_window_in_a_cylinder():
+    """The domain rule of the stage rows: box whole (or a centred window holding >= n centres when
+    stokes_window_box), cylinder always a window inside it; a cylinder too small for the window
+    is a one-line error naming the key (before any solve)."""
+    from chemcompact.errors import InputError
+    from chemcompact.pipeline import stage_row
+    from porescale.stage import StageSettings, stokes_domain
+
+    box = _random_snapshot("box")
+    d = stokes_domain(box, StageSettings())
+    assert d["window"] is None and d["n_grains"] == len(box.centers)
+    d = stokes_domain(box, StageSettings(stokes_window_grains=40, stokes_window_box=True))
+    assert 40 <= d["n_grains"] < len(box.centers)
+    assert np.all(d["lo"] >= box.lo) and np.all(d["hi"] <= box.hi)
+    d = stokes_domain(box, StageSettings(stokes_window_grains=150, stokes_window_box=True))
+    assert d["n_grains"] >= 150 and np.allclose(d["hi"][:2] - d["lo"][:2], 1.0)   # x, y span the box, z grows
+    cyl = _random_snapshot("cylinder")
+    d = stokes_domain(cyl, StageSettings(stokes_window_grains=20))
+    assert d["window"] is not None and d["n_grains"] >= 20
+    assert np.hypot(*(0.5 * (d["hi"] - d["lo"])[:2])) <= 0.5 * (1 + 1e-9)
+    with pytest.raises(InputError, match=r"stokes_window_grains = 500: .*ask for fewer grains"):
+        stage_row(cyl, StageSettings(network=False), stokes=True, log=lambda *a: None)
