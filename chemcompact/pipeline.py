@@ -657,12 +657,30 @@ def make_plots(cfg: Config, paths: Paths, log=print) -> list[Path]:
     return out
 
 
+def check_stokes_window(cfg: Config, pack) -> None:
+    """Refuse, before any DEM work, a Stokes window the pack cannot fill (the permeability step
+    checks each stage snapshot again; grains move little between the pack and the stages)."""
+    from porescale.stage import StageSettings, stokes_domain
+
+    pc = cfg["permeability"]
+    if not pc["stokes"] or not (pack.shape == "cylinder" or pc["stokes_window_box"]):
+        return
+    snap = Snapshot(pack.centers, pack.radii, pack.lo, pack.hi, loading_axis=pack.dim - 1, shape=pack.shape,
+                    cylinder_radius=pack.cylinder_radius)
+    try:
+        stokes_domain(snap, StageSettings(stokes_window_grains=pc["stokes_window_grains"],
+                                          stokes_window_box=pc["stokes_window_box"]))
+    except InputError as exc:
+        raise InputError(f"the pack: [permeability] stokes_window_grains = {pc['stokes_window_grains']}: {exc}") from None
+
+
 def run_study(cfg: Config, out_dir: str | Path, log=print, progress: Progress | None = None) -> Paths:
     """Run the whole study of ``cfg`` into ``out_dir`` (resumable; see module docstring)."""
     paths = Paths(check_out_dir(out_dir))
     check_study(cfg)
     claim_folder(cfg, paths, log)
     pack = make_pack(cfg, paths, log)
+    check_stokes_window(cfg, pack)
     sim = None if paths.compaction_done.exists() else load_mechanically(cfg, pack, paths, log)
     run_compaction(cfg, sim, paths, log, progress)
     run_permeability(cfg, paths, log, progress)
