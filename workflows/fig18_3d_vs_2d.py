@@ -11,13 +11,19 @@ With the linear contact model a constant k_n [N/m] is not dimensionless across 2
 default 1e10 N/m is E_c t for E_c = 10 GPa, t = 1 m; the 3-D k_n is set to the same E_c's
 deformability value for two equal grains of the mean radius, pi E_c r/2 (1.7e6 N/m). A 3-D contact of
 1e10 N/m would be ~6000 times stiffer than that (tiny overlaps, an ~80 times smaller time step).
+
+Also judged (issue 13 part 4): the paper's vertical-versus-horizontal anisotropy (Fig. 16: k parallel to
+loading > perpendicular) in 3-D, from the Stokes-calibrated network k of the 3-D runs at their last
+percolating stage: the contrasts (k_z - k_x)/(k_z + k_x) and (k_z - k_y)/(k_z + k_y) (z is the loading
+axis) against 0. The network is of the whole sample, walls included; the figures run no Stokes.
 """
 
 import math
 
+import numpy as np
 from _figure import base, parse, run
 
-from chemcompact.experiments import ensemble_plot, ensemble_table, exit_code, judge, merge, mean
+from chemcompact.experiments import ensemble_plot, ensemble_table, exit_code, judge, merge, mean, verdict
 
 
 def main() -> int:
@@ -52,7 +58,31 @@ def main() -> int:
                     note=f"initial porosity 2-D {mean(out['2-D'].values(lambda o: o.col('porosity')[0])):.4f}, "
                          f"3-D {mean(out['3-D'].values(lambda o: o.col('porosity')[0])):.4f}; final loss / phi0 "
                          f"2-D {mean(rel['2-D']):.4f}, 3-D {mean(rel['3-D']):.4f} (means)"))
+    st.append(judge_anisotropy_3d(out["3-D"]))
     return exit_code(st)
+
+
+def contrast(a: float, b: float) -> float:
+    return (a - b) / (a + b) if a + b > 0 else float("nan")
+
+
+def judge_anisotropy_3d(ens) -> str:
+    """Fig. 16's k_par > k_perp in 3-D on the calibrated network: k_z against k_x and k_y."""
+    last = {}
+    for seed, o in ens.runs.items():
+        flowing = [r for r in o.results if any(r.get(f"k_cal_{a}_m2", 0) > 0 for a in "xyz")]
+        if flowing:
+            last[seed] = flowing[-1]
+    if not last:
+        return verdict("Fig. 16 in 3-D: k_z > k_x, k_y (calibrated network)", False,
+                       "no 3-D stage row with a percolating calibrated network")
+    k = {a: np.array([r[f"k_cal_{a}_m2"] for r in last.values()]) for a in "xyz"}
+    c = {f"(k_z-k_{a})/(k_z+k_{a})": np.array([contrast(z, h) for z, h in zip(k["z"], k[a])]) for a in "xy"}
+    at = (f"last percolating stage, seeds {list(last)}: stages {[int(r['stage']) for r in last.values()]}, "
+          f"porosity {mean([r['porosity'] for r in last.values()]):.4f} (mean)")
+    return judge("Fig. 16 in 3-D: k_z (parallel to loading) > k_x, k_y (calibrated network)", at,
+                 {**c, "zero": np.array([0.0])}, [(name, "zero") for name in c],
+                 quantity=f"k_x {mean(k['x']):.3e}, k_y {mean(k['y']):.3e}, k_z {mean(k['z']):.3e} m2 (means); contrast")
 
 
 if __name__ == "__main__":  # spawned Dask workers import this module again
