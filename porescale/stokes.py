@@ -324,8 +324,8 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     """Solve the 3-D Stokes system in component blocks: ``u = (u_0, u_1, u_2)`` on the
     scalar P2 DOFs, ``f`` (3, Ns) the load, ``D`` three arrays of fixed (zero) DOFs.
 
-    Up to ``DIRECT_MAX_3D`` unknowns one direct solve of the assembled saddle matrix;
-    above, MINRES (:func:`_solve_minres`) on the blocks without assembling the saddle
+    Up to ``DIRECT_MAX_3D`` unknowns one direct solve of the assembled saddle matrix (MINRES
+    when it finds the matrix singular); above, MINRES (:func:`_solve_minres`) on the blocks without assembling the saddle
     matrix. Returns ``(u (3, Ns), p (Np,), solver)``.
     """
     Ns = As.shape[0]
@@ -334,11 +334,19 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     Bf = sp.hstack([Bs[c][:, free[c]] for c in range(3)], format="csr")
     ff = np.concatenate([f[c][free[c]] for c in range(3)])
     n = Bf.shape[1] + Bf.shape[0]
+    x = None
     if n <= DIRECT_MAX_3D:
         K = sp.bmat([[sp.block_diag(Ab), -Bf.T], [-Bf, None]], format="csr")
-        x, solver = direct_solve(K, np.concatenate([ff, np.zeros(Bf.shape[0])]))
-    else:
+        try:
+            x, solver = direct_solve(K, np.concatenate([ff, np.zeros(Bf.shape[0])]))
+        except InputError:
+            # singular (seen on 5-8-grain windows of a 75-sphere cylinder); the system is
+            # consistent (k does not depend on the free mode), which MINRES solves; its flux check confirms
+            x = None
+    if x is None:
         x, solver = _solve_minres(Ab, Bf, Mp, ff, verbose=verbose)
+        if n <= DIRECT_MAX_3D:
+            solver += " (the direct solve found the system singular)"
     u = np.zeros((3, Ns))
     o = 0
     for c in range(3):
