@@ -44,6 +44,10 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(perturbatio
     VTK mesh's box, mean velocity along the flow axis, and a stage without Stokes has no window.
     Measured (seed 3): k_stokes 2.3e-11 / 1.9e-11 / 1.3e-11 m^2 (x / y / z) on a 0.458 mm cube of
     8 grains; the network k beside it is of the whole cylinder (another domain: walls, 75 grains).
+    Over --perturb 3 (other seeds) k_stokes spans 1.3-2.9e-11 m^2 on every axis (an 8-grain window is
+    no representative volume: x up to 43 %, z up to 124 % from p0), so only k > 0 is asserted; all 6
+    variants of --perturb 5 pass, 7.6-15.9 s each (p0 pays the imports), loaded 2-core machine. One
+    seed (p1) needs the MINRES fallback of a singular direct solve (porescale.stokes._solve_3d).
     """
     cfg = tmp_path / "cyl.toml"
     cfg.write_text(CYLINDER.format(seed=perturbation.seed(3)))
@@ -57,7 +61,7 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(perturbatio
     assert np.ptp(edges) <= 1e-9 * edges.max()                                 # a cube, the same for every axis
     assert math.hypot(edges[0] / 2, edges[1] / 2) <= R * (1 + 1e-9)            # inside the cylinder
     for a, ax in zip(range(3), "xyz"):
-        k = r0[f"k_stokes_{ax}_m2"]
+        k = perturbation.measure(f"k_stokes_{ax}", r0[f"k_stokes_{ax}_m2"])
         assert math.isfinite(k) and k > 0
         m = meshio.read(out / "vtk" / f"stokes_{ax}_0000.vtu")
         lo, hi = m.points.min(axis=0), m.points.max(axis=0)
