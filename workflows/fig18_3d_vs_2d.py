@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 from _figure import base, parse, run
+from fig16_anisotropy import contrast
 
 from chemcompact.experiments import ensemble_plot, ensemble_table, exit_code, judge, merge, mean, verdict
 
@@ -60,10 +61,6 @@ def main() -> int:
                          f"2-D {mean(rel['2-D']):.4f}, 3-D {mean(rel['3-D']):.4f} (means)"))
     st.append(judge_anisotropy_3d(out["3-D"]))
     return exit_code(st)
-
-
-def contrast(a: float, b: float) -> float:
-    return (a - b) / (a + b) if a + b > 0 else float("nan")
 
 
 def judge_anisotropy_3d(ens) -> str:
