@@ -132,6 +132,7 @@ def cmd_compact(args) -> int:
 
 
 def cmd_permeability(args) -> int:
+    from chemcompact.errors import require
     from chemcompact.pipeline import stage_row
     from porescale.snapshot import read_snapshot
     from porescale.stage import StageSettings, write_stage_vtk
@@ -139,7 +140,9 @@ def cmd_permeability(args) -> int:
     snap = read_snapshot(args.snapshot)
     if args.hydraulic_factor is not None:
         snap.hydraulic_factor = args.hydraulic_factor
-    settings = StageSettings(stokes=not args.no_stokes, stokes_resolution=args.resolution, converge=args.converge)
+    require(args.window_grains >= 1, f"--window-grains {args.window_grains}: give at least 1 grain")
+    settings = StageSettings(stokes=not args.no_stokes, stokes_resolution=args.resolution, converge=args.converge,
+                             stokes_window_grains=args.window_grains, stokes_window_box=args.window_box)
     sp = stage_row(snap, settings, not args.no_stokes, _logger(args), {})
     if args.vtk:
         write_stage_vtk(sp, args.vtk, snap.stage)
@@ -212,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("snapshot")
     p.add_argument("--resolution", type=float, default=4.0, help="Stokes elements per median grain radius")
     p.add_argument("--converge", action="store_true", help="refine the Stokes mesh until k changes < 1 %%")
+    p.add_argument("--window-grains", type=int, default=500,
+                   help="Stokes window of a 3-D cylinder snapshot: grain centres in it (default 500)")
+    p.add_argument("--window-box", action="store_true", help="a box snapshot too gets that window (default: whole box)")
     p.add_argument("--no-stokes", action="store_true", help="network only")
     p.add_argument("--hydraulic-factor", type=float, help="override the snapshot's flow radius factor")
     p.add_argument("--vtk", help="folder for flow/network VTK files")
