@@ -324,8 +324,8 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     """Solve the 3-D Stokes system in component blocks: ``u = (u_0, u_1, u_2)`` on the
     scalar P2 DOFs, ``f`` (3, Ns) the load, ``D`` three arrays of fixed (zero) DOFs.
 
-    Up to ``DIRECT_MAX_3D`` unknowns one direct solve of the assembled saddle matrix;
-    above, MINRES (:func:`_solve_minres`) on the blocks without assembling the saddle
+    Up to ``DIRECT_MAX_3D`` unknowns one direct solve of the assembled saddle matrix (MINRES
+    when it finds the matrix singular); above, MINRES (:func:`_solve_minres`) on the blocks without assembling the saddle
     matrix. Returns ``(u (3, Ns), p (Np,), solver)``.
     """
     Ns = As.shape[0]
@@ -334,11 +334,19 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     Bf = sp.hstack([Bs[c][:, free[c]] for c in range(3)], format="csr")
     ff = np.concatenate([f[c][free[c]] for c in range(3)])
     n = Bf.shape[1] + Bf.shape[0]
+    x = None
     if n <= DIRECT_MAX_3D:
         K = sp.bmat([[sp.block_diag(Ab), -Bf.T], [-Bf, None]], format="csr")
-        x, solver = direct_solve(K, np.concatenate([ff, np.zeros(Bf.shape[0])]))
-    else:
+        try:
+            x, solver = direct_solve(K, np.concatenate([ff, np.zeros(Bf.shape[0])]))
+        except InputError:
+            # singular (seen on 5-8-grain windows of a 75-sphere cylinder); the system is
+            # consistent (k does not depend on the free mode), which MINRES solves; its flux check confirms
+            x = None
+    if x is None:
         x, solver = _solve_minres(Ab, Bf, Mp, ff, verbose=verbose)
+        if n <= DIRECT_MAX_3D:
+            solver += " (the direct solve found the system singular)"
     u = np.zeros((3, Ns))
     o = 0
     for c in range(3):
@@ -647,6 +655,31 @@ def cylinder_window(snap: Snapshot, n_grains: int = 500):
     wl[ax] -= hh
     wh[ax] += hh
     return wl, wh
+
+
+def box_window(snap: Snapshot, n_grains: int):
+    """A window ``(lo, hi)`` inside a box snapshot holding at least ``n_grains`` grain centres:
+    a cube (square in 2-D) at the box centre, grown until it holds ``n_grains``; an axis the
+    cube would leave gets the box's whole extent and the others grow on. Same face caveat as
+    :func:`cylinder_window`. Raises when the box holds fewer grains."""
+    require(snap.shape == "box", "box_window needs a box snapshot: use cylinder_window for a cylinder")
+    require(1 <= n_grains <= len(snap.centers),
+            f"the box holds {len(snap.centers)} grains, the window asks for {n_grains}: ask for fewer grains")
+    mid, half = 0.5 * (snap.lo + snap.hi), 0.5 * (snap.hi - snap.lo)
+    d = np.abs(snap.centers - mid)
+    full = np.zeros(snap.dim, bool)                  # axes that already span the box
+    while True:
+        free = ~full
+        h = float(np.sort(np.max(d[:, free], axis=1))[n_grains - 1])
+        out = free & (half < h)
+        if not out.any():
+            break
+        full |= out
+        if full.all():
+            h = 0.0
+            break
+    hw = np.where(full, half, h)
+    return mid - hw, mid + hw
 
 
 def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: float = 1e-3,
