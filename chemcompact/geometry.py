@@ -874,7 +874,7 @@ def _events_box(x, y, z, r, lo0, hi0, lo1, hi1, zlo, zhi):
                     q = math.sqrt(r[i] * r[i] - d2)
                     out.append(z[i] - q)
                     out.append(z[i] + q)
-    _pair_events(x, y, z, r, out, 0, lo0, hi0, lo1, hi1, zlo, zhi)
+    _pair_events(x, y, z, r, out, int(0), lo0, hi0, lo1, hi1, zlo, zhi)
     return np.array(out)
 
 
@@ -892,7 +892,7 @@ def _events_cyl(x, y, z, r, ax, ay, R, zlo, zhi):
                 q = math.sqrt(r[i] * r[i] - g * g)
                 out.append(z[i] - q)
                 out.append(z[i] + q)
-    _pair_events(x, y, z, r, out, 1, ax, ay, R, 0.0, zlo, zhi)
+    _pair_events(x, y, z, r, out, int(1), ax, ay, R, 0.0, zlo, zhi)
     return np.array(out)
 
 
