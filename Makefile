@@ -68,7 +68,7 @@ demo: setup
 	$(BIN)/python workflows/demo.py --out outputs/demo
 
 test: setup
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --perturb 3
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --perturb 3 --durations=25
 
 bench: setup
 	$(BIN)/python benchmarks/dem_throughput.py

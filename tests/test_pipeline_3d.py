@@ -33,8 +33,7 @@ plots = false
 """
 
 
-@pytest.mark.trajectory
-def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(perturbation, tmp_path):
+def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(tmp_path):
     """75 spheres in a 0.55 x 1 mm cylinder, Stokes at stage 0 only on the cube window holding
     8 grain centres (resolution 1: 10-24 k unknowns per axis, 2.6-5.4 s each; whole test 15.8 s at
     load average ~4 on the shared 2-core machine, most of it the three Stokes solves).
@@ -47,10 +46,12 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(perturbatio
     Over --perturb 3 (other seeds) k_stokes spans 1.3-2.9e-11 m^2 on every axis (an 8-grain window is
     no representative volume: x up to 43 %, z up to 124 % from p0), so only k > 0 is asserted; all 6
     variants of --perturb 5 pass, 7.6-15.9 s each (p0 pays the imports), loaded 2-core machine. One
-    seed (p1) needs the MINRES fallback of a singular direct solve (porescale.stokes._solve_3d).
+    seed (p1, pack seed 1003) needs the MINRES fallback of a singular direct solve
+    (porescale.stokes._solve_3d): the test runs that seed. Not marked ``trajectory``: nothing asserted
+    depends on the path (the same holds for every variant measured), and a variant costs 8-16 s.
     """
     cfg = tmp_path / "cyl.toml"
-    cfg.write_text(CYLINDER.format(seed=perturbation.seed(3)))
+    cfg.write_text(CYLINDER.format(seed=1003))
     out = tmp_path / "out"
     assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
     rows = read_csv(out / "results.csv")
@@ -61,7 +62,7 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(perturbatio
     assert np.ptp(edges) <= 1e-9 * edges.max()                                 # a cube, the same for every axis
     assert math.hypot(edges[0] / 2, edges[1] / 2) <= R * (1 + 1e-9)            # inside the cylinder
     for a, ax in zip(range(3), "xyz"):
-        k = perturbation.measure(f"k_stokes_{ax}", r0[f"k_stokes_{ax}_m2"])
+        k = r0[f"k_stokes_{ax}_m2"]
         assert math.isfinite(k) and k > 0
         m = meshio.read(out / "vtk" / f"stokes_{ax}_0000.vtu")
         lo, hi = m.points.min(axis=0), m.points.max(axis=0)
