@@ -45,7 +45,7 @@ def pytest_configure(config):
 
 def pytest_sessionstart(session):
     """Under xdist (``-n 2``), compile the Numba kernels once before the workers start (tests/warm_numba.py):
-    two disjoint halves in parallel, then the rest; otherwise each worker compiles all of them.
+    two disjoint halves in parallel, then the rest (2-D and 3-D in parallel); otherwise each worker compiles all of them.
     Skipped when the engine's main kernel is already cached (a warm cache: nothing to gain) and with
     ``CHEMCOMPACT_WARM=0``."""
     import subprocess
@@ -64,7 +64,7 @@ def pytest_sessionstart(session):
     script = str(root / "tests" / "warm_numba.py")
     t0 = time.perf_counter()
     failed = []
-    for parts in (("engine", "geometry"), ("study",)):
+    for parts in (("engine", "geometry"), ("study2", "study3")):
         procs = {p: subprocess.Popen([sys.executable, script, p], cwd=root, env=env, stdout=subprocess.DEVNULL,
                                      stderr=subprocess.PIPE, text=True) for p in parts}
         for p, proc in procs.items():

@@ -136,7 +136,7 @@ def test_fig14_quick_judges_load_against_chemical_strain(tmp_path):
 
 
 def test_fig18_quick_judges_3d_against_2d_and_the_phi_phi0_control(tmp_path):
-    """Both Fig. 18 findings are judged (absolute loss and the phi/phi0 control, the paper's same initial
+    """Both Fig. 18 findings are judged, and the 3-D anisotropy (k_z against k_x, k_y, calibrated network), (absolute loss and the phi/phi0 control, the paper's same initial
     porosity) and the exit status follows the verdicts. The verdicts themselves are not asserted: quick
     mode (40 disks / 60 spheres, 10 years, one seed) is too small for the paper's claim. Before the
     mass-consistent growth (issue 11) it passed by 4 % (3-D 5.49e7 s against 2-D 5.70e7 s to lose 0.040);
@@ -147,8 +147,9 @@ def test_fig18_quick_judges_3d_against_2d_and_the_phi_phi0_control(tmp_path):
     60-sphere box needs a mean initial overlap of 0.08-0.10 of the radius to reach 0.38 (the disks 0.04-0.05)."""
     out = tmp_path / "fig18"
     proc, verdicts = _run("fig18_3d_vs_2d.py", out)
-    _judged(proc, verdicts, 2)
+    _judged(proc, verdicts, 3)
     assert "3-D loses porosity faster" in verdicts[0], verdicts[0]
+    assert "k_z (parallel to loading) > k_x, k_y" in verdicts[2], verdicts[2]   # Fig. 16's anisotropy in 3-D
     assert "phi/phi0" in verdicts[1] and "final loss / phi0" in verdicts[1], verdicts[1]
     assert (out / "fig18_relative.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "fig18.csv").read_text().count("\n") == 3  # header + 2-D + 3-D

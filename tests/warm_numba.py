@@ -4,12 +4,13 @@ On a cold cache every process compiles every kernel it calls: the two xdist work
 compile the whole DEM (minutes of CPU each), and a subprocess test (workflow script, CLI, Dask
 worker) that starts before a worker has written the cache compiles it a third time. tests/conftest.py
 runs ``engine`` and ``geometry`` in parallel (disjoint kernel families: the DEM engine on hand-built
-lattices; the packer, exact porosity and pore networks), then ``study`` (what is left: the chemistry,
-through a small 2-D and 3-D study). Each part only calls the library; what it compiles lands in the
+lattices; the packer, exact porosity and pore networks), then ``study2`` and ``study3`` in parallel (what
+is left: the chemistry, through a small 2-D and a small 3-D study; only the kernels both dimensions
+share are compiled twice). Each part only calls the library; what it compiles lands in the
 on-disk cache (``cache=True``) that every later process loads. A part that fails changes nothing but
 the time: the tests compile what they need themselves.
 
-Usage: ``python tests/warm_numba.py engine|geometry|study``.
+Usage: ``python tests/warm_numba.py engine|geometry|study2|study3``.
 """
 
 from __future__ import annotations
@@ -54,20 +55,20 @@ def geometry() -> None:
         network_permeabilities(snapshot_of(pk.centers, pk.radii, pk.lo, pk.hi))
 
 
-def study() -> None:
+def study(dim: int) -> None:
     from chemcompact.config import validate
     from chemcompact.pipeline import run_study
 
+    n, phi = (20, 0.2) if dim == 2 else (30, 0.42)
     with tempfile.TemporaryDirectory() as tmp:
-        for dim, n, phi in ((2, 20, 0.2), (3, 30, 0.42)):
-            raw = {"pack": {"dim": dim, "n_grains": n, "porosity": phi, "seed": 1},
-                   "loading": {"stress_MPa": 20.0, "temperature_C": 300.0},
-                   "stages": {"t_end_years": 0.2, "n_stages": 1, "t_first_s": 1e6},
-                   "permeability": {"stokes": False}, "output": {"vtk": False, "plots": False}}
-            run_study(validate(raw, "warm"), Path(tmp) / f"d{dim}", log=lambda *a, **k: None)
+        raw = {"pack": {"dim": dim, "n_grains": n, "porosity": phi, "seed": 1},
+               "loading": {"stress_MPa": 20.0, "temperature_C": 300.0},
+               "stages": {"t_end_years": 0.2, "n_stages": 1, "t_first_s": 1e6},
+               "permeability": {"stokes": False}, "output": {"vtk": False, "plots": False}}
+        run_study(validate(raw, "warm"), Path(tmp) / f"d{dim}", log=lambda *a, **k: None)
 
 
-PARTS = {"engine": engine, "geometry": geometry, "study": study}
+PARTS = {"engine": engine, "geometry": geometry, "study2": lambda: study(2), "study3": lambda: study(3)}
 
 if __name__ == "__main__":
     PARTS[sys.argv[1]]()
