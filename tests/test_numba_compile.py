@@ -33,17 +33,13 @@ def _literal(sig) -> bool:
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_no_kernel_is_compiled_for_a_literal_argument(dim, tmp_path):
-    """A small study through the pipeline (pack, loading, chemistry, porosity, networks), then every
-    kernel this process has compiled or loaded so far: none has a literal in its signature."""
-    from chemcompact.config import validate
-    from chemcompact.pipeline import run_study
+def test_no_kernel_is_compiled_for_a_literal_argument(dim):
+    """A small study through the pipeline (pack, loading, chemistry, porosity, networks; the warm-up's own,
+    tests/warm_numba.py), then every kernel this process has compiled or loaded so far: none has a literal
+    in its signature."""
+    from warm_numba import study
 
-    raw = {"pack": {"dim": dim, "n_grains": 20 if dim == 2 else 30, "porosity": 0.2 if dim == 2 else 0.42, "seed": 1},
-           "loading": {"stress_MPa": 20.0, "temperature_C": 300.0},
-           "stages": {"t_end_years": 0.2, "n_stages": 1, "t_first_s": 1e6},
-           "permeability": {"stokes": False}, "output": {"vtk": False, "plots": False}}
-    run_study(validate(raw, "literal-check"), tmp_path / "study", log=lambda *a, **k: None)
+    study(dim)
     kernels = _kernels()
     assert sum(len(k.signatures) for k in kernels) > 20, "the study compiled almost nothing: the scan is broken"
     bad = [f"{k.py_func.__module__}.{k.py_func.__qualname__}{tuple(str(a) for a in sig)}"
