@@ -46,6 +46,7 @@ __all__ = [
     "disk_union_area_in_disk",
     "disk_union_area_in_polygon",
     "disk_union_area_in_rect",
+    "union_area_in_rect_at",
     "disk_union_area_in_triangles",
     "lens_area",
     "lens_volume",
@@ -646,6 +647,30 @@ def disk_union_area_in_rect(centers, radii, lo, hi) -> float:
     lo, hi = _check_box(lo, hi, 2)
     poly = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
     return disk_union_area_in_polygon(centers, radii, poly)
+
+
+def union_area_in_rect_at(centers, lo, hi):
+    """``r -> disk_union_area_in_rect(centers, r, lo, hi)`` at fixed centres, checked once: the
+    measure the growth step evaluates a dozen times per chemical step (dem.compaction), without
+    re-validating the centres and the box on every call. Radii are still checked positive."""
+    c, _ = _as_disks(centers, np.ones(len(centers)), 2)
+    lo, hi = _check_box(lo, hi, 2)
+    o = 0.5 * (lo + hi)
+    qx = np.array([lo[0], hi[0], hi[0], lo[0]]) - o[0]
+    qy = np.array([lo[1], lo[1], hi[1], hi[1]]) - o[1]
+    loc = c - o
+
+    def area(radii) -> float:
+        r = np.ascontiguousarray(np.asarray(radii, dtype=np.float64).reshape(-1))
+        require(r.shape[0] == c.shape[0], f"radii has {r.shape[0]} entries for {c.shape[0]} centres: give one radius per centre")
+        require(bool(np.all(r > 0)) and bool(np.all(np.isfinite(r))), "a radius is not positive: give radii > 0")
+        sel = np.nonzero(np.all((loc + r[:, None] > lo - o) & (loc - r[:, None] < hi - o), axis=1))[0]
+        if sel.size == 0:
+            return 0.0
+        return float(_union_area_core(np.ascontiguousarray(loc[sel, 0]), np.ascontiguousarray(loc[sel, 1]),
+                                      np.ascontiguousarray(r[sel]), qx, qy, False, 0.0, 0.0, 0.0))
+
+    return area
 
 
 def disk_union_area_in_disk(centers, radii, center, radius) -> float:

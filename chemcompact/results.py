@@ -81,12 +81,24 @@ class Table:
         self.flush()
 
     def flush(self) -> None:
-        buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=self.columns, lineterminator="\n")
-        writer.writeheader()
-        for r in self.rows:
-            writer.writerow({c: _fmt(r.get(c, math.nan)) for c in self.columns})
-        write_text(self.path, buf.getvalue())
+        """Rewrite the file atomically. A row's CSV line is formatted once and kept with the row
+        object it came from (a long run log is flushed at every checkpoint: formatting every row
+        each time made the flushes quadratic); a row replaced, reordered or edited in place by
+        rebinding is formatted again, since the cache is matched by identity and position."""
+        cache = getattr(self, "_lines", [])
+        lines = []
+        for i, r in enumerate(self.rows):
+            if i < len(cache) and cache[i][0] is r and cache[i][1] == len(r):
+                lines.append(cache[i])
+                continue
+            buf = io.StringIO()
+            csv.DictWriter(buf, fieldnames=self.columns, lineterminator="\n").writerow(
+                {c: _fmt(r.get(c, math.nan)) for c in self.columns})
+            lines.append((r, len(r), buf.getvalue()))
+        self._lines = lines
+        head = io.StringIO()
+        csv.DictWriter(head, fieldnames=self.columns, lineterminator="\n").writeheader()
+        write_text(self.path, head.getvalue() + "".join(line for _, _, line in lines))
 
 
 def _fmt(v) -> str:

@@ -34,36 +34,85 @@ from dem.params import R_GAS, QuartzParams
 
 
 @njit(cache=True)
+def _half_width2(a, b, dd):
+    """(h², d(h²)/d(overlap)) of two circles/spheres of radii a, b at centre distance dd: h = d_c/2."""
+    if dd >= a + b:
+        return 0.0, 0.0
+    if dd <= abs(a - b):
+        rmin = min(a, b)
+        return rmin * rmin, 0.0  # one grain inside the other: full great circle (clamped)
+    x = (dd * dd + a * a - b * b) / (2.0 * dd)  # centre of i to the contact plane
+    return max(a * a - x * x, 0.0), x * (1.0 - (a * a - b * b) / (dd * dd))
+
+
+@njit(cache=True)
+def _area_dln(h2, g, dim, t):
+    """Contact area (π h² in 3-D, 2 h t in 2-D) and d ln A / d(overlap) from (h², d(h²)/dδ)."""
+    if dim == 3:
+        return math.pi * h2, (g / h2 if h2 > 0.0 else np.inf)
+    return 2.0 * math.sqrt(h2) * t, (0.5 * g / h2 if h2 > 0.0 else np.inf)
+
+
+@njit(cache=True)
 def _geometry_kernel(ri, rj, d, dim, t, h_out, area_out, phi_out, dlnA_out):
     """Half contact width h = d_c/2 of two overlapping circles/spheres, contact area, φ (Eq. 3)
     and d(ln A)/d(overlap) at fixed radii (for the time-step control)."""
-    n = ri.size
-    for k in range(n):
-        a = ri[k]
-        b = rj[k]
-        dd = d[k]
-        rmin = min(a, b)
-        if dd >= a + b:
-            h2 = 0.0
-            g = 0.0
-        elif dd <= abs(a - b):
-            h2 = rmin * rmin  # one grain inside the other: full great circle (clamped)
-            g = 0.0
-        else:
-            x = (dd * dd + a * a - b * b) / (2.0 * dd)  # centre of i to the contact plane
-            h2 = a * a - x * x
-            h2 = max(h2, 0.0)
-            g = x * (1.0 - (a * a - b * b) / (dd * dd))  # d(h²)/d(overlap)
-        h = math.sqrt(h2)
-        h_out[k] = h
-        if dim == 3:
-            area_out[k] = math.pi * h2
-            phi_out[k] = h2 / (rmin * rmin)
-            dlnA_out[k] = g / h2 if h2 > 0.0 else np.inf
-        else:
-            area_out[k] = 2.0 * h * t
-            phi_out[k] = h / rmin
-            dlnA_out[k] = 0.5 * g / h2 if h2 > 0.0 else np.inf
+    for k in range(ri.size):
+        rmin = min(ri[k], rj[k])
+        h2, g = _half_width2(ri[k], rj[k], d[k])
+        h_out[k] = math.sqrt(h2)
+        area_out[k], dlnA_out[k] = _area_dln(h2, g, dim, t)
+        phi_out[k] = h2 / (rmin * rmin) if dim == 3 else math.sqrt(h2) / rmin
+
+
+@njit(cache=True)
+def _lens(a, b, s, dim, t):
+    """Overlap lens of radii a, b at centre distance s: volume (3-D) or area × t (2-D), as
+    chemcompact.geometry.lens_volume / lens_area."""
+    if s <= abs(a - b):
+        m = min(a, b)
+        return 4.0 / 3.0 * math.pi * m ** 3 if dim == 3 else t * math.pi * m * m
+    if s >= a + b:
+        return 0.0
+    if dim == 3:
+        return math.pi * (a + b - s) ** 2 * (s * s + 2 * s * b - 3 * b * b + 2 * s * a + 6 * a * b - 3 * a * a) / (12 * s)
+    ca = min(max((s * s + a * a - b * b) / (2 * s * a), -1.0), 1.0)
+    cb = min(max((s * s + b * b - a * a) / (2 * s * b), -1.0), 1.0)
+    k = max((-s + a + b) * (s + a - b) * (s - a + b) * (s + a + b), 0.0)
+    return t * (a * a * math.acos(ca) + b * b * math.acos(cb) - 0.5 * math.sqrt(k))
+
+
+@njit(cache=True)
+def _closure_kernel(V, ri, rj, d, w, dim, t, out):
+    """Per contact the approach Δu with lens(d − Δu) − lens(d) = V / w (see creep_closure).
+    Returns the index of a dissolving contact without contact area, or -1."""
+    for k in range(V.size):
+        out[k] = 0.0
+        if not V[k] > 0.0:
+            continue
+        a, b, s0, Vw = ri[k], rj[k], d[k], V[k] / w[k]
+        h2, g = _half_width2(a, b, s0)
+        A, dln = _area_dln(h2, g, dim, t)
+        if not A > 0.0:
+            return k
+        dln = dln if math.isfinite(dln) else 0.0
+        u = Vw / A
+        if u * dln < 1e-4:      # quadratic series: A Δu + ½ A' Δu² = V
+            out[k] = 2.0 * Vw / (A + math.sqrt(A * A + 2.0 * A * dln * Vw))
+            continue
+        L0 = _lens(a, b, s0, dim, t)
+        prev = np.inf
+        for _ in range(30):   # Δlens convex in Δu: from the slab value Newton decreases monotonically
+            q = max(s0 - u, 1e-300)
+            hq, gq = _half_width2(a, b, q)
+            Aq, _ = _area_dln(hq, gq, dim, t)
+            step = ((_lens(a, b, q, dim, t) - L0) - Vw) / Aq
+            u -= step
+            if abs(step) <= 1e-13 * u or abs(step) >= prev:   # converged, or at the round-off of Δlens
+                break
+            prev = abs(step)
+        out[k] = u
+    return -1
 
 
 def contact_geometry(r_i, r_j, d, dim: int, thickness: float = 1.0):
@@ -256,35 +305,13 @@ def creep_closure(dissolved_volume, r_i, r_j, d, dim: int, thickness: float = 1.
     w = np.ones_like(dd) if weight is None else np.asarray(weight, dtype=float)
     require(V.shape == ri.shape == rj.shape == dd.shape == w.shape,
             "dissolved_volume, r_i, r_j, d and weight differ in shape: give one entry per contact")
+    _check_dim(dim)
+    require(thickness > 0, f"thickness {thickness:g} m is not positive: give t > 0")
+    require(bool(np.all(ri > 0) and np.all(rj > 0)), "a contact radius is not positive: give radii > 0")
+    require(bool(np.all(dd > 0)), "a centre distance is not positive: give distances > 0")
     out = np.zeros_like(dd)
-    m = V > 0
-    if not np.any(m):
-        return out
-    ri, rj, dd, Vw = ri[m], rj[m], dd[m], V[m] / w[m]
-    _, A, _, dln = contact_geometry(ri, rj, dd, dim, thickness)
-    require(np.all(A > 0), "a contact dissolves without contact area: give overlapping grains")
-    u = Vw / A
-    x = u * np.where(np.isfinite(dln), dln, 0.0)
-    small = x < 1e-4
-    Ap = A * np.where(np.isfinite(dln), dln, 0.0)
-    u[small] = 2.0 * Vw[small] / (A[small] + np.sqrt(A[small] ** 2 + 2.0 * Ap[small] * Vw[small]))
-    big = ~small
-    if np.any(big):
-        a, b, s0, Vb = ri[big], rj[big], dd[big], Vw[big]
-        lens = ((lambda q: _geo.lens_volume(a, b, q)) if dim == 3 else
-                (lambda q: thickness * _geo.lens_area(a, b, q)))
-        L0 = lens(s0)
-        ub = u[big]
-        for _ in range(30):   # Δlens convex in Δu: from the slab value Newton decreases monotonically
-            q = np.maximum(s0 - ub, 1e-300)
-            _, Aq, _, _ = contact_geometry(a, b, q, dim, thickness)
-            f = (lens(q) - L0) - Vb
-            step = f / Aq
-            ub = ub - step
-            if np.all(np.abs(step) <= 1e-13 * ub):
-                break
-        u[big] = ub
-    out[m] = u
+    bad = _closure_kernel(np.ascontiguousarray(V), ri, rj, dd, np.ascontiguousarray(w), int(dim), float(thickness), out)
+    require(bad < 0, "a contact dissolves without contact area: give overlapping grains")
     return out
 
 

@@ -457,8 +457,8 @@ def _seen_solid(sim, c):
     tracked porosity follows between exact measurements, :func:`_porosity`)."""
     if sim.dim == 2:
         _, lo, hi, _ = _sample(sim)
-        x, t = sim.positions.copy(), sim.mat.thickness
-        return lambda r: t * float(_geo.disk_union_area_in_rect(x, r, lo, hi))
+        area, t = _geo.union_area_in_rect_at(sim.positions, lo, hi), sim.mat.thickness
+        return lambda r: t * area(r)
     r0 = sim.radii.copy()
     return lambda r: _pair_solid(sim, c, r, r0)
 

@@ -159,6 +159,12 @@ def test_random_pack_matches_4e6_point_grid(seed):
     assert exact == pytest.approx(frac * box, abs=0.05 * perim * cell)
     assert abs(exact - frac * box) < 3e-4 * box
     assert G.porosity_2d(c, r, lo, hi) == pytest.approx(1 - exact / box, rel=1e-14)
+    # the fixed-centre measure of the growth step is the same computation, to the bit, at any radii
+    area = G.union_area_in_rect_at(c, lo, hi)
+    for scale in (1.0, 1.01, 0.5):
+        assert area(scale * r) == G.disk_union_area_in_rect(c, scale * r, lo, hi)
+    with pytest.raises(InputError, match="not positive"):
+        area(-r)
 
 
 def test_triangle_areas_are_additive_over_delaunay_of_hull():
