@@ -713,11 +713,19 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
 
 
 #: unknowns per grain per resolution^dim (measured: 2-D 1,000-disk pack at resolution 2,
-#: 0.206 M unknowns; 3-D 100-sphere pack at resolution 2, 0.65 M unknowns)
-UNKNOWNS_PER_GRAIN = {2: 51.0, 3: 812.0}
-#: peak memory per unknown [bytes] (measured: 2-D PARDISO 0.21 M unknowns 0.75 GB, SuperLU
-#: 0.5 M 2.2 GB; 3-D MINRES + AMG 0.65 M 2.7 GB, 1.15 M ~11 GB with meshing) -- upper values
-BYTES_PER_UNKNOWN = {2: 4.5e3, 3: 9.5e3}
+#: 0.206 M unknowns; 3-D 100-sphere pack, block MINRES solver, 627-729 at resolution 2.18-1.40
+#: (0.65-0.20 M unknowns) and 646 at 1.875: the upper value of the resolutions a default run uses)
+UNKNOWNS_PER_GRAIN = {2: 51.0, 3: 700.0}
+#: peak memory of the process per unknown [bytes] (measured: 2-D PARDISO 0.21 M unknowns 0.75 GB,
+#: SuperLU 0.5 M 2.2 GB; 3-D block MINRES + AMG, meshing included: 100 spheres 2.1-2.6 kB, 1,000
+#: spheres 1.8 kB) -- upper values, with a margin of 15 % in 3-D
+BYTES_PER_UNKNOWN = {2: 4.5e3, 3: 3.0e3}
+#: default start resolution (capped further by memory: four levels must fit) and refinement factor
+START_RESOLUTION = {2: 4.0 / 3.0, 3: 1.4}
+#: levels the default start leaves room for: the error estimate must hold on two successive levels,
+#: and the first two-level estimate is the whole Richardson correction (5 % on a 100-sphere pack),
+#: so a converged 3-D k needs four
+DEFAULT_LEVELS = {2: 3, 3: 4}
 #: order of the extrapolation: P2 on piecewise-flat walls has an O(h^2) geometric error.
 #: The order observed on three levels is noisy on unstructured meshes (0.9-4 on the simple
 #: cubic array, where p = 2 extrapolated all five cases to within 0.15 % of the table); it
@@ -762,8 +770,9 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     Memory: a level whose predicted size (``UNKNOWNS_PER_GRAIN`` x grains x resolution^dim,
     later scaled from the last level) would need more than ``memory_gb``
     (``BYTES_PER_UNKNOWN``) is not started; the default start (``start_resolution=None``)
-    is the largest that lets three levels fit (3-D: at most 3, factor 1.25; 2-D: 4/3,
-    factor 1.5), so a 100-sphere pack runs at 1.48 / 1.85 / 2.31 within 8 GB.
+    is ``START_RESOLUTION`` (3-D 1.4, factor 1.25; 2-D 4/3, factor 1.5), lowered where
+    ``DEFAULT_LEVELS`` levels (3-D four, 2-D three) would not fit: a 100-sphere pack runs at
+    1.4 / 1.75 / 2.19 / 2.73 (predicted 0.19 / 0.38 / 0.73 / 1.43 M unknowns, 4.3 GB at most).
 
     Returns ``dict(k, k_error, k_finest, order, extrapolated, converged, resolutions,
     n_unknowns, k_levels, wall_levels, stats_levels, result, percolates, message)``
@@ -783,8 +792,8 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         return UNKNOWNS_PER_GRAIN[dim] * n_grains * res ** dim <= n_budget
 
     if start_resolution is None:
-        r_fit = (n_budget / (UNKNOWNS_PER_GRAIN[dim] * n_grains)) ** (1 / dim) / factor ** 2
-        start_resolution = min(3.0, r_fit) if dim == 3 else min(4.0 / 3.0, r_fit)
+        r_fit = (n_budget / (UNKNOWNS_PER_GRAIN[dim] * n_grains)) ** (1 / dim) / factor ** (DEFAULT_LEVELS[dim] - 1)
+        start_resolution = min(START_RESOLUTION[dim], r_fit)
     res_l, nu_l, k_l, t_l, kr_l, err_l, st_l = [], [], [], [], [], [], []
     r = float(start_resolution)
     converged = False

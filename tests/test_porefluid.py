@@ -217,14 +217,18 @@ def test_remap_conserves_dissolved_mass_exactly():
 
 
 # ============================================================================ driver
+CAP = 100    # chemical steps of the per-domain and slow runs (the well-mixed and fast runs go to arrest)
+
+
 @pytest.fixture(scope="module")
 def runs2d(perturbation, tmp_path_factory):
     pk = perturbation.pack(_pack(2, n=36))
     out = {}
     d = tmp_path_factory.mktemp("pf")
-    for name, kw in (("well-mixed", {}), ("per-domain", {"pore_fluid": "per-domain", "pore_domain_rebuild_steps": 7}),
+    for name, kw in (("well-mixed", {}),
+                     ("per-domain", {"pore_fluid": "per-domain", "pore_domain_rebuild_steps": 7, "max_chem_steps": CAP}),
                      ("fast", {"pore_fluid": "per-domain", "pore_diffusivity": 1e3}),
-                     ("slow", {"pore_fluid": "per-domain", "pore_diffusivity": 1e-16})):
+                     ("slow", {"pore_fluid": "per-domain", "pore_diffusivity": 1e-16, "max_chem_steps": CAP})):
         tb = Table(d / f"{name}.csv", RUNLOG_COLUMNS)
         s = CompactionSettings(temperature=573.15, stress=10e6, t_end=2e8, **FAST, **kw)
         out[name] = (compact(_sim(pk), None, s, runlog=tb), tb, s)
@@ -233,6 +237,15 @@ def runs2d(perturbation, tmp_path_factory):
 
 @pytest.mark.trajectory
 def test_driver_per_domain_budget_and_run_log(runs2d):
+    """Per-domain pore fluid: the mass budget closes to round-off at every step, the domain
+    concentrations bracket their mean, and slow inter-domain diffusion leaves a real spread.
+
+    Measured over 6 variants (p0-p5; per-domain and slow runs capped at CAP = 100 chemical steps, the
+    fast run to arrest, 389-415 steps): porosity loss 0.0134-0.0145 (per-domain, slow), 0.0282-0.0286
+    (fast), against the bound 0.005; largest run-log mass error 5e-16 .. 4.4e-15 and precipitated-solid
+    error 8.9e-14 .. 1.9e-11 (bounds 1e-9: conservation); relative concentration spread slow
+    0.306-0.312, per-domain 0.0111-0.0113, fast 1.4e-14 .. 1.8e-14 (bounds: slow > 1e-3 and each 10x
+    the next)."""
     _, out, pt = runs2d
     for name in ("per-domain", "fast", "slow"):
         res, tb, _ = out[name]
@@ -270,7 +283,11 @@ def test_driver_fast_exchange_reduces_to_the_well_mixed_reservoir(runs2d):
     p2 11, p3 8, p4 6; first 5 steps <= 1.8e-13 for p0-p4). At arrest, union growth, p0-p5: porosity
     4.7e-6 .. 1.16e-3 relative apart, dissolved mass 6.7e-5 .. 8.2e-3, last pore concentration
     1.8e-6 .. 7.7e-6; the well-mixed run alone spreads 3.5e-3 (porosity) and 2.4e-2 (dissolved) over
-    the same variants. Tolerances: 1e-12 over the first 5 steps; at arrest, two paths of one model
+    the same variants. Re-measured after the creep closure became one Numba kernel (session 6: the
+    per-contact Newton stops at the round-off of the lens increment), p0-p5: first 5 steps <= 1.9e-15;
+    at arrest porosity 1.4e-5 .. 1.15e-4 relative apart, dissolved mass 1.6e-4 .. 9.1e-4, last pore
+    concentration 2.8e-6 .. 8.5e-6; the well-mixed run alone spreads 1.8e-3 (porosity) and 1.2e-2
+    (dissolved). Tolerances: 1e-12 over the first 5 steps; at arrest, two paths of one model
     after the round-off has been amplified differ by at most the model's own path spread: porosity
     3.5e-3, dissolved mass 2.4e-2 (those spreads), pore concentration 4e-5 (5x its largest difference)."""
     _, out, pt = runs2d

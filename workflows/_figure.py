@@ -114,6 +114,7 @@ def run(args, variants: dict) -> dict:
 def base(args, **over) -> dict:
     """The common base study: 2-D Gaussian pack, 20 MPa, 300 °C, open system, no Stokes, and the
     stiffness of ``args.stiffness``."""
+    from chemcompact.config import NUMERICS_3D
     from chemcompact.experiments import merge
 
     quick = args.quick
@@ -125,6 +126,8 @@ def base(args, **over) -> dict:
            "stages": {"t_end_years": 1.0e4, "n_stages": 3 if quick else 8, "t_first_s": 1.0e6},
            "permeability": {"stokes": False},
            "output": {"vtk": not quick, "plots": False}}
+    if quick:   # a smoke test: the coarser chemical step of the 3-D defaults (docs/figures.md, Quick mode)
+        raw["numerics"] = dict(NUMERICS_3D)
     if getattr(args, "mechanism", None) is not None:
         raw = merge(raw, args.mechanism[1])
     return merge(raw, over)
