@@ -232,8 +232,9 @@ def test_version_and_keys(capsys):
 
 @pytest.mark.trajectory
 def test_sigkill_mid_run_resumes_to_identical_results(perturbation, tmp_path):
-    """Exact for every pack seed (3, 1003, 2003, 3003: p0-p3)."""
-    cfg = _config(tmp_path, t_end=2.0, plots="false", seed=perturbation.seed(3))
+    """Exact for every pack seed (3, 1003, 2003, 3003: p0-p3). 0.5 years: ~90 chemical steps, the kill
+    comes at the first checkpoint (step 5)."""
+    cfg = _config(tmp_path, t_end=0.5, plots="false", seed=perturbation.seed(3))
     env = dict(os.environ, PYTHONHASHSEED="0")
     cmd = [sys.executable, "-m", "chemcompact.cli", "compact", str(cfg), "--quiet"]
     full = tmp_path / "full"
