@@ -1,4 +1,6 @@
-"""Smoke tests of the paper-figure workflows in --quick mode (the scripts in workflows/).
+"""Smoke tests of the paper-figure workflows in --smoke mode (the scripts in workflows/): --quick's packs,
+seeds and verdicts with the coarser chemical step of a 3-D study (chemcompact.config.NUMERICS_3D), about
+half the time; the same code path, other numbers.
 
 What they check is the plumbing every script owes its user, whatever the path: it runs to the end, prints
 each of the paper's findings as a judged verdict (PASS, FAIL or UNRESOLVED; "[t = ... yr]" at three fixed
@@ -12,7 +14,7 @@ the paper's claims are judged on seed ensembles in the full and medium modes (do
 model properties behind them are trajectory tests with perturbed variants (tests/test_compaction.py:
 finer grains faster, higher temperature faster and further, closed against open, the two-grain lattice,
 the x2-scaled pack arresting at the same porosity). Not marked ``trajectory`` for that reason: nothing
-asserted here depends on the path, and the eight scripts take ~3 min of a worker per variant.
+asserted here depends on the path, and the eight scripts take ~2 min of a worker (--quick: ~3.5 min).
 """
 
 import subprocess
@@ -23,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _run(script: str, out: Path, *extra: str):
-    proc = subprocess.run([sys.executable, str(ROOT / "workflows" / script), "--quick", "--out", str(out), *extra],
+    proc = subprocess.run([sys.executable, str(ROOT / "workflows" / script), "--smoke", "--out", str(out), *extra],
                           capture_output=True, text=True, timeout=900)
     verdicts = [line for line in proc.stdout.splitlines() if line.startswith(("PASS", "FAIL", "UNRESOLVED"))]
     return proc, verdicts

@@ -1,4 +1,4 @@
-"""Command-line frame shared by the figure scripts: ``--quick``/``--medium``, ``--stiffness``, ``--seeds``,
+"""Command-line frame shared by the figure scripts: ``--quick``/``--smoke``/``--medium``, ``--stiffness``, ``--seeds``,
 ``--workers``, ``--mechanism``, ``--controls`` (figs. 9, 11), ``--out``; exit status 0 when no verdict is FAIL (chemcompact.experiments explains the
 ensemble verdicts: UNRESOLVED does not fail).
 
@@ -17,6 +17,10 @@ sys.path.insert(0, str(ROOT))
 def parse(doc: str, name: str, medium: bool = False, controls: bool = False):
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="small packs, for a smoke test (minutes)")
+    ap.add_argument("--smoke", action="store_true",
+                    help="--quick with the coarser chemical step of a 3-D study in 2-D too (chemcompact.config."
+                         "NUMERICS_3D): about half the time, other verdicts; for the plumbing tests "
+                         "(tests/test_workflows.py), not for results")
     if medium:
         ap.add_argument("--medium", action="store_true", help="between --quick and the full mode (full is long)")
     ap.add_argument("--stiffness", choices=("linear", "deformability"), default="linear",
@@ -36,11 +40,12 @@ def parse(doc: str, name: str, medium: bool = False, controls: bool = False):
     if controls:
         ap.add_argument("--controls", choices=("on", "off"), default=None,
                         help="also run the control variants (default: on in the full and medium modes, off in --quick)")
-    ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-medium])")
+    ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-smoke|-medium])")
     args = ap.parse_args()
+    args.quick = args.quick or args.smoke
     args.medium = bool(getattr(args, "medium", False)) and not args.quick
     args.mode = "quick" if args.quick else ("medium" if args.medium else "full")
-    tag = "" if args.mode == "full" else f"-{args.mode}"
+    tag = "" if args.mode == "full" else ("-smoke" if args.smoke else f"-{args.mode}")
     tag += "" if args.stiffness == "linear" else f"-{args.stiffness}"
     tag += "" if args.mechanism is None else f"-{args.mechanism[0]}"
     args.controls = (args.mode != "quick") if getattr(args, "controls", None) is None else args.controls == "on"
@@ -126,7 +131,7 @@ def base(args, **over) -> dict:
            "stages": {"t_end_years": 1.0e4, "n_stages": 3 if quick else 8, "t_first_s": 1.0e6},
            "permeability": {"stokes": False},
            "output": {"vtk": not quick, "plots": False}}
-    if quick:   # a smoke test: the coarser chemical step of the 3-D defaults (docs/figures.md, Quick mode)
+    if getattr(args, "smoke", False):   # plumbing only: the coarser chemical step of a 3-D study
         raw["numerics"] = dict(NUMERICS_3D)
     if getattr(args, "mechanism", None) is not None:
         raw = merge(raw, args.mechanism[1])
