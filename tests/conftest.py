@@ -63,8 +63,9 @@ def pytest_sessionstart(session):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     script = str(root / "tests" / "warm_numba.py")
     t0 = time.perf_counter()
-    failed = []
+    failed, phases = [], []
     for parts in (("engine", "geometry"), ("study2", "study3")):
+        tp = time.perf_counter()
         procs = {p: subprocess.Popen([sys.executable, script, p], cwd=root, env=env, stdout=subprocess.DEVNULL,
                                      stderr=subprocess.PIPE, text=True) for p in parts}
         for p, proc in procs.items():
@@ -75,9 +76,10 @@ def pytest_sessionstart(session):
                 err = "timed out"
             if proc.returncode:
                 failed.append(f"{p}: {(err or '').strip().splitlines()[-1:] or '?'}")
+        phases.append(f"{' || '.join(parts)} {time.perf_counter() - tp:.0f} s")
     tr = config.pluginmanager.get_plugin("terminalreporter")
     if tr is not None:
-        tr.write_line(f"numba warm-up (tests/warm_numba.py): {time.perf_counter() - t0:.0f} s"
+        tr.write_line(f"numba warm-up (tests/warm_numba.py): {time.perf_counter() - t0:.0f} s ({'; '.join(phases)})"
                       + (f"; failed, the tests compile for themselves: {'; '.join(failed)}" if failed else ""))
 
 

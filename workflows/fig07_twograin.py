@@ -51,7 +51,8 @@ def main() -> int:
             break
         except InputError:
             continue
-    settings = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.01, frac_stress=0.01,
+    frac = 0.05 if args.smoke else 0.01   # --smoke: plumbing only, a 5x coarser step than the comparison needs
+    settings = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=frac, frac_stress=frac,
                                   stress_tol=1e-3, t_end=float(t_cmp))
     log = Table(args.out / "lattice_runlog.csv", RUNLOG_COLUMNS)
     log.truncate(0)
