@@ -305,16 +305,17 @@ def test_regular_packing_3d_reproduces_two_grain_model(tmp_path):
     """3-D: 2 x 2 x 2 simple cubic spheres in a box (walls as mirror planes), isotropic servo,
     against run_twograin(dim=3): porosity vs time within 2 %.
 
-    Over 5 variants (1e-12 jitter, p0-p4): largest deviation 1.1708e-3 .. 1.1710e-3, final porosity
-    ratio 0.790729 .. 0.790737. The symmetric lattice stays symmetric under a jitter, so its variants
-    carry no information (spread 2e-7) while costing ~25 s each: it is not rerun by --perturb."""
+    Over 5 variants (1e-12 jitter, p0-p4) at step fractions 0.02: largest deviation 1.1708e-3 ..
+    1.1710e-3, final porosity ratio 0.790729 .. 0.790737. The symmetric lattice stays symmetric under
+    a jitter, so its variants carry no information (spread 2e-7): it is not rerun by --perturb. At the
+    step fractions 0.05 used now (5 s instead of 16 s) the largest deviation is 2.81e-3 (bound 2e-2)."""
     n, r, E, T, sig = 2, 50e-6, 1e10, 423.15, 8e6
     L = 2 * r
     xs = (np.arange(n) + 0.5) * L
     X, Y, Z = np.meshgrid(xs, xs, xs)
     sim = Simulation((np.c_[X.ravel(), Y.ravel(), Z.ravel()], np.full(n ** 3, r)),
                      Walls.box([0, 0, 0], [n * L] * 3), Material(friction=0.0, E_c=E), n_contact_state=2)
-    s = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.02, frac_stress=0.02,
+    s = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.05, frac_stress=0.05,
                            stress_tol=1e-3, t_end=3.15e11)
     tb = _log(tmp_path, "lattice3")
     res = compact(sim, P, s, runlog=tb)
