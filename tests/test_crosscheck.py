@@ -13,13 +13,14 @@ use seeds (7, 8) that are NOT in the data set that fixed the bands (benchmarks/c
 seeds 101/102, mechanical loading only): the chemical stages also test that the band carries
 over to the other compaction mechanism.
 
-Perturbed (``--perturb``: 1e-12 jitter of the generated pack), measured over p0-p3: porosity loss
-0.07057 .. 0.07066 (oedometric) and 0.0490 .. 0.0494 (chemical), > 0.04; k_Stokes,x last / first
-0.084 .. 0.085 and 0.176 .. 0.179 (< 0.5); the largest stage-to-stage ratio of any k 0.41 .. 0.85 (< 1);
-k_y / k_x at the last stage 2.41 .. 2.43 / 2.04 .. 2.05 (Stokes, > 1.5), 2.34 .. 2.37 (hr) and
-2.00 .. 2.13 (lub) (> 1.2); every ratio inside its band with the ranges eq28 0.134 .. 0.470,
-hr 0.231 .. 0.358, lub 0.752 .. 0.900 (spread <= 0.003 each); Stokes resolution 1.5 vs 3 differs by
-0.34 .. 0.49 % (< 2 %, 4x). The thresholds are the model claims above, far outside that spread.
+Perturbed (``--perturb``: 1e-12 jitter of the generated pack), measured over p0-p3 (session 6, the
+chemical sequence at the pipeline's creep step 0.3 instead of 0.1): porosity loss 0.0706 .. 0.0707
+(oedometric) and 0.0497 .. 0.0501 (chemical), > 0.04; k_Stokes,x last / first 0.079 .. 0.080 and
+0.174 .. 0.176 (< 0.5); the largest stage-to-stage ratio of any k 0.40 .. 0.85 (< 1); k_y / k_x at the
+last stage 2.52 .. 2.55 / 2.01 .. 2.01 (Stokes, > 1.5), 2.34 .. 2.37 / 2.27 .. 2.29 (hr), 2.12 .. 2.13 /
+1.95 .. 1.96 (lub) and 2.43 .. 2.46 / 2.01 .. 2.02 (calibrated) (> 1.2); every ratio inside its band with
+the ranges eq28 0.137 .. 0.481, hr 0.236 .. 0.358, lub 0.770 .. 0.922 (spread <= 0.003 each); Stokes
+resolution 1.5 vs 3 differs by 0.38 .. 0.56 % (< 2 %, 4x). The thresholds are the model claims above, far outside that spread.
 """
 
 import math
@@ -68,7 +69,8 @@ def oedometric(perturbation):
 @pytest.fixture(scope="module")
 def chemical(perturbation):
     pack = perturbation.pack(dem_pack(60, 0.2, seed=8, psd="uniform"))
-    return _rows(chemical_sequence(pack, stress=20e6, temperature=573.15, stage_times=(1e7,), t_end=1e8))
+    return _rows(chemical_sequence(pack, stress=20e6, temperature=573.15, stage_times=(1e7,), t_end=1e8,
+                                   frac_overlap=0.3))   # the pipeline's creep step (default here 0.1)
 
 
 @pytest.fixture(params=["oedometric", "chemical"])
@@ -159,10 +161,9 @@ def test_calibrated_network_matches_stokes(sequence, request):
 
     Unlike the bands above this is the goal itself, not a measured envelope: the network's
     throats are sized by FEM solves of canonical throats, never fitted to these packs. Measured
-    on the unperturbed sequences (p0): ratios 0.916 .. 0.972 (oedometric) and 0.965 .. 0.973
-    (chemical); anisotropy network / Stokes 0.961 .. 0.999 and 1.003 .. 1.004. The perturbed
-    spread was not rerun for these; the other ratios of these fixtures move by <= 0.003 (above),
-    two orders below the distance to the band edges.
+    over p0-p3 (session 6): ratios 0.916 .. 0.972 (oedometric) and 0.964 .. 0.974 (chemical);
+    anisotropy network / Stokes 0.961 .. 0.999 and 1.002 .. 1.005: spread <= 0.003, two orders
+    below the distance to the band edges.
     """
     _, rows = sequence
     for row in rows:
