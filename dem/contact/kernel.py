@@ -64,13 +64,23 @@ def _store3(a, k, dim, c0, c1, c2):
 
 
 @njit(cache=True, inline="always")
-def _store_rot(a, k, dim, c0, c1, c2):
+def _store_rot(a, k, dim, c0, c1, c2, offset):
+    """Store a rotational vector (torque, bond moment) from column `offset`: 3 components in
+    3-D, only its z component in 2-D."""
     if dim == 3:
-        a[k, 0] = c0
-        a[k, 1] = c1
-        a[k, 2] = c2
+        a[k, offset] = c0
+        a[k, offset + 1] = c1
+        a[k, offset + 2] = c2
     else:
-        a[k, 0] = c2
+        a[k, offset] = c2
+
+
+@njit(cache=True, inline="always")
+def _load_rot(a, k, dim, offset):
+    """Inverse of `_store_rot`: the rotational vector stored from column `offset` (x, y = 0 in 2-D)."""
+    if dim == 3:
+        return a[k, offset], a[k, offset + 1], a[k, offset + 2]
+    return 0.0, 0.0, a[k, offset]
 
 
 @njit(cache=True, inline="always")
@@ -188,10 +198,7 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, bar
         mt = 0.0
         rb, inert, polar = _bond.section(area, dim, thick)
         if moments:
-            if dim == 3:
-                q0, q1, q2 = bfs[k, 3], bfs[k, 4], bfs[k, 5]
-            else:
-                q2 = bfs[k, 2]
+            q0, q1, q2 = _load_rot(bfs, k, dim, dim)
             q0, q1, q2 = _bond.moment_increment(q0, q1, q2, wj0 - wi0, wj1 - wi1, wj2 - wi2, n0, n1, n2, dt,
                                                 inert, polar, kbn, kbs)
             qn = q0 * n0 + q1 * n1 + q2 * n2
@@ -209,25 +216,15 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, bar
             bfn[k] = bn
             _store3(bfs, k, dim, b0, b1, b2)
             if moments:
-                if dim == 3:
-                    bfs[k, 3] = q0
-                    bfs[k, 4] = q1
-                    bfs[k, 5] = q2
-                else:
-                    bfs[k, 2] = q2
+                _store_rot(bfs, k, dim, q0, q1, q2, dim)
             f0 += bn * n0 + b0
             f1 += bn * n1 + b1
             f2 += bn * n2 + b2
     _store3(fvec, k, dim, f0, f1, f2)
     c0, c1, c2 = _cross(n0, n1, n2, f0, f1, f2)
-    _store_rot(cvec, k, dim, c0, c1, c2)
+    _store_rot(cvec, k, dim, c0, c1, c2, 0)
     if cvec.shape[1] > nrot:            # bond moment on i (−M on j), added by _acc_row without lever
-        if dim == 3:
-            cvec[k, 3] = q0
-            cvec[k, 4] = q1
-            cvec[k, 5] = q2
-        else:
-            cvec[k, 1] = q2
+        _store_rot(cvec, k, dim, q0, q1, q2, nrot)
 
 
 @njit(cache=True, inline="always")
@@ -378,7 +375,7 @@ def _wall_row(k, x, v, w, r, m, wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wk
     f2 = -fnt * n2 + fs2
     _store3(wfvec, k, dim, f0, f1, f2)
     q0, q1, q2 = _cross(n0, n1, n2, f0, f1, f2)
-    _store_rot(wcvec, k, dim, q0, q1, q2)
+    _store_rot(wcvec, k, dim, q0, q1, q2, 0)
 
 
 @njit(parallel=True, cache=True)
