@@ -41,6 +41,12 @@ def pytest_addoption(parser):
 def pytest_configure(config):
     if config.getoption("perturb") < 0:
         raise pytest.UsageError(f"--perturb {config.getoption('perturb')} is negative: give N >= 0 variants")
+    # A shell starts a background job (`make test &`, nohup) with SIGINT ignored, and Python then keeps
+    # SIG_IGN instead of installing its KeyboardInterrupt handler; the Ctrl-C tests (test_cli_run,
+    # test_sweep) need the handler an interactive run has, here and in the subprocesses they start.
+    import signal
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_sessionstart(session):
