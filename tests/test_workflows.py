@@ -156,3 +156,24 @@ def test_fig18_quick_judges_3d_against_2d_and_the_phi_phi0_control(tmp_path):
     assert (out / "fig18_relative.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "fig18.csv").read_text().count("\n") == 3  # header + 2-D + 3-D
     assert (out / "fig18_porosity.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig14_largest_rise_leaves_out_the_rows_repeated_after_an_arrest():
+    """The rows after an arrest repeat the arrested stage (same time, same k_avg): no time passed, so they
+    are no stage-to-stage change. Counted, they made every run's largest rise exactly 0 and the
+    "k_avg falls" verdict UNRESOLVED (0 against 0) in the full-mode ensemble of 2026-12-22."""
+    import importlib
+
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT / "workflows"))
+    try:
+        largest_rise = importlib.import_module("fig14_loads").largest_rise
+    finally:
+        sys.path.remove(str(ROOT / "workflows"))
+    t = np.array([0.0, 1e6, 6e6, 3e7, 3e7, 3e7])
+    import pytest
+
+    assert largest_rise(np.array([4.0, 3.0, 2.5, 2.0, 2.0, 2.0]), t) == pytest.approx(2.5 / 3.0 - 1.0)  # smallest fall
+    assert largest_rise(np.array([4.0, 4.2, 2.5, 2.0, 2.0, 2.0]), t) == pytest.approx(4.2 / 4.0 - 1.0)
+    assert np.isnan(largest_rise(np.array([4.0, 4.0]), np.array([1.0, 1.0])))

@@ -12,10 +12,13 @@ from _figure import base, parse, run
 from chemcompact.experiments import chain, ensemble_plot, ensemble_table, exit_code, judge, judge_history, merge
 
 
-def largest_rise(k: np.ndarray) -> float:
-    """max over consecutive stages of k[s]/k[s-1] - 1 (< 0: k falls at every stage)."""
-    ok = k[:-1] > 0
-    return float(np.max(k[1:][ok] / k[:-1][ok] - 1.0)) if ok.any() else float("nan")
+def largest_rise(k: np.ndarray, t: np.ndarray) -> float:
+    """max over consecutive stages of k[s]/k[s-1] - 1 (< 0: k falls at every stage).
+
+    Stage rows after an arrest repeat the arrested stage (same time, same k): no time passed
+    between them, so they are not a stage-to-stage change and are left out (they would give 0)."""
+    step = (k[:-1] > 0) & (t[1:] > t[:-1])
+    return float(np.max(k[1:][step] / k[:-1][step] - 1.0)) if step.any() else float("nan")
 
 
 def main() -> int:
@@ -28,7 +31,7 @@ def main() -> int:
     labels = list(out)
     more = [(b, a) for a, b in chain(labels)]   # the next (higher) load > the previous one
     strain = {k: e.values(lambda o: o.col("strain_axial")[-1]) for k, e in out.items()}
-    rise = {k: e.values(lambda o: largest_rise(o.col("k_avg_eq31_m2", "results"))) for k, e in out.items()}
+    rise = {k: e.values(lambda o: largest_rise(o.col("k_avg_eq31_m2", "results"), o.col("time_s", "results"))) for k, e in out.items()}
     ensemble_plot(out, args.out / "fig14_strain.png", y="strain_axial", ylabel="vertical strain [-]",
                   title="Fig. 14 (top)")
     ensemble_plot(out, args.out / "fig14_kavg.png", y="k_avg_eq31_m2", table="results", logy=True,
