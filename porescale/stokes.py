@@ -19,9 +19,10 @@ The system is solved in units of the sample length with mu = dP = 1 and scaled b
 pypardiso where installed, else SciPy SuperLU with COLAMD), on a quadratic (curved-wall) mesh.
 3-D: assembled in velocity-component blocks (scalar P2 Laplacian, one divergence block
 per component, element chunks: memory linear in unknowns); ``direct_solve`` up to
-``DIRECT_MAX_3D`` unknowns, else MINRES on the blocks with a block-diagonal preconditioner
-(SA-AMG per velocity component via pyamg if installed, else exact LU; lumped pressure mass
-on the Schur block), stopped on mass balance -- see docs/stokes.md.
+``DIRECT_MAX_3D`` unknowns, else GMRES on the blocks with a block-triangular preconditioner
+(SA-AMG per velocity component via pyamg if installed, else exact LU; on the Schur block the
+lumped pressure mass plus the pressure Laplacian ``B D^-1 B^T``, which carries the Darcy
+behaviour across grains), stopped on mass balance -- see docs/stokes.md.
 """
 
 from __future__ import annotations
@@ -261,17 +262,10 @@ def _solve_saddle(A, B, f, g, D):
     return u, x[len(free):], solver
 
 
-FLUX_TOL = 1e-5     # 3-D MINRES: relative mass-balance error |Q_in - Q_out| / Q it is driven below
-RES_TOL = 1e-6      # 3-D MINRES: and relative residual |K x - b| / |b| below this
+FLUX_TOL = 1e-5     # 3-D GMRES: relative mass-balance error |Q_in - Q_out| / Q it is driven below
+RES_TOL = 1e-6      # 3-D GMRES: and relative residual |K x - b| / |b| below this
+GMRES_RESTART = 30  # 3-D GMRES: basis vectors kept (31 x 8 bytes per unknown; 50: 1.5x the memory, same time)
 ASM_CHUNK = 100_000  # 3-D assembly: elements per chunk (bounds the quadrature/COO transient)
-
-
-class _Stop(Exception):
-    """Raised from the MINRES callback when the flux test is met (carries the iterate)."""
-
-    def __init__(self, x):
-        super().__init__()
-        self.x = x
 
 
 def _assemble_blocks(mesh, chunk=ASM_CHUNK):
@@ -324,8 +318,8 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     """Solve the 3-D Stokes system in component blocks: ``u = (u_0, u_1, u_2)`` on the
     scalar P2 DOFs, ``f`` (3, Ns) the load, ``D`` three arrays of fixed (zero) DOFs.
 
-    Up to ``DIRECT_MAX_3D`` unknowns one direct solve of the assembled saddle matrix (MINRES
-    when it finds the matrix singular); above, MINRES (:func:`_solve_minres`) on the blocks without assembling the saddle
+    Up to ``DIRECT_MAX_3D`` unknowns one direct solve of the assembled saddle matrix (GMRES
+    when it finds the matrix singular); above, GMRES (:func:`_solve_gmres`) on the blocks without assembling the saddle
     matrix. Returns ``(u (3, Ns), p (Np,), solver)``.
     """
     Ns = As.shape[0]
@@ -341,10 +335,10 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
             x, solver = direct_solve(K, np.concatenate([ff, np.zeros(Bf.shape[0])]))
         except InputError:
             # singular (seen on 5-8-grain windows of a 75-sphere cylinder); the system is
-            # consistent (k does not depend on the free mode), which MINRES solves; its flux check confirms
+            # consistent (k does not depend on the free mode), which GMRES solves; its flux check confirms
             x = None
     if x is None:
-        x, solver = _solve_minres(Ab, Bf, Mp, ff, verbose=verbose)
+        x, solver = _solve_gmres(Ab, Bf, Mp, ff, verbose=verbose)
         if n <= DIRECT_MAX_3D:
             solver += " (the direct solve found the system singular)"
     u = np.zeros((3, Ns))
@@ -355,27 +349,42 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     return u, x[o:], solver
 
 
-def _solve_minres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
-    """MINRES on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]`` with the block-diagonal
-    preconditioner ``diag(AMG(A_c) per component, diag(Mp))``.
+def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
+    """GMRES on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, right-preconditioned by
+    the block upper-triangular ``[[A, -B^T], [0, -S~]]`` with ``S~^-1 = diag(Mp)^-1 +
+    (B D^-1 B^T)^-1`` (``D = diag(A)``).
 
-    The operator is applied block by block (the saddle matrix is never assembled: memory is
-    the blocks, linear in unknowns). Each component block gets its own scalar
-    smoothed-aggregation hierarchy (pyamg, one V-cycle); without pyamg, an exact LU of each
-    block (SuperLU, symmetric minimum-degree ordering). The lumped pressure mass matrix is
-    spectrally equivalent to the Schur complement ``B A^-1 B^T`` (mu = 1 in scaled units).
+    Why: in a porous medium the Schur complement ``S = B A^-1 B^T`` (mu = 1 in scaled
+    units) is like the pressure mass matrix only at the pore scale; across grains it is a
+    Darcy Laplacian ``-div(k grad p)``, which the mass matrix misses (Lanczos on 100 spheres:
+    eig(Mp^-1 S) down to 1.2e-3, condition 713), so MINRES with ``diag(AMG, Mp)`` needed
+    many iterations on the larger packs (224 on 100 spheres, 661 on 400, 535 on 1,000).
+    ``B D^-1 B^T`` (the SIMPLE pressure Laplacian: P1 pressures, zero flux through the grains)
+    carries that large-scale part; the sum of inverses is Cahouet & Chabard's (1988, Int. J.
+    Numer. Methods Fluids 8, 869) form for a mass plus a Laplacian (condition 49). The
+    triangular form (Elman, Silvester & Wathen 2014, Finite Elements and Fast Iterative
+    Solvers, sec. 9.2) clusters the velocity part at 1. Measured (docs/stokes.md,
+    benchmarks/precond_experiment.py): 224 -> 44 iterations on 100 spheres, 661 -> 75 on 400
+    (solve 59 -> 10 s), 535 -> 42 on 1,000 (1.01 M unknowns, 162 -> 21 s).
+
+    The operator is applied block by block (the saddle matrix is never assembled). Each
+    velocity component block and ``B D^-1 B^T`` get a scalar smoothed-aggregation hierarchy
+    (pyamg, one V-cycle each); without pyamg, exact LUs (SuperLU, symmetric minimum-degree
+    ordering). The preconditioner is a fixed linear map, so plain right-preconditioned GMRES
+    (restart ``GMRES_RESTART``: only the Arnoldi basis is stored) is enough.
 
     Stopping: what the user sees is mass balance, ``Q_in - Q_out = -1^T B u`` (P1 holds
-    the constants) against ``Q_in = f^T u``. MINRES runs until the mismatch is below
+    the constants) against ``Q_in = f^T u``. GMRES runs until the mismatch is below
     ``flux_tol`` and ``Q_in`` changed by less than ``flux_tol`` over the last 10
-    iterations and the relative residual is below ``RES_TOL`` (measured on a 100-sphere pack: Q_in settles to 1e-5 some 40 iterations
-    before the mismatch does; the residual-based rtol 1e-9 + rtol 1e-11 restart used
-    before needed 296 iterations for what this reaches in ~190).
+    iterations and the relative residual is below ``RES_TOL`` (the Arnoldi residual, then
+    the true one). Both functionals are followed every iteration from their values on the
+    preconditioned basis vectors, without forming the iterate.
     """
-    from scipy.sparse.linalg import LinearOperator, minres
+    from scipy.sparse.linalg import splu
     sizes = [a.shape[0] for a in Ab]
     off = np.concatenate([[0], np.cumsum(sizes)])
     nuf, npp = int(off[-1]), Bf.shape[0]
+    n = nuf + npp
     BT = Bf.T.tocsr()
 
     def kmv(x):
@@ -387,57 +396,103 @@ def _solve_minres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
         y[nuf:] = -(Bf @ u)
         return y
 
+    mp = np.asarray(Mp.sum(axis=1)).ravel()
+    L = (Bf @ sp.diags(1.0 / np.concatenate([a.diagonal() for a in Ab])) @ BT).tocsr()
+    # a pressure node with a round-off B row (one on a 400-sphere pack: L_ii 1e-32 of the
+    # median) leaves L singular and the smoother dividing by it: shift by 1e-6 of the mass
+    L = (L + sp.diags(1e-6 * np.median(L.diagonal() / mp) * mp)).tocsr()
     try:
         import pyamg
-        solvers = [pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=1000)
-                   .aspreconditioner(cycle="V") for a in Ab]
-        name = "MINRES + pyamg SA-AMG per velocity component / lumped Mp"
+        inv = [pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=1000)
+               .aspreconditioner(cycle="V").matvec for a in (*Ab, L)]
+        name = "GMRES + block-triangular pyamg SA-AMG per velocity component / Schur lumped Mp + AMG(B D^-1 B^T)"
     except ImportError:
-        from scipy.sparse.linalg import splu
-        solvers = []
-        for a in Ab:
-            lu = splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A")
-            solvers.append(LinearOperator(a.shape, lu.solve))
-        name = "MINRES + LU per velocity component / lumped Mp (install pyamg for speed)"
-    mpd = 1.0 / np.asarray(Mp.sum(axis=1)).ravel()
+        inv = [splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A").solve for a in (*Ab, L)]
+        name = ("GMRES + block-triangular LU per velocity component / Schur lumped Mp + LU(B D^-1 B^T) "
+                "(install pyamg for speed)")
+    vel, lap = inv[:3], inv[3]
+    del L
 
-    def prec(x):
-        y = np.empty_like(x)
-        for c, M_ in enumerate(solvers):
-            y[off[c]:off[c + 1]] = M_ @ x[off[c]:off[c + 1]]
-        y[nuf:] = mpd * x[nuf:]
+    def prec(r):                                    # [[A, -B^T], [0, -S~]]^-1 r
+        y = np.empty_like(r)
+        p = -(r[nuf:] / mp + lap(r[nuf:]))
+        y[nuf:] = p
+        ru = r[:nuf] + BT @ p
+        for c, M_ in enumerate(vel):
+            y[off[c]:off[c + 1]] = M_(ru[off[c]:off[c + 1]])
         return y
 
-    n = nuf + npp
-    K = LinearOperator((n, n), kmv, dtype=float)
-    M = LinearOperator((n, n), prec, dtype=float)
     rhs = np.concatenate([f, np.zeros(npp)])
-    w = np.asarray(Bf.sum(axis=0)).ravel()          # 1^T B: mass-balance functional
+    bn = np.linalg.norm(rhs)
+    G = np.zeros((2, n))                            # Q_in = f^T u and the mass balance 1^T B u
+    G[0, :nuf], G[1, :nuf] = f, np.asarray(Bf.sum(axis=0)).ravel()
     flux_tol = FLUX_TOL if flux_tol is None else flux_tol
-    hist = []
-
-    def cb(xk):
-        u = xk[:nuf]
-        q = float(f @ u)
-        hist.append(q)
-        # and the true residual (one product, only when the flux tests hold): a flux that
-        # looks settled early must not end the solve
-        if (len(hist) > 10 and abs(q) > 0 and abs(w @ u) <= flux_tol * abs(q)
-                and abs(q - hist[-11]) <= flux_tol * abs(q)
-                and np.linalg.norm(kmv(xk) - rhs) <= RES_TOL * np.linalg.norm(rhs)):
-            raise _Stop(xk.copy())
-
-    try:
-        x, info = minres(K, rhs, M=M, rtol=1e-14, maxiter=maxiter, callback=cb)
-        if info != 0:
-            raise ConvergenceError(f"MINRES did not reach |Q_in - Q_out|/Q < {flux_tol:g} in {maxiter} "
-                                   "iterations: lower the resolution or report the pack")
-    except _Stop as stop:
-        x = stop.x
-    res = np.linalg.norm(kmv(x) - rhs) / np.linalg.norm(rhs)
+    out = _gmres_flux(kmv, prec, rhs, G, flux_tol, maxiter)
+    if out is None:
+        raise ConvergenceError(f"GMRES did not reach |Q_in - Q_out|/Q < {flux_tol:g} in {maxiter} "
+                               "iterations: lower the resolution or report the pack")
+    x, it = out
+    res = np.linalg.norm(kmv(x) - rhs) / bn
     if verbose:
-        print(f"MINRES: {len(hist)} iterations, relative residual {res:.1e}")
-    return x, f"{name} ({len(hist)} it, residual {res:.0e})"
+        print(f"GMRES: {it} iterations, relative residual {res:.1e}")
+    return x, f"{name} ({it} it, residual {res:.0e})"
+
+
+def _gmres_flux(kmv, prec, b, G, flux_tol, maxiter, m=None):
+    """Right-preconditioned GMRES(m) (Saad & Schultz 1986; Givens rotations, classical
+    Gram-Schmidt applied twice) stopped by the flux rule of :func:`_solve_gmres` on the
+    functionals ``G x``: ``(Q_in, 1^T B u)``. Returns ``(x, iterations)`` or None."""
+    from scipy.linalg import solve_triangular
+    m = GMRES_RESTART if m is None else m
+    n, bn = len(b), np.linalg.norm(b)
+    x = np.zeros(n)
+    hist = []
+    V = np.empty((m + 1, n))
+    while len(hist) < maxiter:
+        r = b - kmv(x)
+        beta = np.linalg.norm(r)
+        if beta == 0:
+            return x, len(hist)
+        V[0] = r / beta
+        R = np.zeros((m + 1, m))
+        cs, sn, g = np.zeros(m), np.zeros(m), np.zeros(m + 1)
+        g[0] = beta
+        GZ, gx = np.zeros((G.shape[0], m)), G @ x
+        y = np.zeros(0)
+        for j in range(m):
+            z = prec(V[j])
+            GZ[:, j] = G @ z
+            w = kmv(z)
+            del z
+            h = V[:j + 1] @ w
+            w -= V[:j + 1].T @ h
+            h2 = V[:j + 1] @ w
+            w -= V[:j + 1].T @ h2
+            col = np.append(h + h2, np.linalg.norm(w))
+            V[j + 1] = w / col[-1] if col[-1] > 0 else 0.0
+            for i in range(j):
+                col[i], col[i + 1] = cs[i] * col[i] + sn[i] * col[i + 1], -sn[i] * col[i] + cs[i] * col[i + 1]
+            d = np.hypot(col[j], col[j + 1])
+            if d == 0:                                  # K z = 0: no progress from this basis
+                break
+            cs[j], sn[j] = col[j] / d, col[j + 1] / d
+            col[j], col[j + 1] = d, 0.0
+            g[j], g[j + 1] = cs[j] * g[j], -sn[j] * g[j]
+            R[:j + 1, j] = col[:j + 1]
+            y = solve_triangular(R[:j + 1, :j + 1], g[:j + 1])
+            q, mis = gx + GZ[:, :j + 1] @ y
+            hist.append(float(q))
+            if (len(hist) > 10 and abs(q) > 0 and abs(mis) <= flux_tol * abs(q)
+                    and abs(q - hist[-11]) <= flux_tol * abs(q) and abs(g[j + 1]) <= RES_TOL * bn):
+                xt = x + prec(V[:j + 1].T @ y)
+                if np.linalg.norm(kmv(xt) - b) <= RES_TOL * bn:
+                    return xt, len(hist)
+            if len(hist) >= maxiter or g[j + 1] == 0:
+                break
+        if d == 0 and j == 0:
+            return None
+        x = x + prec(V[:len(y)].T @ y)
+    return None
 
 
 def _nodal_velocity(bu, u, dim, nverts):
@@ -718,7 +773,8 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
 UNKNOWNS_PER_GRAIN = {2: 51.0, 3: 700.0}
 #: peak memory of the process per unknown [bytes] (measured: 2-D PARDISO 0.21 M unknowns 0.75 GB,
 #: SuperLU 0.5 M 2.2 GB; 3-D block MINRES + AMG, meshing included: 100 spheres 2.1-2.6 kB, 1,000
-#: spheres 1.8 kB) -- upper values, with a margin of 15 % in 3-D
+#: spheres 1.8 kB; block-triangular GMRES: 1,000 spheres 1.9 kB) -- upper values, with a margin
+#: of 15 % in 3-D
 BYTES_PER_UNKNOWN = {2: 4.5e3, 3: 3.0e3}
 #: default start resolution (capped further by memory: four levels must fit) and refinement factor
 START_RESOLUTION = {2: 4.0 / 3.0, 3: 1.4}

@@ -53,14 +53,14 @@ def test_richardson_converged_k_vs_zick_homsy():
 
 
 def test_small_random_3d_pack():
-    """MINRES stops on the preconditioned residual; the mass balance is then tightened
-    (warm restarts) to |Q_in - Q_out| / Q < FLUX_TOL = 1e-5 for both side conditions
+    """The iterative 3-D solver (block-triangular GMRES, stopped on mass balance) meets
+    |Q_in - Q_out| / Q < FLUX_TOL = 1e-5 for both side conditions, and a tightened FLUX_TOL
     (issue 12: 1.2-2.2e-3 with no-slip walls on a 100-sphere pack before)."""
     import porescale.stokes as st
     snap = random_pack(8, dim=3, phi=0.35, seed=4, hydraulic_factor=1.0)
     for bc in ("free-slip", "no-slip"):
         r = stokes_permeability(snap, 2, resolution=1.5, side_bc=bc)
-        assert r.percolates and r.k > 0 and "MINRES" in r.solver
+        assert r.percolates and r.k > 0 and "GMRES" in r.solver
         assert r.flux_mismatch < 1e-4
     assert r.velocity.shape == (r.points.shape[1], 3)
     old = st.FLUX_TOL

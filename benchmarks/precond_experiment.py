@@ -1,0 +1,365 @@
+"""Preconditioners for the 3-D Stokes solve (issue 13), on captured blocks.
+
+Measures, for the saddle system ``[[diag(A_c), -B^T], [-B, 0]]`` that
+``porescale.stokes._solve_3d`` hands its iterative solver, how many iterations and how much
+wall time (AMG setup included) a preconditioner needs under the solver's own stopping rule
+(mass balance ``|1^T B u| / |f^T u| < FLUX_TOL``, ``Q_in = f^T u`` settled over 10 iterations,
+relative residual < ``RES_TOL``), the process peak RSS, and ``Q_in`` (k is proportional to
+it) against a tight solve.
+
+``capture N RES DIR``: mesh the random pack of benchmarks/stokes.py (c)/(n) (``N`` spheres,
+phi 0.45, seed 0; ``--phi``/``--seed`` for others) at resolution ``RES``, flow axis 0,
+free-slip sides, and save the blocks (A0-A2, B, Mp: ``scipy.sparse.save_npz``; f: ``np.save``)
+instead of solving. ``solve DIR --schur S --krylov K``: one solve of the saved blocks; ``S``
+approximates the Schur complement ``S = B A^-1 B^T`` (see :func:`solve`), ``K`` is ``minres``
+(block-diagonal), ``gmres`` / ``fgmres`` (block upper-triangular, restart ``--restart``),
+``--schur code``: the solver of this checkout's porescale.stokes. Run one process at a time
+(timings), with ``OMP_NUM_THREADS=OPENBLAS_NUM_THREADS=1``.
+
+Results (2026-12-22, 2-core AMD EPYC, two other jobs running, load 2-3; wall s of the linear
+solve incl. setup; dQ: Q_in against FLUX_TOL = RES_TOL = 1e-10; Lsum = Mp^-1 + (B D^-1 B^T)^-1,
+D = diag A, one V-cycle; lap = (B D^-1 B^T)^-1 alone)::
+
+    pack (unknowns)           preconditioner                       it    wall   peak MB  dQ
+    100 sph, res 1.2 (148 k)  MINRES diag(AMG, Mp) (code before)   224   8.3    216     +2e-7
+                              MINRES diag(AMG, Lsum)               122   5.5    163     +6e-11
+                              MINRES diag(AMG, Lsum), weight 0.3   116   5.1    162     -3e-10
+                              MINRES diag(AMG, lap)                130   5.8    162     +1e-9
+                              FGMRES(50) triangular, Mp            119   5.5    260     +4e-6
+                              FGMRES(50) triangular, Lsum           43   2.4    265     +9e-8
+                              GMRES(30) triangular, Lsum (code)     44   2.7    257     -2e-8
+                              GMRES(30) triangular, LSC             41   2.8    198     +7e-6
+    400 sph, res 1.0 (372 k)  MINRES diag(AMG, Mp) (code before)   661  59.4    351     -7e-7
+                              MINRES diag(AMG, Lsum)               325  37.8    300     +2e-8
+                              MINRES diag(AMG, lap)                332  37.3    299     +1e-7
+                              FGMRES(50) triangular, Mp            284  32.0    545     +5e-6
+                              FGMRES(50) triangular, Lsum           71  10.3    587     +1e-6
+                              GMRES(20) triangular, Lsum            80  10.7    359     -1e-5
+                              GMRES(30) triangular, Lsum (code)     75  10.5    426     -6e-6
+                              GMRES(50) triangular, Lsum            71   9.8    444     +1e-6
+                              GMRES(30) triangular, lap             78  10.4    387     +1e-6
+                              GMRES(30) triangular, LSC             75  12.1    387     +5e-6
+    1000 sph, res 1.0 (1.01 M) MINRES diag(AMG, Mp) (code before)   535 161.8    628     +1e-6
+                              MINRES diag(AMG, Lsum)               163  62.7    674     -1e-10
+                              GMRES(30) triangular, Lsum (code)     42  21.3    925     +5e-7
+                              GMRES(50) triangular, Lsum            49  23.7   1031     -8e-7
+    20 sph, phi 0.4, seed 3,  MINRES diag(AMG, Mp)                 258   3.8    118
+    res 1.5 (53 k)            MINRES diag(AMG, Lsum)               196   3.3    122
+                              GMRES(30) triangular, Lsum (code)     82   1.8    198
+                              GMRES(30) triangular, Mp              69   1.5    132
+Lanczos (CG on S with exact inner solves, 100 spheres): eig(Mp^-1 S) 1.2e-3..0.89 (condition
+713), eig(Lsum^-1 S) 0.29..14 (49), exact (B D^-1 B^T)^-1 0.46..17 (38); one AMG V-cycle per
+velocity block: eig 0.20..1 (condition 5). A two-level additive Mp^-1 + P (P^T L P)^-1 P^T on
+the first SA level of L = B D^-1 B^T: condition 1,000-1,750 (worse than Mp alone).
+The 400-sphere pack holds a pressure node with a round-off B row (L_ii 1e-32 of the median):
+without the 1e-6 mass shift the AMG of L breaks MINRES down after 4 iterations.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import resource  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+import scipy.sparse as sp  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def peak_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+class _Captured(Exception):
+    pass
+
+
+def capture(n_grains, resolution, out, phi=0.45, seed=0):
+    import porescale.stokes as st
+    from porescale.poremesh import random_pack
+    print("porescale from", st.__file__, flush=True)
+    snap = random_pack(n_grains, dim=3, phi=phi, seed=seed, polydispersity=0.3, max_overlap=0.1,
+                       near_tangent=0.2, hydraulic_factor=1.0)
+
+    def grab(Ab, Bf, Mp, f, **kw):
+        os.makedirs(out, exist_ok=True)
+        for c, a in enumerate(Ab):
+            sp.save_npz(os.path.join(out, f"A{c}.npz"), a.tocsr())
+        sp.save_npz(os.path.join(out, "B.npz"), Bf.tocsr())
+        sp.save_npz(os.path.join(out, "Mp.npz"), Mp.tocsr())
+        np.save(os.path.join(out, "f.npy"), f)
+        raise _Captured()
+
+    st._solve_minres = st._solve_gmres = grab          # the iterative solver, before and after this change
+    t0 = time.perf_counter()
+    try:
+        r = st.stokes_permeability(snap, 0, resolution=resolution, keep_fields=False)
+        raise SystemExit(f"nothing captured: {r.solver or r.message}")
+    except _Captured:
+        pass
+    print(f"captured {n_grains} spheres at resolution {resolution} in {time.perf_counter() - t0:.0f} s, "
+          f"peak {peak_mb():.0f} MB -> {out}", flush=True)
+
+
+def load(d):
+    Ab = [sp.load_npz(os.path.join(d, f"A{c}.npz")).tocsr() for c in range(3)]
+    Bf = sp.load_npz(os.path.join(d, "B.npz")).tocsr()
+    Mp = sp.load_npz(os.path.join(d, "Mp.npz")).tocsr()
+    f = np.load(os.path.join(d, "f.npy"))
+    return Ab, Bf, Mp, f
+
+
+FLUX_TOL, RES_TOL = 1e-5, 1e-6        # as porescale.stokes
+
+
+class _Stop(Exception):
+    def __init__(self, x):
+        super().__init__()
+        self.x = x
+
+
+def _amg(a):
+    import pyamg
+    return pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=1000)
+
+
+def _vcycles(ml, k):
+    """k V-cycles of ``ml`` from a zero guess (a fixed symmetric linear operator)."""
+    if k == 1:
+        return ml.aspreconditioner(cycle="V").matvec
+    return lambda b: ml.solve(b, x0=np.zeros_like(b), tol=1e-300, maxiter=k, cycle="V")
+
+
+def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, restart=50, maxiter=3000,
+          shift=1e-6):
+    """One solve of the saved blocks in ``d``; returns a dict of measurements.
+
+    schur: the pressure block, an approximation of S^-1 (S = B A^-1 B^T):
+      mass   alpha Mp^-1 (lumped; the current code)
+      sum    alpha Mp^-1 + beta L^-1, L = B D^-1 B^T (D = diag A), L^-1 by ``cycles`` V-cycles
+      lap    beta L^-1
+      lsc    scaled BFBt, L^-1 (B D^-1 A D^-1 B^T) L^-1
+      lscm   alpha Mp^-1 + beta * lsc
+    krylov: minres (block diagonal) or fgmres (block upper triangular, restart ``restart``).
+    """
+    from scipy.sparse.linalg import LinearOperator, minres
+    Ab, Bf, Mp, f = load(d)
+    if schur == "code":                       # the solver of this checkout's porescale.stokes
+        import porescale.stokes as st
+        t0 = time.perf_counter()
+        with st.blas_threads(1):
+            x, name = getattr(st, "_solve_gmres", getattr(st, "_solve_minres", None))(Ab, Bf, Mp, f)
+        t_all = time.perf_counter() - t0
+        nuf = sum(a.shape[0] for a in Ab)
+        w = np.asarray(Bf.sum(axis=0)).ravel()
+        q = float(f @ x[:nuf])
+        return dict(schur=schur, krylov="code", solver=name, iterations=int(name.split("(")[-1].split()[0]),
+                    Q=q, mismatch=float(abs(w @ x[:nuf]) / abs(q)), t_solve=round(t_all, 2),
+                    n_unknowns=len(x), peak_mb=round(peak_mb()), file=st.__file__)
+    t0 = time.perf_counter()
+    sizes = [a.shape[0] for a in Ab]
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    nuf, npp = int(off[-1]), Bf.shape[0]
+    n = nuf + npp
+    BT = Bf.T.tocsr()
+
+    def amv(u):
+        y = np.empty_like(u)
+        for c, a in enumerate(Ab):
+            y[off[c]:off[c + 1]] = a @ u[off[c]:off[c + 1]]
+        return y
+
+    def kmv(x):
+        u, p = x[:nuf], x[nuf:]
+        y = np.empty_like(x)
+        y[:nuf] = amv(u) - BT @ p
+        y[nuf:] = -(Bf @ u)
+        return y
+
+    vel = [_amg(a).aspreconditioner(cycle="V") for a in Ab]
+
+    def ainv(r):
+        y = np.empty_like(r)
+        for c, M_ in enumerate(vel):
+            y[off[c]:off[c + 1]] = M_ @ r[off[c]:off[c + 1]]
+        return y
+
+    mpd = 1.0 / np.asarray(Mp.sum(axis=1)).ravel()
+    t_vel = time.perf_counter() - t0
+    if schur == "mass":
+        sinv = lambda r: alpha * mpd * r          # noqa: E731
+    else:
+        dinv = 1.0 / np.concatenate([a.diagonal() for a in Ab])
+        L = (Bf @ sp.diags(dinv) @ BT).tocsr()
+        # a pressure node with a round-off B row (seen: one on the 400-sphere pack, L_ii
+        # 1e-32 of the median) makes L singular and the AMG smoother blow up: shift by a
+        # tiny multiple of the mass (1e-6 of the median L_ii / m_ii)
+        mp = 1.0 / mpd
+        L = (L + sp.diags(shift * np.median(L.diagonal() / mp) * mp)).tocsr()
+        lml = _amg(L)
+        linv = _vcycles(lml, cycles)
+        if schur == "sum":
+            sinv = lambda r: alpha * mpd * r + beta * linv(r)        # noqa: E731
+        elif schur == "lap":
+            sinv = lambda r: beta * linv(r)                          # noqa: E731
+        elif schur in ("lsc", "lscm"):
+            def lsc(r):
+                y = linv(r)
+                y = Bf @ (dinv * amv(dinv * (BT @ y)))
+                return linv(y)
+            if schur == "lsc":
+                sinv = lambda r: beta * lsc(r)                       # noqa: E731
+            else:
+                sinv = lambda r: alpha * mpd * r + beta * lsc(r)     # noqa: E731
+        else:
+            raise ValueError(schur)
+    t_setup = time.perf_counter() - t0
+    rhs = np.concatenate([f, np.zeros(npp)])
+    w = np.asarray(Bf.sum(axis=0)).ravel()
+    bn = np.linalg.norm(rhs)
+    hist = []
+
+    def flux_ok(q, mis):
+        return (len(hist) > 10 and abs(q) > 0 and abs(mis) <= FLUX_TOL * abs(q)
+                and abs(q - hist[-11]) <= FLUX_TOL * abs(q))
+
+    if krylov == "minres":
+        def prec(x):
+            y = np.empty_like(x)
+            y[:nuf] = ainv(x[:nuf])
+            y[nuf:] = sinv(x[nuf:])
+            return y
+
+        def cb(xk):
+            u = xk[:nuf]
+            q = float(f @ u)
+            hist.append(q)
+            if flux_ok(q, w @ u) and np.linalg.norm(kmv(xk) - rhs) <= RES_TOL * bn:
+                raise _Stop(xk.copy())
+        K = LinearOperator((n, n), kmv, dtype=float)
+        M = LinearOperator((n, n), prec, dtype=float)
+        try:
+            x, info = minres(K, rhs, M=M, rtol=1e-14, maxiter=maxiter, callback=cb)
+            print(f"MINRES ended without the stopping rule: info {info}", flush=True)
+        except _Stop as stop:
+            x = stop.x
+    else:
+        def prec(r):                      # [[A, -B^T], [0, -S]]^-1
+            y = np.empty_like(r)
+            p = -sinv(r[nuf:])
+            y[nuf:] = p
+            y[:nuf] = ainv(r[:nuf] + BT @ p)
+            return y
+        G = np.zeros((2, n))
+        G[0, :nuf], G[1, :nuf] = f, w
+        x = _fgmres(kmv, prec, rhs, G, restart, maxiter, hist, flux_ok, bn, flexible=krylov == "fgmres")
+    t_all = time.perf_counter() - t0
+    res = np.linalg.norm(kmv(x) - rhs) / bn
+    q = float(f @ x[:nuf])
+    return dict(schur=schur, krylov=krylov, alpha=alpha, beta=beta, cycles=cycles, restart=restart,
+                iterations=len(hist), Q=q, mismatch=float(abs(w @ x[:nuf]) / abs(q)), residual=float(res),
+                t_setup=round(t_setup, 2), t_vel_setup=round(t_vel, 2), t_solve=round(t_all, 2),
+                n_unknowns=n, peak_mb=round(peak_mb()))
+
+
+def _fgmres(kmv, prec, b, G, m, maxiter, hist, flux_ok, bn, flexible=True):
+    """Right-preconditioned flexible GMRES(m) (Saad 1993). The stopping functionals
+    ``G x`` (Q_in, mass balance) are followed every iteration from ``G z_j`` and the
+    least-squares coefficients; the residual from the Givens recurrence, confirmed by a
+    true residual before stopping."""
+    from scipy.linalg import solve_triangular
+    n = len(b)
+    x = np.zeros(n)
+    it = 0
+    while it < maxiter:
+        r = b - kmv(x)
+        beta0 = np.linalg.norm(r)
+        V = np.empty((m + 1, n))
+        Z = np.empty((m, n)) if flexible else None
+        V[0] = r / beta0
+        R = np.zeros((m + 1, m))
+        cs, sn = np.zeros(m), np.zeros(m)
+        g = np.zeros(m + 1)
+        g[0] = beta0
+        GZ = np.zeros((G.shape[0], m))
+        gx = G @ x
+        y = np.zeros(0)
+        for j in range(m):
+            zj = prec(V[j])
+            if flexible:
+                Z[j] = zj
+            GZ[:, j] = G @ zj
+            wv = kmv(zj)
+            del zj
+            h = V[:j + 1] @ wv
+            wv -= V[:j + 1].T @ h
+            h2 = V[:j + 1] @ wv                 # CGS2
+            wv -= V[:j + 1].T @ h2
+            h += h2
+            hn = np.linalg.norm(wv)
+            V[j + 1] = wv / hn
+            col = np.concatenate([h, [hn]])
+            for i in range(j):
+                t = cs[i] * col[i] + sn[i] * col[i + 1]
+                col[i + 1] = -sn[i] * col[i] + cs[i] * col[i + 1]
+                col[i] = t
+            den = np.hypot(col[j], col[j + 1])
+            cs[j], sn[j] = col[j] / den, col[j + 1] / den
+            col[j], col[j + 1] = den, 0.0
+            g[j + 1] = -sn[j] * g[j]
+            g[j] = cs[j] * g[j]
+            R[:j + 1, j] = col[:j + 1]
+            y = solve_triangular(R[:j + 1, :j + 1], g[:j + 1])
+            q, mis = gx + GZ[:, :j + 1] @ y
+            it += 1
+            hist.append(float(q))
+            if flux_ok(q, mis) and abs(g[j + 1]) <= RES_TOL * bn:
+                xt = x + (Z[:j + 1].T @ y if flexible else prec(V[:j + 1].T @ y))
+                if np.linalg.norm(kmv(xt) - b) <= RES_TOL * bn:
+                    return xt
+            if it >= maxiter:
+                break
+        x = x + (Z[:len(y)].T @ y if flexible else prec(V[:len(y)].T @ y))
+    return x
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("capture")
+    c.add_argument("n", type=int)
+    c.add_argument("resolution", type=float)
+    c.add_argument("out")
+    c.add_argument("--phi", type=float, default=0.45)
+    c.add_argument("--seed", type=int, default=0)
+    s = sub.add_parser("solve")
+    s.add_argument("dir")
+    s.add_argument("--schur", default="mass")
+    s.add_argument("--krylov", default="minres")
+    s.add_argument("--alpha", type=float, default=1.0)
+    s.add_argument("--beta", type=float, default=1.0)
+    s.add_argument("--cycles", type=int, default=1)
+    s.add_argument("--restart", type=int, default=50)
+    s.add_argument("--maxiter", type=int, default=3000)
+    s.add_argument("--flux-tol", type=float, default=FLUX_TOL)
+    s.add_argument("--res-tol", type=float, default=RES_TOL)
+    a = ap.parse_args(argv)
+    if a.cmd == "capture":
+        capture(a.n, a.resolution, a.out, a.phi, a.seed)
+    else:
+        globals().update(FLUX_TOL=a.flux_tol, RES_TOL=a.res_tol)
+        out = solve(a.dir, a.schur, a.krylov, a.alpha, a.beta, a.cycles, a.restart, a.maxiter)
+        out["dir"] = a.dir
+        print("RESULT " + json.dumps(out), flush=True)
+
+
+if __name__ == "__main__":
+    main()
