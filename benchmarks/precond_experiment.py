@@ -164,25 +164,11 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
         return dict(schur=schur, krylov="code", solver=name, iterations=int(name.split("(")[-1].split()[0]),
                     Q=q, mismatch=float(abs(w @ x[:nuf]) / abs(q)), t_solve=round(t_all, 2),
                     n_unknowns=len(x), peak_mb=round(peak_mb()), file=st.__file__)
+    from porescale.stokes import block_saddle
     t0 = time.perf_counter()
-    sizes = [a.shape[0] for a in Ab]
-    off = np.concatenate([[0], np.cumsum(sizes)])
+    kmv, amv, BT, off = block_saddle(Ab, Bf)
     nuf, npp = int(off[-1]), Bf.shape[0]
     n = nuf + npp
-    BT = Bf.T.tocsr()
-
-    def amv(u):
-        y = np.empty_like(u)
-        for c, a in enumerate(Ab):
-            y[off[c]:off[c + 1]] = a @ u[off[c]:off[c + 1]]
-        return y
-
-    def kmv(x):
-        u, p = x[:nuf], x[nuf:]
-        y = np.empty_like(x)
-        y[:nuf] = amv(u) - BT @ p
-        y[nuf:] = -(Bf @ u)
-        return y
 
     vel = [_amg(a).aspreconditioner(cycle="V") for a in Ab]
 

@@ -349,6 +349,30 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     return u, x[o:], solver
 
 
+def block_saddle(Ab, Bf):
+    """The 3-D Stokes operator on component blocks, never assembled: ``(kmv, amv, B^T, off)``
+    with ``kmv(x) = [[diag(A_c), -B^T], [-B, 0]] x``, ``amv(u) = diag(A_c) u`` and ``off`` the
+    offsets of the velocity components in ``x`` (the pressure starts at ``off[-1]``)."""
+    off = np.concatenate([[0], np.cumsum([a.shape[0] for a in Ab])])
+    nuf = int(off[-1])
+    BT = Bf.T.tocsr()
+
+    def amv(u):
+        y = np.empty_like(u)
+        for c, a in enumerate(Ab):
+            y[off[c]:off[c + 1]] = a @ u[off[c]:off[c + 1]]
+        return y
+
+    def kmv(x):
+        u, p = x[:nuf], x[nuf:]
+        y = np.empty_like(x)
+        y[:nuf] = amv(u) - BT @ p
+        y[nuf:] = -(Bf @ u)
+        return y
+
+    return kmv, amv, BT, off
+
+
 def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
     """GMRES on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, right-preconditioned by
     the block upper-triangular ``[[A, -B^T], [0, -S~]]`` with ``S~^-1 = diag(Mp)^-1 +
@@ -381,21 +405,9 @@ def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
     preconditioned basis vectors, without forming the iterate.
     """
     from scipy.sparse.linalg import splu
-    sizes = [a.shape[0] for a in Ab]
-    off = np.concatenate([[0], np.cumsum(sizes)])
+    kmv, _, BT, off = block_saddle(Ab, Bf)
     nuf, npp = int(off[-1]), Bf.shape[0]
     n = nuf + npp
-    BT = Bf.T.tocsr()
-
-    def kmv(x):
-        u, p = x[:nuf], x[nuf:]
-        y = np.empty_like(x)
-        for c, a in enumerate(Ab):
-            y[off[c]:off[c + 1]] = a @ u[off[c]:off[c + 1]]
-        y[:nuf] -= BT @ p
-        y[nuf:] = -(Bf @ u)
-        return y
-
     mp = np.asarray(Mp.sum(axis=1)).ravel()
     L = (Bf @ sp.diags(1.0 / np.concatenate([a.diagonal() for a in Ab])) @ BT).tocsr()
     # a pressure node with a round-off B row (one on a 400-sphere pack: L_ii 1e-32 of the
