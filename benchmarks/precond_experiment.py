@@ -14,7 +14,7 @@ instead of solving. ``solve DIR --schur S --krylov K``: one solve of the saved b
 approximates the Schur complement ``S = B A^-1 B^T`` (see :func:`solve`), ``K`` is ``minres``
 (block-diagonal), ``gmres`` / ``fgmres`` (block upper-triangular, restart ``--restart``),
 ``--schur code``: the solver of this checkout's porescale.stokes. Run one process at a time
-(timings), with ``OMP_NUM_THREADS=OPENBLAS_NUM_THREADS=1``.
+(timings), with ``OMP_NUM_THREADS=OPENBLAS_NUM_THREADS=1``. The last line printed is one JSON object.
 
 Results (2026-12-22, 2-core AMD EPYC, two other jobs running, load 2-3; wall s of the linear
 solve incl. setup; dQ: Q_in against FLUX_TOL = RES_TOL = 1e-10; Lsum = Mp^-1 + (B D^-1 B^T)^-1,
@@ -107,6 +107,8 @@ def capture(n_grains, resolution, out, phi=0.45, seed=0):
         pass
     print(f"captured {n_grains} spheres at resolution {resolution} in {time.perf_counter() - t0:.0f} s, "
           f"peak {peak_mb():.0f} MB -> {out}", flush=True)
+    return dict(n_grains=n_grains, resolution=resolution, dir=out, t_s=round(time.perf_counter() - t0, 2),
+                peak_mb=round(peak_mb()))
 
 
 def load(d):
@@ -148,12 +150,14 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
       lap    beta L^-1
       lsc    scaled BFBt, L^-1 (B D^-1 A D^-1 B^T) L^-1
       lscm   alpha Mp^-1 + beta * lsc
-    krylov: minres (block diagonal) or fgmres (block upper triangular, restart ``restart``).
+    krylov: minres (block diagonal), gmres or fgmres (block upper triangular, restart ``restart``:
+    porescale.stokes._gmres_flux, the solver's own GMRES and stopping rule).
     """
     from scipy.sparse.linalg import LinearOperator, minres
+
+    import porescale.stokes as st  # this checkout's solver: its operator, GMRES, stopping rule
     Ab, Bf, Mp, f = load(d)
-    if schur == "code":                       # the solver of this checkout's porescale.stokes
-        import porescale.stokes as st
+    if schur == "code":                       # the solver itself
         t0 = time.perf_counter()
         with st.blas_threads(1):
             x, name = getattr(st, "_solve_gmres", getattr(st, "_solve_minres", None))(Ab, Bf, Mp, f)
@@ -164,9 +168,8 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
         return dict(schur=schur, krylov="code", solver=name, iterations=int(name.split("(")[-1].split()[0]),
                     Q=q, mismatch=float(abs(w @ x[:nuf]) / abs(q)), t_solve=round(t_all, 2),
                     n_unknowns=len(x), peak_mb=round(peak_mb()), file=st.__file__)
-    from porescale.stokes import block_saddle
     t0 = time.perf_counter()
-    kmv, amv, BT, off = block_saddle(Ab, Bf)
+    kmv, amv, BT, off = st.block_saddle(Ab, Bf)
     nuf, npp = int(off[-1]), Bf.shape[0]
     n = nuf + npp
 
@@ -237,6 +240,7 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
             print(f"MINRES ended without the stopping rule: info {info}", flush=True)
         except _Stop as stop:
             x = stop.x
+        iterations = len(hist)
     else:
         def prec(r):                      # [[A, -B^T], [0, -S]]^-1
             y = np.empty_like(r)
@@ -246,75 +250,18 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
             return y
         G = np.zeros((2, n))
         G[0, :nuf], G[1, :nuf] = f, w
-        x = _fgmres(kmv, prec, rhs, G, restart, maxiter, hist, flux_ok, bn, flexible=krylov == "fgmres")
+        st.RES_TOL = RES_TOL                  # --res-tol reaches the solver's true-residual test
+        out = st._gmres_flux(kmv, prec, rhs, G, FLUX_TOL, maxiter, m=restart, flexible=krylov == "fgmres")
+        if out is None:
+            raise SystemExit(f"GMRES ended without the stopping rule in {maxiter} iterations")
+        x, iterations = out
     t_all = time.perf_counter() - t0
     res = np.linalg.norm(kmv(x) - rhs) / bn
     q = float(f @ x[:nuf])
     return dict(schur=schur, krylov=krylov, alpha=alpha, beta=beta, cycles=cycles, restart=restart,
-                iterations=len(hist), Q=q, mismatch=float(abs(w @ x[:nuf]) / abs(q)), residual=float(res),
+                iterations=iterations, Q=q, mismatch=float(abs(w @ x[:nuf]) / abs(q)), residual=float(res),
                 t_setup=round(t_setup, 2), t_vel_setup=round(t_vel, 2), t_solve=round(t_all, 2),
                 n_unknowns=n, peak_mb=round(peak_mb()))
-
-
-def _fgmres(kmv, prec, b, G, m, maxiter, hist, flux_ok, bn, flexible=True):
-    """Right-preconditioned flexible GMRES(m) (Saad 1993). The stopping functionals
-    ``G x`` (Q_in, mass balance) are followed every iteration from ``G z_j`` and the
-    least-squares coefficients; the residual from the Givens recurrence, confirmed by a
-    true residual before stopping."""
-    from scipy.linalg import solve_triangular
-    n = len(b)
-    x = np.zeros(n)
-    it = 0
-    while it < maxiter:
-        r = b - kmv(x)
-        beta0 = np.linalg.norm(r)
-        V = np.empty((m + 1, n))
-        Z = np.empty((m, n)) if flexible else None
-        V[0] = r / beta0
-        R = np.zeros((m + 1, m))
-        cs, sn = np.zeros(m), np.zeros(m)
-        g = np.zeros(m + 1)
-        g[0] = beta0
-        GZ = np.zeros((G.shape[0], m))
-        gx = G @ x
-        y = np.zeros(0)
-        for j in range(m):
-            zj = prec(V[j])
-            if flexible:
-                Z[j] = zj
-            GZ[:, j] = G @ zj
-            wv = kmv(zj)
-            del zj
-            h = V[:j + 1] @ wv
-            wv -= V[:j + 1].T @ h
-            h2 = V[:j + 1] @ wv                 # CGS2
-            wv -= V[:j + 1].T @ h2
-            h += h2
-            hn = np.linalg.norm(wv)
-            V[j + 1] = wv / hn
-            col = np.concatenate([h, [hn]])
-            for i in range(j):
-                t = cs[i] * col[i] + sn[i] * col[i + 1]
-                col[i + 1] = -sn[i] * col[i] + cs[i] * col[i + 1]
-                col[i] = t
-            den = np.hypot(col[j], col[j + 1])
-            cs[j], sn[j] = col[j] / den, col[j + 1] / den
-            col[j], col[j + 1] = den, 0.0
-            g[j + 1] = -sn[j] * g[j]
-            g[j] = cs[j] * g[j]
-            R[:j + 1, j] = col[:j + 1]
-            y = solve_triangular(R[:j + 1, :j + 1], g[:j + 1])
-            q, mis = gx + GZ[:, :j + 1] @ y
-            it += 1
-            hist.append(float(q))
-            if flux_ok(q, mis) and abs(g[j + 1]) <= RES_TOL * bn:
-                xt = x + (Z[:j + 1].T @ y if flexible else prec(V[:j + 1].T @ y))
-                if np.linalg.norm(kmv(xt) - b) <= RES_TOL * bn:
-                    return xt
-            if it >= maxiter:
-                break
-        x = x + (Z[:len(y)].T @ y if flexible else prec(V[:len(y)].T @ y))
-    return x
 
 
 def main(argv=None):
@@ -339,12 +286,12 @@ def main(argv=None):
     s.add_argument("--res-tol", type=float, default=RES_TOL)
     a = ap.parse_args(argv)
     if a.cmd == "capture":
-        capture(a.n, a.resolution, a.out, a.phi, a.seed)
+        out = capture(a.n, a.resolution, a.out, a.phi, a.seed)
     else:
         globals().update(FLUX_TOL=a.flux_tol, RES_TOL=a.res_tol)
         out = solve(a.dir, a.schur, a.krylov, a.alpha, a.beta, a.cycles, a.restart, a.maxiter)
         out["dir"] = a.dir
-        print("RESULT " + json.dumps(out), flush=True)
+    print(json.dumps({"benchmark": "precond_experiment", a.cmd: out}), flush=True)   # last line: one JSON object
 
 
 if __name__ == "__main__":

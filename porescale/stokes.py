@@ -450,16 +450,23 @@ def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
     return x, f"{name} ({it} it, residual {res:.0e})"
 
 
-def _gmres_flux(kmv, prec, b, G, flux_tol, maxiter, m=None):
+def _gmres_flux(kmv, prec, b, G, flux_tol, maxiter, m=None, flexible=False):
     """Right-preconditioned GMRES(m) (Saad & Schultz 1986; Givens rotations, classical
     Gram-Schmidt applied twice) stopped by the flux rule of :func:`_solve_gmres` on the
-    functionals ``G x``: ``(Q_in, 1^T B u)``. Returns ``(x, iterations)`` or None."""
+    functionals ``G x``: ``(Q_in, 1^T B u)``. Returns ``(x, iterations)`` or None.
+    ``flexible``: keep the preconditioned vectors (FGMRES, Saad 1993; twice the memory), for a
+    preconditioner that changes between iterations (benchmarks/precond_experiment.py)."""
     from scipy.linalg import solve_triangular
     m = GMRES_RESTART if m is None else m
     n, bn = len(b), np.linalg.norm(b)
     x = np.zeros(n)
     hist = []
     V = np.empty((m + 1, n))
+    Z = np.empty((m, n)) if flexible else None
+
+    def update(y):                                  # x_m - x_0 = M^-1 V y, or Z y (flexible)
+        return Z[:len(y)].T @ y if flexible else prec(V[:len(y)].T @ y)
+
     while len(hist) < maxiter:
         r = b - kmv(x)
         beta = np.linalg.norm(r)
@@ -473,6 +480,8 @@ def _gmres_flux(kmv, prec, b, G, flux_tol, maxiter, m=None):
         y = np.zeros(0)
         for j in range(m):
             z = prec(V[j])
+            if flexible:
+                Z[j] = z
             GZ[:, j] = G @ z
             w = kmv(z)
             del z
@@ -496,14 +505,14 @@ def _gmres_flux(kmv, prec, b, G, flux_tol, maxiter, m=None):
             hist.append(float(q))
             if (len(hist) > 10 and abs(q) > 0 and abs(mis) <= flux_tol * abs(q)
                     and abs(q - hist[-11]) <= flux_tol * abs(q) and abs(g[j + 1]) <= RES_TOL * bn):
-                xt = x + prec(V[:j + 1].T @ y)
+                xt = x + update(y)
                 if np.linalg.norm(kmv(xt) - b) <= RES_TOL * bn:
                     return xt, len(hist)
             if len(hist) >= maxiter or g[j + 1] == 0:
                 break
         if d == 0 and j == 0:
             return None
-        x = x + prec(V[:len(y)].T @ y)
+        x = x + update(y)
     return None
 
 

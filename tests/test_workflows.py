@@ -165,6 +165,7 @@ def test_fig14_largest_rise_leaves_out_the_rows_repeated_after_an_arrest():
     import importlib
 
     import numpy as np
+    import pytest
 
     sys.path.insert(0, str(ROOT / "workflows"))
     try:
@@ -172,8 +173,6 @@ def test_fig14_largest_rise_leaves_out_the_rows_repeated_after_an_arrest():
     finally:
         sys.path.remove(str(ROOT / "workflows"))
     t = np.array([0.0, 1e6, 6e6, 3e7, 3e7, 3e7])
-    import pytest
-
     assert largest_rise(np.array([4.0, 3.0, 2.5, 2.0, 2.0, 2.0]), t) == pytest.approx(2.5 / 3.0 - 1.0)  # smallest fall
     assert largest_rise(np.array([4.0, 4.2, 2.5, 2.0, 2.0, 2.0]), t) == pytest.approx(4.2 / 4.0 - 1.0)
     assert np.isnan(largest_rise(np.array([4.0, 4.0]), np.array([1.0, 1.0])))

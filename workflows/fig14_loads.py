@@ -31,7 +31,8 @@ def main() -> int:
     labels = list(out)
     more = [(b, a) for a, b in chain(labels)]   # the next (higher) load > the previous one
     strain = {k: e.values(lambda o: o.col("strain_axial")[-1]) for k, e in out.items()}
-    rise = {k: e.values(lambda o: largest_rise(o.col("k_avg_eq31_m2", "results"), o.col("time_s", "results"))) for k, e in out.items()}
+    rise = {k: e.values(lambda o: largest_rise(o.col("k_avg_eq31_m2", "results"), o.col("time_s", "results")))
+            for k, e in out.items()}
     ensemble_plot(out, args.out / "fig14_strain.png", y="strain_axial", ylabel="vertical strain [-]",
                   title="Fig. 14 (top)")
     ensemble_plot(out, args.out / "fig14_kavg.png", y="k_avg_eq31_m2", table="results", logy=True,
