@@ -33,15 +33,20 @@ scaled back to metres.
 
 from __future__ import annotations
 
+import atexit
+import hashlib
 import itertools
+import os
+import tempfile
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import numba
 from numba import njit
 from scipy.spatial import cKDTree
 
-from chemcompact.errors import InputError, require
+from chemcompact.errors import require
 
 G_MIN = 0.02          # near-tangent band, fraction of the smaller radius
 SURFACE_REFINE = {2: True, 3: True}    # h0/2 on grain surfaces (False: curvature rule, more nodes)
@@ -589,6 +594,59 @@ def size_background_2d(C, R, L, side_axes, resolution, C_size=None, R_size=None)
     return P, tri, H
 
 
+_SOLID_CACHE: dict = {}     # key -> BREP path of the last 3-D pore solid (one entry)
+
+
+def _pore_solid_3d(occ, C, R, L):
+    """Add the 3-D pore solid (box minus spheres, model units) to the OCC model.
+
+    The boolean is the same at every mesh level of a pack (snapping does not depend on the
+    resolution) and costs ~17 s for 1,000 spheres; it is made once, written as BREP and read
+    back (0.3 s). Every level, the first included, meshes the read-back shape, so all levels
+    mesh the same entities.
+    """
+    import gmsh
+
+    key = hashlib.sha1(np.ascontiguousarray(np.hstack([C.ravel(), R, L])).tobytes()).hexdigest()
+    path = _SOLID_CACHE.get(key)
+    if path is None or not os.path.exists(path):
+        for old in _SOLID_CACHE.values():
+            if os.path.exists(old):
+                os.remove(old)
+        _SOLID_CACHE.clear()
+        box = occ.addBox(0, 0, 0, L[0], L[1], L[2])
+        tools = [(3, occ.addSphere(C[k, 0], C[k, 1], C[k, 2], R[k])) for k in range(len(R))]
+        if tools:
+            occ.cut([(3, box)], tools, removeObject=True, removeTool=True)
+        fd, path = tempfile.mkstemp(prefix="chemcompact-pore-", suffix=".brep")
+        os.close(fd)
+        occ.synchronize()
+        gmsh.write(path)
+        occ.remove(occ.getEntities(), recursive=True)
+        occ.synchronize()
+        _SOLID_CACHE[key] = path
+    occ.importShapes(path)
+
+
+@atexit.register
+def _drop_solid_cache():
+    for path in _SOLID_CACHE.values():
+        if os.path.exists(path):
+            os.remove(path)
+
+
+#: most gmsh threads in 3-D (surfaces are meshed in parallel; 300 spheres: surface meshing 7.5 -> 4.8 s
+#: wall on 2 threads). 2-D meshes one surface: one thread.
+MAX_MESH_THREADS = 8
+
+
+def mesh_threads(dim: int) -> int:
+    """gmsh threads for a ``dim``-D mesh: numba's thread count (what a sweep worker was given), capped."""
+    if dim != 3:
+        return 1
+    return int(max(1, min(MAX_MESH_THREADS, numba.get_num_threads())))
+
+
 def _on_face(bb, dim, a, value, eps):
     return abs(bb[a] - value) < eps and abs(bb[a + 3] - value) < eps
 
@@ -645,23 +703,21 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
 
     # interruptible=False: gmsh would set SIGINT to SIG_DFL (kill without a word, never restored) and
     # fail outside the main thread (Dask workers); Python's handler stays, Ctrl-C raises on return.
-    gmsh.initialize(["", "-nt", "1"], readConfigFiles=False, interruptible=False)
+    nt = mesh_threads(dim)
+    gmsh.initialize(["", "-nt", str(nt)], readConfigFiles=False, interruptible=False)
     try:
         gmsh.option.setNumber("General.Terminal", 1 if verbose else 0)
         gmsh.option.setNumber("General.Verbosity", 2 if verbose else 0)
-        gmsh.option.setNumber("General.NumThreads", 1)
+        gmsh.option.setNumber("General.NumThreads", nt)
         gmsh.model.add("pore")
         occ = gmsh.model.occ
         if dim == 2:
             box = occ.addRectangle(0, 0, 0, L[0], L[1])
             tools = [(2, occ.addDisk(C[k, 0], C[k, 1], 0, R[k], R[k])) for k in range(len(R))]
+            if tools:
+                occ.cut([(dim, box)], tools, removeObject=True, removeTool=True)
         else:
-            box = occ.addBox(0, 0, 0, L[0], L[1], L[2])
-            tools = [(3, occ.addSphere(C[k, 0], C[k, 1], C[k, 2], R[k])) for k in range(len(R))]
-        if tools:
-            out, _ = occ.cut([(dim, box)], tools, removeObject=True, removeTool=True)
-        else:
-            out = [(dim, box)]
+            _pore_solid_3d(occ, C, R, L)
         occ.synchronize()
         ents = [e for e in gmsh.model.getEntities(dim)]
         eps = 1e-6 * max(1.0, float(L.max()))
@@ -747,12 +803,14 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
             gmsh.option.setNumber("Mesh.MeshSizeMax", 4.0 / resolution)
             gmsh.option.setNumber("Mesh.MeshSizeMin", 1e-4 / resolution)
-            # 1-D meshing integrates the size along each curve; the default precision
-            # (1e-9) made it 15x slower than the whole 2-D meshing
-            gmsh.option.setNumber("Mesh.LcIntegrationPrecision", 1e-3)
         else:
             _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution,
                             surface_refine, stats)
+        # 1-D meshing integrates the size along each curve; the default precision (1e-9) made it
+        # 15x slower than the whole 2-D meshing, and half of 3-D surface meshing (300 spheres:
+        # 14.0 -> 7.5 s, the same mesh to 3 tets in 117,600)
+        gmsh.option.setNumber("Mesh.LcIntegrationPrecision", 1e-3)
+        stats["mesh_threads"] = nt
         gmsh.option.setNumber("Mesh.Algorithm", ALGORITHM_2D[dim])
         gmsh.option.setNumber("Mesh.Algorithm3D", ALGORITHM_3D)
         gmsh.option.setNumber("Mesh.Optimize", 1)
@@ -832,7 +890,6 @@ def _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolu
         # Distance to surfaces projects with OCC and made 3-D meshing 5x slower
         sp_ = _sphere_samples(C, R, h0 / 3, np.zeros(dim), L)
         ptags = [occ.addPoint(*p) for p in sp_]
-        occ.synchronize()
         fld.setNumbers(fd, "PointsList", ptags)
         ft = fld.add("Threshold")
         fld.setNumber(ft, "InField", fd)
@@ -850,7 +907,6 @@ def _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolu
             sel = cls == k
             w_k, r_k = nw[sel].min(), nr[sel].min()
             ptags = [occ.addPoint(*(list(p) + [0.0] * (3 - dim))) for p in npts[sel]]
-            occ.synchronize()
             fd = fld.add("Distance")
             fld.setNumbers(fd, "PointsList", ptags)
             # size (w + s^2 / 2R) / n_gap as a Threshold: flat up to the lateral
@@ -865,6 +921,7 @@ def _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolu
             fld.setNumber(fm, "DistMin", s_flat)
             fld.setNumber(fm, "DistMax", s_max)
             mins.append(fm)
+    occ.synchronize()        # once: each synchronize of a 1,000-sphere model costs ~0.4 s
     if mins:
         fmin = fld.add("Min")
         fld.setNumbers(fmin, "FieldsList", mins)

@@ -34,6 +34,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -279,11 +280,14 @@ def _assemble_blocks(mesh, chunk=ASM_CHUNK):
     (1.7 GB at 0.5 M unknowns, kept through the solve); here the transient is bounded by the
     chunk and what stays is the matrices.
     """
-    from skfem import Basis, BilinearForm, asm
+    from skfem import Basis, BilinearForm, MeshTet, asm
     from skfem.assembly import Dofs
     eu, ep = _elements(3)
     es = eu.elem
     ds, dp_ = Dofs(mesh, es), Dofs(mesh, ep)
+    if type(mesh) is MeshTet:                   # straight-sided tets: the affine fast path
+        As, Bs, Mp = _affine_blocks(mesh, ds.element_dofs, dp_.element_dofs, ds.N, dp_.N, chunk)
+        return ds, dp_, As, Bs, Mp
 
     @BilinearForm
     def lap(u, v, w):
@@ -312,6 +316,63 @@ def _assemble_blocks(mesh, chunk=ASM_CHUNK):
             Bs[c] = b_ if Bs[c] is None else Bs[c] + b_
         del bs, bp, a_, m_, b_
     return ds, dp_, As, Bs, Mp
+
+
+@lru_cache(maxsize=1)
+def _reference_blocks():
+    """P2-P1 reference-tetrahedron integrals (quadrature order 2, exact for these products):
+    ``S[a, b, i, j] = int d_a phi_i d_b phi_j``, ``R[a, p, i] = int psi_p d_a phi_i``,
+    ``M[p, q] = int psi_p psi_q`` (``phi`` P2, ``psi`` P1, skfem's local numbering)."""
+    from skfem import ElementTetP1, ElementTetP2
+    from skfem.quadrature import get_quadrature
+    from skfem.refdom import RefTet
+    X, W = get_quadrature(RefTet, 2)
+    e2, e1 = ElementTetP2(), ElementTetP1()
+    g2 = np.array([e2.lbasis(X, i)[1] for i in range(10)])            # (10, 3, nq)
+    v1 = np.array([e1.lbasis(X, i)[0] for i in range(4)])             # (4, nq)
+    S = np.einsum("iaq,jbq,q->abij", g2, g2, W)
+    R = np.einsum("pq,iaq,q->api", v1, g2, W)
+    M = np.einsum("pq,rq,q->pr", v1, v1, W)
+    return S.reshape(9, 100), R.reshape(3, 40), M.ravel()
+
+
+def _affine_blocks(mesh, edofs_u, edofs_p, nu, npr, chunk=ASM_CHUNK):
+    """``As``, ``Bs``, ``Mp`` of :func:`_assemble_blocks` on a straight-sided tet mesh, from the
+    reference integrals and each element's Jacobian (the local matrices are
+    ``|J| sum_ab (J^-1 J^-T)_ab S_ab``, ``|J| sum_a (J^-1)_ac R_a``, ``|J| M``): one small matrix
+    product per chunk instead of quadrature-point arrays (1,000 spheres, 0.87 M tets:
+    skfem's assembly 55 s). The same sums as skfem's, to round-off (tested)."""
+    import scipy.sparse as sp
+    S, R, M = _reference_blocks()
+    p = mesh.p
+    As = Mp = None
+    Bs = [None] * 3
+
+    def coo(data, rows, cols, shape):
+        nl_r, nl_c = rows.shape[0], cols.shape[0]
+        r_ = np.broadcast_to(rows[:, None, :], (nl_r, nl_c, rows.shape[1])).ravel()
+        c_ = np.broadcast_to(cols[None, :, :], (nl_r, nl_c, cols.shape[1])).ravel()
+        return sp.coo_matrix((data.ravel(), (r_, c_)), shape=shape).tocsr()
+
+    def add(a, b):
+        return b if a is None else a + b
+
+    for start in range(0, mesh.nelements, chunk):
+        el = slice(start, min(start + chunk, mesh.nelements))
+        t = mesh.t[:, el]
+        x0 = p[:, t[0]]
+        J = np.stack([p[:, t[k]] - x0 for k in (1, 2, 3)], axis=-1).transpose(1, 0, 2)   # (n, 3, 3)
+        det = np.abs(np.linalg.det(J))
+        Ji = np.linalg.inv(J)
+        G = (Ji @ Ji.transpose(0, 2, 1)).reshape(-1, 9) * det[:, None]
+        eu, ep_ = edofs_u[:, el], edofs_p[:, el]
+        K = (G @ S).reshape(-1, 10, 10).transpose(1, 2, 0)                # (10, 10, n)
+        As = add(As, coo(K, eu, eu, (nu, nu)))
+        Mp = add(Mp, coo(np.multiply.outer(M, det).reshape(4, 4, -1), ep_, ep_, (npr, npr)))
+        for c in range(3):
+            Bc = ((Ji[:, :, c] * det[:, None]) @ R).reshape(-1, 4, 10).transpose(1, 2, 0)   # (4, 10, n)
+            Bs[c] = add(Bs[c], coo(Bc, ep_, eu, (npr, nu)))
+    return As, Bs, Mp
 
 
 def _solve_3d(As, Bs, Mp, f, D, verbose=False):

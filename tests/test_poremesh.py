@@ -100,3 +100,27 @@ def test_grain_cut_by_box_boundary():
     curved = asm(Functional(lambda w: 1.0 + 0 * w.x[0]), Basis(pm.to_skfem(), ElementTriP1(), intorder=4))
     assert abs(curved / exact - 1) < 1e-4
     assert {"inlet", "outlet", "walls", "grains"} <= set(pm.boundaries)
+
+
+def _tet_volume(pm):
+    p = pm.points.T[pm.cells.T]
+    return np.abs(np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]))).sum() / 6
+
+
+def test_3d_pore_solid_is_reused_per_pack_only():
+    """The OCC boolean is made once per pack and reused across levels (poremesh._pore_solid_3d):
+    each mesh fills box minus spheres (flat facets inside the spheres: +0 to +2 %), and another
+    pack gets its own solid, not the cached one."""
+    from porescale import poremesh
+    g = np.array([0.25, 0.75])
+    c = np.array([[x, y, z] for x in g for y in g for z in g])
+    vols = {}
+    for r in (0.2, 0.15):
+        exact = 1.0 - 8 * 4 / 3 * np.pi * r ** 3
+        for res in (1.5, 2.0):
+            pm = build_pore_mesh(c, np.full(8, r), np.zeros(3), np.ones(3), axis=0, resolution=res)
+            assert pm.percolates and pm.stats["n_grains"] == 8
+            vols[(r, res)] = _tet_volume(pm)
+            assert 0 <= vols[(r, res)] / exact - 1 < 0.02
+        assert len(poremesh._SOLID_CACHE) == 1
+    assert vols[(0.15, 1.5)] > vols[(0.2, 2.0)] + 0.01

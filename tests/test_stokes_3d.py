@@ -105,14 +105,17 @@ def test_window_in_cylinder():
 def test_chunked_block_assembly_equals_vector_assembly():
     """The 3-D component-block assembly (scalar P2 Laplacian, one divergence block per
     component, element chunks) equals skfem's vector-element assembly, block by block."""
-    from skfem import Basis, MeshTet
+    from skfem import Basis, MeshTet, MeshTet2
 
     from porescale.stokes import _assemble_blocks, _assemble_vector, _elements
     m = MeshTet().refined(2)
     A2, B2 = _assemble_vector(m, 3)
     split = Basis(m, _elements(3)[0], intorder=2).split_indices()
-    _, _, As, Bs, Mp = _assemble_blocks(m, chunk=37)             # several uneven chunks
-    for c, ix in enumerate(split):
-        assert abs(A2[ix][:, ix] - As).max() < 1e-12
-        assert abs(B2[:, ix] - Bs[c]).max() < 1e-12
-    assert abs(Mp.sum() - 1.0) < 1e-12                            # unit cube volume
+    # MeshTet: the affine fast path (reference integrals x Jacobians); MeshTet2 of the same
+    # straight tets: skfem's quadrature assembly in chunks
+    for mesh in (m, MeshTet2.from_mesh(m)):
+        _, _, As, Bs, Mp = _assemble_blocks(mesh, chunk=37)          # several uneven chunks
+        for c, ix in enumerate(split):
+            assert abs(A2[ix][:, ix] - As).max() < 1e-12
+            assert abs(B2[:, ix] - Bs[c]).max() < 1e-12
+        assert abs(Mp.sum() - 1.0) < 1e-12                            # unit cube volume
