@@ -24,7 +24,7 @@
 
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.
 Usage: ``python benchmarks/stokes.py [--parts abcvz|b|br|m|n] [--n-packs 100] [--quick]
-[--sizes 100,1000] [--start 1.2] [--levels 3]``.
+[--sizes 100,1000] [--start 1.2] [--levels 3] [--memory-gb 12] [--mesh-threads 0]``.
 The last line printed is one JSON object.
 """
 
@@ -230,13 +230,16 @@ def _pack_n(n_grains):
                        near_tangent=0.2, hydraulic_factor=1.0)
 
 
-def part_n1(n_grains, start, levels):
+def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0):
     """One size of (n), in its own process (its peak RSS is its own)."""
+    from porescale import poremesh
     from porescale.stokes import converged_permeability
+    poremesh.MESH_THREADS = mesh_threads      # opt-in parallel surface meshing (0: numba's count)
     snap = _pack_n(n_grains)
     load0 = os.getloadavg()[0]
     t0, c0 = time.perf_counter(), time.process_time()
-    out = converged_permeability(snap, 0, start_resolution=start, rtol=0.01, max_levels=levels, memory_gb=12.0)
+    out = converged_permeability(snap, 0, start_resolution=start, rtol=0.01, max_levels=levels,
+                                 memory_gb=memory_gb)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak = peak_mb()
     rows = []
@@ -261,14 +264,15 @@ def part_n1(n_grains, start, levels):
           flush=True)
     return dict(n_grains=n_grains, k=out["k"], k_error=out["k_error"], converged=out["converged"], levels=rows,
                 wall_s=round(wall, 1), cpu_s=round(cpu, 1), peak_mb=round(peak), bytes_per_unknown=round(bpu),
-                load=round(load0, 1), message=out["message"])
+                load=round(load0, 1), memory_gb=memory_gb,
+                mesh_threads=poremesh.mesh_threads(3), message=out["message"])
 
 
-def part_n(sizes, start, levels):
+def part_n(sizes, start, levels, memory_gb=12.0, mesh_threads=0):
     res = {}
     for n in sizes:
         cmd = [sys.executable, __file__, "--part", "n1", "--sizes", str(n), "--start", str(start),
-               "--levels", str(levels)]
+               "--levels", str(levels), "--memory-gb", str(memory_gb), "--mesh-threads", str(mesh_threads)]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():
             if line.startswith("RESULT "):
@@ -289,14 +293,18 @@ def main(argv=None):
     ap.add_argument("--sizes", default="100", help="(n): sphere counts, comma-separated")
     ap.add_argument("--start", type=float, default=1.2, help="(n): start resolution")
     ap.add_argument("--levels", type=int, default=3, help="(n): most levels")
+    ap.add_argument("--memory-gb", type=float, default=12.0,
+                    help="(n): converged_permeability's memory_gb (its model's budget; the peak RSS is measured)")
+    ap.add_argument("--mesh-threads", type=int, default=0,
+                    help="(n): gmsh threads (poremesh.MESH_THREADS; 0: numba's count; the library default is 1)")
     ap.add_argument("--part", help=argparse.SUPPRESS)            # internal: run one part in-process
     args = ap.parse_args(argv)
     sizes = [int(x) for x in args.sizes.split(",")]
     if args.part:
         if args.part == "n1":
-            out = part_n1(sizes[0], args.start, args.levels)
+            out = part_n1(sizes[0], args.start, args.levels, args.memory_gb, args.mesh_threads)
         elif args.part == "n":
-            out = part_n(sizes, args.start, args.levels)
+            out = part_n(sizes, args.start, args.levels, args.memory_gb, args.mesh_threads)
         elif args.part == "a":
             out = part_a(args.n_packs if not args.quick else 10)
         elif args.part == "b":
@@ -316,7 +324,7 @@ def main(argv=None):
     results = {}
     for p in args.parts:
         cmd = ([sys.executable, __file__, "--part", p, "--n-packs", str(args.n_packs), "--sizes", args.sizes,
-                "--start", str(args.start), "--levels", str(args.levels)] + (["--quick"] if args.quick else []))
+                "--start", str(args.start), "--levels", str(args.levels), "--memory-gb", str(args.memory_gb), "--mesh-threads", str(args.mesh_threads)] + (["--quick"] if args.quick else []))
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():
             if line.startswith("RESULT "):

@@ -635,16 +635,21 @@ def _drop_solid_cache():
             os.remove(path)
 
 
-#: most gmsh threads in 3-D (surfaces are meshed in parallel; 300 spheres: surface meshing 7.5 -> 4.8 s
-#: wall on 2 threads). 2-D meshes one surface: one thread.
+#: gmsh threads for 3-D meshes (0: numba's thread count, what a sweep worker was given; capped at 8).
+#: The default 1 keeps every mesh bit-reproducible: with threads gmsh meshes surfaces in parallel
+#: (300 spheres: surface meshing 7.5 -> 4.8 s wall on 2 threads), but the mesh then varies by a few
+#: elements from run to run (60 spheres: 30,316 or 30,317 tets), so k varies at ~1e-5.
+#: 2-D meshes one surface: always one thread.
+MESH_THREADS = 1
 MAX_MESH_THREADS = 8
 
 
 def mesh_threads(dim: int) -> int:
-    """gmsh threads for a ``dim``-D mesh: numba's thread count (what a sweep worker was given), capped."""
+    """gmsh threads for a ``dim``-D mesh (:data:`MESH_THREADS`)."""
     if dim != 3:
         return 1
-    return int(max(1, min(MAX_MESH_THREADS, numba.get_num_threads())))
+    n = MESH_THREADS if MESH_THREADS > 0 else numba.get_num_threads()
+    return int(max(1, min(MAX_MESH_THREADS, n)))
 
 
 def _on_face(bb, dim, a, value, eps):

@@ -124,3 +124,15 @@ def test_3d_pore_solid_is_reused_per_pack_only():
             assert 0 <= vols[(r, res)] / exact - 1 < 0.02
         assert len(poremesh._SOLID_CACHE) == 1
     assert vols[(0.15, 1.5)] > vols[(0.2, 2.0)] + 0.01
+
+
+def test_3d_mesh_is_reproducible_from_the_cached_solid():
+    """Meshing the same pack again (the pore solid now read from the cache) gives the identical mesh:
+    with the default one gmsh thread the mesh is bit-reproducible (poremesh.MESH_THREADS)."""
+    from porescale import poremesh
+    snap = random_pack(20, dim=3, phi=0.35, seed=2, hydraulic_factor=1.0)
+    poremesh._SOLID_CACHE.clear()
+    a = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.2)
+    b = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.2)
+    assert a.stats["mesh_threads"] == 1
+    assert np.array_equal(a.points, b.points) and np.array_equal(a.cells, b.cells)
