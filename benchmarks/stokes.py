@@ -324,7 +324,8 @@ def main(argv=None):
     results = {}
     for p in args.parts:
         cmd = ([sys.executable, __file__, "--part", p, "--n-packs", str(args.n_packs), "--sizes", args.sizes,
-                "--start", str(args.start), "--levels", str(args.levels), "--memory-gb", str(args.memory_gb), "--mesh-threads", str(args.mesh_threads)] + (["--quick"] if args.quick else []))
+                "--start", str(args.start), "--levels", str(args.levels), "--memory-gb", str(args.memory_gb),
+                "--mesh-threads", str(args.mesh_threads)] + (["--quick"] if args.quick else []))
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():
             if line.startswith("RESULT "):

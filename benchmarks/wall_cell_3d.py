@@ -20,27 +20,18 @@ import os
 import sys
 import time
 
-import numpy as np
-
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def wall_cell(d: float, w: float, n: int = 2):
-    """Snapshot of the cell: n x n spheres (r = 1, spacing d) between walls at gap w (units of r)."""
-    from porescale.snapshot import Snapshot
-    c = np.array([[d * (i + 0.5), 1 + w, d * (j + 0.5)] for i in range(n) for j in range(n)])
-    return Snapshot(centers=c, radii=np.ones(len(c)), lo=np.zeros(3), hi=np.array([n * d, 2 * (1 + w), n * d]),
-                    loading_axis=2, hydraulic_factor=1.0)
-
-
 def point(d, w, res):
+    from benchmarks.throat_factors import richardson
     from porescale.network import network_permeability
     from porescale.stokes import stokes_permeability
-    snap = wall_cell(d, w)
+    from porescale.throats import canonical_wall_3d
+    snap = canonical_wall_3d(d, w)
     t0 = time.perf_counter()
     ks = [stokes_permeability(snap, 2, resolution=r, mu=1.0, g_min=0.0, keep_fields=False).k for r in res]
-    q = res[1] / res[0]
-    k_fem = ks[1] + (ks[1] - ks[0]) / (q ** 2 - 1)
+    k_fem = richardson(ks[0], ks[1], *res)
     row = dict(d=d, w=w, k_fem_levels=ks, k_fem=k_fem, fem_s=round(time.perf_counter() - t0, 1))
     for model in ("calibrated", "hydraulic_radius", "eq28"):
         row[f"{model}_over_fem"] = network_permeability(snap, 2, model=model, mu=1.0).k / k_fem

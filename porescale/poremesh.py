@@ -610,10 +610,7 @@ def _pore_solid_3d(occ, C, R, L):
     key = hashlib.sha1(np.ascontiguousarray(np.hstack([C.ravel(), R, L])).tobytes()).hexdigest()
     path = _SOLID_CACHE.get(key)
     if path is None or not os.path.exists(path):
-        for old in _SOLID_CACHE.values():
-            if os.path.exists(old):
-                os.remove(old)
-        _SOLID_CACHE.clear()
+        _drop_solid_cache()
         box = occ.addBox(0, 0, 0, L[0], L[1], L[2])
         tools = [(3, occ.addSphere(C[k, 0], C[k, 1], C[k, 2], R[k])) for k in range(len(R))]
         if tools:
@@ -630,9 +627,11 @@ def _pore_solid_3d(occ, C, R, L):
 
 @atexit.register
 def _drop_solid_cache():
+    """Remove the cached BREP file(s) and forget them (at a new pack, and at exit)."""
     for path in _SOLID_CACHE.values():
         if os.path.exists(path):
             os.remove(path)
+    _SOLID_CACHE.clear()
 
 
 #: gmsh threads for 3-D meshes (0: numba's thread count, what a sweep worker was given; capped at 8).

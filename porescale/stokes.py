@@ -340,9 +340,8 @@ def _affine_blocks(mesh, edofs_u, edofs_p, nu, npr, chunk=ASM_CHUNK):
     """``As``, ``Bs``, ``Mp`` of :func:`_assemble_blocks` on a straight-sided tet mesh, from the
     reference integrals and each element's Jacobian (the local matrices are
     ``|J| sum_ab (J^-1 J^-T)_ab S_ab``, ``|J| sum_a (J^-1)_ac R_a``, ``|J| M``): one small matrix
-    product per chunk instead of quadrature-point arrays (1,000 spheres, 0.87 M tets:
-    skfem's assembly 55 s). The same sums as skfem's, to round-off (tested)."""
-    import scipy.sparse as sp
+    product per chunk instead of quadrature-point arrays (1,000 spheres, 381 k tets: 9.5 s
+    against 17.5 s for skfem's). The same sums as skfem's, to round-off (tested)."""
     S, R, M = _reference_blocks()
     p = mesh.p
     As = Mp = None

@@ -360,6 +360,18 @@ def canonical_lattice_3d(d: float, ell: float, r: float = 1.0):
                     hydraulic_factor=1.0)
 
 
+def canonical_wall_3d(d: float, w: float, n: int = 2, r: float = 1.0):
+    """Snapshot of a 3-D wall cell: n x n spheres r (spacing d r) in the x-z plane, centred between
+    the walls y = 0 and y = 2 (1 + w) r (gap w r to each): every facet of its network has a wall
+    point (benchmarks/wall_cell_3d.py; the cell a 3-D wall-throat table would be made on)."""
+    from porescale.snapshot import Snapshot
+
+    d, h = d * r, (1 + w) * r
+    c = np.array([[d * (i + 0.5), h, d * (j + 0.5)] for i in range(n) for j in range(n)])
+    return Snapshot(centers=c, radii=np.full(len(c), r), lo=np.zeros(3), hi=np.array([n * d, 2 * h, n * d]),
+                    loading_axis=2, hydraulic_factor=1.0)
+
+
 def fem_conductance(snap, resolution: float, side_bc: str = "free-slip") -> tuple[float, int]:
     """Conductance per throat of a canonical cell by the FEM Stokes solve (mu = 1): (g, unknowns).
 
