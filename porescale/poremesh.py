@@ -594,41 +594,116 @@ def size_background_2d(C, R, L, side_axes, resolution, C_size=None, R_size=None)
     return P, tri, H
 
 
-_SOLID_CACHE: dict = {}     # key -> BREP path of the last 3-D pore solid (one entry)
+_SOLID_CACHE: dict = {}     # key -> (BREP path, sub-box report) of the last 3-D pore solid (one entry)
+
+#: 3-D packs of more than SUBBOX_MIN_GRAINS grains are cut as sub-boxes of about SUBBOX_GRAINS
+#: grains each, glued by an OCC fragment: a one-piece cut of 3,877 grains ran 353 s and returned
+#: 606 volumes of negative mass (docs/stokes.md); 1,000 grains cut in one piece in 17-30 s.
+SUBBOX_MIN_GRAINS = 1500
+SUBBOX_GRAINS = 600
+
+
+def subbox_counts(n_grains: int, L) -> tuple[int, ...]:
+    """Sub-boxes per axis for a pack of ``n_grains`` in a box of extent ``L``: one up to
+    :data:`SUBBOX_MIN_GRAINS` grains; else the axis with the longest sub-box edge gets one more
+    sub-box until each holds at most about :data:`SUBBOX_GRAINS` grains."""
+    m = np.ones(len(L), int)
+    if n_grains <= SUBBOX_MIN_GRAINS:
+        return tuple(int(v) for v in m)
+    while n_grains / np.prod(m) > SUBBOX_GRAINS:
+        m[int(np.argmax(np.asarray(L, float) / m))] += 1
+    return tuple(int(v) for v in m)
+
+
+def split_planes(C, R, L, counts, window=0.2, n_try=201):
+    """Interior cut planes per axis for :func:`subbox_counts` sub-boxes (model units).
+
+    Each plane sits within ``window`` of a sub-box edge from its uniform position, where it is
+    farthest from every grain's tangent plane (``c_a +- r``: no tiny circle or cap) and from
+    every narrow neck (centre gap below 0.25 r: no two nearly touching circles on the plane).
+    The union of the sub-boxes is the box, so the pore space is exactly the same.
+    """
+    from scipy.spatial import cKDTree
+    tree = cKDTree(C)
+    pairs = tree.query_pairs(2.5 * float(R.max()), output_type="ndarray") if len(R) > 1 else np.zeros((0, 2), int)
+    if len(pairs):
+        gap = np.linalg.norm(C[pairs[:, 0]] - C[pairs[:, 1]], axis=1) - R[pairs[:, 0]] - R[pairs[:, 1]]
+        pairs = pairs[gap < 0.25 * np.minimum(R[pairs[:, 0]], R[pairs[:, 1]])]
+    out = []
+    for a, m in enumerate(counts):
+        step = L[a] / m
+        avoid = np.concatenate([C[:, a] - R, C[:, a] + R]
+                               + ([0.5 * (C[pairs[:, 0], a] + C[pairs[:, 1], a])] if len(pairs) else []))
+        avoid = np.sort(avoid)
+        planes = []
+        for j in range(1, m):
+            cand = j * step + np.linspace(-window, window, n_try) * step
+            i = np.clip(np.searchsorted(avoid, cand), 1, len(avoid) - 1) if len(avoid) > 1 else None
+            dist = (np.minimum(np.abs(cand - avoid[i - 1]), np.abs(cand - avoid[i])) if i is not None
+                    else np.abs(cand - (avoid[0] if len(avoid) else -np.inf)))
+            planes.append(float(cand[int(np.argmax(dist))]))
+        out.append(np.array(planes))
+    return out
+
+
+def _cut_pieces(occ, C, R, L, planes):
+    """Box minus spheres as sub-box pieces glued by an OCC fragment (one piece: a plain cut)."""
+    edges = [np.concatenate([[0.0], p, [L[a]]]) for a, p in enumerate(planes)]
+    pieces = []
+    for idx in itertools.product(*(range(len(e) - 1) for e in edges)):
+        blo = np.array([edges[a][i] for a, i in enumerate(idx)])
+        bhi = np.array([edges[a][i + 1] for a, i in enumerate(idx)])
+        box = occ.addBox(*blo, *(bhi - blo))
+        near = np.nonzero(np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1))[0]
+        tools = [(3, occ.addSphere(C[k, 0], C[k, 1], C[k, 2], R[k])) for k in near]
+        if tools:
+            out, _ = occ.cut([(3, box)], tools, removeObject=True, removeTool=True)
+            pieces += out
+        else:
+            pieces.append((3, box))
+    if len(pieces) > 1 and any(len(p) for p in planes):
+        # conformal interfaces between the sub-boxes: the pieces only touch on the planes
+        occ.fragment(pieces[:1], pieces[1:])
 
 
 def _pore_solid_3d(occ, C, R, L):
-    """Add the 3-D pore solid (box minus spheres, model units) to the OCC model.
+    """Add the 3-D pore solid (box minus spheres, model units) to the OCC model; returns its
+    sub-box report (``subboxes``, ``split_planes``, ``t_boolean``).
 
     The boolean is the same at every mesh level of a pack (snapping does not depend on the
     resolution) and costs ~17 s for 1,000 spheres; it is made once, written as BREP and read
     back (0.3 s). Every level, the first included, meshes the read-back shape, so all levels
-    mesh the same entities.
+    mesh the same entities. Packs above :data:`SUBBOX_MIN_GRAINS` grains are cut per sub-box
+    (:func:`split_planes`) and glued by a fragment: the pore space is then several volumes
+    with shared interface faces, which :func:`build_pore_mesh` joins into regions.
     """
     import gmsh
 
-    key = hashlib.sha1(np.ascontiguousarray(np.hstack([C.ravel(), R, L])).tobytes()).hexdigest()
-    path = _SOLID_CACHE.get(key)
+    counts = subbox_counts(len(R), L)
+    key = hashlib.sha1(np.ascontiguousarray(np.hstack([C.ravel(), R, L, counts])).tobytes()).hexdigest()
+    path, info = _SOLID_CACHE.get(key, (None, None))
     if path is None or not os.path.exists(path):
         _drop_solid_cache()
-        box = occ.addBox(0, 0, 0, L[0], L[1], L[2])
-        tools = [(3, occ.addSphere(C[k, 0], C[k, 1], C[k, 2], R[k])) for k in range(len(R))]
-        if tools:
-            occ.cut([(3, box)], tools, removeObject=True, removeTool=True)
+        t0 = time.perf_counter()
+        planes = split_planes(C, R, L, counts) if max(counts) > 1 else [np.zeros(0)] * 3
+        _cut_pieces(occ, C, R, L, planes)
         fd, path = tempfile.mkstemp(prefix="chemcompact-pore-", suffix=".brep")
         os.close(fd)
         occ.synchronize()
         gmsh.write(path)
         occ.remove(occ.getEntities(), recursive=True)
         occ.synchronize()
-        _SOLID_CACHE[key] = path
+        info = dict(subboxes=list(counts), split_planes=[p.tolist() for p in planes],
+                    t_boolean=time.perf_counter() - t0)
+        _SOLID_CACHE[key] = (path, info)
     occ.importShapes(path)
+    return dict(info)
 
 
 @atexit.register
 def _drop_solid_cache():
     """Remove the cached BREP file(s) and forget them (at a new pack, and at exit)."""
-    for path in _SOLID_CACHE.values():
+    for path, _ in _SOLID_CACHE.values():
         if os.path.exists(path):
             os.remove(path)
     _SOLID_CACHE.clear()
@@ -721,7 +796,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             if tools:
                 occ.cut([(dim, box)], tools, removeObject=True, removeTool=True)
         else:
-            _pore_solid_3d(occ, C, R, L)
+            stats.update(_pore_solid_3d(occ, C, R, L))
         occ.synchronize()
         ents = [e for e in gmsh.model.getEntities(dim)]
         eps = 1e-6 * max(1.0, float(L.max()))
@@ -745,42 +820,69 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             face_of[(bdim, btag)] = name
             return name
 
-        for e in ents:
-            mass = occ.getMass(*e)
-            bnd = gmsh.model.getBoundary([e], combined=False, oriented=False, recursive=False)
-            names = {classify(*b) for b in bnd}
+        # regions: volumes joined through shared faces (the sub-box interfaces of a large 3-D pack;
+        # a one-piece cut gives one volume per region)
+        bnd_of = {e: [(b[0], abs(b[1])) for b in gmsh.model.getBoundary([e], combined=False, oriented=False,
+                                                                          recursive=False)] for e in ents}
+        parent = list(range(len(ents)))
+
+        def root(i):
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        owner = {}
+        for i, e in enumerate(ents):
+            for b in bnd_of[e]:
+                if b in owner:
+                    parent[root(i)] = root(owner[b])
+                else:
+                    owner[b] = i
+        regions: dict[int, list] = {}
+        for i, e in enumerate(ents):
+            regions.setdefault(root(i), []).append(e)
+        for vols in regions.values():
+            mass = sum(occ.getMass(*e) for e in vols)
+            names = {classify(*b) for e in vols for b in bnd_of[e]}
             # periodic: a small piece on a face is part of a pore wrapped across the cell (a grain
             # passing near a corner); dropping it would leave its face curves unmatched
             if mass < tiny and not (periodic and any(n != "grains" for n in names)):
-                drop.append(e)
+                drop += vols
                 n_sliver += 1
             elif periodic:
                 if any(n != "grains" for n in names):
-                    keep.append(e)
+                    keep += vols
                 else:
-                    drop.append(e)
+                    drop += vols
                     n_isolated += 1
             elif "inlet" in names and "outlet" in names:
-                keep.append(e)
+                keep += vols
             else:
-                drop.append(e)
+                drop += vols
                 n_isolated += 1
-        stats.update(n_regions=len(ents), n_regions_kept=len(keep), n_regions_isolated=n_isolated,
-                     n_slivers=n_sliver, t_geometry=time.perf_counter() - t0)
+        n_kept = len(regions) - n_sliver - n_isolated
+        stats.update(n_regions=len(regions), n_regions_kept=n_kept, n_regions_isolated=n_isolated,
+                     n_slivers=n_sliver, n_volumes=len(ents), t_geometry=time.perf_counter() - t0)
         if not keep:
-            msg = ((f"no pore region of the periodic cell reaches a face ({len(ents)} closed regions)" if periodic
+            msg = ((f"no pore region of the periodic cell reaches a face ({len(regions)} closed regions)" if periodic
                     else f"pore space does not percolate along axis {axis}: no pore region touches both "
-                         f"the inlet and the outlet face ({len(ents)} regions)")
+                         f"the inlet and the outlet face ({len(regions)} regions)")
                    + (f"; {snap_msg}" if snap_msg else ""))
             return PoreMesh(np.zeros((dim, 0)), np.zeros((dim + 1, 0), int), {}, lo, hi, axis,
                             False, msg, stats)
         if drop:
             occ.remove(drop, recursive=True)
             occ.synchronize()
-        bnd = gmsh.model.getBoundary(keep, combined=False, oriented=False, recursive=False)
+        # boundary faces of the kept volumes; a face shared by two of them is an interface, not a boundary
+        seen: dict = {}
+        for e in keep:
+            for b in bnd_of[e]:
+                seen[b] = seen.get(b, 0) + 1
         groups: dict[str, list[int]] = {}
-        for b in bnd:
-            groups.setdefault(classify(*b), []).append(abs(b[1]))
+        for b, count in seen.items():
+            if count == 1:
+                groups.setdefault(classify(*b), []).append(b[1])
         for name, tags in groups.items():
             gmsh.model.addPhysicalGroup(dim - 1, sorted(set(tags)), name=name)
         gmsh.model.addPhysicalGroup(dim, [e[1] for e in keep], name="pore")
@@ -873,7 +975,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     if quality is not None:
         stats.update(min_quality=float(quality.min()), q01=float(np.quantile(quality, 0.01)))
     msg = ("periodic cell meshed" if periodic else
-           f"pore space percolates along axis {axis} ({len(keep)} of {len(ents)} regions kept)")
+           f"pore space percolates along axis {axis} ({n_kept} of {len(regions)} regions kept)")
     if snap_msg:
         msg += f"; {snap_msg}"
     return PoreMesh(np.ascontiguousarray(pts), np.ascontiguousarray(t_), bfac, lo, hi,

@@ -136,3 +136,72 @@ def test_3d_mesh_is_reproducible_from_the_cached_solid():
     b = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.2)
     assert a.stats["mesh_threads"] == 1
     assert np.array_equal(a.points, b.points) and np.array_equal(a.cells, b.cells)
+
+
+def test_subbox_counts_and_split_planes_avoid_tangent_planes():
+    """Large 3-D packs are cut as sub-boxes (poremesh.subbox_counts): one box up to
+    SUBBOX_MIN_GRAINS grains, and no sub-box above about SUBBOX_GRAINS; each interior plane
+    stays inside its +-20 % window and keeps clear of every grain's tangent plane (c +- r), where
+    the cut would leave a vanishing circle for the mesher."""
+    from porescale.poremesh import SUBBOX_GRAINS, SUBBOX_MIN_GRAINS, split_planes, subbox_counts
+    L = np.ones(3)
+    assert subbox_counts(1000, L) == (1, 1, 1) and subbox_counts(SUBBOX_MIN_GRAINS, L) == (1, 1, 1)
+    for n in (3000, 6000, 20_000):
+        m = subbox_counts(n, L)
+        assert n / np.prod(m) <= SUBBOX_GRAINS and max(m) - min(m) <= 1
+    assert subbox_counts(3000, np.array([2.0, 1.0, 1.0]))[0] > 1
+    snap = random_pack(400, dim=3, phi=0.45, seed=1, hydraulic_factor=1.0)
+    C, R = snap.centers / snap.radii.mean(), snap.radii / snap.radii.mean()
+    Lm = (snap.hi - snap.lo) / snap.radii.mean()
+    C = C - snap.lo / snap.radii.mean()
+    planes = split_planes(C, R, Lm, (3, 2, 2))
+    assert [len(p) for p in planes] == [2, 1, 1]
+    for a, p in enumerate(planes):
+        step = Lm[a] / (len(p) + 1)
+        for j, x in enumerate(p, start=1):
+            assert abs(x - j * step) <= 0.2 * step + 1e-12
+            gap = np.min(np.abs(np.concatenate([C[:, a] - R, C[:, a] + R]) - x))
+            assert gap > 1e-3      # a uniform plane would come within ~1e-4 of some tangent plane
+
+
+def _faces_once(cells):
+    """Triangles that belong to exactly one tetrahedron (the mesh's boundary), as sorted tuples."""
+    f = np.sort(np.concatenate([cells[[1, 2, 3]].T, cells[[0, 2, 3]].T, cells[[0, 1, 3]].T,
+                                cells[[0, 1, 2]].T]), axis=1)
+    u, c = np.unique(f, axis=0, return_counts=True)
+    return {tuple(x) for x in u[c == 1]}
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_subbox_cut_is_the_same_pore_space(monkeypatch, seed):
+    """A pack cut as 2x2x2 sub-boxes glued by a fragment (forced here on 24 grains) is the same
+    pore space as the one-piece cut: one region of 8 volumes, the tet mesh is conformal across the
+    interfaces (its one-sided faces are exactly the named boundary facets: no interface face is a
+    boundary and none is left open), its volume is box minus spheres like the one-piece mesh's, and
+    k matches. Measured (seeds 2-4, resolution 1.2): mesh volume / exact - 1 = +2.6 % one-piece,
+    +2.4-2.5 % split (flat facets inside the spheres; Monte-Carlo exact to ~0.15 %); split / one-piece
+    volume -0.15 %, k -0.11, -0.23, -0.15 % (60 spheres at resolution 1.5: +0.22, +0.02 %).
+    Tolerances: volume 0.5 % of the one-piece mesh, k 1 %."""
+    from scipy.spatial import cKDTree
+
+    from porescale import poremesh
+    from porescale.stokes import stokes_permeability
+    snap = random_pack(24, dim=3, phi=0.4, seed=seed, hydraulic_factor=1.0)
+    one = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.2)
+    k_one = stokes_permeability(snap, 0, resolution=1.2, keep_fields=False).k
+    monkeypatch.setattr(poremesh, "SUBBOX_MIN_GRAINS", 4)
+    monkeypatch.setattr(poremesh, "SUBBOX_GRAINS", 4)
+    pm = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.2)
+    s = pm.stats
+    assert pm.percolates and s["subboxes"] == [2, 2, 2] and s["n_volumes"] == 8 and s["n_regions"] == 1
+    assert "subboxes" in one.stats and one.stats["n_volumes"] == 1
+    named = {tuple(sorted(f)) for faces in pm.boundaries.values() for f in np.asarray(faces)}
+    assert named == _faces_once(pm.cells)
+    C, R = pm.grains
+    X = snap.lo + np.random.default_rng(0).random((400_000, 3)) * (snap.hi - snap.lo)
+    d, i = cKDTree(C).query(X, k=8)
+    exact = float(np.prod(snap.hi - snap.lo)) * (1 - np.any(d < R[i], axis=1).mean())
+    assert 0 < _tet_volume(pm) / exact - 1 < 0.035
+    assert abs(_tet_volume(pm) / _tet_volume(one) - 1) < 0.005
+    k_split = stokes_permeability(snap, 0, resolution=1.2, keep_fields=False).k
+    assert abs(k_split / k_one - 1) < 0.01
