@@ -249,11 +249,14 @@ def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0):
                    geometry_s=round(st.get("t_geometry", 0), 1), gmsh_s=round(st.get("t_mesh", 0), 1),
                    gmsh_cpu_s=round(st.get("cpu_mesh", 0), 1), assemble_s=round(st.get("t_assemble", 0), 1),
                    linear_s=round(st.get("t_linear", 0), 1), n_cells=st.get("n_cells", 0),
+                   subboxes=st.get("subboxes"), boolean_s=round(st.get("t_boolean", 0), 1),
+                   n_volumes=st.get("n_volumes"),
                    unknowns_per_s=round(n / max(tl, 1e-9)), flux_mismatch=st.get("flux_mismatch", 0),
                    solver=st.get("solver", ""))
         rows.append(row)
         print(f"(n) {n_grains} spheres, resolution {res:.3g}: {n} unknowns, {row['n_cells']} tets, k = {k:.5e} m^2, "
-              f"wall {tl:.0f} s (geometry {row['geometry_s']} s, gmsh {row['gmsh_s']} s [{row['gmsh_cpu_s']} s CPU], "
+              f"wall {tl:.0f} s (geometry {row['geometry_s']} s [boolean {row['boolean_s']} s, sub-boxes {row['subboxes']}, "
+              f"{row['n_volumes']} volumes], gmsh {row['gmsh_s']} s [{row['gmsh_cpu_s']} s CPU], "
               f"assembly {row['assemble_s']} s, linear {row['linear_s']} s [{row['solver']}]), "
               f"{row['unknowns_per_s']} unknowns/s, |Qin-Qout|/Q {row['flux_mismatch']:.1e}", flush=True)
     nmax = max(out["n_unknowns"], default=0)

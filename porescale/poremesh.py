@@ -46,7 +46,7 @@ import numba
 from numba import njit
 from scipy.spatial import cKDTree
 
-from chemcompact.errors import require
+from chemcompact.errors import ChemcompactError, require
 
 G_MIN = 0.02          # near-tangent band, fraction of the smaller radius
 SURFACE_REFINE = {2: True, 3: True}    # h0/2 on grain surfaces (False: curvature rule, more nodes)
@@ -646,29 +646,109 @@ def split_planes(C, R, L, counts, window=0.2, n_try=201):
     return out
 
 
+#: retries for an OCC cut that comes back broken (a box minus spheres with negative-volume pieces:
+#: the sub-box of 619 grains of the 3,000-sphere pack in docs/stokes.md); each is tried in turn
+CUT_STRATEGIES = ("one cut", "4 chunks", "fuse then cut", "fuzzy 1e-5")
+
+
+def _cut_box(occ, blo, bhi, C, R, strategy):
+    """Box ``[blo, bhi]`` minus the spheres that reach into it, in the current OCC model, by one
+    of :data:`CUT_STRATEGIES`; returns the result's volume tags."""
+    import gmsh
+    near = np.nonzero(np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1))[0]
+    obj = [(3, occ.addBox(*blo, *(bhi - blo)))]
+    if not len(near):
+        return obj
+    parts = np.array_split(near, 4) if strategy == "4 chunks" else [near]
+    if strategy == "fuzzy 1e-5":
+        gmsh.option.setNumber("Geometry.ToleranceBoolean", 1e-5)
+    try:
+        for part in parts:
+            tools = [(3, occ.addSphere(C[k, 0], C[k, 1], C[k, 2], R[k])) for k in part]
+            if strategy == "fuse then cut" and len(tools) > 1:
+                tools, _ = occ.fuse(tools[:1], tools[1:])
+            obj, _ = occ.cut(obj, tools, removeObject=True, removeTool=True)
+    finally:
+        gmsh.option.setNumber("Geometry.ToleranceBoolean", 0.0)
+    return obj
+
+
+def _valid_cut(occ, vols, blo, bhi, C, R, n_points=40_000):
+    """A cut is sound when no piece has negative volume and the total is within 3 % of the pore
+    volume of the box estimated from ``n_points`` fixed random points (its standard error is
+    ~0.5 % for a pore fraction near 0.5: a broken cut is off by far more)."""
+    m = np.array([occ.getMass(*v) for v in vols])
+    box = float(np.prod(bhi - blo))
+    if not len(m) or m.min() < -1e-9 * box:
+        return False
+    near = np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1)
+    X = blo + np.random.default_rng(0).random((n_points, len(blo))) * (bhi - blo)
+    if near.any():
+        Cn, Rn = C[near], R[near]
+        d, i = cKDTree(Cn).query(X, k=min(16, len(Rn)))
+        d, i = d.reshape(n_points, -1), i.reshape(n_points, -1)
+        pore = box * (1.0 - np.any(d < Rn[i], axis=1).mean())
+    else:
+        pore = box
+    return bool(abs(m.sum() - pore) <= 0.03 * pore)
+
+
 def _cut_pieces(occ, C, R, L, planes):
-    """Box minus spheres as sub-box pieces glued by an OCC fragment (one piece: a plain cut)."""
+    """Box minus spheres as sub-box pieces glued by an OCC fragment (one piece: a plain cut).
+
+    Each sub-box is cut in a model of its own (the OCC cut slows down with every shape already
+    in the model: 3.3 -> 46 s per sub-box of the 3,000-sphere pack in one model, 3-10 s each
+    alone), checked by :func:`_valid_cut` and retried by the next of :data:`CUT_STRATEGIES`
+    when broken, then written as BREP and read into the caller's model. Returns the strategy
+    used per sub-box."""
+    import gmsh
     edges = [np.concatenate([[0.0], p, [L[a]]]) for a, p in enumerate(planes)]
-    pieces = []
-    for idx in itertools.product(*(range(len(e) - 1) for e in edges)):
-        blo = np.array([edges[a][i] for a, i in enumerate(idx)])
-        bhi = np.array([edges[a][i + 1] for a, i in enumerate(idx)])
-        box = occ.addBox(*blo, *(bhi - blo))
-        near = np.nonzero(np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1))[0]
-        tools = [(3, occ.addSphere(C[k, 0], C[k, 1], C[k, 2], R[k])) for k in near]
-        if tools:
-            out, _ = occ.cut([(3, box)], tools, removeObject=True, removeTool=True)
-            pieces += out
-        else:
-            pieces.append((3, box))
+    main = gmsh.model.getCurrent()
+    pieces, used, paths = [], [], []
+    try:
+        for idx in itertools.product(*(range(len(e) - 1) for e in edges)):
+            blo = np.array([edges[a][i] for a, i in enumerate(idx)])
+            bhi = np.array([edges[a][i + 1] for a, i in enumerate(idx)])
+            for strategy in CUT_STRATEGIES:
+                gmsh.model.add(f"subbox-{len(paths)}")
+                vols = _cut_box(occ, blo, bhi, C, R, strategy)
+                occ.synchronize()
+                ok = _valid_cut(occ, vols, blo, bhi, C, R)
+                if ok:
+                    fd, path = tempfile.mkstemp(prefix="chemcompact-subbox-", suffix=".brep")
+                    os.close(fd)
+                    paths.append(path)
+                    gmsh.write(path)
+                gmsh.model.remove()
+                gmsh.model.setCurrent(main)
+                if ok:
+                    used.append(strategy)
+                    break
+            else:
+                raise ChemcompactError(f"the OCC boolean (box minus spheres) failed on sub-box {list(idx)} of "
+                                 f"{[len(e) - 1 for e in edges]} with every strategy {list(CUT_STRATEGIES)}: "
+                                 "perturb the pack slightly or report it")
+        for path in paths:
+            pieces += occ.importShapes(path)
+    finally:
+        for path in paths:
+            if os.path.exists(path):
+                os.remove(path)
     if len(pieces) > 1 and any(len(p) for p in planes):
-        # conformal interfaces between the sub-boxes: the pieces only touch on the planes
-        occ.fragment(pieces[:1], pieces[1:])
+        # conformal interfaces between the sub-boxes. The pieces only touch on the planes, so
+        # OCC's full glue mode applies (faces coincide or are apart): 98 s against 280 s on the
+        # 3,000-sphere pack, the same 10 volumes and 24 shared faces
+        gmsh.option.setNumber("Geometry.OCCBooleanGlue", 2)
+        try:
+            occ.fragment(pieces[:1], pieces[1:])
+        finally:
+            gmsh.option.setNumber("Geometry.OCCBooleanGlue", 0)
+    return used
 
 
 def _pore_solid_3d(occ, C, R, L):
     """Add the 3-D pore solid (box minus spheres, model units) to the OCC model; returns its
-    sub-box report (``subboxes``, ``split_planes``, ``t_boolean``).
+    sub-box report (``subboxes``, ``split_planes``, ``cut_retries``, ``t_boolean``).
 
     The boolean is the same at every mesh level of a pack (snapping does not depend on the
     resolution) and costs ~17 s for 1,000 spheres; it is made once, written as BREP and read
@@ -686,7 +766,7 @@ def _pore_solid_3d(occ, C, R, L):
         _drop_solid_cache()
         t0 = time.perf_counter()
         planes = split_planes(C, R, L, counts) if max(counts) > 1 else [np.zeros(0)] * 3
-        _cut_pieces(occ, C, R, L, planes)
+        strategies = _cut_pieces(occ, C, R, L, planes)
         fd, path = tempfile.mkstemp(prefix="chemcompact-pore-", suffix=".brep")
         os.close(fd)
         occ.synchronize()
@@ -694,6 +774,7 @@ def _pore_solid_3d(occ, C, R, L):
         occ.remove(occ.getEntities(), recursive=True)
         occ.synchronize()
         info = dict(subboxes=list(counts), split_planes=[p.tolist() for p in planes],
+                    cut_retries=sum(u != CUT_STRATEGIES[0] for u in strategies),
                     t_boolean=time.perf_counter() - t0)
         _SOLID_CACHE[key] = (path, info)
     occ.importShapes(path)

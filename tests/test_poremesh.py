@@ -205,3 +205,41 @@ def test_subbox_cut_is_the_same_pore_space(monkeypatch, seed):
     assert abs(_tet_volume(pm) / _tet_volume(one) - 1) < 0.005
     k_split = stokes_permeability(snap, 0, resolution=1.2, keep_fields=False).k
     assert abs(k_split / k_one - 1) < 0.01
+
+
+def test_broken_occ_cut_is_caught_and_retried(monkeypatch):
+    """An OCC cut can come back broken (on the 3,000-sphere pack one sub-box of 619 grains gave
+    68 pieces of negative volume; docs/stokes.md). poremesh._valid_cut rejects a result whose
+    volume is not between box minus all spheres and the box, and the next strategy is used: with
+    the first strategy forced to return the spheres instead of the pore space, the retried solid
+    has the volume of the normal one; when every strategy fails the error is one line that says so."""
+    import gmsh
+
+    from chemcompact.errors import ChemcompactError
+    from porescale import poremesh
+    snap = random_pack(24, dim=3, phi=0.4, seed=2, hydraulic_factor=1.0)
+    monkeypatch.setattr(poremesh, "SUBBOX_MIN_GRAINS", 4)
+    monkeypatch.setattr(poremesh, "SUBBOX_GRAINS", 4)
+    poremesh._drop_solid_cache()
+    good = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.0)
+    assert good.stats["cut_retries"] == 0
+    cut = poremesh._cut_box
+
+    def broken(occ, blo, bhi, C, R, strategy, bad=("one cut",)):
+        if strategy in bad:            # the spheres themselves: positive volumes, far too little
+            near = np.nonzero(np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1))[0]
+            return [(3, occ.addSphere(*C[k], R[k])) for k in near] or [(3, occ.addSphere(*blo, 1e-3))]
+        return cut(occ, blo, bhi, C, R, strategy)
+
+    monkeypatch.setattr(poremesh, "_cut_box", broken)
+    poremesh._drop_solid_cache()
+    pm = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.0)
+    assert pm.percolates and pm.stats["cut_retries"] == 8 and pm.stats["n_regions"] == 1
+    assert abs(_tet_volume(pm) / _tet_volume(good) - 1) < 0.005
+    monkeypatch.setattr(poremesh, "_cut_box", lambda *a: broken(*a, bad=poremesh.CUT_STRATEGIES))
+    poremesh._drop_solid_cache()
+    with pytest.raises(ChemcompactError, match="failed on sub-box .* with every strategy") as e:
+        build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.0)
+    assert "\n" not in str(e.value)
+    assert not gmsh.isInitialized()
+    poremesh._drop_solid_cache()
