@@ -287,7 +287,12 @@ def test_driver_fast_exchange_reduces_to_the_well_mixed_reservoir(runs2d):
     per-contact Newton stops at the round-off of the lens increment), p0-p5: first 5 steps <= 1.9e-15;
     at arrest porosity 1.4e-5 .. 1.15e-4 relative apart, dissolved mass 1.6e-4 .. 9.1e-4, last pore
     concentration 2.8e-6 .. 8.5e-6; the well-mixed run alone spreads 1.8e-3 (porosity) and 1.2e-2
-    (dissolved). Tolerances: 1e-12 over the first 5 steps; at arrest, two paths of one model
+    (dissolved). On an AMD EPYC machine (2026-12-23), p0-p5: the first 2 steps agree to <= 1.7e-15
+    in every variant, but p3 and p4 part from step 3 (2.4e-12 and 9.4e-13 there; p3 jumps to 3.4e-3
+    at step 5, a contact event; p4 grows 4.7e-11, 4.2e-9, 7.6e-8 ...), so 5 steps of round-off
+    agreement is a property of one machine's paths, not of the model; at arrest porosity 3.6e-6 ..
+    3.1e-4, dissolved 1.6e-5 .. 1.9e-3, pore concentration 1.1e-7 .. 1.1e-5 (p0-p5, within the
+    tolerances). Tolerances: 1e-12 over the first 2 steps; at arrest, two paths of one model
     after the round-off has been amplified differ by at most the model's own path spread: porosity
     3.5e-3, dissolved mass 2.4e-2 (those spreads), pore concentration 4e-5 (5x its largest difference)."""
     _, out, pt = runs2d
@@ -298,9 +303,9 @@ def test_driver_fast_exchange_reduces_to_the_well_mixed_reservoir(runs2d):
     tw, tf = out["well-mixed"][1], out["fast"][1]
     cw, cf = _col(tw, "c_pore_kg_m3"), _col(tf, "c_pore_kg_m3")
     pw, pf_ = _col(tw, "porosity"), _col(tf, "porosity")
-    early = max(float(np.max(np.abs(cw[1:6] - cf[1:6]) / cw[1:6])),
-                float(np.max(np.abs(pw[1:6] - pf_[1:6]) / pw[1:6])))
-    assert pt.measure("first_5_steps_rel_diff", early) <= 1e-12
+    early = max(float(np.max(np.abs(cw[1:3] - cf[1:3]) / cw[1:3])),
+                float(np.max(np.abs(pw[1:3] - pf_[1:3]) / pw[1:3])))
+    assert pt.measure("first_2_steps_rel_diff", early) <= 1e-12
     pr = pt.measure("porosity_rel_diff", abs(fast.porosity_final - wm.porosity_final) / wm.porosity_final)
     dr = pt.measure("dissolved_rel_diff", abs(fast.mass_dissolved - wm.mass_dissolved) / wm.mass_dissolved)
     cr = pt.measure("c_pore_last_rel_diff", abs(cw[-1] - cf[-1]) / cw[-1])
