@@ -597,8 +597,9 @@ def size_background_2d(C, R, L, side_axes, resolution, C_size=None, R_size=None)
 _SOLID_CACHE: dict = {}     # key -> (BREP path, sub-box report) of the last 3-D pore solid (one entry)
 
 #: 3-D packs of more than SUBBOX_MIN_GRAINS grains are cut as sub-boxes of about SUBBOX_GRAINS
-#: grains each, glued by an OCC fragment: a one-piece cut of 3,877 grains ran 353 s and returned
-#: 606 volumes of negative mass (docs/stokes.md); 1,000 grains cut in one piece in 17-30 s.
+#: grains each, glued by an OCC fragment: the cut time grows faster than the grain count (1,299
+#: grains in one piece 10.9 s; 3,877 grains fused then cut 264 s, per 2x2x2 sub-box 3-10 s each)
+#: (docs/stokes.md, "3,000 spheres").
 SUBBOX_MIN_GRAINS = 1500
 SUBBOX_GRAINS = 600
 
@@ -623,7 +624,6 @@ def split_planes(C, R, L, counts, window=0.2, n_try=201):
     every narrow neck (centre gap below 0.25 r: no two nearly touching circles on the plane).
     The union of the sub-boxes is the box, so the pore space is exactly the same.
     """
-    from scipy.spatial import cKDTree
     tree = cKDTree(C)
     pairs = tree.query_pairs(2.5 * float(R.max()), output_type="ndarray") if len(R) > 1 else np.zeros((0, 2), int)
     if len(pairs):
@@ -651,11 +651,16 @@ def split_planes(C, R, L, counts, window=0.2, n_try=201):
 CUT_STRATEGIES = ("one cut", "4 chunks", "fuse then cut", "fuzzy 1e-5")
 
 
+def _reaching(C, R, blo, bhi):
+    """Indices of the spheres whose bounding cubes reach into the box ``[blo, bhi]``."""
+    return np.nonzero(np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1))[0]
+
+
 def _cut_box(occ, blo, bhi, C, R, strategy):
     """Box ``[blo, bhi]`` minus the spheres that reach into it, in the current OCC model, by one
     of :data:`CUT_STRATEGIES`; returns the result's volume tags."""
     import gmsh
-    near = np.nonzero(np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1))[0]
+    near = _reaching(C, R, blo, bhi)
     obj = [(3, occ.addBox(*blo, *(bhi - blo)))]
     if not len(near):
         return obj
@@ -673,24 +678,25 @@ def _cut_box(occ, blo, bhi, C, R, strategy):
     return obj
 
 
-def _valid_cut(occ, vols, blo, bhi, C, R, n_points=40_000):
-    """A cut is sound when no piece has negative volume and the total is within 3 % of the pore
-    volume of the box estimated from ``n_points`` fixed random points (its standard error is
-    ~0.5 % for a pore fraction near 0.5: a broken cut is off by far more)."""
-    m = np.array([occ.getMass(*v) for v in vols])
+def _pore_volume_mc(blo, bhi, C, R, n_points=40_000):
+    """Pore volume of the box ``[blo, bhi]`` from ``n_points`` fixed random points (standard
+    error ~0.5 % for a pore fraction near 0.5): the reference of :func:`_valid_cut`."""
     box = float(np.prod(bhi - blo))
-    if not len(m) or m.min() < -1e-9 * box:
-        return False
-    near = np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1)
+    near = _reaching(C, R, blo, bhi)
+    if not len(near):
+        return box
     X = blo + np.random.default_rng(0).random((n_points, len(blo))) * (bhi - blo)
-    if near.any():
-        Cn, Rn = C[near], R[near]
-        d, i = cKDTree(Cn).query(X, k=min(16, len(Rn)))
-        d, i = d.reshape(n_points, -1), i.reshape(n_points, -1)
-        pore = box * (1.0 - np.any(d < Rn[i], axis=1).mean())
-    else:
-        pore = box
-    return bool(abs(m.sum() - pore) <= 0.03 * pore)
+    d, i = cKDTree(C[near]).query(X, k=min(16, len(near)))
+    d, i = d.reshape(n_points, -1), i.reshape(n_points, -1)
+    return box * (1.0 - np.any(d < R[near][i], axis=1).mean())
+
+
+def _valid_cut(occ, vols, box, pore):
+    """A cut of a box of volume ``box`` is sound when no piece has negative volume and the total
+    is within 3 % of the estimated pore volume ``pore`` (:func:`_pore_volume_mc`; a broken cut is
+    off by far more)."""
+    m = np.array([occ.getMass(*v) for v in vols])
+    return bool(len(m) and m.min() >= -1e-9 * box and abs(m.sum() - pore) <= 0.03 * pore)
 
 
 def _cut_pieces(occ, C, R, L, planes):
@@ -709,11 +715,12 @@ def _cut_pieces(occ, C, R, L, planes):
         for idx in itertools.product(*(range(len(e) - 1) for e in edges)):
             blo = np.array([edges[a][i] for a, i in enumerate(idx)])
             bhi = np.array([edges[a][i + 1] for a, i in enumerate(idx)])
+            box, pore = float(np.prod(bhi - blo)), _pore_volume_mc(blo, bhi, C, R)
             for strategy in CUT_STRATEGIES:
                 gmsh.model.add(f"subbox-{len(paths)}")
                 vols = _cut_box(occ, blo, bhi, C, R, strategy)
                 occ.synchronize()
-                ok = _valid_cut(occ, vols, blo, bhi, C, R)
+                ok = _valid_cut(occ, vols, box, pore)
                 if ok:
                     fd, path = tempfile.mkstemp(prefix="chemcompact-subbox-", suffix=".brep")
                     os.close(fd)
@@ -725,9 +732,10 @@ def _cut_pieces(occ, C, R, L, planes):
                     used.append(strategy)
                     break
             else:
-                raise ChemcompactError(f"the OCC boolean (box minus spheres) failed on sub-box {list(idx)} of "
-                                 f"{[len(e) - 1 for e in edges]} with every strategy {list(CUT_STRATEGIES)}: "
-                                 "perturb the pack slightly or report it")
+                raise ChemcompactError(
+                    f"the OCC boolean (box minus spheres) failed on sub-box {list(idx)} of "
+                    f"{[len(e) - 1 for e in edges]} with every strategy {list(CUT_STRATEGIES)}: "
+                    "perturb the pack slightly or report it")
         for path in paths:
             pieces += occ.importShapes(path)
     finally:
@@ -751,7 +759,7 @@ def _pore_solid_3d(occ, C, R, L):
     sub-box report (``subboxes``, ``split_planes``, ``cut_retries``, ``t_boolean``).
 
     The boolean is the same at every mesh level of a pack (snapping does not depend on the
-    resolution) and costs ~17 s for 1,000 spheres; it is made once, written as BREP and read
+    resolution) and costs ~11 s for 1,000 spheres; it is made once, written as BREP and read
     back (0.3 s). Every level, the first included, meshes the read-back shape, so all levels
     mesh the same entities. Packs above :data:`SUBBOX_MIN_GRAINS` grains are cut per sub-box
     (:func:`split_planes`) and glued by a fragment: the pore space is then several volumes

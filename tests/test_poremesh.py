@@ -227,8 +227,7 @@ def test_broken_occ_cut_is_caught_and_retried(monkeypatch):
 
     def broken(occ, blo, bhi, C, R, strategy, bad=("one cut",)):
         if strategy in bad:            # the spheres themselves: positive volumes, far too little
-            near = np.nonzero(np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1))[0]
-            return [(3, occ.addSphere(*C[k], R[k])) for k in near] or [(3, occ.addSphere(*blo, 1e-3))]
+            return [(3, occ.addSphere(*C[k], R[k])) for k in poremesh._reaching(C, R, blo, bhi)] or [(3, occ.addSphere(*blo, 1e-3))]
         return cut(occ, blo, bhi, C, R, strategy)
 
     monkeypatch.setattr(poremesh, "_cut_box", broken)
