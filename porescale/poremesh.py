@@ -98,6 +98,7 @@ class PoreMesh:
         from skfem import MeshTet, MeshTet2, MeshTri, MeshTri2
         dim = self.dim
         m = (MeshTri if dim == 2 else MeshTet)(self.points, self.cells)
+        _set_entities(m)
         b = {k: match_facets(m.facets, v) for k, v in self.boundaries.items()}
         gf = b.get("grains", np.zeros(0, np.int64))
         if curved is None:
@@ -134,22 +135,58 @@ class PoreMesh:
                 mc = dataclasses.replace(m2, doflocs=doflocs)
             self.stats["n_straight_edges"] = int(len(fb))
             m = mc
-        return m.with_boundaries(b)
+        mb = m.with_boundaries(b)
+        for a in _ENTITY_CACHE:                 # a dataclasses.replace drops skfem's lazy caches
+            if a in vars(m):
+                setattr(mb, a, getattr(m, a))
+        return mb
+
+
+_ENTITY_CACHE = ("_facets", "_t2f", "_edges", "_t2e", "_f2t", "_f2e")
+
+
+def _entity_keys(idx):
+    """One int64 key per column of the column-sorted index array ``idx`` (k, n): the
+    number in base ``max + 1``, so that key order is the lexicographic column order."""
+    base = np.int64(int(idx.max()) + 1 if idx.size else 1)
+    key = idx[0].astype(np.int64)
+    for row in idx[1:]:
+        key = key * base + row
+    return key
+
+
+def _build_entities(t, local):
+    """skfem's ``Mesh.build_entities(t, local)`` (sorted entities and the element-to-entity
+    map, identical arrays) by one 1-D ``np.unique`` of int64 keys instead of
+    ``np.unique(axis=1)``, which sorts rows as opaque records (on a 1,000-sphere pack's
+    1.5 M tets the entity builds took ~15 s of a 114-s level)."""
+    idx = np.sort(np.hstack([t[ix] for ix in local]), axis=0)
+    _, ixa, ixb = np.unique(_entity_keys(idx), return_index=True, return_inverse=True)
+    return np.ascontiguousarray(idx[:, ixa]), ixb.reshape((len(local), t.shape[1]))
+
+
+def _set_entities(m):
+    """Fill skfem's lazy facet and edge caches of ``m`` with :func:`_build_entities` (where
+    the keys fit in int64: vertices^(nodes per facet) < 2^63)."""
+    if float(m.nvertices) ** m.t.shape[0] >= 2.0 ** 62:
+        return
+    m._facets, m._t2f = _build_entities(m.t, m.elem.refdom.facets)
+    if m.elem.refdom.edges is not None and m.dim() == 3:
+        m._edges, m._t2e = _build_entities(m.t, m.elem.refdom.edges)
 
 
 def match_facets(facets: np.ndarray, nodesets: np.ndarray) -> np.ndarray:
     """Indices into ``facets`` (dim, nf) of the facets given as node sets (n, dim)."""
     if len(nodesets) == 0:
         return np.zeros(0, dtype=np.int64)
-    f = np.sort(facets.T, axis=1)
-    g = np.sort(nodesets, axis=1)
-    allf = np.vstack([f, g])
-    _, inv = np.unique(allf, axis=0, return_inverse=True)
-    inv = inv.ravel()
-    where = np.full(inv.max() + 1, -1, dtype=np.int64)
-    where[inv[: len(f)]] = np.arange(len(f))
-    out = where[inv[len(f):]]
-    require(bool(np.all(out >= 0)), "a tagged boundary facet is not a mesh facet: report this mesh as a bug")
+    f = np.sort(facets, axis=0)
+    g = np.sort(np.asarray(nodesets).T, axis=0)
+    keys = _entity_keys(np.hstack([f, g]))
+    kf, kg = keys[:f.shape[1]], keys[f.shape[1]:]
+    order = np.argsort(kf, kind="stable")
+    pos = np.minimum(np.searchsorted(kf[order], kg), len(kf) - 1)
+    out = order[pos]
+    require(bool(np.all(kf[out] == kg)), "a tagged boundary facet is not a mesh facet: report this mesh as a bug")
     return np.unique(out)
 
 

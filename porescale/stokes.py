@@ -42,6 +42,7 @@ from scipy.sparse.linalg import spsolve
 
 from chemcompact.errors import ConvergenceError, InputError, require
 
+from .multigrid import ParallelCSR, smoothed_aggregation
 from .poremesh import PoreMesh, build_pore_mesh
 from .snapshot import Snapshot
 
@@ -344,17 +345,14 @@ def _affine_blocks(mesh, edofs_u, edofs_p, nu, npr, chunk=ASM_CHUNK):
     against 17.5 s for skfem's). The same sums as skfem's, to round-off (tested)."""
     S, R, M = _reference_blocks()
     p = mesh.p
-    As = Mp = None
-    Bs = [None] * 3
+    As, Mp = _ChunkSum(), _ChunkSum()
+    Bs = [_ChunkSum() for _ in range(3)]
 
     def coo(data, rows, cols, shape):
         nl_r, nl_c = rows.shape[0], cols.shape[0]
         r_ = np.broadcast_to(rows[:, None, :], (nl_r, nl_c, rows.shape[1])).ravel()
         c_ = np.broadcast_to(cols[None, :, :], (nl_r, nl_c, cols.shape[1])).ravel()
         return sp.coo_matrix((data.ravel(), (r_, c_)), shape=shape).tocsr()
-
-    def add(a, b):
-        return b if a is None else a + b
 
     for start in range(0, mesh.nelements, chunk):
         el = slice(start, min(start + chunk, mesh.nelements))
@@ -366,12 +364,36 @@ def _affine_blocks(mesh, edofs_u, edofs_p, nu, npr, chunk=ASM_CHUNK):
         G = (Ji @ Ji.transpose(0, 2, 1)).reshape(-1, 9) * det[:, None]
         eu, ep_ = edofs_u[:, el], edofs_p[:, el]
         K = (G @ S).reshape(-1, 10, 10).transpose(1, 2, 0)                # (10, 10, n)
-        As = add(As, coo(K, eu, eu, (nu, nu)))
-        Mp = add(Mp, coo(np.multiply.outer(M, det).reshape(4, 4, -1), ep_, ep_, (npr, npr)))
+        As.add(coo(K, eu, eu, (nu, nu)))
+        Mp.add(coo(np.multiply.outer(M, det).reshape(4, 4, -1), ep_, ep_, (npr, npr)))
         for c in range(3):
             Bc = ((Ji[:, :, c] * det[:, None]) @ R).reshape(-1, 4, 10).transpose(1, 2, 0)   # (4, 10, n)
-            Bs[c] = add(Bs[c], coo(Bc, ep_, eu, (npr, nu)))
-    return As, Bs, Mp
+            Bs[c].add(coo(Bc, ep_, eu, (npr, nu)))
+    return As.total(), [b.total() for b in Bs], Mp.total()
+
+
+class _ChunkSum:
+    """Sum of per-chunk sparse matrices, merged like a binary counter (a partial sum is
+    added to one of equal weight only): O(nnz log chunks) work instead of the O(nnz chunks)
+    of adding each chunk to the running total, whose every ``+`` copies the whole sum (on
+    4.45 M unknowns, 15 chunks, that made assembly grow faster than the mesh)."""
+
+    def __init__(self):
+        self.stack = []
+
+    def add(self, m):
+        w = 1
+        while self.stack and self.stack[-1][1] <= w:
+            prev, pw = self.stack.pop()
+            m, w = prev + m, w + pw
+        self.stack.append((m, w))
+
+    def total(self):
+        out = None
+        while self.stack:
+            m = self.stack.pop()[0]
+            out = m if out is None else out + m
+        return out
 
 
 def _solve_3d(As, Bs, Mp, f, D, verbose=False):
@@ -415,7 +437,8 @@ def block_saddle(Ab, Bf):
     offsets of the velocity components in ``x`` (the pressure starts at ``off[-1]``)."""
     off = np.concatenate([[0], np.cumsum([a.shape[0] for a in Ab])])
     nuf = int(off[-1])
-    BT = Bf.T.tocsr()
+    BT = ParallelCSR(Bf.T.tocsr())
+    Ab, Bf = [ParallelCSR(a) for a in Ab], ParallelCSR(Bf)
 
     def amv(u):
         y = np.empty_like(u)
@@ -469,15 +492,14 @@ def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
     nuf, npp = int(off[-1]), Bf.shape[0]
     n = nuf + npp
     mp = np.asarray(Mp.sum(axis=1)).ravel()
-    L = (Bf @ sp.diags(1.0 / np.concatenate([a.diagonal() for a in Ab])) @ BT).tocsr()
+    L = (Bf @ sp.diags(1.0 / np.concatenate([a.diagonal() for a in Ab])) @ Bf.T).tocsr()
     # a pressure node with a round-off B row (one on a 400-sphere pack: L_ii 1e-32 of the
     # median) leaves L singular and the smoother dividing by it: shift by 1e-6 of the mass
     L = (L + sp.diags(1e-6 * np.median(L.diagonal() / mp) * mp)).tocsr()
     try:
-        import pyamg
-        inv = [pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=1000)
-               .aspreconditioner(cycle="V").matvec for a in (*Ab, L)]
-        name = "GMRES + block-triangular pyamg SA-AMG per velocity component / Schur lumped Mp + AMG(B D^-1 B^T)"
+        import pyamg  # noqa: F401  (the hierarchies are pyamg's, cycled by porescale.multigrid)
+        inv = [smoothed_aggregation(a) for a in (*Ab, L)]
+        name = "GMRES + block-triangular SA-AMG per velocity component / Schur lumped Mp + AMG(B D^-1 B^T)"
     except ImportError:
         inv = [splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A").solve for a in (*Ab, L)]
         name = ("GMRES + block-triangular LU per velocity component / Schur lumped Mp + LU(B D^-1 B^T) "

@@ -242,3 +242,25 @@ def test_broken_occ_cut_is_caught_and_retried(monkeypatch):
     assert "\n" not in str(e.value)
     assert not gmsh.isInitialized()
     poremesh._drop_solid_cache()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_fast_entities_are_skfems(dim):
+    """The facet/edge tables that to_skfem puts into skfem's caches (``_build_entities``,
+    int64 keys) are skfem's own arrays, element for element, so DOF numbering and every
+    result are unchanged; and match_facets finds each boundary facet as the old
+    ``np.unique(axis=0)`` matching did (checked on a shuffled subset)."""
+    from skfem import MeshTet, MeshTri
+
+    from porescale.poremesh import _build_entities, match_facets
+    rng = np.random.default_rng(dim)
+    m = (MeshTri if dim == 2 else MeshTet).init_tensor(*[np.sort(rng.random(9 if dim == 3 else 30))] * dim)
+    tables = [m.elem.refdom.facets] + ([m.elem.refdom.edges] if dim == 3 else [])
+    for loc in tables:
+        ref, mine = m.build_entities(m.t, loc), _build_entities(m.t, loc)
+        assert all(np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(ref, mine))
+    f = rng.choice(m.facets.shape[1], 50, replace=False)
+    nodes = rng.permuted(m.facets[:, f].T, axis=1)          # node order within a facet is free
+    assert np.array_equal(match_facets(m.facets, nodes), np.sort(f))
+    with pytest.raises(Exception, match="not a mesh facet"):
+        match_facets(m.facets, np.array([[0, 0, 0][:dim]]))
