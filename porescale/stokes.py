@@ -20,7 +20,8 @@ pypardiso where installed, else SciPy SuperLU with COLAMD), on a quadratic (curv
 3-D: assembled in velocity-component blocks (scalar P2 Laplacian, one divergence block
 per component, element chunks: memory linear in unknowns); ``direct_solve`` up to
 ``DIRECT_MAX_3D`` unknowns, else GMRES on the blocks with a block-triangular preconditioner
-(SA-AMG per velocity component via pyamg if installed, else exact LU; on the Schur block the
+(SA-AMG per velocity component: pyamg's hierarchy, cycled in parallel by ``multigrid``, if pyamg
+is installed, else exact LU; on the Schur block the
 lumped pressure mass plus the pressure Laplacian ``B D^-1 B^T``, which carries the Darcy
 behaviour across grains), stopped on mass balance -- see docs/stokes.md.
 """
@@ -476,8 +477,8 @@ def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
 
     The operator is applied block by block (the saddle matrix is never assembled). Each
     velocity component block and ``B D^-1 B^T`` get a scalar smoothed-aggregation hierarchy
-    (pyamg, one V-cycle each); without pyamg, exact LUs (SuperLU, symmetric minimum-degree
-    ordering). The preconditioner is a fixed linear map, so plain right-preconditioned GMRES
+    (pyamg's set-up; one V-cycle each, run in parallel by :mod:`porescale.multigrid`); without
+    pyamg, exact LUs (SuperLU, symmetric minimum-degree ordering). The preconditioner is a fixed linear map, so plain right-preconditioned GMRES
     (restart ``GMRES_RESTART``: only the Arnoldi basis is stored) is enough.
 
     Stopping: what the user sees is mass balance, ``Q_in - Q_out = -1^T B u`` (P1 holds
@@ -499,7 +500,8 @@ def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
     try:
         import pyamg  # noqa: F401  (the hierarchies are pyamg's, cycled by porescale.multigrid)
         inv = [smoothed_aggregation(a) for a in (*Ab, L)]
-        name = "GMRES + block-triangular SA-AMG per velocity component / Schur lumped Mp + AMG(B D^-1 B^T)"
+        name = ("GMRES + block-triangular SA-AMG (pyamg set-up, parallel V-cycles) per velocity component "
+                "/ Schur lumped Mp + AMG(B D^-1 B^T)")
     except ImportError:
         inv = [splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A").solve for a in (*Ab, L)]
         name = ("GMRES + block-triangular LU per velocity component / Schur lumped Mp + LU(B D^-1 B^T) "
