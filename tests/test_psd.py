@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 
 from chemcompact.errors import InputError
-from dem.psd import (Bimodal, Gaussian, Linear, Uniform, distribution_from_config, distribution_from_diameters,
+from dem.psd import (Gaussian, Linear, Uniform, distribution_from_config, distribution_from_diameters,
                      grain_measure, make_distribution, sample_radii)
 
 
