@@ -187,12 +187,7 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
         sinv = lambda r: alpha * mpd * r          # noqa: E731
     else:
         dinv = 1.0 / np.concatenate([a.diagonal() for a in Ab])
-        L = (Bf @ sp.diags(dinv) @ BT).tocsr()
-        # a pressure node with a round-off B row (seen: one on the 400-sphere pack, L_ii
-        # 1e-32 of the median) makes L singular and the AMG smoother blow up: shift by a
-        # tiny multiple of the mass (1e-6 of the median L_ii / m_ii)
-        mp = 1.0 / mpd
-        L = (L + sp.diags(shift * np.median(L.diagonal() / mp) * mp)).tocsr()
+        L = st.pressure_laplacian(Ab, Bf, 1.0 / mpd, shift)
         lml = _amg(L)
         linv = _vcycles(lml, cycles)
         if schur == "sum":

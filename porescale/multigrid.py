@@ -99,8 +99,8 @@ class Level:
     A: tuple
     dinv: np.ndarray
     starts: np.ndarray
-    P: tuple | None = None
-    R: tuple | None = None
+    P: tuple
+    R: tuple
 
 
 @dataclass
@@ -140,13 +140,14 @@ def vcycle_from_pyamg(ml, n_blocks=N_BLOCKS, renumber=True) -> VCycle:
     Jacobi). With ``n_blocks=1, renumber=False`` it is pyamg's own cycle."""
     import scipy.linalg
     from scipy.sparse.csgraph import reverse_cuthill_mckee
-    perms = [reverse_cuthill_mckee(sp.csr_matrix(lv.A), symmetric_mode=True).astype(np.int64) if renumber
-             else np.arange(lv.A.shape[0]) for lv in ml.levels[:-1]]
+    mats = [sp.csr_matrix(lv.A) for lv in ml.levels[:-1]]
+    perms = [reverse_cuthill_mckee(a, symmetric_mode=True).astype(np.int64) if renumber
+             else np.arange(a.shape[0]) for a in mats]
     perms.append(np.arange(ml.levels[-1].A.shape[0]))
     levels = []
     for i, lv in enumerate(ml.levels[:-1]):
         p, pc = perms[i], perms[i + 1]
-        A = sp.csr_matrix(lv.A)[p][:, p]
+        A = mats[i][p][:, p]
         d = A.diagonal()
         n = A.shape[0]
         nb = max(1, min(n_blocks, n // 256))

@@ -457,6 +457,15 @@ def block_saddle(Ab, Bf):
     return kmv, amv, BT, off
 
 
+def pressure_laplacian(Ab, Bf, mp, shift=1e-6):
+    """``B D^-1 B^T`` (``D = diag A``, the SIMPLE pressure Laplacian) plus ``shift`` x the
+    median ``L_ii / m_ii`` times the lumped pressure mass ``mp``: a pressure node with a
+    round-off B row (one on a 400-sphere pack: ``L_ii`` 1e-32 of the median) leaves L
+    singular and the AMG smoother dividing by it."""
+    L = (Bf @ sp.diags(1.0 / np.concatenate([a.diagonal() for a in Ab])) @ Bf.T).tocsr()
+    return (L + sp.diags(shift * np.median(L.diagonal() / mp) * mp)).tocsr()
+
+
 def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
     """GMRES on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, right-preconditioned by
     the block upper-triangular ``[[A, -B^T], [0, -S~]]`` with ``S~^-1 = diag(Mp)^-1 +
@@ -493,10 +502,7 @@ def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
     nuf, npp = int(off[-1]), Bf.shape[0]
     n = nuf + npp
     mp = np.asarray(Mp.sum(axis=1)).ravel()
-    L = (Bf @ sp.diags(1.0 / np.concatenate([a.diagonal() for a in Ab])) @ Bf.T).tocsr()
-    # a pressure node with a round-off B row (one on a 400-sphere pack: L_ii 1e-32 of the
-    # median) leaves L singular and the smoother dividing by it: shift by 1e-6 of the mass
-    L = (L + sp.diags(1e-6 * np.median(L.diagonal() / mp) * mp)).tocsr()
+    L = pressure_laplacian(Ab, Bf, mp)
     try:
         import pyamg  # noqa: F401  (the hierarchies are pyamg's, cycled by porescale.multigrid)
         inv = [smoothed_aggregation(a) for a in (*Ab, L)]
