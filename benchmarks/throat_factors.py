@@ -7,7 +7,10 @@ the same cell, porescale.throats) with every FEM setting to porescale/data/throa
 
 * ``pair_2d``: two disks r1 = 1, r2 = rho at gap w on the free-slip walls of a channel |x| <= ell;
 * ``wall_2d``: a disk r = 1 at gap w from no-slip walls (channel |x| <= ell);
-* ``lattice_3d``: mirror cell of a triangular layer of equal spheres (centre distance d), |z| <= ell.
+* ``lattice_3d``: mirror cell of a triangular layer of equal spheres (centre distance d), |z| <= ell;
+* ``isosceles_3d``: mirror cell of a centred rectangular layer of equal spheres whose throats are
+  isosceles triangles (base gap beta, leg gaps lam), |z| <= ell; cells too flat to hold one throat
+  (height < r) are not solved and take the value of the nearest solved base gap.
 
     .venv/bin/python benchmarks/throat_factors.py            # all (~15-30 min on 2 cores)
     .venv/bin/python benchmarks/throat_factors.py --only 2d  # the 2-D tables (~5 min)
@@ -29,14 +32,19 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from chemcompact.errors import ChemcompactError
 from porescale.throats import (
     TABLE_PATH,
     base_conductance_canonical,
+    canonical_isosceles_3d,
     canonical_lattice_3d,
     canonical_pair_2d,
     canonical_wall_2d,
     fem_conductance,
+    isosceles_triangle,
+    isosceles_valid,
     throat_radius_3d,
+    triangle_section,
 )
 
 GRID = {
@@ -44,6 +52,8 @@ GRID = {
                 "ell": [0.2, 0.35, 0.5, 0.7, 1.0, 1.5]},
     "wall_2d": {"w": [0.01, 0.02, 0.05, 0.1, 0.2, 0.4, 0.7, 1.2], "ell": [0.2, 0.35, 0.5, 0.7, 1.0, 1.5]},
     "lattice_3d": {"d": [1.8, 1.9, 2.05, 2.3, 2.7], "ell": [0.2, 0.4, 0.7, 1.0]},
+    "isosceles_3d": {"beta": [-0.05, 0.02, 0.1, 0.25, 0.5, 0.9, 1.5], "lam": [-0.05, 0.02, 0.1, 0.25, 0.5, 0.9, 1.5],
+                     "ell": [0.2, 0.4, 0.7, 1.0]},
 }
 RESOLUTIONS = {"2d": (4.0, 6.0), "3d": (2.5, 3.5)}
 #: 3-D: the mesher refines grain-pair necks but not a small three-sphere throat; the resolution is scaled
@@ -51,11 +61,25 @@ RESOLUTIONS = {"2d": (4.0, 6.0), "3d": (2.5, 3.5)}
 X_REF, F_MAX = 0.25, 3.0
 
 
-def resolutions(kind, a):
+#: the grid coordinates of each table, in order (the last is the conduit half-length ell)
+AXES = {"pair_2d": ("w", "rho", "ell"), "wall_2d": ("w", "ell"), "lattice_3d": ("d", "ell"),
+        "isosceles_3d": ("beta", "lam", "ell")}
+
+
+def throat_x(kind, a, b=None):
+    """Equivalent throat radius sqrt(A_v / pi) / r of a 3-D canonical point."""
+    if kind == "lattice_3d":
+        return throat_radius_3d(a)
+    from porescale.throats import _triangle_shape
+    side, ang = _triangle_shape(isosceles_triangle(a, b))
+    return float(np.sqrt(triangle_section(side, ang, np.ones((1, 3)))[0][0] / np.pi))
+
+
+def resolutions(kind, a, b=None):
     """The two mesh resolutions of one canonical point."""
     if not kind.endswith("3d"):
         return RESOLUTIONS["2d"]
-    f = float(np.clip(X_REF / throat_radius_3d(a), 1.0, F_MAX))
+    f = float(np.clip(X_REF / throat_x(kind, a, b), 1.0, F_MAX))
     return tuple(f * r for r in RESOLUTIONS["3d"])
 
 
@@ -65,50 +89,88 @@ def richardson(g1, g2, r1, r2, order=2.0):
     return g2 + (g2 - g1) / (f - 1.0)
 
 
-def solve_point(kind, a, rho, ell):
+def _cell(kind, a, b, ell):
     if kind == "pair_2d":
-        snap, bc = canonical_pair_2d(a, rho, ell), "free-slip"
-    elif kind == "wall_2d":
-        snap, bc = canonical_wall_2d(a, ell), "no-slip"
-    else:
-        snap, bc = canonical_lattice_3d(a, ell), "free-slip"
-    res = resolutions(kind, a)
+        return canonical_pair_2d(a, b, ell), "free-slip"
+    if kind == "wall_2d":
+        return canonical_wall_2d(a, ell), "no-slip"
+    if kind == "lattice_3d":
+        return canonical_lattice_3d(a, ell), "free-slip"
+    return canonical_isosceles_3d(a, b, ell), "free-slip"
+
+
+def solve_point(kind, a, b, ell):
+    """FEM conductance of one canonical point (Richardson-extrapolated) and its base conductance."""
+    snap, bc = _cell(kind, a, b, ell)
+    res = resolutions(kind, a, b)
     (g1, _), (g2, n2) = (fem_conductance(snap, r, bc) for r in res)
     g = richardson(g1, g2, *res)
-    base = base_conductance_canonical(kind, a, rho, ell)
+    base = base_conductance_canonical(kind, a, 1.0 if b is None else b, ell)
     return g, g1, g2, n2, base, res
+
+
+def _points(kind, spec):
+    """(index, a, b, ell) of every grid point; b is None for two-coordinate tables."""
+    ax = AXES[kind]
+    bs = spec[ax[1]] if len(ax) == 3 else [None]
+    for i, a in enumerate(spec[ax[0]]):
+        for j, b in enumerate(bs):
+            for k, ell in enumerate(spec["ell"]):
+                yield ((i, j, k) if len(ax) == 3 else (i, k)), a, b, ell
+
+
+def _fill_unsolved(C, G, solved):
+    """Isosceles cells too flat to solve take the value of the nearest solved base gap (same lam, ell)."""
+    for j in range(C.shape[1]):
+        for k in range(C.shape[2]):
+            ok = np.flatnonzero(solved[:, j, k])
+            for i in np.flatnonzero(~solved[:, j, k]):
+                n = ok[np.argmin(np.abs(ok - i))]
+                C[i, j, k], G[i, j, k] = C[n, j, k], np.nan
 
 
 def build(kind, verbose=True):
     spec = GRID[kind]
-    first = "d" if kind == "lattice_3d" else "w"
-    rhos = spec.get("rho", [1.0])
-    shape = [len(spec[first])] + ([len(rhos)] if "rho" in spec else []) + [len(spec["ell"])]
-    C = np.zeros(shape)
-    corr = np.zeros(shape)
-    G = np.zeros(shape)
+    ax = AXES[kind]
+    shape = [len(spec[a]) for a in ax]
+    C, corr, G = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    solved = np.ones(shape, bool)
     t0 = time.perf_counter()
-    for i, a in enumerate(spec[first]):
-        for j, rho in enumerate(rhos):
-            for k, ell in enumerate(spec["ell"]):
-                g, g1, g2, nu, base, res = solve_point(kind, a, rho, ell)
-                idx = (i, j, k) if "rho" in spec else (i, k)
-                C[idx] = g / base
-                G[idx] = g
-                corr[idx] = abs(g - g2) / g
-                if verbose:
-                    print(f"{kind} {first}={a:g} rho={rho:g} ell={ell:g}: g_fem={g:.5e} (res {res[0]:g}: {g1:.5e}, "
-                          f"{res[1]:g}: {g2:.5e}, {nu} unknowns) g_base={base:.5e} C={g / base:.4f}", flush=True)
+    for idx, a, b, ell in _points(kind, spec):
+        if kind == "isosceles_3d" and not isosceles_valid(a, b):
+            solved[idx] = False
+            continue
+        try:
+            g, g1, g2, nu, base, res = solve_point(kind, a, b, ell)
+        except ChemcompactError as e:    # an OCC boolean that fails on this cell: filled from a neighbour
+            if kind != "isosceles_3d":
+                raise
+            print(f"{kind} {a:g} {b:g} {ell:g}: not solved ({e})", flush=True)
+            solved[idx] = False
+            continue
+        C[idx], G[idx], corr[idx] = g / base, g, abs(g - g2) / g
+        if verbose:
+            coords = f"{ax[0]}={a:g}" + ("" if b is None else f" {ax[1]}={b:g}") + f" ell={ell:g}"
+            print(f"{kind} {coords}: g_fem={g:.5e} (res {res[0]:g}: {g1:.5e}, {res[1]:g}: {g2:.5e}, {nu} unknowns) "
+                  f"g_base={base:.5e} C={g / base:.4f}", flush=True)
+    if not solved.all():
+        _fill_unsolved(C, G, solved)
     out = {k: v for k, v in spec.items()}
-    if kind == "lattice_3d":
-        out["x"] = [throat_radius_3d(d) for d in spec["d"]]
+    if kind.endswith("3d"):
+        out["x"] = ([throat_x(kind, d) for d in spec["d"]] if kind == "lattice_3d" else
+                    [[throat_x(kind, a, b) if isosceles_valid(a, b) else None for b in spec["lam"]]
+                     for a in spec["beta"]])
+    if not solved.all():
+        out["solved"] = solved.tolist()
     out["C"] = C.tolist()
-    out["g_fem"] = G.tolist()
+    out["g_fem"] = np.where(np.isnan(G), -1.0, G).tolist()    # -1: not solved (filled from a neighbour)
     out["richardson_correction"] = corr.tolist()
     out["fem"] = {"solver": "porescale.stokes.stokes_permeability", "elements": "Taylor-Hood P2-P1",
-                  "resolutions": [list(resolutions(kind, a)) for a in spec[first]],
+                  "resolutions": [list(resolutions(kind, a, b)) for _, a, b, _ in _points(kind, spec)
+                                  if kind != "isosceles_3d" or isosceles_valid(a, b)][::len(spec["ell"])],
                   "resolution_rule": ("2-D: fixed" if kind.endswith("2d") else
-                                      f"3-D: {list(RESOLUTIONS['3d'])} x clip({X_REF} / x, 1, {F_MAX})"), "extrapolation": "Richardson, order 2", "g_min": 0.0,
+                                      f"3-D: {list(RESOLUTIONS['3d'])} x clip({X_REF} / x, 1, {F_MAX})"),
+                  "extrapolation": "Richardson, order 2", "g_min": 0.0,
                   "side_bc": "no-slip" if kind == "wall_2d" else "free-slip", "io_bc": "normal-flow"}
     out["wall_s"] = time.perf_counter() - t0
     return out
@@ -116,28 +178,27 @@ def build(kind, verbose=True):
 
 def rebase(kind, tab):
     """Recompute C = g_fem / g_base of a stored table with the current base integrals (no FEM)."""
-    first = "d" if kind == "lattice_3d" else "w"
     G = np.asarray(tab["g_fem"], float)
-    C = np.zeros_like(G)
-    rhos = tab.get("rho", [1.0])
-    for i, a in enumerate(tab[first]):
-        for j, rho in enumerate(rhos):
-            for k, ell in enumerate(tab["ell"]):
-                idx = (i, j, k) if "rho" in tab else (i, k)
-                C[idx] = G[idx] / base_conductance_canonical(kind, a, rho, ell)
+    C = np.asarray(tab["C"], float).copy()
+    solved = np.asarray(tab.get("solved", np.ones(G.shape, bool)), bool)
+    for idx, a, b, ell in _points(kind, tab):
+        if solved[idx]:
+            C[idx] = G[idx] / base_conductance_canonical(kind, a, 1.0 if b is None else b, ell)
+    if not solved.all():
+        _fill_unsolved(C, np.where(solved, G, np.nan), solved)
     tab["C"] = C.tolist()
     return tab
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("2d", "3d"), default=None)
+    ap.add_argument("--only", default=None, help="2d, 3d or one table name (e.g. isosceles_3d)")
     ap.add_argument("--out", default=str(TABLE_PATH))
     ap.add_argument("--rebase", action="store_true", help="recompute C from the stored g_fem (no FEM)")
     a = ap.parse_args(argv)
     path = Path(a.out)
     table = json.loads(path.read_text()) if path.exists() else {}
-    kinds = [k for k in GRID if a.only is None or k.endswith(a.only)]
+    kinds = [k for k in GRID if a.only is None or k.endswith(a.only) or k == a.only]
     for kind in kinds:
         table[kind] = rebase(kind, table[kind]) if a.rebase else build(kind)
         table["about"] = ("Hydraulic size factors C = g_FEM / g_base of canonical throats (porescale.throats); "

@@ -124,6 +124,8 @@ class Domains:
     point_radius: np.ndarray = field(default=None, repr=False)
     point_bits: np.ndarray = field(default=None, repr=False)
     cache: dict = field(default_factory=dict, repr=False)   # derived per-path arrays (porescale.throats)
+    source: object = field(default=None, repr=False)        # the Snapshot they were built from
+    path_weight: np.ndarray = field(default=None, repr=False)  # (P,) share of each path in the sample (None: 1)
 
     @property
     def n_domains(self) -> int:
@@ -272,13 +274,15 @@ def _facet_sections_3d(pts, rad, tri, centers, radii):
 # ----------------------------------------------------------------------------- build
 
 def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
-                  tet_rel_tol: float = 1e-3) -> Domains:
+                  tet_rel_tol: float = 1e-3, grain_volumes: bool = True) -> Domains:
     """Triangulate ``snap`` into fluid domains and flow paths (see module docstring).
 
     ``merge_tol``: power centres closer than this times the mean diameter are one
     domain. ``tet_rel_tol``: quadrature tolerance of the 3-D grain volume per
     tetrahedron (relative to the tetrahedron volume; 1e-3 keeps porosity within
-    ~1e-3 and is ~3x faster than 1e-4).
+    ~1e-3 and is ~3x faster than 1e-4). ``grain_volumes=False`` skips the grain volume
+    per domain (left 0: porosity 1), which only conductance-only networks may do
+    (:mod:`porescale.mirror`).
     """
     import time
 
@@ -324,7 +328,7 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
     # --- grain volume per simplex (exact union of all grains, hydraulic radii, overlaps once)
     gv = np.zeros(S)
     ok = ~flat
-    if ok.any():
+    if ok.any() and grain_volumes:
         if dim == 2:
             gv[ok] = _area_in_triangles(snap.centers, rh, simp[ok], pts) * thick
         else:
@@ -407,5 +411,5 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
         shape=snap.shape, cylinder_radius=float(snap.cylinder_radius), loading_axis=axis,
         timings={"triangulation_s": t1 - t0, "geometry_s": (t2 - t1) + (t3 - t2)},
         facet_verts=fverts.astype(np.int64), facet_path=inv.astype(np.int64), facet_open=oarea, facet_gap3=gap3,
-        point_radius=rad, point_bits=bits,
+        point_radius=rad, point_bits=bits, source=snap,
     )

@@ -94,6 +94,7 @@ class NetworkResult:
     domains: Domains = field(default=None, repr=False)
     timings: dict = field(default_factory=dict)
     side_bc: str = "free-slip"
+    mirror: bool = False     # solved on the mirror-extended domains (porescale.mirror)
 
     def summary(self) -> dict:
         """JSON-friendly scalars."""
@@ -101,7 +102,8 @@ class NetworkResult:
                 "dp": self.dp, "L": self.L, "L_sample": self.L_sample, "A": self.A, "mu": self.mu,
                 "n_domains": self.n_domains, "n_domains_total": self.n_domains_total,
                 "n_paths_active": self.n_paths_active, "percolates": self.percolates,
-                "message": self.message, "k_avg_eq31": self.k_avg_eq31, "side_bc": self.side_bc}
+                "message": self.message, "k_avg_eq31": self.k_avg_eq31, "side_bc": self.side_bc,
+                "mirror": self.mirror}
 
 
 # ----------------------------------------------------------------------------- local permeability
@@ -145,6 +147,8 @@ def path_conductance(dom: Domains, model: str = DEFAULT_MODEL, mu: float = 1e-3,
     else:
         g = np.where(dom.open_area > 0, dom.hyd_coeff / (mu * dom.length), 0.0)
         k = g * mu * dom.length / np.maximum(dom.facet_area, 1e-300)
+    if dom.path_weight is not None:   # mirror domains: a path in a symmetry plane is shared with its image
+        g = g * dom.path_weight
     return g, k
 
 
@@ -245,14 +249,33 @@ def _darcy(n, pair, g, inl, out, p_in, p_out):
     return p, Q_in, Q_out, keep
 
 
+def mirror_applies(dom: Domains, model: str, side_bc: str) -> bool:
+    """Whether the ``mirror=None`` default folds the box: the calibrated model of a 3-D box with free-slip walls."""
+    return model == "calibrated" and dom.dim == 3 and dom.shape == "box" and side_bc == "free-slip"
+
+
+def mirror_domains_of(dom: Domains) -> Domains:
+    """The mirror domains (:func:`porescale.mirror.mirror_domains`) of the box ``dom`` was built from, cached."""
+    from porescale.mirror import mirror_domains
+
+    if "mirror" not in dom.cache:
+        require(dom.source is not None, "these domains do not know their snapshot: build them with build_domains")
+        dom.cache["mirror"] = mirror_domains(dom.source, triangulation=dom.triangulation)
+    return dom.cache["mirror"]
+
+
 def network_permeability(snap=None, axis: int = 0, model: str = DEFAULT_MODEL, mu: float = 1e-3, *,
                          triangulation: str = "regular", p_in: float = 1e6, p_out: float = 0.0,
                          eq28_2d: str = "section", side_bc: str = "free-slip",
-                         domains: Domains | None = None) -> NetworkResult:
+                         domains: Domains | None = None, mirror: bool | None = None) -> NetworkResult:
     """Darcy flow-through permeability along ``axis`` (Eq. 30) and the Eq. 31 average.
 
     Give ``snap`` (a :class:`porescale.snapshot.Snapshot`) or prebuilt ``domains``
     (from :func:`porescale.domains.build_domains`, reused across axes/models).
+    ``mirror``: solve on the mirror-extended domains of the box (:mod:`porescale.mirror`: its faces
+    as symmetry planes, as in the Stokes solve) instead of closing it with wall points; ``None``
+    (default) does so for the calibrated model of a 3-D box with free-slip side walls
+    (:func:`mirror_applies`). Eq. 31 is always that of the wall-point domains (the paper's).
     Never raises for a non-percolating pack: returns ``k = 0``,
     ``percolates=False`` and a one-line ``message``.
     """
@@ -261,6 +284,15 @@ def network_permeability(snap=None, axis: int = 0, model: str = DEFAULT_MODEL, m
     require(isinstance(axis, (int, np.integer)) and 0 <= axis < dom.dim,
             f"flow axis {axis!r} is out of range: use 0..{dom.dim - 1}")
     require(p_in != p_out, f"p_in = p_out = {p_in} Pa gives no flow: give different pressures")
+    if dom.path_weight is None and (mirror_applies(dom, model, side_bc) if mirror is None else mirror):
+        require(dom.dim == 3 and dom.shape == "box" and side_bc == "free-slip",
+                "mirror=True needs a 3-D box with free-slip side walls: use mirror=False (wall points) otherwise")
+        res = network_permeability(axis=axis, model=model, mu=mu, p_in=p_in, p_out=p_out, eq28_2d=eq28_2d,
+                                   side_bc=side_bc, domains=mirror_domains_of(dom), mirror=False)
+        res.k_avg_eq31 = k_average_eq31(domains=dom, eq28_2d=eq28_2d)
+        res.n_paths_active = int((dom.open_area > 0).sum())
+        res.mirror = True
+        return res
     t0 = time.perf_counter()
     g, kl = path_conductance(dom, model, mu, eq28_2d, axis, side_bc)
     sel, inl, out, A, Ls = flow_faces(dom, axis)
@@ -292,7 +324,10 @@ def network_permeability(snap=None, axis: int = 0, model: str = DEFAULT_MODEL, m
         return NetworkResult(k=0.0, Q=0.0, L=Ls, n_domains=0, percolates=False, pressures=p, flows=flows,
                              message=f"pore space does not percolate along {name}: k_{name} = 0 "
                                      f"(no open path joins the inlet and outlet faces)", timings=timings, **base)
-    L = float(dom.centroid[out & keep, axis].mean() - dom.centroid[inl & keep, axis].mean())
+    if dom.path_weight is None:
+        L = float(dom.centroid[out & keep, axis].mean() - dom.centroid[inl & keep, axis].mean())
+    else:   # mirror domains: the pressures are imposed on the faces themselves
+        L = Ls
     k = Q_out * mu * L / (A * dp)  # Eq. 30 (sign: Q is the outflow for p_in > p_out)
     return NetworkResult(k=float(k), Q=Q_out, Q_in=Q_in, L=L, n_domains=int(keep.sum()), percolates=True,
                          message="", pressures=p, flows=flows, timings=timings, **base)

@@ -50,6 +50,9 @@ import numpy as np
 from chemcompact.errors import require
 
 TABLE_PATH = Path(__file__).with_name("data") / "throat_factors.json"
+#: the coordinates of each size-factor table, in order (``log_``: interpolated in the log)
+TABLE_AXES = {"pair_2d": ("log_w", "rho", "ell"), "wall_2d": ("log_w", "ell"), "lattice_3d": ("log_x", "ell"),
+              "isosceles_3d": ("beta", "lam", "ell")}
 SIDE_BCS = ("free-slip", "no-slip")
 L_MIN = 0.05          # smallest conduit half-length, fraction of the grain radius (flat simplices)
 P_FLOOR = 0.25        # 3-D section perimeter floor, fraction of the perimeter of a disk of the same area
@@ -185,8 +188,7 @@ def load_table(path: str | None = None) -> dict:
     require(p.exists(), f"throat size-factor table {p} is missing: run benchmarks/throat_factors.py to make it")
     t = json.loads(p.read_text())
     out = {"raw": t}
-    for name, axes in (("pair_2d", ("log_w", "rho", "ell")), ("wall_2d", ("log_w", "ell")),
-                       ("lattice_3d", ("log_x", "ell"))):
+    for name, axes in TABLE_AXES.items():
         if name not in t:
             continue
         tab = t[name]
@@ -198,16 +200,38 @@ def load_table(path: str | None = None) -> dict:
 
 
 def size_factor(name: str, *coords) -> np.ndarray:
-    """Interpolated size factor C of table ``name`` at ``coords`` (first coordinate given linear, taken log)."""
+    """Interpolated size factor C of table ``name`` at ``coords`` (given linear; ``log_`` axes are taken log),
+    held at the table's edges."""
     tab = load_table()
     require(name in tab, f"throat size-factor table has no {name!r} part: run benchmarks/throat_factors.py")
     f, grid = tab[name]
     cols = []
-    for k, (c, g) in enumerate(zip(coords, grid)):
+    for ax, c, g in zip(TABLE_AXES[name], coords, grid):
         c = np.asarray(c, float)
-        c = np.log(np.maximum(c, 1e-300)) if k == 0 else c
+        c = np.log(np.maximum(c, 1e-300)) if ax.startswith("log_") else c
         cols.append(np.clip(c, g[0], g[-1]))
     return np.exp(f(np.column_stack(cols)))
+
+
+def isosceles_factor(side, r, ell) -> np.ndarray:
+    """Size factor (F,) of 3-D throats of three grains from the ``isosceles_3d`` table.
+
+    ``side`` (F, 3) edge lengths (edge k joins vertices k, k+1), ``r`` (F, 3) vertex radii, ``ell`` (F,)
+    half-conduit length over the mean vertex radius. The edge gaps ``g1 <= g2 <= g3`` (over the mean
+    radius) are matched to the two isosceles throats they lie between -- two close edges and a far one
+    (base gap g3, leg gaps (g1 + g2) / 2) and one close edge and two far ones (base g1, legs
+    (g2 + g3) / 2) -- and log C is interpolated between them by where g2 lies in [g1, g3]; both are the
+    throat itself when it is isosceles, the equilateral layer when all gaps are equal.
+    """
+    rbar = r.mean(axis=1)
+    gap = np.sort(np.stack([side[:, k] - r[:, k] - r[:, (k + 1) % 3] for k in range(3)], axis=1)
+                  / rbar[:, None], axis=1)
+    g1, g2, g3 = gap[:, 0], gap[:, 1], gap[:, 2]
+    spread = g3 - g1
+    w = np.where(spread > 1e-12, (g2 - g1) / np.maximum(spread, 1e-12), 0.5)
+    ca = size_factor("isosceles_3d", g3, 0.5 * (g1 + g2), ell)
+    cb = size_factor("isosceles_3d", g1, 0.5 * (g2 + g3), ell)
+    return np.exp((1.0 - w) * np.log(ca) + w * np.log(cb))
 
 
 # ----------------------------------------------------------------------------- conductance
@@ -290,12 +314,18 @@ def facet_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free
     R = np.zeros(len(la))
     rb = rbar[mg]
     xeq = np.sqrt(dom.facet_open[mg] / np.pi) / rb
+    three = ng[mg] == 3          # throats of three grains: isosceles table; with a wall point: equilateral by x
     for ell in (la, lb):
         # dimensionless (lengths / rbar): R = R_hat / rbar^3; a section area is floored at 1e-12 rbar^2
         e = np.maximum(ell[mg] / rb, L_MIN)
         base = base_resistance_3d(side[mg] / rb[:, None], ang[mg], rv[mg] / rb[:, None], e,
                                   dom.facet_open[mg] / rb ** 2, wall_edge[mg]) / rb ** 3
-        R[mg] += base / size_factor("lattice_3d", xeq, e)
+        c = np.empty(len(e))
+        if three.any():
+            c[three] = isosceles_factor(side[mg][three], rv[mg][three], e[three])
+        if (~three).any():
+            c[~three] = size_factor("lattice_3d", xeq[~three], e[~three])
+        R[mg] += base / c
     g[mg] = 1.0 / (mu * R[mg])
     # facets of wall points only (no grain): a tube of the facet's open area over the conduit length
     mw = m & ~has_grain
@@ -360,6 +390,41 @@ def canonical_lattice_3d(d: float, ell: float, r: float = 1.0):
                     hydraulic_factor=1.0)
 
 
+def isosceles_height(beta: float, lam: float) -> float:
+    """Height (units of r) of the isosceles sphere triangle with base gap ``beta`` and leg gaps ``lam``."""
+    return float(np.sqrt(max((2.0 + lam) ** 2 - (2.0 + beta) ** 2 / 4.0, 0.0)))
+
+
+def isosceles_valid(beta: float, lam: float) -> bool:
+    """The isosceles cell holds its one throat only if the next row of spheres stays clear: height >= r."""
+    return isosceles_height(beta, lam) >= 1.0
+
+
+def isosceles_triangle(beta: float, lam: float, r: float = 1.0) -> np.ndarray:
+    """Vertices (1, 3, 3) of the isosceles throat: base (0, 0)-(a, 0), apex (a/2, h); a = (2 + beta) r."""
+    a, h = (2.0 + beta) * r, isosceles_height(beta, lam) * r
+    return np.array([[[0.0, 0.0, 0.0], [a, 0.0, 0.0], [a / 2, h, 0.0]]])
+
+
+def canonical_isosceles_3d(beta: float, lam: float, ell: float, r: float = 1.0):
+    """Snapshot of the 3-D isosceles throat: a layer of equal spheres r on a centred rectangular lattice
+    (rows ``a = (2 + beta) r`` apart along x, every other row shifted by a/2, rows h apart), whose throats
+    are isosceles triangles with base gap ``beta r`` and leg gaps ``lam r``. The mirror cell
+    [0, a/2] x [0, h] x [-ell, ell] (its sides are mirror planes of the layer) carries the flow of one
+    throat. ``lam = beta`` is the equilateral layer of :func:`canonical_lattice_3d` (d = 2 + beta)."""
+    from porescale.snapshot import Snapshot
+
+    require(isosceles_valid(beta, lam), f"isosceles cell beta={beta}, lam={lam} is too flat (height < r): "
+                                        "give a larger leg gap or a smaller base gap")
+    a, h = (2.0 + beta) * r, isosceles_height(beta, lam) * r
+    c = np.array([[i * a + (j % 2) * a / 2, j * h, 0.0] for i in range(-3, 4) for j in range(-3, 4)])
+    lo, hi = np.array([0.0, 0.0, -ell * r]), np.array([a / 2, h, ell * r])
+    gap = np.linalg.norm(np.maximum(0, np.maximum(lo[:2] - c[:, :2], c[:, :2] - hi[:2])), axis=1)
+    keep = gap < r * (1 - 1e-6)
+    return Snapshot(centers=c[keep], radii=np.full(int(keep.sum()), r), lo=lo, hi=hi, loading_axis=2,
+                    hydraulic_factor=1.0)
+
+
 def canonical_wall_3d(d: float, w: float, n: int = 2, r: float = 1.0):
     """Snapshot of a 3-D wall cell: n x n spheres r (spacing d r) in the x-z plane, centred between
     the walls y = 0 and y = 2 (1 + w) r (gap w r to each): every facet of its network has a wall
@@ -395,7 +460,11 @@ def fem_conductance(snap, resolution: float, side_bc: str = "free-slip") -> tupl
 def base_conductance_canonical(kind: str, w_or_d: float, rho: float, ell: float) -> float:
     """``1 / (2 R_base(ell))`` of a canonical cell (r = 1, mu = 1): the denominator of the size factor.
 
-    ``w_or_d``: the gap w / r1 (2-D) or the centre distance d / r (3-D lattice)."""
+    ``w_or_d``: the gap w / r1 (2-D), the centre distance d / r (3-D lattice) or the base gap (3-D
+    isosceles; ``rho`` is then the leg gap)."""
+    if kind == "isosceles_3d":
+        side, ang = _triangle_shape(isosceles_triangle(w_or_d, rho))
+        return 1.0 / (2.0 * base_resistance_3d(side, ang, np.ones((1, 3)), np.array([ell]))[0])
     if kind == "pair_2d":
         R = base_resistance_2d(w_or_d, 1.0, rho, ell)[0]
     elif kind == "wall_2d":

@@ -10,10 +10,14 @@ import numpy as np
 import pytest
 
 from porescale.throats import (
+    _triangle_shape,
     base_conductance_canonical,
+    canonical_isosceles_3d,
     canonical_pair_2d,
     canonical_wall_2d,
     fem_conductance,
+    isosceles_factor,
+    isosceles_triangle,
     load_table,
     size_factor,
 )
@@ -27,7 +31,7 @@ def _fem(snap, side_bc="free-slip"):
 
 def test_table_records_its_fem_settings():
     t = load_table()["raw"]
-    for name in ("pair_2d", "wall_2d", "lattice_3d"):
+    for name in ("pair_2d", "wall_2d", "lattice_3d", "isosceles_3d"):
         assert t[name]["fem"]["elements"] == "Taylor-Hood P2-P1" and t[name]["fem"]["g_min"] == 0.0
         # the FEM and the base integral agree in the lubrication limit: C -> 1 as the gap closes
         C = np.asarray(t[name]["C"])
@@ -67,3 +71,20 @@ def test_free_slip_wall_is_half_the_mirrored_throat():
     assert 0.2 < g_ns / g_fem < 0.3      # measured 0.254
     g_tab = base_conductance_canonical("wall_2d", w, 1.0, ell) * size_factor("wall_2d", [w], [ell])[0]
     assert g_tab == pytest.approx(g_ns, rel=0.01)
+
+
+@pytest.mark.parametrize("beta, lam, ell", [(0.4, 0.06, 0.55), (0.07, 0.35, 0.3)])
+def test_isosceles_factor_matches_direct_fem_off_grid(beta, lam, ell):
+    """Two close edges and a far one, and one close edge and two far ones, between grid points on all
+    three axes. Measured: table / direct FEM C = +4.7 % and +1.9 % (the neighbours span C 0.78-1.44
+    and 0.68-1.02); the two FEM levels differ by < 2 %. Tolerance 8 %. The facet lookup (edge gaps
+    sorted and matched to the isosceles family) must give the table value itself for an isosceles throat."""
+    from benchmarks.throat_factors import resolutions, richardson
+
+    res = resolutions("isosceles_3d", beta, lam)
+    (g1, _), (g2, _) = (fem_conductance(canonical_isosceles_3d(beta, lam, ell), r) for r in res)
+    c_fem = richardson(g1, g2, *res) / base_conductance_canonical("isosceles_3d", beta, lam, ell)
+    side, _ = _triangle_shape(isosceles_triangle(beta, lam))
+    c_net = isosceles_factor(side[:, [1, 2, 0]], np.ones((1, 3)), np.array([ell]))[0]   # any vertex order
+    assert c_net == pytest.approx(size_factor("isosceles_3d", [beta], [lam], [ell])[0], rel=1e-12)
+    assert c_net == pytest.approx(c_fem, rel=0.08)

@@ -1,0 +1,201 @@
+"""Mirror-extended 3-D networks: the faces of a box as exact symmetry planes (issue 13.2).
+
+The Stokes solve of a box sample (:mod:`porescale.stokes`) has free-slip side walls and normal-flow
+inlet / outlet faces at imposed pressure. Both are symmetry conditions: a free-slip wall is a mirror
+plane of the flow (pressure even across it); an inlet / outlet face at pressure ``p_f`` with no
+tangential velocity is an antisymmetry plane (``p(x') = 2 p_f - p(x)``). So the box is one cell of its
+pack mirrored across all its faces, and its flow is the flow of that mirrored pack.
+
+:func:`porescale.domains.build_domains` closes the box with *wall points*, vertices of radius 0 on the
+faces. In 3-D the conduits of the facets that have a wall point as a vertex are not those of any
+canonical throat, and they carry most of a small pack's conductance: on a face-centred cubic array,
+whose box is a symmetry cell, the wall-point calibrated network gives 1.5-2.9 times the FEM
+permeability, the mirrored one 1.01-1.07. Here instead:
+
+1. :func:`ghost_snapshot` adds the mirror images of the grains within ``margin`` of each face (edges
+   and corners by double and triple reflection) and widens the box by ``margin``;
+2. :func:`mirror_domains` triangulates that pack and keeps the domains of the sample box. A regular
+   (power) triangulation of a mirror-symmetric point set has no simplex that crosses the mirror plane
+   off it: the orthogonal sphere of a simplex with vertices on both sides would contain the image of
+   one of them, unless its centre lies on the plane. So every domain lies inside the box or is a
+   mirror-symmetric cell centred on a face plane; no path crosses a face. Cells on a face plane keep
+   the part of their volume inside the box (1/2 per plane), paths lying in a face plane the same
+   share of their conductance (``Domains.path_weight``), and the cells on the inlet / outlet planes
+   are the inlet / outlet domains (their pressure is the face pressure by antisymmetry; ``touch``).
+
+The result is an ordinary :class:`porescale.domains.Domains` of the box: the flow experiment, VTK and
+OpenPNM export of :mod:`porescale.network` run on it unchanged, with the pressures imposed exactly on
+the faces (``L`` = the box length). Tested: a cubic array with its grains on the faces (whose
+wall-point network is exact) gives the same k to 1e-12, and k does not depend on the margin once it
+holds every domain that reaches into the box. The ``"calibrated"`` model of 3-D boxes with free-slip
+side walls uses it (:func:`porescale.network.network_permeability`); no-slip side walls and cylinders
+keep the wall points.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from chemcompact.errors import require
+from porescale.domains import Domains, build_domains
+
+#: default margin of mirrored grains around the box, in mean grain diameters (1.0 and 2.5 already give
+#: the same k to 1e-13 on the packs tested; 1.5 leaves room for larger pores)
+MARGIN_DIAMETERS = 1.5
+
+
+def ghost_snapshot(snap, margin: float):
+    """``snap`` plus the mirror images of its grains within ``margin`` [m] of the box faces.
+
+    Images across two or three faces (edges, corners) are included; an image that coincides with a
+    grain (a grain centred on a face) is left out. The box of the result is ``[lo - margin, hi + margin]``.
+    """
+    from porescale.snapshot import Snapshot
+
+    require(snap.dim == 3 and snap.shape == "box", "mirror networks are for 3-D box samples: give a 3-D box snapshot")
+    ext = snap.hi - snap.lo
+    require(0 < margin < float(ext.min()),
+            f"mirror margin {margin:g} m is not within (0, {float(ext.min()):g}) m (the smallest box side): "
+            "give a smaller margin or a larger sample")
+    lo, hi = snap.lo, snap.hi
+    cs, rs, r0s = [snap.centers], [snap.radii], [snap.initial_radii]
+    for t in np.ndindex(3, 3, 3):
+        if t == (1, 1, 1):
+            continue
+        c = snap.centers.copy()
+        for a, ta in enumerate(t):
+            if ta == 0:
+                c[:, a] = 2.0 * lo[a] - c[:, a]
+            elif ta == 2:
+                c[:, a] = 2.0 * hi[a] - c[:, a]
+        keep = np.all((c > lo - margin) & (c < hi + margin), axis=1)
+        cs.append(c[keep])
+        rs.append(snap.radii[keep])
+        r0s.append(snap.initial_radii[keep])
+    c, r, r0 = np.vstack(cs), np.concatenate(rs), np.concatenate(r0s)
+    dup = cKDTree(c).query_pairs(1e-9 * float(np.mean(snap.radii)), output_type="ndarray")
+    drop = np.zeros(len(c), bool)
+    if len(dup):
+        drop[dup.max(axis=1)] = True
+    return Snapshot(centers=c[~drop], radii=r[~drop], lo=lo - margin, hi=hi + margin, loading_axis=snap.loading_axis,
+                    hydraulic_factor=snap.hydraulic_factor, initial_radii=r0[~drop])
+
+
+def _face_bits(x, lo, hi, tol):
+    """(N,) bitmask of the face planes the points ``x`` lie on: bit 2 a (lo face of axis a), 2 a + 1 (hi)."""
+    bits = np.zeros(len(x), np.int64)
+    for a in range(x.shape[1]):
+        bits |= np.where(np.abs(x[:, a] - lo[a]) <= tol, 1 << (2 * a), 0)
+        bits |= np.where(np.abs(x[:, a] - hi[a]) <= tol, 1 << (2 * a + 1), 0)
+    return bits
+
+
+def _popcount(bits):
+    return sum(((bits >> k) & 1) for k in range(6))
+
+
+def _uncertified(full: Domains, simplices: np.ndarray, lo, hi, margin: float) -> int:
+    """Simplices whose orthogonal sphere reaches beyond the mirrored margin (their triangulation may differ
+    from that of the infinitely mirrored pack): a grain image that could lie power-inside the sphere of
+    a simplex is within ``sqrt(R^2 + r_max^2)`` of its power centre, and every image within ``margin``
+    of the box is present. Flat simplices (no centre) are judged by their vertices' bounding box."""
+    P = full.points[simplices]                                   # (S, 4, 3)
+    w = full.point_radius[simplices] ** 2                        # the triangulation's weights
+    M = 2.0 * (P[:, 1:] - P[:, :1])
+    rhs = (np.sum(P[:, 1:] ** 2, axis=2) - np.sum(P[:, :1] ** 2, axis=2)) - (w[:, 1:] - w[:, :1])
+    det = np.linalg.det(M)
+    ok = np.abs(det) > 1e-12 * np.max(np.abs(M), axis=(1, 2)) ** 3
+    z = np.zeros((len(P), 3))
+    z[ok] = np.linalg.solve(M[ok], rhs[ok][:, :, None])[:, :, 0]
+    R2 = np.sum((P[:, 0] - z) ** 2, axis=1) - w[:, 0]
+    rho = np.sqrt(np.maximum(R2, 0.0) + float(np.max(full.point_radius)) ** 2)
+    lo_s = np.where(ok[:, None], z - rho[:, None], P.min(axis=1))
+    hi_s = np.where(ok[:, None], z + rho[:, None], P.max(axis=1))
+    bad = np.any(lo_s < lo - margin, axis=1) | np.any(hi_s > hi + margin, axis=1)
+    return int(bad.sum())
+
+
+def mirror_domains(snap, margin: float | None = None, triangulation: str = "regular",
+                   tet_rel_tol: float = 1e-3) -> Domains:
+    """Fluid domains of the box of ``snap`` from its mirror-extended pack (module docstring).
+
+    ``margin`` [m]: width of mirrored grains around the box. By default it starts at
+    ``MARGIN_DIAMETERS`` mean diameters and grows (x 1.5, up to the smallest box side) until every
+    simplex of the box is certified by :func:`_uncertified`, i.e. triangulated as in the infinitely
+    mirrored pack. ``timings``: ``margin_m``, ``n_uncertified`` (0 unless the box is too small for the
+    margin its pores need), ``n_crossing`` (paths that would cross a face: 0 in exact arithmetic; any
+    found are dropped), ``n_face_paths``.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    lo, hi = snap.lo.astype(float), snap.hi.astype(float)
+    tol = 1e-7 * float(np.mean(snap.radii))
+    cap = 0.999 * float(np.min(hi - lo))
+    grow = margin is None
+    margin = float(min(MARGIN_DIAMETERS * 2.0 * float(np.mean(snap.radii)) if grow else margin, cap))
+    while True:
+        full = build_domains(ghost_snapshot(snap, margin), triangulation, tet_rel_tol=tet_rel_tol)
+        c = full.centroid
+        keep = np.all((c >= lo - tol) & (c <= hi + tol), axis=1)
+        n_unc = _uncertified(full, full.simplices[keep[full.simplex_domain]], lo, hi, margin)
+        if n_unc == 0 or not grow or margin >= cap:
+            break
+        margin = min(1.5 * margin, cap)
+    on = _face_bits(c, lo, hi, tol)
+    a, b = full.pair[:, 0], full.pair[:, 1]
+    mid = 0.5 * (c[a] + c[b])
+    mid_on = _face_bits(mid, lo, hi, tol)
+    use = keep[a] & keep[b]
+    in_box = np.all((mid >= lo - tol) & (mid <= hi + tol), axis=1)
+    # a facet lying in a face plane (grains centred on the face) joins a domain to its own image: a *face
+    # path*. Across a side wall it carries nothing; across the inlet / outlet it is a conduit of the
+    # domain to the face pressure. It is kept as a path to a virtual domain (zero volume) at the image's
+    # centroid that touches that face, with weight 2 (its conductance 1 / (R_a + R_a') doubled =
+    # 1 / R_a, the half-conduit of the domain to the plane), so the fold stays exact.
+    one = (keep[a] ^ keep[b]) & in_box
+    k_end, o_end = np.where(keep[a], a, b), np.where(keep[a], b, a)
+    img = c[o_end].copy()
+    for ax in range(3):
+        img[:, ax] = np.where(img[:, ax] < lo[ax] - tol, 2 * lo[ax] - img[:, ax], img[:, ax])
+        img[:, ax] = np.where(img[:, ax] > hi[ax] + tol, 2 * hi[ax] - img[:, ax], img[:, ax])
+    face = one & (np.linalg.norm(img - c[k_end], axis=1) <= 1e3 * tol)
+    beyond = np.zeros(full.n_paths, np.int64)
+    for ax in range(3):
+        beyond |= np.where(c[o_end, ax] < lo[ax] - tol, 1 << (2 * ax), 0)
+        beyond |= np.where(c[o_end, ax] > hi[ax] + tol, 1 << (2 * ax + 1), 0)
+    face &= _popcount(beyond) == 1
+    n_crossing = int((in_box & ~use & ~face).sum())
+    nk, nf = int(keep.sum()), int(face.sum())
+    new = -np.ones(full.n_domains, np.int64)
+    new[keep] = np.arange(nk)
+    take = use | face
+    pnew = -np.ones(full.n_paths, np.int64)
+    pnew[take] = np.arange(int(take.sum()))
+    pair = np.column_stack([new[np.where(take, a, 0)], new[np.where(take, b, 0)]])[take]
+    pair[face[take]] = np.column_stack([new[k_end[face]], nk + np.arange(nf)])
+    pair = np.sort(pair, axis=1)
+    weight = 0.5 ** _popcount(mid_on)
+    weight = np.where(face, 4.0 * weight, weight)[take]   # 2 x, and mid_on counted the crossed plane
+    share = 0.5 ** _popcount(on[keep])               # part of each cell inside the box
+    fk = take[full.facet_path]
+    sk = keep[full.simplex_domain]
+    zf = np.zeros(nf)
+    t = dict(full.timings)
+    t.update(mirror_s=time.perf_counter() - t0, n_crossing=n_crossing, n_face_paths=nf, margin_m=margin,
+             n_uncertified=n_unc,
+             n_ghost_grains=int(full.n_grains - snap.n))
+    return Domains(
+        dim=3, thickness=1.0, lo=lo.copy(), hi=hi.copy(), triangulation=triangulation, points=full.points,
+        n_grains=full.n_grains, grain_index=full.grain_index, simplices=full.simplices[sk],
+        simplex_domain=new[full.simplex_domain[sk]], volume=np.concatenate([full.volume[keep] * share, zf]),
+        grain_volume=np.concatenate([full.grain_volume[keep] * share, zf]),
+        centroid=np.vstack([c[keep], c[o_end[face]]]), touch=np.concatenate([on[keep], beyond[face]]),
+        inside=np.ones(nk + nf, bool), vlo=np.vstack([full.vlo[keep], c[o_end[face]]]),
+        vhi=np.vstack([full.vhi[keep], c[o_end[face]]]), pair=pair, facet_area=full.facet_area[take],
+        open_area=full.open_area[take], hyd_coeff=full.hyd_coeff[take], d0=full.d0[take], length=full.length[take],
+        shape="box", loading_axis=snap.loading_axis, timings=t, facet_verts=full.facet_verts[fk],
+        facet_path=pnew[full.facet_path[fk]], facet_open=full.facet_open[fk], facet_gap3=full.facet_gap3[fk],
+        point_radius=full.point_radius, point_bits=np.zeros_like(full.point_bits), source=snap,
+        path_weight=weight)

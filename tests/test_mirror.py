@@ -1,0 +1,117 @@
+"""Mirror-extended 3-D networks (porescale.mirror, docs/network.md "Mirror domains").
+
+The fold is exact: facts of the mirrored pack (a symmetric array, the box tiling, conservation)
+get tight tolerances; only the comparison with FEM is an emergent quantity.
+"""
+
+import numpy as np
+import pytest
+
+from chemcompact.errors import InputError
+from porescale.crosscheck import dem_pack, snapshot_of
+from porescale.domains import build_domains
+from porescale.mirror import ghost_snapshot, mirror_domains
+from porescale.network import network_permeability
+from porescale.snapshot import Snapshot
+
+
+def _cubic(n=3, c=0.216, a=1e-4, on_faces=True):
+    """Simple cubic array, spacing a, solid fraction c; grains centred on the faces or half a cell in."""
+    r = a * (c * 3 / (4 * np.pi)) ** (1 / 3)
+    g = np.arange(n) * a + (0.0 if on_faces else 0.5 * a)
+    C = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    L = (n - 1) * a if on_faces else n * a
+    return Snapshot(centers=C, radii=np.full(len(C), r), lo=np.zeros(3), hi=np.full(3, L), loading_axis=2,
+                    hydraulic_factor=1.0)
+
+
+@pytest.fixture(scope="module")
+def pack():
+    p = dem_pack(40, 0.40, seed=3, dim=3)
+    return snapshot_of(p.centers, p.radii, p.lo, p.hi)
+
+
+def test_cubic_array_on_the_faces_equals_the_exact_wall_point_network():
+    """Grains centred on the faces: the wall-point network is already the infinite array's (its facets
+    lie in the faces), so the mirror network must give the same k -- through its face paths -- to
+    round-off, along every axis; a cell-centred array (no facet in a face) must give it too."""
+    on = _cubic(on_faces=True)
+    for ax in (0, 2):
+        km = network_permeability(on, ax, model="calibrated")
+        kw = network_permeability(on, ax, model="calibrated", mirror=False)
+        assert km.mirror and not kw.mirror
+        assert km.k == pytest.approx(kw.k, rel=1e-10)
+    centred = network_permeability(_cubic(on_faces=False), 2, model="calibrated")
+    assert centred.k == pytest.approx(km.k, rel=1e-10)
+
+
+def test_mirror_domains_tile_the_box_and_no_path_crosses_a_face(pack):
+    md = mirror_domains(pack)
+    assert md.timings["n_crossing"] == 0
+    assert md.volume.sum() == pytest.approx(np.prod(pack.hi - pack.lo), rel=1e-12)
+    # the grain volume inside the box: the same as the wall-point domains' (quadrature tolerance 1e-3)
+    assert md.grain_volume.sum() == pytest.approx(build_domains(pack).grain_volume.sum(), rel=2e-3)
+    assert np.all(md.centroid >= pack.lo - 1e-12) and np.all(md.centroid <= pack.hi + 1e-12)
+
+
+def test_k_does_not_depend_on_a_certified_margin_and_flow_is_conserved(pack):
+    """Once every simplex of the box is certified (its orthogonal sphere inside the mirrored margin),
+    a wider margin changes nothing; a margin too narrow for it is detected (on this pack 1.0 mean
+    diameters leaves 134 of ~610 simplices uncertified and changes k by up to 32 %)."""
+    d = 2.0 * float(np.mean(pack.radii))
+    a = mirror_domains(pack)
+    b = mirror_domains(pack, margin=a.timings["margin_m"] + 1.0 * d)
+    assert a.timings["n_uncertified"] == 0 and b.timings["n_uncertified"] == 0
+    assert mirror_domains(pack, margin=1.0 * d).timings["n_uncertified"] > 0
+    for ax in range(3):
+        ra = network_permeability(axis=ax, model="calibrated", domains=a)
+        rb = network_permeability(axis=ax, model="calibrated", domains=b)
+        assert ra.percolates and ra.k > 0
+        assert ra.k == pytest.approx(rb.k, rel=1e-9)
+        assert ra.Q_in == pytest.approx(ra.Q, rel=1e-9)
+        assert ra.L == pytest.approx(float(pack.hi[ax] - pack.lo[ax]), rel=1e-14)
+
+
+def test_default_uses_the_mirror_only_where_it_is_exact(pack):
+    dom = build_domains(pack)
+    assert network_permeability(axis=2, model="calibrated", domains=dom).mirror
+    assert not network_permeability(axis=2, model="calibrated", domains=dom, side_bc="no-slip").mirror
+    assert not network_permeability(axis=2, model="eq28", domains=dom).mirror
+    with pytest.raises(InputError, match="mirror=True needs a 3-D box with free-slip"):
+        network_permeability(axis=2, model="calibrated", domains=dom, side_bc="no-slip", mirror=True)
+
+
+def test_margin_wider_than_the_box_is_a_one_line_error(pack):
+    with pytest.raises(InputError, match="mirror margin"):
+        ghost_snapshot(pack, 2.0 * float(np.max(pack.hi - pack.lo)))
+
+
+def _array(kind, f, cells):
+    """FCC / BCC array of spheres r = 0.1 mm at nearest-neighbour distance 2 r / f in [0, cells a]^3."""
+    r = 1e-4
+    nn = 2 * r / f
+    a = nn * np.sqrt(2) if kind == "fcc" else nn * 2 / np.sqrt(3)
+    base = [(0, 0, 0), (0.5, 0.5, 0), (0.5, 0, 0.5), (0, 0.5, 0.5)] if kind == "fcc" else [(0, 0, 0), (0.5, 0.5, 0.5)]
+    g = range(-1, int(np.ceil(cells)) + 2)
+    C = np.array([(i + b[0], j + b[1], k + b[2]) for i in g for j in g for k in g for b in base], float) * a
+    L = cells * a
+    gap = np.linalg.norm(np.maximum(0, np.maximum(-C, C - L)), axis=1)
+    keep = gap < r * (1 - 1e-9)
+    return Snapshot(centers=C[keep], radii=np.full(int(keep.sum()), r), lo=np.zeros(3), hi=np.full(3, L),
+                    loading_axis=2, hydraulic_factor=1.0)
+
+
+@pytest.mark.parametrize("kind", ["fcc", "bcc"])
+def test_mirrored_calibrated_network_matches_fem_on_cubic_arrays(kind):
+    """FCC and BCC arrays at 0.85 of touching: the FEM k of their symmetry cell [0, a/2]^3 (resolution
+    3 and 4.5, Richardson) against the calibrated network of a 2 x 2 x 2-cell box, which the mirror
+    makes the infinite array. Measured 1.057 (FCC) and 0.990 (BCC); at 0.75 / 0.95 of touching
+    1.004-1.068 (docs/crosscheck.md). The wall-point network gives 1.85 / 1.50 here. Band 0.88-1.12
+    (twice the largest deviation measured at this dilation)."""
+    from porescale.stokes import stokes_permeability
+
+    ks = [stokes_permeability(_array(kind, 0.85, 0.5), 2, resolution=res, mu=1e-3, g_min=0.0,
+                              keep_fields=False).k for res in (3.0, 4.5)]
+    k_fem = ks[1] + (ks[1] - ks[0]) / (1.5 ** 2 - 1)
+    k_net = network_permeability(_array(kind, 0.85, 2), 2, model="calibrated").k
+    assert 0.88 < k_net / k_fem < 1.12
