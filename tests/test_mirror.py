@@ -115,3 +115,21 @@ def test_mirrored_calibrated_network_matches_fem_on_cubic_arrays(kind):
     k_fem = ks[1] + (ks[1] - ks[0]) / (1.5 ** 2 - 1)
     k_net = network_permeability(_array(kind, 0.85, 2), 2, model="calibrated").k
     assert 0.88 < k_net / k_fem < 1.12
+
+
+def test_calibrated_network_matches_stokes_on_a_random_pack(pack):
+    """Issue 13.2's goal in 3-D: k_network / k_Stokes in 0.8-1.25 on every axis, anisotropy within 15 %.
+
+    40-sphere DEM pack, Stokes at resolution 2 (one level, ~6 s per axis; it is 2-5 % above the
+    converged k). Spread measured (benchmarks/network_3d.py, 5 packs of 60 spheres x 3 axes,
+    Richardson-extrapolated Stokes): 0.949-0.986, mean 0.967, sd 0.010, anisotropy error <= 1.3 %;
+    the 100-sphere DEM pack 0.87-0.91 (coarser Stokes). The wall-point network gives 1.36-1.66 there.
+    """
+    from porescale.stokes import stokes_permeability
+
+    dom = build_domains(pack)
+    ks = np.array([stokes_permeability(pack, ax, resolution=2.0, keep_fields=False).k for ax in range(3)])
+    kn = np.array([network_permeability(axis=ax, domains=dom).k for ax in range(3)])
+    assert np.all((kn / ks > 0.8) & (kn / ks < 1.25)), kn / ks
+    aniso = (kn[2] / kn[:2].mean()) / (ks[2] / ks[:2].mean())
+    assert abs(aniso - 1.0) < 0.15

@@ -1,0 +1,104 @@
+"""3-D network permeability against Stokes on an ensemble of random packs (issue 13, item 2).
+
+Packs: DEM radius-expansion packs (Gaussian sizes, porosity 0.40, ``--dem-seeds``) and random
+sequential packs (``porescale.poremesh.random_pack``, solid fraction 0.45, ``--rsa-seeds``), ``--n``
+spheres each, free-slip side walls. Stokes on every axis at resolutions ``--res`` (two levels,
+Richardson-extrapolated, order 2); the calibrated network (mirror domains, the default), the same
+network with wall points (``mirror=False``), Eq. 28 and the hydraulic-radius network on the same
+pack. Prints one row per pack and axis, the ratio statistics, and k_par / k_perp (z = loading).
+
+    .venv/bin/python benchmarks/network_3d.py                  # 5 packs x 3 axes, ~30 min on 2 cores
+    .venv/bin/python benchmarks/network_3d.py --stokes FILE    # reuse the Stokes k of an earlier run's
+                                                               # JSON line (networks only, seconds)
+
+The last line printed is one JSON object (rows with every k, and the ratio ranges).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def packs(n, dem_seeds, rsa_seeds):
+    from porescale.crosscheck import dem_pack, snapshot_of
+    from porescale.poremesh import random_pack
+
+    for seed in dem_seeds:
+        p = dem_pack(n, 0.40, seed=seed, dim=3)
+        yield f"dem_{n}_s{seed}", snapshot_of(p.centers, p.radii, p.lo, p.hi)
+    for seed in rsa_seeds:
+        yield f"rsa_{n}_s{seed}", random_pack(n, dim=3, phi=0.45, seed=seed, polydispersity=0.3, max_overlap=0.1,
+                                              near_tangent=0.2, hydraulic_factor=1.0)
+
+
+def stokes_k(snap, axis, res):
+    from benchmarks.throat_factors import richardson
+    from porescale.stokes import stokes_permeability
+
+    ks = [stokes_permeability(snap, axis, resolution=r, mu=1e-3, keep_fields=False).k for r in res]
+    return richardson(ks[0], ks[1], *res), ks
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=60, help="spheres per pack")
+    ap.add_argument("--dem-seeds", default="11,12,13")
+    ap.add_argument("--rsa-seeds", default="1,2")
+    ap.add_argument("--res", default="2,3", help="the two Stokes resolutions")
+    ap.add_argument("--stokes", default=None, help="JSON line of an earlier run: reuse its Stokes k")
+    a = ap.parse_args(argv)
+    from porescale.domains import build_domains
+    from porescale.network import network_permeability
+
+    res = [float(x) for x in a.res.split(",")]
+    old = {}
+    if a.stokes:
+        with open(a.stokes) as fh:
+            line = [ln for ln in fh if ln.startswith("{")][-1]
+        old = {(r["pack"], r["axis"]): r for r in json.loads(line)["rows"]}
+    seeds = lambda s: [int(x) for x in s.split(",") if x]   # noqa: E731
+    rows = []
+    t0 = time.perf_counter()
+    for name, snap in packs(a.n, seeds(a.dem_seeds), seeds(a.rsa_seeds)):
+        dom = build_domains(snap)
+        for ax in range(3):
+            if (name, ax) in old:
+                ks, levels = old[(name, ax)]["k_stokes"], old[(name, ax)]["k_stokes_levels"]
+            else:
+                ks, levels = stokes_k(snap, ax, res)
+            row = dict(pack=name, axis=ax, k_stokes=ks, k_stokes_levels=levels)
+            for key, kw in (("cal", {}), ("cal_wall_points", {"mirror": False}), ("eq28", {"model": "eq28"}),
+                            ("hr", {"model": "hydraulic_radius"})):
+                row[f"k_{key}"] = network_permeability(axis=ax, domains=dom, **kw).k
+                row[f"ratio_{key}"] = row[f"k_{key}"] / ks
+            rows.append(row)
+            print(f"{name} {'xyz'[ax]}: k_Stokes {ks:.4e} (levels {levels[0]:.4e}, {levels[1]:.4e}); "
+                  f"calibrated / S {row['ratio_cal']:.3f}, wall points {row['ratio_cal_wall_points']:.3f}, "
+                  f"Eq. 28 {row['ratio_eq28']:.3f}, h. radius {row['ratio_hr']:.3f}", flush=True)
+    out = {"benchmark": "network_3d", "n": a.n, "resolutions": res, "rows": rows, "wall_s": time.perf_counter() - t0}
+    for key in ("cal", "cal_wall_points", "eq28", "hr"):
+        r = np.array([row[f"ratio_{key}"] for row in rows])
+        out[f"ratio_{key}_min"], out[f"ratio_{key}_max"] = float(r.min()), float(r.max())
+        out[f"ratio_{key}_mean"], out[f"ratio_{key}_sd"] = float(r.mean()), float(r.std())
+    aniso = []
+    for name in dict.fromkeys(r["pack"] for r in rows):
+        k = {m: [r[f"k_{m}"] for r in rows if r["pack"] == name] for m in ("stokes", "cal")}
+        a_s, a_c = (k[m][2] / np.mean(k[m][:2]) for m in ("stokes", "cal"))
+        aniso.append(a_c / a_s - 1.0)
+    out["aniso_rel_err_max"] = float(np.max(np.abs(aniso)))
+    print(f"calibrated / Stokes {out['ratio_cal_min']:.3f}-{out['ratio_cal_max']:.3f} (mean {out['ratio_cal_mean']:.3f}, "
+          f"sd {out['ratio_cal_sd']:.3f}); wall points {out['ratio_cal_wall_points_min']:.3f}-"
+          f"{out['ratio_cal_wall_points_max']:.3f}; k_z/k_xy error up to {out['aniso_rel_err_max']:.1%}")
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
