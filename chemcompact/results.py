@@ -43,7 +43,7 @@ METHODS = ("cal", "eq28", "hr", "stokes")
 
 def stage_columns(dim: int) -> list[str]:
     cols = ["stage", "time_s", "arrested", "time_nominal_s", "porosity", "hydraulic_factor", "strain_axial",
-            "strain_vol", "side_bc"]
+            "strain_vol", "side_bc", "cal_mirror"]
     cols += [f"k_{m}_{a}_m2" for m in METHODS for a in AXES[:dim]]
     cols += ["stokes_window", "stokes_window_grains"] + [f"stokes_window_{a}_m" for a in AXES[:dim]]
     return cols + ["k_avg_eq31_m2"]

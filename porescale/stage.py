@@ -96,6 +96,8 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
                 if not res.percolates:
                     out.messages.append(f"network {tag} {AXES[axis]}: {res.message}")
         row["k_avg_eq31_m2"] = out.network["eq28"][0].k_avg_eq31
+        # 1: the calibrated k is of the pack mirrored across the box faces (porescale.mirror), 0: wall points
+        row["cal_mirror"] = int(out.network["calibrated"][0].mirror)
     if s.stokes:
         from porescale.stokes import converged_permeability, stokes_permeability
 

@@ -133,3 +133,13 @@ def test_calibrated_network_matches_stokes_on_a_random_pack(pack):
     assert np.all((kn / ks > 0.8) & (kn / ks < 1.25)), kn / ks
     aniso = (kn[2] / kn[:2].mean()) / (ks[2] / ks[:2].mean())
     assert abs(aniso - 1.0) < 0.15
+
+
+def test_stage_row_reports_which_network_the_calibrated_k_is(pack):
+    """results.csv column cal_mirror: 1 for a 3-D box with free-slip walls, 0 with no-slip walls."""
+    from porescale.stage import StageSettings, stage_permeability
+
+    row = stage_permeability(pack, StageSettings(stokes=False)).row
+    assert row["cal_mirror"] == 1 and row["k_cal_z_m2"] > 0
+    row = stage_permeability(pack, StageSettings(stokes=False, side_bc="no-slip")).row
+    assert row["cal_mirror"] == 0
