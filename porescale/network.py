@@ -250,8 +250,18 @@ def _darcy(n, pair, g, inl, out, p_in, p_out):
 
 
 def mirror_applies(dom: Domains, model: str, side_bc: str) -> bool:
-    """Whether the ``mirror=None`` default folds the box: the calibrated model of a 3-D box with free-slip walls."""
-    return model == "calibrated" and dom.dim == 3 and dom.shape == "box" and side_bc == "free-slip"
+    """Whether the ``mirror=None`` default mirrors the box: the calibrated model of a 3-D box with free-slip
+    walls whose grain centres all lie in the box (a grain centred outside would be mirrored into it)."""
+    return (model == "calibrated" and dom.dim == 3 and dom.shape == "box" and side_bc == "free-slip"
+            and _centres_in_box(dom))
+
+
+def _centres_in_box(dom: Domains) -> bool:
+    s = dom.source
+    if s is None:
+        return False
+    tol = 1e-9 * float(np.max(s.hi - s.lo))
+    return bool(np.all((s.centers >= s.lo - tol) & (s.centers <= s.hi + tol)))
 
 
 def mirror_domains_of(dom: Domains) -> Domains:
@@ -287,6 +297,8 @@ def network_permeability(snap=None, axis: int = 0, model: str = DEFAULT_MODEL, m
     if dom.path_weight is None and (mirror_applies(dom, model, side_bc) if mirror is None else mirror):
         require(dom.dim == 3 and dom.shape == "box" and side_bc == "free-slip",
                 "mirror=True needs a 3-D box with free-slip side walls: use mirror=False (wall points) otherwise")
+        require(_centres_in_box(dom), "mirror=True needs every grain centre inside the box (a grain centred "
+                                      "outside would be mirrored into it): use mirror=False (wall points)")
         res = network_permeability(axis=axis, model=model, mu=mu, p_in=p_in, p_out=p_out, eq28_2d=eq28_2d,
                                    side_bc=side_bc, domains=mirror_domains_of(dom), mirror=False)
         res.k_avg_eq31 = k_average_eq31(domains=dom, eq28_2d=eq28_2d)

@@ -79,6 +79,13 @@ def test_default_uses_the_mirror_only_where_it_is_exact(pack):
     assert not network_permeability(axis=2, model="eq28", domains=dom).mirror
     with pytest.raises(InputError, match="mirror=True needs a 3-D box with free-slip"):
         network_permeability(axis=2, model="calibrated", domains=dom, side_bc="no-slip", mirror=True)
+    # a grain centred outside the box (a cut sample) would be mirrored into it: wall points instead
+    c = pack.centers.copy()
+    c[0, 0] = pack.lo[0] - 0.5 * pack.radii[0]
+    cut = build_domains(Snapshot(centers=c, radii=pack.radii, lo=pack.lo, hi=pack.hi, loading_axis=2))
+    assert not network_permeability(axis=2, model="calibrated", domains=cut).mirror
+    with pytest.raises(InputError, match="every grain centre inside the box"):
+        network_permeability(axis=2, model="calibrated", domains=cut, mirror=True)
 
 
 def test_margin_wider_than_the_box_is_a_one_line_error(pack):
