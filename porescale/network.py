@@ -12,7 +12,8 @@ by a flow path across their shared facet. Each path gets a conductance
     the sections of the three-sphere constriction), times hydraulic size factors tabulated
     once from FEM Stokes solves of canonical throats (``porescale/data/throat_factors.json``,
     made by ``benchmarks/throat_factors.py``). Side walls as in the Stokes solver
-    (``side_bc``: free-slip = mirror, no-slip = wall throats).
+    (``side_bc``: free-slip = mirror, no-slip = wall throats); a 3-D box with free-slip walls
+    is solved on its pack mirrored across the faces (:mod:`porescale.mirror`, ``mirror``).
 
 ``"eq28"`` (the paper)
     Local permeability per domain, Eq. 28, ``k = n V_void / (24 pi d0)``,

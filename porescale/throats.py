@@ -24,9 +24,11 @@ the same symmetric cell. It is obtained once by ``benchmarks/throat_factors.py``
 * 2-D: two disks ``r1 <= r2`` at gap ``w`` with centres on the free-slip walls of a channel
   ``|x| <= l`` (a mirror-symmetric row of throats), as a function of ``w / r1``, ``r2 / r1``,
   ``l / r1``; and a disk at gap ``w`` from a no-slip wall (``w / r``, ``l / r``);
-* 3-D: a layer of equal spheres on a triangular lattice (the rectangular mirror cell holds
-  one triangular throat), as a function of ``x = sqrt(A_v / pi) / r`` (equivalent throat
-  radius over the sphere radius) and ``l / r``;
+* 3-D: a layer of equal spheres on a centred rectangular lattice, whose throats are isosceles
+  triangles (the rectangular mirror cell carries one throat), as a function of the base gap
+  and the leg gaps over the radius and ``l / r`` (``isosceles_3d``; a scalene throat is
+  interpolated between its two isosceles neighbours, :func:`isosceles_factor`); throats with a
+  wall-point vertex use the equilateral layer, by ``x = sqrt(A_v / pi) / r`` (``lattice_3d``);
 
 and stored with its FEM settings in ``porescale/data/throat_factors.json``. Between table
 points ``log C`` is interpolated linearly; outside, it is held at the nearest edge (as the
@@ -36,7 +38,8 @@ Side walls (``side_bc``, as the Stokes solver): a throat between a grain and a w
 on a free-slip wall (and on the inlet/outlet faces, where the Stokes solve imposes normal
 flow) is half of the mirrored two-grain throat of gap ``2 w``; on a no-slip side wall it is
 the disk-wall throat (2-D); in 3-D a no-slip wall adds the facet edges lying on it to the
-wetted perimeter.
+wetted perimeter. A 3-D box with free-slip walls has no wall points at all: its network is that
+of the pack mirrored across the faces (:mod:`porescale.mirror`).
 """
 
 from __future__ import annotations
