@@ -49,7 +49,8 @@ def ghost_snapshot(snap, margin: float):
     """``snap`` plus the mirror images of its grains within ``margin`` [m] of the box faces.
 
     Images across two or three faces (edges, corners) are included; an image that coincides with a
-    grain (a grain centred on a face) is left out. The box of the result is ``[lo - margin, hi + margin]``.
+    grain (a grain centred on a face) is left out. The box of the result is ``[lo - margin, hi + margin]``;
+    ``metadata["ghost_of"]`` gives the grain of ``snap`` each grain of the result is (an image of).
     """
     from porescale.snapshot import Snapshot
 
@@ -59,7 +60,7 @@ def ghost_snapshot(snap, margin: float):
             f"mirror margin {margin:g} m is not within (0, {float(ext.min()):g}) m (the smallest box side): "
             "give a smaller margin or a larger sample")
     lo, hi = snap.lo, snap.hi
-    cs, rs, r0s = [snap.centers], [snap.radii], [snap.initial_radii]
+    cs, rs, r0s, src = [snap.centers], [snap.radii], [snap.initial_radii], [np.arange(snap.n)]
     for t in np.ndindex(3, 3, 3):
         if t == (1, 1, 1):
             continue
@@ -73,13 +74,15 @@ def ghost_snapshot(snap, margin: float):
         cs.append(c[keep])
         rs.append(snap.radii[keep])
         r0s.append(snap.initial_radii[keep])
-    c, r, r0 = np.vstack(cs), np.concatenate(rs), np.concatenate(r0s)
+        src.append(np.flatnonzero(keep))
+    c, r, r0, src = np.vstack(cs), np.concatenate(rs), np.concatenate(r0s), np.concatenate(src)
     dup = cKDTree(c).query_pairs(1e-9 * float(np.mean(snap.radii)), output_type="ndarray")
     drop = np.zeros(len(c), bool)
     if len(dup):
         drop[dup.max(axis=1)] = True
     return Snapshot(centers=c[~drop], radii=r[~drop], lo=lo - margin, hi=hi + margin, loading_axis=snap.loading_axis,
-                    hydraulic_factor=snap.hydraulic_factor, initial_radii=r0[~drop])
+                    hydraulic_factor=snap.hydraulic_factor, initial_radii=r0[~drop],
+                    metadata={"ghost_of": src[~drop]})
 
 
 def _face_bits(x, lo, hi, tol):
@@ -120,7 +123,8 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
                    tet_rel_tol: float = 1e-3) -> Domains:
     """Fluid domains of the box of ``snap`` from its mirror-extended pack (module docstring).
 
-    ``margin`` [m]: width of mirrored grains around the box. By default it starts at
+    The vertices (``points``) are the grains of the extended pack, ``grain_index`` the grain of ``snap``
+    each is (an image of). ``margin`` [m]: width of mirrored grains around the box. By default it starts at
     ``MARGIN_DIAMETERS`` mean diameters and grows (x 1.5, up to the smallest box side) until every
     simplex of the box is certified by :func:`_uncertified`, i.e. triangulated as in the infinitely
     mirrored pack. ``timings``: ``margin_m``, ``n_uncertified`` (0 unless the box is too small for the
@@ -136,7 +140,8 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
     grow = margin is None
     margin = float(min(MARGIN_DIAMETERS * 2.0 * float(np.mean(snap.radii)) if grow else margin, cap))
     while True:
-        full = build_domains(ghost_snapshot(snap, margin), triangulation, tet_rel_tol=tet_rel_tol)
+        ext = ghost_snapshot(snap, margin)
+        full = build_domains(ext, triangulation, tet_rel_tol=tet_rel_tol)
         c = full.centroid
         keep = np.all((c >= lo - tol) & (c <= hi + tol), axis=1)
         n_unc = _uncertified(full, full.simplices[keep[full.simplex_domain]], lo, hi, margin)
@@ -188,7 +193,7 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
              n_ghost_grains=int(full.n_grains - snap.n))
     return Domains(
         dim=3, thickness=1.0, lo=lo.copy(), hi=hi.copy(), triangulation=triangulation, points=full.points,
-        n_grains=full.n_grains, grain_index=full.grain_index, simplices=full.simplices[sk],
+        n_grains=full.n_grains, grain_index=ext.metadata["ghost_of"][full.grain_index], simplices=full.simplices[sk],
         simplex_domain=new[full.simplex_domain[sk]], volume=np.concatenate([full.volume[keep] * share, zf]),
         grain_volume=np.concatenate([full.grain_volume[keep] * share, zf]),
         centroid=np.vstack([c[keep], c[o_end[face]]]), touch=np.concatenate([on[keep], beyond[face]]),

@@ -52,6 +52,13 @@ def test_mirror_domains_tile_the_box_and_no_path_crosses_a_face(pack):
     # the grain volume inside the box: the same as the wall-point domains' (quadrature tolerance 1e-3)
     assert md.grain_volume.sum() == pytest.approx(build_domains(pack).grain_volume.sum(), rel=2e-3)
     assert np.all(md.centroid >= pack.lo - 1e-12) and np.all(md.centroid <= pack.hi + 1e-12)
+    # every vertex is a grain of the pack or its image: same radius, centre = a reflection of it
+    g = md.grain_index
+    assert np.allclose(md.point_radius[:md.n_grains], pack.hydraulic_radii[g])
+    d = np.abs(md.points[:md.n_grains] - pack.centers[g])
+    refl = [np.minimum(np.abs(md.points[:md.n_grains, a] + pack.centers[g, a] - 2 * pack.lo[a]),
+                       np.abs(md.points[:md.n_grains, a] + pack.centers[g, a] - 2 * pack.hi[a])) for a in range(3)]
+    assert np.all(np.minimum(d, np.column_stack(refl)) < 1e-12)
 
 
 def test_k_does_not_depend_on_a_certified_margin_and_flow_is_conserved(pack):
