@@ -144,7 +144,12 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
         full = build_domains(ext, triangulation, tet_rel_tol=tet_rel_tol)
         c = full.centroid
         keep = np.all((c >= lo - tol) & (c <= hi + tol), axis=1)
-        n_unc = _uncertified(full, full.simplices[keep[full.simplex_domain]], lo, hi, margin)
+        # the domains of the box and their neighbours across the faces (the ends of face paths)
+        near = keep.copy()
+        mid = 0.5 * (c[full.pair[:, 0]] + c[full.pair[:, 1]])
+        touching = np.all((mid >= lo - tol) & (mid <= hi + tol), axis=1)
+        near[full.pair[touching].ravel()] = True
+        n_unc = _uncertified(full, full.simplices[near[full.simplex_domain]], lo, hi, margin)
         if n_unc == 0 or not grow or margin >= cap:
             break
         margin = min(1.5 * margin, cap)

@@ -157,3 +157,16 @@ def test_stage_row_reports_which_network_the_calibrated_k_is(pack):
     assert row["cal_mirror"] == 1 and row["k_cal_z_m2"] > 0
     row = stage_permeability(pack, StageSettings(stokes=False, side_bc="no-slip")).row
     assert row["cal_mirror"] == 0
+
+
+def test_calibrated_network_of_simple_cubic_arrays_vs_zick_homsy():
+    """Simple cubic arrays, c = 0.125 ... touching, against Zick & Homsy's exact k (no FEM involved).
+    The square throat is two right-isosceles triangles, which the isosceles table holds (its cell at
+    base gap 2 sqrt(2) - 2 and leg gap 0 is the square layer). Measured 1.063, 1.074, 1.014, 0.984,
+    0.896 (before the isosceles factors 1.26-0.53). Band 0.85-1.15. At c = 0.125 the default margin
+    holds no image (spacing 3.2 r): the certification must grow it, else the faces get no domains."""
+    from test_stokes_3d import k_simple_cubic
+
+    for c in (0.125, 0.216, 0.343, 0.45, 0.5236):
+        s = _cubic(c=c)
+        assert 0.85 < network_permeability(s, 2).k / k_simple_cubic(float(s.radii[0]), c) < 1.15
