@@ -126,8 +126,8 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
     The vertices (``points``) are the grains of the extended pack, ``grain_index`` the grain of ``snap``
     each is (an image of). ``margin`` [m]: width of mirrored grains around the box. By default it starts at
     ``MARGIN_DIAMETERS`` mean diameters and grows (x 1.5, up to the smallest box side) until every
-    simplex of the box is certified by :func:`_uncertified`, i.e. triangulated as in the infinitely
-    mirrored pack. ``timings``: ``margin_m``, ``n_uncertified`` (0 unless the box is too small for the
+    simplex of the box and of its neighbours across the faces is certified by :func:`_uncertified`,
+    i.e. triangulated as in the infinitely mirrored pack. ``timings``: ``margin_m``, ``n_uncertified`` (0 unless the box is too small for the
     margin its pores need), ``n_crossing`` (paths that would cross a face: 0 in exact arithmetic; any
     found are dropped), ``n_face_paths``.
     """
@@ -143,22 +143,20 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
         ext = ghost_snapshot(snap, margin)
         full = build_domains(ext, triangulation, tet_rel_tol=tet_rel_tol)
         c = full.centroid
+        a, b = full.pair[:, 0], full.pair[:, 1]
+        mid = 0.5 * (c[a] + c[b])
         keep = np.all((c >= lo - tol) & (c <= hi + tol), axis=1)
+        in_box = np.all((mid >= lo - tol) & (mid <= hi + tol), axis=1)
         # the domains of the box and their neighbours across the faces (the ends of face paths)
         near = keep.copy()
-        mid = 0.5 * (c[full.pair[:, 0]] + c[full.pair[:, 1]])
-        touching = np.all((mid >= lo - tol) & (mid <= hi + tol), axis=1)
-        near[full.pair[touching].ravel()] = True
+        near[full.pair[in_box].ravel()] = True
         n_unc = _uncertified(full, full.simplices[near[full.simplex_domain]], lo, hi, margin)
         if n_unc == 0 or not grow or margin >= cap:
             break
         margin = min(1.5 * margin, cap)
     on = _face_bits(c, lo, hi, tol)
-    a, b = full.pair[:, 0], full.pair[:, 1]
-    mid = 0.5 * (c[a] + c[b])
     mid_on = _face_bits(mid, lo, hi, tol)
     use = keep[a] & keep[b]
-    in_box = np.all((mid >= lo - tol) & (mid <= hi + tol), axis=1)
     # a facet lying in a face plane (grains centred on the face) joins a domain to its own image: a *face
     # path*. Across a side wall it carries nothing; across the inlet / outlet it is a conduit of the
     # domain to the face pressure. It is kept as a path to a virtual domain (zero volume) at the image's
@@ -194,8 +192,7 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
     zf = np.zeros(nf)
     t = dict(full.timings)
     t.update(mirror_s=time.perf_counter() - t0, n_crossing=n_crossing, n_face_paths=nf, margin_m=margin,
-             n_uncertified=n_unc,
-             n_ghost_grains=int(full.n_grains - snap.n))
+             n_uncertified=n_unc, n_ghost_grains=int(full.n_grains - snap.n))
     return Domains(
         dim=3, thickness=1.0, lo=lo.copy(), hi=hi.copy(), triangulation=triangulation, points=full.points,
         n_grains=full.n_grains, grain_index=ext.metadata["ghost_of"][full.grain_index], simplices=full.simplices[sk],
