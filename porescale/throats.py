@@ -378,19 +378,10 @@ def throat_radius_3d(d: float, r: float = 1.0) -> float:
 
 
 def canonical_lattice_3d(d: float, ell: float, r: float = 1.0):
-    """Snapshot of the 3-D canonical throat: the mirror cell [0, d/2] x [0, d sqrt(3)/2] x [-ell, ell] (units
-    of r) of a triangular layer of spheres r at centre distance d r; it holds one triangular throat in z = 0."""
-    from porescale.snapshot import Snapshot
-
-    d = d * r
-    ij = np.array([(i, j) for i in range(-2, 4) for j in range(-2, 4)], float)
-    c = np.column_stack([ij[:, 0] * d + ij[:, 1] * d / 2, ij[:, 1] * d * np.sqrt(3) / 2, np.zeros(len(ij))])
-    lo = np.array([0.0, 0.0, -ell * r])
-    hi = np.array([d / 2, d * np.sqrt(3) / 2, ell * r])
-    gap = np.linalg.norm(np.maximum(0, np.maximum(lo[:2] - c[:, :2], c[:, :2] - hi[:2])), axis=1)
-    keep = gap < r * (1 - 1e-6)
-    return Snapshot(centers=c[keep], radii=np.full(int(keep.sum()), r), lo=lo, hi=hi, loading_axis=2,
-                    hydraulic_factor=1.0)
+    """Snapshot of the 3-D canonical equilateral throat: the mirror cell [0, d/2] x [0, d sqrt(3)/2] x [-ell, ell]
+    (units of r) of a triangular layer of spheres r at centre distance d r; it holds one triangular throat in
+    z = 0 (the isosceles cell with equal gaps d - 2)."""
+    return canonical_isosceles_3d(d - 2.0, d - 2.0, ell, r)
 
 
 def isosceles_height(beta: float, lam: float) -> float:
