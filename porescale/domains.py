@@ -273,6 +273,16 @@ def _facet_sections_3d(pts, rad, tri, centers, radii):
 
 # ----------------------------------------------------------------------------- build
 
+def face_bits(x, lo, hi, tol):
+    """(N,) bitmask of the box faces the points ``x`` lie on (within ``tol``): bit 2 a for the lo face of
+    axis a, 2 a + 1 for the hi face."""
+    bits = np.zeros(len(x), np.int64)
+    for a in range(x.shape[1]):
+        bits |= np.where(np.abs(x[:, a] - lo[a]) <= tol, 1 << (2 * a), 0)
+        bits |= np.where(np.abs(x[:, a] - hi[a]) <= tol, 1 << (2 * a + 1), 0)
+    return bits
+
+
 def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
                   tet_rel_tol: float = 1e-3, grain_volumes: bool = True) -> Domains:
     """Triangulate ``snap`` into fluid domains and flow paths (see module docstring).
@@ -348,11 +358,7 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
         np.maximum.at(vhi, sdom, psimp[:, k])
 
     # --- face bits of every vertex
-    tol = 1e-9 * h
-    bits = np.zeros(len(pts), np.int64)
-    for a in range(dim):
-        bits |= np.where(np.abs(pts[:, a] - lo[a]) <= tol, 1 << (2 * a), 0)
-        bits |= np.where(np.abs(pts[:, a] - hi[a]) <= tol, 1 << (2 * a + 1), 0)
+    bits = face_bits(pts, lo, hi, 1e-9 * h)
 
     # --- facets: (simplex, local vertex k) -> facet opposite k
     fs = np.repeat(np.arange(S), dim + 1)

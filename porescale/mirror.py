@@ -38,7 +38,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from chemcompact.errors import require
-from porescale.domains import Domains, build_domains
+from porescale.domains import Domains, build_domains, face_bits
 
 #: default margin of mirrored grains around the box, in mean grain diameters (1.0 and 2.5 already give
 #: the same k to 1e-13 on the packs tested; 1.5 leaves room for larger pores)
@@ -83,15 +83,6 @@ def ghost_snapshot(snap, margin: float):
     return Snapshot(centers=c[~drop], radii=r[~drop], lo=lo - margin, hi=hi + margin, loading_axis=snap.loading_axis,
                     hydraulic_factor=snap.hydraulic_factor, initial_radii=r0[~drop],
                     metadata={"ghost_of": src[~drop]})
-
-
-def _face_bits(x, lo, hi, tol):
-    """(N,) bitmask of the face planes the points ``x`` lie on: bit 2 a (lo face of axis a), 2 a + 1 (hi)."""
-    bits = np.zeros(len(x), np.int64)
-    for a in range(x.shape[1]):
-        bits |= np.where(np.abs(x[:, a] - lo[a]) <= tol, 1 << (2 * a), 0)
-        bits |= np.where(np.abs(x[:, a] - hi[a]) <= tol, 1 << (2 * a + 1), 0)
-    return bits
 
 
 def _popcount(bits):
@@ -154,8 +145,8 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
         if n_unc == 0 or not grow or margin >= cap:
             break
         margin = min(1.5 * margin, cap)
-    on = _face_bits(c, lo, hi, tol)
-    mid_on = _face_bits(mid, lo, hi, tol)
+    on = face_bits(c, lo, hi, tol)
+    mid_on = face_bits(mid, lo, hi, tol)
     use = keep[a] & keep[b]
     # a facet lying in a face plane (grains centred on the face) joins a domain to its own image: a *face
     # path*. Across a side wall it carries nothing; across the inlet / outlet it is a conduit of the

@@ -251,18 +251,23 @@ def _darcy(n, pair, g, inl, out, p_in, p_out):
 
 
 def mirror_applies(dom: Domains, model: str, side_bc: str) -> bool:
-    """Whether the ``mirror=None`` default mirrors the box: the calibrated model of a 3-D box with free-slip
-    walls whose grain centres all lie in the box (a grain centred outside would be mirrored into it)."""
-    return (model == "calibrated" and dom.dim == 3 and dom.shape == "box" and side_bc == "free-slip"
-            and _centres_in_box(dom))
+    """Whether the ``mirror=None`` default mirrors the box: the calibrated model wherever the mirror is exact."""
+    return model == "calibrated" and _mirror_refusal(dom, side_bc) is None
 
 
-def _centres_in_box(dom: Domains) -> bool:
+def _mirror_refusal(dom: Domains, side_bc: str) -> str | None:
+    """Why the mirror would not be exact for ``dom`` (a one-line error), or None: it needs a 3-D box with
+    free-slip walls whose grain centres all lie in the box (a grain centred outside would be mirrored into it)."""
+    if not (dom.dim == 3 and dom.shape == "box" and side_bc == "free-slip"):
+        return "mirror=True needs a 3-D box with free-slip side walls: use mirror=False (wall points) otherwise"
     s = dom.source
     if s is None:
-        return False
+        return "these domains do not know their snapshot: build them with build_domains"
     tol = 1e-9 * float(np.max(s.hi - s.lo))
-    return bool(np.all((s.centers >= s.lo - tol) & (s.centers <= s.hi + tol)))
+    if not np.all((s.centers >= s.lo - tol) & (s.centers <= s.hi + tol)):
+        return ("mirror=True needs every grain centre inside the box (a grain centred outside would be "
+                "mirrored into it): use mirror=False (wall points)")
+    return None
 
 
 def mirror_domains_of(dom: Domains) -> Domains:
@@ -296,14 +301,11 @@ def network_permeability(snap=None, axis: int = 0, model: str = DEFAULT_MODEL, m
             f"flow axis {axis!r} is out of range: use 0..{dom.dim - 1}")
     require(p_in != p_out, f"p_in = p_out = {p_in} Pa gives no flow: give different pressures")
     if dom.path_weight is None and (mirror_applies(dom, model, side_bc) if mirror is None else mirror):
-        require(dom.dim == 3 and dom.shape == "box" and side_bc == "free-slip",
-                "mirror=True needs a 3-D box with free-slip side walls: use mirror=False (wall points) otherwise")
-        require(_centres_in_box(dom), "mirror=True needs every grain centre inside the box (a grain centred "
-                                      "outside would be mirrored into it): use mirror=False (wall points)")
+        refusal = _mirror_refusal(dom, side_bc)
+        require(refusal is None, refusal or "")
         res = network_permeability(axis=axis, model=model, mu=mu, p_in=p_in, p_out=p_out, eq28_2d=eq28_2d,
                                    side_bc=side_bc, domains=mirror_domains_of(dom), mirror=False)
-        res.k_avg_eq31 = k_average_eq31(domains=dom, eq28_2d=eq28_2d)
-        res.n_paths_active = int((dom.open_area > 0).sum())
+        res.k_avg_eq31, res.n_paths_active = _eq31(dom, eq28_2d)
         res.mirror = True
         return res
     t0 = time.perf_counter()
@@ -313,10 +315,7 @@ def network_permeability(snap=None, axis: int = 0, model: str = DEFAULT_MODEL, m
     insel = sel[dom.pair[:, 0]] & sel[dom.pair[:, 1]]
     gs = np.where(insel, g, 0.0)
     # Eq. 31 is a property of the whole sample (not of the flow direction): all active paths inside it
-    k_eq28 = kl if model == "eq28" else local_permeability_eq28(dom, eq28_2d)
-    active = dom.inside[dom.pair[:, 0]] & dom.inside[dom.pair[:, 1]] & (dom.open_area > 0)
-    n_act = int(active.sum())
-    k_avg = float(k_eq28[active].mean()) if n_act else 0.0
+    k_avg, n_act = _eq31(dom, eq28_2d, kl if model == "eq28" else None)
     t1 = time.perf_counter()
     dp = float(p_in - p_out)
     name = AXIS_NAMES[axis]
@@ -362,7 +361,12 @@ def k_average_eq31(snap=None, *, triangulation: str = "regular", eq28_2d: str = 
                    domains: Domains | None = None) -> float:
     """Eq. 31: mean Eq. 28 local permeability over the active (open) flow paths of the sample [m^2]."""
     dom = domains if domains is not None else build_domains(snap, triangulation)
-    k = local_permeability_eq28(dom, eq28_2d)
-    sel = dom.inside
-    active = sel[dom.pair[:, 0]] & sel[dom.pair[:, 1]] & (dom.open_area > 0)
-    return float(k[active].mean()) if active.any() else 0.0
+    return _eq31(dom, eq28_2d)[0]
+
+
+def _eq31(dom: Domains, eq28_2d: str = "section", k_eq28: np.ndarray | None = None) -> tuple[float, int]:
+    """Eq. 31 over the active (open) paths inside the sample, and their number (Eq. 31's n_f)."""
+    k = local_permeability_eq28(dom, eq28_2d) if k_eq28 is None else k_eq28
+    active = dom.inside[dom.pair[:, 0]] & dom.inside[dom.pair[:, 1]] & (dom.open_area > 0)
+    n_act = int(active.sum())
+    return (float(k[active].mean()) if n_act else 0.0), n_act
