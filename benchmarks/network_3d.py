@@ -6,10 +6,16 @@ spheres each, free-slip side walls. Stokes on every axis at resolutions ``--res`
 Richardson-extrapolated, order 2); the calibrated network (mirror domains, the default), the same
 network with wall points (``mirror=False``), Eq. 28 and the hydraulic-radius network on the same
 pack. Prints one row per pack and axis, the ratio statistics, and k_par / k_perp (z = loading).
+``--side-bc no-slip``: no-slip side walls (the networks close the box with wall points).
+``--cylinder R_MM,H_MM``: DEM packs in a cylinder instead (``--dem-seeds``), flow along its axis only,
+no-slip mantle (the one whole-cylinder Stokes solve).
 
     .venv/bin/python benchmarks/network_3d.py                  # 5 packs x 3 axes, ~30 min on 2 cores
     .venv/bin/python benchmarks/network_3d.py --stokes FILE    # reuse the Stokes k of an earlier run's
                                                                # JSON line (networks only, seconds)
+    .venv/bin/python benchmarks/network_3d.py --side-bc no-slip
+    .venv/bin/python benchmarks/network_3d.py --cylinder 0.7,1.2 --side-bc no-slip --dem-seeds 1,2,3 \
+        --res 1.5,2.25                                         # 135-sphere cylinders, ~4 min a pack
 
 The last line printed is one JSON object (rows with every k, and the ratio ranges).
 """
@@ -27,23 +33,36 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
+def cylinder_packs(radius, height, dem_seeds):
+    """DEM radius-expansion packs (Gaussian sizes 80-160 um radius, porosity 0.40) in a cylinder."""
+    from dem.packing import generate_pack
+    from dem.psd import make_distribution
+    from porescale.snapshot import Snapshot
+
+    dist = make_distribution("gaussian", r_lo=80e-6, r_hi=160e-6)
+    for seed in dem_seeds:
+        p = generate_pack(dist, 0.40, dim=3, shape="cylinder", cylinder_radius=radius, cylinder_height=height, seed=seed)
+        yield f"dem_cyl_{len(p.radii)}_s{seed}", Snapshot(p.centers, p.radii, p.lo, p.hi, loading_axis=2,
+                                                           shape="cylinder", cylinder_radius=p.cylinder_radius,
+                                                           hydraulic_factor=1.0)
+
+
 def packs(n, dem_seeds, rsa_seeds):
+    from benchmarks.stokes import _pack_n
     from porescale.crosscheck import dem_pack, snapshot_of
-    from porescale.poremesh import random_pack
 
     for seed in dem_seeds:
         p = dem_pack(n, 0.40, seed=seed, dim=3)
         yield f"dem_{n}_s{seed}", snapshot_of(p.centers, p.radii, p.lo, p.hi)
     for seed in rsa_seeds:
-        yield f"rsa_{n}_s{seed}", random_pack(n, dim=3, phi=0.45, seed=seed, polydispersity=0.3, max_overlap=0.1,
-                                              near_tangent=0.2, hydraulic_factor=1.0)
+        yield f"rsa_{n}_s{seed}", _pack_n(n, seed)
 
 
-def stokes_k(snap, axis, res):
+def stokes_k(snap, axis, res, side_bc="free-slip"):
     from benchmarks.throat_factors import richardson
     from porescale.stokes import stokes_permeability
 
-    ks = [stokes_permeability(snap, axis, resolution=r, mu=1e-3, keep_fields=False).k for r in res]
+    ks = [stokes_permeability(snap, axis, resolution=r, mu=1e-3, keep_fields=False, side_bc=side_bc).k for r in res]
     return richardson(ks[0], ks[1], *res), ks
 
 
@@ -54,7 +73,11 @@ def main(argv=None):
     ap.add_argument("--rsa-seeds", default="1,2")
     ap.add_argument("--res", default="2,3", help="the two Stokes resolutions")
     ap.add_argument("--stokes", default=None, help="JSON line of an earlier run: reuse its Stokes k")
+    ap.add_argument("--side-bc", default="free-slip", choices=("free-slip", "no-slip"),
+                    help="side walls of Stokes and networks")
+    ap.add_argument("--cylinder", default=None, help="R_MM,H_MM: DEM packs in a cylinder, flow along its axis")
     a = ap.parse_args(argv)
+    from chemcompact.errors import require
     from porescale.domains import build_domains
     from porescale.network import network_permeability
 
@@ -63,40 +86,50 @@ def main(argv=None):
     if a.stokes:
         with open(a.stokes) as fh:
             line = [ln for ln in fh if ln.startswith("{")][-1]
-        old = {(r["pack"], r["axis"]): r for r in json.loads(line)["rows"]}
+        prev = json.loads(line)
+        require(prev.get("side_bc", "free-slip") == a.side_bc,
+                f"--stokes file has side_bc {prev.get('side_bc', 'free-slip')!r}: give --side-bc to match")
+        old = {(r["pack"], r["axis"]): r for r in prev["rows"]}
     seeds = lambda s: [int(x) for x in s.split(",") if x]   # noqa: E731
     rows = []
     t0 = time.perf_counter()
-    for name, snap in packs(a.n, seeds(a.dem_seeds), seeds(a.rsa_seeds)):
+    if a.cylinder:
+        require(a.side_bc == "no-slip", "--cylinder solves Stokes with a no-slip mantle: give --side-bc no-slip")
+        rad, height = (float(x) * 1e-3 for x in a.cylinder.split(","))
+        samples, axes = cylinder_packs(rad, height, seeds(a.dem_seeds)), [2]
+    else:
+        samples, axes = packs(a.n, seeds(a.dem_seeds), seeds(a.rsa_seeds)), range(3)
+    for name, snap in samples:
         dom = build_domains(snap)
-        for ax in range(3):
+        for ax in axes:
             if (name, ax) in old:
                 ks, levels = old[(name, ax)]["k_stokes"], old[(name, ax)]["k_stokes_levels"]
             else:
-                ks, levels = stokes_k(snap, ax, res)
+                ks, levels = stokes_k(snap, ax, res, a.side_bc)
             row = dict(pack=name, axis=ax, k_stokes=ks, k_stokes_levels=levels)
             for key, kw in (("cal", {}), ("cal_wall_points", {"mirror": False}), ("eq28", {"model": "eq28"}),
                             ("hr", {"model": "hydraulic_radius"})):
-                row[f"k_{key}"] = network_permeability(axis=ax, domains=dom, **kw).k
+                row[f"k_{key}"] = network_permeability(axis=ax, domains=dom, side_bc=a.side_bc, **kw).k
                 row[f"ratio_{key}"] = row[f"k_{key}"] / ks
             rows.append(row)
             print(f"{name} {'xyz'[ax]}: k_Stokes {ks:.4e} (levels {levels[0]:.4e}, {levels[1]:.4e}); "
                   f"calibrated / S {row['ratio_cal']:.3f}, wall points {row['ratio_cal_wall_points']:.3f}, "
                   f"Eq. 28 {row['ratio_eq28']:.3f}, h. radius {row['ratio_hr']:.3f}", flush=True)
-    out = {"benchmark": "network_3d", "n": a.n, "resolutions": res, "rows": rows, "wall_s": time.perf_counter() - t0}
+    out = {"benchmark": "network_3d", "n": a.n, "cylinder_mm": a.cylinder, "side_bc": a.side_bc, "resolutions": res, "rows": rows, "wall_s": time.perf_counter() - t0}
     for key in ("cal", "cal_wall_points", "eq28", "hr"):
         r = np.array([row[f"ratio_{key}"] for row in rows])
         out[f"ratio_{key}_min"], out[f"ratio_{key}_max"] = float(r.min()), float(r.max())
         out[f"ratio_{key}_mean"], out[f"ratio_{key}_sd"] = float(r.mean()), float(r.std())
     aniso = []
-    for name in dict.fromkeys(r["pack"] for r in rows):
+    for name in dict.fromkeys(r["pack"] for r in rows if not a.cylinder):
         k = {m: [r[f"k_{m}"] for r in rows if r["pack"] == name] for m in ("stokes", "cal")}
         a_s, a_c = (k[m][2] / np.mean(k[m][:2]) for m in ("stokes", "cal"))
         aniso.append(a_c / a_s - 1.0)
-    out["aniso_rel_err_max"] = float(np.max(np.abs(aniso)))
+    out["aniso_rel_err_max"] = float(np.max(np.abs(aniso))) if aniso else None
     print(f"calibrated / Stokes {out['ratio_cal_min']:.3f}-{out['ratio_cal_max']:.3f} (mean {out['ratio_cal_mean']:.3f}, "
           f"sd {out['ratio_cal_sd']:.3f}); wall points {out['ratio_cal_wall_points_min']:.3f}-"
-          f"{out['ratio_cal_wall_points_max']:.3f}; k_z/k_xy error up to {out['aniso_rel_err_max']:.1%}")
+          f"{out['ratio_cal_wall_points_max']:.3f}"
+          + (f"; k_z/k_xy error up to {out['aniso_rel_err_max']:.1%}" if aniso else ""))
     print(json.dumps(out))
 
 

@@ -224,9 +224,10 @@ def part_m(n_grains=100):
                 wall_s=round(wall, 2), peak_mb=round(peak_mb()))
 
 
-def _pack_n(n_grains):
+def _pack_n(n_grains, seed=0):
+    """The random sequential 3-D pack of the (n) sizes (solid fraction 0.45; also benchmarks/network_3d.py)."""
     from porescale.poremesh import random_pack
-    return random_pack(n_grains, dim=3, phi=0.45, seed=0, polydispersity=0.3, max_overlap=0.1,
+    return random_pack(n_grains, dim=3, phi=0.45, seed=seed, polydispersity=0.3, max_overlap=0.1,
                        near_tangent=0.2, hydraulic_factor=1.0)
 
 

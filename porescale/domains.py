@@ -87,7 +87,8 @@ class Domains:
     indices, ``facet_path`` (F,) path index, ``facet_open`` (F,) A_v of the facet,
     ``facet_gap3`` (F,) 2-D sum of cubed open gaps (0 in 3-D); per vertex:
     ``point_radius`` (hydraulic radius, 0 for wall points) and ``point_bits``
-    (faces the vertex lies on, bit ``2*axis + side``).
+    (faces the vertex lies on, bit ``2*axis + side``; a wall point on a cylinder's mantle
+    also :data:`MANTLE_BIT`).
     """
 
     dim: int
@@ -273,6 +274,10 @@ def _facet_sections_3d(pts, rad, tri, centers, radii):
 
 # ----------------------------------------------------------------------------- build
 
+#: ``point_bits`` flag of a wall point on the mantle of a cylinder (above the six face bits)
+MANTLE_BIT = 1 << 6
+
+
 def face_bits(x, lo, hi, tol):
     """(N,) bitmask of the box faces the points ``x`` lie on (within ``tol``): bit 2 a for the lo face of
     axis a, 2 a + 1 for the hi face."""
@@ -359,6 +364,10 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
 
     # --- face bits of every vertex
     bits = face_bits(pts, lo, hi, 1e-9 * h)
+    if snap.shape == "cylinder":
+        t = [a for a in range(dim) if a != axis]
+        rr = np.linalg.norm(pts[ng:, t] - 0.5 * (lo[t] + hi[t]), axis=1)
+        bits[ng:] |= np.where(np.abs(rr - snap.cylinder_radius) <= 1e-9 * h, MANTLE_BIT, 0)
 
     # --- facets: (simplex, local vertex k) -> facet opposite k
     fs = np.repeat(np.arange(S), dim + 1)

@@ -60,6 +60,30 @@ ALGORITHM_3D = 1
 ALGORITHM_2D = {2: 5, 3: 6}          # gmsh 2-D / surface algorithm per dimension           # quadratic (curved-wall) solver mesh, see PoreMesh.to_skfem
 
 
+@dataclass(frozen=True)
+class Cylinder:
+    """A cylindrical sample: ``axis`` (the cylinder axis), ``center`` (its two coordinates on the
+    other axes, in axis order) and ``radius`` [m]; the end faces are the box faces normal to ``axis``."""
+
+    axis: int
+    center: tuple
+    radius: float
+
+    @property
+    def perp(self) -> list:
+        return [a for a in range(3) if a != self.axis]
+
+    def radial(self, x):
+        """(n, 3) points -> (n,) distance from the axis and (n, 2) unit radial vectors (perp axes)."""
+        v = np.asarray(x, float)[:, self.perp] - np.asarray(self.center, float)
+        rr = np.linalg.norm(v, axis=1)
+        return rr, v / np.maximum(rr, 1e-300)[:, None]
+
+    def scaled(self, origin, s) -> Cylinder:
+        o = np.asarray(origin, float)[self.perp]
+        return Cylinder(self.axis, tuple((np.asarray(self.center, float) - o) / s), self.radius / s)
+
+
 @dataclass
 class PoreMesh:
     """A simplex mesh of the pore space with named boundary facets (skfem numbering)."""
@@ -74,6 +98,8 @@ class PoreMesh:
     message: str
     stats: dict = field(default_factory=dict)
     grains: tuple | None = None        # (centers (n, dim), radii (n,)) [m] of the meshed (snapped) grains
+    cylinder: Cylinder | None = None   # a cylindrical sample (3-D): the "walls" are its mantle (straight-sided
+                                       # like the 3-D grain walls: an O(h^2) error that Richardson removes)
 
     @property
     def dim(self) -> int:
@@ -85,7 +111,8 @@ class PoreMesh:
         g = None if self.grains is None else ((self.grains[0] - origin) / s, self.grains[1] / s)
         return PoreMesh((self.points - origin[:, None]) / s, self.cells, self.boundaries,
                         (self.lo - origin) / s, (self.hi - origin) / s, self.axis, self.percolates,
-                        self.message, self.stats, g)
+                        self.message, self.stats, g,
+                        None if self.cylinder is None else self.cylinder.scaled(origin, s))
 
     def to_skfem(self, curved: bool | None = None):
         """Return the skfem mesh with ``mesh.boundaries`` set from the physical groups.
@@ -280,7 +307,8 @@ def _grain_pairs(centers, radii, lo, hi, reach, periodic):
 
 
 def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodic=False,
-                   porosity=True, max_sweeps=5_000, max_rounds=20, bridge_below=None):
+                   porosity=True, max_sweeps=5_000, max_rounds=20, bridge_below=None,
+                   cylinder: Cylinder | None = None):
     """Select the grains meeting the box ``[lo, hi]`` and snap near contacts, once.
 
     A *near pair* is a grain pair, or a grain and a box face, with ``|gap| < g_min m``
@@ -307,6 +335,10 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
     ``periodic=True``: centres are wrapped into the cell, pairs are found through the
     periodic images (a grain and its own image too), faces are not constraints; images
     built afterwards from the result are therefore changed consistently.
+    ``cylinder``: the sample is that cylinder (3-D) between the box faces normal to its axis;
+    its mantle is a no-slip wall (factor 1, foot point the radial projection), the box faces
+    parallel to the axis are no constraint, and a grain is selected by its distance to the
+    cylinder.
 
     Returns ``(centers, radii, info)``; ``info``: ``n_grains_changed``, ``max_rel_dr``,
     ``n_fillers`` (appended after the grains in the returned arrays), ``n_pairs_opened``,
@@ -329,7 +361,11 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
         centers = lo + np.mod(centers - lo, hi - lo)
     else:
         # distance from centre to box (0 inside); a cap thinner than g_min r is left out
-        d_out = np.linalg.norm(np.maximum(0, np.maximum(lo - centers, centers - hi)), axis=1)
+        out_box = np.maximum(0, np.maximum(lo - centers, centers - hi))
+        if cylinder is not None:
+            out_box[:, cylinder.perp] = 0.0
+            out_box[:, cylinder.perp[0]] = np.maximum(0, cylinder.radial(centers)[0] - cylinder.radius)
+        d_out = np.linalg.norm(out_box, axis=1)
         keep = d_out < radii * (1 - g_min)
         info["n_caps_dropped"] = int(np.count_nonzero(~keep & (d_out < radii)))
         centers, radii = centers[keep], radii[keep]
@@ -367,6 +403,22 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
                 ft[:, a] = face
                 feet.append(ft)
                 reff.append(radii[sel] / ff[a])
+        if cylinder is not None:               # the mantle: a no-slip wall, gap R - rho - r
+            rr, u = cylinder.radial(centers)
+            d = cylinder.radius - rr
+            fg = d - radii
+            sel = np.flatnonzero((d > 0) & (np.abs(fg) < reach * radii))
+            ia.append(sel)
+            ib.append(np.full(len(sel), -1))
+            ca.append(np.ones(len(sel)))
+            cb.append(np.zeros(len(sel)))
+            gaps.append(fg[sel])
+            ms.append(radii[sel])
+            kinds.append(np.ones(len(sel), np.int64))
+            ft = centers[sel].copy()
+            ft[:, cylinder.perp] = np.asarray(cylinder.center) + cylinder.radius * u[sel]
+            feet.append(ft)
+            reff.append(radii[sel])
     ia, ib, ca, cb, gap, m, kind, reff = (np.concatenate(x) for x in (ia, ib, ca, cb, gaps, ms, kinds, reff))
     feet = np.vstack(feet)
     side = np.where(gap >= 0, 1.0, -1.0)
@@ -432,15 +484,19 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
     centers = np.vstack([centers, fill_c])
     radii = np.concatenate([radii, rho])
     if porosity and (np.any(changed) or len(rho)):
-        phi0 = _box_porosity(centers[:n], r0, lo, hi, periodic)
-        phi1 = _box_porosity(centers, radii, lo, hi, periodic)
+        phi0 = _box_porosity(centers[:n], r0, lo, hi, periodic, cylinder)
+        phi1 = _box_porosity(centers, radii, lo, hi, periodic, cylinder)
         info.update(porosity_input=phi0, porosity_meshed=phi1, porosity_change=phi1 - phi0)
     return centers, radii, info
 
 
-def _box_porosity(centers, radii, lo, hi, periodic):
-    """Exact porosity of the box (2-D union area; 3-D slab quadrature to 1e-5)."""
-    from chemcompact.geometry import porosity_2d, porosity_3d_box
+def _box_porosity(centers, radii, lo, hi, periodic, cylinder=None):
+    """Exact porosity of the box or cylinder (2-D union area; 3-D slab quadrature to 1e-5)."""
+    from chemcompact.geometry import porosity_2d, porosity_3d_box, porosity_3d_cylinder
+    if cylinder is not None:
+        require(cylinder.axis == 2, "a cylinder sample needs its axis along z (axis 2)")
+        return float(porosity_3d_cylinder(centers, radii, cylinder.center, cylinder.radius, lo[2], hi[2],
+                                          rel_tol=1e-5))
     if periodic:
         centers, radii = periodic_images(centers, radii, lo, hi)
     if len(lo) == 2:
@@ -460,9 +516,10 @@ def snap_message(info) -> str:
     return s
 
 
-def find_necks(centers, radii, lo, hi, wmax, side_axes):
+def find_necks(centers, radii, lo, hi, wmax, side_axes, cylinder: Cylinder | None = None):
     """Narrow gaps (width ``0 < w < wmax``) between grains and between grains and the
-    faces normal to ``side_axes``. Returns (points (m, dim), widths (m,), R_eff (m,))."""
+    faces normal to ``side_axes`` (and the mantle of ``cylinder``). Returns (points (m, dim),
+    widths (m,), R_eff (m,))."""
     pts, ws, rs = [], [], []
     if len(radii) > 1:
         tree = cKDTree(centers)
@@ -487,6 +544,15 @@ def find_necks(centers, radii, lo, hi, wmax, side_axes):
             pts.append(p)
             ws.append(w[ok])
             rs.append(radii[ok])
+    if cylinder is not None and len(radii):
+        rr, u = cylinder.radial(centers)
+        w = cylinder.radius - rr - radii
+        ok = (w > 0) & (w < wmax)
+        p = centers[ok].copy()
+        p[:, cylinder.perp] = np.asarray(cylinder.center) + (cylinder.radius - 0.5 * w[ok])[:, None] * u[ok]
+        pts.append(p)
+        ws.append(w[ok])
+        rs.append(radii[ok])
     if not pts:
         return np.zeros((0, centers.shape[1])), np.zeros(0), np.zeros(0)
     return np.vstack(pts), np.concatenate(ws), np.concatenate(rs)
@@ -693,12 +759,21 @@ def _reaching(C, R, blo, bhi):
     return np.nonzero(np.all((C + R[:, None] > blo) & (C - R[:, None] < bhi), axis=1))[0]
 
 
-def _cut_box(occ, blo, bhi, C, R, strategy):
-    """Box ``[blo, bhi]`` minus the spheres that reach into it, in the current OCC model, by one
-    of :data:`CUT_STRATEGIES`; returns the result's volume tags."""
+def _cut_box(occ, blo, bhi, C, R, strategy, cyl: Cylinder | None = None):
+    """Box ``[blo, bhi]`` (or the cylinder ``cyl`` between its faces normal to the axis) minus the
+    spheres that reach into it, in the current OCC model, by one of :data:`CUT_STRATEGIES`;
+    returns the result's volume tags."""
     import gmsh
     near = _reaching(C, R, blo, bhi)
-    obj = [(3, occ.addBox(*blo, *(bhi - blo)))]
+    if cyl is None:
+        obj = [(3, occ.addBox(*blo, *(bhi - blo)))]
+    else:
+        base = np.zeros(3)
+        base[cyl.perp] = cyl.center
+        base[cyl.axis] = blo[cyl.axis]
+        along = np.zeros(3)
+        along[cyl.axis] = bhi[cyl.axis] - blo[cyl.axis]
+        obj = [(3, occ.addCylinder(*base, *along, cyl.radius))]
     if not len(near):
         return obj
     parts = np.array_split(near, 4) if strategy == "4 chunks" else [near]
@@ -715,16 +790,20 @@ def _cut_box(occ, blo, bhi, C, R, strategy):
     return obj
 
 
-def _pore_volume_mc(blo, bhi, C, R, n_points=40_000):
-    """Pore volume of the box ``[blo, bhi]`` from ``n_points`` fixed random points (standard
-    error ~0.5 % for a pore fraction near 0.5): the reference of :func:`_valid_cut`."""
+def _pore_volume_mc(blo, bhi, C, R, n_points=40_000, cyl: Cylinder | None = None):
+    """Pore volume of the box ``[blo, bhi]`` (or of the cylinder ``cyl`` in it) from ``n_points``
+    fixed random points (standard error ~0.5 % for a pore fraction near 0.5): the reference of
+    :func:`_valid_cut`."""
     box = float(np.prod(bhi - blo))
-    near = _reaching(C, R, blo, bhi)
-    if not len(near):
-        return box
     X = blo + np.random.default_rng(0).random((n_points, len(blo))) * (bhi - blo)
+    if cyl is not None:
+        box = float(np.pi * cyl.radius ** 2 * (bhi[cyl.axis] - blo[cyl.axis]))
+        X = X[cyl.radial(X)[0] <= cyl.radius]
+    near = _reaching(C, R, blo, bhi)
+    if not len(near) or not len(X):
+        return box
     d, i = cKDTree(C[near]).query(X, k=min(16, len(near)))
-    d, i = d.reshape(n_points, -1), i.reshape(n_points, -1)
+    d, i = d.reshape(len(X), -1), i.reshape(len(X), -1)
     return box * (1.0 - np.any(d < R[near][i], axis=1).mean())
 
 
@@ -736,7 +815,7 @@ def _valid_cut(occ, vols, box, pore):
     return bool(len(m) and m.min() >= -1e-9 * box and abs(m.sum() - pore) <= 0.03 * pore)
 
 
-def _cut_pieces(occ, C, R, L, planes):
+def _cut_pieces(occ, C, R, L, planes, cyl: Cylinder | None = None):
     """Box minus spheres as sub-box pieces glued by an OCC fragment (one piece: a plain cut).
 
     Each sub-box is cut in a model of its own (the OCC cut slows down with every shape already
@@ -752,10 +831,11 @@ def _cut_pieces(occ, C, R, L, planes):
         for idx in itertools.product(*(range(len(e) - 1) for e in edges)):
             blo = np.array([edges[a][i] for a, i in enumerate(idx)])
             bhi = np.array([edges[a][i + 1] for a, i in enumerate(idx)])
-            box, pore = float(np.prod(bhi - blo)), _pore_volume_mc(blo, bhi, C, R)
+            box = float(np.prod(bhi - blo)) if cyl is None else float(np.pi * cyl.radius ** 2 * L[cyl.axis])
+            pore = _pore_volume_mc(blo, bhi, C, R, cyl=cyl)
             for strategy in CUT_STRATEGIES:
                 gmsh.model.add(f"subbox-{len(paths)}")
-                vols = _cut_box(occ, blo, bhi, C, R, strategy)
+                vols = _cut_box(occ, blo, bhi, C, R, strategy, cyl)
                 occ.synchronize()
                 ok = _valid_cut(occ, vols, box, pore)
                 if ok:
@@ -791,9 +871,10 @@ def _cut_pieces(occ, C, R, L, planes):
     return used
 
 
-def _pore_solid_3d(occ, C, R, L):
-    """Add the 3-D pore solid (box minus spheres, model units) to the OCC model; returns its
-    sub-box report (``subboxes``, ``split_planes``, ``cut_retries``, ``t_boolean``).
+def _pore_solid_3d(occ, C, R, L, cyl: Cylinder | None = None):
+    """Add the 3-D pore solid (box, or the cylinder ``cyl``, minus spheres, model units) to the OCC
+    model; returns its sub-box report (``subboxes``, ``split_planes``, ``cut_retries``, ``t_boolean``).
+    A cylinder is cut in one piece.
 
     The boolean is the same at every mesh level of a pack (snapping does not depend on the
     resolution) and costs ~11 s for 1,000 spheres; it is made once, written as BREP and read
@@ -804,8 +885,9 @@ def _pore_solid_3d(occ, C, R, L):
     """
     import gmsh
 
-    counts = subbox_counts(len(R), L)
-    key = hashlib.sha1(np.ascontiguousarray(np.hstack([C.ravel(), R, L, counts])).tobytes()).hexdigest()
+    counts = subbox_counts(len(R), L) if cyl is None else (1, 1, 1)
+    ckey = [] if cyl is None else [cyl.axis, *cyl.center, cyl.radius]
+    key = hashlib.sha1(np.ascontiguousarray(np.hstack([C.ravel(), R, L, counts, ckey])).tobytes()).hexdigest()
     path, info = _SOLID_CACHE.get(key, (None, None))
     if path is None or not os.path.exists(path):
         _drop_solid_cache()
@@ -816,7 +898,7 @@ def _pore_solid_3d(occ, C, R, L):
         main = gmsh.model.getCurrent()
         gmsh.model.add("pore-solid")
         try:
-            strategies = _cut_pieces(occ, C, R, L, planes)
+            strategies = _cut_pieces(occ, C, R, L, planes, cyl)
             fd, path = tempfile.mkstemp(prefix="chemcompact-pore-", suffix=".brep")
             os.close(fd)
             occ.synchronize()
@@ -864,7 +946,8 @@ def _on_face(bb, dim, a, value, eps):
 
 def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
                     side_axes=None, periodic=False, order_check=True, verbose=False,
-                    surface_refine: bool | None = None, side_bc: str = "free-slip") -> PoreMesh:
+                    surface_refine: bool | None = None, side_bc: str = "free-slip",
+                    cylinder: Cylinder | None = None) -> PoreMesh:
     """Mesh box ``[lo, hi]`` minus the grains (already at hydraulic radii).
 
     ``axis``: flow axis (inlet at ``lo[axis]``, outlet at ``hi[axis]``); regions not
@@ -876,6 +959,9 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     image, and the opposite faces get matching meshes (gmsh ``setPeriodic``); only
     regions touching no face are dropped. ``stats`` holds the snapping report
     (:func:`prepare_grains`) and the message says when any grain was changed.
+    ``cylinder`` (3-D, flow along its axis): the sample is that cylinder between the box faces
+    normal to ``axis``; its mantle is the boundary ``"walls"``, a no-slip wall (``side_bc`` must be
+    ``"no-slip"``); ``stats["cross_section"]`` is its area pi R^2 (the k of the flow-through experiment).
     """
     import gmsh
 
@@ -888,6 +974,12 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     require(periodic or 0 <= axis < dim, f"flow axis {axis} is out of range: use 0..{dim - 1}")
     require(side_bc in ("free-slip", "no-slip"), f"side_bc {side_bc!r} is unknown: use 'free-slip' or 'no-slip'")
     require(not periodic or dim == 2, "periodic meshes are 2-D only: use a flow-through solve in 3-D")
+    if cylinder is not None:
+        require(dim == 3 and not periodic, "a cylinder sample is 3-D: give a 3-D box around it")
+        require(cylinder.axis == axis == 2, f"Stokes on a whole cylinder flows along its axis (z): axis {axis} "
+                                            "needs a window (porescale.stokes.cylinder_window)")
+        require(side_bc == "no-slip", "the cylinder mantle is a no-slip wall: give side_bc='no-slip' "
+                                      "(free-slip needs a window, porescale.stokes.cylinder_window)")
     if periodic:
         c, r, snap = prepare_grains(centers, radii, lo, hi, g_min, periodic=True)
         shift = periodic_shift(c, r, lo, hi, g_min)
@@ -897,8 +989,10 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         c, r = periodic_images(c, r, lo, hi)             # what is meshed
     else:
         ff = np.full(dim, 2.0 if side_bc == "free-slip" else 1.0)
+        if cylinder is not None:
+            ff[:] = 0.0           # the box faces along the axis only touch the mantle
         ff[axis] = 2.0            # inlet/outlet: normal inflow is a mirror condition
-        c, r, snap = prepare_grains(centers, radii, lo, hi, g_min, face_factor=ff)
+        c, r, snap = prepare_grains(centers, radii, lo, hi, g_min, face_factor=ff, cylinder=cylinder)
         c_size, r_size = c, r
     snap_msg = snap_message(snap)
     r_med = float(np.median(radii)) if len(radii) else float(np.min(hi - lo)) / 10
@@ -909,8 +1003,11 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     h0 = 1.0 / resolution
     n_gap = max(1.0, 0.75 * resolution)   # elements across a 3-D neck: in proportion, so levels refine alike
     if side_axes is None:
-        side_axes = [] if periodic else [a for a in range(dim) if a != axis]
+        side_axes = [] if (periodic or cylinder is not None) else [a for a in range(dim) if a != axis]
+    cyl_m = None if cylinder is None else cylinder.scaled(lo, s)
     stats = dict(n_grains=int(len(r)), resolution=float(resolution), h0=h0 * s, **snap)
+    if cylinder is not None:
+        stats["cross_section"] = float(np.pi * cylinder.radius ** 2)
 
     # interruptible=False: gmsh would set SIGINT to SIG_DFL (kill without a word, never restored) and
     # fail outside the main thread (Dask workers); Python's handler stays, Ctrl-C raises on return.
@@ -928,7 +1025,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             if tools:
                 occ.cut([(dim, box)], tools, removeObject=True, removeTool=True)
         else:
-            stats.update(_pore_solid_3d(occ, C, R, L))
+            stats.update(_pore_solid_3d(occ, C, R, L, cyl_m))
         occ.synchronize()
         ents = [e for e in gmsh.model.getEntities(dim)]
         eps = 1e-6 * max(1.0, float(L.max()))
@@ -942,6 +1039,8 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
                 return face_of[(bdim, btag)]
             bb = gmsh.model.getBoundingBox(bdim, btag)
             name = "grains"
+            if cyl_m is not None and bdim == 2 and gmsh.model.getType(bdim, btag) == "Cylinder":
+                name = "walls"
             for a in range(dim):
                 if _on_face(bb, dim, a, 0.0, eps):
                     name = ("inlet" if (not periodic and a == axis) else f"lo{a}")
@@ -1002,7 +1101,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
                          f"the inlet and the outlet face ({len(regions)} regions)")
                    + (f"; {snap_msg}" if snap_msg else ""))
             return PoreMesh(np.zeros((dim, 0)), np.zeros((dim + 1, 0), int), {}, lo, hi, axis,
-                            False, msg, stats)
+                            False, msg, stats, cylinder=cylinder)
         if drop:
             occ.remove(drop, recursive=True)
             occ.synchronize()
@@ -1043,7 +1142,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             gmsh.option.setNumber("Mesh.MeshSizeMin", 1e-4 / resolution)
         else:
             _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution,
-                            surface_refine, stats)
+                            surface_refine, stats, cyl_m)
         # 1-D meshing integrates the size along each curve; the default precision (1e-9) made it
         # 15x slower than the whole 2-D meshing, and half of 3-D surface meshing (300 spheres:
         # 14.0 -> 7.5 s, the same mesh to 3 tets in 117,600)
@@ -1111,10 +1210,11 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     if snap_msg:
         msg += f"; {snap_msg}"
     return PoreMesh(np.ascontiguousarray(pts), np.ascontiguousarray(t_), bfac, lo, hi,
-                    None if periodic else axis, True, msg, stats, (c.copy(), r.copy()))
+                    None if periodic else axis, True, msg, stats, (c.copy(), r.copy()), cylinder)
 
 
-def _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution, surface_refine, stats):
+def _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution, surface_refine, stats,
+                    cyl=None):
     """3-D size fields: Threshold on the distance to grain surfaces (``h0/2 -> h0``) and,
     per width class of narrow necks, on the distance to the neck points."""
     import gmsh
@@ -1136,7 +1236,7 @@ def _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolu
         fld.setNumber(ft, "DistMin", 0.0)
         fld.setNumber(ft, "DistMax", h0)
         mins.append(ft)
-    npts, nw, nr = find_necks(C, R, np.zeros(dim), L, n_gap * h0, side_axes)
+    npts, nw, nr = find_necks(C, R, np.zeros(dim), L, n_gap * h0, side_axes, cyl)
     stats["n_necks"] = int(len(nw))
     if len(nw):
         # width classes: factor 2 apart

@@ -694,7 +694,8 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
         q_in = -asm(flux, fb_in, u=fb_in.interpolate(u))
         n_unk = int(bu.N + bp.N - len(D))
         u_nodal = _nodal_velocity(bu, u, dim, mesh.nvertices) if keep_fields else None
-    A_hat = float(np.prod(np.delete(ext / s, axis)))
+    A_hat = (pm.stats["cross_section"] / s ** 2 if pm.cylinder is not None
+             else float(np.prod(np.delete(ext / s, axis))))
     k_hat = q_out * 1.0 / (A_hat * 1.0)          # L_hat = 1, mu = dP = 1
     U = dp * s / mu
     qscale = U * s ** (dim - 1) * (thickness if dim == 2 else 1.0)
@@ -758,12 +759,19 @@ def _factor_note(hf) -> str:
     return "" if hf == 1 else f"; grains at {hf:g} x radii (snapshot hydraulic_factor)"
 
 
-def _window(snap: Snapshot, window):
+def _window(snap: Snapshot, window, axis=None, side_bc="free-slip"):
     """The box to mesh: the sample box, or ``window`` checked to lie inside the sample
-    (a cylinder: every corner of the window's cross-section within the radius)."""
+    (a cylinder: every corner of the window's cross-section within the radius). A whole
+    cylinder (``window=None``) is meshed only for flow along its axis with a no-slip mantle."""
     if window is None:
-        require(snap.shape == "box", f"snapshot shape {snap.shape!r} needs a window: give window=(lo, hi) inside "
-                                     "the cylinder (porescale.stokes.cylinder_window makes one)")
+        if snap.shape == "cylinder":
+            require(axis == snap.loading_axis and side_bc == "no-slip",
+                    f"a whole cylinder is solved along its axis ({'xyz'[snap.loading_axis]}) with side_bc='no-slip' "
+                    f"(its mantle is a wall); for axis {'xyz'[axis] if axis is not None else '?'} / side_bc "
+                    f"{side_bc!r} give window=(lo, hi) inside the cylinder (porescale.stokes.cylinder_window)")
+        else:
+            require(snap.shape == "box", f"snapshot shape {snap.shape!r} needs a window: give window=(lo, hi) "
+                                         "inside the sample")
         return snap.lo.copy(), snap.hi.copy()
     wlo, whi = (np.asarray(w, float) for w in window)
     require(wlo.shape == (snap.dim,) and whi.shape == (snap.dim,) and bool(np.all(whi > wlo)),
@@ -858,14 +866,18 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
     resolution``, refined on grain surfaces and in narrow necks). If the pore space
     does not connect inlet and outlet, ``k = 0`` and ``percolates = False``.
     """
-    from .poremesh import G_MIN
+    from .poremesh import G_MIN, Cylinder
     t0 = time.perf_counter()
     if not isinstance(snap, Snapshot):
         raise InputError(f"snap is a {type(snap).__name__}: give a porescale.snapshot.Snapshot")
     require(0 <= axis < snap.dim, f"flow axis {axis} is out of range: use 0..{snap.dim - 1}")
-    lo, hi = _window(snap, window)
+    lo, hi = _window(snap, window, axis, side_bc)
+    cyl = None
+    if window is None and snap.shape == "cylinder":
+        mid = 0.5 * (lo + hi)
+        cyl = Cylinder(axis, tuple(mid[[a for a in range(3) if a != axis]]), float(snap.cylinder_radius))
     pm = build_pore_mesh(snap.centers, snap.hydraulic_radii, lo, hi, axis=axis, resolution=resolution,
-                         g_min=G_MIN if g_min is None else g_min, side_bc=side_bc)
+                         g_min=G_MIN if g_min is None else g_min, side_bc=side_bc, cylinder=cyl)
     if not pm.percolates:
         return StokesResult(0.0, 0.0, 0.0, 0, 0, False, pm.message + _factor_note(snap.hydraulic_factor),
                             axis, dict(pm.stats),
@@ -951,7 +963,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         factor = 1.25 if dim == 3 else 1.5
     require(rtol > 0 and max_levels >= 2 and factor > 1 and memory_gb > 0,
             "converged_permeability needs rtol > 0, max_levels >= 2, factor > 1 and memory_gb > 0")
-    wlo, whi = _window(snap, kw.get("window"))
+    wlo, whi = _window(snap, kw.get("window"), axis, kw.get("side_bc", "free-slip"))
     n_grains = max(int(np.count_nonzero(np.all((snap.centers >= wlo) & (snap.centers <= whi), axis=1))), 1)
     n_budget = memory_gb * 1e9 / BYTES_PER_UNKNOWN[dim]
 

@@ -254,10 +254,12 @@ def _facet_lengths(dom):
 
 
 def _side_wall_mask(dom, axis, side_bc):
-    """(N,) bool: the vertex is a wall point on a no-slip side wall of flow ``axis``."""
+    """(N,) bool: the vertex is a wall point on a no-slip side wall of flow ``axis`` (a cylinder's
+    mantle is one for every axis: across the cylinder the sample is its inscribed prism)."""
+    from porescale.domains import MANTLE_BIT
     if side_bc == "free-slip":
         return np.zeros(len(dom.points), bool)
-    side_bits = 0
+    side_bits = MANTLE_BIT
     for a in range(dom.dim):
         if a != axis:
             side_bits |= (1 << (2 * a)) | (1 << (2 * a + 1))

@@ -225,10 +225,10 @@ def test_broken_occ_cut_is_caught_and_retried(monkeypatch):
     assert good.stats["cut_retries"] == 0
     cut = poremesh._cut_box
 
-    def broken(occ, blo, bhi, C, R, strategy, bad=("one cut",)):
+    def broken(occ, blo, bhi, C, R, strategy, cyl=None, bad=("one cut",)):
         if strategy in bad:            # the spheres themselves: positive volumes, far too little
             return [(3, occ.addSphere(*C[k], R[k])) for k in poremesh._reaching(C, R, blo, bhi)] or [(3, occ.addSphere(*blo, 1e-3))]
-        return cut(occ, blo, bhi, C, R, strategy)
+        return cut(occ, blo, bhi, C, R, strategy, cyl)
 
     monkeypatch.setattr(poremesh, "_cut_box", broken)
     poremesh._drop_solid_cache()
