@@ -12,8 +12,9 @@ by a flow path across their shared facet. Each path gets a conductance
     the sections of the three-sphere constriction), times hydraulic size factors tabulated
     once from FEM Stokes solves of canonical throats (``porescale/data/throat_factors.json``,
     made by ``benchmarks/throat_factors.py``). Side walls as in the Stokes solver
-    (``side_bc``: free-slip = mirror, no-slip = wall throats); a 3-D box with free-slip walls
-    is solved on its pack mirrored across the faces (:mod:`porescale.mirror`, ``mirror``).
+    (``side_bc``: free-slip = mirror, no-slip = wall throats); a 3-D box is solved on its pack
+    mirrored across the faces (:mod:`porescale.mirror`, ``mirror``), no-slip side walls then
+    wetting the throats they bisect (:func:`porescale.throats.mirror_wall_factor`).
 
 ``"eq28"`` (the paper)
     Local permeability per domain, Eq. 28, ``k = n V_void / (24 pi d0)``,
@@ -150,6 +151,9 @@ def path_conductance(dom: Domains, model: str = DEFAULT_MODEL, mu: float = 1e-3,
         k = g * mu * dom.length / np.maximum(dom.facet_area, 1e-300)
     if dom.path_weight is not None:   # mirror domains: a path in a symmetry plane is shared with its image
         g = g * dom.path_weight
+        if model == "calibrated" and side_bc == "no-slip":
+            from porescale.throats import mirror_wall_factor
+            g = g * mirror_wall_factor(dom, axis)
     return g, k
 
 
@@ -256,10 +260,11 @@ def mirror_applies(dom: Domains, model: str, side_bc: str) -> bool:
 
 
 def _mirror_refusal(dom: Domains, side_bc: str) -> str | None:
-    """Why the mirror would not be exact for ``dom`` (a one-line error), or None: it needs a 3-D box with
-    free-slip walls whose grain centres all lie in the box (a grain centred outside would be mirrored into it)."""
-    if not (dom.dim == 3 and dom.shape == "box" and side_bc == "free-slip"):
-        return "mirror=True needs a 3-D box with free-slip side walls: use mirror=False (wall points) otherwise"
+    """Why the mirror would not apply to ``dom`` (a one-line error), or None: it needs a 3-D box whose grain
+    centres all lie in the box (a grain centred outside would be mirrored into it). With free-slip side walls
+    it is exact; with no-slip ones the paths the walls bisect get :func:`porescale.throats.mirror_wall_factor`."""
+    if not (dom.dim == 3 and dom.shape == "box"):
+        return "mirror=True needs a 3-D box: use mirror=False (wall points) otherwise"
     s = dom.source
     if s is None:
         return "these domains do not know their snapshot: build them with build_domains"
@@ -290,8 +295,10 @@ def network_permeability(snap=None, axis: int = 0, model: str = DEFAULT_MODEL, m
     (from :func:`porescale.domains.build_domains`, reused across axes/models).
     ``mirror``: solve on the mirror-extended domains of the box (:mod:`porescale.mirror`: its faces
     as symmetry planes, as in the Stokes solve) instead of closing it with wall points; ``None``
-    (default) does so for the calibrated model of a 3-D box with free-slip side walls
-    (:func:`mirror_applies`). Eq. 31 is always that of the wall-point domains (the paper's).
+    (default) does so for the calibrated model of a 3-D box whose grain centres lie in it, with
+    either side wall (:func:`mirror_applies`; no-slip walls wet the throats they bisect,
+    :func:`porescale.throats.mirror_wall_factor`). Eq. 31 is always that of the wall-point
+    domains (the paper's).
     Never raises for a non-percolating pack: returns ``k = 0``,
     ``percolates=False`` and a one-line ``message``.
     """

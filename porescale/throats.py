@@ -340,6 +340,87 @@ def facet_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free
     return g
 
 
+def _open_chord(e0, e1, C, r):
+    """Length (F,) of the segments ``e0 -> e1`` (F, 3) outside the spheres ``C`` (F, 3, 3), ``r`` (F, 3)
+    (the union of the three sphere chords, by inclusion-exclusion of intervals)."""
+    d = e1 - e0
+    ln = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(ln, 1e-300)[:, None]
+    tc = np.einsum("fkj,fj->fk", C - e0[:, None, :], u)
+    q = np.sum((C - e0[:, None, :]) ** 2, axis=2) - tc ** 2
+    half = np.sqrt(np.maximum(r * r - q, 0.0))
+    a = np.clip(tc - half, 0.0, ln[:, None])
+    b = np.clip(tc + half, 0.0, ln[:, None])
+    cover = np.sum(b - a, axis=1)
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        cover -= np.maximum(np.minimum(b[:, i], b[:, j]) - np.maximum(a[:, i], a[:, j]), 0.0)
+    cover += np.maximum(b.min(axis=1) - a.max(axis=1), 0.0)
+    return np.maximum(ln - cover, 0.0)
+
+
+def mirror_wall_factor(dom, axis: int) -> np.ndarray:
+    """Multiplier (P,) of the paths of mirror domains (:mod:`porescale.mirror`) for no-slip side walls.
+
+    A path between two cells centred on a side-wall plane of flow ``axis`` has a throat that the
+    plane bisects (a symmetric quad of a grain, its image and another such pair). The mirror gives
+    it half the conductance of the whole throat; a no-slip wall on the plane also wets the open
+    chord ``w`` the plane cuts through it. The hydraulic-radius rule (conductance ~ A^3 / P^2 at
+    the same area) scales that half by ``(P / 2)^2 / (P / 2 + w)^2``, ``P`` the wetted perimeter of
+    the whole throat (its grain arcs). On the semicircular duct this rule gives 0.373 of the
+    free-slip half against the exact 0.379 (fRe 15.77 against 16 for the circle). Every other
+    path keeps 1: the wall's effect on the pore bodies of the cells it bisects is not modelled.
+    """
+    from porescale.domains import face_bits
+    out = np.ones(dom.n_paths)
+    h = float(np.mean(dom.point_radius[dom.point_radius > 0]))
+    tol = 1e-7 * h
+    side = 0
+    for a in range(3):
+        if a != axis:
+            side |= (1 << (2 * a)) | (1 << (2 * a + 1))
+    n_real = dom.n_domains - int(dom.timings.get("n_face_paths", 0))   # the virtual face-path ends come last
+    bits = face_bits(dom.centroid, dom.lo, dom.hi, tol) & side
+    pa, pb = dom.pair[:, 0], dom.pair[:, 1]
+    plane = np.where((pa < n_real) & (pb < n_real), bits[pa] & bits[pb], 0)
+    sel = np.flatnonzero(plane)
+    if not len(sel):
+        return out
+    fsel = np.flatnonzero(np.isin(dom.facet_path, sel))
+    fp = dom.facet_path[fsel]
+    Pv = dom.points[dom.facet_verts[fsel]]                  # (F, 3, 3)
+    rv = dom.point_radius[dom.facet_verts[fsel]]
+    side_len, ang = _triangle_shape(Pv)
+    _, per = triangle_section(side_len, ang, rv)
+    # the plane of each path (its lowest bit: an edge line, two planes, is taken as one)
+    pbits = plane[fp]
+    low = pbits & -pbits
+    ax = np.floor(np.log2(low)).astype(np.int64) // 2
+    val = np.where(low == (1 << (2 * ax)), dom.lo[ax], dom.hi[ax])
+    sd = Pv[np.arange(len(fsel))[:, None], np.arange(3)[None, :], ax[:, None]] - val[:, None]   # (F, 3)
+    # the segment where the plane cuts each triangle: on the edges whose ends lie on either side
+    ends = []
+    for k in range(3):
+        j = (k + 1) % 3
+        den = sd[:, k] - sd[:, j]
+        t = np.where(np.abs(den) > 1e-300, sd[:, k] / np.where(np.abs(den) > 1e-300, den, 1.0), 0.5)
+        cross = (sd[:, k] * sd[:, j] <= 0) & (np.abs(den) > tol)
+        ends.append((cross, Pv[:, k] + t[:, None] * (Pv[:, j] - Pv[:, k])))
+    e0 = np.zeros((len(fsel), 3))
+    e1 = np.zeros((len(fsel), 3))
+    got = np.zeros(len(fsel), np.int64)
+    for cross, x in ends:
+        first = cross & (got == 0)
+        second = cross & (got == 1)
+        e0[first], e1[second] = x[first], x[second]
+        got += cross
+    chord = np.where(got >= 2, _open_chord(e0, e1, Pv, rv), 0.0)
+    P = np.bincount(fp, per, dom.n_paths)
+    w = np.bincount(fp, chord, dom.n_paths)
+    half = 0.5 * P[sel]
+    out[sel] = np.where(half > 0, (half / np.maximum(half + w[sel], 1e-300)) ** 2, 1.0)
+    return out
+
+
 def calibrated_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free-slip") -> np.ndarray:
     """Path conductance (P,) [m^3/(s Pa)]: the facets of each path in parallel (:func:`facet_conductance`).
 

@@ -79,13 +79,19 @@ def test_k_does_not_depend_on_a_certified_margin_and_flow_is_conserved(pack):
         assert ra.L == pytest.approx(float(pack.hi[ax] - pack.lo[ax]), rel=1e-14)
 
 
-def test_default_uses_the_mirror_only_where_it_is_exact(pack):
+def test_default_uses_the_mirror_wherever_it_applies(pack):
+    """Calibrated model of a 3-D box with its centres inside: mirrored, with either side wall (no-slip
+    walls wet the throats they bisect, which only lowers k); Eq. 28 and cylinders keep wall points."""
     dom = build_domains(pack)
-    assert network_permeability(axis=2, model="calibrated", domains=dom).mirror
-    assert not network_permeability(axis=2, model="calibrated", domains=dom, side_bc="no-slip").mirror
+    free = network_permeability(axis=2, model="calibrated", domains=dom)
+    noslip = network_permeability(axis=2, model="calibrated", domains=dom, side_bc="no-slip")
+    assert free.mirror and noslip.mirror and 0 < noslip.k < free.k
     assert not network_permeability(axis=2, model="eq28", domains=dom).mirror
-    with pytest.raises(InputError, match="mirror=True needs a 3-D box with free-slip"):
-        network_permeability(axis=2, model="calibrated", domains=dom, side_bc="no-slip", mirror=True)
+    cyl = build_domains(Snapshot(centers=pack.centers, radii=pack.radii, lo=pack.lo, hi=pack.hi, loading_axis=2,
+                                 shape="cylinder", cylinder_radius=0.5 * float(pack.hi[0] - pack.lo[0])))
+    assert not network_permeability(axis=2, model="calibrated", domains=cyl, side_bc="no-slip").mirror
+    with pytest.raises(InputError, match="mirror=True needs a 3-D box"):
+        network_permeability(axis=2, model="calibrated", domains=cyl, mirror=True)
     # a grain centred outside the box (a cut sample) would be mirrored into it: wall points instead
     c = pack.centers.copy()
     c[0, 0] = pack.lo[0] - 0.5 * pack.radii[0]
@@ -149,14 +155,66 @@ def test_calibrated_network_matches_stokes_on_a_random_pack(pack):
     assert abs(aniso - 1.0) < 0.15
 
 
+def test_no_slip_calibrated_network_matches_stokes_on_a_random_pack(pack):
+    """The same with no-slip side walls (mirror domains + mirror_wall_factor), along x and z.
+
+    Spread measured (benchmarks/network_3d.py --side-bc no-slip, 5 packs of 60 spheres, 14 pack-axes,
+    Richardson Stokes): 0.919-0.997, mean 0.951; the wall-point network 0.795-1.065 (DEM packs 0.80-0.85,
+    RSA 1.00-1.07); the free-slip mirror rule 1.13-2.17 (no-slip Stokes is 0.5 x free-slip on these DEM
+    packs). Band: the issue's 0.8-1.25.
+    """
+    from porescale.stokes import stokes_permeability
+
+    dom = build_domains(pack)
+    for ax in (0, 2):
+        ks = stokes_permeability(pack, ax, resolution=2.0, side_bc="no-slip", keep_fields=False).k
+        kn = network_permeability(axis=ax, domains=dom, side_bc="no-slip").k
+        assert 0.8 < kn / ks < 1.25, (ax, kn / ks)
+
+
 def test_stage_row_reports_which_network_the_calibrated_k_is(pack):
-    """results.csv column cal_mirror: 1 for a 3-D box with free-slip walls, 0 with no-slip walls."""
+    """results.csv column cal_mirror: 1 for a 3-D box (either side wall), 0 for a cut sample (wall points)."""
     from porescale.stage import StageSettings, stage_permeability
 
     row = stage_permeability(pack, StageSettings(stokes=False)).row
     assert row["cal_mirror"] == 1 and row["k_cal_z_m2"] > 0
     row = stage_permeability(pack, StageSettings(stokes=False, side_bc="no-slip")).row
-    assert row["cal_mirror"] == 0
+    assert row["cal_mirror"] == 1
+    c = pack.centers.copy()
+    c[0, 0] = pack.lo[0] - 0.5 * pack.radii[0]
+    cut = Snapshot(centers=c, radii=pack.radii, lo=pack.lo, hi=pack.hi, loading_axis=2)
+    assert stage_permeability(cut, StageSettings(stokes=False, side_bc="no-slip")).row["cal_mirror"] == 0
+
+
+def test_open_chord_of_a_segment_through_spheres():
+    """The wall chord of a throat: a segment of length 10 through spheres at 2 (r 1) and 8 (r 1, 0.5 off
+    the line) is open over 10 - 2 - 2 sqrt(0.75); overlapping spheres are counted once; a sphere off
+    the segment's ends covers only the part inside it."""
+    from porescale.throats import _open_chord
+    e0, e1 = np.zeros((1, 3)), np.array([[10.0, 0, 0]])
+    far = [100.0, 100, 100]
+    C = np.array([[[2.0, 0, 0], [8.0, 0.5, 0], far]])
+    assert _open_chord(e0, e1, C, np.array([[1.0, 1.0, 1.0]]))[0] == pytest.approx(8 - 2 * np.sqrt(0.75))
+    C = np.array([[[2.0, 0, 0], [3.0, 0, 0], [-0.5, 0, 0]]])
+    assert _open_chord(e0, e1, C, np.array([[1.0, 1.0, 1.0]]))[0] == pytest.approx(10 - 3.0 - 0.5)   # [1, 4] and [0, 0.5] covered
+
+
+def test_no_slip_wall_factor_touches_only_throats_in_the_side_walls(pack):
+    """mirror_wall_factor is 1 off the side-wall planes of the flow axis and in (0, 1) on them; the planes
+    normal to the flow axis (inlet / outlet) are not walls."""
+    from porescale.domains import face_bits
+    from porescale.network import mirror_domains_of
+    from porescale.throats import mirror_wall_factor
+    md = mirror_domains_of(build_domains(pack))
+    for ax in range(3):
+        f = mirror_wall_factor(md, ax)
+        tol = 1e-7 * float(np.mean(pack.radii))
+        bits = face_bits(md.centroid, md.lo, md.hi, tol)
+        a, b = md.pair[:, 0], md.pair[:, 1]
+        side = sum((1 << (2 * k)) | (1 << (2 * k + 1)) for k in range(3) if k != ax)
+        inplane = (bits[a] & bits[b] & side) != 0
+        assert np.all(f[~inplane] == 1.0)
+        assert inplane.sum() > 10 and np.all((f[inplane] > 0) & (f[inplane] < 1.0))
 
 
 def test_calibrated_network_of_simple_cubic_arrays_vs_zick_homsy():
