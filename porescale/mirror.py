@@ -27,9 +27,14 @@ The result is an ordinary :class:`porescale.domains.Domains` of the box: the flo
 OpenPNM export of :mod:`porescale.network` run on it unchanged, with the pressures imposed exactly on
 the faces (``L`` = the box length). Tested: a cubic array with its grains on the faces (whose
 wall-point network is exact) gives the same k to 1e-12, and k does not depend on the margin once it
-holds every domain that reaches into the box. The ``"calibrated"`` model of 3-D boxes with free-slip
-side walls uses it (:func:`porescale.network.network_permeability`); no-slip side walls and cylinders
-keep the wall points.
+holds every domain that reaches into the box. The ``"calibrated"`` model of 3-D boxes uses it
+(:func:`porescale.network.network_permeability`); no-slip side walls are a symmetry of the geometry,
+not of the flow: the throats they cut are wetted along the wall (:func:`porescale.throats.mirror_wall_factor`).
+
+Cylinders (:func:`cylinder_mirror_domains`): the grains near the mantle are reflected radially across
+it (the mirror of its tangent plane, exact as r / R -> 0) and those near the end faces across them; as
+that pack is only nearly symmetric, the domains and paths are cut by the sample itself (the share of
+volume and facet area inside, sampled) instead of by the symmetry.
 """
 
 from __future__ import annotations
@@ -89,11 +94,10 @@ def _popcount(bits):
     return sum(((bits >> k) & 1) for k in range(6))
 
 
-def _uncertified(full: Domains, simplices: np.ndarray, lo, hi, margin: float) -> int:
-    """Simplices whose orthogonal sphere reaches beyond the mirrored margin (their triangulation may differ
-    from that of the infinitely mirrored pack): a grain image that could lie power-inside the sphere of
-    a simplex is within ``sqrt(R^2 + r_max^2)`` of its power centre, and every image within ``margin``
-    of the box is present. Flat simplices (no centre) are judged by their vertices' bounding box."""
+def _orthospheres(full: Domains, simplices: np.ndarray):
+    """Power centres ``z`` (S, 3), reach ``rho`` (S,) and ``ok`` (S,) of ``simplices``: a grain that could lie
+    power-inside the orthogonal sphere of a simplex is within ``rho = sqrt(R^2 + r_max^2)`` of ``z``;
+    flat simplices (``ok`` False) have no centre."""
     P = full.points[simplices]                                   # (S, 4, 3)
     w = full.point_radius[simplices] ** 2                        # the triangulation's weights
     M = 2.0 * (P[:, 1:] - P[:, :1])
@@ -104,6 +108,14 @@ def _uncertified(full: Domains, simplices: np.ndarray, lo, hi, margin: float) ->
     z[ok] = np.linalg.solve(M[ok], rhs[ok][:, :, None])[:, :, 0]
     R2 = np.sum((P[:, 0] - z) ** 2, axis=1) - w[:, 0]
     rho = np.sqrt(np.maximum(R2, 0.0) + float(np.max(full.point_radius)) ** 2)
+    return z, rho, ok, P
+
+
+def _uncertified(full: Domains, simplices: np.ndarray, lo, hi, margin: float) -> int:
+    """Simplices whose orthogonal sphere reaches beyond the mirrored margin (their triangulation may differ
+    from that of the infinitely mirrored pack): every image within ``margin`` of the box is present
+    (:func:`_orthospheres`). Flat simplices are judged by their vertices' bounding box."""
+    z, rho, ok, P = _orthospheres(full, simplices)
     lo_s = np.where(ok[:, None], z - rho[:, None], P.min(axis=1))
     hi_s = np.where(ok[:, None], z + rho[:, None], P.max(axis=1))
     bad = np.any(lo_s < lo - margin, axis=1) | np.any(hi_s > hi + margin, axis=1)
@@ -197,3 +209,164 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
         facet_path=pnew[full.facet_path[fk]], facet_open=full.facet_open[fk], facet_gap3=full.facet_gap3[fk],
         point_radius=full.point_radius, point_bits=np.zeros_like(full.point_bits), source=snap,
         path_weight=weight)
+
+
+# ----------------------------------------------------------------------------- cylinders
+def _cylinder_frame(snap):
+    la = int(snap.loading_axis)
+    t = [a for a in range(3) if a != la]
+    return la, t, 0.5 * (snap.lo[t] + snap.hi[t]), float(snap.cylinder_radius)
+
+
+def ghost_cylinder(snap, margin: float):
+    """``snap`` (a 3-D cylinder) plus the images of its grains within ``margin`` [m] of the mantle, reflected
+    radially across it (``rho' = 2 R - rho``, same angle and height), and of the end faces (and both), as a
+    box snapshot around the mirrored annulus; ``metadata["ghost_of"]`` as :func:`ghost_snapshot`.
+
+    The radial reflection is the mirror of the tangent plane: exact as ``r / R -> 0``; between two grains near
+    the mantle their images are ``(2 R - rho) / rho`` times farther apart sideways (+3 % for a grain of radius
+    R / 30 at the wall), so the image pack is symmetric to that order only.
+    """
+    from porescale.snapshot import Snapshot
+
+    require(snap.dim == 3 and snap.shape == "cylinder", "ghost_cylinder needs a 3-D cylinder snapshot")
+    la, t, c0, R = _cylinder_frame(snap)
+    H = float(snap.hi[la] - snap.lo[la])
+    require(0 < margin < min(R, H), f"mirror margin {margin:g} m is not within (0, {min(R, H):g}) m (the cylinder "
+                                    "radius and height): give a smaller margin or a larger sample")
+    lo, hi = snap.lo, snap.hi
+    rho = np.linalg.norm(snap.centers[:, t] - c0, axis=1)
+    u = (snap.centers[:, t] - c0) / np.maximum(rho, 1e-300)[:, None]
+    cs, rs, r0s, src = [], [], [], []
+    for radial in (False, True):
+        for tz in (None, 0, 1):
+            c = snap.centers.copy()
+            if radial:
+                c[:, t] = c0 + (2 * R - rho)[:, None] * u
+            if tz == 0:
+                c[:, la] = 2 * lo[la] - c[:, la]
+            elif tz == 1:
+                c[:, la] = 2 * hi[la] - c[:, la]
+            rr = np.linalg.norm(c[:, t] - c0, axis=1)
+            keep = (rr < R + margin) & (c[:, la] > lo[la] - margin) & (c[:, la] < hi[la] + margin)
+            if radial:
+                keep &= rho > 0
+            cs.append(c[keep])
+            rs.append(snap.radii[keep])
+            r0s.append(snap.initial_radii[keep])
+            src.append(np.flatnonzero(keep))
+    c, r, r0, src = np.vstack(cs), np.concatenate(rs), np.concatenate(r0s), np.concatenate(src)
+    dup = cKDTree(c).query_pairs(1e-9 * float(np.mean(snap.radii)), output_type="ndarray")
+    drop = np.zeros(len(c), bool)
+    if len(dup):
+        drop[dup.max(axis=1)] = True
+    blo, bhi = lo.copy().astype(float), hi.copy().astype(float)
+    blo[t], bhi[t] = c0 - (R + margin), c0 + (R + margin)
+    blo[la], bhi[la] = lo[la] - margin, hi[la] + margin
+    return Snapshot(centers=c[~drop], radii=r[~drop], lo=blo, hi=bhi, loading_axis=la,
+                    hydraulic_factor=snap.hydraulic_factor, initial_radii=r0[~drop],
+                    metadata={"ghost_of": src[~drop]})
+
+
+def _lattice(n_vertices: int, n: int) -> np.ndarray:
+    """Barycentric sample points (Q, n_vertices) strictly inside a simplex: a lattice of ``n`` steps, shifted."""
+    import itertools
+    idx = [c for c in itertools.product(range(n + 1), repeat=n_vertices - 1) if sum(c) <= n]
+    b = np.array([list(c) + [n - sum(c)] for c in idx], float)
+    return (b + 1.0 / n_vertices) / (n + 1.0)
+
+
+def _in_cylinder(X, la, t, c0, R, zlo, zhi):
+    return (np.linalg.norm(X[..., t] - c0, axis=-1) <= R) & (X[..., la] >= zlo) & (X[..., la] <= zhi)
+
+
+def cylinder_mirror_domains(snap, margin: float | None = None, triangulation: str = "regular",
+                            tet_rel_tol: float = 1e-3) -> Domains:
+    """Fluid domains of a cylinder from its pack mirrored across the mantle and the end faces.
+
+    As :func:`mirror_domains`, with :func:`ghost_cylinder` for the images. The radial reflection is not an
+    exact symmetry of a curved wall, so domains and paths are cut by the sample itself instead of by the
+    symmetry: a domain keeps the part of its volume inside the cylinder (sampled on a lattice of 120
+    points per tetrahedron that leaves it), a path the part of its facets' area inside (45 points per
+    triangle), as ``Domains.path_weight``; what lies wholly outside is dropped. On a planar mirror this is
+    the symmetric split (1/2 on a face). The cells on the end faces are the inlet / outlet of flow along
+    the axis; across it, the inscribed prism of :func:`porescale.network.flow_faces` selects as for the
+    wall-point domains. ``timings``: ``margin_m``, ``n_uncertified``, ``n_cut_domains``, ``n_cut_paths``.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    la, t, c0, R = _cylinder_frame(snap)
+    lo, hi = snap.lo.astype(float), snap.hi.astype(float)
+    H = float(hi[la] - lo[la])
+    cap = 0.999 * min(R, H)
+    grow = margin is None
+    margin = float(min(MARGIN_DIAMETERS * 2.0 * float(np.mean(snap.radii)) if grow else margin, cap))
+    tol = 1e-7 * float(np.mean(snap.radii))
+
+    def inside(X):
+        return _in_cylinder(X, la, t, c0, R + tol, lo[la] - tol, hi[la] + tol)
+
+    while True:
+        ext = ghost_cylinder(snap, margin)
+        full = build_domains(ext, triangulation, tet_rel_tol=tet_rel_tol)
+        P = full.points[full.simplices]                                  # (S, 4, 3)
+        vin = inside(P)
+        frac = np.where(vin.all(axis=1), 1.0, 0.0)                       # the sample is convex
+        part = np.flatnonzero(~vin.all(axis=1))
+        if len(part):
+            B = _lattice(4, 7)
+            frac[part] = inside(np.einsum("qk,skj->sqj", B, P[part])).mean(axis=1)
+        vol = np.abs(np.einsum("ij,ij->i", np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]), P[:, 3] - P[:, 0])) / 6
+        D = full.n_domains
+        share = np.bincount(full.simplex_domain, vol * frac, D) / np.maximum(np.bincount(full.simplex_domain, vol, D),
+                                                                           1e-300)
+        keep = share > 1e-9
+        sk = keep[full.simplex_domain]
+        z, rho, ok, Ps = _orthospheres(full, full.simplices[sk])
+        # flat simplices (no centre) are judged by their vertices
+        rr = np.where(ok, np.linalg.norm(z[:, t] - c0, axis=1) + rho,
+                      np.linalg.norm(Ps[:, :, t] - c0, axis=2).max(axis=1))
+        zl = np.where(ok, z[:, la] - rho, Ps[:, :, la].min(axis=1))
+        zh = np.where(ok, z[:, la] + rho, Ps[:, :, la].max(axis=1))
+        n_unc = int(np.count_nonzero((rr > R + margin) | (zl < lo[la] - margin) | (zh > hi[la] + margin)))
+        if n_unc == 0 or not grow or margin >= cap:
+            break
+        margin = min(1.5 * margin, cap)
+    Fv = full.points[full.facet_verts]                                   # (F, 3, 3)
+    fin = inside(Fv)
+    ffrac = np.where(fin.all(axis=1), 1.0, 0.0)
+    fpart = np.flatnonzero(~fin.all(axis=1))
+    if len(fpart):
+        ffrac[fpart] = inside(np.einsum("qk,fkj->fqj", _lattice(3, 8), Fv[fpart])).mean(axis=1)
+    farea = 0.5 * np.linalg.norm(np.cross(Fv[:, 1] - Fv[:, 0], Fv[:, 2] - Fv[:, 0]), axis=1)
+    NP = full.n_paths
+    weight = np.bincount(full.facet_path, farea * ffrac, NP) / np.maximum(np.bincount(full.facet_path, farea, NP),
+                                                                         1e-300)
+    a, b = full.pair[:, 0], full.pair[:, 1]
+    use = keep[a] & keep[b] & (weight > 1e-9)
+    nk = int(keep.sum())
+    new = -np.ones(D, np.int64)
+    new[keep] = np.arange(nk)
+    pnew = -np.ones(NP, np.int64)
+    pnew[use] = np.arange(int(use.sum()))
+    touch = np.zeros(D, np.int64)
+    touch |= np.where(full.vlo[:, la] < lo[la] - tol, 1 << (2 * la), 0)
+    touch |= np.where(full.vhi[:, la] > hi[la] + tol, 1 << (2 * la + 1), 0)
+    fk = use[full.facet_path]
+    tm = dict(full.timings)
+    tm.update(mirror_s=time.perf_counter() - t0, margin_m=margin, n_uncertified=n_unc,
+              n_cut_domains=int(np.count_nonzero(keep & (share < 1 - 1e-9))),
+              n_cut_paths=int(np.count_nonzero(use & (weight < 1 - 1e-9))), n_face_paths=0,
+              n_ghost_grains=int(full.n_grains - snap.n))
+    return Domains(
+        dim=3, thickness=1.0, lo=lo.copy(), hi=hi.copy(), triangulation=triangulation, points=full.points,
+        n_grains=full.n_grains, grain_index=ext.metadata["ghost_of"][full.grain_index], simplices=full.simplices[sk],
+        simplex_domain=new[full.simplex_domain[sk]], volume=full.volume[keep] * share[keep],
+        grain_volume=full.grain_volume[keep] * share[keep], centroid=full.centroid[keep], touch=touch[keep],
+        inside=np.ones(nk, bool), vlo=full.vlo[keep], vhi=full.vhi[keep], pair=np.sort(new[full.pair[use]], axis=1),
+        facet_area=full.facet_area[use], open_area=full.open_area[use], hyd_coeff=full.hyd_coeff[use],
+        d0=full.d0[use], length=full.length[use], shape="cylinder", cylinder_radius=R, loading_axis=la, timings=tm,
+        facet_verts=full.facet_verts[fk], facet_path=pnew[full.facet_path[fk]], facet_open=full.facet_open[fk],
+        facet_gap3=full.facet_gap3[fk], point_radius=full.point_radius, point_bits=np.zeros_like(full.point_bits),
+        source=snap, path_weight=weight[use])

@@ -263,25 +263,30 @@ def _mirror_refusal(dom: Domains, side_bc: str) -> str | None:
     """Why the mirror would not apply to ``dom`` (a one-line error), or None: it needs a 3-D box whose grain
     centres all lie in the box (a grain centred outside would be mirrored into it). With free-slip side walls
     it is exact; with no-slip ones the paths the walls bisect get :func:`porescale.throats.mirror_wall_factor`."""
-    if not (dom.dim == 3 and dom.shape == "box"):
-        return "mirror=True needs a 3-D box: use mirror=False (wall points) otherwise"
+    if dom.dim != 3:
+        return "mirror=True needs a 3-D box or cylinder: use mirror=False (wall points) otherwise"
     s = dom.source
     if s is None:
         return "these domains do not know their snapshot: build them with build_domains"
     tol = 1e-9 * float(np.max(s.hi - s.lo))
-    if not np.all((s.centers >= s.lo - tol) & (s.centers <= s.hi + tol)):
-        return ("mirror=True needs every grain centre inside the box (a grain centred outside would be "
+    inside = np.all((s.centers >= s.lo - tol) & (s.centers <= s.hi + tol), axis=1)
+    if dom.shape == "cylinder":
+        t = [a for a in range(3) if a != dom.loading_axis]
+        inside &= np.linalg.norm(s.centers[:, t] - 0.5 * (s.lo[t] + s.hi[t]), axis=1) <= dom.cylinder_radius + tol
+    if not np.all(inside):
+        return ("mirror=True needs every grain centre inside the sample (a grain centred outside would be "
                 "mirrored into it): use mirror=False (wall points)")
     return None
 
 
 def mirror_domains_of(dom: Domains) -> Domains:
     """The mirror domains (:func:`porescale.mirror.mirror_domains`) of the box ``dom`` was built from, cached."""
-    from porescale.mirror import mirror_domains
+    from porescale.mirror import cylinder_mirror_domains, mirror_domains
 
     if "mirror" not in dom.cache:
         require(dom.source is not None, "these domains do not know their snapshot: build them with build_domains")
-        dom.cache["mirror"] = mirror_domains(dom.source, triangulation=dom.triangulation)
+        make = cylinder_mirror_domains if dom.shape == "cylinder" else mirror_domains
+        dom.cache["mirror"] = make(dom.source, triangulation=dom.triangulation)
     return dom.cache["mirror"]
 
 

@@ -358,66 +358,86 @@ def _open_chord(e0, e1, C, r):
     return np.maximum(ln - cover, 0.0)
 
 
+def _wall_functions(dom, axis: int) -> list:
+    """Level sets ``phi(x) (n, 3) -> (n,)`` (< 0 inside the sample) of the no-slip walls of flow ``axis``:
+    a box's side faces; a cylinder's mantle, and for flow across it also its end faces."""
+    lo, hi = dom.lo, dom.hi
+    walls = []
+    planes = [a for a in range(3) if a != axis]
+    if dom.shape == "cylinder":
+        la = dom.loading_axis
+        t = [a for a in range(3) if a != la]
+        c0 = 0.5 * (lo[t] + hi[t])
+        R = dom.cylinder_radius
+        walls.append(lambda x: np.linalg.norm(x[:, t] - c0, axis=1) - R)
+        planes = [la] if axis != la else []
+    for a in planes:
+        walls.append(lambda x, a=a: lo[a] - x[:, a])
+        walls.append(lambda x, a=a: x[:, a] - hi[a])
+    return walls
+
+
 def mirror_wall_factor(dom, axis: int) -> np.ndarray:
     """Multiplier (P,) of the paths of mirror domains (:mod:`porescale.mirror`) for no-slip side walls.
 
-    A path between two cells centred on a side-wall plane of flow ``axis`` has a throat that the
-    plane bisects (a symmetric quad of a grain, its image and another such pair). The mirror gives
-    it half the conductance of the whole throat; a no-slip wall on the plane also wets the open
-    chord ``w`` the plane cuts through it. The hydraulic-radius rule (conductance ~ A^3 / P^2 at
-    the same area) scales that half by ``(P / 2)^2 / (P / 2 + w)^2``, ``P`` the wetted perimeter of
-    the whole throat (its grain arcs). On the semicircular duct this rule gives 0.373 of the
-    free-slip half against the exact 0.379 (fRe 15.77 against 16 for the circle). Every other
-    path keeps 1: the wall's effect on the pore bodies of the cells it bisects is not modelled.
+    A path whose throat a wall of flow ``axis`` cuts (in a box: between two cells centred on a face,
+    a symmetric quad of a grain, its image and another such pair) keeps the share ``Domains.path_weight``
+    of the whole throat's conductance, the part inside the sample. A no-slip wall also wets the open
+    chord ``w`` it cuts through the throat, as far as the chord lies inside the sample (on an edge of
+    two walls, half of each chord). The hydraulic-radius rule (conductance ~ A^3 / P^2 at the
+    same area) scales that share by ``(f P)^2 / (f P + w)^2``, ``P`` the wetted perimeter of the whole
+    throat (its grain arcs) and ``f`` the share (1/2 on a face, 1/4 on an edge). On the semicircular duct this rule gives
+    0.373 of the free-slip half against the exact 0.379 (fRe 15.77 against 16 for the circle). Every
+    other path keeps 1: the wall's effect on the pore bodies of the cells it cuts is not modelled.
     """
-    from porescale.domains import face_bits
     out = np.ones(dom.n_paths)
-    h = float(np.mean(dom.point_radius[dom.point_radius > 0]))
-    tol = 1e-7 * h
-    side = 0
-    for a in range(3):
-        if a != axis:
-            side |= (1 << (2 * a)) | (1 << (2 * a + 1))
-    n_real = dom.n_domains - int(dom.timings.get("n_face_paths", 0))   # the virtual face-path ends come last
-    bits = face_bits(dom.centroid, dom.lo, dom.hi, tol) & side
-    pa, pb = dom.pair[:, 0], dom.pair[:, 1]
-    plane = np.where((pa < n_real) & (pb < n_real), bits[pa] & bits[pb], 0)
-    sel = np.flatnonzero(plane)
-    if not len(sel):
+    walls = _wall_functions(dom, axis)
+    Pv_all = dom.points[dom.facet_verts]                   # (F, 3, 3)
+    chord = np.zeros(len(Pv_all))
+    for iw, phi in enumerate(walls):
+        f = phi(Pv_all.reshape(-1, 3)).reshape(-1, 3)
+        cut = np.flatnonzero((f.min(axis=1) < 0) & (f.max(axis=1) > 0))
+        if not len(cut):
+            continue
+        Pv, fv = Pv_all[cut], f[cut]
+        # the segment where the wall cuts each triangle: on the two edges whose ends lie on either side
+        e = np.zeros((2, len(cut), 3))
+        got = np.zeros(len(cut), np.int64)
+        for k in range(3):
+            j = (k + 1) % 3
+            cross = fv[:, k] * fv[:, j] < 0
+            a, b = Pv[:, k].copy(), Pv[:, j].copy()        # bisection on the edge (exact for planes too)
+            fa = fv[:, k].copy()
+            for _ in range(40):
+                m = 0.5 * (a + b)
+                fm = phi(m)
+                left = np.sign(fm) == np.sign(fa)
+                a = np.where(left[:, None], m, a)
+                fa = np.where(left, fm, fa)
+                b = np.where(left[:, None], b, m)
+            x = 0.5 * (a + b)
+            first, second = cross & (got == 0), cross & (got == 1)
+            e[0][first], e[1][second] = x[first], x[second]
+            got += cross
+        ok = got >= 2
+        w = _open_chord(e[0][ok], e[1][ok], Pv[ok], dom.point_radius[dom.facet_verts[cut[ok]]])
+        # only the part of the chord inside the sample wets it (on an edge of two walls: half of each)
+        ts = (np.arange(32) + 0.5) / 32
+        X = e[0][ok][:, None, :] + ts[None, :, None] * (e[1][ok] - e[0][ok])[:, None, :]
+        inside = np.ones(X.shape[:2], bool)
+        for jw, other in enumerate(walls):
+            if jw != iw:
+                inside &= other(X.reshape(-1, 3)).reshape(X.shape[:2]) <= 0
+        chord[cut[ok]] += w * inside.mean(axis=1)
+    paths = np.unique(dom.facet_path[chord > 0])
+    if not len(paths):
         return out
-    fsel = np.flatnonzero(np.isin(dom.facet_path, sel))
-    fp = dom.facet_path[fsel]
-    Pv = dom.points[dom.facet_verts[fsel]]                  # (F, 3, 3)
-    rv = dom.point_radius[dom.facet_verts[fsel]]
-    side_len, ang = _triangle_shape(Pv)
-    _, per = triangle_section(side_len, ang, rv)
-    # the plane of each path (its lowest bit: an edge line, two planes, is taken as one)
-    pbits = plane[fp]
-    low = pbits & -pbits
-    ax = np.floor(np.log2(low)).astype(np.int64) // 2
-    val = np.where(low == (1 << (2 * ax)), dom.lo[ax], dom.hi[ax])
-    sd = Pv[np.arange(len(fsel))[:, None], np.arange(3)[None, :], ax[:, None]] - val[:, None]   # (F, 3)
-    # the segment where the plane cuts each triangle: on the edges whose ends lie on either side
-    ends = []
-    for k in range(3):
-        j = (k + 1) % 3
-        den = sd[:, k] - sd[:, j]
-        t = np.where(np.abs(den) > 1e-300, sd[:, k] / np.where(np.abs(den) > 1e-300, den, 1.0), 0.5)
-        cross = (sd[:, k] * sd[:, j] <= 0) & (np.abs(den) > tol)
-        ends.append((cross, Pv[:, k] + t[:, None] * (Pv[:, j] - Pv[:, k])))
-    e0 = np.zeros((len(fsel), 3))
-    e1 = np.zeros((len(fsel), 3))
-    got = np.zeros(len(fsel), np.int64)
-    for cross, x in ends:
-        first = cross & (got == 0)
-        second = cross & (got == 1)
-        e0[first], e1[second] = x[first], x[second]
-        got += cross
-    chord = np.where(got >= 2, _open_chord(e0, e1, Pv, rv), 0.0)
-    P = np.bincount(fp, per, dom.n_paths)
-    w = np.bincount(fp, chord, dom.n_paths)
-    half = 0.5 * P[sel]
-    out[sel] = np.where(half > 0, (half / np.maximum(half + w[sel], 1e-300)) ** 2, 1.0)
+    side, ang = _triangle_shape(Pv_all)
+    _, per = triangle_section(side, ang, dom.point_radius[dom.facet_verts])
+    P = np.bincount(dom.facet_path, per, dom.n_paths)[paths]
+    w = np.bincount(dom.facet_path, chord, dom.n_paths)[paths]
+    share = (dom.path_weight[paths] if dom.path_weight is not None else np.ones(len(paths))) * P
+    out[paths] = np.where(share > 0, (share / np.maximum(share + w, 1e-300)) ** 2, 1.0)
     return out
 
 

@@ -80,24 +80,24 @@ def test_k_does_not_depend_on_a_certified_margin_and_flow_is_conserved(pack):
 
 
 def test_default_uses_the_mirror_wherever_it_applies(pack):
-    """Calibrated model of a 3-D box with its centres inside: mirrored, with either side wall (no-slip
-    walls wet the throats they bisect, which only lowers k); Eq. 28 and cylinders keep wall points."""
+    """Calibrated model of a 3-D box or cylinder with its centres inside: mirrored, with either side wall
+    (no-slip walls wet the throats they cut, which only lowers k); Eq. 28 and 2-D keep wall points."""
     dom = build_domains(pack)
     free = network_permeability(axis=2, model="calibrated", domains=dom)
     noslip = network_permeability(axis=2, model="calibrated", domains=dom, side_bc="no-slip")
     assert free.mirror and noslip.mirror and 0 < noslip.k < free.k
     assert not network_permeability(axis=2, model="eq28", domains=dom).mirror
-    cyl = build_domains(Snapshot(centers=pack.centers, radii=pack.radii, lo=pack.lo, hi=pack.hi, loading_axis=2,
-                                 shape="cylinder", cylinder_radius=0.5 * float(pack.hi[0] - pack.lo[0])))
-    assert not network_permeability(axis=2, model="calibrated", domains=cyl, side_bc="no-slip").mirror
-    with pytest.raises(InputError, match="mirror=True needs a 3-D box"):
-        network_permeability(axis=2, model="calibrated", domains=cyl, mirror=True)
+    p2 = dem_pack(30, 0.2, seed=1, dim=2)
+    flat = build_domains(snapshot_of(p2.centers, p2.radii, p2.lo, p2.hi))
+    assert not network_permeability(axis=1, model="calibrated", domains=flat).mirror
+    with pytest.raises(InputError, match="mirror=True needs a 3-D"):
+        network_permeability(axis=1, model="calibrated", domains=flat, mirror=True)
     # a grain centred outside the box (a cut sample) would be mirrored into it: wall points instead
     c = pack.centers.copy()
     c[0, 0] = pack.lo[0] - 0.5 * pack.radii[0]
     cut = build_domains(Snapshot(centers=c, radii=pack.radii, lo=pack.lo, hi=pack.hi, loading_axis=2))
     assert not network_permeability(axis=2, model="calibrated", domains=cut).mirror
-    with pytest.raises(InputError, match="every grain centre inside the box"):
+    with pytest.raises(InputError, match="every grain centre inside the sample"):
         network_permeability(axis=2, model="calibrated", domains=cut, mirror=True)
 
 
@@ -159,7 +159,7 @@ def test_no_slip_calibrated_network_matches_stokes_on_a_random_pack(pack):
     """The same with no-slip side walls (mirror domains + mirror_wall_factor), along x and z.
 
     Spread measured (benchmarks/network_3d.py --side-bc no-slip, 5 packs of 60 spheres, 14 pack-axes,
-    Richardson Stokes): 0.919-0.997, mean 0.951; the wall-point network 0.795-1.065 (DEM packs 0.80-0.85,
+    Richardson Stokes): 0.893-0.937, mean 0.917, sd 0.013; the wall-point network 0.795-1.065 (DEM packs 0.80-0.85,
     RSA 1.00-1.07); the free-slip mirror rule 1.13-2.17 (no-slip Stokes is 0.5 x free-slip on these DEM
     packs). Band: the issue's 0.8-1.25.
     """
@@ -184,6 +184,50 @@ def test_stage_row_reports_which_network_the_calibrated_k_is(pack):
     c[0, 0] = pack.lo[0] - 0.5 * pack.radii[0]
     cut = Snapshot(centers=c, radii=pack.radii, lo=pack.lo, hi=pack.hi, loading_axis=2)
     assert stage_permeability(cut, StageSettings(stokes=False, side_bc="no-slip")).row["cal_mirror"] == 0
+
+
+@pytest.fixture(scope="module")
+def cylinder():
+    from dem.packing import generate_pack
+    from dem.psd import make_distribution
+    p = generate_pack(make_distribution("gaussian", r_lo=80e-6, r_hi=160e-6), 0.40, dim=3, shape="cylinder",
+                      cylinder_radius=0.6e-3, cylinder_height=1.0e-3, seed=1)
+    return Snapshot(p.centers, p.radii, p.lo, p.hi, loading_axis=2, shape="cylinder",
+                    cylinder_radius=p.cylinder_radius, hydraulic_factor=1.0)
+
+
+def test_cylinder_mirror_domains_tile_it_and_do_not_depend_on_a_certified_margin(cylinder):
+    """The radially mirrored cylinder: domain volumes sum to pi R^2 H up to the lattice sampling of the cut
+    cells (measured 0.992-0.9985 on 5 DEM cylinders; tolerance 1.5 %), every path has a weight in (0, 1],
+    the default margin is certified, and a wider one gives the same k (the same cells, sampled alike)."""
+    from porescale.mirror import cylinder_mirror_domains
+    a = cylinder_mirror_domains(cylinder)
+    assert a.timings["n_uncertified"] == 0 and a.timings["n_cut_domains"] > 0
+    H = float(cylinder.hi[2] - cylinder.lo[2])
+    assert a.volume.sum() == pytest.approx(np.pi * cylinder.cylinder_radius ** 2 * H, rel=0.015)
+    assert np.all((a.path_weight > 0) & (a.path_weight <= 1))
+    b = cylinder_mirror_domains(cylinder, margin=1.3 * a.timings["margin_m"])
+    for side_bc in ("free-slip", "no-slip"):
+        ka, kb = (network_permeability(axis=2, domains=d, side_bc=side_bc) for d in (a, b))
+        assert ka.percolates and ka.Q_in == pytest.approx(ka.Q, rel=1e-9)
+        assert ka.k == pytest.approx(kb.k, rel=1e-6)
+
+
+def test_cylinder_network_matches_stokes_along_its_axis(cylinder):
+    """Issue 13.2 on the default 3-D sample: the calibrated network of a whole DEM cylinder (80 spheres)
+    with a no-slip mantle against Stokes of the whole cylinder (porescale.stokes, mantle no-slip), one
+    level at resolution 1.5 (~25 s; it lies 6-7 % above the converged k: 0.943 against 0.999 Richardson).
+
+    Spread measured (benchmarks/network_3d.py --cylinder 0.7,1.2, 3 DEM cylinders of 135-142 spheres,
+    Richardson Stokes from 1.5 and 2.25): mirror domains 0.954-0.983 (80 and 85 spheres: 0.999, 1.003); the
+    wall-point network 0.841-0.878 (0.757, 0.863);
+    45-sphere cylinders (R = 4 grain radii, where the radial mirror is crude) 1.15 / 1.18. Band 0.8-1.25.
+    """
+    from porescale.stokes import stokes_permeability
+    ks = stokes_permeability(cylinder, 2, resolution=1.5, side_bc="no-slip", keep_fields=False)
+    kn = network_permeability(cylinder, 2, side_bc="no-slip")
+    assert kn.mirror and ks.percolates
+    assert 0.8 < kn.k / ks.k < 1.25, kn.k / ks.k
 
 
 def test_open_chord_of_a_segment_through_spheres():

@@ -58,7 +58,7 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(tmp_path):
     r0, r1 = rows[0], rows[1]
     R = 0.55e-3
     assert r0["stokes_window"] == 1 and r0["stokes_window_grains"] >= 8 and r0["side_bc"] == "free-slip"
-    assert r0["cal_mirror"] == 0        # a cylinder: wall points close the network
+    assert r0["cal_mirror"] == 1        # a cylinder: mirrored across its mantle and end faces
     edges = np.array([r0[f"stokes_window_{a}_m"] for a in "xyz"])
     assert np.ptp(edges) <= 1e-9 * edges.max()                                 # a cube, the same for every axis
     assert math.hypot(edges[0] / 2, edges[1] / 2) <= R * (1 + 1e-9)            # inside the cylinder
