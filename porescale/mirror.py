@@ -57,7 +57,6 @@ def ghost_snapshot(snap, margin: float):
     grain (a grain centred on a face) is left out. The box of the result is ``[lo - margin, hi + margin]``;
     ``metadata["ghost_of"]`` gives the grain of ``snap`` each grain of the result is (an image of).
     """
-    from porescale.snapshot import Snapshot
 
     require(snap.dim == 3 and snap.shape == "box", "mirror networks are for 3-D box samples: give a 3-D box snapshot")
     ext = snap.hi - snap.lo
@@ -65,7 +64,7 @@ def ghost_snapshot(snap, margin: float):
             f"mirror margin {margin:g} m is not within (0, {float(ext.min()):g}) m (the smallest box side): "
             "give a smaller margin or a larger sample")
     lo, hi = snap.lo, snap.hi
-    cs, rs, r0s, src = [snap.centers], [snap.radii], [snap.initial_radii], [np.arange(snap.n)]
+    images = [(snap.centers, np.ones(snap.n, bool))]     # the grains first: a duplicate image is dropped
     for t in np.ndindex(3, 3, 3):
         if t == (1, 1, 1):
             continue
@@ -75,17 +74,24 @@ def ghost_snapshot(snap, margin: float):
                 c[:, a] = 2.0 * lo[a] - c[:, a]
             elif ta == 2:
                 c[:, a] = 2.0 * hi[a] - c[:, a]
-        keep = np.all((c > lo - margin) & (c < hi + margin), axis=1)
-        cs.append(c[keep])
-        rs.append(snap.radii[keep])
-        r0s.append(snap.initial_radii[keep])
-        src.append(np.flatnonzero(keep))
-    c, r, r0, src = np.vstack(cs), np.concatenate(rs), np.concatenate(r0s), np.concatenate(src)
+        images.append((c, np.all((c > lo - margin) & (c < hi + margin), axis=1)))
+    return _with_images(snap, images, lo - margin, hi + margin)
+
+
+def _with_images(snap, images, lo, hi):
+    """Box snapshot ``[lo, hi]`` of the grains ``(centres, keep)`` of each of ``images`` (the grains of ``snap``
+    placed elsewhere; the identity among them), an image on another grain left out; ``metadata["ghost_of"]``."""
+    from porescale.snapshot import Snapshot
+
+    c = np.vstack([ci[k] for ci, k in images])
+    r = np.concatenate([snap.radii[k] for _, k in images])
+    r0 = np.concatenate([snap.initial_radii[k] for _, k in images])
+    src = np.concatenate([np.flatnonzero(k) for _, k in images])
     dup = cKDTree(c).query_pairs(1e-9 * float(np.mean(snap.radii)), output_type="ndarray")
     drop = np.zeros(len(c), bool)
     if len(dup):
         drop[dup.max(axis=1)] = True
-    return Snapshot(centers=c[~drop], radii=r[~drop], lo=lo - margin, hi=hi + margin, loading_axis=snap.loading_axis,
+    return Snapshot(centers=c[~drop], radii=r[~drop], lo=lo, hi=hi, loading_axis=snap.loading_axis,
                     hydraulic_factor=snap.hydraulic_factor, initial_radii=r0[~drop],
                     metadata={"ghost_of": src[~drop]})
 
@@ -227,7 +233,6 @@ def ghost_cylinder(snap, margin: float):
     the mantle their images are ``(2 R - rho) / rho`` times farther apart sideways (+3 % for a grain of radius
     R / 30 at the wall), so the image pack is symmetric to that order only.
     """
-    from porescale.snapshot import Snapshot
 
     require(snap.dim == 3 and snap.shape == "cylinder", "ghost_cylinder needs a 3-D cylinder snapshot")
     la, t, c0, R = _cylinder_frame(snap)
@@ -237,7 +242,7 @@ def ghost_cylinder(snap, margin: float):
     lo, hi = snap.lo, snap.hi
     rho = np.linalg.norm(snap.centers[:, t] - c0, axis=1)
     u = (snap.centers[:, t] - c0) / np.maximum(rho, 1e-300)[:, None]
-    cs, rs, r0s, src = [], [], [], []
+    images = []
     for radial in (False, True):
         for tz in (None, 0, 1):
             c = snap.centers.copy()
@@ -251,21 +256,11 @@ def ghost_cylinder(snap, margin: float):
             keep = (rr < R + margin) & (c[:, la] > lo[la] - margin) & (c[:, la] < hi[la] + margin)
             if radial:
                 keep &= rho > 0
-            cs.append(c[keep])
-            rs.append(snap.radii[keep])
-            r0s.append(snap.initial_radii[keep])
-            src.append(np.flatnonzero(keep))
-    c, r, r0, src = np.vstack(cs), np.concatenate(rs), np.concatenate(r0s), np.concatenate(src)
-    dup = cKDTree(c).query_pairs(1e-9 * float(np.mean(snap.radii)), output_type="ndarray")
-    drop = np.zeros(len(c), bool)
-    if len(dup):
-        drop[dup.max(axis=1)] = True
+            images.append((c, keep))
     blo, bhi = lo.copy().astype(float), hi.copy().astype(float)
     blo[t], bhi[t] = c0 - (R + margin), c0 + (R + margin)
     blo[la], bhi[la] = lo[la] - margin, hi[la] + margin
-    return Snapshot(centers=c[~drop], radii=r[~drop], lo=blo, hi=bhi, loading_axis=la,
-                    hydraulic_factor=snap.hydraulic_factor, initial_radii=r0[~drop],
-                    metadata={"ghost_of": src[~drop]})
+    return _with_images(snap, images, blo, bhi)
 
 
 def _lattice(n_vertices: int, n: int) -> np.ndarray:
