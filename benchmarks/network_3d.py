@@ -7,6 +7,8 @@ Richardson-extrapolated, order 2); the calibrated network (mirror domains, the d
 network with wall points (``mirror=False``), Eq. 28 and the hydraulic-radius network on the same
 pack. Prints one row per pack and axis, the ratio statistics, and k_par / k_perp (z = loading).
 ``--side-bc no-slip``: no-slip side walls (the networks close the box with wall points).
+``--window N``: Stokes on the ``box_window`` of N grains and the calibrated network of that window
+(``porescale.mirror.window_domains``; the other columns stay the whole pack's).
 ``--cylinder R_MM,H_MM``: DEM packs in a cylinder instead (``--dem-seeds``), flow along its axis only,
 no-slip mantle (the one whole-cylinder Stokes solve).
 
@@ -16,6 +18,7 @@ no-slip mantle (the one whole-cylinder Stokes solve).
     .venv/bin/python benchmarks/network_3d.py --side-bc no-slip
     .venv/bin/python benchmarks/network_3d.py --cylinder 0.7,1.2 --side-bc no-slip --dem-seeds 1,2,3 \
         --res 1.5,2.25                                         # 135-sphere cylinders, ~4 min a pack
+    .venv/bin/python benchmarks/network_3d.py --n 200 --dem-seeds 21,22 --rsa-seeds "" --window 60
 
 The last line printed is one JSON object (rows with every k, and the ratio ranges).
 """
@@ -58,11 +61,12 @@ def packs(n, dem_seeds, rsa_seeds):
         yield f"rsa_{n}_s{seed}", _pack_n(n, seed)
 
 
-def stokes_k(snap, axis, res, side_bc="free-slip"):
+def stokes_k(snap, axis, res, side_bc="free-slip", window=None):
     from benchmarks.throat_factors import richardson
     from porescale.stokes import stokes_permeability
 
-    ks = [stokes_permeability(snap, axis, resolution=r, mu=1e-3, keep_fields=False, side_bc=side_bc).k for r in res]
+    ks = [stokes_permeability(snap, axis, resolution=r, mu=1e-3, keep_fields=False, side_bc=side_bc,
+                              window=window).k for r in res]
     return richardson(ks[0], ks[1], *res), ks
 
 
@@ -76,6 +80,8 @@ def main(argv=None):
     ap.add_argument("--side-bc", default="free-slip", choices=("free-slip", "no-slip"),
                     help="side walls of Stokes and networks")
     ap.add_argument("--cylinder", default=None, help="R_MM,H_MM: DEM packs in a cylinder, flow along its axis")
+    ap.add_argument("--window", type=int, default=0,
+                    help="N: Stokes on the box_window of N grains; the calibrated k is that of window_domains")
     a = ap.parse_args(argv)
     from chemcompact.errors import require
     from porescale.domains import build_domains
@@ -101,21 +107,28 @@ def main(argv=None):
         samples, axes = packs(a.n, seeds(a.dem_seeds), seeds(a.rsa_seeds)), range(3)
     for name, snap in samples:
         dom = build_domains(snap)
+        window = None
+        if a.window:
+            from porescale.mirror import window_domains
+            from porescale.stokes import box_window
+            window = box_window(snap, a.window)
+            wdom = window_domains(snap, *window)
         for ax in axes:
             if (name, ax) in old:
                 ks, levels = old[(name, ax)]["k_stokes"], old[(name, ax)]["k_stokes_levels"]
             else:
-                ks, levels = stokes_k(snap, ax, res, a.side_bc)
+                ks, levels = stokes_k(snap, ax, res, a.side_bc, window)
             row = dict(pack=name, axis=ax, k_stokes=ks, k_stokes_levels=levels)
             for key, kw in (("cal", {}), ("cal_wall_points", {"mirror": False}), ("eq28", {"model": "eq28"}),
                             ("hr", {"model": "hydraulic_radius"})):
-                row[f"k_{key}"] = network_permeability(axis=ax, domains=dom, side_bc=a.side_bc, **kw).k
+                d = wdom if (window is not None and key == "cal") else dom
+                row[f"k_{key}"] = network_permeability(axis=ax, domains=d, side_bc=a.side_bc, **kw).k
                 row[f"ratio_{key}"] = row[f"k_{key}"] / ks
             rows.append(row)
             print(f"{name} {'xyz'[ax]}: k_Stokes {ks:.4e} (levels {levels[0]:.4e}, {levels[1]:.4e}); "
                   f"calibrated / S {row['ratio_cal']:.3f}, wall points {row['ratio_cal_wall_points']:.3f}, "
                   f"Eq. 28 {row['ratio_eq28']:.3f}, h. radius {row['ratio_hr']:.3f}", flush=True)
-    out = {"benchmark": "network_3d", "n": a.n, "cylinder_mm": a.cylinder, "side_bc": a.side_bc, "resolutions": res, "rows": rows, "wall_s": time.perf_counter() - t0}
+    out = {"benchmark": "network_3d", "n": a.n, "cylinder_mm": a.cylinder, "window": a.window, "side_bc": a.side_bc, "resolutions": res, "rows": rows, "wall_s": time.perf_counter() - t0}
     for key in ("cal", "cal_wall_points", "eq28", "hr"):
         r = np.array([row[f"ratio_{key}"] for row in rows])
         out[f"ratio_{key}_min"], out[f"ratio_{key}_max"] = float(r.min()), float(r.max())

@@ -576,7 +576,7 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
         twin_stokes = twin is not None and settings.stokes and (wanted is None or twin.stage in wanted)
         if twin is not None and _same_grains(twin, snap) and twin.stage in rows and twin_stokes == stokes:
             row = {k: v for k, v in rows[twin.stage].items()
-                   if k.startswith(("k_", "stokes_window")) or k in ("hydraulic_factor", "side_bc")}
+                   if k.startswith(("k_", "stokes_window")) or k in ("hydraulic_factor", "side_bc", "cal_mirror")}
             table.append({**row, "stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
                           "strain_axial": snap.metadata.get("strain_axial", math.nan),
                           "strain_vol": snap.metadata.get("strain_vol", math.nan), **meta})

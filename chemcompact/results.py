@@ -7,16 +7,21 @@ never lost. Columns are SI; the unit is in the column name.
 Stage table columns (one row per compaction stage)::
 
     stage, time_s, arrested, time_nominal_s, porosity, hydraulic_factor, strain_axial, strain_vol, side_bc,
+    cal_mirror,
     k_<method>_<axis>_m2   for method in cal (Stokes-calibrated network, the default), eq28, hr, stokes
                            and axis in x, y, z
     stokes_window, stokes_window_grains, stokes_window_<axis>_m
+    k_cal_window_<axis>_m2 the calibrated network of the Stokes window (3-D; NaN without a window)
     k_avg_eq31_m2
 
 ``side_bc`` is the side-wall condition of the calibrated network and Stokes ("free-slip" or
 "no-slip"). The Stokes k is of the box in ``stokes_window_*`` (grain centres in it, edges):
 ``stokes_window = 1`` for a window of the sample (always in a 3-D cylinder: a cube on its axis,
 ``[permeability] stokes_window_grains``; in a box with ``stokes_window_box``), with ``side_bc``
-on its faces; 0 for the whole box. NaN when the stage had no Stokes solve.
+on its faces; 0 for the whole box. NaN when the stage had no Stokes solve. With a window the
+network columns are of the whole sample, a different experiment; ``k_cal_window_<axis>_m2`` is
+the calibrated network of the window itself (``porescale.mirror.window_domains``), the one to
+hold against ``k_stokes_<axis>_m2`` (measured 1.06-1.20 x the window's Stokes k, docs/crosscheck.md).
 
 ``hydraulic_factor`` is the radius factor the flow saw (every k of the row is for grains
 at ``radii x hydraulic_factor``; 2-D default 0.9).
@@ -46,6 +51,7 @@ def stage_columns(dim: int) -> list[str]:
             "strain_vol", "side_bc", "cal_mirror"]
     cols += [f"k_{m}_{a}_m2" for m in METHODS for a in AXES[:dim]]
     cols += ["stokes_window", "stokes_window_grains"] + [f"stokes_window_{a}_m" for a in AXES[:dim]]
+    cols += [f"k_cal_window_{a}_m2" for a in AXES[:dim]]
     return cols + ["k_avg_eq31_m2"]
 
 

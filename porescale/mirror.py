@@ -275,17 +275,83 @@ def _in_cylinder(X, la, t, c0, R, zlo, zhi):
     return (np.linalg.norm(X[..., t] - c0, axis=-1) <= R) & (X[..., la] >= zlo) & (X[..., la] <= zhi)
 
 
+def _simplex_share(full: Domains, inside) -> np.ndarray:
+    """(S,) share of each simplex of ``full`` inside a convex sample (``inside(X)``: bool per point), sampled on
+    120 lattice points where a vertex lies outside."""
+    P = full.points[full.simplices]                                      # (S, 4, 3)
+    vin = inside(P)
+    frac = np.where(vin.all(axis=1), 1.0, 0.0)                           # the sample is convex
+    part = np.flatnonzero(~vin.all(axis=1))
+    if len(part):
+        frac[part] = inside(np.einsum("qk,skj->sqj", _lattice(4, 7), P[part])).mean(axis=1)
+    return frac
+
+
+def _cut_domains(full: Domains, frac, inside, snap, lo, hi, ghost_of, flow_axes, t0, **extra) -> Domains:
+    """The domains of ``full`` cut by a convex sample: each keeps its volume share inside (``frac`` per simplex),
+    each path its facets' area share (``path_weight``, 45 lattice points per triangle); what lies wholly outside
+    is dropped. A kept domain reaching across the sample's face normal to an axis of ``flow_axes`` touches it."""
+    import time
+
+    P = full.points[full.simplices]
+    vol = np.abs(np.einsum("ij,ij->i", np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]), P[:, 3] - P[:, 0])) / 6
+    D = full.n_domains
+    share = np.bincount(full.simplex_domain, vol * frac, D) / np.maximum(np.bincount(full.simplex_domain, vol, D),
+                                                                       1e-300)
+    keep = share > 1e-9
+    sk = keep[full.simplex_domain]
+    Fv = full.points[full.facet_verts]                                   # (F, 3, 3)
+    fin = inside(Fv)
+    ffrac = np.where(fin.all(axis=1), 1.0, 0.0)
+    fpart = np.flatnonzero(~fin.all(axis=1))
+    if len(fpart):
+        ffrac[fpart] = inside(np.einsum("qk,fkj->fqj", _lattice(3, 8), Fv[fpart])).mean(axis=1)
+    farea = 0.5 * np.linalg.norm(np.cross(Fv[:, 1] - Fv[:, 0], Fv[:, 2] - Fv[:, 0]), axis=1)
+    NP = full.n_paths
+    weight = np.bincount(full.facet_path, farea * ffrac, NP) / np.maximum(np.bincount(full.facet_path, farea, NP),
+                                                                         1e-300)
+    a, b = full.pair[:, 0], full.pair[:, 1]
+    use = keep[a] & keep[b] & (weight > 1e-9)
+    nk = int(keep.sum())
+    new = -np.ones(D, np.int64)
+    new[keep] = np.arange(nk)
+    pnew = -np.ones(NP, np.int64)
+    pnew[use] = np.arange(int(use.sum()))
+    tol = 1e-7 * float(np.mean(snap.radii))
+    touch = np.zeros(D, np.int64)
+    for ax in flow_axes:
+        touch |= np.where(full.vlo[:, ax] < lo[ax] - tol, 1 << (2 * ax), 0)
+        touch |= np.where(full.vhi[:, ax] > hi[ax] + tol, 1 << (2 * ax + 1), 0)
+    fk = use[full.facet_path]
+    tm = dict(full.timings)
+    tm.update(mirror_s=time.perf_counter() - t0, n_cut_domains=int(np.count_nonzero(keep & (share < 1 - 1e-9))),
+              n_cut_paths=int(np.count_nonzero(use & (weight < 1 - 1e-9))), n_face_paths=0)
+    tm.update(extra.pop("timings", {}))
+    return Domains(
+        dim=3, thickness=1.0, lo=np.asarray(lo, float).copy(), hi=np.asarray(hi, float).copy(),
+        triangulation=full.triangulation, points=full.points, n_grains=full.n_grains,
+        grain_index=ghost_of[full.grain_index], simplices=full.simplices[sk],
+        simplex_domain=new[full.simplex_domain[sk]], volume=full.volume[keep] * share[keep],
+        grain_volume=full.grain_volume[keep] * share[keep], centroid=full.centroid[keep], touch=touch[keep],
+        inside=np.ones(nk, bool), vlo=full.vlo[keep], vhi=full.vhi[keep], pair=np.sort(new[full.pair[use]], axis=1),
+        facet_area=full.facet_area[use], open_area=full.open_area[use], hyd_coeff=full.hyd_coeff[use],
+        d0=full.d0[use], length=full.length[use], timings=tm, facet_verts=full.facet_verts[fk],
+        facet_path=pnew[full.facet_path[fk]], facet_open=full.facet_open[fk], facet_gap3=full.facet_gap3[fk],
+        point_radius=full.point_radius, point_bits=np.zeros_like(full.point_bits), source=snap,
+        path_weight=weight[use], **extra)
+
+
 def cylinder_mirror_domains(snap, margin: float | None = None, triangulation: str = "regular",
                             tet_rel_tol: float = 1e-3) -> Domains:
     """Fluid domains of a cylinder from its pack mirrored across the mantle and the end faces.
 
     As :func:`mirror_domains`, with :func:`ghost_cylinder` for the images. The radial reflection is not an
     exact symmetry of a curved wall, so domains and paths are cut by the sample itself instead of by the
-    symmetry: a domain keeps the part of its volume inside the cylinder (sampled on a lattice of 120
-    points per tetrahedron that leaves it), a path the part of its facets' area inside (45 points per
-    triangle), as ``Domains.path_weight``; what lies wholly outside is dropped. On a planar mirror this is
-    the symmetric split (1/2 on a face). The cells on the end faces are the inlet / outlet of flow along
-    the axis; across it, the inscribed prism of :func:`porescale.network.flow_faces` selects as for the
+    symmetry (:func:`_cut_domains`): a domain keeps the part of its volume inside the cylinder (sampled on a
+    lattice of 120 points per tetrahedron that leaves it), a path the part of its facets' area inside (45
+    points per triangle), as ``Domains.path_weight``; what lies wholly outside is dropped. On a planar mirror
+    this is the symmetric split (1/2 on a face). The cells on the end faces are the inlet / outlet of flow
+    along the axis; across it, the inscribed prism of :func:`porescale.network.flow_faces` selects as for the
     wall-point domains. ``timings``: ``margin_m``, ``n_uncertified``, ``n_cut_domains``, ``n_cut_paths``.
     """
     import time
@@ -305,20 +371,9 @@ def cylinder_mirror_domains(snap, margin: float | None = None, triangulation: st
     while True:
         ext = ghost_cylinder(snap, margin)
         full = build_domains(ext, triangulation, tet_rel_tol=tet_rel_tol)
-        P = full.points[full.simplices]                                  # (S, 4, 3)
-        vin = inside(P)
-        frac = np.where(vin.all(axis=1), 1.0, 0.0)                       # the sample is convex
-        part = np.flatnonzero(~vin.all(axis=1))
-        if len(part):
-            B = _lattice(4, 7)
-            frac[part] = inside(np.einsum("qk,skj->sqj", B, P[part])).mean(axis=1)
-        vol = np.abs(np.einsum("ij,ij->i", np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]), P[:, 3] - P[:, 0])) / 6
-        D = full.n_domains
-        share = np.bincount(full.simplex_domain, vol * frac, D) / np.maximum(np.bincount(full.simplex_domain, vol, D),
-                                                                           1e-300)
-        keep = share > 1e-9
-        sk = keep[full.simplex_domain]
-        z, rho, ok, Ps = _orthospheres(full, full.simplices[sk])
+        frac = _simplex_share(full, inside)
+        keep_s = np.bincount(full.simplex_domain, frac, full.n_domains)[full.simplex_domain] > 0
+        z, rho, ok, Ps = _orthospheres(full, full.simplices[keep_s])
         # flat simplices (no centre) are judged by their vertices
         rr = np.where(ok, np.linalg.norm(z[:, t] - c0, axis=1) + rho,
                       np.linalg.norm(Ps[:, :, t] - c0, axis=2).max(axis=1))
@@ -328,40 +383,28 @@ def cylinder_mirror_domains(snap, margin: float | None = None, triangulation: st
         if n_unc == 0 or not grow or margin >= cap:
             break
         margin = min(1.5 * margin, cap)
-    Fv = full.points[full.facet_verts]                                   # (F, 3, 3)
-    fin = inside(Fv)
-    ffrac = np.where(fin.all(axis=1), 1.0, 0.0)
-    fpart = np.flatnonzero(~fin.all(axis=1))
-    if len(fpart):
-        ffrac[fpart] = inside(np.einsum("qk,fkj->fqj", _lattice(3, 8), Fv[fpart])).mean(axis=1)
-    farea = 0.5 * np.linalg.norm(np.cross(Fv[:, 1] - Fv[:, 0], Fv[:, 2] - Fv[:, 0]), axis=1)
-    NP = full.n_paths
-    weight = np.bincount(full.facet_path, farea * ffrac, NP) / np.maximum(np.bincount(full.facet_path, farea, NP),
-                                                                         1e-300)
-    a, b = full.pair[:, 0], full.pair[:, 1]
-    use = keep[a] & keep[b] & (weight > 1e-9)
-    nk = int(keep.sum())
-    new = -np.ones(D, np.int64)
-    new[keep] = np.arange(nk)
-    pnew = -np.ones(NP, np.int64)
-    pnew[use] = np.arange(int(use.sum()))
-    touch = np.zeros(D, np.int64)
-    touch |= np.where(full.vlo[:, la] < lo[la] - tol, 1 << (2 * la), 0)
-    touch |= np.where(full.vhi[:, la] > hi[la] + tol, 1 << (2 * la + 1), 0)
-    fk = use[full.facet_path]
-    tm = dict(full.timings)
-    tm.update(mirror_s=time.perf_counter() - t0, margin_m=margin, n_uncertified=n_unc,
-              n_cut_domains=int(np.count_nonzero(keep & (share < 1 - 1e-9))),
-              n_cut_paths=int(np.count_nonzero(use & (weight < 1 - 1e-9))), n_face_paths=0,
-              n_ghost_grains=int(full.n_grains - snap.n))
-    return Domains(
-        dim=3, thickness=1.0, lo=lo.copy(), hi=hi.copy(), triangulation=triangulation, points=full.points,
-        n_grains=full.n_grains, grain_index=ext.metadata["ghost_of"][full.grain_index], simplices=full.simplices[sk],
-        simplex_domain=new[full.simplex_domain[sk]], volume=full.volume[keep] * share[keep],
-        grain_volume=full.grain_volume[keep] * share[keep], centroid=full.centroid[keep], touch=touch[keep],
-        inside=np.ones(nk, bool), vlo=full.vlo[keep], vhi=full.vhi[keep], pair=np.sort(new[full.pair[use]], axis=1),
-        facet_area=full.facet_area[use], open_area=full.open_area[use], hyd_coeff=full.hyd_coeff[use],
-        d0=full.d0[use], length=full.length[use], shape="cylinder", cylinder_radius=R, loading_axis=la, timings=tm,
-        facet_verts=full.facet_verts[fk], facet_path=pnew[full.facet_path[fk]], facet_open=full.facet_open[fk],
-        facet_gap3=full.facet_gap3[fk], point_radius=full.point_radius, point_bits=np.zeros_like(full.point_bits),
-        source=snap, path_weight=weight[use])
+    return _cut_domains(full, frac, inside, snap, lo, hi, ext.metadata["ghost_of"], [la], t0, shape="cylinder",
+                        cylinder_radius=R, loading_axis=la,
+                        timings=dict(margin_m=margin, n_uncertified=n_unc, n_ghost_grains=int(full.n_grains - snap.n)))
+
+
+def window_domains(snap, lo, hi, triangulation: str = "regular", tet_rel_tol: float = 1e-3) -> Domains:
+    """Fluid domains of the window ``[lo, hi]`` of a 3-D pack: the pack's own domains cut by the window
+    (:func:`_cut_domains`), the grains outside it as they are. The network of the sample a windowed Stokes
+    solve meshes (``stokes_permeability(window=...)``), for the cross-check beside it: not exact, since the
+    solve mirrors the window's contents across its faces while these domains see the pack beyond them, and
+    the cut cells hold the face pressure at their centroids; measured in docs/crosscheck.md."""
+    import time
+
+    t0 = time.perf_counter()
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    require(snap.dim == 3, "window networks are 3-D: give a 3-D snapshot")
+    tol = 1e-7 * float(np.mean(snap.radii))
+
+    def inside(X):
+        return np.all((X >= lo - tol) & (X <= hi + tol), axis=-1)
+
+    full = build_domains(snap, triangulation, tet_rel_tol=tet_rel_tol)
+    frac = _simplex_share(full, inside)
+    return _cut_domains(full, frac, inside, snap, lo, hi, np.arange(snap.n), [0, 1, 2], t0, shape="box",
+                        loading_axis=snap.loading_axis)

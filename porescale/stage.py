@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from porescale.network import network_permeabilities
+from porescale.network import network_permeabilities, network_permeability
 from porescale.domains import build_domains
 from porescale.snapshot import Snapshot
 
@@ -123,6 +123,14 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
             row[f"k_stokes_{AXES[axis]}_m2"] = res.k
             if not res.percolates or "near-contact snapping" in res.message:
                 out.messages.append(f"stokes {AXES[axis]}: {res.message}")
+        if s.network and dom["window"] is not None and snap.dim == 3:
+            # the calibrated network of the window Stokes solved: the same sample, for the cross-check
+            from porescale.mirror import window_domains
+
+            wd = window_domains(snap, dom["lo"], dom["hi"], s.triangulation)
+            for axis in range(3):
+                row[f"k_cal_window_{AXES[axis]}_m2"] = network_permeability(axis=axis, domains=wd, mu=s.mu,
+                                                                            side_bc=s.side_bc).k
     return out
 
 

@@ -230,6 +230,29 @@ def test_cylinder_network_matches_stokes_along_its_axis(cylinder):
     assert 0.8 < kn.k / ks.k < 1.25, kn.k / ks.k
 
 
+def test_window_network_tiles_its_window_and_matches_the_window_stokes_k():
+    """window_domains: the pack's own domains cut by a window (the sample a windowed Stokes solve meshes).
+    The volumes tile the window up to the lattice sampling (measured 0.990-0.995; tolerance 1.5 %), flow is
+    conserved, and the k is near the window's Stokes k (free-slip faces, resolution 2, one level ~30 s).
+
+    Spread measured (DEM packs of 200 spheres, seeds 21, 22, box_window of 60 grains, 3 axes, Richardson
+    Stokes from 2 and 3): 1.06-1.20, mean 1.13; not exact, since Stokes mirrors the window's contents across its faces
+    while these domains see the pack beyond them. Band: the issue's 0.8-1.25.
+    """
+    from porescale.mirror import window_domains
+    from porescale.stokes import box_window, stokes_permeability
+    p = dem_pack(200, 0.40, seed=21, dim=3)
+    snap = snapshot_of(p.centers, p.radii, p.lo, p.hi)
+    wl, wh = box_window(snap, 60)
+    wd = window_domains(snap, wl, wh)
+    assert wd.volume.sum() == pytest.approx(float(np.prod(wh - wl)), rel=0.015)
+    r = network_permeability(axis=2, domains=wd)
+    assert r.percolates and r.Q_in == pytest.approx(r.Q, rel=1e-9) and not r.mirror
+    assert r.L == pytest.approx(float(wh[2] - wl[2]))
+    ks = stokes_permeability(snap, 2, resolution=2.0, window=(wl, wh), keep_fields=False).k
+    assert 0.8 < r.k / ks < 1.25, r.k / ks
+
+
 def test_open_chord_of_a_segment_through_spheres():
     """The wall chord of a throat: a segment of length 10 through spheres at 2 (r 1) and 8 (r 1, 0.5 off
     the line) is open over 10 - 2 - 2 sqrt(0.75); overlapping spheres are counted once; a sphere off

@@ -72,6 +72,8 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(tmp_path):
         assert np.mean(m.point_data["velocity"][:, a]) > 0                      # flow from inlet (p = 1) to outlet
         assert (out / "vtk" / f"stokes_{ax}.pvd").read_text().count("stokes_") == 1
         assert math.isfinite(r0[f"k_cal_{ax}_m2"]) and r0[f"k_cal_{ax}_m2"] > 0
+        assert math.isfinite(r0[f"k_cal_window_{ax}_m2"]) and r0[f"k_cal_window_{ax}_m2"] > 0  # the window's network
+        assert math.isnan(r1[f"k_cal_window_{ax}_m2"])                         # no Stokes window at stage 1
     assert math.isnan(r1["k_stokes_x_m2"]) and math.isnan(r1["stokes_window"])  # stokes_stages = [0]
 
 
