@@ -26,7 +26,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from chemcompact import geometry as _geo
 from chemcompact.errors import InputError, require
 from dem.params import R_GAS, QuartzParams
 

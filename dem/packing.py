@@ -534,7 +534,6 @@ def generate_pack(dist: Distribution, porosity: float, *, dim: int = 2, n: int |
         keep = keep or "box"
     require(keep in ("box", "radii"), f"keep={keep!r} is not 'box' or 'radii': pick one")
     require(method in ("fire", "dem"), f"method={method!r} is not 'fire' or 'dem': pick one")
-    sampled = radii.copy()
     is_cyl = shape == "cylinder"
     R = float(cylinder_radius) if is_cyl else 0.0
     cxy = 0.5 * (lo[:2] + hi[:2])
