@@ -385,10 +385,11 @@ def mirror_wall_factor(dom, axis: int) -> np.ndarray:
     of the whole throat's conductance, the part inside the sample. A no-slip wall also wets the open
     chord ``w`` it cuts through the throat, as far as the chord lies inside the sample (on an edge of
     two walls, half of each chord). The hydraulic-radius rule (conductance ~ A^3 / P^2 at the
-    same area) scales that share by ``(f P)^2 / (f P + w)^2``, ``P`` the wetted perimeter of the whole
-    throat (its grain arcs) and ``f`` the share (1/2 on a face, 1/4 on an edge). On the semicircular duct this rule gives
-    0.373 of the free-slip half against the exact 0.379 (fRe 15.77 against 16 for the circle). Every
-    other path keeps 1: the wall's effect on the pore bodies of the cells it cuts is not modelled.
+    same area) scales that share by ``(f P)^2 / (f P + w)^2``, ``P`` the wetted perimeter of the
+    whole throat (its grain arcs) and ``f`` the share (1/2 on a face, 1/4 on an edge). On the
+    semicircular duct this rule gives 0.373 of the free-slip half against the exact 0.379 (fRe 15.77
+    against 16 for the circle). Every other path keeps 1: the wall's effect on the pore bodies of
+    the cells it cuts is not modelled.
     """
     out = np.ones(dom.n_paths)
     walls = _wall_functions(dom, axis)
@@ -406,7 +407,7 @@ def mirror_wall_factor(dom, axis: int) -> np.ndarray:
         for k in range(3):
             j = (k + 1) % 3
             cross = fv[:, k] * fv[:, j] < 0
-            a, b = Pv[:, k].copy(), Pv[:, j].copy()        # bisection on the edge (exact for planes too)
+            a, b = Pv[:, k].copy(), Pv[:, j].copy()        # bisection on the edge (any level set)
             fa = fv[:, k].copy()
             for _ in range(40):
                 m = 0.5 * (a + b)
