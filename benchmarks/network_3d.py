@@ -10,7 +10,8 @@ pack. Prints one row per pack and axis, the ratio statistics, and k_par / k_perp
 ``--window N``: Stokes on the ``box_window`` of N grains and the calibrated network of that window
 (``porescale.mirror.window_domains``; the other columns stay the whole pack's).
 ``--cylinder R_MM,H_MM``: DEM packs in a cylinder instead (``--dem-seeds``), flow along its axis only,
-no-slip mantle (the one whole-cylinder Stokes solve).
+no-slip mantle (the one whole-cylinder Stokes solve); with ``--across``, flow along x, Stokes on the
+inscribed square prism (free-slip faces), the region the networks use across a cylinder.
 
     .venv/bin/python benchmarks/network_3d.py                  # 5 packs x 3 axes, ~30 min on 2 cores
     .venv/bin/python benchmarks/network_3d.py --stokes FILE    # reuse the Stokes k of an earlier run's
@@ -80,6 +81,9 @@ def main(argv=None):
     ap.add_argument("--side-bc", default="free-slip", choices=("free-slip", "no-slip"),
                     help="side walls of Stokes and networks")
     ap.add_argument("--cylinder", default=None, help="R_MM,H_MM: DEM packs in a cylinder, flow along its axis")
+    ap.add_argument("--across", action="store_true",
+                    help="with --cylinder: flow along x across it, Stokes on the inscribed square prism (a window, "
+                         "free-slip faces) against the network's prism region")
     ap.add_argument("--window", type=int, default=0,
                     help="N: Stokes on the box_window of N grains; the calibrated k is that of window_domains")
     a = ap.parse_args(argv)
@@ -100,15 +104,19 @@ def main(argv=None):
     rows = []
     t0 = time.perf_counter()
     if a.cylinder:
-        require(a.side_bc == "no-slip", "--cylinder solves Stokes with a no-slip mantle: give --side-bc no-slip")
+        require(a.side_bc == "no-slip" or a.across,
+                "--cylinder solves Stokes with a no-slip mantle: give --side-bc no-slip (or --across)")
         rad, height = (float(x) * 1e-3 for x in a.cylinder.split(","))
-        samples, axes = cylinder_packs(rad, height, seeds(a.dem_seeds)), [2]
+        samples, axes = cylinder_packs(rad, height, seeds(a.dem_seeds)), ([0] if a.across else [2])
     else:
         samples, axes = packs(a.n, seeds(a.dem_seeds), seeds(a.rsa_seeds)), range(3)
     for name, snap in samples:
         dom = build_domains(snap)
         window = None
-        if a.window:
+        if a.across:          # the inscribed square prism, the network's sample across a cylinder
+            c, half = 0.5 * (snap.lo + snap.hi), snap.cylinder_radius / np.sqrt(2.0) * (1 - 1e-9)
+            window = (np.array([c[0] - half, c[1] - half, snap.lo[2]]), np.array([c[0] + half, c[1] + half, snap.hi[2]]))
+        elif a.window:
             from porescale.mirror import window_domains
             from porescale.stokes import box_window
             window = box_window(snap, a.window)
@@ -121,14 +129,15 @@ def main(argv=None):
             row = dict(pack=name, axis=ax, k_stokes=ks, k_stokes_levels=levels)
             for key, kw in (("cal", {}), ("cal_wall_points", {"mirror": False}), ("eq28", {"model": "eq28"}),
                             ("hr", {"model": "hydraulic_radius"})):
-                d = wdom if (window is not None and key == "cal") else dom
+                d = wdom if (a.window and key == "cal") else dom
                 row[f"k_{key}"] = network_permeability(axis=ax, domains=d, side_bc=a.side_bc, **kw).k
                 row[f"ratio_{key}"] = row[f"k_{key}"] / ks
             rows.append(row)
             print(f"{name} {'xyz'[ax]}: k_Stokes {ks:.4e} (levels {levels[0]:.4e}, {levels[1]:.4e}); "
                   f"calibrated / S {row['ratio_cal']:.3f}, wall points {row['ratio_cal_wall_points']:.3f}, "
                   f"Eq. 28 {row['ratio_eq28']:.3f}, h. radius {row['ratio_hr']:.3f}", flush=True)
-    out = {"benchmark": "network_3d", "n": a.n, "cylinder_mm": a.cylinder, "window": a.window, "side_bc": a.side_bc, "resolutions": res, "rows": rows, "wall_s": time.perf_counter() - t0}
+    out = {"benchmark": "network_3d", "n": a.n, "cylinder_mm": a.cylinder, "across": a.across, "window": a.window,
+           "side_bc": a.side_bc, "resolutions": res, "rows": rows, "wall_s": time.perf_counter() - t0}
     for key in ("cal", "cal_wall_points", "eq28", "hr"):
         r = np.array([row[f"ratio_{key}"] for row in rows])
         out[f"ratio_{key}_min"], out[f"ratio_{key}_max"] = float(r.min()), float(r.max())
