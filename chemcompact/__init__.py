@@ -7,3 +7,7 @@ permeability of a compaction stage). This package holds what both share
 """
 
 __version__ = "0.1.0"
+
+from chemcompact import numba_cache as _numba_cache
+
+_numba_cache.check()      # stale Numba machine code after a source edit can crash: drop it first
