@@ -51,6 +51,7 @@ from chemcompact.triangulation import merge_simplices
 from chemcompact.triangulation import simplex_volumes as _simplex_volumes
 from chemcompact.triangulation import triangulate as _triangulate
 from chemcompact.triangulation import wall_points as _wall_points
+from porescale.snapshot import Cylinder
 
 TRIANGULATIONS = ("regular", "delaunay")
 
@@ -365,8 +366,7 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
     # --- face bits of every vertex
     bits = face_bits(pts, lo, hi, 1e-9 * h)
     if snap.shape == "cylinder":
-        t = [a for a in range(dim) if a != axis]
-        rr = np.linalg.norm(pts[ng:, t] - 0.5 * (lo[t] + hi[t]), axis=1)
+        rr = Cylinder.of(snap).radial(pts[ng:])[0]
         bits[ng:] |= np.where(np.abs(rr - snap.cylinder_radius) <= 1e-9 * h, MANTLE_BIT, 0)
 
     # --- facets: (simplex, local vertex k) -> facet opposite k

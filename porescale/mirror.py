@@ -44,6 +44,7 @@ from scipy.spatial import cKDTree
 
 from chemcompact.errors import require
 from porescale.domains import Domains, build_domains, face_bits
+from porescale.snapshot import Cylinder
 
 #: default margin of mirrored grains around the box, in mean grain diameters (1.0 and 2.5 already give
 #: the same k to 1e-13 on the packs tested; 1.5 leaves room for larger pores)
@@ -218,12 +219,6 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
 
 
 # ----------------------------------------------------------------------------- cylinders
-def _cylinder_frame(snap):
-    la = int(snap.loading_axis)
-    t = [a for a in range(3) if a != la]
-    return la, t, 0.5 * (snap.lo[t] + snap.hi[t]), float(snap.cylinder_radius)
-
-
 def ghost_cylinder(snap, margin: float):
     """``snap`` (a 3-D cylinder) plus the images of its grains within ``margin`` [m] of the mantle, reflected
     radially across it (``rho' = 2 R - rho``, same angle and height), and of the end faces (and both), as a
@@ -235,13 +230,13 @@ def ghost_cylinder(snap, margin: float):
     """
 
     require(snap.dim == 3 and snap.shape == "cylinder", "ghost_cylinder needs a 3-D cylinder snapshot")
-    la, t, c0, R = _cylinder_frame(snap)
+    cyl = Cylinder.of(snap)
+    la, t, c0, R = cyl.axis, cyl.perp, np.asarray(cyl.center), cyl.radius
     H = float(snap.hi[la] - snap.lo[la])
     require(0 < margin < min(R, H), f"mirror margin {margin:g} m is not within (0, {min(R, H):g}) m (the cylinder "
                                     "radius and height): give a smaller margin or a larger sample")
     lo, hi = snap.lo, snap.hi
-    rho = np.linalg.norm(snap.centers[:, t] - c0, axis=1)
-    u = (snap.centers[:, t] - c0) / np.maximum(rho, 1e-300)[:, None]
+    rho, u = cyl.radial(snap.centers)
     images = []
     for radial in (False, True):
         for tz in (None, 0, 1):
@@ -252,8 +247,7 @@ def ghost_cylinder(snap, margin: float):
                 c[:, la] = 2 * lo[la] - c[:, la]
             elif tz == 1:
                 c[:, la] = 2 * hi[la] - c[:, la]
-            rr = np.linalg.norm(c[:, t] - c0, axis=1)
-            keep = (rr < R + margin) & (c[:, la] > lo[la] - margin) & (c[:, la] < hi[la] + margin)
+            keep = (cyl.radial(c)[0] < R + margin) & (c[:, la] > lo[la] - margin) & (c[:, la] < hi[la] + margin)
             if radial:
                 keep &= rho > 0
             images.append((c, keep))
@@ -269,10 +263,6 @@ def _lattice(n_vertices: int, n: int) -> np.ndarray:
     idx = [c for c in itertools.product(range(n + 1), repeat=n_vertices - 1) if sum(c) <= n]
     b = np.array([list(c) + [n - sum(c)] for c in idx], float)
     return (b + 1.0 / n_vertices) / (n + 1.0)
-
-
-def _in_cylinder(X, la, t, c0, R, zlo, zhi):
-    return (np.linalg.norm(X[..., t] - c0, axis=-1) <= R) & (X[..., la] >= zlo) & (X[..., la] <= zhi)
 
 
 def _simplex_share(full: Domains, inside) -> np.ndarray:
@@ -357,7 +347,8 @@ def cylinder_mirror_domains(snap, margin: float | None = None, triangulation: st
     import time
 
     t0 = time.perf_counter()
-    la, t, c0, R = _cylinder_frame(snap)
+    cyl = Cylinder.of(snap)
+    la, t, c0, R = cyl.axis, cyl.perp, np.asarray(cyl.center), cyl.radius
     lo, hi = snap.lo.astype(float), snap.hi.astype(float)
     H = float(hi[la] - lo[la])
     cap = 0.999 * min(R, H)
@@ -366,7 +357,7 @@ def cylinder_mirror_domains(snap, margin: float | None = None, triangulation: st
     tol = 1e-7 * float(np.mean(snap.radii))
 
     def inside(X):
-        return _in_cylinder(X, la, t, c0, R + tol, lo[la] - tol, hi[la] + tol)
+        return (cyl.radial(X)[0] <= R + tol) & (X[..., la] >= lo[la] - tol) & (X[..., la] <= hi[la] + tol)
 
     while True:
         ext = ghost_cylinder(snap, margin)

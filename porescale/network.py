@@ -13,8 +13,8 @@ by a flow path across their shared facet. Each path gets a conductance
     once from FEM Stokes solves of canonical throats (``porescale/data/throat_factors.json``,
     made by ``benchmarks/throat_factors.py``). Side walls as in the Stokes solver
     (``side_bc``: free-slip = mirror, no-slip = wall throats); a 3-D box is solved on its pack
-    mirrored across the faces (:mod:`porescale.mirror`, ``mirror``), no-slip side walls then
-    wetting the throats they bisect (:func:`porescale.throats.mirror_wall_factor`).
+    mirrored across the faces (:mod:`porescale.mirror`, ``mirror``; a cylinder radially across its
+    mantle), no-slip side walls then wetting the throats they cut (:func:`porescale.throats.mirror_wall_factor`).
 
 ``"eq28"`` (the paper)
     Local permeability per domain, Eq. 28, ``k = n V_void / (24 pi d0)``,
@@ -61,6 +61,7 @@ from scipy.sparse.linalg import spsolve
 
 from chemcompact.errors import require
 from porescale.domains import Domains, build_domains
+from porescale.snapshot import Cylinder
 
 MODELS = ("calibrated", "eq28", "hydraulic_radius")
 DEFAULT_MODEL = "calibrated"
@@ -255,14 +256,15 @@ def _darcy(n, pair, g, inl, out, p_in, p_out):
 
 
 def mirror_applies(dom: Domains, model: str, side_bc: str) -> bool:
-    """Whether the ``mirror=None`` default mirrors the box: the calibrated model wherever the mirror is exact."""
+    """Whether the ``mirror=None`` default mirrors the sample: the calibrated model wherever the mirror applies."""
     return model == "calibrated" and _mirror_refusal(dom, side_bc) is None
 
 
 def _mirror_refusal(dom: Domains, side_bc: str) -> str | None:
-    """Why the mirror would not apply to ``dom`` (a one-line error), or None: it needs a 3-D box whose grain
-    centres all lie in the box (a grain centred outside would be mirrored into it). With free-slip side walls
-    it is exact; with no-slip ones the paths the walls bisect get :func:`porescale.throats.mirror_wall_factor`."""
+    """Why the mirror would not apply to ``dom`` (a one-line error), or None: it needs a 3-D box or cylinder
+    whose grain centres all lie in it (a grain centred outside would be mirrored into it). A box with free-slip
+    side walls is exact; no-slip walls wet the throats they cut (:func:`porescale.throats.mirror_wall_factor`);
+    a cylinder's radial mirror is exact only as r / R -> 0 (:func:`porescale.mirror.cylinder_mirror_domains`)."""
     if dom.dim != 3:
         return "mirror=True needs a 3-D box or cylinder: use mirror=False (wall points) otherwise"
     s = dom.source
@@ -271,8 +273,7 @@ def _mirror_refusal(dom: Domains, side_bc: str) -> str | None:
     tol = 1e-9 * float(np.max(s.hi - s.lo))
     inside = np.all((s.centers >= s.lo - tol) & (s.centers <= s.hi + tol), axis=1)
     if dom.shape == "cylinder":
-        t = [a for a in range(3) if a != dom.loading_axis]
-        inside &= np.linalg.norm(s.centers[:, t] - 0.5 * (s.lo[t] + s.hi[t]), axis=1) <= dom.cylinder_radius + tol
+        inside &= Cylinder.of(dom).radial(s.centers)[0] <= dom.cylinder_radius + tol
     if not np.all(inside):
         return ("mirror=True needs every grain centre inside the sample (a grain centred outside would be "
                 "mirrored into it): use mirror=False (wall points)")
@@ -280,7 +281,8 @@ def _mirror_refusal(dom: Domains, side_bc: str) -> str | None:
 
 
 def mirror_domains_of(dom: Domains) -> Domains:
-    """The mirror domains (:func:`porescale.mirror.mirror_domains`) of the box ``dom`` was built from, cached."""
+    """The mirror domains (:func:`porescale.mirror.mirror_domains`, :func:`~porescale.mirror.cylinder_mirror_domains`)
+    of the box or cylinder ``dom`` was built from, cached."""
     from porescale.mirror import cylinder_mirror_domains, mirror_domains
 
     if "mirror" not in dom.cache:
@@ -300,8 +302,8 @@ def network_permeability(snap=None, axis: int = 0, model: str = DEFAULT_MODEL, m
     (from :func:`porescale.domains.build_domains`, reused across axes/models).
     ``mirror``: solve on the mirror-extended domains of the box (:mod:`porescale.mirror`: its faces
     as symmetry planes, as in the Stokes solve) instead of closing it with wall points; ``None``
-    (default) does so for the calibrated model of a 3-D box whose grain centres lie in it, with
-    either side wall (:func:`mirror_applies`; no-slip walls wet the throats they bisect,
+    (default) does so for the calibrated model of a 3-D box or cylinder whose grain centres lie in
+    it, with either side wall (:func:`mirror_applies`; no-slip walls wet the throats they bisect,
     :func:`porescale.throats.mirror_wall_factor`). Eq. 31 is always that of the wall-point
     domains (the paper's).
     Never raises for a non-percolating pack: returns ``k = 0``,

@@ -47,6 +47,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from chemcompact.errors import ChemcompactError, require
+from porescale.snapshot import Cylinder
 
 G_MIN = 0.02          # near-tangent band, fraction of the smaller radius
 SURFACE_REFINE = {2: True, 3: True}    # h0/2 on grain surfaces (False: curvature rule, more nodes)
@@ -58,30 +59,6 @@ CURVED = {2: True, 3: False}
 #: (Delaunay: 0.32 % after 4), so Richardson needs more levels and the saving is lost
 ALGORITHM_3D = 1
 ALGORITHM_2D = {2: 5, 3: 6}          # gmsh 2-D / surface algorithm per dimension           # quadratic (curved-wall) solver mesh, see PoreMesh.to_skfem
-
-
-@dataclass(frozen=True)
-class Cylinder:
-    """A cylindrical sample: ``axis`` (the cylinder axis), ``center`` (its two coordinates on the
-    other axes, in axis order) and ``radius`` [m]; the end faces are the box faces normal to ``axis``."""
-
-    axis: int
-    center: tuple
-    radius: float
-
-    @property
-    def perp(self) -> list:
-        return [a for a in range(3) if a != self.axis]
-
-    def radial(self, x):
-        """(n, 3) points -> (n,) distance from the axis and (n, 2) unit radial vectors (perp axes)."""
-        v = np.asarray(x, float)[:, self.perp] - np.asarray(self.center, float)
-        rr = np.linalg.norm(v, axis=1)
-        return rr, v / np.maximum(rr, 1e-300)[:, None]
-
-    def scaled(self, origin, s) -> Cylinder:
-        o = np.asarray(origin, float)[self.perp]
-        return Cylinder(self.axis, tuple((np.asarray(self.center, float) - o) / s), self.radius / s)
 
 
 @dataclass
@@ -384,41 +361,35 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
     ca, cb = [np.where(gi == gj, 2.0, 1.0)], [np.ones(len(gi))]
     gaps, ms = [gap], [m]
     kinds = [np.zeros(len(gi), np.int64)]
+
+    def wall(d, factor, foot):
+        """A wall constraint per grain at distance ``d`` from it (inside > 0): gap ``factor (d - r)``,
+        foot points ``foot`` (n, dim) of every grain."""
+        fg = factor * (d - radii)
+        sel = np.flatnonzero((d > 0) & (np.abs(fg) < reach * radii))
+        ia.append(sel)
+        ib.append(np.full(len(sel), -1))
+        ca.append(np.full(len(sel), factor))
+        cb.append(np.zeros(len(sel)))
+        gaps.append(fg[sel])
+        ms.append(radii[sel])
+        kinds.append(np.ones(len(sel), np.int64))
+        feet.append(foot[sel])
+        reff.append(radii[sel] / factor)
+
     if not periodic:
         for a in range(dim):
             if ff[a] == 0:
                 continue
             for face, sign in ((lo[a], 1.0), (hi[a], -1.0)):
-                d = sign * (centers[:, a] - face)
-                fg = ff[a] * (d - radii)
-                sel = np.flatnonzero((d > 0) & (np.abs(fg) < reach * radii))
-                ia.append(sel)
-                ib.append(np.full(len(sel), -1))
-                ca.append(np.full(len(sel), ff[a]))
-                cb.append(np.zeros(len(sel)))
-                gaps.append(fg[sel])
-                ms.append(radii[sel])
-                kinds.append(np.ones(len(sel), np.int64))
-                ft = centers[sel].copy()
+                ft = centers.copy()
                 ft[:, a] = face
-                feet.append(ft)
-                reff.append(radii[sel] / ff[a])
+                wall(sign * (centers[:, a] - face), ff[a], ft)
         if cylinder is not None:               # the mantle: a no-slip wall, gap R - rho - r
             rr, u = cylinder.radial(centers)
-            d = cylinder.radius - rr
-            fg = d - radii
-            sel = np.flatnonzero((d > 0) & (np.abs(fg) < reach * radii))
-            ia.append(sel)
-            ib.append(np.full(len(sel), -1))
-            ca.append(np.ones(len(sel)))
-            cb.append(np.zeros(len(sel)))
-            gaps.append(fg[sel])
-            ms.append(radii[sel])
-            kinds.append(np.ones(len(sel), np.int64))
-            ft = centers[sel].copy()
-            ft[:, cylinder.perp] = np.asarray(cylinder.center) + cylinder.radius * u[sel]
-            feet.append(ft)
-            reff.append(radii[sel])
+            ft = centers.copy()
+            ft[:, cylinder.perp] = np.asarray(cylinder.center) + cylinder.radius * u
+            wall(cylinder.radius - rr, 1.0, ft)
     ia, ib, ca, cb, gap, m, kind, reff = (np.concatenate(x) for x in (ia, ib, ca, cb, gaps, ms, kinds, reff))
     feet = np.vstack(feet)
     side = np.where(gap >= 0, 1.0, -1.0)

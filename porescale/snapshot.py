@@ -45,6 +45,38 @@ FORMAT = "chemcompact-snapshot"
 VERSION = 1
 
 
+@dataclass(frozen=True)
+class Cylinder:
+    """A cylindrical sample: ``axis`` (the cylinder axis), ``center`` (its two coordinates on the
+    other axes, in axis order) and ``radius`` [m]; the end faces are the box faces normal to ``axis``."""
+
+    axis: int
+    center: tuple
+    radius: float
+
+    @property
+    def perp(self) -> list:
+        return [a for a in range(3) if a != self.axis]
+
+    @classmethod
+    def of(cls, sample) -> Cylinder:
+        """The cylinder of a ``Snapshot`` or ``Domains`` of shape ``"cylinder"``: its axis is the loading
+        axis, centred in the box ``lo..hi``."""
+        t = [a for a in range(3) if a != int(sample.loading_axis)]
+        mid = 0.5 * (np.asarray(sample.lo, float) + np.asarray(sample.hi, float))
+        return cls(int(sample.loading_axis), tuple(float(v) for v in mid[t]), float(sample.cylinder_radius))
+
+    def radial(self, x):
+        """(..., 3) points -> (...) distance from the axis and (..., 2) unit radial vectors (perp axes)."""
+        v = np.asarray(x, float)[..., self.perp] - np.asarray(self.center, float)
+        rr = np.linalg.norm(v, axis=-1)
+        return rr, v / np.maximum(rr, 1e-300)[..., None]
+
+    def scaled(self, origin, s) -> Cylinder:
+        o = np.asarray(origin, float)[self.perp]
+        return Cylinder(self.axis, tuple((np.asarray(self.center, float) - o) / s), self.radius / s)
+
+
 @dataclass
 class Snapshot:
     """Pack geometry at one compaction stage (see module docstring)."""

@@ -759,7 +759,7 @@ def _factor_note(hf) -> str:
     return "" if hf == 1 else f"; grains at {hf:g} x radii (snapshot hydraulic_factor)"
 
 
-def _window(snap: Snapshot, window, axis=None, side_bc="free-slip"):
+def _window(snap: Snapshot, window, axis: int, side_bc: str = "free-slip"):
     """The box to mesh: the sample box, or ``window`` checked to lie inside the sample
     (a cylinder: every corner of the window's cross-section within the radius). A whole
     cylinder (``window=None``) is meshed only for flow along its axis with a no-slip mantle."""
@@ -767,7 +767,7 @@ def _window(snap: Snapshot, window, axis=None, side_bc="free-slip"):
         if snap.shape == "cylinder":
             require(axis == snap.loading_axis and side_bc == "no-slip",
                     f"a whole cylinder is solved along its axis ({'xyz'[snap.loading_axis]}) with side_bc='no-slip' "
-                    f"(its mantle is a wall); for axis {'xyz'[axis] if axis is not None else '?'} / side_bc "
+                    f"(its mantle is a wall); for axis {'xyz'[axis]} / side_bc "
                     f"{side_bc!r} give window=(lo, hi) inside the cylinder (porescale.stokes.cylinder_window)")
         else:
             require(snap.shape == "box", f"snapshot shape {snap.shape!r} needs a window: give window=(lo, hi) "
@@ -866,16 +866,14 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
     resolution``, refined on grain surfaces and in narrow necks). If the pore space
     does not connect inlet and outlet, ``k = 0`` and ``percolates = False``.
     """
-    from .poremesh import G_MIN, Cylinder
+    from .poremesh import G_MIN
+    from .snapshot import Cylinder
     t0 = time.perf_counter()
     if not isinstance(snap, Snapshot):
         raise InputError(f"snap is a {type(snap).__name__}: give a porescale.snapshot.Snapshot")
     require(0 <= axis < snap.dim, f"flow axis {axis} is out of range: use 0..{snap.dim - 1}")
     lo, hi = _window(snap, window, axis, side_bc)
-    cyl = None
-    if window is None and snap.shape == "cylinder":
-        mid = 0.5 * (lo + hi)
-        cyl = Cylinder(axis, tuple(mid[[a for a in range(3) if a != axis]]), float(snap.cylinder_radius))
+    cyl = Cylinder.of(snap) if (window is None and snap.shape == "cylinder") else None
     pm = build_pore_mesh(snap.centers, snap.hydraulic_radii, lo, hi, axis=axis, resolution=resolution,
                          g_min=G_MIN if g_min is None else g_min, side_bc=side_bc, cylinder=cyl)
     if not pm.percolates:

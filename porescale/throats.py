@@ -365,12 +365,10 @@ def _wall_functions(dom, axis: int) -> list:
     walls = []
     planes = [a for a in range(3) if a != axis]
     if dom.shape == "cylinder":
-        la = dom.loading_axis
-        t = [a for a in range(3) if a != la]
-        c0 = 0.5 * (lo[t] + hi[t])
-        R = dom.cylinder_radius
-        walls.append(lambda x: np.linalg.norm(x[:, t] - c0, axis=1) - R)
-        planes = [la] if axis != la else []
+        from porescale.snapshot import Cylinder
+        cyl = Cylinder.of(dom)
+        walls.append(lambda x: cyl.radial(x)[0] - cyl.radius)
+        planes = [cyl.axis] if axis != cyl.axis else []
     for a in planes:
         walls.append(lambda x, a=a: lo[a] - x[:, a])
         walls.append(lambda x, a=a: x[:, a] - hi[a])
@@ -433,9 +431,10 @@ def mirror_wall_factor(dom, axis: int) -> np.ndarray:
     paths = np.unique(dom.facet_path[chord > 0])
     if not len(paths):
         return out
-    side, ang = _triangle_shape(Pv_all)
-    _, per = triangle_section(side, ang, dom.point_radius[dom.facet_verts])
-    P = np.bincount(dom.facet_path, per, dom.n_paths)[paths]
+    fw = np.flatnonzero(np.isin(dom.facet_path, paths))     # the facets of those paths only
+    side, ang = _triangle_shape(Pv_all[fw])
+    _, per = triangle_section(side, ang, dom.point_radius[dom.facet_verts[fw]])
+    P = np.bincount(dom.facet_path[fw], per, dom.n_paths)[paths]
     w = np.bincount(dom.facet_path, chord, dom.n_paths)[paths]
     share = (dom.path_weight[paths] if dom.path_weight is not None else np.ones(len(paths))) * P
     out[paths] = np.where(share > 0, (share / np.maximum(share + w, 1e-300)) ** 2, 1.0)

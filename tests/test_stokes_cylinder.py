@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from chemcompact.errors import InputError
-from porescale.poremesh import Cylinder, prepare_grains
+from porescale.poremesh import prepare_grains
+from porescale.snapshot import Cylinder
 from porescale.snapshot import Snapshot
 from porescale.stokes import stokes_permeability
 
