@@ -24,7 +24,8 @@
 
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.
 Usage: ``python benchmarks/stokes.py [--parts abcvz|b|br|m|n] [--n-packs 100] [--quick]
-[--sizes 100,1000] [--start 1.2] [--levels 3] [--memory-gb 12] [--mesh-threads 0]``.
+[--sizes 100,1000] [--start 1.2] [--levels 3] [--memory-gb 12] [--mesh-threads 0] [--axis 0]
+[--overlap auto|on|off]``.
 The last line printed is one JSON object.
 """
 
@@ -51,6 +52,12 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 def peak_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _children_cpu():
+    """CPU seconds of this process's ended children (the mesh helper of converged_permeability)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def part_a(n_packs, n_grains=40, resolution=2.5):
@@ -231,18 +238,21 @@ def _pack_n(n_grains, seed=0):
                        near_tangent=0.2, hydraulic_factor=1.0)
 
 
-def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0):
-    """One size of (n), in its own process (its peak RSS is its own)."""
+def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, overlap="auto"):
+    """One size of (n), in its own process (its peak RSS is its own; with the mesh helper
+    process, the helper's peak is added: an upper value of the two together)."""
     from porescale import poremesh
     from porescale.stokes import converged_permeability
     poremesh.MESH_THREADS = mesh_threads      # opt-in parallel surface meshing (0: numba's count)
     snap = _pack_n(n_grains)
     load0 = os.getloadavg()[0]
-    t0, c0 = time.perf_counter(), time.process_time()
-    out = converged_permeability(snap, 0, start_resolution=start, rtol=0.01, max_levels=levels,
-                                 memory_gb=memory_gb)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    peak = peak_mb()
+    t0, c0, h0 = time.perf_counter(), time.process_time(), _children_cpu()
+    out = converged_permeability(snap, axis, start_resolution=start, rtol=0.01, max_levels=levels,
+                                 memory_gb=memory_gb, overlap={"auto": None, "on": True, "off": False}[overlap])
+    wall, cpu, cpu_helper = time.perf_counter() - t0, time.process_time() - c0, _children_cpu() - h0
+    helper_mb = max((st.get("mesh_helper_peak_bytes", 0) for st in out["stats_levels"]), default=0) / 2 ** 20
+    peak_main = peak_mb()
+    peak = peak_main + helper_mb
     rows = []
     for res, n, k, tl, st in zip(out["resolutions"], out["n_unknowns"], out["k_levels"], out["wall_levels"],
                                  out["stats_levels"]):
@@ -253,30 +263,36 @@ def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0):
                    subboxes=st.get("subboxes"), boolean_s=round(st.get("t_boolean", 0), 1),
                    n_volumes=st.get("n_volumes"),
                    unknowns_per_s=round(n / max(tl, 1e-9)), flux_mismatch=st.get("flux_mismatch", 0),
+                   mesh_helper_s=round(st.get("t_mesh_helper", 0), 1), mesh_wait_s=round(st.get("t_mesh_wait", 0), 1),
                    solver=st.get("solver", ""))
         rows.append(row)
         print(f"(n) {n_grains} spheres, resolution {res:.3g}: {n} unknowns, {row['n_cells']} tets, k = {k:.5e} m^2, "
               f"wall {tl:.0f} s (geometry {row['geometry_s']} s [boolean {row['boolean_s']} s, sub-boxes {row['subboxes']}, "
               f"{row['n_volumes']} volumes], gmsh {row['gmsh_s']} s [{row['gmsh_cpu_s']} s CPU], "
-              f"assembly {row['assemble_s']} s, linear {row['linear_s']} s [{row['solver']}]), "
+              f"assembly {row['assemble_s']} s, linear {row['linear_s']} s [{row['solver']}]; mesh helper "
+              f"{row['mesh_helper_s']} s, waited {row['mesh_wait_s']} s), "
               f"{row['unknowns_per_s']} unknowns/s, |Qin-Qout|/Q {row['flux_mismatch']:.1e}", flush=True)
     nmax = max(out["n_unknowns"], default=0)
     bpu = peak * 2 ** 20 / max(nmax, 1)
     print(f"(n) {n_grains} spheres: k = {out['k']:.5e} m^2, Richardson error {out['k_error']:.2%}, converged (1 %) "
-          f"{out['converged']}; total wall {wall:.0f} s, CPU {cpu:.0f} s, peak RSS {peak:.0f} MB = {bpu:.0f} bytes "
-          f"per unknown at the finest level; load {load0:.1f} -> {os.getloadavg()[0]:.1f} (shared 2-core machine)",
+          f"{out['converged']}; axis {axis}, mesh helper {out['overlap']}; total wall {wall:.0f} s, CPU {cpu:.0f} s "
+          f"(+ mesh helper {cpu_helper:.0f} s), peak RSS {peak:.0f} MB (this process {peak_main:.0f} + mesh helper {helper_mb:.0f}) = "
+          f"{bpu:.0f} bytes per unknown at the finest level; load {load0:.1f} -> {os.getloadavg()[0]:.1f}",
           flush=True)
-    return dict(n_grains=n_grains, k=out["k"], k_error=out["k_error"], converged=out["converged"], levels=rows,
-                wall_s=round(wall, 1), cpu_s=round(cpu, 1), peak_mb=round(peak), bytes_per_unknown=round(bpu),
+    return dict(n_grains=n_grains, axis=axis, overlap=out["overlap"], k=out["k"], k_error=out["k_error"],
+                converged=out["converged"], levels=rows, peak_main_mb=round(peak_main), peak_helper_mb=round(helper_mb),
+                wall_s=round(wall, 1), cpu_s=round(cpu, 1), cpu_helper_s=round(cpu_helper, 1), peak_mb=round(peak),
+                bytes_per_unknown=round(bpu),
                 load=round(load0, 1), memory_gb=memory_gb,
                 mesh_threads=poremesh.mesh_threads(3), message=out["message"])
 
 
-def part_n(sizes, start, levels, memory_gb=12.0, mesh_threads=0):
+def part_n(sizes, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, overlap="auto"):
     res = {}
     for n in sizes:
         cmd = [sys.executable, __file__, "--part", "n1", "--sizes", str(n), "--start", str(start),
-               "--levels", str(levels), "--memory-gb", str(memory_gb), "--mesh-threads", str(mesh_threads)]
+               "--levels", str(levels), "--memory-gb", str(memory_gb), "--mesh-threads", str(mesh_threads),
+               "--axis", str(axis), "--overlap", overlap]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():
             if line.startswith("RESULT "):
@@ -301,14 +317,17 @@ def main(argv=None):
                     help="(n): converged_permeability's memory_gb (its model's budget; the peak RSS is measured)")
     ap.add_argument("--mesh-threads", type=int, default=0,
                     help="(n): gmsh threads (poremesh.MESH_THREADS; 0: numba's count; the library default is 1)")
+    ap.add_argument("--axis", type=int, default=0, help="(n): flow axis (0, 1, 2)")
+    ap.add_argument("--overlap", choices=("auto", "on", "off"), default="auto",
+                    help="(n): mesh the next level in a helper process while this one solves (auto: from 0.3 M unknowns)")
     ap.add_argument("--part", help=argparse.SUPPRESS)            # internal: run one part in-process
     args = ap.parse_args(argv)
     sizes = [int(x) for x in args.sizes.split(",")]
     if args.part:
         if args.part == "n1":
-            out = part_n1(sizes[0], args.start, args.levels, args.memory_gb, args.mesh_threads)
+            out = part_n1(sizes[0], args.start, args.levels, args.memory_gb, args.mesh_threads, args.axis, args.overlap)
         elif args.part == "n":
-            out = part_n(sizes, args.start, args.levels, args.memory_gb, args.mesh_threads)
+            out = part_n(sizes, args.start, args.levels, args.memory_gb, args.mesh_threads, args.axis, args.overlap)
         elif args.part == "a":
             out = part_a(args.n_packs if not args.quick else 10)
         elif args.part == "b":
@@ -329,7 +348,8 @@ def main(argv=None):
     for p in args.parts:
         cmd = ([sys.executable, __file__, "--part", p, "--n-packs", str(args.n_packs), "--sizes", args.sizes,
                 "--start", str(args.start), "--levels", str(args.levels), "--memory-gb", str(args.memory_gb),
-                "--mesh-threads", str(args.mesh_threads)] + (["--quick"] if args.quick else []))
+                "--mesh-threads", str(args.mesh_threads), "--axis", str(args.axis), "--overlap", args.overlap]
+               + (["--quick"] if args.quick else []))
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():
             if line.startswith("RESULT "):

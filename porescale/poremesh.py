@@ -170,12 +170,19 @@ def _build_entities(t, local):
 
 
 def _set_entities(m):
-    """Fill skfem's lazy facet and edge caches of ``m`` with :func:`_build_entities` (where
-    the keys fit in int64: vertices^(nodes per facet) < 2^63)."""
-    if float(m.nvertices) ** m.t.shape[0] >= 2.0 ** 62:
-        return
-    m._facets, m._t2f = _build_entities(m.t, m.elem.refdom.facets)
-    if m.elem.refdom.edges is not None and m.dim() == 3:
+    """Fill skfem's lazy facet, edge and facet-to-edge caches of ``m`` with
+    :func:`_build_entities`, each where its keys fit in int64 (vertices^(nodes per entity)
+    < 2^62: facets of a tet mesh up to ~1.6 M vertices). The bound is per entity: tested
+    on the element's node count it skipped every mesh above 46 k vertices (1,000 spheres:
+    ~9 s of skfem's ``np.unique(axis=1)`` per million unknowns)."""
+    def fits(local):
+        return float(m.nvertices) ** len(local[0]) < 2.0 ** 62
+
+    if fits(m.elem.refdom.facets):
+        m._facets, m._t2f = _build_entities(m.t, m.elem.refdom.facets)
+        if m.dim() == 3 and fits(m.bndelem.refdom.facets):
+            m._f2e = _build_entities(m._facets, m.bndelem.refdom.facets)[1]
+    if m.elem.refdom.edges is not None and m.dim() == 3 and fits(m.elem.refdom.edges):
         m._edges, m._t2e = _build_entities(m.t, m.elem.refdom.edges)
 
 
@@ -1162,14 +1169,18 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     finally:
         gmsh.finalize()
 
-    # renumber to the used nodes
+    # renumber to the used nodes; in 3-D nodes and cells in Z-order (spatial_order)
     tag_to_row = np.full(int(ntags.max()) + 1, -1, dtype=np.int64)
     tag_to_row[ntags] = np.arange(len(ntags))
     used = np.unique(cells)
+    if dim == 3:
+        used = used[spatial_order(coords[tag_to_row[used]], np.zeros(dim), L)]
     new = np.full(int(ntags.max()) + 1, -1, dtype=np.int64)
     new[used] = np.arange(len(used))
     pts = coords[tag_to_row[used]].T * s + lo[:, None]
     t_ = new[cells].T
+    if dim == 3:
+        t_ = np.ascontiguousarray(t_[:, spatial_order(pts[:, t_].mean(axis=1).T, lo, hi)])
     bfac = {k: new[v] for k, v in bfac.items()}
     for k, v in bfac.items():
         require(bool(np.all(v >= 0)), f"boundary '{k}' has nodes outside the pore mesh: report this geometry as a bug")
@@ -1182,6 +1193,34 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         msg += f"; {snap_msg}"
     return PoreMesh(np.ascontiguousarray(pts), np.ascontiguousarray(t_), bfac, lo, hi,
                     None if periodic else axis, True, msg, stats, (c.copy(), r.copy()), cylinder)
+
+
+def morton_keys(X, lo, hi, bits=21):
+    """Z-order (Morton) keys of the points ``X`` (n, 3) in the box ``[lo, hi]``: ``bits`` per
+    axis, interleaved into one uint64."""
+    span = np.maximum(np.asarray(hi, float) - np.asarray(lo, float), 1e-300)
+    top = (1 << bits) - 1
+    q = np.clip((np.asarray(X, float) - lo) / span * top, 0, top).astype(np.uint64)
+
+    def spread(v):                       # bit i of v -> bit 3 i
+        v = v & np.uint64(0x1FFFFF)
+        for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+                            (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
+            v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+        return v
+
+    return spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)) | (spread(q[:, 2]) << np.uint64(2))
+
+
+def spatial_order(X, lo, hi):
+    """A permutation that puts the points ``X`` (n, 3) in Z-order.
+
+    Why: gmsh numbers nodes in Delaunay insertion order, so neighbours in the mesh lie far
+    apart in memory; every row-wise kernel of the 3-D solve (assembly, sparse products,
+    pyamg's set-up) then misses the cache on nearly every access. With nodes and cells in
+    Z-order the same mesh assembles and solves ... faster (1,000 spheres, 4.45 M unknowns).
+    The mesh is the same one, numbered otherwise: k changes at round-off."""
+    return np.argsort(morton_keys(X, lo, hi), kind="stable")
 
 
 def _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution, surface_refine, stats,

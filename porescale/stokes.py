@@ -257,7 +257,7 @@ def direct_solve(K, b, rtol=1e-8):
 def _solve_saddle(A, B, f, g, D):
     """2-D: solve [[A, -B^T], [-B, 0]] [u; p] = [f; g] with u[D] = 0 directly. Returns (u, p, solver)."""
     nu = A.shape[0]
-    free = np.setdiff1d(np.arange(nu), D)
+    free = _complement(nu, D)
     K = sp.bmat([[A[free][:, free], -B[:, free].T], [-B[:, free], None]], format="csr")
     x, solver = direct_solve(K, np.concatenate([f[free], g]))
     u = np.zeros(nu)
@@ -276,7 +276,8 @@ def _assemble_blocks(mesh, chunk=ASM_CHUNK):
     component), P1 mass ``Mp`` and the scalar P2 / P1 ``Dofs``.
 
     The vector Laplacian of Stokes in gradient form is ``diag(As, As, As)``, so only the
-    scalar matrix is built, and each velocity component is a block of its own. Assembled in
+    scalar matrix is built, and each velocity component is a block of its own. Straight tets
+    (the 3-D default) take :func:`_affine_blocks`; curved ones are assembled by skfem in
     element chunks of ``chunk`` with only the scalar bases: the vector P2 basis that
     ``_assemble`` evaluates holds 30 functions x 12 values per quadrature point
     (1.7 GB at 0.5 M unknowns, kept through the solve); here the transient is bounded by the
@@ -288,7 +289,7 @@ def _assemble_blocks(mesh, chunk=ASM_CHUNK):
     es = eu.elem
     ds, dp_ = Dofs(mesh, es), Dofs(mesh, ep)
     if type(mesh) is MeshTet:                   # straight-sided tets: the affine fast path
-        As, Bs, Mp = _affine_blocks(mesh, ds.element_dofs, dp_.element_dofs, ds.N, dp_.N, chunk)
+        As, Bs, Mp = _affine_blocks(mesh, ds.element_dofs, dp_.element_dofs, ds.N, dp_.N)
         return ds, dp_, As, Bs, Mp
 
     @BilinearForm
@@ -305,19 +306,17 @@ def _assemble_blocks(mesh, chunk=ASM_CHUNK):
         def dvc(u, q, w, c=c):
             return u.grad[c] * q
         forms.append(dvc)
-    As, Mp, Bs = None, None, [None] * 3
+    As, Mp, Bs = _ChunkSum(), _ChunkSum(), [_ChunkSum() for _ in range(3)]
     for start in range(0, mesh.nelements, chunk):
         el = np.arange(start, min(start + chunk, mesh.nelements))
         bs = Basis(mesh, es, intorder=2, elements=el, dofs=ds, disable_doflocs=True)
         bp = Basis(mesh, ep, quadrature=bs.quadrature, elements=el, dofs=dp_, disable_doflocs=True)
-        a_, m_ = asm(lap, bs).tocsr(), asm(mass, bp).tocsr()
-        As = a_ if As is None else As + a_
-        Mp = m_ if Mp is None else Mp + m_
+        As.add(asm(lap, bs).tocsr())
+        Mp.add(asm(mass, bp).tocsr())
         for c in range(3):
-            b_ = asm(forms[c], bs, bp).tocsr()
-            Bs[c] = b_ if Bs[c] is None else Bs[c] + b_
-        del bs, bp, a_, m_, b_
-    return ds, dp_, As, Bs, Mp
+            Bs[c].add(asm(forms[c], bs, bp).tocsr())
+        del bs, bp
+    return ds, dp_, As.total(), [b.total() for b in Bs], Mp.total()
 
 
 @lru_cache(maxsize=1)
@@ -338,39 +337,16 @@ def _reference_blocks():
     return S.reshape(9, 100), R.reshape(3, 40), M.ravel()
 
 
-def _affine_blocks(mesh, edofs_u, edofs_p, nu, npr, chunk=ASM_CHUNK):
+def _affine_blocks(mesh, edofs_u, edofs_p, nu, npr):
     """``As``, ``Bs``, ``Mp`` of :func:`_assemble_blocks` on a straight-sided tet mesh, from the
     reference integrals and each element's Jacobian (the local matrices are
-    ``|J| sum_ab (J^-1 J^-T)_ab S_ab``, ``|J| sum_a (J^-1)_ac R_a``, ``|J| M``): one small matrix
-    product per chunk instead of quadrature-point arrays (1,000 spheres, 381 k tets: 9.5 s
-    against 17.5 s for skfem's). The same sums as skfem's, to round-off (tested)."""
+    ``|J| sum_ab (J^-1 J^-T)_ab S_ab``, ``|J| sum_a (J^-1)_ac R_a``, ``|J| M``), summed row by
+    row in parallel Numba kernels (:func:`porescale.assembly.stokes_blocks`; 1,000 spheres,
+    1.01 M unknowns: ... s against 9.0 s for COO chunks and 17.5 s for skfem's). The same
+    sums as skfem's, to round-off (tested)."""
+    from porescale.assembly import stokes_blocks
     S, R, M = _reference_blocks()
-    p = mesh.p
-    As, Mp = _ChunkSum(), _ChunkSum()
-    Bs = [_ChunkSum() for _ in range(3)]
-
-    def coo(data, rows, cols, shape):
-        nl_r, nl_c = rows.shape[0], cols.shape[0]
-        r_ = np.broadcast_to(rows[:, None, :], (nl_r, nl_c, rows.shape[1])).ravel()
-        c_ = np.broadcast_to(cols[None, :, :], (nl_r, nl_c, cols.shape[1])).ravel()
-        return sp.coo_matrix((data.ravel(), (r_, c_)), shape=shape).tocsr()
-
-    for start in range(0, mesh.nelements, chunk):
-        el = slice(start, min(start + chunk, mesh.nelements))
-        t = mesh.t[:, el]
-        x0 = p[:, t[0]]
-        J = np.stack([p[:, t[k]] - x0 for k in (1, 2, 3)], axis=-1).transpose(1, 0, 2)   # (n, 3, 3)
-        det = np.abs(np.linalg.det(J))
-        Ji = np.linalg.inv(J)
-        G = (Ji @ Ji.transpose(0, 2, 1)).reshape(-1, 9) * det[:, None]
-        eu, ep_ = edofs_u[:, el], edofs_p[:, el]
-        K = (G @ S).reshape(-1, 10, 10).transpose(1, 2, 0)                # (10, 10, n)
-        As.add(coo(K, eu, eu, (nu, nu)))
-        Mp.add(coo(np.multiply.outer(M, det).reshape(4, 4, -1), ep_, ep_, (npr, npr)))
-        for c in range(3):
-            Bc = ((Ji[:, :, c] * det[:, None]) @ R).reshape(-1, 4, 10).transpose(1, 2, 0)   # (4, 10, n)
-            Bs[c].add(coo(Bc, ep_, eu, (npr, nu)))
-    return As.total(), [b.total() for b in Bs], Mp.total()
+    return stokes_blocks(mesh.p, mesh.t, edofs_u, edofs_p, nu, npr, S, R, M)
 
 
 class _ChunkSum:
@@ -397,6 +373,14 @@ class _ChunkSum:
         return out
 
 
+def _complement(n, d):
+    """Sorted indices of ``range(n)`` not in ``d`` (a mask: ``np.setdiff1d`` sorts, ~1 s a
+    component at a million unknowns)."""
+    keep = np.ones(n, bool)
+    keep[d] = False
+    return np.flatnonzero(keep)
+
+
 def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     """Solve the 3-D Stokes system in component blocks: ``u = (u_0, u_1, u_2)`` on the
     scalar P2 DOFs, ``f`` (3, Ns) the load, ``D`` three arrays of fixed (zero) DOFs.
@@ -405,10 +389,11 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     when it finds the matrix singular); above, GMRES (:func:`_solve_gmres`) on the blocks without assembling the saddle
     matrix. Returns ``(u (3, Ns), p (Np,), solver)``.
     """
+    from .assembly import submatrix
     Ns = As.shape[0]
-    free = [np.setdiff1d(np.arange(Ns), d) for d in D]
-    Ab = [As[fr][:, fr].tocsr() for fr in free]
-    Bf = sp.hstack([Bs[c][:, free[c]] for c in range(3)], format="csr")
+    free = [_complement(Ns, d) for d in D]
+    Ab = [submatrix(As, fr, fr) for fr in free]
+    Bf = sp.hstack([submatrix(Bs[c], np.arange(Bs[c].shape[0]), free[c]) for c in range(3)], format="csr")
     ff = np.concatenate([f[c][free[c]] for c in range(3)])
     n = Bf.shape[1] + Bf.shape[0]
     x = None
@@ -717,6 +702,8 @@ def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False):
     """3-D solve in component blocks (:func:`_assemble_blocks`, :func:`_solve_3d`) on the
     scaled mesh. Returns ``(u (3, Ns), p, solver, n_unknowns, Q_in, Q_out, t_assemble, t_linear)``."""
     from skfem import FacetBasis, LinearForm, asm
+
+    from .assembly import index_union
     t_a = time.perf_counter()
     ds, _, As, Bs, Mp = _assemble_blocks(mesh)
     es = _elements(3)[0].elem
@@ -742,7 +729,7 @@ def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False):
         return d
 
     _fixed_dofs(nb, mesh, lo, hi, 3, axis, side_bc, io_bc, dofs_of)
-    D = [np.unique(np.concatenate(cl)) if cl else np.zeros(0, np.int64) for cl in comps]
+    D = [index_union(ds.N, cl) for cl in comps]
     t_asm = time.perf_counter() - t_a
     t_l = time.perf_counter()
     with blas_threads(1):
@@ -866,16 +853,31 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
     resolution``, refined on grain surfaces and in narrow necks). If the pore space
     does not connect inlet and outlet, ``k = 0`` and ``percolates = False``.
     """
+    t0 = time.perf_counter()
+    args, kwargs = _mesh_job(snap, axis, resolution, side_bc, window, g_min)
+    pm = build_pore_mesh(*args, **kwargs)
+    return _solve_job(snap, pm, axis, t0, mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc, keep_fields=keep_fields)
+
+
+def _mesh_job(snap: Snapshot, axis: int, resolution: float, side_bc: str = "free-slip", window=None,
+              g_min: float | None = None):
+    """``(args, kwargs)`` of the :func:`build_pore_mesh` call of :func:`stokes_permeability`
+    (checked here, so that a helper process gets only valid input)."""
     from .poremesh import G_MIN
     from .snapshot import Cylinder
-    t0 = time.perf_counter()
     if not isinstance(snap, Snapshot):
         raise InputError(f"snap is a {type(snap).__name__}: give a porescale.snapshot.Snapshot")
     require(0 <= axis < snap.dim, f"flow axis {axis} is out of range: use 0..{snap.dim - 1}")
     lo, hi = _window(snap, window, axis, side_bc)
     cyl = Cylinder.of(snap) if (window is None and snap.shape == "cylinder") else None
-    pm = build_pore_mesh(snap.centers, snap.hydraulic_radii, lo, hi, axis=axis, resolution=resolution,
-                         g_min=G_MIN if g_min is None else g_min, side_bc=side_bc, cylinder=cyl)
+    return ((snap.centers, snap.hydraulic_radii, lo, hi),
+            dict(axis=axis, resolution=resolution, g_min=G_MIN if g_min is None else g_min, side_bc=side_bc,
+                 cylinder=cyl))
+
+
+def _solve_job(snap: Snapshot, pm, axis: int, t0: float, mu=1e-3, dp=1.0, side_bc="free-slip",
+               io_bc="normal-flow", keep_fields=True) -> StokesResult:
+    """The solve of :func:`stokes_permeability` on its mesh ``pm`` (``t0``: when it started)."""
     if not pm.percolates:
         return StokesResult(0.0, 0.0, 0.0, 0, 0, False, pm.message + _factor_note(snap.hydraulic_factor),
                             axis, dict(pm.stats),
@@ -910,6 +912,23 @@ DEFAULT_LEVELS = {2: 3, 3: 4}
 ORDER = 2.0
 #: safety factor on the order sensitivity (Roache's GCI factor for three or more levels)
 SAFETY = 1.25
+#: 3-D: a first level predicted at this many unknowns or more meshes in a helper process, one
+#: level ahead of the solve (converged_permeability's ``overlap``; the helper costs ~3 s to start)
+OVERLAP_MIN_UNKNOWNS = 300_000
+#: peak memory of the mesh helper per unknown of the mesh it builds [bytes] (measured: ...)
+MESH_BYTES_PER_UNKNOWN = 1.2e3
+#: stokes_permeability keywords of the mesh, and of the solve
+_MESH_KEYS = ("side_bc", "window", "g_min")
+_SOLVE_KEYS = ("mu", "dp", "side_bc", "io_bc")
+
+
+def _predicted_unknowns(pm) -> float:
+    """Unknowns of the P2-P1 solve on ``pm`` before its edges are built: P2 nodes = vertices +
+    edges, and edges ~ vertices + tets (Euler's relation with ~2 faces per tet). An upper
+    value: the fixed wall DOFs are not subtracted (1.64-1.70 x the solve's count, 12 to
+    1,000 spheres)."""
+    nv, nt = pm.points.shape[1], pm.cells.shape[1]
+    return float(3 * (2 * nv + nt) + nv)
 
 
 def _observed_order(h, ratio):
@@ -930,7 +949,8 @@ def _observed_order(h, ratio):
 
 
 def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | None = None, rtol: float = 0.005,
-                           max_levels: int = 5, factor: float | None = None, memory_gb: float = 8.0, **kw) -> dict:
+                           max_levels: int = 5, factor: float | None = None, memory_gb: float = 8.0,
+                           overlap: bool | None = None, **kw) -> dict:
     """Refine the mesh (``resolution *= factor``) until the error estimate of k is < ``rtol``.
 
     After each level ``l >= 1`` k is Richardson-extrapolated with the order ``ORDER = 2``,
@@ -951,16 +971,30 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     ``DEFAULT_LEVELS`` levels (3-D four, 2-D three) would not fit: a 100-sphere pack runs at
     1.4 / 1.75 / 2.19 / 2.73 (predicted 0.19 / 0.38 / 0.73 / 1.43 M unknowns, 4.3 GB at most).
 
+    Overlap (3-D): with ``overlap=True``, or by default where the first level is predicted at
+    ``OVERLAP_MIN_UNKNOWNS`` or more, the meshes are built by a helper process
+    (:class:`porescale.meshworker.MeshWorker`), level ``l + 1``'s while level ``l`` solves, if the
+    solve and that mesh fit in ``memory_gb`` together (``BYTES_PER_UNKNOWN``,
+    ``MESH_BYTES_PER_UNKNOWN``); a mesh started for a level that is not needed is discarded.
+    The meshes and k are those of the sequential run. ``wall_levels`` are each level's mesh
+    plus solve time; ``wall`` is the study's elapsed time.
+
     Returns ``dict(k, k_error, k_finest, order, extrapolated, converged, resolutions,
-    n_unknowns, k_levels, wall_levels, stats_levels, result, percolates, message)``
-    (``stats_levels``: each level's ``mesh_stats`` with its phase times, solver and flux mismatch).
+    n_unknowns, k_levels, wall_levels, wall, overlap, stats_levels, result, percolates, message)``
+    (``stats_levels``: each level's ``mesh_stats`` with its phase times, solver and flux mismatch;
+    with the helper also ``t_mesh_helper`` and ``mesh_helper_peak_bytes``).
     Non-percolating packs return k = 0 at once.
     """
+    t_start = time.perf_counter()
     dim = snap.dim
     if factor is None:
         factor = 1.25 if dim == 3 else 1.5
     require(rtol > 0 and max_levels >= 2 and factor > 1 and memory_gb > 0,
             "converged_permeability needs rtol > 0, max_levels >= 2, factor > 1 and memory_gb > 0")
+    bad = sorted(set(kw) - set(_MESH_KEYS) - set(_SOLVE_KEYS))
+    require(not bad, f"converged_permeability got unknown keyword(s) {bad}: use {sorted({*_MESH_KEYS, *_SOLVE_KEYS})}")
+    mesh_kw = {k: kw[k] for k in _MESH_KEYS if k in kw}
+    solve_kw = {k: kw[k] for k in _SOLVE_KEYS if k in kw}
     wlo, whi = _window(snap, kw.get("window"), axis, kw.get("side_bc", "free-slip"))
     n_grains = max(int(np.count_nonzero(np.all((snap.centers >= wlo) & (snap.centers <= whi), axis=1))), 1)
     n_budget = memory_gb * 1e9 / BYTES_PER_UNKNOWN[dim]
@@ -977,68 +1011,116 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     last = None
     k_best, err, p_used, extrap = None, np.inf, float("nan"), False
     note = ""
-    for lev in range(max_levels):
-        if lev == 0 and not fits(r):
-            note = (f"; the start resolution {r:.3g} is predicted to need "
-                    f"~{UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim * BYTES_PER_UNKNOWN[dim] / 1e9:.1f} GB "
-                    f"> memory_gb {memory_gb:g}: lower start_resolution")
-        if lev > 0:
-            n_next = nu_l[-1] * factor ** dim
-            if n_next > n_budget:
-                note = (f"; stopped before resolution {r:.3g} (~{n_next / 1e6:.2f} M unknowns, "
-                        f"~{n_next * BYTES_PER_UNKNOWN[dim] / 1e9:.1f} GB > memory_gb {memory_gb:g})")
+    if overlap is None:
+        overlap = UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim >= OVERLAP_MIN_UNKNOWNS
+    worker, pred_l = None, []
+    if overlap and dim == 3:
+        from .meshworker import MeshWorker
+        from .poremesh import mesh_threads
+        worker = MeshWorker(mesh_threads(3))
+
+    def submit(res):
+        args, kwargs = _mesh_job(snap, axis, res, **mesh_kw)
+        worker.submit(res, *args, **kwargs)
+
+    def level(lev, r):
+        """One level's StokesResult; with the helper, the next level's mesh is started first."""
+        nonlocal worker, note
+        if worker is not None:
+            from .meshworker import MeshWorkerError
+            t_wait = time.perf_counter()
+            try:
+                if worker.pending is not None and worker.pending != r:
+                    worker.result()                  # another level's mesh: not this one
+                if worker.pending is None:
+                    submit(r)
+                pm, t_mesh, peak = worker.result()
+            except MeshWorkerError as exc:
+                worker.close()
+                worker = None
+                note += f"; {exc}: meshed in-process from resolution {r:.3g} on"
+                return level(lev, r)
+            t_wait = time.perf_counter() - t_wait
+            # the count before the solve, scaled by the last level's measured / predicted
+            scale = nu_l[-1] / pred_l[-1] if pred_l else 1.0
+            pred_l.append(_predicted_unknowns(pm))
+            n_here = scale * pred_l[-1]
+            n_next = n_here * factor ** dim
+            if (lev + 1 < max_levels and pm.percolates and n_next <= n_budget
+                    and BYTES_PER_UNKNOWN[dim] * n_here + MESH_BYTES_PER_UNKNOWN * n_next <= memory_gb * 1e9):
+                submit(r * factor)
+            out = _solve_job(snap, pm, axis, time.perf_counter() - t_mesh, keep_fields=False, **solve_kw)
+            out.mesh_stats.update(t_mesh_helper=t_mesh, t_mesh_wait=t_wait, mesh_helper_peak_bytes=int(peak))
+            return out
+        return stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
+
+    try:
+        for lev in range(max_levels):
+            if lev == 0 and not fits(r):
+                note = (f"; the start resolution {r:.3g} is predicted to need "
+                        f"~{UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim * BYTES_PER_UNKNOWN[dim] / 1e9:.1f} GB "
+                        f"> memory_gb {memory_gb:g}: lower start_resolution")
+            if lev > 0:
+                n_next = nu_l[-1] * factor ** dim
+                if n_next > n_budget:
+                    note = (f"; stopped before resolution {r:.3g} (~{n_next / 1e6:.2f} M unknowns, "
+                            f"~{n_next * BYTES_PER_UNKNOWN[dim] / 1e9:.1f} GB > memory_gb {memory_gb:g})")
+                    break
+            last = level(lev, r)
+            res_l.append(r)
+            nu_l.append(last.n_unknowns)
+            k_l.append(last.k)
+            t_l.append(last.wall_time)
+            st_l.append(dict(last.mesh_stats, solver=last.solver, flux_mismatch=last.flux_mismatch))
+            if not last.percolates:
+                converged, k_best, err = True, 0.0, 0.0
                 break
-        last = stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
-        res_l.append(r)
-        nu_l.append(last.n_unknowns)
-        k_l.append(last.k)
-        t_l.append(last.wall_time)
-        st_l.append(dict(last.mesh_stats, solver=last.solver, flux_mismatch=last.flux_mismatch))
-        if not last.percolates:
-            converged, k_best, err = True, 0.0, 0.0
-            break
-        if len(k_l) >= 2:
-            # every mesh size is proportional to 1 / resolution (necks included)
-            q = res_l[-1] / res_l[-2]
-            d1 = k_l[-1] - k_l[-2]
-            kr = k_l[-1] + d1 / (q ** ORDER - 1)
-            kr_l.append(kr)
-            p_obs, monotone = float("nan"), False
-            if len(k_l) >= 3:
-                d0 = k_l[-2] - k_l[-3]
-                monotone = d0 * d1 > 0 and abs(d1) < abs(d0)
-                if monotone:
-                    p_obs = _observed_order(1.0 / np.asarray(res_l[-3:]), d0 / d1)
-            if dim == 3 or monotone:
-                k_best, extrap = kr, True
-                if len(kr_l) >= 2:
-                    # consistency of the extrapolation between levels, and its sensitivity
-                    # to the order (observed on three monotone levels, else one unit)
-                    p_alt = p_obs if np.isfinite(p_obs) else ORDER - 1.0
-                    kr_alt = k_l[-1] + d1 / (q ** p_alt - 1)
-                    err = max(abs(kr - kr_l[-2]), SAFETY * abs(kr - kr_alt)) / abs(kr)
+            if len(k_l) >= 2:
+                # every mesh size is proportional to 1 / resolution (necks included)
+                q = res_l[-1] / res_l[-2]
+                d1 = k_l[-1] - k_l[-2]
+                kr = k_l[-1] + d1 / (q ** ORDER - 1)
+                kr_l.append(kr)
+                p_obs, monotone = float("nan"), False
+                if len(k_l) >= 3:
+                    d0 = k_l[-2] - k_l[-3]
+                    monotone = d0 * d1 > 0 and abs(d1) < abs(d0)
+                    if monotone:
+                        p_obs = _observed_order(1.0 / np.asarray(res_l[-3:]), d0 / d1)
+                if dim == 3 or monotone:
+                    k_best, extrap = kr, True
+                    if len(kr_l) >= 2:
+                        # consistency of the extrapolation between levels, and its sensitivity
+                        # to the order (observed on three monotone levels, else one unit)
+                        p_alt = p_obs if np.isfinite(p_obs) else ORDER - 1.0
+                        kr_alt = k_l[-1] + d1 / (q ** p_alt - 1)
+                        err = max(abs(kr - kr_l[-2]), SAFETY * abs(kr - kr_alt)) / abs(kr)
+                    else:
+                        err = SAFETY * abs(kr - k_l[-1]) / abs(kr)    # two levels: the whole correction
                 else:
-                    err = SAFETY * abs(kr - k_l[-1]) / abs(kr)    # two levels: the whole correction
-            else:
-                # 2-D, not (yet) monotone: no extrapolation trusted
-                k_best, extrap = k_l[-1], False
-                err = abs(d1) / abs(k_l[-1])
-            p_used = p_obs
-            # the estimate must hold on two successive levels: a pre-asymptotic plateau
-            # (3-D necks at coarse levels) can look converged on one
-            err_l.append(err)
-            if len(err_l) >= 2:
-                err = max(err_l[-2:])
-            if err <= rtol:
-                converged = True
-                break
-        r *= factor
+                    # 2-D, not (yet) monotone: no extrapolation trusted
+                    k_best, extrap = k_l[-1], False
+                    err = abs(d1) / abs(k_l[-1])
+                p_used = p_obs
+                # the estimate must hold on two successive levels: a pre-asymptotic plateau
+                # (3-D necks at coarse levels) can look converged on one
+                err_l.append(err)
+                if len(err_l) >= 2:
+                    err = max(err_l[-2:])
+                if err <= rtol:
+                    converged = True
+                    break
+            r *= factor
+    finally:
+        if worker is not None:
+            worker.close()
     if k_best is None:                       # one level only (memory): no error estimate
         k_best = k_l[-1] if k_l else 0.0
     msg = (last.message if last is not None else "no level run") + note
     return dict(k=float(k_best), k_error=float(err), k_finest=float(k_l[-1]) if k_l else 0.0, order=float(p_used),
                 extrapolated=bool(extrap), converged=converged, resolutions=res_l, n_unknowns=nu_l, k_levels=k_l,
-                wall_levels=t_l, stats_levels=st_l, result=last, percolates=bool(last.percolates) if last is not None else False,
+                wall_levels=t_l, wall=time.perf_counter() - t_start, overlap=bool(overlap and dim == 3),
+                stats_levels=st_l, result=last, percolates=bool(last.percolates) if last is not None else False,
                 message=msg, hydraulic_factor=float(snap.hydraulic_factor))
 
 

@@ -264,3 +264,23 @@ def test_fast_entities_are_skfems(dim):
     assert np.array_equal(match_facets(m.facets, nodes), np.sort(f))
     with pytest.raises(Exception, match="not a mesh facet"):
         match_facets(m.facets, np.array([[0, 0, 0][:dim]]))
+    if dim == 3:
+        ref = m.build_entities(m.facets, m.bndelem.refdom.facets)[1]
+        assert np.array_equal(ref, _build_entities(m.facets, m.bndelem.refdom.facets)[1])
+
+
+def test_fast_entities_above_46k_vertices():
+    """``_set_entities`` bounds the int64 key per entity (vertices^3 for the facets of a tet
+    mesh), not per element: with the element's four nodes it silently left every mesh above
+    46,341 vertices (a 1,000-sphere pack at resolution 0.8) to skfem's slow tables. On a
+    50,653-vertex tet mesh the caches are filled and equal skfem's."""
+    from skfem import MeshTet
+
+    from porescale.poremesh import _set_entities
+    m = MeshTet.init_tensor(*[np.linspace(0, 1, 37)] * 3)
+    assert m.nvertices > 46_341
+    _set_entities(m)
+    assert all(a in vars(m) for a in ("_facets", "_t2f", "_edges", "_t2e", "_f2e"))
+    ref = MeshTet(m.p, m.t)
+    assert np.array_equal(m._facets, ref.facets) and np.array_equal(m._t2f, ref.t2f)
+    assert np.array_equal(m._edges, ref.edges) and np.array_equal(m._f2e, ref.f2e)

@@ -104,7 +104,8 @@ def test_window_in_cylinder():
 
 def test_chunked_block_assembly_equals_vector_assembly():
     """The 3-D component-block assembly (scalar P2 Laplacian, one divergence block per
-    component, element chunks) equals skfem's vector-element assembly, block by block."""
+    component; straight tets: the row-parallel kernels of porescale.assembly, curved:
+    skfem in element chunks) equals skfem's vector-element assembly, block by block."""
     from skfem import Basis, MeshTet, MeshTet2
 
     from porescale.stokes import _assemble_blocks, _assemble_vector, _elements
@@ -119,3 +120,38 @@ def test_chunked_block_assembly_equals_vector_assembly():
             assert abs(A2[ix][:, ix] - As).max() < 1e-12
             assert abs(B2[:, ix] - Bs[c]).max() < 1e-12
         assert abs(Mp.sum() - 1.0) < 1e-12                            # unit cube volume
+        for b in (As, Mp, *Bs):                                        # canonical CSR (row-parallel kernels)
+            row = np.repeat(np.arange(b.shape[0]), np.diff(b.indptr))
+            step = np.diff(b.indices.astype(np.int64))
+            assert np.all((step > 0) | (np.diff(row) > 0))            # sorted, unique per row
+
+
+def test_submatrix_and_index_union_equal_scipy_and_numpy():
+    """The one-pass CSR extraction of the free DOFs (porescale.assembly.submatrix) is
+    scipy's ``a[rows][:, cols]``, entry for entry, also from a non-canonical matrix
+    (duplicates, unsorted columns); index_union is ``np.unique`` of the concatenation."""
+    import scipy.sparse as sp
+
+    from porescale.assembly import index_union, submatrix
+    rng = np.random.default_rng(5)
+    a = sp.random(300, 200, density=0.05, random_state=rng, format="csr")
+    ptr, ind, val = [0], [], []                     # the same matrix, rows shuffled, one entry split
+    for i in range(300):
+        c, v = a.indices[a.indptr[i]:a.indptr[i + 1]], a.data[a.indptr[i]:a.indptr[i + 1]]
+        if len(c):
+            o = rng.permutation(len(c))
+            c, v = c[o], v[o]
+            c, v = np.r_[c, c[0]], np.r_[v[0] / 2, v[1:], v[0] / 2]   # the first entry in two halves
+        ind += list(c)
+        val += list(v)
+        ptr.append(len(ind))
+    a_raw = sp.csr_matrix((np.array(val), np.array(ind), np.array(ptr)), shape=a.shape)
+    assert not a_raw.has_canonical_format and np.allclose(a_raw.toarray(), a.toarray())
+    rows = np.sort(rng.choice(300, 120, replace=False))
+    cols = np.sort(rng.choice(200, 90, replace=False))
+    for m in (a, a_raw):
+        ref = m[rows][:, cols].toarray()
+        got = submatrix(m, rows, cols)
+        assert got.shape == (120, 90) and np.array_equal(got.toarray(), ref)
+    parts = [rng.integers(0, 1000, 300), rng.integers(0, 1000, 50), np.zeros(0, int)]
+    assert np.array_equal(index_union(1000, parts), np.unique(np.concatenate(parts)))

@@ -1,0 +1,69 @@
+"""The mesh helper process (porescale.meshworker) and converged_permeability's overlap."""
+
+import os
+
+import numpy as np
+import pytest
+
+from chemcompact.errors import InputError
+from porescale.meshworker import MeshWorker
+from porescale.poremesh import build_pore_mesh, random_pack
+from porescale.stokes import _mesh_job, _predicted_unknowns, converged_permeability
+
+
+def _pack():
+    return random_pack(12, dim=3, phi=0.4, seed=3, hydraulic_factor=1.0)
+
+
+def test_helper_mesh_is_the_in_process_mesh():
+    """The helper runs build_pore_mesh on the same arguments: with one gmsh thread the mesh
+    is the in-process one, node for node; its error comes back as the same one-line error;
+    the predicted unknowns bound the solve's (checked in the overlap test below)."""
+    snap = _pack()
+    args, kwargs = _mesh_job(snap, 0, 1.5)
+    ref = build_pore_mesh(*args, **kwargs)
+    with MeshWorker(1) as w:
+        w.submit(1.5, *args, **kwargs)
+        pm, wall, peak = w.result()
+        assert np.array_equal(pm.points, ref.points) and np.array_equal(pm.cells, ref.cells)
+        assert {k: len(v) for k, v in pm.boundaries.items()} == {k: len(v) for k, v in ref.boundaries.items()}
+        assert wall > 0 and peak > 10e6
+        w.submit(-1, *args, **dict(kwargs, resolution=-1.0))
+        with pytest.raises(InputError, match="resolution -1.0 is not positive"):
+            w.result()
+
+
+def test_helper_killed_mid_mesh_leaves_nothing():
+    """Closing the helper while it meshes (a level that turned out not to be needed) kills
+    it and removes its temporary directory (the cached pore solid)."""
+    snap = _pack()
+    args, kwargs = _mesh_job(snap, 0, 3.0)
+    w = MeshWorker(1)
+    w.submit(3.0, *args, **kwargs)
+    w.close()
+    assert w.proc.poll() is not None
+    assert not os.path.exists(w.tmp)
+
+
+def test_overlapped_levels_equal_sequential_levels():
+    """converged_permeability with the helper meshing one level ahead gives the sequential
+    run's levels: the same meshes (the same unknowns), so k to the iterative solve's noise
+    (two sequential runs differ by 2e-9-1e-8: pyamg's spectral-radius estimates start from
+    random vectors; tolerance 1e-6, against the GMRES flux tolerance 1e-5). The study's wall
+    time is reported beside the levels'."""
+    snap = _pack()
+    kw = dict(start_resolution=1.2, rtol=1e-9, max_levels=3)        # three levels, never converged
+    seq = converged_permeability(snap, 1, overlap=False, **kw)
+    ovl = converged_permeability(snap, 1, overlap=True, **kw)
+    assert not seq["overlap"] and ovl["overlap"]
+    assert seq["n_unknowns"] == ovl["n_unknowns"] and len(ovl["k_levels"]) == 3
+    assert np.allclose(ovl["k_levels"], seq["k_levels"], rtol=1e-6, atol=0)
+    assert all("t_mesh_helper" in st for st in ovl["stats_levels"])
+    assert ovl["wall"] > 0 and seq["wall"] >= 0.99 * sum(seq["wall_levels"])
+    pm = build_pore_mesh(*_mesh_job(snap, 1, 1.2)[0], **_mesh_job(snap, 1, 1.2)[1])
+    assert ovl["n_unknowns"][0] <= _predicted_unknowns(pm) < 2 * ovl["n_unknowns"][0]      # measured 1.70
+
+
+def test_unknown_keyword_is_named():
+    with pytest.raises(InputError, match=r"unknown keyword\(s\) \['resolutoin'\]"):
+        converged_permeability(_pack(), 0, resolutoin=2.0)
