@@ -134,21 +134,24 @@ def _find(indices, lo, hi, c):
 
 
 @njit(parallel=True, cache=True)
-def laplacian_values(ptr, elem, local, edofs, indptr, indices, G, S):
-    """P2 Laplacian values on its pattern: row ``i`` adds ``sum_ab G[e, ab] S[ab, li, j]``
-    of each element ``e`` holding it (``li`` its local index)."""
+def weighted_values(ptr, elem, local, cdofs, indptr, indices, W, ref):
+    """Values on a pattern of local matrices ``K_e = sum_k W[e, k] ref[k]`` (``ref[k]`` the
+    row-major local matrix, rows the incidence's local index, columns ``cdofs``): row ``i``
+    adds row ``li`` of ``K_e`` of each element ``e`` holding it. The P2 Laplacian is
+    ``W = G``, ``ref = S``; the P1 mass ``W = |J|``, ``ref = M``."""
     n = len(ptr) - 1
-    nloc = edofs.shape[0]
+    ncol = cdofs.shape[0]
+    nw = W.shape[1]
     data = np.zeros(len(indices))
     for i in prange(n):
         lo, hi = indptr[i], indptr[i + 1]
         for k in range(ptr[i], ptr[i + 1]):
             e, li = elem[k], local[k]
-            for j in range(nloc):
+            for j in range(ncol):
                 v = 0.0
-                for ab in range(9):
-                    v += G[e, ab] * S[ab, li * nloc + j]
-                data[_find(indices, lo, hi, edofs[j, e])] += v
+                for q in range(nw):
+                    v += W[e, q] * ref[q, li * ncol + j]
+                data[_find(indices, lo, hi, cdofs[j, e])] += v
     return data
 
 
@@ -173,21 +176,6 @@ def divergence_values(ptr, elem, local, udofs, indptr, indices, H, R):
     return data
 
 
-@njit(parallel=True, cache=True)
-def mass_values(ptr, elem, local, pdofs, indptr, indices, det, M):
-    """P1 mass values: row ``p`` adds ``det[e] M[lp, q]`` of each element holding it."""
-    n = len(ptr) - 1
-    nloc = pdofs.shape[0]
-    data = np.zeros(len(indices))
-    for i in prange(n):
-        lo, hi = indptr[i], indptr[i + 1]
-        for k in range(ptr[i], ptr[i + 1]):
-            e, lp = elem[k], local[k]
-            for q in range(nloc):
-                data[_find(indices, lo, hi, pdofs[q, e])] += det[e] * M[lp * nloc + q]
-    return data
-
-
 def stokes_blocks(p, t, edofs_u, edofs_p, nu, npr, S, R, M):
     """``As`` (nu x nu), ``[B_0, B_1, B_2]`` (npr x nu) and ``Mp`` (npr x npr) of the straight
     tet mesh ``(p, t)``, from the reference integrals ``S`` (9, 100), ``R`` (3, 40), ``M`` (16,)."""
@@ -198,14 +186,14 @@ def stokes_blocks(p, t, edofs_u, edofs_p, nu, npr, S, R, M):
 
     inc = incidence(eu, nu)
     ip, ix = pattern(inc[0], inc[1], eu, nu)
-    As = _csr(laplacian_values(*inc, eu, ip, ix, G, S), ip, ix, (nu, nu))
+    As = _csr(weighted_values(*inc, eu, ip, ix, G, S), ip, ix, (nu, nu))
     del inc, G
     inc = incidence(ep, npr)
     ip, ix = pattern(inc[0], inc[1], eu, nu)
     bd = divergence_values(*inc, eu, ip, ix, H, R)
     Bs = [_csr(bd[c], ip, ix, (npr, nu)) for c in range(3)]
     ip, ix = pattern(inc[0], inc[1], ep, npr)
-    Mp = _csr(mass_values(*inc, ep, ip, ix, det, M), ip, ix, (npr, npr))
+    Mp = _csr(weighted_values(*inc, ep, ip, ix, det[:, None].copy(), M[None, :].copy()), ip, ix, (npr, npr))
     return As, Bs, Mp
 
 

@@ -11,7 +11,9 @@ the mesh is the one an in-process call builds (bit for bit with one gmsh thread)
 plain ``python -m porescale.meshworker`` child talking over two pipes (pickled jobs and
 results), not :mod:`multiprocessing`, whose start methods re-import the caller's main
 script. Its temporary files (the cached pore solid) live in a directory that
-:meth:`MeshWorker.close` removes, also when the child is killed in the middle of a mesh.
+:meth:`MeshWorker.close` removes, also when the child is killed in the middle of a mesh; a
+caller killed outright (``kill -9``) closes the pipes, and the helper then removes the
+directory and exits after its current mesh.
 """
 from __future__ import annotations
 
@@ -101,20 +103,27 @@ def _serve(r_job: int, w_res: int, mesh_threads: int, tmp: str):
     from porescale import poremesh
     poremesh.MESH_THREADS = mesh_threads
     jobs, results = Connection(r_job, writable=False), Connection(w_res, readable=False)
-    while True:
-        try:
-            job = jobs.recv()
-        except EOFError:
-            break
-        if job is None:
-            break
-        t0 = time.perf_counter()
-        try:
-            out = ("ok", poremesh.build_pore_mesh(*job[0], **job[1]))
-        except Exception as exc:         # the caller re-raises it
-            out = ("error", exc)
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-        results.send((*out, time.perf_counter() - t0, peak))
+    try:
+        while True:
+            try:
+                job = jobs.recv()
+            except EOFError:             # the caller is gone (ended, or killed)
+                break
+            if job is None:
+                break
+            t0 = time.perf_counter()
+            try:
+                out = ("ok", poremesh.build_pore_mesh(*job[0], **job[1]))
+            except Exception as exc:         # the caller re-raises it
+                out = ("error", exc)
+            peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+            try:
+                results.send((*out, time.perf_counter() - t0, peak))
+            except OSError:              # the caller is gone
+                break
+    finally:
+        poremesh._drop_solid_cache()
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":

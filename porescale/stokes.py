@@ -341,9 +341,9 @@ def _affine_blocks(mesh, edofs_u, edofs_p, nu, npr):
     """``As``, ``Bs``, ``Mp`` of :func:`_assemble_blocks` on a straight-sided tet mesh, from the
     reference integrals and each element's Jacobian (the local matrices are
     ``|J| sum_ab (J^-1 J^-T)_ab S_ab``, ``|J| sum_a (J^-1)_ac R_a``, ``|J| M``), summed row by
-    row in parallel Numba kernels (:func:`porescale.assembly.stokes_blocks`; 1,000 spheres,
-    1.01 M unknowns: ... s against 9.0 s for COO chunks and 17.5 s for skfem's). The same
-    sums as skfem's, to round-off (tested)."""
+    row in parallel Numba kernels (:func:`porescale.assembly.stokes_blocks`; 1 M tets of a
+    tensor mesh: 5.7 s against 13.9 s for the COO chunks before). The same sums as skfem's,
+    to round-off (tested)."""
     from porescale.assembly import stokes_blocks
     S, R, M = _reference_blocks()
     return stokes_blocks(mesh.p, mesh.t, edofs_u, edofs_p, nu, npr, S, R, M)
@@ -915,19 +915,20 @@ SAFETY = 1.25
 #: 3-D: a first level predicted at this many unknowns or more meshes in a helper process, one
 #: level ahead of the solve (converged_permeability's ``overlap``; the helper costs ~3 s to start)
 OVERLAP_MIN_UNKNOWNS = 300_000
-#: peak memory of the mesh helper per unknown of the mesh it builds [bytes] (measured: ...)
-MESH_BYTES_PER_UNKNOWN = 1.2e3
+#: peak memory of the mesh helper per unknown of the mesh it builds [bytes] (measured: 1,000
+#: spheres, 4.45 M unknowns, 2.67 GB = 0.60 kB; a third of margin)
+MESH_BYTES_PER_UNKNOWN = 0.8e3
 #: stokes_permeability keywords of the mesh, and of the solve
 _MESH_KEYS = ("side_bc", "window", "g_min")
 _SOLVE_KEYS = ("mu", "dp", "side_bc", "io_bc")
 
 
-def _predicted_unknowns(pm) -> float:
-    """Unknowns of the P2-P1 solve on ``pm`` before its edges are built: P2 nodes = vertices +
+def _predicted_unknowns(nv: int, nt: int) -> float:
+    """Unknowns of the P2-P1 solve on a mesh of ``nv`` vertices and ``nt`` tets before its
+    edges are built: P2 nodes = vertices +
     edges, and edges ~ vertices + tets (Euler's relation with ~2 faces per tet). An upper
     value: the fixed wall DOFs are not subtracted (1.64-1.70 x the solve's count, 12 to
     1,000 spheres)."""
-    nv, nt = pm.points.shape[1], pm.cells.shape[1]
     return float(3 * (2 * nv + nt) + nv)
 
 
@@ -975,9 +976,11 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     ``OVERLAP_MIN_UNKNOWNS`` or more, the meshes are built by a helper process
     (:class:`porescale.meshworker.MeshWorker`), level ``l + 1``'s while level ``l`` solves, if the
     solve and that mesh fit in ``memory_gb`` together (``BYTES_PER_UNKNOWN``,
-    ``MESH_BYTES_PER_UNKNOWN``); a mesh started for a level that is not needed is discarded.
+    ``MESH_BYTES_PER_UNKNOWN``); the first level is meshed here while the helper meshes the
+    second. A mesh started for a level that is not needed is discarded.
     The meshes and k are those of the sequential run. ``wall_levels`` are each level's mesh
-    plus solve time; ``wall`` is the study's elapsed time.
+    plus solve time; ``wall`` is the study's elapsed time; ``overlap`` whether any level was
+    meshed by the helper.
 
     Returns ``dict(k, k_error, k_finest, order, extrapolated, converged, resolutions,
     n_unknowns, k_levels, wall_levels, wall, overlap, stats_levels, result, percolates, message)``
@@ -1013,19 +1016,31 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     note = ""
     if overlap is None:
         overlap = UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim >= OVERLAP_MIN_UNKNOWNS
-    worker, pred_l = None, []
+    worker, pred_l, helped = None, [], []
     if overlap and dim == 3:
         from .meshworker import MeshWorker
         from .poremesh import mesh_threads
-        worker = MeshWorker(mesh_threads(3))
+        try:
+            worker = MeshWorker(mesh_threads(3))
+        except (OSError, ValueError) as exc:        # no helper process on this platform
+            note += f"; no mesh helper process ({exc}): levels meshed in-process"
 
     def submit(res):
         args, kwargs = _mesh_job(snap, axis, res, **mesh_kw)
         worker.submit(res, *args, **kwargs)
 
     def level(lev, r):
-        """One level's StokesResult; with the helper, the next level's mesh is started first."""
+        """One level's StokesResult; with the helper, the next level's mesh is started first
+        (at the first level the helper takes the second level's mesh and this process meshes
+        the first itself, so that the helper starts one level ahead)."""
         nonlocal worker, note
+        if worker is not None and lev == 0:
+            if max_levels > 1 and fits(r * factor):
+                submit(r * factor)
+            out = stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
+            if "n_nodes" in out.mesh_stats:
+                pred_l.append(_predicted_unknowns(out.mesh_stats["n_nodes"], out.mesh_stats["n_cells"]))
+            return out
         if worker is not None:
             from .meshworker import MeshWorkerError
             t_wait = time.perf_counter()
@@ -1035,6 +1050,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
                 if worker.pending is None:
                     submit(r)
                 pm, t_mesh, peak = worker.result()
+                helped.append(r)
             except MeshWorkerError as exc:
                 worker.close()
                 worker = None
@@ -1043,7 +1059,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
             t_wait = time.perf_counter() - t_wait
             # the count before the solve, scaled by the last level's measured / predicted
             scale = nu_l[-1] / pred_l[-1] if pred_l else 1.0
-            pred_l.append(_predicted_unknowns(pm))
+            pred_l.append(_predicted_unknowns(pm.points.shape[1], pm.cells.shape[1]))
             n_here = scale * pred_l[-1]
             n_next = n_here * factor ** dim
             if (lev + 1 < max_levels and pm.percolates and n_next <= n_budget
@@ -1119,7 +1135,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     msg = (last.message if last is not None else "no level run") + note
     return dict(k=float(k_best), k_error=float(err), k_finest=float(k_l[-1]) if k_l else 0.0, order=float(p_used),
                 extrapolated=bool(extrap), converged=converged, resolutions=res_l, n_unknowns=nu_l, k_levels=k_l,
-                wall_levels=t_l, wall=time.perf_counter() - t_start, overlap=bool(overlap and dim == 3),
+                wall_levels=t_l, wall=time.perf_counter() - t_start, overlap=bool(helped),
                 stats_levels=st_l, result=last, percolates=bool(last.percolates) if last is not None else False,
                 message=msg, hydraulic_factor=float(snap.hydraulic_factor))
 

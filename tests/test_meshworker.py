@@ -18,7 +18,7 @@ def _pack():
 def test_helper_mesh_is_the_in_process_mesh():
     """The helper runs build_pore_mesh on the same arguments: with one gmsh thread the mesh
     is the in-process one, node for node; its error comes back as the same one-line error;
-    the predicted unknowns bound the solve's (checked in the overlap test below)."""
+    the predicted unknowns bound the solve's (measured 1.64-1.70 x; the overlap test below)."""
     snap = _pack()
     args, kwargs = _mesh_job(snap, 0, 1.5)
     ref = build_pore_mesh(*args, **kwargs)
@@ -58,10 +58,11 @@ def test_overlapped_levels_equal_sequential_levels():
     assert not seq["overlap"] and ovl["overlap"]
     assert seq["n_unknowns"] == ovl["n_unknowns"] and len(ovl["k_levels"]) == 3
     assert np.allclose(ovl["k_levels"], seq["k_levels"], rtol=1e-6, atol=0)
-    assert all("t_mesh_helper" in st for st in ovl["stats_levels"])
+    # the first level is meshed in-process (the helper starts on the second), the others by the helper
+    assert ["t_mesh_helper" in st for st in ovl["stats_levels"]] == [False, True, True]
     assert ovl["wall"] > 0 and seq["wall"] >= 0.99 * sum(seq["wall_levels"])
-    pm = build_pore_mesh(*_mesh_job(snap, 1, 1.2)[0], **_mesh_job(snap, 1, 1.2)[1])
-    assert ovl["n_unknowns"][0] <= _predicted_unknowns(pm) < 2 * ovl["n_unknowns"][0]      # measured 1.70
+    st0 = ovl["stats_levels"][0]
+    assert ovl["n_unknowns"][0] <= _predicted_unknowns(st0["n_nodes"], st0["n_cells"]) < 2 * ovl["n_unknowns"][0]
 
 
 def test_unknown_keyword_is_named():
