@@ -18,8 +18,9 @@
     issue 13 asks 100, 1,000, 3,000) through converged_permeability (start ``--start``,
     ``--levels`` levels at most, rtol 1 %), each size in its own process: per level unknowns,
     wall and CPU time per phase (geometry = snapping + OCC boolean, gmsh, assembly, linear
-    solve), unknowns per second, and the process's peak RSS per unknown; converged k with
-    its Richardson error. Issue 13's target: 1,000 spheres converged to 1 % in <= 10 min
+    solve; with the mesh helper of converged_permeability, ``--overlap``, its mesh time and
+    this process's wait for it), unknowns per second, and the peak RSS per unknown (this
+    process plus the helper); converged k with its Richardson error, along ``--axis``. Issue 13's target: 1,000 spheres converged to 1 % in <= 10 min
     and <= 12 GB on 2 cores. Check ``free -g`` first: 1,000 spheres needs several GB.
 
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.
