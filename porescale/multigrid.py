@@ -158,9 +158,23 @@ def vcycle_from_pyamg(ml, n_blocks=N_BLOCKS, renumber=True) -> VCycle:
     return VCycle(levels, scipy.linalg.pinv(Ac), perms[0])
 
 
+#: seed of numpy's global generator during pyamg's set-up (restored after)
+SETUP_SEED = 20121
+
 def smoothed_aggregation(a, max_coarse=1000) -> VCycle:
     """pyamg's smoothed-aggregation hierarchy of the symmetric positive (semi)definite ``a``,
-    cycled in parallel (:class:`VCycle`)."""
+    cycled in parallel (:class:`VCycle`).
+
+    pyamg starts its spectral-radius estimates (the Jacobi weight of the prolongation smoother)
+    from ``np.random.rand`` vectors, so the hierarchy, the GMRES count and k changed from run
+    to run (k by 2e-9-1e-8 on a 12-sphere pack). The set-up runs with the global generator
+    seeded (``SETUP_SEED``) and its state restored after: the same matrix gives the same
+    hierarchy, and a 3-D solve of the same mesh the same k, bit for bit."""
     import pyamg
-    ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=max_coarse)
+    state = np.random.get_state()
+    np.random.seed(SETUP_SEED)
+    try:
+        ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=max_coarse)
+    finally:
+        np.random.set_state(state)
     return vcycle_from_pyamg(ml)

@@ -47,17 +47,16 @@ def test_helper_killed_mid_mesh_leaves_nothing():
 
 def test_overlapped_levels_equal_sequential_levels():
     """converged_permeability with the helper meshing one level ahead gives the sequential
-    run's levels: the same meshes (the same unknowns), so k to the iterative solve's noise
-    (two sequential runs differ by 2e-9-1e-8: pyamg's spectral-radius estimates start from
-    random vectors; tolerance 1e-6, against the GMRES flux tolerance 1e-5). The study's wall
-    time is reported beside the levels'."""
+    run's levels bit for bit: the same meshes (one gmsh thread), and a deterministic solve
+    (pyamg's set-up seeded; before, two sequential runs differed by 2e-9-1e-8). The study's
+    wall time is reported beside the levels'."""
     snap = _pack()
     kw = dict(start_resolution=1.2, rtol=1e-9, max_levels=3)        # three levels, never converged
     seq = converged_permeability(snap, 1, overlap=False, **kw)
     ovl = converged_permeability(snap, 1, overlap=True, **kw)
     assert not seq["overlap"] and ovl["overlap"]
     assert seq["n_unknowns"] == ovl["n_unknowns"] and len(ovl["k_levels"]) == 3
-    assert np.allclose(ovl["k_levels"], seq["k_levels"], rtol=1e-6, atol=0)
+    assert ovl["k_levels"] == seq["k_levels"]
     # the first level is meshed in-process (the helper starts on the second), the others by the helper
     assert ["t_mesh_helper" in st for st in ovl["stats_levels"]] == [False, True, True]
     assert ovl["wall"] > 0 and seq["wall"] >= 0.99 * sum(seq["wall_levels"])

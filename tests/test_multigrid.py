@@ -85,3 +85,22 @@ def test_parallel_csr_product_equals_scipy():
     a = _laplacian(10) + sp.random(1000, 1000, density=0.01, random_state=4, format="csr")
     x = np.random.default_rng(5).standard_normal(1000)
     assert np.allclose(mg.ParallelCSR(a) @ x, a @ x, rtol=0, atol=1e-12 * np.abs(a @ x).max())
+
+
+def test_setup_is_deterministic_and_leaves_the_global_generator_alone():
+    """smoothed_aggregation seeds numpy's global generator during pyamg's set-up (its
+    spectral-radius estimates start from random vectors) and restores it: two set-ups of one
+    matrix give the same cycle bit for bit, and a user's random sequence is not disturbed.
+    (Fresh copies: pyamg caches a spectral radius on the matrix object it was given, and a
+    cached value leaves the later estimates other random numbers; the solver always passes
+    new matrices.)"""
+    a = _laplacian(12)
+    b = np.random.default_rng(2).standard_normal(a.shape[0])
+    np.random.seed(7)
+    ref = np.random.rand(3)
+    np.random.seed(7)
+    x1 = mg.smoothed_aggregation(a.copy())(b)
+    after = np.random.rand(3)
+    x2 = mg.smoothed_aggregation(a.copy())(b)
+    assert np.array_equal(after, ref)
+    assert np.array_equal(x1, x2)
