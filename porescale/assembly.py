@@ -247,6 +247,14 @@ def submatrix(a, rows, cols):
     return _csr(val, ptr, ind, (len(rows), len(cols)))
 
 
+def index_complement(n, d):
+    """Sorted indices of ``range(n)`` not in ``d`` (a mask: ``np.setdiff1d`` sorts, ~1 s a
+    velocity component at a million unknowns)."""
+    keep = np.ones(n, bool)
+    keep[d] = False
+    return np.flatnonzero(keep)
+
+
 def index_union(n, parts):
     """Sorted unique indices of ``range(n)`` in any of the arrays ``parts`` (a mask, not a sort)."""
     mask = np.zeros(n, bool)

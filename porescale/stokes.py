@@ -256,8 +256,9 @@ def direct_solve(K, b, rtol=1e-8):
 
 def _solve_saddle(A, B, f, g, D):
     """2-D: solve [[A, -B^T], [-B, 0]] [u; p] = [f; g] with u[D] = 0 directly. Returns (u, p, solver)."""
+    from .assembly import index_complement
     nu = A.shape[0]
-    free = _complement(nu, D)
+    free = index_complement(nu, D)
     K = sp.bmat([[A[free][:, free], -B[:, free].T], [-B[:, free], None]], format="csr")
     x, solver = direct_solve(K, np.concatenate([f[free], g]))
     u = np.zeros(nu)
@@ -373,14 +374,6 @@ class _ChunkSum:
         return out
 
 
-def _complement(n, d):
-    """Sorted indices of ``range(n)`` not in ``d`` (a mask: ``np.setdiff1d`` sorts, ~1 s a
-    component at a million unknowns)."""
-    keep = np.ones(n, bool)
-    keep[d] = False
-    return np.flatnonzero(keep)
-
-
 def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     """Solve the 3-D Stokes system in component blocks: ``u = (u_0, u_1, u_2)`` on the
     scalar P2 DOFs, ``f`` (3, Ns) the load, ``D`` three arrays of fixed (zero) DOFs.
@@ -389,9 +382,9 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     when it finds the matrix singular); above, GMRES (:func:`_solve_gmres`) on the blocks without assembling the saddle
     matrix. Returns ``(u (3, Ns), p (Np,), solver)``.
     """
-    from .assembly import submatrix
+    from .assembly import index_complement, submatrix
     Ns = As.shape[0]
-    free = [_complement(Ns, d) for d in D]
+    free = [index_complement(Ns, d) for d in D]
     Ab = [submatrix(As, fr, fr) for fr in free]
     Bf = sp.hstack([submatrix(Bs[c], np.arange(Bs[c].shape[0]), free[c]) for c in range(3)], format="csr")
     ff = np.concatenate([f[c][free[c]] for c in range(3)])
@@ -925,8 +918,8 @@ _SOLVE_KEYS = ("mu", "dp", "side_bc", "io_bc")
 
 def _predicted_unknowns(nv: int, nt: int) -> float:
     """Unknowns of the P2-P1 solve on a mesh of ``nv`` vertices and ``nt`` tets before its
-    edges are built: P2 nodes = vertices +
-    edges, and edges ~ vertices + tets (Euler's relation with ~2 faces per tet). An upper
+    edges are built: P2 nodes = vertices + edges, and edges ~ vertices + tets (Euler's
+    relation with ~2 faces per tet). An upper
     value: the fixed wall DOFs are not subtracted (1.64-1.70 x the solve's count, 12 to
     1,000 spheres)."""
     return float(3 * (2 * nv + nt) + nv)
@@ -1025,6 +1018,14 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         except (OSError, ValueError) as exc:        # no helper process on this platform
             note += f"; no mesh helper process ({exc}): levels meshed in-process"
 
+    def submit_next(lev, r, n_here):
+        """Start the next level's mesh in the helper if there is a next level and it fits in
+        memory beside this level's solve (``n_here`` this level's predicted unknowns)."""
+        n_next = n_here * factor ** dim
+        if (lev + 1 < max_levels and n_next <= n_budget
+                and BYTES_PER_UNKNOWN[dim] * n_here + MESH_BYTES_PER_UNKNOWN * n_next <= memory_gb * 1e9):
+            submit(r * factor)
+
     def submit(res):
         args, kwargs = _mesh_job(snap, axis, res, **mesh_kw)
         worker.submit(res, *args, **kwargs)
@@ -1035,8 +1036,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         the first itself, so that the helper starts one level ahead)."""
         nonlocal worker, note
         if worker is not None and lev == 0:
-            if max_levels > 1 and fits(r * factor):
-                submit(r * factor)
+            submit_next(lev, r, UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim)
             out = stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
             if "n_nodes" in out.mesh_stats:
                 pred_l.append(_predicted_unknowns(out.mesh_stats["n_nodes"], out.mesh_stats["n_cells"]))
@@ -1060,11 +1060,8 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
             # the count before the solve, scaled by the last level's measured / predicted
             scale = nu_l[-1] / pred_l[-1] if pred_l else 1.0
             pred_l.append(_predicted_unknowns(pm.points.shape[1], pm.cells.shape[1]))
-            n_here = scale * pred_l[-1]
-            n_next = n_here * factor ** dim
-            if (lev + 1 < max_levels and pm.percolates and n_next <= n_budget
-                    and BYTES_PER_UNKNOWN[dim] * n_here + MESH_BYTES_PER_UNKNOWN * n_next <= memory_gb * 1e9):
-                submit(r * factor)
+            if pm.percolates:
+                submit_next(lev, r, scale * pred_l[-1])
             out = _solve_job(snap, pm, axis, time.perf_counter() - t_mesh, keep_fields=False, **solve_kw)
             out.mesh_stats.update(t_mesh_helper=t_mesh, t_mesh_wait=t_wait, mesh_helper_peak_bytes=int(peak))
             return out
