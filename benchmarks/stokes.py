@@ -3,7 +3,7 @@
 (a) robustness: many random polydisperse 2-D packs (overlaps up to 10 % of a radius,
     30 % of the grains resized to within +-1 % of touching) meshed and solved; prints
     the failure count (target 0);
-(b) a 2-D 1,000-disk pack, mesh-converged k (rtol 1 %), target < 30 s;
+(b) a 2-D 1,000-disk pack, mesh-converged k (rtol 0.5 %, 4 levels at most; the mesh helper on), target < 30 s;
 (c) a 3-D 100-sphere pack, target < 3 min;
 (r) not in the default parts: a much finer single solve of (b)'s pack, to check that
     the converged k is honest (~0.6 M unknowns, ~3 GB, a few minutes);
@@ -104,25 +104,28 @@ def part_b(n_grains=1000, start=4.0 / 3.0, factor=1.5):
     from porescale.stokes import converged_permeability
     snap = _pack_b(n_grains)
     load0 = os.getloadavg()[0]
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0, h0 = time.perf_counter(), time.process_time(), _children_cpu()
     out = converged_permeability(snap, 0, start_resolution=start, rtol=0.005, max_levels=4, factor=factor)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    wall, cpu, cpu_helper = time.perf_counter() - t0, time.process_time() - c0, _children_cpu() - h0
+    helper_mb = max((st.get("mesh_helper_peak_bytes", 0) for st in out["stats_levels"]), default=0) / 2 ** 20
     r = out["result"]
     print(f"(b) 2-D {n_grains}-disk pack, mesh convergence (rtol 0.5 %, start {start:.3g}, x{factor}): "
           f"converged={out['converged']} in {len(out['k_levels'])} levels, error estimate {out['k_error']:.2%}, "
-          f"extrapolated={out['extrapolated']}")
+          f"extrapolated={out['extrapolated']}, mesh helper {out['overlap']}")
     for res, n, k, tl in zip(out["resolutions"], out["n_unknowns"], out["k_levels"], out["wall_levels"]):
         print(f"    resolution {res:5.2f}  unknowns {n:9d}  k = {k:.5e} m^2  ({tl:.1f} s)")
     st = r.mesh_stats
-    print(f"    k = {out['k']:.5e} m^2, total wall {wall:.1f} s, CPU {cpu:.1f} s (target < 30 s), load "
-          f"{load0:.1f} -> {os.getloadavg()[0]:.1f}; last level: geometry {st.get('t_geometry', 0):.1f} s, size "
-          f"{st.get('t_size', 0):.1f} s, gmsh {st.get('t_mesh', 0):.1f} s, assembly+solve {st.get('t_solve', 0):.1f} s "
-          f"[{r.solver}], peak {peak_mb():.0f} MB")
+    print(f"    k = {out['k']:.5e} m^2, total wall {wall:.1f} s, CPU {cpu:.1f} s + helper {cpu_helper:.1f} s "
+          f"(target < 30 s), load {load0:.1f} -> {os.getloadavg()[0]:.1f}; last level: geometry "
+          f"{st.get('t_geometry', 0):.1f} s, size {st.get('t_size', 0):.1f} s, gmsh {st.get('t_mesh', 0):.1f} s, "
+          f"assembly {st.get('t_assemble', 0):.1f} s, linear {st.get('t_linear', 0):.1f} s [{r.solver}], "
+          f"peak {peak_mb():.0f} MB + helper {helper_mb:.0f} MB")
     return dict(n_grains=n_grains, k=out["k"], k_error=out["k_error"], converged=out["converged"],
                 resolutions=out["resolutions"],
                 n_unknowns=out["n_unknowns"], k_levels=out["k_levels"], wall_levels=out["wall_levels"],
-                wall_s=round(wall, 2), cpu_s=round(cpu, 2), load=round(load0, 2), solver=r.solver,
-                peak_mb=round(peak_mb()))
+                wall_s=round(wall, 2), cpu_s=round(cpu, 2), cpu_helper_s=round(cpu_helper, 2), load=round(load0, 2),
+                solver=r.solver, overlap=out["overlap"], peak_mb=round(peak_mb() + helper_mb),
+                peak_main_mb=round(peak_mb()), peak_helper_mb=round(helper_mb))
 
 
 def part_r(n_grains=1000, resolution=3.5):

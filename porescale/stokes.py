@@ -30,20 +30,17 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import glob
-import os
-import sys
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import spsolve
 
 from chemcompact.errors import ConvergenceError, InputError, require
 
 from .multigrid import ParallelCSR, smoothed_aggregation
+from .direct import direct_solve
 from .poremesh import PoreMesh, build_pore_mesh
 from .snapshot import Snapshot
 
@@ -201,66 +198,30 @@ def _velocity_dofs(bu, facets, comps):
     return bu.get_dofs(facets).all(names)
 
 
-_PARDISO = None
+def _dof_nodes(bu, bp):
+    """Mesh node (scalar P2 DOF) of each velocity and each pressure DOF: skfem numbers the
+    vertex DOFs first, by vertex, so P1 DOF ``i`` and scalar P2 DOF ``i`` sit on vertex ``i``."""
+    node_u = np.empty(bu.N, np.int64)
+    for ix in bu.split_indices():
+        node_u[ix] = np.arange(len(ix))
+    return node_u, np.arange(bp.N)
 
 
-def _pardiso():
-    """pypardiso's shared solver (one instance: several make MKL crash), or None.
-
-    Its constructor searches ``sys.prefix`` recursively for ``mkl_rt`` (1.3 s per
-    instance here); the pip ``mkl`` wheel puts it in ``sys.prefix/lib``, so look there first.
-    """
-    global _PARDISO
-    if _PARDISO is None:
-        _PARDISO = False
-        if "PYPARDISO_MKL_RT" not in os.environ:
-            cand = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len)
-            if cand:
-                os.environ["PYPARDISO_MKL_RT"] = cand[0]
-        try:
-            from pypardiso.scipy_aliases import pypardiso_solver
-            _PARDISO = pypardiso_solver
-        except (ImportError, OSError):   # not installed, or no MKL for this platform
-            pass
-    return _PARDISO or None
+def _saddle_nodes(node_u, node_p):
+    """``(node_of, late)`` of :func:`porescale.direct.direct_solve` for ``[u; p]``: pressures late."""
+    return (np.concatenate([node_u, node_p]),
+            np.concatenate([np.zeros(len(node_u), bool), np.ones(len(node_p), bool)]))
 
 
-def direct_solve(K, b, rtol=1e-8):
-    """Sparse direct solve of ``K x = b`` (``b``: (n,) or (n, m), one factorisation for
-    all columns). Returns ``(x, solver name)``.
-
-    MKL PARDISO (``pypardiso``, x86_64 only) where installed: on a 0.2 M-unknown 2-D
-    Taylor-Hood system it took 3.5 s CPU against SuperLU's 5.7 s. Its result is accepted
-    only if every column's relative residual is below ``rtol`` (PARDISO perturbs tiny
-    pivots); otherwise, or without pypardiso, SciPy ``spsolve`` (SuperLU, COLAMD ordering).
-    """
-    b = np.asarray(b, float)
-    ps = _pardiso()
-    if ps is not None:
-        try:
-            x = ps.solve(sp.csr_matrix(K), b)
-        except Exception:        # noqa: BLE001 -- any PARDISO failure falls back to SuperLU
-            x = None
-        finally:
-            ps.free_memory(everything=True)
-        if x is not None and np.all(np.isfinite(x)):
-            x = x.reshape(b.shape)
-            res = np.linalg.norm((K @ x - b).reshape(len(b), -1), axis=0)
-            if np.all(res <= rtol * np.maximum(np.linalg.norm(b.reshape(len(b), -1), axis=0), 1e-300)):
-                return x, "PARDISO (MKL, pypardiso)"
-    x = spsolve(sp.csc_matrix(K), b)
-    x = np.asarray(x.toarray() if sp.issparse(x) else x).reshape(b.shape)
-    require(bool(np.all(np.isfinite(x))), "Stokes system is singular: report this geometry as a bug")
-    return x, "spsolve (SuperLU, COLAMD)"
-
-
-def _solve_saddle(A, B, f, g, D):
-    """2-D: solve [[A, -B^T], [-B, 0]] [u; p] = [f; g] with u[D] = 0 directly. Returns (u, p, solver)."""
+def _solve_saddle(A, B, f, g, D, node_u, node_p):
+    """2-D: solve [[A, -B^T], [-B, 0]] [u; p] = [f; g] with u[D] = 0 directly (``node_u``,
+    ``node_p``: :func:`_dof_nodes`, for the ordering). Returns (u, p, solver)."""
     from .assembly import index_complement
     nu = A.shape[0]
     free = index_complement(nu, D)
     K = sp.bmat([[A[free][:, free], -B[:, free].T], [-B[:, free], None]], format="csr")
-    x, solver = direct_solve(K, np.concatenate([f[free], g]))
+    node_of, late = _saddle_nodes(node_u[free], node_p)
+    x, solver = direct_solve(K, np.concatenate([f[free], g]), node_of=node_of, late=late)
     u = np.zeros(nu)
     u[free] = x[: len(free)]
     return u, x[len(free):], solver
@@ -393,7 +354,8 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
     if n <= DIRECT_MAX_3D:
         K = sp.bmat([[sp.block_diag(Ab), -Bf.T], [-Bf, None]], format="csr")
         try:
-            x, solver = direct_solve(K, np.concatenate([ff, np.zeros(Bf.shape[0])]))
+            node_of, late = _saddle_nodes(np.concatenate(free), np.arange(Bf.shape[0]))
+            x, solver = direct_solve(K, np.concatenate([ff, np.zeros(Bf.shape[0])]), node_of=node_of, late=late)
         except InputError:
             # singular (seen on 5-8-grain windows of a 75-sphere cylinder); the system is
             # consistent (k does not depend on the free mode), which GMRES solves; its flux check confirms
@@ -659,7 +621,7 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
         D = np.unique(np.concatenate(D))
         t_l = time.perf_counter()
         with blas_threads(1):
-            u, p, solver = _solve_saddle(A, B, f, g, D)
+            u, p, solver = _solve_saddle(A, B, f, g, D, *_dof_nodes(bu, bp))
         t_lin = time.perf_counter() - t_l
 
         @Functional
@@ -905,9 +867,10 @@ DEFAULT_LEVELS = {2: 3, 3: 4}
 ORDER = 2.0
 #: safety factor on the order sensitivity (Roache's GCI factor for three or more levels)
 SAFETY = 1.25
-#: 3-D: a first level predicted at this many unknowns or more meshes in a helper process, one
-#: level ahead of the solve (converged_permeability's ``overlap``; the helper costs ~3 s to start)
-OVERLAP_MIN_UNKNOWNS = 300_000
+#: a first level predicted at this many unknowns or more meshes in a helper process, one level
+#: ahead of the solve (converged_permeability's ``overlap``; the helper costs ~3 s CPU to start).
+#: 2-D 1,000 disks (first level 0.11 M unknowns) 36.6 -> 27.6 s, 500 disks (0.05 M) 15.3 -> 11.2 s
+OVERLAP_MIN_UNKNOWNS = {2: 20_000, 3: 300_000}
 #: peak memory of the mesh helper per unknown of the mesh it builds [bytes] (measured: 1,000
 #: spheres, 4.45 M unknowns, 2.67 GB = 0.60 kB; a third of margin)
 MESH_BYTES_PER_UNKNOWN = 0.8e3
@@ -916,13 +879,12 @@ _MESH_KEYS = ("side_bc", "window", "g_min")
 _SOLVE_KEYS = ("mu", "dp", "side_bc", "io_bc")
 
 
-def _predicted_unknowns(nv: int, nt: int) -> float:
-    """Unknowns of the P2-P1 solve on a mesh of ``nv`` vertices and ``nt`` tets before its
-    edges are built: P2 nodes = vertices + edges, and edges ~ vertices + tets (Euler's
-    relation with ~2 faces per tet). An upper
-    value: the fixed wall DOFs are not subtracted (1.64-1.70 x the solve's count, 12 to
-    1,000 spheres)."""
-    return float(3 * (2 * nv + nt) + nv)
+def _predicted_unknowns(nv: int, nt: int, dim: int = 3) -> float:
+    """Unknowns of the P2-P1 solve on a mesh of ``nv`` vertices and ``nt`` cells before its
+    edges are built: P2 nodes = vertices + edges, and edges ~ vertices + cells (Euler's
+    relation; in 3-D with ~2 faces per tet). An upper value: the fixed wall DOFs are not
+    subtracted (3-D 1.64-1.70 x the solve's count, 12 to 1,000 spheres; 2-D 1.13 x, 1,000 disks)."""
+    return float(dim * (2 * nv + nt) + nv)
 
 
 def _observed_order(h, ratio):
@@ -965,7 +927,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     ``DEFAULT_LEVELS`` levels (3-D four, 2-D three) would not fit: a 100-sphere pack runs at
     1.4 / 1.75 / 2.19 / 2.73 (predicted 0.19 / 0.38 / 0.73 / 1.43 M unknowns, 4.3 GB at most).
 
-    Overlap (3-D): with ``overlap=True``, or by default where the first level is predicted at
+    Overlap: with ``overlap=True``, or by default where the first level is predicted at
     ``OVERLAP_MIN_UNKNOWNS`` or more, the meshes are built by a helper process
     (:class:`porescale.meshworker.MeshWorker`), level ``l + 1``'s while level ``l`` solves, if the
     solve and that mesh fit in ``memory_gb`` together (``BYTES_PER_UNKNOWN``,
@@ -1008,13 +970,13 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     k_best, err, p_used, extrap = None, np.inf, float("nan"), False
     note = ""
     if overlap is None:
-        overlap = UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim >= OVERLAP_MIN_UNKNOWNS
+        overlap = UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim >= OVERLAP_MIN_UNKNOWNS[dim]
     worker, pred_l, helped = None, [], []
-    if overlap and dim == 3:
+    if overlap:
         from .meshworker import MeshWorker
         from .poremesh import mesh_threads
         try:
-            worker = MeshWorker(mesh_threads(3))
+            worker = MeshWorker(mesh_threads(dim))
         except (OSError, ValueError) as exc:        # no helper process on this platform
             note += f"; no mesh helper process ({exc}): levels meshed in-process"
 
@@ -1039,7 +1001,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
             submit_next(lev, r, UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim)
             out = stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
             if "n_nodes" in out.mesh_stats:
-                pred_l.append(_predicted_unknowns(out.mesh_stats["n_nodes"], out.mesh_stats["n_cells"]))
+                pred_l.append(_predicted_unknowns(out.mesh_stats["n_nodes"], out.mesh_stats["n_cells"], dim))
             return out
         if worker is not None:
             from .meshworker import MeshWorkerError
@@ -1059,7 +1021,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
             t_wait = time.perf_counter() - t_wait
             # the count before the solve, scaled by the last level's measured / predicted
             scale = nu_l[-1] / pred_l[-1] if pred_l else 1.0
-            pred_l.append(_predicted_unknowns(pm.points.shape[1], pm.cells.shape[1]))
+            pred_l.append(_predicted_unknowns(pm.points.shape[1], pm.cells.shape[1], dim))
             if pm.percolates:
                 submit_next(lev, r, scale * pred_l[-1])
             out = _solve_job(snap, pm, axis, time.perf_counter() - t_mesh, keep_fields=False, **solve_kw)
@@ -1245,8 +1207,10 @@ def stokes_tensor_periodic_2d(snap_or_cell, resolution: float = 6.0, mu: float =
             def body(v, w, j=j):
                 return v[j]
             F[: len(free), j] = (Pu.T @ asm(body, bu))[free]
+        node_u, node_p = _dof_nodes(bu, bp)
+        node_of, late = _saddle_nodes(node_u[uu][free], node_p[pu][keep_p])
         with blas_threads(1):
-            x, solver = direct_solve(K, F)
+            x, solver = direct_solve(K, F, node_of=node_of, late=late)
         for j in range(2):
             ur = np.zeros(len(uu))
             ur[free] = x[: len(free), j]

@@ -64,6 +64,18 @@ def test_overlapped_levels_equal_sequential_levels():
     assert ovl["n_unknowns"][0] <= _predicted_unknowns(st0["n_nodes"], st0["n_cells"]) < 2 * ovl["n_unknowns"][0]
 
 
+def test_overlapped_levels_equal_sequential_levels_2d():
+    """The same in 2-D (on by default there from 20 k predicted unknowns): the levels of a
+    30-disk pack bit for bit, and the predicted unknowns bound the count (measured 1.13 x)."""
+    snap = random_pack(30, phi=0.5, seed=2, hydraulic_factor=0.9)
+    kw = dict(start_resolution=2.0, rtol=1e-9, max_levels=3)
+    seq = converged_permeability(snap, 0, overlap=False, **kw)
+    ovl = converged_permeability(snap, 0, overlap=True, **kw)
+    assert ovl["overlap"] and ovl["k_levels"] == seq["k_levels"] and ovl["n_unknowns"] == seq["n_unknowns"]
+    st0 = ovl["stats_levels"][0]
+    assert ovl["n_unknowns"][0] <= _predicted_unknowns(st0["n_nodes"], st0["n_cells"], 2) < 1.5 * ovl["n_unknowns"][0]
+
+
 def test_unknown_keyword_is_named():
     with pytest.raises(InputError, match=r"unknown keyword\(s\) \['resolutoin'\]"):
         converged_permeability(_pack(), 0, resolutoin=2.0)

@@ -108,7 +108,7 @@ def test_periodic_tensor_vs_sangani_acrivos(c, where):
     assert abs(kt[0, 0] / kref - 1) < 0.005
     assert abs(kt[1, 1] / kt[0, 0] - 1) < 1e-3
     assert abs(kt[0, 1]) < 1e-4 * kref and abs(kt[0, 1] - kt[1, 0]) < 1e-6 * kref
-    assert info["solver"] in ("PARDISO (MKL, pypardiso)", "spsolve (SuperLU, COLAMD)")   # direct_solve, as flow-through
+    assert info["solver"].startswith(("PARDISO (MKL, pypardiso", "spsolve (SuperLU"))   # direct_solve, as flow-through
 
 
 @pytest.mark.parametrize("c, resolution", [(0.77, 16), (0.78, 6), (np.pi / 4, 6)])
