@@ -43,6 +43,7 @@ from .multigrid import ParallelCSR, smoothed_aggregation
 from .direct import direct_solve
 from .poremesh import PoreMesh, build_pore_mesh
 from .snapshot import Snapshot
+from .transfer import P2Field
 
 DIRECT_MAX_3D = 12_000      # unknowns up to which 3-D uses the direct solver (SuperLU fill explodes in 3-D)
 
@@ -68,6 +69,8 @@ class StokesResult:
     cells: np.ndarray | None = None         # (dim+1, n_cells)
     velocity: np.ndarray | None = None      # (n_nodes, dim) [m/s] at the vertices
     pressure: np.ndarray | None = None      # (n_nodes,) [Pa]
+    # 3-D, on request: the P2-P1 field in the solver's scaled units, the next level's GMRES start
+    solution: P2Field | None = None
 
     def __repr__(self) -> str:
         return (f"StokesResult(k={self.k:.6g} m^2, axis={self.axis}, hydraulic_factor={self.hydraulic_factor:g}, "
@@ -335,13 +338,14 @@ class _ChunkSum:
         return out
 
 
-def _solve_3d(As, Bs, Mp, f, D, verbose=False):
+def _solve_3d(As, Bs, Mp, f, D, verbose=False, guess=None):
     """Solve the 3-D Stokes system in component blocks: ``u = (u_0, u_1, u_2)`` on the
     scalar P2 DOFs, ``f`` (3, Ns) the load, ``D`` three arrays of fixed (zero) DOFs.
 
     Up to ``DIRECT_MAX_3D`` unknowns one direct solve of the assembled saddle matrix (GMRES
     when it finds the matrix singular); above, GMRES (:func:`_solve_gmres`) on the blocks without assembling the saddle
-    matrix. Returns ``(u (3, Ns), p (Np,), solver)``.
+    matrix. ``guess``: ``(u (3, Ns), p (Np,))``, GMRES's start (the previous level's field,
+    :mod:`porescale.transfer`). Returns ``(u (3, Ns), p (Np,), solver)``.
     """
     from .assembly import index_complement, submatrix
     Ns = As.shape[0]
@@ -361,7 +365,8 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False):
             # consistent (k does not depend on the free mode), which GMRES solves; its flux check confirms
             x = None
     if x is None:
-        x, solver = _solve_gmres(Ab, Bf, Mp, ff, verbose=verbose)
+        x0 = None if guess is None else np.concatenate([guess[0][c][free[c]] for c in range(3)] + [guess[1]])
+        x, solver = _solve_gmres(Ab, Bf, Mp, ff, verbose=verbose, x0=x0)
         if n <= DIRECT_MAX_3D:
             solver += " (the direct solve found the system singular)"
     u = np.zeros((3, Ns))
@@ -406,7 +411,7 @@ def pressure_laplacian(Ab, Bf, mp, shift=1e-6):
     return (L + sp.diags(shift * np.median(L.diagonal() / mp) * mp)).tocsr()
 
 
-def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
+def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=None):
     """GMRES on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, right-preconditioned by
     the block upper-triangular ``[[A, -B^T], [0, -S~]]`` with ``S~^-1 = diag(Mp)^-1 +
     (B D^-1 B^T)^-1`` (``D = diag(A)``).
@@ -469,7 +474,7 @@ def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
     G = np.zeros((2, n))                            # Q_in = f^T u and the mass balance 1^T B u
     G[0, :nuf], G[1, :nuf] = f, np.asarray(Bf.sum(axis=0)).ravel()
     flux_tol = FLUX_TOL if flux_tol is None else flux_tol
-    out = _gmres_flux(kmv, prec, rhs, G, flux_tol, maxiter)
+    out = _gmres_flux(kmv, prec, rhs, G, flux_tol, maxiter, x0=x0)
     if out is None:
         raise ConvergenceError(f"GMRES did not reach |Q_in - Q_out|/Q < {flux_tol:g} in {maxiter} "
                                "iterations: lower the resolution or report the pack")
@@ -480,7 +485,7 @@ def _solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False):
     return x, f"{name} ({it} it, residual {res:.0e})"
 
 
-def _gmres_flux(kmv, prec, b, G, flux_tol, maxiter, m=None, flexible=False):
+def _gmres_flux(kmv, prec, b, G, flux_tol, maxiter, m=None, flexible=False, x0=None):
     """Right-preconditioned GMRES(m) (Saad & Schultz 1986; Givens rotations, classical
     Gram-Schmidt applied twice) stopped by the flux rule of :func:`_solve_gmres` on the
     functionals ``G x``: ``(Q_in, 1^T B u)``. Returns ``(x, iterations)`` or None.
@@ -489,7 +494,7 @@ def _gmres_flux(kmv, prec, b, G, flux_tol, maxiter, m=None, flexible=False):
     from scipy.linalg import solve_triangular
     m = GMRES_RESTART if m is None else m
     n, bn = len(b), np.linalg.norm(b)
-    x = np.zeros(n)
+    x = np.zeros(n) if x0 is None else np.array(x0, float)
     hist = []
     V = np.empty((m + 1, n))
     Z = np.empty((m, n)) if flexible else None
@@ -575,11 +580,14 @@ def _fixed_dofs(nb, mesh, lo, hi, dim, axis, side_bc, io_bc, dofs_of):
 
 
 def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_bc="normal-flow",
-                  thickness=1.0, keep_fields=True, verbose=False) -> StokesResult:
+                  thickness=1.0, keep_fields=True, verbose=False, guess: P2Field | None = None,
+                  keep_solution: bool = False) -> StokesResult:
     """Directional Stokes solve on a :class:`PoreMesh` built for ``axis``.
 
     ``mesh_stats`` gains ``t_assemble``, ``t_linear`` (the linear solve) and ``t_solve``
-    (everything here) [s].
+    (everything here) [s]. 3-D: ``guess`` (a previous level's ``solution`` on the same box) is
+    interpolated onto this mesh as GMRES's start (``t_guess`` [s]); ``keep_solution`` keeps
+    this level's field in ``solution`` for the next.
     """
     from skfem import FacetBasis, Functional, LinearForm, asm
     from skfem.helpers import dot
@@ -601,8 +609,14 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     # where a grain meets the face
     mesh_io = pm_s.to_skfem(curved=False) if type(mesh).__name__.endswith("2") else mesh
     if dim == 3:
+        t_g = time.perf_counter()
+        start = None
+        if guess is not None:
+            from .transfer import interpolate
+            start = interpolate(guess, mesh.p, mesh.edges)
+        t_g = time.perf_counter() - t_g
         u, p, solver, n_unk, q_in, q_out, t_asm, t_lin = _solve_on_mesh_3d(mesh, nb, lo / s, hi / s, axis,
-                                                                          side_bc, io_bc, verbose)
+                                                                          side_bc, io_bc, verbose, start)
         u_nodal = u[:, :mesh.nvertices].T
     else:
         t_a = time.perf_counter()
@@ -649,11 +663,15 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
         res.points, res.cells = pm.points, pm.cells
         res.velocity = U * u_nodal
         res.pressure = dp * p[:nv] if len(p) >= nv else None
+    if dim == 3:
+        res.mesh_stats["t_guess"] = t_g
+        if keep_solution:
+            res.solution = P2Field(mesh.p, mesh.t, mesh.t2e, u, p)
     res.mesh_stats.update(t_assemble=t_asm, t_linear=t_lin, t_solve=time.perf_counter() - t0)
     return res
 
 
-def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False):
+def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False, guess=None):
     """3-D solve in component blocks (:func:`_assemble_blocks`, :func:`_solve_3d`) on the
     scaled mesh. Returns ``(u (3, Ns), p, solver, n_unknowns, Q_in, Q_out, t_assemble, t_linear)``."""
     from skfem import FacetBasis, LinearForm, asm
@@ -688,7 +706,7 @@ def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False):
     t_asm = time.perf_counter() - t_a
     t_l = time.perf_counter()
     with blas_threads(1):
-        u, p, solver = _solve_3d(As, Bs, Mp, f, D, verbose=verbose)
+        u, p, solver = _solve_3d(As, Bs, Mp, f, D, verbose=verbose, guess=guess)
     t_lin = time.perf_counter() - t_l
     q_in = float(np.sum(f * u))                      # = -int_inlet u.n (f is -int v.n)
     q_out = float(np.sum(normal_forms(nb["outlet"], 1.0) * u))
@@ -831,14 +849,15 @@ def _mesh_job(snap: Snapshot, axis: int, resolution: float, side_bc: str = "free
 
 
 def _solve_job(snap: Snapshot, pm, axis: int, t0: float, mu=1e-3, dp=1.0, side_bc="free-slip",
-               io_bc="normal-flow", keep_fields=True) -> StokesResult:
-    """The solve of :func:`stokes_permeability` on its mesh ``pm`` (``t0``: when it started)."""
+               io_bc="normal-flow", keep_fields=True, guess=None, keep_solution=False) -> StokesResult:
+    """The solve of :func:`stokes_permeability` on its mesh ``pm`` (``t0``: when it started;
+    ``guess``, ``keep_solution``: :func:`solve_on_mesh`)."""
     if not pm.percolates:
         return StokesResult(0.0, 0.0, 0.0, 0, 0, False, pm.message + _factor_note(snap.hydraulic_factor),
                             axis, dict(pm.stats),
                             time.perf_counter() - t0, "none", float(snap.hydraulic_factor))
     res = solve_on_mesh(pm, axis, mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc,
-                        thickness=snap.thickness, keep_fields=keep_fields)
+                        thickness=snap.thickness, keep_fields=keep_fields, guess=guess, keep_solution=keep_solution)
     res.wall_time = time.perf_counter() - t0
     res.hydraulic_factor = float(snap.hydraulic_factor)
     res.message += _factor_note(snap.hydraulic_factor)
@@ -871,6 +890,9 @@ SAFETY = 1.25
 #: ahead of the solve (converged_permeability's ``overlap``; the helper costs ~3 s CPU to start).
 #: 2-D 1,000 disks (first level 0.11 M unknowns) 36.6 -> 27.6 s, 500 disks (0.05 M) 15.3 -> 11.2 s
 OVERLAP_MIN_UNKNOWNS = {2: 20_000, 3: 300_000}
+#: 3-D: start each level's GMRES from the previous level's field interpolated onto its mesh
+#: (porescale.transfer; 100 spheres, 0.95 M unknowns: 55 -> 31 iterations)
+GUESS_FROM_PREVIOUS = True
 #: peak memory of the mesh helper per unknown of the mesh it builds [bytes] (measured: 1,000
 #: spheres, 4.45 M unknowns, 2.67 GB = 0.60 kB; a third of margin)
 MESH_BYTES_PER_UNKNOWN = 0.8e3
@@ -992,6 +1014,19 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         args, kwargs = _mesh_job(snap, axis, res, **mesh_kw)
         worker.submit(res, *args, **kwargs)
 
+    def solve(pm, t0):
+        """This level's solve from the last level's field (3-D; the field is then dropped)."""
+        guess = last.solution if (last is not None and GUESS_FROM_PREVIOUS) else None
+        if last is not None:
+            last.solution = None
+        return _solve_job(snap, pm, axis, t0, keep_fields=False, guess=guess,
+                          keep_solution=dim == 3 and GUESS_FROM_PREVIOUS, **solve_kw)
+
+    def mesh_and_solve(r):
+        t0 = time.perf_counter()
+        args, kwargs = _mesh_job(snap, axis, r, **mesh_kw)
+        return solve(build_pore_mesh(*args, **kwargs), t0)
+
     def level(lev, r):
         """One level's StokesResult; with the helper, the next level's mesh is started first
         (at the first level the helper takes the second level's mesh and this process meshes
@@ -999,7 +1034,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         nonlocal worker, note
         if worker is not None and lev == 0:
             submit_next(lev, r, UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim)
-            out = stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
+            out = mesh_and_solve(r)
             if "n_nodes" in out.mesh_stats:
                 pred_l.append(_predicted_unknowns(out.mesh_stats["n_nodes"], out.mesh_stats["n_cells"], dim))
             return out
@@ -1024,10 +1059,10 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
             pred_l.append(_predicted_unknowns(pm.points.shape[1], pm.cells.shape[1], dim))
             if pm.percolates:
                 submit_next(lev, r, scale * pred_l[-1])
-            out = _solve_job(snap, pm, axis, time.perf_counter() - t_mesh, keep_fields=False, **solve_kw)
+            out = solve(pm, time.perf_counter() - t_mesh)
             out.mesh_stats.update(t_mesh_helper=t_mesh, t_mesh_wait=t_wait, mesh_helper_peak_bytes=int(peak))
             return out
-        return stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
+        return mesh_and_solve(r)
 
     try:
         for lev in range(max_levels):
@@ -1089,6 +1124,8 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     finally:
         if worker is not None:
             worker.close()
+    if last is not None:
+        last.solution = None                 # the finest field: not kept past the study
     if k_best is None:                       # one level only (memory): no error estimate
         k_best = k_l[-1] if k_l else 0.0
     msg = (last.message if last is not None else "no level run") + note
