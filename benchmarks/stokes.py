@@ -26,7 +26,7 @@
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.
 Usage: ``python benchmarks/stokes.py [--parts abcvz|b|br|m|n] [--n-packs 100] [--quick]
 [--sizes 100,1000] [--start 1.2] [--levels 3] [--memory-gb 12] [--mesh-threads 0] [--axis 0]
-[--overlap auto|on|off]``.
+[--overlap auto|on|off] [--guess on|off]``.
 The last line printed is one JSON object.
 """
 
@@ -242,12 +242,13 @@ def _pack_n(n_grains, seed=0):
                        near_tangent=0.2, hydraulic_factor=1.0)
 
 
-def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, overlap="auto"):
+def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, overlap="auto", guess="on"):
     """One size of (n), in its own process (its peak RSS is its own; with the mesh helper
     process, the helper's peak is added: an upper value of the two together)."""
-    from porescale import poremesh
+    from porescale import poremesh, stokes
     from porescale.stokes import converged_permeability
     poremesh.MESH_THREADS = mesh_threads      # opt-in parallel surface meshing (0: numba's count)
+    stokes.GUESS_FROM_PREVIOUS = guess == "on"    # GMRES from the previous level's field (the default)
     snap = _pack_n(n_grains)
     load0 = os.getloadavg()[0]
     t0, c0, h0 = time.perf_counter(), time.process_time(), _children_cpu()
@@ -283,7 +284,7 @@ def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, ove
           f"(+ mesh helper {cpu_helper:.0f} s), peak RSS {peak:.0f} MB (this process {peak_main:.0f} + mesh helper {helper_mb:.0f}) = "
           f"{bpu:.0f} bytes per unknown at the finest level; load {load0:.1f} -> {os.getloadavg()[0]:.1f}",
           flush=True)
-    return dict(n_grains=n_grains, axis=axis, overlap=out["overlap"], k=out["k"], k_error=out["k_error"],
+    return dict(n_grains=n_grains, axis=axis, overlap=out["overlap"], guess=guess, k=out["k"], k_error=out["k_error"],
                 converged=out["converged"], levels=rows, peak_main_mb=round(peak_main), peak_helper_mb=round(helper_mb),
                 wall_s=round(wall, 1), cpu_s=round(cpu, 1), cpu_helper_s=round(cpu_helper, 1), peak_mb=round(peak),
                 bytes_per_unknown=round(bpu),
@@ -291,12 +292,12 @@ def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, ove
                 mesh_threads=poremesh.mesh_threads(3), message=out["message"])
 
 
-def part_n(sizes, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, overlap="auto"):
+def part_n(sizes, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, overlap="auto", guess="on"):
     res = {}
     for n in sizes:
         cmd = [sys.executable, __file__, "--part", "n1", "--sizes", str(n), "--start", str(start),
                "--levels", str(levels), "--memory-gb", str(memory_gb), "--mesh-threads", str(mesh_threads),
-               "--axis", str(axis), "--overlap", overlap]
+               "--axis", str(axis), "--overlap", overlap, "--guess", guess]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():
             if line.startswith("RESULT "):
@@ -324,14 +325,18 @@ def main(argv=None):
     ap.add_argument("--axis", type=int, default=0, help="(n): flow axis (0, 1, 2)")
     ap.add_argument("--overlap", choices=("auto", "on", "off"), default="auto",
                     help="(n): mesh the next level in a helper process while this one solves (auto: from 0.3 M unknowns)")
+    ap.add_argument("--guess", choices=("on", "off"), default="on",
+                    help="(n): start each level's GMRES from the previous level's field (stokes.GUESS_FROM_PREVIOUS)")
     ap.add_argument("--part", help=argparse.SUPPRESS)            # internal: run one part in-process
     args = ap.parse_args(argv)
     sizes = [int(x) for x in args.sizes.split(",")]
     if args.part:
         if args.part == "n1":
-            out = part_n1(sizes[0], args.start, args.levels, args.memory_gb, args.mesh_threads, args.axis, args.overlap)
+            out = part_n1(sizes[0], args.start, args.levels, args.memory_gb, args.mesh_threads, args.axis, args.overlap,
+                          args.guess)
         elif args.part == "n":
-            out = part_n(sizes, args.start, args.levels, args.memory_gb, args.mesh_threads, args.axis, args.overlap)
+            out = part_n(sizes, args.start, args.levels, args.memory_gb, args.mesh_threads, args.axis, args.overlap,
+                         args.guess)
         elif args.part == "a":
             out = part_a(args.n_packs if not args.quick else 10)
         elif args.part == "b":
@@ -352,7 +357,8 @@ def main(argv=None):
     for p in args.parts:
         cmd = ([sys.executable, __file__, "--part", p, "--n-packs", str(args.n_packs), "--sizes", args.sizes,
                 "--start", str(args.start), "--levels", str(args.levels), "--memory-gb", str(args.memory_gb),
-                "--mesh-threads", str(args.mesh_threads), "--axis", str(args.axis), "--overlap", args.overlap]
+                "--mesh-threads", str(args.mesh_threads), "--axis", str(args.axis), "--overlap", args.overlap,
+                "--guess", args.guess]
                + (["--quick"] if args.quick else []))
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():
