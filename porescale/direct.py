@@ -130,16 +130,18 @@ def _residual_ok(K, x, b, rtol):
 
 def _pardiso_methods(ps, K, b, node_of, late):
     """``(name, solve)`` pairs to try in turn, fastest first."""
+    U = _upper_with_diagonal(K) if node_of is not None else None    # both symmetric methods' matrix
+
     def on_nodes():
         order = node_order(node_graph(K, node_of), ps)
         rank = np.empty(len(order), np.int64)
         rank[order] = np.arange(len(order))
         perm = (unknown_order(node_of, rank, late) + 1).astype(np.int32)
         # user ordering, tiny pivots perturbed, 2 refinement steps, Bunch-Kaufman in supernodes
-        return _run(ps, -2, {4: 1, 7: 2, 9: PIVOT_PERTURBATION, 20: 1}, _upper_with_diagonal(K), b, 13, perm)
+        return _run(ps, -2, {4: 1, 7: 2, 9: PIVOT_PERTURBATION, 20: 1}, U, b, 13, perm)
 
     def matching():     # safer: weighted matching and scaling (an analysis of the matrix graph)
-        return _run(ps, -2, {1: 2, 9: 8, 10: 1, 12: 1, 20: 1}, _upper_with_diagonal(K), b, 13)
+        return _run(ps, -2, {1: 2, 9: 8, 10: 1, 12: 1, 20: 1}, U, b, 13)
 
     def default():      # PARDISO's defaults for unsymmetric matrices
         try:

@@ -58,8 +58,10 @@ CURVED = {2: True, 3: False}
 #: (c = 0.125) converged_permeability's error estimate stayed at 0.63 % after 5 levels
 #: (Delaunay: 0.32 % after 4), so Richardson needs more levels and the saving is lost
 ALGORITHM_3D = 1
-#: gmsh's precision of the size integral along curves (its default 1e-9 made 1-D meshing 15x slower
-#: than the whole 2-D meshing, and half of 3-D surface meshing)
+#: gmsh's precision of the size integral along each curve (Mesh.LcIntegrationPrecision): its
+#: default 1e-9 made 1-D meshing 15x slower than the whole 2-D meshing, and half of 3-D surface
+#: meshing (300 spheres: 14.0 -> 7.5 s, the same mesh to 3 tets in 117,600). The meshes differ a
+#: little from the default's (the 100-sphere convergence study, docs/stokes.md)
 LC_INTEGRATION_PRECISION = 1e-3
 ALGORITHM_2D = {2: 5, 3: 6}          # gmsh 2-D / surface algorithm per dimension           # quadratic (curved-wall) solver mesh, see PoreMesh.to_skfem
 
@@ -1124,9 +1126,6 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         else:
             _size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution,
                             surface_refine, stats, cyl_m)
-        # 1-D meshing integrates the size along each curve; the default precision (1e-9) made it
-        # 15x slower than the whole 2-D meshing, and half of 3-D surface meshing (300 spheres:
-        # 14.0 -> 7.5 s, the same mesh to 3 tets in 117,600)
         gmsh.option.setNumber("Mesh.LcIntegrationPrecision", LC_INTEGRATION_PRECISION)
         stats["mesh_threads"] = nt
         gmsh.option.setNumber("Mesh.Algorithm", ALGORITHM_2D[dim])

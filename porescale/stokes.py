@@ -826,10 +826,16 @@ def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: 
     resolution``, refined on grain surfaces and in narrow necks). If the pore space
     does not connect inlet and outlet, ``k = 0`` and ``percolates = False``.
     """
+    return _mesh_and_solve(snap, axis, resolution, dict(side_bc=side_bc, window=window, g_min=g_min),
+                           dict(mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc, keep_fields=keep_fields))
+
+
+def _mesh_and_solve(snap: Snapshot, axis: int, resolution: float, mesh_kw: dict, solve_kw: dict) -> StokesResult:
+    """Mesh (:func:`_mesh_job` keywords ``mesh_kw``) and solve (:func:`_solve_job` keywords
+    ``solve_kw``) in this process; ``wall_time`` counts both."""
     t0 = time.perf_counter()
-    args, kwargs = _mesh_job(snap, axis, resolution, side_bc, window, g_min)
-    pm = build_pore_mesh(*args, **kwargs)
-    return _solve_job(snap, pm, axis, t0, mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc, keep_fields=keep_fields)
+    args, kwargs = _mesh_job(snap, axis, resolution, **mesh_kw)
+    return _solve_job(snap, build_pore_mesh(*args, **kwargs), axis, t0, **solve_kw)
 
 
 def _mesh_job(snap: Snapshot, axis: int, resolution: float, side_bc: str = "free-slip", window=None,
@@ -1014,18 +1020,13 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         args, kwargs = _mesh_job(snap, axis, res, **mesh_kw)
         worker.submit(res, *args, **kwargs)
 
-    def solve(pm, t0):
-        """This level's solve from the last level's field (3-D; the field is then dropped)."""
+    def level_solve_kw():
+        """This level's solve keywords: it starts from the last level's field (3-D), which is
+        then dropped from that level's result, and keeps its own for the next."""
         guess = last.solution if (last is not None and GUESS_FROM_PREVIOUS) else None
         if last is not None:
             last.solution = None
-        return _solve_job(snap, pm, axis, t0, keep_fields=False, guess=guess,
-                          keep_solution=dim == 3 and GUESS_FROM_PREVIOUS, **solve_kw)
-
-    def mesh_and_solve(r):
-        t0 = time.perf_counter()
-        args, kwargs = _mesh_job(snap, axis, r, **mesh_kw)
-        return solve(build_pore_mesh(*args, **kwargs), t0)
+        return dict(solve_kw, keep_fields=False, guess=guess, keep_solution=dim == 3 and GUESS_FROM_PREVIOUS)
 
     def level(lev, r):
         """One level's StokesResult; with the helper, the next level's mesh is started first
@@ -1034,7 +1035,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
         nonlocal worker, note
         if worker is not None and lev == 0:
             submit_next(lev, r, UNKNOWNS_PER_GRAIN[dim] * n_grains * r ** dim)
-            out = mesh_and_solve(r)
+            out = _mesh_and_solve(snap, axis, r, mesh_kw, level_solve_kw())
             if "n_nodes" in out.mesh_stats:
                 pred_l.append(_predicted_unknowns(out.mesh_stats["n_nodes"], out.mesh_stats["n_cells"], dim))
             return out
@@ -1059,10 +1060,10 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
             pred_l.append(_predicted_unknowns(pm.points.shape[1], pm.cells.shape[1], dim))
             if pm.percolates:
                 submit_next(lev, r, scale * pred_l[-1])
-            out = solve(pm, time.perf_counter() - t_mesh)
+            out = _solve_job(snap, pm, axis, time.perf_counter() - t_mesh, **level_solve_kw())
             out.mesh_stats.update(t_mesh_helper=t_mesh, t_mesh_wait=t_wait, mesh_helper_peak_bytes=int(peak))
             return out
-        return mesh_and_solve(r)
+        return _mesh_and_solve(snap, axis, r, mesh_kw, level_solve_kw())
 
     try:
         for lev in range(max_levels):
