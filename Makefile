@@ -17,7 +17,7 @@ SYSPKGS := libglu1-mesa libgl1 libxcursor1 libxft2 libxinerama1 libgomp1 libegl1
 export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export MPLBACKEND := Agg
 
-.PHONY: setup sysdeps lock demo test bench clean
+.PHONY: setup sysdeps lock petsc demo test bench clean
 
 setup: sysdeps $(STAMP) $(NUMBA_STAMP)
 
@@ -63,6 +63,28 @@ lock: sysdeps
 	"$$tmp/venv/bin/pip" install -q --upgrade pip setuptools wheel && \
 	"$$tmp/venv/bin/pip" install -q '.[test,dev]' && \
 	"$$tmp/venv/bin/python" .ci/lock.py --root . --out $(or $(LOCK),requirements.lock)
+
+# Optional: the PETSc back end of the 3-D Stokes solve (porescale.petsc_stokes; README
+# "Optional: PETSc"). Debian's PETSc (apt petsc-dev, with Open MPI), petsc4py of the same
+# version built against it and this venv's numpy (in a throwaway venv: petsc4py 3.18's setup.py
+# needs setuptools < 70), and mpi4py. Not part of setup or test; `make setup` after a change of
+# pyproject.toml or the lock makes a fresh venv, without them (run `make petsc` again).
+PETSC_DIR ?= /usr/lib/petscdir/petsc-real
+petsc: setup
+	@dpkg -s petsc-dev >/dev/null 2>&1 || { \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq petsc-dev; }
+	@if $(BIN)/python -c "import petsc4py, mpi4py" 2>/dev/null; then echo "petsc4py and mpi4py are installed"; else \
+	  ver=$$(awk '/define PETSC_VERSION_(MAJOR|MINOR|SUBMINOR) /{v=v (v?".":"") $$3} END{print v}' \
+	         $(PETSC_DIR)/include/petscversion.h) && \
+	  npv=$$($(BIN)/python -c "import numpy; print(numpy.__version__)") && \
+	  tmp=$$(mktemp -d) && trap 'rm -rf "$$tmp"' EXIT && \
+	  echo "building petsc4py $$ver against PETSc in $(PETSC_DIR) and numpy $$npv (about 2 minutes)" && \
+	  $(PYTHON) -m venv "$$tmp/venv" && \
+	  "$$tmp/venv/bin/pip" install -q "numpy==$$npv" "setuptools<70" wheel && \
+	  PETSC_DIR=$(PETSC_DIR) "$$tmp/venv/bin/pip" wheel -q --no-build-isolation --no-deps -w "$$tmp/wheels" "petsc4py==$$ver" && \
+	  $(BIN)/pip install -q --no-deps "$$tmp"/wheels/petsc4py-*.whl "mpi4py>=4,<5"; fi
+	$(BIN)/python -c "from porescale.petsc_stokes import available; assert available(); print('PETSc back end ready')"
 
 demo: setup
 	$(BIN)/python workflows/demo.py --out outputs/demo

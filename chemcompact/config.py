@@ -326,6 +326,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                       "(false: the whole box)"),
         "converge": Key(bool, False, used_if=("stokes", (True,)),
                         help="refine the Stokes mesh until k changes < 1 %"),
+        "stokes_solver": _s("builtin", ("builtin", "petsc"), used_if=("stokes", (True,)), later=True,
+                            help="3-D iterative Stokes solves: built-in GMRES + AMG, or the same method through PETSc "
+                                 "(fieldsplit + GAMG; optional extra, `make petsc`); 2-D is always the direct solve"),
         "hydraulic_factor": _f(0.9, lo=0, hi=1, lo_open=True, used_if=(("pack", "dim"), (2,)),
                                help="2-D: grains shrunk by this factor for flow (touching disks seal the pores); 3-D uses 1"),
         "viscosity_Pa_s": _f(1e-3, lo=0, lo_open=True, help="pore-fluid viscosity"),
@@ -508,6 +511,10 @@ def validate(raw: dict, source: str = "<dict>") -> Config:
     if bad:
         raise InputError(f"{source}: [permeability] stokes_stages names stage {bad[0]}, but the study has stages "
                          f"0..{st['n_stages']} (and {st['n_stages'] + 1}, the end state, if the run stops early): drop it")
+    if out["permeability"]["stokes"] and out["permeability"].get("stokes_solver") == "petsc":
+        from porescale.petsc_stokes import INSTALL_HINT, available
+        require(available(), f"{source}: [permeability] stokes_solver = \"petsc\" needs petsc4py and mpi4py, which are "
+                f"not installed: {INSTALL_HINT}")
     cfg = Config(out, source, given, text=dump_toml(raw))
     cfg.resolved = {sec: {n: values[sec][n] for n, k in keys.items() if _used(k, sec, values)}
                     for sec, keys in SCHEMA.items()}

@@ -544,7 +544,8 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
     begin_step(cfg, paths, "permeability")
     pc = cfg["permeability"]
     settings = StageSettings(network=pc["network"], stokes=pc["stokes"], stokes_resolution=pc["stokes_resolution"],
-                             converge=pc["converge"], mu=pc["viscosity"], side_bc=pc["side_bc"])
+                             converge=pc["converge"], mu=pc["viscosity"], side_bc=pc["side_bc"],
+                             stokes_solver=pc.get("stokes_solver", "builtin"))
     if settings.stokes:
         settings.stokes_window_grains = pc["stokes_window_grains"]
         settings.stokes_window_box = pc["stokes_window_box"]

@@ -41,6 +41,7 @@ class StageSettings:
     #: (:func:`porescale.stokes.box_window`), else whole
     stokes_window_grains: int = 500
     stokes_window_box: bool = False
+    stokes_solver: str = "builtin"  # 3-D iterative solves: "builtin" or "petsc" (porescale.petsc_stokes)
 
 
 def stokes_domain(snap: Snapshot, settings: StageSettings) -> dict:
@@ -112,11 +113,11 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
             t0 = time.perf_counter()
             if s.converge:
                 conv = converged_permeability(snap, axis, start_resolution=s.stokes_resolution, mu=s.mu,
-                                              side_bc=s.side_bc, window=dom["window"])
+                                              side_bc=s.side_bc, window=dom["window"], solver=s.stokes_solver)
                 res = conv["result"]
             else:
                 res = stokes_permeability(snap, axis, resolution=s.stokes_resolution, mu=s.mu, side_bc=s.side_bc,
-                                          window=dom["window"])
+                                          window=dom["window"], solver=s.stokes_solver)
             if after_stokes is not None:
                 after_stokes(axis, res, time.perf_counter() - t0)
             out.stokes[axis] = res

@@ -338,14 +338,15 @@ class _ChunkSum:
         return out
 
 
-def _solve_3d(As, Bs, Mp, f, D, verbose=False, guess=None):
+def _solve_3d(As, Bs, Mp, f, D, verbose=False, guess=None, solver="builtin"):
     """Solve the 3-D Stokes system in component blocks: ``u = (u_0, u_1, u_2)`` on the
     scalar P2 DOFs, ``f`` (3, Ns) the load, ``D`` three arrays of fixed (zero) DOFs.
 
     Up to ``DIRECT_MAX_3D`` unknowns one direct solve of the assembled saddle matrix (GMRES
     when it finds the matrix singular); above, GMRES (:func:`_solve_gmres`) on the blocks without assembling the saddle
     matrix. ``guess``: ``(u (3, Ns), p (Np,))``, GMRES's start (the previous level's field,
-    :mod:`porescale.transfer`). Returns ``(u (3, Ns), p (Np,), solver)``.
+    :mod:`porescale.transfer`). ``solver="petsc"``: the iterative solve through PETSc
+    (:mod:`porescale.petsc_stokes`, same system and preconditioner). Returns ``(u (3, Ns), p (Np,), solver)``.
     """
     from .assembly import index_complement, submatrix
     Ns = As.shape[0]
@@ -366,7 +367,13 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False, guess=None):
             x = None
     if x is None:
         x0 = None if guess is None else np.concatenate([guess[0][c][free[c]] for c in range(3)] + [guess[1]])
-        x, solver = _solve_gmres(Ab, Bf, Mp, ff, verbose=verbose, x0=x0)
+        if solver == "petsc":
+            from .petsc_stokes import solve_saddle
+            mp = np.asarray(Mp.sum(axis=1)).ravel()
+            x, solver = solve_saddle(Ab, Bf, Mp, ff, pressure_laplacian(Ab, Bf, mp), x0=x0,
+                                     res_tol=RES_TOL, flux_tol=FLUX_TOL)
+        else:
+            x, solver = _solve_gmres(Ab, Bf, Mp, ff, verbose=verbose, x0=x0)
         if n <= DIRECT_MAX_3D:
             solver += " (the direct solve found the system singular)"
     u = np.zeros((3, Ns))
@@ -581,8 +588,11 @@ def _fixed_dofs(nb, mesh, lo, hi, dim, axis, side_bc, io_bc, dofs_of):
 
 def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_bc="normal-flow",
                   thickness=1.0, keep_fields=True, verbose=False, guess: P2Field | None = None,
-                  keep_solution: bool = False) -> StokesResult:
+                  keep_solution: bool = False, solver: str = "builtin") -> StokesResult:
     """Directional Stokes solve on a :class:`PoreMesh` built for ``axis``.
+
+    ``solver``: ``"builtin"`` or ``"petsc"`` (3-D iterative solves through PETSc,
+    :mod:`porescale.petsc_stokes`; 2-D is always the direct solve).
 
     ``mesh_stats`` gains ``t_assemble``, ``t_linear`` (the linear solve) and ``t_solve``
     (everything here) [s]. 3-D: ``guess`` (a previous level's ``solution`` on the same box) is
@@ -596,6 +606,7 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     require(side_bc in ("free-slip", "no-slip"), f"side_bc {side_bc!r} is unknown: use 'free-slip' or 'no-slip'")
     require(io_bc in ("normal-flow", "traction"), f"io_bc {io_bc!r} is unknown: use 'normal-flow' or 'traction'")
     require(mu > 0 and dp > 0, f"mu {mu} and dp {dp} must be positive: give mu > 0 and dp > 0")
+    check_solver(solver)
     dim = pm.dim
     lo, hi = pm.lo, pm.hi
     ext = hi - lo
@@ -616,7 +627,7 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
             start = interpolate(guess, mesh.p, mesh.edges)
         t_g = time.perf_counter() - t_g
         u, p, solver, n_unk, q_in, q_out, t_asm, t_lin = _solve_on_mesh_3d(mesh, nb, lo / s, hi / s, axis,
-                                                                          side_bc, io_bc, verbose, start)
+                                                                          side_bc, io_bc, verbose, start, solver)
         u_nodal = u[:, :mesh.nvertices].T
     else:
         t_a = time.perf_counter()
@@ -671,7 +682,7 @@ def solve_on_mesh(pm: PoreMesh, axis, mu=1e-3, dp=1.0, side_bc="free-slip", io_b
     return res
 
 
-def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False, guess=None):
+def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False, guess=None, solver="builtin"):
     """3-D solve in component blocks (:func:`_assemble_blocks`, :func:`_solve_3d`) on the
     scaled mesh. Returns ``(u (3, Ns), p, solver, n_unknowns, Q_in, Q_out, t_assemble, t_linear)``."""
     from skfem import FacetBasis, LinearForm, asm
@@ -706,12 +717,23 @@ def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False, gue
     t_asm = time.perf_counter() - t_a
     t_l = time.perf_counter()
     with blas_threads(1):
-        u, p, solver = _solve_3d(As, Bs, Mp, f, D, verbose=verbose, guess=guess)
+        u, p, solver = _solve_3d(As, Bs, Mp, f, D, verbose=verbose, guess=guess, solver=solver)
     t_lin = time.perf_counter() - t_l
     q_in = float(np.sum(f * u))                      # = -int_inlet u.n (f is -int v.n)
     q_out = float(np.sum(normal_forms(nb["outlet"], 1.0) * u))
     n_unk = int(sum(As.shape[0] - len(d) for d in D) + Bs[0].shape[0])
     return u, p, solver, n_unk, q_in, q_out, t_asm, t_lin
+
+
+SOLVERS = ("builtin", "petsc")
+
+
+def check_solver(solver: str) -> None:
+    """A one-line error for an unknown solver name, or ``"petsc"`` without the extra."""
+    require(solver in SOLVERS, f"Stokes solver {solver!r} is unknown: use 'builtin' or 'petsc'")
+    if solver == "petsc":
+        from .petsc_stokes import INSTALL_HINT, available
+        require(available(), f"Stokes solver 'petsc' needs petsc4py and mpi4py, which are not installed: {INSTALL_HINT}")
 
 
 def _factor_note(hf) -> str:
@@ -819,15 +841,16 @@ def box_window(snap: Snapshot, n_grains: int):
 def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: float = 1e-3,
                         side_bc: str = "free-slip", window=None, dp: float = 1.0,
                         io_bc: str = "normal-flow", g_min: float | None = None,
-                        keep_fields: bool = True) -> StokesResult:
+                        keep_fields: bool = True, solver: str = "builtin") -> StokesResult:
     """Stokes permeability ``k`` [m^2] of ``snap`` along ``axis`` (Eq. 32 on the pore space).
 
     ``resolution``: elements per median hydraulic grain radius (mesh size ``r_med /
     resolution``, refined on grain surfaces and in narrow necks). If the pore space
     does not connect inlet and outlet, ``k = 0`` and ``percolates = False``.
     """
+    check_solver(solver)
     return _mesh_and_solve(snap, axis, resolution, dict(side_bc=side_bc, window=window, g_min=g_min),
-                           dict(mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc, keep_fields=keep_fields))
+                           dict(mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc, keep_fields=keep_fields, solver=solver))
 
 
 def _mesh_and_solve(snap: Snapshot, axis: int, resolution: float, mesh_kw: dict, solve_kw: dict) -> StokesResult:
@@ -855,7 +878,8 @@ def _mesh_job(snap: Snapshot, axis: int, resolution: float, side_bc: str = "free
 
 
 def _solve_job(snap: Snapshot, pm, axis: int, t0: float, mu=1e-3, dp=1.0, side_bc="free-slip",
-               io_bc="normal-flow", keep_fields=True, guess=None, keep_solution=False) -> StokesResult:
+               io_bc="normal-flow", keep_fields=True, guess=None, keep_solution=False,
+               solver="builtin") -> StokesResult:
     """The solve of :func:`stokes_permeability` on its mesh ``pm`` (``t0``: when it started;
     ``guess``, ``keep_solution``: :func:`solve_on_mesh`)."""
     if not pm.percolates:
@@ -863,7 +887,8 @@ def _solve_job(snap: Snapshot, pm, axis: int, t0: float, mu=1e-3, dp=1.0, side_b
                             axis, dict(pm.stats),
                             time.perf_counter() - t0, "none", float(snap.hydraulic_factor))
     res = solve_on_mesh(pm, axis, mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc,
-                        thickness=snap.thickness, keep_fields=keep_fields, guess=guess, keep_solution=keep_solution)
+                        thickness=snap.thickness, keep_fields=keep_fields, guess=guess, keep_solution=keep_solution,
+                        solver=solver)
     res.wall_time = time.perf_counter() - t0
     res.hydraulic_factor = float(snap.hydraulic_factor)
     res.message += _factor_note(snap.hydraulic_factor)
@@ -904,7 +929,7 @@ GUESS_FROM_PREVIOUS = True
 MESH_BYTES_PER_UNKNOWN = 0.8e3
 #: stokes_permeability keywords of the mesh, and of the solve
 _MESH_KEYS = ("side_bc", "window", "g_min")
-_SOLVE_KEYS = ("mu", "dp", "side_bc", "io_bc")
+_SOLVE_KEYS = ("mu", "dp", "side_bc", "io_bc", "solver")
 
 
 def _predicted_unknowns(nv: int, nt: int, dim: int = 3) -> float:
@@ -981,6 +1006,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     require(not bad, f"converged_permeability got unknown keyword(s) {bad}: use {sorted({*_MESH_KEYS, *_SOLVE_KEYS})}")
     mesh_kw = {k: kw[k] for k in _MESH_KEYS if k in kw}
     solve_kw = {k: kw[k] for k in _SOLVE_KEYS if k in kw}
+    check_solver(solve_kw.get("solver", "builtin"))
     wlo, whi = _window(snap, kw.get("window"), axis, kw.get("side_bc", "free-slip"))
     n_grains = max(int(np.count_nonzero(np.all((snap.centers >= wlo) & (snap.centers <= whi), axis=1))), 1)
     n_budget = memory_gb * 1e9 / BYTES_PER_UNKNOWN[dim]

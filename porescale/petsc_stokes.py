@@ -1,0 +1,311 @@
+"""The 3-D Stokes solve through PETSc: GMRES + fieldsplit (Schur, upper) + GAMG, over MPI.
+
+An optional back end (``solver="petsc"``, config ``[permeability] stokes_solver``; install
+with ``make petsc``, README "Optional: PETSc") for the system and preconditioner of
+:func:`porescale.stokes._solve_gmres`, for users who outgrow one machine. The default install
+and the test suite never need it.
+
+The system is the component-block Taylor-Hood system of :func:`porescale.stokes._solve_3d`
+with the continuity rows negated, so that its Schur complement ``S = B A^-1 B^T`` is
+positive definite, as GAMG wants (the solution is the same)::
+
+    [[A, -B^T], [B, 0]] [u; p] = [f; 0]
+
+PETSc's ``PCFIELDSPLIT`` (Schur, upper factorisation; Elman, Silvester & Wathen 2014,
+sec. 9.2) applies ``[[A, -B^T], [0, S~]]^-1`` with
+
+* velocity (split ``u``): one GAMG V-cycle on ``A = diag(A_0, A_1, A_2)``, the three scalar
+  P2 Laplacians;
+* Schur (split ``p``): ``S~^-1 = diag(Mp)^-1 + GAMG(B D^-1 B^T)`` (``D = diag A``), Cahouet &
+  Chabard's (1988) mass-plus-Laplacian form with the SIMPLE pressure Laplacian; why the
+  Laplacian is needed in a porous medium: :func:`porescale.stokes._solve_gmres`.
+
+GMRES (right preconditioning, unpreconditioned residual, restart 30) runs to ``res_tol``;
+then the mass balance ``|Q_in - Q_out| / Q_in`` is checked against ``flux_tol`` and, where
+it is not met, GMRES goes on from its iterate with a tenfold tighter tolerance (at most
+``MAX_TIGHTEN`` times): the built-in solver's stopping rule, read after the fact.
+
+MPI (``mpiexec -n N python -m porescale.petsc_stokes ...``, :func:`main`): rank 0 meshes and
+assembles (gmsh and scikit-fem are serial), then sends each rank its block of rows; the
+Krylov solve, the GAMG set-ups and cycles are distributed, and the other ranks wait in
+:func:`serve` between solves. Rank 0 therefore still holds the whole assembled system
+(docs/stokes.md, "PETSc back end").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from chemcompact.errors import ChemcompactError, ConvergenceError, InputError
+
+MAX_TIGHTEN = 3          # tenfold tightenings of the GMRES tolerance to meet the mass balance
+GMRES_RESTART = 30       # as porescale.stokes.GMRES_RESTART
+INSTALL_HINT = ("install the PETSc extra with `make petsc` (README, 'Optional: PETSc') "
+                "or use the built-in solver (stokes_solver = 'builtin')")
+
+
+def available() -> bool:
+    """Whether petsc4py and mpi4py import (the extra is installed)."""
+    try:
+        import mpi4py  # noqa: F401
+        import petsc4py  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _petsc():
+    try:
+        from mpi4py import MPI  # noqa: F401  (first: MPI is initialised, and finalised last, by mpi4py)
+        import petsc4py
+        petsc4py.init()
+        from petsc4py import PETSc
+    except ImportError as e:
+        raise InputError(f"the PETSc Stokes solver needs petsc4py and mpi4py ({e}): {INSTALL_HINT}") from None
+    return PETSc
+
+
+def row_blocks(n: int, size: int) -> np.ndarray:
+    """Start of each rank's contiguous block of ``n`` rows (``size + 1`` offsets, PETSc's split)."""
+    counts = np.full(size, n // size) + (np.arange(size) < n % size)
+    return np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+
+
+def _aij(PETSc, comm, rows, n):
+    """A distributed AIJ matrix of global size n x n from this rank's CSR rows."""
+    rows = sp.csr_matrix(rows)
+    rows.sort_indices()
+    m = rows.shape[0]
+    A = PETSc.Mat().createAIJ(size=((m, n), (m, n)), comm=comm,
+                              csr=(rows.indptr.astype(PETSc.IntType), rows.indices.astype(PETSc.IntType),
+                                   rows.data))
+    A.assemble()
+    return A
+
+
+class _SchurApprox:
+    """``S~^-1 r = r / m_p + GAMG(L) r`` on this rank's pressure rows (a petsc4py Python PC)."""
+
+    def __init__(self, inv_mp, lap_ksp):
+        self.inv_mp, self.lap = inv_mp, lap_ksp
+
+    def apply(self, pc, x, y):
+        self.lap.solve(x, y)
+        y.array += self.inv_mp * x.array_r
+
+
+def _local_solve(PETSc, comm, job: dict):
+    """This rank's part of one solve: ``job`` holds the global sizes ``n``, ``nuf``, this
+    rank's rows ``r0:r1`` of K (``K``) and of the pressure Laplacian (``L``, its rows
+    ``max(r0, nuf) - nuf : max(r1, nuf) - nuf``), and its slices of the load ``f``, the start
+    ``x0``, ``1 / m_p`` and the two functionals ``g_in``, ``g_bal``.
+    Returns ``(x on rank 0 else None, iterations)``."""
+    n, nuf, r0, r1 = job["n"], job["nuf"], job["r0"], job["r1"]
+    Kp = _aij(PETSc, comm, job["K"], n)
+    Lp = _aij(PETSc, comm, job["L"], n - nuf)
+    opts = PETSc.Options()
+    for key, val in job["options"].items():
+        opts[key] = val
+
+    ksp = PETSc.KSP().create(comm=comm)
+    ksp.setOperators(Kp)
+    ksp.setType("gmres")
+    ksp.setGMRESRestart(GMRES_RESTART)
+    ksp.setPCSide(PETSc.PC.Side.RIGHT)
+    ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
+    pc = ksp.getPC()
+    pc.setType("fieldsplit")
+    nu_loc = max(0, min(r1, nuf) - r0)
+    is_u = PETSc.IS().createStride(nu_loc, first=r0, step=1, comm=comm)
+    is_p = PETSc.IS().createStride(r1 - r0 - nu_loc, first=r0 + nu_loc, step=1, comm=comm)
+    pc.setFieldSplitIS(("u", is_u), ("p", is_p))
+    pc.setFieldSplitType(PETSc.PC.CompositeType.SCHUR)
+    pc.setFieldSplitSchurFactType(PETSc.PC.SchurFactType.UPPER)
+    pc.setFieldSplitSchurPreType(PETSc.PC.SchurPreType.USER, Lp)
+    ksp.setFromOptions()
+    ksp.setUp()
+    ku, kp = pc.getFieldSplitSubKSP()
+    ku.setType("preonly")
+    pu = ku.getPC()
+    pu.setType("gamg")
+    ku.setFromOptions()
+    lap = PETSc.KSP().create(comm=comm)
+    lap.setOptionsPrefix("schur_lap_")
+    lap.setOperators(Lp)
+    lap.setType("preonly")
+    pl = lap.getPC()
+    pl.setType("gamg")
+    lap.setFromOptions()
+    lap.setUp()
+    kp.setType("preonly")
+    ps = kp.getPC()
+    ps.setType("python")
+    ps.setPythonContext(_SchurApprox(job["inv_mp"], lap))
+    kp.setFromOptions()
+
+    b, x = Kp.createVecs()
+    b.array[:] = job["f"]
+    if job["x0"] is not None:
+        x.array[:] = job["x0"]
+        ksp.setInitialGuessNonzero(True)
+    g_in, g_bal = b.duplicate(), b.duplicate()
+    g_in.array[:], g_bal.array[:] = job["f"], job["g_bal"]
+    rtol, its = job["res_tol"], 0
+    for _ in range(MAX_TIGHTEN + 1):
+        ksp.setTolerances(rtol=rtol, atol=0.0, max_it=max(1, job["maxiter"] - its))
+        ksp.solve(b, x)
+        its += ksp.getIterationNumber()
+        reason = ksp.getConvergedReason()
+        q, mis = g_in.dot(x), g_bal.dot(x)
+        if reason < 0 or abs(mis) <= job["flux_tol"] * abs(q):
+            break
+        rtol /= 10.0
+        ksp.setInitialGuessNonzero(True)
+    scatter, full = PETSc.Scatter.toZero(x)
+    scatter.scatter(x, full, addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+    out = full.getArray().copy() if comm.getRank() == 0 else None
+    # every wrapper destroyed here, by every rank: a wrapper left to Python's collector is
+    # freed later through PETSc's deferred (collective) clean-up
+    ps.setPythonContext(None)
+    for o in (scatter, full, pu, ps, pl, ku, kp, pc, ksp, lap, Kp, Lp, b, x, g_in, g_bal, is_u, is_p):
+        o.destroy()
+    ok = reason >= 0 and abs(mis) <= job["flux_tol"] * abs(q)
+    return out, its, ok, (reason, abs(mis / q) if q else np.inf)
+
+
+def solve_saddle(Ab, Bf, Mp, f, L, x0=None, res_tol=1e-6, flux_tol=1e-5, maxiter=3000,
+                 options: dict | None = None):
+    """GMRES + fieldsplit/GAMG on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, the
+    system of :func:`porescale.stokes._solve_gmres` (``L``: its pressure Laplacian ``B D^-1
+    B^T``, :func:`porescale.stokes.pressure_laplacian`). Called on rank 0; the other ranks of
+    ``PETSc.COMM_WORLD`` must be in :func:`serve`. ``options``: extra PETSc options, without
+    the leading dash (e.g. ``{"fieldsplit_u_pc_gamg_threshold": 0.02}``).
+
+    Returns ``(x, name)``, ``x = [u_free; p]``."""
+    PETSc = _petsc()
+    comm = PETSc.COMM_WORLD
+    mpi = comm.tompi4py()
+    size = comm.getSize()
+    A = sp.block_diag(Ab, format="csr")
+    nuf, npp = A.shape[0], Bf.shape[0]
+    n = nuf + npp
+    K = sp.bmat([[A, -Bf.T], [Bf, None]], format="csr")
+    del A
+    ff = np.concatenate([f, np.zeros(npp)])
+    g_bal = np.concatenate([np.asarray(Bf.sum(axis=0)).ravel(), np.zeros(npp)])
+    inv_mp = 1.0 / np.asarray(Mp.sum(axis=1)).ravel()
+    starts = row_blocks(n, size)
+    common = dict(n=n, nuf=nuf, res_tol=res_tol, flux_tol=flux_tol, maxiter=maxiter, options=dict(options or {}))
+    jobs = []
+    for r in range(size):
+        r0, r1 = int(starts[r]), int(starts[r + 1])
+        p0, p1 = max(r0, nuf) - nuf, max(r1, nuf) - nuf
+        jobs.append(dict(common, r0=r0, r1=r1, K=K[r0:r1], L=L[p0:p1], f=ff[r0:r1], g_bal=g_bal[r0:r1],
+                         x0=None if x0 is None else np.asarray(x0[r0:r1], float), inv_mp=inv_mp[p0:p1]))
+    del K
+    if size > 1:
+        mpi.bcast("solve", root=0)
+        for r in range(1, size):
+            mpi.send(jobs[r], dest=r, tag=11)
+    x, its, ok, (reason, mis) = _local_solve(PETSc, comm, jobs[0])
+    if not ok:
+        why = (f"stopped (PETSc reason {reason})" if reason < 0
+               else f"did not reach |Q_in - Q_out|/Q < {flux_tol:g} (at {mis:.1e})")
+        raise ConvergenceError(f"PETSc GMRES {why} after {its} iterations: lower the resolution or report the pack")
+    name = (f"PETSc GMRES + fieldsplit Schur-upper: GAMG velocity / lumped Mp + GAMG(B D^-1 B^T) "
+            f"({its} it, {size} MPI rank{'s' if size > 1 else ''})")
+    return x, name
+
+
+def serve() -> None:
+    """Ranks > 0: take part in every solve rank 0 starts, until it says stop."""
+    PETSc = _petsc()
+    comm = PETSc.COMM_WORLD
+    mpi = comm.tompi4py()
+    while mpi.bcast(None, root=0) == "solve":
+        _local_solve(PETSc, comm, mpi.recv(source=0, tag=11))
+
+
+def _stop_workers() -> None:
+    PETSc = _petsc()
+    if PETSc.COMM_WORLD.getSize() > 1:
+        PETSc.COMM_WORLD.tompi4py().bcast("stop", root=0)
+
+
+def finalize() -> None:
+    """End PETSc on every rank together (call on all ranks after the last solve).
+
+    Left to petsc4py's exit hook, its deferred clean-up of parallel objects is a collective
+    that ranks enter or skip depending on what each rank's garbage collector has freed by
+    then; seen here (PETSc 3.18): rank 0 waited in it at exit for a rank already gone."""
+    PETSc = _petsc()
+    PETSc.COMM_WORLD.barrier()
+    PETSc._finalize()
+
+
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``mpiexec -n N python -m porescale.petsc_stokes SNAPSHOT.npz [--axis x,y,z] ...``:
+    the Stokes permeability of a stage snapshot with the PETSc back end on N ranks; rank 0
+    prints one JSON line per axis (and writes them to ``--out``)."""
+    ap = argparse.ArgumentParser(prog="python -m porescale.petsc_stokes", description=main.__doc__)
+    ap.add_argument("snapshot", help="a stage snapshot, e.g. STUDY/snapshots/stage_0004.npz")
+    ap.add_argument("--axis", default="x", help="flow axes, e.g. x or x,y,z")
+    ap.add_argument("--resolution", type=float, default=1.4, help="elements per median grain radius")
+    ap.add_argument("--converge", action="store_true", help="refine until the error estimate is < 0.5 %%")
+    ap.add_argument("--side-bc", default="free-slip", choices=("free-slip", "no-slip"))
+    ap.add_argument("--out", default=None, help="write the JSON lines here too")
+    args = ap.parse_args(argv)
+    PETSc = _petsc()
+    if PETSc.COMM_WORLD.getRank() != 0:
+        serve()
+        finalize()
+        return 0
+    try:
+        from .snapshot import read_snapshot
+        from .stokes import converged_permeability, stokes_permeability
+        snap = read_snapshot(args.snapshot)
+        if snap.dim != 3:
+            raise InputError(f"{args.snapshot} is a {snap.dim}-D snapshot: the PETSc back end solves 3-D packs")
+        axes = [a.strip() for a in args.axis.split(",")]
+        bad = [a for a in axes if a not in AXES]
+        if bad:
+            raise InputError(f"--axis {bad[0]!r} is not an axis: give x, y or z, e.g. --axis x,z")
+        rows = []
+        for a in axes:
+            t0 = time.perf_counter()
+            if args.converge:
+                c = converged_permeability(snap, AXES[a], start_resolution=args.resolution, side_bc=args.side_bc,
+                                           solver="petsc", overlap=False)
+                row = dict(axis=a, k_m2=c["k"], k_error=c["k_error"], converged=c["converged"],
+                           n_unknowns=c["n_unknowns"][-1], solver=c["result"].solver)
+            else:
+                r = stokes_permeability(snap, AXES[a], resolution=args.resolution, side_bc=args.side_bc,
+                                        keep_fields=False, solver="petsc")
+                row = dict(axis=a, k_m2=r.k, n_unknowns=r.n_unknowns, mass_balance=abs(r.Q_in - r.Q_out) / r.Q_in,
+                           solver=r.solver)
+            row.update(ranks=PETSc.COMM_WORLD.getSize(), wall_s=round(time.perf_counter() - t0, 2))
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+        if args.out:
+            with open(args.out, "w") as fh:
+                fh.writelines(json.dumps(r) + "\n" for r in rows)
+        return 0
+    except ChemcompactError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    finally:
+        _stop_workers()
+        finalize()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,99 @@
+"""The optional PETSc back end of the 3-D Stokes solve (porescale.petsc_stokes).
+
+The solver tests run only where the extra is installed (``make petsc``); the default install
+and CI skip them. The error paths without the extra always run.
+"""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+import porescale.stokes as st
+from chemcompact.errors import InputError
+from porescale import petsc_stokes
+from porescale.poremesh import random_pack
+from porescale.snapshot import write_snapshot
+
+from test_stokes_3d import k_simple_cubic, sc_cell
+
+needs_petsc = pytest.mark.skipif(not petsc_stokes.available(),
+                                 reason="the PETSc extra (petsc4py, mpi4py) is not installed: make petsc")
+
+
+@needs_petsc
+def test_petsc_solve_matches_builtin_and_zick_homsy(monkeypatch):
+    """Both iterative solvers on the same one-sphere simple cubic cell (resolution 3, 27.8 k
+    unknowns; the direct path switched off): the same k to 1e-4 (measured 4e-7: each stops
+    on the mass balance at FLUX_TOL = 1e-5), both within 2 % of Zick & Homsy (measured
+    +1.24 %, the mesh's error), and PETSc's mass balance below FLUX_TOL."""
+    monkeypatch.setattr(st, "DIRECT_MAX_3D", 0)
+    a, c = 1e-4, 0.125
+    snap = sc_cell(a, c)
+    rb = st.stokes_permeability(snap, 0, resolution=3, keep_fields=False)
+    rp = st.stokes_permeability(snap, 0, resolution=3, keep_fields=False, solver="petsc")
+    assert rp.solver.startswith("PETSc GMRES + fieldsplit") and rb.solver.startswith("GMRES")
+    assert rp.n_unknowns == rb.n_unknowns > 20_000
+    assert rp.flux_mismatch < st.FLUX_TOL
+    assert abs(rp.k / rb.k - 1) < 1e-4
+    assert abs(rp.k / k_simple_cubic(a, c) - 1) < 0.02
+
+
+@needs_petsc
+@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="no mpiexec")
+def test_mpi_two_ranks_give_the_serial_k(tmp_path):
+    """``mpiexec -n 2 python -m porescale.petsc_stokes`` on an 8-sphere random pack
+    (resolution 1.4, 19.9 k unknowns: the iterative path) returns the built-in serial k to
+    1e-4 (measured 3e-6) with its mass balance below FLUX_TOL, and exits (no rank left
+    waiting at the end)."""
+    snap = random_pack(8, dim=3, phi=0.35, seed=4, hydraulic_factor=1.0)
+    path = write_snapshot(tmp_path / "stage_0000.npz", snap)
+    ref = st.stokes_permeability(snap, 0, resolution=1.4, keep_fields=False)
+    assert ref.n_unknowns > st.DIRECT_MAX_3D
+    out = tmp_path / "k.json"
+    run = subprocess.run(["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", "2", sys.executable, "-m",
+                          "porescale.petsc_stokes", str(path), "--axis", "x", "--resolution", "1.4", "--out", str(out)],
+                         capture_output=True, text=True, timeout=240, env={**__import__("os").environ,
+                                                                           "OMP_NUM_THREADS": "1"})
+    assert run.returncode == 0, run.stderr[-2000:]
+    row = json.loads(out.read_text().splitlines()[0])
+    assert row["ranks"] == 2 and "2 MPI ranks" in row["solver"]
+    assert row["n_unknowns"] == ref.n_unknowns
+    assert row["mass_balance"] < st.FLUX_TOL
+    assert abs(row["k_m2"] / ref.k - 1) < 1e-4
+
+
+def test_solver_name_and_missing_extra_give_one_line_errors(monkeypatch):
+    """An unknown solver name, and 'petsc' without the extra, fail before any meshing with
+    one line that says what to do."""
+    snap = random_pack(4, dim=3, phi=0.35, seed=0, hydraulic_factor=1.0)
+    with pytest.raises(InputError, match="'pets' is unknown: use 'builtin' or 'petsc'"):
+        st.stokes_permeability(snap, 0, solver="pets")
+    monkeypatch.setattr(petsc_stokes, "available", lambda: False)
+    for call in (lambda: st.stokes_permeability(snap, 0, solver="petsc"),
+                 lambda: st.converged_permeability(snap, 0, solver="petsc")):
+        with pytest.raises(InputError, match="make petsc") as e:
+            call()
+        assert "\n" not in str(e.value)
+
+
+def test_config_petsc_without_the_extra(monkeypatch):
+    """``[permeability] stokes_solver = "petsc"`` is refused at load time when the extra is
+    missing (not after hours of compaction), and names the fix."""
+    from chemcompact.config import validate
+    monkeypatch.setattr(petsc_stokes, "available", lambda: False)
+    with pytest.raises(InputError, match=r"stokes_solver = \"petsc\" needs petsc4py.*make petsc"):
+        validate({"pack": {"dim": 3}, "permeability": {"stokes_solver": "petsc"}})
+    cfg = validate({"pack": {"dim": 3}, "permeability": {"stokes_solver": "builtin"}})
+    assert cfg["permeability"]["stokes_solver"] == "builtin"
+
+
+def test_row_blocks_cover_the_rows():
+    """Each rank's block of rows: contiguous, covering 0..n, sizes differing by at most one."""
+    import numpy as np
+    for n, size in ((10, 3), (7, 7), (5, 8), (1_000_003, 4)):
+        s = petsc_stokes.row_blocks(n, size)
+        assert s[0] == 0 and s[-1] == n and len(s) == size + 1
+        assert np.ptp(np.diff(s)) <= 1 and np.all(np.diff(s) >= 0)
