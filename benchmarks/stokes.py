@@ -12,6 +12,10 @@
     the grain centred and on the corner, at the default resolution;
 (z) validation, 3-D: simple cubic arrays of spheres against Zick & Homsy (1982) Table 2,
     Richardson-extrapolated by converged_permeability (start 2, rtol 0.5 %);
+(p) not in the default parts: the PETSc back end (``make petsc``) against the built-in solver on
+    (c)'s pack (or ``--sizes`` spheres) at ``--start`` (default 1.2; 2 for (c)'s mesh): one solve each, built-in in this
+    process, PETSc under ``mpiexec -n 1`` and ``-n --ranks`` (``python -m porescale.petsc_stokes``);
+    k, linear-solve time, iterations and rank 0's peak RSS;
 (m) not in the default parts: the 100-sphere pack of (c) through converged_permeability with
     its memory-aware default (3 levels within memory_gb = 8): needs up to ~8 GB.
 (n) not in the default parts: 3-D scaling, random packs of ``--sizes`` spheres (default 100;
@@ -26,7 +30,7 @@
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.
 Usage: ``python benchmarks/stokes.py [--parts abcvz|b|br|m|n] [--n-packs 100] [--quick]
 [--sizes 100,1000] [--start 1.2] [--levels 3] [--memory-gb 12] [--mesh-threads 0] [--axis 0]
-[--overlap auto|on|off] [--guess on|off]``.
+[--overlap auto|on|off] [--guess on|off] [--ranks 2]``.
 The last line printed is one JSON object.
 """
 
@@ -157,6 +161,48 @@ def part_c(n_grains=100, resolution=2.0):
     return dict(n_grains=n_grains, resolution=resolution, k=r.k, n_unknowns=r.n_unknowns, n_elements=r.n_elements,
                 wall_s=round(wall, 2), t_mesh=round(st.get("t_mesh", 0), 2), t_solve=round(st.get("t_solve", 0), 2),
                 solver=r.solver, peak_mb=round(peak_mb()))
+
+
+def part_p(n_grains=100, resolution=2.0, ranks=2):
+    import shutil
+    import tempfile
+
+    from porescale import petsc_stokes
+    from porescale.snapshot import write_snapshot
+    from porescale.stokes import stokes_permeability
+    if not petsc_stokes.available() or shutil.which("mpiexec") is None:
+        print("(p) skipped: the PETSc extra or mpiexec is missing (make petsc)")
+        return dict(skipped="no petsc4py / mpi4py / mpiexec")
+    snap = _pack_n(n_grains)                      # (c)'s pack at 100 spheres
+    t0 = time.perf_counter()
+    r = stokes_permeability(snap, 0, resolution=resolution, keep_fields=False)
+    rows = [dict(solver="builtin", ranks=1, k_m2=r.k, n_unknowns=r.n_unknowns, wall_s=round(time.perf_counter() - t0, 2),
+                 t_linear_s=round(r.mesh_stats["t_linear"], 2), mass_balance=r.flux_mismatch, peak_mb_rank0=round(peak_mb()),
+                 detail=r.solver)]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_snapshot(os.path.join(tmp, "stage_0000.npz"), snap)
+        for n in sorted({1, ranks}):
+            out = os.path.join(tmp, f"k{n}.json")
+            cmd = ["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", str(n), sys.executable, "-m",
+                   "porescale.petsc_stokes", path, "--axis", "x", "--resolution", str(resolution), "--out", out]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                print(proc.stderr[-3000:], flush=True)
+                rows.append(dict(solver="petsc", ranks=n, error=f"exit status {proc.returncode}"))
+                continue
+            row = json.loads(open(out).read().splitlines()[0])
+            rows.append(dict(solver="petsc", ranks=n, k_m2=row["k_m2"], n_unknowns=row["n_unknowns"],
+                             wall_s=row["wall_s"], t_linear_s=row["t_linear_s"], mass_balance=row["mass_balance"],
+                             peak_mb_rank0=row["peak_mb_rank0"], detail=row["solver"]))
+    for row in rows:
+        if "error" in row:
+            print(f"(p) {row['solver']} on {row['ranks']} rank(s): {row['error']}")
+            continue
+        print(f"(p) {n_grains} spheres, resolution {resolution}, {row['solver']} on {row['ranks']} rank(s): "
+              f"k = {row['k_m2']:.6e} m^2 ({row['k_m2'] / rows[0]['k_m2'] - 1:+.1e} vs built-in), {row['n_unknowns']} "
+              f"unknowns, linear solve {row['t_linear_s']} s, mesh + solve {row['wall_s']} s, "
+              f"|Qin-Qout|/Q {row['mass_balance']:.1e}, rank-0 peak {row['peak_mb_rank0']} MB [{row['detail']}]", flush=True)
+    return dict(n_grains=n_grains, resolution=resolution, rows=rows)
 
 
 def part_v(resolution=6.0, cs=None):
@@ -327,6 +373,7 @@ def main(argv=None):
                     help="(n): mesh the next level in a helper process while this one solves (auto: from 0.3 M unknowns)")
     ap.add_argument("--guess", choices=("on", "off"), default="on",
                     help="(n): start each level's GMRES from the previous level's field (stokes.GUESS_FROM_PREVIOUS)")
+    ap.add_argument("--ranks", type=int, default=2, help="(p): MPI ranks of the second PETSc run")
     ap.add_argument("--part", help=argparse.SUPPRESS)            # internal: run one part in-process
     args = ap.parse_args(argv)
     sizes = [int(x) for x in args.sizes.split(",")]
@@ -347,6 +394,8 @@ def main(argv=None):
             out = part_v(cs=(0.1, 0.5, 0.75) if args.quick else None)
         elif args.part == "z":
             out = part_z(cs=(0.125, 0.45) if args.quick else (0.027, 0.125, 0.216, 0.343, 0.45))
+        elif args.part == "p":
+            out = part_p(20 if args.quick else sizes[0], args.start, args.ranks)
         elif args.part == "m":
             out = part_m(20 if args.quick else 100)
         else:
@@ -358,7 +407,7 @@ def main(argv=None):
         cmd = ([sys.executable, __file__, "--part", p, "--n-packs", str(args.n_packs), "--sizes", args.sizes,
                 "--start", str(args.start), "--levels", str(args.levels), "--memory-gb", str(args.memory_gb),
                 "--mesh-threads", str(args.mesh_threads), "--axis", str(args.axis), "--overlap", args.overlap,
-                "--guess", args.guess]
+                "--guess", args.guess, "--ranks", str(args.ranks)]
                + (["--quick"] if args.quick else []))
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():

@@ -248,6 +248,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     _BAR = None
     try:
+        from chemcompact.errors import InputError
+        from porescale.petsc_stokes import mpi_launched_size
+        n = mpi_launched_size()
+        if n > 1:
+            raise InputError(f"chemcompact was started on {n} MPI ranks, and every rank would run the whole study: "
+                             "run it without mpiexec (stokes_solver = \"petsc\" works on one rank), and a stage's "
+                             "Stokes solve on N ranks with `mpiexec -n N python -m porescale.petsc_stokes "
+                             "STUDY/snapshots/stage_NNNN.npz`")
         return args.func(args)
     except ChemcompactError as exc:
         if _BAR is not None:

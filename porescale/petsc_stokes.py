@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import sys
 import time
 
@@ -45,7 +46,6 @@ import scipy.sparse as sp
 from chemcompact.errors import ChemcompactError, ConvergenceError, InputError
 
 MAX_TIGHTEN = 3          # tenfold tightenings of the GMRES tolerance to meet the mass balance
-GMRES_RESTART = 30       # as porescale.stokes.GMRES_RESTART
 INSTALL_HINT = ("install the PETSc extra with `make petsc` (README, 'Optional: PETSc') "
                 "or use the built-in solver (stokes_solver = 'builtin')")
 
@@ -58,6 +58,16 @@ def available() -> bool:
     except ImportError:
         return False
     return True
+
+
+def mpi_launched_size() -> int:
+    """The MPI world size this process was started in by ``mpiexec`` (from the environment
+    Open MPI's and MPICH's launchers set), 1 if none; MPI itself is not started."""
+    import os
+    for key in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE"):
+        if os.environ.get(key, "").isdigit():
+            return int(os.environ[key])
+    return 1
 
 
 def _petsc():
@@ -107,8 +117,8 @@ def _local_solve(PETSc, comm, job: dict):
     ``x0``, ``1 / m_p`` and the two functionals ``g_in``, ``g_bal``.
     Returns ``(x on rank 0 else None, iterations)``."""
     n, nuf, r0, r1 = job["n"], job["nuf"], job["r0"], job["r1"]
-    Kp = _aij(PETSc, comm, job["K"], n)
-    Lp = _aij(PETSc, comm, job["L"], n - nuf)
+    Kp = _aij(PETSc, comm, job.pop("K"), n)              # PETSc's copy; the SciPy rows are let go
+    Lp = _aij(PETSc, comm, job.pop("L"), n - nuf)
     opts = PETSc.Options()
     for key, val in job["options"].items():
         opts[key] = val
@@ -116,7 +126,7 @@ def _local_solve(PETSc, comm, job: dict):
     ksp = PETSc.KSP().create(comm=comm)
     ksp.setOperators(Kp)
     ksp.setType("gmres")
-    ksp.setGMRESRestart(GMRES_RESTART)
+    ksp.setGMRESRestart(job["restart"])
     ksp.setPCSide(PETSc.PC.Side.RIGHT)
     ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
     pc = ksp.getPC()
@@ -179,19 +189,27 @@ def _local_solve(PETSc, comm, job: dict):
     return out, its, ok, (reason, abs(mis / q) if q else np.inf)
 
 
-def solve_saddle(Ab, Bf, Mp, f, L, x0=None, res_tol=1e-6, flux_tol=1e-5, maxiter=3000,
+def solve_saddle(Ab, Bf, Mp, f, L, x0=None, res_tol=None, flux_tol=None, maxiter=3000,
                  options: dict | None = None):
     """GMRES + fieldsplit/GAMG on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, the
     system of :func:`porescale.stokes._solve_gmres` (``L``: its pressure Laplacian ``B D^-1
-    B^T``, :func:`porescale.stokes.pressure_laplacian`). Called on rank 0; the other ranks of
+    B^T``, :func:`porescale.stokes.pressure_laplacian`), with its tolerances (``RES_TOL``,
+    ``FLUX_TOL``) and GMRES restart unless given. Called on rank 0; the other ranks of
     ``PETSc.COMM_WORLD`` must be in :func:`serve`. ``options``: extra PETSc options, without
     the leading dash (e.g. ``{"fieldsplit_u_pc_gamg_threshold": 0.02}``).
 
     Returns ``(x, name)``, ``x = [u_free; p]``."""
+    from . import stokes
     PETSc = _petsc()
     comm = PETSc.COMM_WORLD
     mpi = comm.tompi4py()
     size = comm.getSize()
+    res_tol = stokes.RES_TOL if res_tol is None else res_tol
+    flux_tol = stokes.FLUX_TOL if flux_tol is None else flux_tol
+    if comm.getRank() != 0:
+        raise InputError(f"solve_saddle was called on MPI rank {comm.getRank()}: under mpiexec only rank 0 assembles "
+                         "and calls it, the others wait in serve(); use `mpiexec -n N python -m porescale.petsc_stokes "
+                         "SNAPSHOT.npz`")
     A = sp.block_diag(Ab, format="csr")
     nuf, npp = A.shape[0], Bf.shape[0]
     n = nuf + npp
@@ -201,7 +219,8 @@ def solve_saddle(Ab, Bf, Mp, f, L, x0=None, res_tol=1e-6, flux_tol=1e-5, maxiter
     g_bal = np.concatenate([np.asarray(Bf.sum(axis=0)).ravel(), np.zeros(npp)])
     inv_mp = 1.0 / np.asarray(Mp.sum(axis=1)).ravel()
     starts = row_blocks(n, size)
-    common = dict(n=n, nuf=nuf, res_tol=res_tol, flux_tol=flux_tol, maxiter=maxiter, options=dict(options or {}))
+    common = dict(n=n, nuf=nuf, res_tol=res_tol, flux_tol=flux_tol, maxiter=maxiter, restart=stokes.GMRES_RESTART,
+                  options=dict(options or {}))
     jobs = []
     for r in range(size):
         r0, r1 = int(starts[r]), int(starts[r + 1])
@@ -213,6 +232,7 @@ def solve_saddle(Ab, Bf, Mp, f, L, x0=None, res_tol=1e-6, flux_tol=1e-5, maxiter
         mpi.bcast("solve", root=0)
         for r in range(1, size):
             mpi.send(jobs[r], dest=r, tag=11)
+            jobs[r] = None
     x, its, ok, (reason, mis) = _local_solve(PETSc, comm, jobs[0])
     if not ok:
         why = (f"stopped (PETSc reason {reason})" if reason < 0
@@ -291,8 +311,11 @@ def main(argv: list[str] | None = None) -> int:
                 r = stokes_permeability(snap, AXES[a], resolution=args.resolution, side_bc=args.side_bc,
                                         keep_fields=False, solver="petsc")
                 row = dict(axis=a, k_m2=r.k, n_unknowns=r.n_unknowns, mass_balance=abs(r.Q_in - r.Q_out) / r.Q_in,
-                           solver=r.solver)
-            row.update(ranks=PETSc.COMM_WORLD.getSize(), wall_s=round(time.perf_counter() - t0, 2))
+                           t_mesh_s=round(r.mesh_stats.get("t_mesh", 0.0), 2),
+                           t_assemble_s=round(r.mesh_stats.get("t_assemble", 0.0), 2),
+                           t_linear_s=round(r.mesh_stats.get("t_linear", 0.0), 2), solver=r.solver)
+            row.update(ranks=PETSc.COMM_WORLD.getSize(), wall_s=round(time.perf_counter() - t0, 2),
+                       peak_mb_rank0=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
             rows.append(row)
             print(json.dumps(row), flush=True)
         if args.out:

@@ -97,3 +97,14 @@ def test_row_blocks_cover_the_rows():
         s = petsc_stokes.row_blocks(n, size)
         assert s[0] == 0 and s[-1] == n and len(s) == size + 1
         assert np.ptp(np.diff(s)) <= 1 and np.all(np.diff(s) >= 0)
+
+
+def test_cli_refuses_to_run_a_study_on_several_mpi_ranks(monkeypatch, capsys, tmp_path):
+    """``mpiexec -n 2 chemcompact run`` would run the whole study twice into one folder: it
+    stops at once with one line pointing to the MPI entry point, and writes nothing."""
+    from chemcompact.cli import main
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")
+    assert main(["run", "workflows/configs/demo.toml", "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "2 MPI ranks" in err and "python -m porescale.petsc_stokes" in err and "\n" not in err
+    assert not (tmp_path / "s").exists()
