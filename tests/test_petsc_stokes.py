@@ -108,3 +108,27 @@ def test_cli_refuses_to_run_a_study_on_several_mpi_ranks(monkeypatch, capsys, tm
     err = capsys.readouterr().err.strip()
     assert "2 MPI ranks" in err and "python -m porescale.petsc_stokes" in err and "\n" not in err
     assert not (tmp_path / "s").exists()
+
+
+@needs_petsc
+def test_study_with_stokes_solver_petsc_gives_the_builtin_k(tmp_path):
+    """The tiny 3-D cylinder study of tests/test_pipeline_3d.py (75 spheres, Stokes on an
+    8-grain window at stage 0), run twice from one pack: ``stokes_solver = "petsc"`` gives the
+    built-in study's k on every axis to 1e-4 (the same meshes; where a window has more than
+    DIRECT_MAX_3D unknowns each iterative solve stops on the mass balance at 1e-5; where
+    fewer, both use the same direct solve), and the config records the choice."""
+    from chemcompact.cli import main
+    from chemcompact.results import read_csv
+    from test_pipeline_3d import CYLINDER
+    base = CYLINDER.format(seed=1003).replace("stokes_resolution = 1.0", "stokes_resolution = 1.4")
+    ks = {}
+    for solver in ("builtin", "petsc"):
+        cfg = tmp_path / f"{solver}.toml"
+        cfg.write_text(base.replace("[permeability]\n", f'[permeability]\nstokes_solver = "{solver}"\n'))
+        out = tmp_path / solver
+        assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
+        ks[solver] = read_csv(out / "results.csv")[0]
+        assert f'stokes_solver = "{solver}"' in (out / "resolved_config.toml").read_text()
+    for ax in "xyz":
+        kb, kp = ks["builtin"][f"k_stokes_{ax}_m2"], ks["petsc"][f"k_stokes_{ax}_m2"]
+        assert kb > 0 and abs(kp / kb - 1) < 1e-4, (ax, kb, kp)
