@@ -114,8 +114,8 @@ def _local_solve(PETSc, comm, job: dict):
     """This rank's part of one solve: ``job`` holds the global sizes ``n``, ``nuf``, this
     rank's rows ``r0:r1`` of K (``K``) and of the pressure Laplacian (``L``, its rows
     ``max(r0, nuf) - nuf : max(r1, nuf) - nuf``), and its slices of the load ``f``, the start
-    ``x0``, ``1 / m_p`` and the two functionals ``g_in``, ``g_bal``.
-    Returns ``(x on rank 0 else None, iterations)``."""
+    ``x0``, ``1 / m_p`` and of the mass-balance functional ``g_bal`` (``Q_in = f^T x``).
+    Returns ``(x on rank 0 else None, iterations, ok, (PETSc reason, |Q_in - Q_out| / Q_in))``."""
     n, nuf, r0, r1 = job["n"], job["nuf"], job["r0"], job["r1"]
     Kp = _aij(PETSc, comm, job.pop("K"), n)              # PETSc's copy; the SciPy rows are let go
     Lp = _aij(PETSc, comm, job.pop("L"), n - nuf)
@@ -185,6 +185,8 @@ def _local_solve(PETSc, comm, job: dict):
     ps.setPythonContext(None)
     for o in (scatter, full, pu, ps, pl, ku, kp, pc, ksp, lap, Kp, Lp, b, x, g_in, g_bal, is_u, is_p):
         o.destroy()
+    for key in job["options"]:                       # the next solve starts from the defaults
+        opts.delValue(key)
     ok = reason >= 0 and abs(mis) <= job["flux_tol"] * abs(q)
     return out, its, ok, (reason, abs(mis / q) if q else np.inf)
 
