@@ -239,6 +239,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _mpi_world_size() -> int:
+    """The MPI world size this process was started in by ``mpiexec`` (from the environment
+    Open MPI's and MPICH's launchers set), 1 if none; MPI itself is not started."""
+    import os
+    for key in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE"):
+        if os.environ.get(key, "").isdigit():
+            return int(os.environ[key])
+    return 1
+
+
 def main(argv: list[str] | None = None) -> int:
     global _BAR
     parser = build_parser()
@@ -249,8 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     _BAR = None
     try:
         from chemcompact.errors import InputError
-        from porescale.petsc_stokes import mpi_launched_size
-        n = mpi_launched_size()
+        n = _mpi_world_size()
         if n > 1:
             raise InputError(f"chemcompact was started on {n} MPI ranks, and every rank would run the whole study: "
                              "run it without mpiexec (stokes_solver = \"petsc\" works on one rank), and a stage's "

@@ -60,16 +60,6 @@ def available() -> bool:
     return True
 
 
-def mpi_launched_size() -> int:
-    """The MPI world size this process was started in by ``mpiexec`` (from the environment
-    Open MPI's and MPICH's launchers set), 1 if none; MPI itself is not started."""
-    import os
-    for key in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE"):
-        if os.environ.get(key, "").isdigit():
-            return int(os.environ[key])
-    return 1
-
-
 def _petsc():
     try:
         from mpi4py import MPI  # noqa: F401  (first: MPI is initialised, and finalised last, by mpi4py)
@@ -191,12 +181,12 @@ def _local_solve(PETSc, comm, job: dict):
     return out, its, ok, (reason, abs(mis / q) if q else np.inf)
 
 
-def solve_saddle(Ab, Bf, Mp, f, L, x0=None, res_tol=None, flux_tol=None, maxiter=3000,
+def solve_saddle(Ab, Bf, Mp, f, x0=None, res_tol=None, flux_tol=None, maxiter=3000,
                  options: dict | None = None):
     """GMRES + fieldsplit/GAMG on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, the
-    system of :func:`porescale.stokes._solve_gmres` (``L``: its pressure Laplacian ``B D^-1
-    B^T``, :func:`porescale.stokes.pressure_laplacian`), with its tolerances (``RES_TOL``,
-    ``FLUX_TOL``) and GMRES restart unless given. Called on rank 0; the other ranks of
+    system of :func:`porescale.stokes._solve_gmres` (its arguments; the pressure Laplacian
+    ``B D^-1 B^T`` is :func:`porescale.stokes.pressure_laplacian`), with its tolerances
+    (``RES_TOL``, ``FLUX_TOL``) and GMRES restart unless given. Called on rank 0; the other ranks of
     ``PETSc.COMM_WORLD`` must be in :func:`serve`. ``options``: extra PETSc options, without
     the leading dash (e.g. ``{"fieldsplit_u_pc_gamg_threshold": 0.02}``).
 
@@ -219,23 +209,28 @@ def solve_saddle(Ab, Bf, Mp, f, L, x0=None, res_tol=None, flux_tol=None, maxiter
     del A
     ff = np.concatenate([f, np.zeros(npp)])
     g_bal = np.concatenate([np.asarray(Bf.sum(axis=0)).ravel(), np.zeros(npp)])
-    inv_mp = 1.0 / np.asarray(Mp.sum(axis=1)).ravel()
+    mp = np.asarray(Mp.sum(axis=1)).ravel()
+    L = stokes.pressure_laplacian(Ab, Bf, mp)
     starts = row_blocks(n, size)
     common = dict(n=n, nuf=nuf, res_tol=res_tol, flux_tol=flux_tol, maxiter=maxiter, restart=stokes.GMRES_RESTART,
                   options=dict(options or {}))
-    jobs = []
-    for r in range(size):
+
+    def job(r, K, L):
+        """Rank ``r``'s rows of ``K`` and ``L``; one rank takes them whole (no copy)."""
         r0, r1 = int(starts[r]), int(starts[r + 1])
         p0, p1 = max(r0, nuf) - nuf, max(r1, nuf) - nuf
-        jobs.append(dict(common, r0=r0, r1=r1, K=K[r0:r1], L=L[p0:p1], f=ff[r0:r1], g_bal=g_bal[r0:r1],
-                         x0=None if x0 is None else np.asarray(x0[r0:r1], float), inv_mp=inv_mp[p0:p1]))
-    del K
+        whole = size == 1
+        return dict(common, r0=r0, r1=r1, K=K if whole else K[r0:r1], L=L if whole else L[p0:p1], f=ff[r0:r1],
+                    g_bal=g_bal[r0:r1], x0=None if x0 is None else np.asarray(x0[r0:r1], float),
+                    inv_mp=1.0 / mp[p0:p1])
+
     if size > 1:
         mpi.bcast("solve", root=0)
-        for r in range(1, size):
-            mpi.send(jobs[r], dest=r, tag=11)
-            jobs[r] = None
-    x, its, ok, (reason, mis) = _local_solve(PETSc, comm, jobs[0])
+        for r in range(1, size):                        # sent one at a time: one rank's copy at most
+            mpi.send(job(r, K, L), dest=r, tag=11)
+    own = job(0, K, L)
+    del K, L
+    x, its, ok, (reason, mis) = _local_solve(PETSc, comm, own)
     if not ok:
         why = (f"stopped (PETSc reason {reason})" if reason < 0
                else f"did not reach |Q_in - Q_out|/Q < {flux_tol:g} (at {mis:.1e})")

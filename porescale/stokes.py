@@ -369,8 +369,7 @@ def _solve_3d(As, Bs, Mp, f, D, verbose=False, guess=None, solver="builtin"):
         x0 = None if guess is None else np.concatenate([guess[0][c][free[c]] for c in range(3)] + [guess[1]])
         if solver == "petsc":
             from .petsc_stokes import solve_saddle
-            mp = np.asarray(Mp.sum(axis=1)).ravel()
-            x, solver = solve_saddle(Ab, Bf, Mp, ff, pressure_laplacian(Ab, Bf, mp), x0=x0)
+            x, solver = solve_saddle(Ab, Bf, Mp, ff, x0=x0)
         else:
             x, solver = _solve_gmres(Ab, Bf, Mp, ff, verbose=verbose, x0=x0)
         if n <= DIRECT_MAX_3D:
