@@ -116,7 +116,10 @@ def test_study_with_stokes_solver_petsc_gives_the_builtin_k(tmp_path):
     8-grain window at stage 0), run twice from one pack: ``stokes_solver = "petsc"`` gives the
     built-in study's k on every axis to 1e-4 (the same meshes; where a window has more than
     DIRECT_MAX_3D unknowns each iterative solve stops on the mass balance at 1e-5; where
-    fewer, both use the same direct solve), and the config records the choice."""
+    fewer, both use the same direct solve), and the config records the choice. Not marked
+    ``trajectory``: both studies integrate the same compaction path, whatever the seed or
+    jitter, so what is asserted is the solvers' agreement on one geometry, not a property of
+    the path (measured, seed 1003: 4e-7, 5e-6, 4e-7 on x, y, z)."""
     from chemcompact.cli import main
     from chemcompact.results import read_csv
     from test_pipeline_3d import CYLINDER
