@@ -11,3 +11,4 @@ __version__ = "0.1.0"
 from chemcompact import numba_cache as _numba_cache
 
 _numba_cache.check()      # stale Numba machine code after a source edit can crash: drop it first
+_numba_cache.guard_saves()  # two processes compiling one kernel at once must not mix up its cache entries
