@@ -726,12 +726,15 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     ``solid_volume(r)`` is the caller's measure at fixed centres (exact union area × t in 2-D;
     the pairwise volume in 3-D). The deposit that falls inside contact lenses (Eq. 17 to second
     order: the curvature of the free surface and the growth of the lenses) is so made up by a
-    common factor λ = 1 + O(Δr/r), found by iterating on λ with the first-order slope ``volume``
-    (kept in [0.5, 2]).
+    common factor λ = 1 + O(Δr/r), found by a secant iteration on λ that starts from the first-order
+    slope ``volume`` (λ kept in [0.5, 2]; 2-3 evaluations of the measure, where the fixed slope took
+    about 10 in the 2-D compaction benchmark).
     The miss is counted beyond floor_rel × solid_volume(radii), the round-off of the measure (about
     3e-15 of the solid for the exact 2-D union, 1e-16 for the 3-D pairwise volume), which a tiny
-    step cannot resolve: iteration stops at |miss| <= rel_tol |volume| + floor/10 (or after
-    max_iter, keeping the best λ), and the returned error is max(|miss| − floor, 0)/|volume|.
+    step cannot resolve: iteration stops at |miss| <= rel_tol |volume| + floor (or after max_iter,
+    keeping the best λ), and the returned error is max(|miss| − floor, 0)/|volume|. (Iterating on
+    to floor/10, as before 2026-12-24, chased the round-off: in the 300-disk compaction benchmark
+    30 % of the steps ran all max_iter iterations, ~8 evaluations per step on average.)
     Returns (λ dr, that error, solid_volume(radii + λ dr) − solid_volume(radii))."""
     r0 = np.asarray(radii, dtype=float)
     g = np.asarray(dr, dtype=float)
@@ -750,13 +753,20 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
 
     lam, (f0, dv) = 1.0, f(1.0)
     best = (abs(f0), lam, dv)
+    slope = volume
     for _ in range(max_iter):
-        if best[0] <= rel_tol * abs(volume) + 0.1 * floor:   # a little below the floor: best of a few tries
+        if best[0] <= rel_tol * abs(volume) + floor:   # below the measure's round-off f is noise
             break
-        # fixed first-order slope d(solid)/dλ = volume: converges by the factor |λ − 1| = O(Δr/r)
-        # per iteration and, unlike a secant, cannot be thrown off by round-off in f
-        lam = min(max(lam - f0 / volume, 0.5), 2.0)
-        f0, dv = f(lam)
+        # first step with the first-order slope d(solid)/dλ = volume (off by O(Δr/r)); then the secant
+        # slope, taken only where the change of f stands well above the measure's round-off and the
+        # slope stays within [0.5, 2] × volume, so that round-off in f cannot throw it off
+        lam1 = min(max(lam - f0 / slope, 0.5), 2.0)
+        f1, dv = f(lam1)
+        if lam1 != lam and abs(f1 - f0) > 100.0 * floor:
+            s = (f1 - f0) / (lam1 - lam)
+            if 0.5 <= s / volume <= 2.0:
+                slope = s
+        lam, f0 = lam1, f1
         if abs(f0) < best[0]:
             best = (abs(f0), lam, dv)
     err, lam, dv = best

@@ -726,12 +726,15 @@ def _grow(sim, P, s: CompactionSettings, st: _State, snap: _Snap, prec, r0, onto
     porosity sees (:func:`_seen_solid`) gains exactly the precipitated volume; "sphere" / "eq17" as
     :func:`dem.chemistry.precipitation_delta_r`. Books ρ × the seen gain in st.solid_added and the
     worst step's miss in st.growth_err_max (relative to the step's volume, beyond the round-off of
-    the measure: 1e-14 of the solid for the 2-D union, 1e-15 for the 3-D pairwise volume)."""
+    the measure: in 2-D n × 2.2e-16 of the solid, at least 1e-14, for the exact union of n disks, whose
+    value moves by 3-5e-14 of the solid under a 1e-10 change of λ on 300 disks; 1e-15 for the 3-D
+    pairwise volume)."""
     dim, t = sim.dim, sim.mat.thickness
     dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, mode=s.growth_mode, **onto)
     seen = _seen_solid(sim, snap.c)
     target = float(np.sum(prec)) / P.rho_g
-    floor = 1e-14 if dim == 2 else 1e-15     # round-off of the measure per unit solid (union / pairwise)
+    # round-off of the measure per unit solid: the union sums O(n) arcs; the pairwise volume (3-D)
+    floor = max(1e-14, r0.size * np.finfo(float).eps) if dim == 2 else 1e-15
     if s.growth_mode == "union":
         dr, err, dv = ch.scale_growth_to_volume(r0, dr, target, seen, rel_tol=GROWTH_REL_TOL, floor_rel=floor)
     else:
