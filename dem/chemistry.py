@@ -731,10 +731,11 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     about 10 in the 2-D compaction benchmark).
     The miss is counted beyond floor_rel × solid_volume(radii), the round-off of the measure (about
     3e-15 of the solid for the exact 2-D union, 1e-16 for the 3-D pairwise volume), which a tiny
-    step cannot resolve: iteration stops at |miss| <= rel_tol |volume| + floor (or after max_iter,
-    keeping the best λ), and the returned error is max(|miss| − floor, 0)/|volume|. (Iterating on
-    to floor/10, as before 2026-12-24, chased the round-off: in the 300-disk compaction benchmark
-    30 % of the steps ran all max_iter iterations, ~8 evaluations per step on average.)
+    step cannot resolve: iteration stops at |miss| <= rel_tol |volume| + floor/10, or within
+    rel_tol |volume| + floor once an iteration no longer halves the miss (f is then round-off), or
+    after max_iter, keeping the best λ; the returned error is max(|miss| − floor, 0)/|volume|.
+    (Without the second rule, as before 2026-12-24, 30 % of the steps of the 300-disk compaction
+    benchmark chased the round-off through all max_iter iterations, ~8 evaluations per step.)
     Returns (λ dr, that error, solid_volume(radii + λ dr) − solid_volume(radii))."""
     r0 = np.asarray(radii, dtype=float)
     g = np.asarray(dr, dtype=float)
@@ -755,7 +756,7 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     best = (abs(f0), lam, dv)
     slope = volume
     for _ in range(max_iter):
-        if best[0] <= rel_tol * abs(volume) + floor:   # below the measure's round-off f is noise
+        if best[0] <= rel_tol * abs(volume) + 0.1 * floor:   # a little below the floor: best of a few tries
             break
         # first step with the first-order slope d(solid)/dλ = volume (off by O(Δr/r)); then the secant
         # slope, taken only where the change of f stands well above the measure's round-off and the
@@ -767,8 +768,11 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
             if 0.5 <= s / volume <= 2.0:
                 slope = s
         lam, f0 = lam1, f1
+        stalled = abs(f0) > 0.5 * best[0]
         if abs(f0) < best[0]:
             best = (abs(f0), lam, dv)
+        if stalled and best[0] <= rel_tol * abs(volume) + floor:   # at the round-off: f is noise
+            break
     err, lam, dv = best
     return lam * g, max(err - floor, 0.0) / abs(volume), dv
 
