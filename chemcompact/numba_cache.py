@@ -83,15 +83,23 @@ def check(root: Path | None = None) -> int:
 # --------------------------------------------------------------------------------------
 @contextlib.contextmanager
 def _locked(path: str):
-    """An exclusive ``flock`` on ``path`` (created if missing); no lock where ``fcntl`` is missing."""
+    """An exclusive ``flock`` on ``path`` (created if missing); no lock where ``fcntl``, the lock file
+    or locking itself is unavailable (then Numba's own, racy, behaviour: never an error)."""
     try:
         import fcntl
     except ImportError:          # not POSIX: Numba's own behaviour
         yield
         return
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:              # a folder Numba can write but we cannot lock in: Numba's own behaviour
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:          # a file system without locks (some NFS mounts)
+            pass
         yield
     finally:
         os.close(fd)             # closing releases the lock

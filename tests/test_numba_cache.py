@@ -151,3 +151,18 @@ def test_importing_chemcompact_does_not_import_numba_and_numba_is_guarded_once_i
     r = _run("import sys, chemcompact; a = 'numba' in sys.modules; from numba.core import caching; "
              "print(a, getattr(caching.IndexDataCacheFile.save, '_chemcompact', False))")
     assert r.returncode == 0 and r.stdout.split() == ["False", "True"], r.stderr
+
+
+def test_a_file_system_without_locks_saves_as_numba_does(tmp_path, monkeypatch):
+    """Where the lock cannot be taken (some NFS mounts: flock raises) or its file cannot be made, the
+    save goes on unlocked (Numba's own behaviour) instead of failing the compile."""
+    import fcntl
+
+    def no_lock(fd, op):
+        raise OSError(37, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_lock)
+    with numba_cache._locked(str(tmp_path / "x.nbi.lock")):
+        pass
+    with numba_cache._locked(str(tmp_path / "missing" / "x.nbi.lock")):
+        pass
