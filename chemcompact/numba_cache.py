@@ -136,8 +136,15 @@ _ORIGINAL_LOAD = None
 
 
 def _patch(caching) -> None:
+    """Install the guard on Numba's caching module; a Numba without the methods it replaces (not
+    0.68's layout) is left as it is (tests/test_numba_cache.py then fails and says so)."""
     global _ORIGINAL_LOAD
-    if getattr(caching.IndexDataCacheFile.save, "_chemcompact", False):
+    idx, cache = getattr(caching, "IndexDataCacheFile", None), getattr(caching, "Cache", None)
+    needed = ("save", "_load_index", "_save_index", "_save_data", "_data_name")
+    if idx is None or cache is None or not all(hasattr(idx, m) for m in needed) \
+            or not hasattr(cache, "_load_overload"):
+        return
+    if getattr(idx.save, "_chemcompact", False):
         return
     _locked_save._chemcompact = True
     _ORIGINAL_LOAD = caching.Cache._load_overload
