@@ -512,9 +512,8 @@ def validate(raw: dict, source: str = "<dict>") -> Config:
         raise InputError(f"{source}: [permeability] stokes_stages names stage {bad[0]}, but the study has stages "
                          f"0..{st['n_stages']} (and {st['n_stages'] + 1}, the end state, if the run stops early): drop it")
     if out["permeability"]["stokes"] and out["permeability"].get("stokes_solver") == "petsc":
-        from porescale.petsc_stokes import INSTALL_HINT, available
-        require(available(), f"{source}: [permeability] stokes_solver = \"petsc\" needs petsc4py and mpi4py, which are "
-                f"not installed: {INSTALL_HINT}")
+        from porescale.stokes import check_solver
+        check_solver("petsc", f"{source}: [permeability] stokes_solver = \"petsc\"")
     cfg = Config(out, source, given, text=dump_toml(raw))
     cfg.resolved = {sec: {n: values[sec][n] for n, k in keys.items() if _used(k, sec, values)}
                     for sec, keys in SCHEMA.items()}

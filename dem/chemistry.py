@@ -727,10 +727,11 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     the pairwise volume in 3-D). The deposit that falls inside contact lenses (Eq. 17 to second
     order: the curvature of the free surface and the growth of the lenses) is so made up by a
     common factor λ = 1 + O(Δr/r), found by a secant iteration on λ that starts from the first-order
-    slope ``volume`` (λ kept in [0.5, 2]; 2-3 evaluations of the measure, where the fixed slope took
-    about 10 in the 2-D compaction benchmark).
-    The miss is counted beyond floor_rel × solid_volume(radii), the round-off of the measure (about
-    3e-15 of the solid for the exact 2-D union, 1e-16 for the 3-D pairwise volume), which a tiny
+    slope ``volume`` (λ kept in [0.5, 2]; 4.1 evaluations of the measure per call, the start
+    included, in the 300-disk compaction benchmark, where the fixed slope took 8).
+    The miss is counted beyond floor_rel × solid_volume(radii), the round-off of the measure (for
+    the exact 2-D union about 3e-15 of the solid on 36 disks, 3-5e-14 on 300; 1e-16 for the 3-D
+    pairwise volume), which a tiny
     step cannot resolve: iteration stops at |miss| <= rel_tol |volume| + floor/10, or within
     rel_tol |volume| + floor once an iteration no longer halves the miss (f is then round-off), or
     after max_iter, keeping the best λ; the returned error is max(|miss| − floor, 0)/|volume|.

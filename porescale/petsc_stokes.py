@@ -316,8 +316,8 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             print(json.dumps(row), flush=True)
         if args.out:
-            with open(args.out, "w") as fh:
-                fh.writelines(json.dumps(r) + "\n" for r in rows)
+            from chemcompact.atomic import write_text
+            write_text(args.out, "".join(json.dumps(r) + "\n" for r in rows))
         return 0
     except ChemcompactError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -726,12 +726,14 @@ def _solve_on_mesh_3d(mesh, nb, lo, hi, axis, side_bc, io_bc, verbose=False, gue
 SOLVERS = ("builtin", "petsc")
 
 
-def check_solver(solver: str) -> None:
-    """A one-line error for an unknown solver name, or ``"petsc"`` without the extra."""
-    require(solver in SOLVERS, f"Stokes solver {solver!r} is unknown: use 'builtin' or 'petsc'")
+def check_solver(solver: str, what: str | None = None) -> None:
+    """A one-line error for an unknown solver name, or ``"petsc"`` without the extra (``what``:
+    how the message names the choice, e.g. the config key; default "Stokes solver 'NAME'")."""
+    what = f"Stokes solver {solver!r}" if what is None else what
+    require(solver in SOLVERS, f"{what} is unknown: use 'builtin' or 'petsc'")
     if solver == "petsc":
         from .petsc_stokes import INSTALL_HINT, available
-        require(available(), f"Stokes solver 'petsc' needs petsc4py and mpi4py, which are not installed: {INSTALL_HINT}")
+        require(available(), f"{what} needs petsc4py and mpi4py, which are not installed: {INSTALL_HINT}")
 
 
 def _factor_note(hf) -> str:

@@ -5,6 +5,7 @@ and CI skip them. The error paths without the extra always run.
 """
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -55,8 +56,7 @@ def test_mpi_two_ranks_give_the_serial_k(tmp_path):
     out = tmp_path / "k.json"
     run = subprocess.run(["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", "2", sys.executable, "-m",
                           "porescale.petsc_stokes", str(path), "--axis", "x", "--resolution", "1.4", "--out", str(out)],
-                         capture_output=True, text=True, timeout=240, env={**__import__("os").environ,
-                                                                           "OMP_NUM_THREADS": "1"})
+                         capture_output=True, text=True, timeout=240, env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert run.returncode == 0, run.stderr[-2000:]
     row = json.loads(out.read_text().splitlines()[0])
     assert row["ranks"] == 2 and "2 MPI ranks" in row["solver"]
