@@ -24,8 +24,8 @@ setup: sysdeps $(STAMP) $(NUMBA_STAMP)
 # Numba's on-disk cache (cache=True) is keyed on each kernel's own file only: a change in a
 # helper it inlines from another file would leave stale machine code. Clear it whenever any
 # source file changed.
-$(NUMBA_STAMP): $(shell find dem porescale chemcompact -name '*.py' 2>/dev/null) | $(STAMP)
-	find dem porescale chemcompact -name '*.nbi' -delete -o -name '*.nbc' -delete
+$(NUMBA_STAMP): $(shell find chemcompact_core dem porescale chemcompact -name '*.py' 2>/dev/null) | $(STAMP)
+	find chemcompact_core dem porescale chemcompact -name '*.nbi' -delete -o -name '*.nbc' -delete
 	touch $(NUMBA_STAMP)
 
 sysdeps:

@@ -27,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from chemcompact.errors import ConvergenceError
+from chemcompact_core.errors import ConvergenceError
 from porescale.crosscheck import (
     AXES,
     compare,

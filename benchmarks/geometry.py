@@ -1,4 +1,4 @@
-"""Timing of the exact pack-geometry kernels (chemcompact.geometry).
+"""Timing of the exact pack-geometry kernels (chemcompact_core.geometry).
 
 Cases: 2-D union area in 1e5 Delaunay triangles, 2-D 1e4-disk rectangle porosity,
 3-D 1e3-sphere box porosity (rel_tol 1e-3), cylinder, and Delaunay tetrahedra.
@@ -14,7 +14,7 @@ import time
 import numpy as np
 from scipy.spatial import Delaunay
 
-from chemcompact import geometry as G
+from chemcompact_core import geometry as G
 
 
 def _pack2d(n, rng):

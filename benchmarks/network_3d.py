@@ -87,7 +87,7 @@ def main(argv=None):
     ap.add_argument("--window", type=int, default=0,
                     help="N: Stokes on the box_window of N grains; the calibrated k is that of window_domains")
     a = ap.parse_args(argv)
-    from chemcompact.errors import require
+    from chemcompact_core.errors import require
     from porescale.domains import build_domains
     from porescale.network import network_permeability
 

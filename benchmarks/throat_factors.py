@@ -32,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from chemcompact.errors import ChemcompactError
+from chemcompact_core.errors import ChemcompactError
 from porescale.throats import (
     TABLE_PATH,
     base_conductance_canonical,

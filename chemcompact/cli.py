@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-from chemcompact.errors import ChemcompactError
+from chemcompact_core.errors import ChemcompactError
 
 _BAR = None   # the progress bar on screen, cleared before any message and on interrupt
 
@@ -59,7 +59,7 @@ def _study_config(args):
     over = {}
     if getattr(args, "no_stokes", False) and (getattr(args, "stokes_resolution", None) is not None
                                               or getattr(args, "stokes_stages", None) is not None):
-        from chemcompact.errors import InputError
+        from chemcompact_core.errors import InputError
 
         raise InputError("--no-stokes contradicts --stokes-resolution/--stokes-stages: give one or the other")
     if getattr(args, "no_stokes", False):
@@ -78,7 +78,7 @@ def _study_config(args):
 
 
 def _stage_list(text: str) -> list[int]:
-    from chemcompact.errors import InputError
+    from chemcompact_core.errors import InputError
 
     try:
         out = [int(x) for x in text.replace(" ", "").split(",") if x]
@@ -132,7 +132,7 @@ def cmd_compact(args) -> int:
 
 
 def cmd_permeability(args) -> int:
-    from chemcompact.errors import require
+    from chemcompact_core.errors import require
     from chemcompact.pipeline import stage_row
     from porescale.snapshot import read_snapshot
     from porescale.stage import StageSettings, write_stage_vtk
@@ -165,7 +165,7 @@ def cmd_plot(args) -> int:
 
 def _config_of(paths):
     from chemcompact.config import load_config
-    from chemcompact.errors import require
+    from chemcompact_core.errors import require
 
     require(paths.root.is_dir(), f"{paths.root} is not a study folder: give the --out folder of a run")
     cfg_file = paths.resolved_config if paths.resolved_config.exists() else paths.config
@@ -258,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     _BAR = None
     try:
-        from chemcompact.errors import InputError
+        from chemcompact_core.errors import InputError
         n = _mpi_world_size()
         if n > 1:
             raise InputError(f"chemcompact was started on {n} MPI ranks, and every rank would run the whole study: "

@@ -6,7 +6,7 @@ dataclasses. Unknown sections or keys, wrong types, values outside the physicall
 plausible range (named with the key, its unit and the range, plus a hint such as
 "did you mean Pa?") and keys the chosen options ignore (``d_lo_um`` with
 ``distribution = "bimodal"``) are rejected with a one-line
-:class:`~chemcompact.errors.InputError` that names the key and the fix.
+:class:`~chemcompact_core.errors.InputError` that names the key and the fix.
 
 :data:`SCHEMA` is the one table of keys: it validates a config, fills in the
 defaults (:attr:`Config.resolved`, written to a study's ``resolved_config.toml``),
@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from chemcompact.errors import InputError, require
+from chemcompact_core.errors import InputError, require
 
 SECONDS_PER_YEAR = 365.25 * 24 * 3600.0
 

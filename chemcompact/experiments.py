@@ -288,7 +288,7 @@ def ensemble_table(ensembles: dict[str, Ensemble], path: str | Path, judged: dic
     values (``;``-separated): initial/final porosity, loss, the pack's mean initial overlap, time to half of the own loss, end time, and
     every judged quantity (``judged``: name -> label -> per-seed values; NaN for a variant a quantity was not
     judged on); the stop reasons last."""
-    from chemcompact.atomic import write_text
+    from chemcompact_core.atomic import write_text
 
     std = {"porosity_initial": lambda o: o.col("porosity")[0] if o.runlog else math.nan,
            "porosity_final": lambda o: o.col("porosity")[-1] if o.runlog else math.nan,
@@ -371,7 +371,7 @@ def ensemble_plot(ensembles: dict[str, Ensemble], path: str | Path, y: str = "po
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from chemcompact.atomic import atomic_path
+    from chemcompact_core.atomic import atomic_path
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
     n_max = 1

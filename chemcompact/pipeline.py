@@ -41,9 +41,9 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact.atomic import write_text
+from chemcompact_core.atomic import write_text
 from chemcompact.config import SECONDS_PER_YEAR, STEPS, Config, dump_toml
-from chemcompact.errors import ImplausibleValueWarning, InputError, require
+from chemcompact_core.errors import ImplausibleValueWarning, InputError, require
 from chemcompact.progress import Progress
 from chemcompact.results import RUNLOG_COLUMNS, Table, read_csv, stage_columns
 from porescale.snapshot import Snapshot, read_snapshot, write_snapshot

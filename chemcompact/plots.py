@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
-from chemcompact.atomic import atomic_path  # noqa: E402
+from chemcompact_core.atomic import atomic_path  # noqa: E402
 from chemcompact.config import SECONDS_PER_YEAR  # noqa: E402
 from chemcompact.results import AXES, METHODS, column  # noqa: E402
 

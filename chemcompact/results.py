@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact.atomic import write_text
+from chemcompact_core.atomic import write_text
 
 AXES = "xyz"
 METHODS = ("cal", "eq28", "hr", "stokes")

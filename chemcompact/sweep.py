@@ -17,8 +17,8 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from chemcompact.atomic import write_text
-from chemcompact.errors import StudyError, require
+from chemcompact_core.atomic import write_text
+from chemcompact_core.errors import StudyError, require
 from chemcompact.results import read_csv, stage_columns
 
 # One study at a time per worker process: gmsh is one global session per process and Numba's

@@ -41,7 +41,7 @@ import math
 
 import numpy as np
 
-from chemcompact.errors import require
+from chemcompact_core.errors import require
 from dem import chemistry as ch
 
 #: Pa, tensile strength of the quartz cement: the design tensile strength of fused quartz, 4.8e7 Pa

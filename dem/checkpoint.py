@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact.atomic import atomic_path
-from chemcompact.errors import InputError, require
+from chemcompact_core.atomic import atomic_path
+from chemcompact_core.errors import InputError, require
 
 from .state import Material, PairStore, Particles, WallStore
 from .walls import Walls

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from chemcompact.errors import InputError, require
+from chemcompact_core.errors import InputError, require
 from dem.params import R_GAS, QuartzParams
 
 # ----------------------------------------------------------------------------- geometry
@@ -67,7 +67,7 @@ def _geometry_kernel(ri, rj, d, dim, t, h_out, area_out, phi_out, dlnA_out):
 @njit(cache=True)
 def _lens(a, b, s, dim, t):
     """Overlap lens of radii a, b at centre distance s: volume (3-D) or area × t (2-D), as
-    chemcompact.geometry.lens_volume / lens_area."""
+    chemcompact_core.geometry.lens_volume / lens_area."""
     if s <= abs(a - b):
         m = min(a, b)
         return 4.0 / 3.0 * math.pi * m ** 3 if dim == 3 else t * math.pi * m * m

@@ -49,9 +49,9 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact import geometry as _geo
-from chemcompact.atomic import atomic_path
-from chemcompact.errors import ConvergenceError, InputError, require
+from chemcompact_core import geometry as _geo
+from chemcompact_core.atomic import atomic_path
+from chemcompact_core.errors import ConvergenceError, InputError, require
 from dem import chemistry as ch
 from dem import porefluid as _pf
 from dem.params import QuartzParams, load_params
@@ -116,7 +116,7 @@ class CompactionSettings:
 
     def __post_init__(self):
         # SI entry point: a value meant in °C, MPa or years runs without error, so say so once
-        from chemcompact.errors import warn_implausible
+        from chemcompact_core.errors import warn_implausible
 
         checks = ((self.temperature, 200.0, (f"temperature={self.temperature!r} K is below 200 K: CompactionSettings "
                                              "takes kelvin (300 °C is 573.15)")),
@@ -421,7 +421,7 @@ def _sample(sim):
 
 def sample_porosity(sim, rel_tol: float = 1e-3) -> tuple[float, float]:
     """(porosity, sample volume) of the region inside the walls: exact union area in 2-D,
-    union volume to ``rel_tol`` in 3-D (chemcompact.geometry)."""
+    union volume to ``rel_tol`` in 3-D (chemcompact_core.geometry)."""
     s = _sample(sim)
     x, r = sim.positions, sim.radii
     if s[0] == "box":

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from chemcompact.errors import InputError, require
+from chemcompact_core.errors import InputError, require
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -61,13 +61,13 @@ def porosity(centers, radii, lo, hi, *, shape: str = "box", cylinder_radius: flo
              center_xy=None, rel_tol: float = 1e-4, return_error: bool = False):
     """Porosity of a measurement region, exact: ``1 - union(grains within region) / region``.
 
-    Delegates the union area/volume to :mod:`chemcompact.geometry` (overlaps counted once,
+    Delegates the union area/volume to :mod:`chemcompact_core.geometry` (overlaps counted once,
     grains clipped to the region). 2-D: box ``[lo, hi]``. 3-D: box, or cylinder of radius
     ``cylinder_radius`` about ``center_xy`` (default the box centre) between ``lo[2]`` and
     ``hi[2]``. 3-D volumes are computed to ``rel_tol``; ``return_error=True`` also returns
     the bound on the porosity error.
     """
-    from chemcompact import geometry  # colleague's module; imported lazily
+    from chemcompact_core import geometry  # colleague's module; imported lazily
 
     c = _arr(centers, "centers", 2)
     r = _arr(radii, "radii", 1)

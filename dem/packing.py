@@ -15,7 +15,7 @@ Procedure (PFC-style "radius expansion", Zheng & Elsworth 2012 sec. 4.2):
    the neighbour list is the engine's, :func:`dem.neighbors.build_pairs_serial`).
 4. **Porosity tuning**: the factor is adjusted (secant on the measured porosity, relaxing
    after each change) until the **exact** porosity of the region (union of grains,
-   overlaps counted once, :mod:`chemcompact.geometry`) is within ``tol`` of the target.
+   overlaps counted once, :mod:`chemcompact_core.geometry`) is within ``tol`` of the target.
 
 Targets below the frictionless jamming porosity (about 0.16-0.18 for polydisperse disks,
 ~0.36 for spheres) are only reached with grain overlap; the paper's 2-D runs at 10-16 %
@@ -44,8 +44,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from chemcompact.atomic import atomic_path
-from chemcompact.errors import ConvergenceError, InputError, require
+from chemcompact_core.atomic import atomic_path
+from chemcompact_core.errors import ConvergenceError, InputError, require
 
 from .neighbors import build_pairs_serial as _build_pairs
 from .psd import Distribution, distribution_from_config, grain_measure, make_rng, sample_radii
@@ -467,7 +467,7 @@ def _relax(pos, radii, mass, lo, hi, is_cyl, cxy, R, kw, ftol_rel, max_iter):
 
 
 def _measure(pos, radii, lo, hi, shape, R, cxy, rel_tol):
-    """Exact porosity of the region (and error bound) via dem.measure / chemcompact.geometry."""
+    """Exact porosity of the region (and error bound) via dem.measure / chemcompact_core.geometry."""
     from .measure import porosity
 
     return porosity(pos, radii, lo, hi, shape=shape, cylinder_radius=R if shape == "cylinder" else None,

@@ -17,7 +17,7 @@ from dataclasses import dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
 
-from chemcompact.errors import InputError, require
+from chemcompact_core.errors import InputError, require
 
 R_GAS = 8.314462618  # J/(mol K), CODATA 2018
 T_CRIT_WATER = 647.096  # K, IAPWS-95 critical temperature

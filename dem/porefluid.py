@@ -2,7 +2,7 @@
 
 The pore space is split into domains: the Delaunay triangles (2-D) / tetrahedra (3-D) of the grain
 centres, as the paper's Fig. 15a, plus points on the sample walls
-(:mod:`chemcompact.triangulation`, shared with porescale; co-circular simplices of a lattice are
+(:mod:`chemcompact_core.triangulation`, shared with porescale; co-circular simplices of a lattice are
 one domain). Each domain is a well-mixed pore compartment with its own concentration. Plain data:
 :class:`PoreDomains` holds the arrays fixed at a (re)build; per step the driver maps contact films
 onto domains (:func:`film_weights`), splits the free pore-wall area (:func:`wall_areas`) and calls
@@ -43,8 +43,8 @@ from scipy import sparse
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
-from chemcompact.errors import ConvergenceError, require
-from chemcompact.triangulation import (
+from chemcompact_core.errors import ConvergenceError, require
+from chemcompact_core.triangulation import (
     merge_simplices,
     simplex_volumes,
     triangulate,

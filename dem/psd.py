@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from chemcompact.errors import InputError, require
+from chemcompact_core.errors import InputError, require
 
 DISTRIBUTIONS = ("uniform", "linear", "gaussian", "bimodal", "list")
 _CHUNK = 4096  # raw draws per chunk: fixed so the stream use does not depend on the target

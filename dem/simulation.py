@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from chemcompact.errors import ConvergenceError, InputError, require
+from chemcompact_core.errors import ConvergenceError, InputError, require
 
 from . import integrate as _int
 from . import neighbors as _nb
@@ -815,7 +815,7 @@ class Simulation:
         re-equilibrate during a compaction run, where an overload would compact the sample).
 
         Options: ``check_every`` (steps between checks, 100), ``on_fail``: ``"raise"``
-        (default, :class:`~chemcompact.errors.ConvergenceError`) or ``"return"``
+        (default, :class:`~chemcompact_core.errors.ConvergenceError`) or ``"return"``
         (a :class:`RelaxResult` with ``converged=False``), ``rearrange`` (True).
         """
         for k in options:

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from chemcompact.errors import InputError, require
+from chemcompact_core.errors import InputError, require
 
 
 def _finite(value, name: str) -> float:

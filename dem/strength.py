@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from chemcompact.errors import require
+from chemcompact_core.errors import require
 
 
 @dataclass

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from chemcompact.errors import ConvergenceError, InputError, require
+from chemcompact_core.errors import ConvergenceError, InputError, require
 from dem.params import R_GAS, QuartzParams, load_params
 
 

@@ -1,7 +1,7 @@
 """VTK output for ParaView: particles, contacts, walls, and a ``.pvd`` time series.
 
 Plain arrays in, XML VTK files out (``.vtu`` unstructured grids via meshio), every
-file written atomically through :func:`chemcompact.atomic.atomic_path`.
+file written atomically through :func:`chemcompact_core.atomic.atomic_path`.
 
 * :func:`write_particles` -- one vertex per grain with ``radius`` (use ParaView's
   "Glyph" filter, scale by ``radius`` x 2 for the diameter), ``velocity``, ``force``,
@@ -26,8 +26,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from chemcompact.atomic import atomic_path, write_text
-from chemcompact.errors import require
+from chemcompact_core.atomic import atomic_path, write_text
+from chemcompact_core.errors import require
 
 
 def _pad3(a, n, name):

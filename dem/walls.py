@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from chemcompact.errors import InputError, require
+from chemcompact_core.errors import InputError, require
 
 AXES = "xyz"
 KIND_PLANE, KIND_CYLINDER = 0, 1

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from chemcompact.errors import require
+from chemcompact_core.errors import require
 from porescale.snapshot import Snapshot
 
 AXES = "xyz"

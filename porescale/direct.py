@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
-from chemcompact.errors import require
+from chemcompact_core.errors import require
 
 _PARDISO = None
 

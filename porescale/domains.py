@@ -32,10 +32,10 @@ centres) coincide are merged into one domain (a lattice square / cube), so
 results do not depend on Qhull's arbitrary split. Flat simplices are merged
 into one neighbour.
 
-The triangulation itself (wall points, Qhull, merging) lives in :mod:`chemcompact.triangulation`,
+The triangulation itself (wall points, Qhull, merging) lives in :mod:`chemcompact_core.triangulation`,
 shared with the DEM pore-fluid domains (dem.porefluid). Geometry (grain area/volume inside
 simplices, facet cross-sections) comes from
-:mod:`chemcompact.geometry` (exact unions: overlaps counted once).
+:mod:`chemcompact_core.geometry` (exact unions: overlaps counted once).
 """
 
 from __future__ import annotations
@@ -46,25 +46,25 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
-from chemcompact.errors import require
-from chemcompact.triangulation import merge_simplices
-from chemcompact.triangulation import simplex_volumes as _simplex_volumes
-from chemcompact.triangulation import triangulate as _triangulate
-from chemcompact.triangulation import wall_points as _wall_points
+from chemcompact_core.errors import require
+from chemcompact_core.triangulation import merge_simplices
+from chemcompact_core.triangulation import simplex_volumes as _simplex_volumes
+from chemcompact_core.triangulation import triangulate as _triangulate
+from chemcompact_core.triangulation import wall_points as _wall_points
 from porescale.snapshot import Cylinder
 
 TRIANGULATIONS = ("regular", "delaunay")
 
 
 def _area_in_triangles(centers, radii, tris, vertices):
-    """Exact grain area inside each triangle (chemcompact.geometry)."""
-    from chemcompact.geometry import disk_union_area_in_triangles
+    """Exact grain area inside each triangle (chemcompact_core.geometry)."""
+    from chemcompact_core.geometry import disk_union_area_in_triangles
     return disk_union_area_in_triangles(centers, radii, tris, vertices=vertices)
 
 
 def _volume_in_tets(centers, radii, tets, vertices, rel_tol=1e-3):
-    """Grain volume inside each tetrahedron (exact union; chemcompact.geometry)."""
-    from chemcompact.geometry import sphere_union_volume_in_tetrahedra
+    """Grain volume inside each tetrahedron (exact union; chemcompact_core.geometry)."""
+    from chemcompact_core.geometry import sphere_union_volume_in_tetrahedra
     return sphere_union_volume_in_tetrahedra(centers, radii, tets, vertices=vertices, rel_tol=rel_tol)
 
 

@@ -1,6 +1,6 @@
 """VTK output of a Stokes solution: the pore mesh with velocity and pressure.
 
-Written atomically (``chemcompact.atomic.atomic_path``) with meshio as an
+Written atomically (``chemcompact_core.atomic.atomic_path``) with meshio as an
 unstructured-grid ``.vtu`` file that ParaView reads directly.
 """
 
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact.atomic import atomic_path
-from chemcompact.errors import require
+from chemcompact_core.atomic import atomic_path
+from chemcompact_core.errors import require
 
 
 def write_flow_vtk(path, result, domain: dict | None = None) -> Path:

@@ -42,7 +42,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from chemcompact.errors import require
+from chemcompact_core.errors import require
 from porescale.domains import Domains, build_domains, face_bits
 from porescale.snapshot import Cylinder
 

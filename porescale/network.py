@@ -59,7 +59,7 @@ from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 
-from chemcompact.errors import require
+from chemcompact_core.errors import require
 from porescale.domains import Domains, build_domains
 from porescale.snapshot import Cylinder
 

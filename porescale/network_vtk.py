@@ -15,7 +15,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from chemcompact.atomic import atomic_path
+from chemcompact_core.atomic import atomic_path
 from porescale.network import NetworkResult, flow_faces
 
 

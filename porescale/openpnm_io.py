@@ -44,8 +44,8 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import spsolve
 
-from chemcompact.atomic import atomic_path
-from chemcompact.errors import InputError, require
+from chemcompact_core.atomic import atomic_path
+from chemcompact_core.errors import InputError, require
 from porescale.network import NetworkResult, flow_faces
 
 SCALARS = ("axis", "model", "mu", "dp", "A", "L", "k")

@@ -43,7 +43,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from chemcompact.errors import ChemcompactError, ConvergenceError, InputError
+from chemcompact_core.errors import ChemcompactError, ConvergenceError, InputError
 
 MAX_TIGHTEN = 3          # tenfold tightenings of the GMRES tolerance to meet the mass balance
 INSTALL_HINT = ("install the PETSc extra with `make petsc` (README, 'Optional: PETSc') "
@@ -316,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             print(json.dumps(row), flush=True)
         if args.out:
-            from chemcompact.atomic import write_text
+            from chemcompact_core.atomic import write_text
             write_text(args.out, "".join(json.dumps(r) + "\n" for r in rows))
         return 0
     except ChemcompactError as e:

@@ -46,7 +46,7 @@ import numba
 from numba import njit
 from scipy.spatial import cKDTree
 
-from chemcompact.errors import ChemcompactError, require
+from chemcompact_core.errors import ChemcompactError, require
 from porescale.snapshot import Cylinder
 
 G_MIN = 0.02          # near-tangent band, fraction of the smaller radius
@@ -475,7 +475,7 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
 
 def _box_porosity(centers, radii, lo, hi, periodic, cylinder=None):
     """Exact porosity of the box or cylinder (2-D union area; 3-D slab quadrature to 1e-5)."""
-    from chemcompact.geometry import porosity_2d, porosity_3d_box, porosity_3d_cylinder
+    from chemcompact_core.geometry import porosity_2d, porosity_3d_box, porosity_3d_cylinder
     if cylinder is not None:
         require(cylinder.axis == 2, "a cylinder sample needs its axis along z (axis 2)")
         return float(porosity_3d_cylinder(centers, radii, cylinder.center, cylinder.radius, lo[2], hi[2],

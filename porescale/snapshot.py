@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact.atomic import atomic_path
-from chemcompact.errors import InputError, require
+from chemcompact_core.atomic import atomic_path
+from chemcompact_core.errors import InputError, require
 
 FORMAT = "chemcompact-snapshot"
 VERSION = 1
@@ -181,7 +181,7 @@ def _porosity_get(self) -> float:
     cache = self.__dict__.get("_porosity_cache")
     if cache is not None and cache[0] == key:
         return cache[1]
-    from chemcompact import geometry as g
+    from chemcompact_core import geometry as g
     if self.dim == 2:
         phi = g.porosity_2d(self.centers, self.radii, self.lo, self.hi)
     elif self.shape == "box":

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from chemcompact.errors import require
+from chemcompact_core.errors import require
 from porescale.stokes import blas_threads
 
 

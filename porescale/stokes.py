@@ -37,7 +37,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 
-from chemcompact.errors import ConvergenceError, InputError, require
+from chemcompact_core.errors import ConvergenceError, InputError, require
 
 from .multigrid import ParallelCSR, smoothed_aggregation
 from .direct import direct_solve

@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact.errors import require
+from chemcompact_core.errors import require
 
 TABLE_PATH = Path(__file__).with_name("data") / "throat_factors.json"
 #: the coordinates of each size-factor table, in order (``log_``: interpolated in the log)

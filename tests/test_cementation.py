@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from dem import cementation as cem
 from dem.compaction import COL_CEMENT, CompactionSettings, compact
 from dem.packing import generate_pack

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from dem import chemistry as ch
 from dem.params import R_GAS, load_params
 
@@ -407,7 +407,7 @@ def _overlapping_pack(dim, n, seed, porosity=0.2):
 
 
 def _union(dim, x, r, lo, hi, t=1.0):
-    from chemcompact import geometry as geo
+    from chemcompact_core import geometry as geo
 
     if dim == 2:
         return t * geo.disk_union_area_in_rect(x, r, lo, hi)
@@ -454,7 +454,7 @@ def test_union_growth_3d_pairwise_against_exact_union():
     neglect of triple overlaps; this 40-sphere pack (mean overlap 5 % of r) has none: measured
     1e-13. Whole-sphere growth misses 6.8 % of the deposit here."""
     pk, x, r, i, j, d = _overlapping_pack(3, 40, 5, porosity=0.4)
-    from chemcompact import geometry as geo
+    from chemcompact_core import geometry as geo
 
     A = ch.free_surface_area(r, i, j, d, 3)
 
@@ -478,7 +478,7 @@ def test_creep_closure_removes_exactly_the_dissolved_volume_from_the_union(dim):
     increment, to 1e-10 of V plus the round-off of the closed-form lens), for increments from 1e-9 to 0.5 of the overlap; the first-order slab
     V/A_c (Eq. 9) overestimates the approach by ½ Δu d ln A/dδ. A wall half-contact (weight ½,
     mirror distance) removes V from the grain's cap."""
-    from chemcompact import geometry as geo
+    from chemcompact_core import geometry as geo
 
     r = np.array([1e-4, 1.3e-4])
     d0 = 0.99 * r.sum()

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from test_dem_util import Crash, crash_at
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from chemcompact.results import RUNLOG_COLUMNS, Table
 from dem.compaction import CompactionSettings, compact, resume_simulation
 from dem.packing import generate_pack

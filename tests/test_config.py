@@ -1,7 +1,7 @@
 import pytest
 
 from chemcompact.config import load_config, validate
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 
 
 def test_units_are_converted_to_si_and_suffixes_dropped():

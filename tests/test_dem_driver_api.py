@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from test_dem_util import Crash, crash_at, lattice_pack, servo_sim
 
-from chemcompact import geometry as geo
-from chemcompact.errors import InputError
+from chemcompact_core import geometry as geo
+from chemcompact_core.errors import InputError
 from dem.compaction import _pair_solid
 from dem.simulation import Simulation
 from dem.state import Material

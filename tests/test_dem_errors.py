@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from dem.simulation import Simulation
 from dem.state import Material
 from dem.walls import Walls

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from test_dem_util import lattice_pack, servo_sim
 
-from chemcompact.errors import ConvergenceError
+from chemcompact_core.errors import ConvergenceError
 from dem.simulation import Simulation
 from dem.state import Material
 from dem.walls import Walls

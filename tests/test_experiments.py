@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from chemcompact.experiments import (Ensemble, Outcome, band, chain, compare, ensemble_table, exit_code,
                                      first_vs_rest, fixed_times, judge, judge_history, spread, value_at)
 from chemcompact.results import read_csv

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull, Delaunay
 
-from chemcompact import geometry as G
-from chemcompact.errors import InputError
+from chemcompact_core import geometry as G
+from chemcompact_core.errors import InputError
 
 
 def _grid_union_fraction(c, r, lo, hi, n):

@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-from chemcompact.errors import ImplausibleValueWarning
+from chemcompact_core.errors import ImplausibleValueWarning
 from dem.compaction import CompactionSettings
 from dem.psd import Bimodal, Gaussian, Linear, RadiusList, Uniform
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from chemcompact.config import validate
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from dem import chemistry as ch
 from dem.compaction import CompactionSettings, compact
 from dem.packing import generate_pack

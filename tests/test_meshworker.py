@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from porescale.meshworker import MeshWorker
 from porescale.poremesh import build_pore_mesh, random_pack
 from porescale.stokes import _mesh_job, _predicted_unknowns, converged_permeability

@@ -7,7 +7,7 @@ get tight tolerances; only the comparison with FEM is an emergent quantity.
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from porescale.crosscheck import dem_pack, snapshot_of
 from porescale.domains import build_domains
 from porescale.mirror import ghost_snapshot, mirror_domains

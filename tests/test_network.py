@@ -225,7 +225,7 @@ def test_a_third_grain_across_a_2d_facet_is_counted_once():
 
 
 def test_grains_poking_out_of_the_box_still_tile_it_and_bad_options_are_one_line_errors():
-    from chemcompact.errors import InputError
+    from chemcompact_core.errors import InputError
     base = jittered_pack(8, 8, seed=4)
     c = base.centers.copy()
     c[0] = [-0.3 * A, 0.5 * base.hi[1]]  # centre outside the box: solid only, not a vertex

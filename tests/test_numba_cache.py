@@ -1,8 +1,8 @@
-"""Stale Numba caches are dropped when a source file changes (chemcompact.numba_cache)."""
+"""Stale Numba caches are dropped when a source file changes (chemcompact_core.numba_cache)."""
 
 import os
 
-from chemcompact import numba_cache
+from chemcompact_core import numba_cache
 
 
 def _tree(root):
@@ -19,14 +19,14 @@ def _caches(root):
 
 def test_a_fresh_tree_keeps_its_cache_and_an_edit_drops_all_of_it(tmp_path):
     """First sight: the stamp is written, nothing removed (a fresh checkout has nothing stale); the same
-    sources again: nothing removed; one edited helper (any package): every cache file of the three
+    sources again: nothing removed; one edited helper (any package): every cache file of the
     packages goes, since a kernel elsewhere may have inlined it."""
     _tree(tmp_path)
-    assert numba_cache.check(tmp_path) == 0 and len(_caches(tmp_path)) == 6
-    assert (tmp_path / "chemcompact" / "__pycache__" / "numba-sources.stamp").exists()
-    assert numba_cache.check(tmp_path) == 0 and len(_caches(tmp_path)) == 6
+    assert numba_cache.check(tmp_path) == 0 and len(_caches(tmp_path)) == 2 * len(numba_cache.PACKAGES)
+    assert (tmp_path / "chemcompact_core" / "__pycache__" / "numba-sources.stamp").exists()
+    assert numba_cache.check(tmp_path) == 0 and len(_caches(tmp_path)) == 2 * len(numba_cache.PACKAGES)
     (tmp_path / "porescale" / "mod.py").write_text("x = 2  # edited\n")
-    assert numba_cache.check(tmp_path) == 6 and _caches(tmp_path) == []
+    assert numba_cache.check(tmp_path) == 2 * len(numba_cache.PACKAGES) and _caches(tmp_path) == []
     assert numba_cache.check(tmp_path) == 0                      # the new stamp holds
 
 
@@ -35,9 +35,9 @@ def test_the_check_can_be_switched_off(tmp_path, monkeypatch):
     numba_cache.check(tmp_path)
     (tmp_path / "dem" / "mod.py").write_text("x = 3\n")
     monkeypatch.setenv("CHEMCOMPACT_KEEP_NUMBA_CACHE", "1")
-    assert numba_cache.check(tmp_path) == 0 and len(_caches(tmp_path)) == 6
+    assert numba_cache.check(tmp_path) == 0 and len(_caches(tmp_path)) == 2 * len(numba_cache.PACKAGES)
     monkeypatch.delenv("CHEMCOMPACT_KEEP_NUMBA_CACHE")
-    assert numba_cache.check(tmp_path) == 6
+    assert numba_cache.check(tmp_path) == 2 * len(numba_cache.PACKAGES)
     assert not os.environ.get("CHEMCOMPACT_KEEP_NUMBA_CACHE")
 
 

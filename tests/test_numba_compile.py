@@ -14,7 +14,7 @@ import pytest
 from numba.core import types
 from numba.core.registry import CPUDispatcher
 
-PACKAGES = ("dem", "porescale", "chemcompact")
+PACKAGES = ("chemcompact_core", "dem", "porescale", "chemcompact")
 
 
 def _kernels():

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from porescale.network import network_permeabilities, network_permeability
 from porescale.openpnm_io import from_openpnm, load_openpnm, save_openpnm, solve_darcy, to_openpnm, to_openpnm_dict
 from porescale.snapshot import Snapshot

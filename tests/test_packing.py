@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from dem import measure
 from dem.packing import Pack, generate_pack, pack_from_config
 from dem.psd import distribution_from_diameters, grain_measure
@@ -206,7 +206,7 @@ def test_no_grain_through_a_wall_for_any_seed():
     to change. Measured: 206 packs returned (111 of them after stiffened-wall re-relaxation), 4
     refused; before the guarantee (no check) 114 of 209 returned packs had a wall overlap above
     0.1 (worst 0.22)."""
-    from chemcompact.errors import InputError
+    from chemcompact_core.errors import InputError
     n_ok = 0
     for seed in range(210):
         dim, shape, phi = _REGIONS[seed % 3]

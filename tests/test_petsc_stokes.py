@@ -13,7 +13,7 @@ import sys
 import pytest
 
 import porescale.stokes as st
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from porescale import petsc_stokes
 from porescale.poremesh import random_pack
 from porescale.snapshot import write_snapshot

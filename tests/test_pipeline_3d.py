@@ -93,7 +93,7 @@ def test_stokes_domain_is_the_whole_box_unless_asked_and_a_window_in_a_cylinder(
     """The domain rule of the stage rows: box whole (or a centred window holding >= n centres when
     stokes_window_box), cylinder always a window inside it; a cylinder too small for the window
     is a one-line error naming the key (before any solve)."""
-    from chemcompact.errors import InputError
+    from chemcompact_core.errors import InputError
     from chemcompact.pipeline import stage_row
     from porescale.stage import StageSettings, stokes_domain
 

@@ -13,7 +13,7 @@ import pytest
 from test_dem_util import Crash, crash_at
 
 from chemcompact.config import validate
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from chemcompact.results import RUNLOG_COLUMNS, Table
 from dem import chemistry as ch
 from dem import porefluid as pf

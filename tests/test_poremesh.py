@@ -215,7 +215,7 @@ def test_broken_occ_cut_is_caught_and_retried(monkeypatch):
     has the volume of the normal one; when every strategy fails the error is one line that says so."""
     import gmsh
 
-    from chemcompact.errors import ChemcompactError
+    from chemcompact_core.errors import ChemcompactError
     from porescale import poremesh
     snap = random_pack(24, dim=3, phi=0.4, seed=2, hydraulic_factor=1.0)
     monkeypatch.setattr(poremesh, "SUBBOX_MIN_GRAINS", 4)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from dem.psd import (Gaussian, Linear, Uniform, distribution_from_config, distribution_from_diameters,
                      grain_measure, make_distribution, sample_radii)
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from porescale.snapshot import Snapshot, read_snapshot, write_snapshot
 
 

@@ -2,7 +2,7 @@
 dem.compaction the grains grow at fixed centres by what precipitated, and every contact closes by
 the chemical overlap whose lens removes what dissolved. Checked step by step from outside the
 driver: the engine calls are intercepted, and the union / lens volumes are recomputed with
-chemcompact.geometry. Also: old checkpoints (growth_mode 'sphere', no growth diagnostics) load."""
+chemcompact_core.geometry. Also: old checkpoints (growth_mode 'sphere', no growth diagnostics) load."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from chemcompact import geometry as geo
-from chemcompact.errors import InputError
+from chemcompact_core import geometry as geo
+from chemcompact_core.errors import InputError
 from chemcompact.results import RUNLOG_COLUMNS, Table
 from dem.compaction import CompactionSettings, compact, resume_simulation
 from dem.packing import generate_pack

@@ -5,7 +5,7 @@ import functools
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from porescale.poremesh import random_pack
 from porescale.snapshot import Snapshot
 from porescale.square_array import square_array_drag
@@ -265,7 +265,7 @@ def test_hydraulic_factor_and_porosity_are_shown():
     """Issue 12: a 2-D Snapshot defaults to hydraulic factor 0.9 and its porosity was NaN
     unless set. The factor now shows in the repr, in every result and its message; the
     porosity is the exact one of the box when none was stored."""
-    from chemcompact.geometry import porosity_2d
+    from chemcompact_core.geometry import porosity_2d
     a, c = 1e-4, 0.3
     L = np.sqrt(np.pi * a * a / c)
     snap = Snapshot(np.array([[L / 2, L / 2]]), np.array([a]), [0, 0], [L, L])

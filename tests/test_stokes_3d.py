@@ -80,7 +80,7 @@ def test_window_in_cylinder():
     measured, the MINRES stop; ~10 s CPU)."""
     import pytest
 
-    from chemcompact.errors import InputError
+    from chemcompact_core.errors import InputError
     from porescale.stokes import cylinder_window
     box = random_pack(60, dim=3, phi=0.35, seed=2, hydraulic_factor=1.0)
     mid = 0.5 * (box.lo + box.hi)

@@ -4,7 +4,7 @@ Hagen-Poiseuille, the mantle's near-contact snapping, and the calls that need a 
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from porescale.poremesh import prepare_grains
 from porescale.snapshot import Cylinder
 from porescale.snapshot import Snapshot

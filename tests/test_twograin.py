@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from dem import chemistry as ch
 from dem.params import load_params
 from dem.twograin import cell_geometry, packing_porosity, run_twograin

@@ -6,7 +6,7 @@ import meshio
 import numpy as np
 import pytest
 
-from chemcompact.errors import InputError
+from chemcompact_core.errors import InputError
 from dem.vtk import PVDSeries, write_contacts, write_particles, write_walls
 
 

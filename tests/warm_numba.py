@@ -6,7 +6,7 @@ worker) that starts before a worker has written the cache compiles it a third ti
 runs ``engine`` and ``geometry`` in parallel (disjoint kernel families: the DEM engine on hand-built
 lattices; the packer, exact porosity and pore networks), then ``study2`` and ``study3`` in parallel (what
 is left: the chemistry, through a small 2-D and a small 3-D study; only the kernels both dimensions
-share are compiled twice, at the same moment: safe only with the lock of chemcompact.numba_cache.guard_saves, without which two such saves can give one kernel's two signatures one cache file). Each part only calls the library; what it compiles lands in the
+share are compiled twice, at the same moment: safe only with the lock of chemcompact_core.numba_cache.guard_saves, without which two such saves can give one kernel's two signatures one cache file). Each part only calls the library; what it compiles lands in the
 on-disk cache (``cache=True``) that every later process loads. A part that fails changes nothing but
 the time: the tests compile what they need themselves.
 

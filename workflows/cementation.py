@@ -28,7 +28,7 @@ import time
 import numpy as np
 from _figure import base, parse
 
-from chemcompact.atomic import atomic_path, write_text
+from chemcompact_core.atomic import atomic_path, write_text
 from chemcompact.config import SECONDS_PER_YEAR, validate
 from chemcompact.experiments import exit_code, judge, mean, merge, spread, verdict
 from chemcompact.pipeline import (

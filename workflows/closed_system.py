@@ -18,7 +18,7 @@ porosity with less strain than the open one (20 °C).
 
 from _figure import base, parse
 
-from chemcompact.atomic import atomic_path, write_text
+from chemcompact_core.atomic import atomic_path, write_text
 from chemcompact.config import SECONDS_PER_YEAR
 from chemcompact.experiments import merge, run_variants, summary_table, verdict
 

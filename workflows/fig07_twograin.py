@@ -15,8 +15,8 @@ difference exceeds the seed spread).
 import numpy as np
 from _figure import base, parse, run
 
-from chemcompact.atomic import atomic_path
-from chemcompact.errors import InputError
+from chemcompact_core.atomic import atomic_path
+from chemcompact_core.errors import InputError
 from chemcompact.experiments import band, ensemble_table, exit_code, judge, merge, verdict
 from chemcompact.results import RUNLOG_COLUMNS, Table
 from dem.compaction import CompactionSettings, compact
