@@ -52,14 +52,14 @@ def cylinder_packs(radius, height, dem_seeds):
 
 
 def packs(n, dem_seeds, rsa_seeds):
-    from benchmarks.stokes import _pack_n
+    from benchmarks.stokes import sphere_pack_of
     from porescale.crosscheck import dem_pack, snapshot_of
 
     for seed in dem_seeds:
         p = dem_pack(n, 0.40, seed=seed, dim=3)
         yield f"dem_{n}_s{seed}", snapshot_of(p.centers, p.radii, p.lo, p.hi)
     for seed in rsa_seeds:
-        yield f"rsa_{n}_s{seed}", _pack_n(n, seed)
+        yield f"rsa_{n}_s{seed}", sphere_pack_of(n, seed)
 
 
 def stokes_k(snap, axis, res, side_bc="free-slip", window=None):

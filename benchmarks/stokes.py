@@ -173,7 +173,7 @@ def part_p(n_grains=100, resolution=2.0, ranks=2):
     if not petsc_stokes.available() or shutil.which("mpiexec") is None:
         print("(p) skipped: the PETSc extra or mpiexec is missing (make petsc)")
         return dict(skipped="no petsc4py / mpi4py / mpiexec")
-    snap = _pack_n(n_grains)                      # (c)'s pack at 100 spheres
+    snap = sphere_pack_of(n_grains)                      # (c)'s pack at 100 spheres
     t0 = time.perf_counter()
     r = stokes_permeability(snap, 0, resolution=resolution, keep_fields=False)
     rows = [dict(solver="builtin", ranks=1, k_m2=r.k, n_unknowns=r.n_unknowns, wall_s=round(time.perf_counter() - t0, 2),
@@ -281,7 +281,7 @@ def part_m(n_grains=100):
                 wall_s=round(wall, 2), peak_mb=round(peak_mb()))
 
 
-def _pack_n(n_grains, seed=0):
+def sphere_pack_of(n_grains, seed=0):
     """The random sequential 3-D pack of the (n) sizes (solid fraction 0.45; also benchmarks/network_3d.py)."""
     from porescale.poremesh import random_pack
     return random_pack(n_grains, dim=3, phi=0.45, seed=seed, polydispersity=0.3, max_overlap=0.1,
@@ -295,7 +295,7 @@ def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, ove
     from porescale.stokes import converged_permeability
     poremesh.MESH_THREADS = mesh_threads      # opt-in parallel surface meshing (0: numba's count)
     stokes.GUESS_FROM_PREVIOUS = guess == "on"    # GMRES from the previous level's field (the default)
-    snap = _pack_n(n_grains)
+    snap = sphere_pack_of(n_grains)
     load0 = os.getloadavg()[0]
     t0, c0, h0 = time.perf_counter(), time.process_time(), _children_cpu()
     out = converged_permeability(snap, axis, start_resolution=start, rtol=0.01, max_levels=levels,

@@ -70,8 +70,8 @@ def throat_x(kind, a, b=None):
     """Equivalent throat radius sqrt(A_v / pi) / r of a 3-D canonical point."""
     if kind == "lattice_3d":
         return throat_radius_3d(a)
-    from porescale.throats import _triangle_shape
-    side, ang = _triangle_shape(isosceles_triangle(a, b))
+    from porescale.throats import triangle_shape
+    side, ang = triangle_shape(isosceles_triangle(a, b))
     return float(np.sqrt(triangle_section(side, ang, np.ones((1, 3)))[0][0] / np.pi))
 
 

@@ -145,7 +145,7 @@ def triangle_section(side, angle, rho, wall_edge=None, clip=True):
     return (np.maximum(tri_area - cov, 0.0) if clip else tri_area - cov), per
 
 
-def _triangle_shape(P):
+def triangle_shape(P):
     """Edge lengths (F, 3) (edge k = vertex k to k+1) and interior angles (F, 3) of triangles P (F, 3, 3)."""
     e = np.stack([P[:, (k + 1) % 3] - P[:, k] for k in range(3)], axis=1)
     side = np.linalg.norm(e, axis=2)
@@ -309,7 +309,7 @@ def facet_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = "free
             L = la[both_wall] + lb[both_wall]
             g[both_wall] = dom.facet_gap3[both_wall] * t / (12.0 * mu * np.maximum(L, 1e-300))
         return g
-    side, ang = _triangle_shape(P)
+    side, ang = triangle_shape(P)
     wall_edge = np.stack([noslip[:, k] & noslip[:, (k + 1) % 3] for k in range(3)], axis=1)
     m = open_
     ng = (rv > 0).sum(axis=1)
@@ -432,7 +432,7 @@ def mirror_wall_factor(dom, axis: int) -> np.ndarray:
     if not len(paths):
         return out
     fw = np.flatnonzero(np.isin(dom.facet_path, paths))     # the facets of those paths only
-    side, ang = _triangle_shape(Pv_all[fw])
+    side, ang = triangle_shape(Pv_all[fw])
     _, per = triangle_section(side, ang, dom.point_radius[dom.facet_verts[fw]])
     P = np.bincount(dom.facet_path[fw], per, dom.n_paths)[paths]
     w = np.bincount(dom.facet_path, chord, dom.n_paths)[paths]
@@ -560,7 +560,7 @@ def base_conductance_canonical(kind: str, w_or_d: float, rho: float, ell: float)
     ``w_or_d``: the gap w / r1 (2-D), the centre distance d / r (3-D lattice) or the base gap (3-D
     isosceles; ``rho`` is then the leg gap)."""
     if kind == "isosceles_3d":
-        side, ang = _triangle_shape(isosceles_triangle(w_or_d, rho))
+        side, ang = triangle_shape(isosceles_triangle(w_or_d, rho))
         return 1.0 / (2.0 * base_resistance_3d(side, ang, np.ones((1, 3)), np.array([ell]))[0])
     if kind == "pair_2d":
         R = base_resistance_2d(w_or_d, 1.0, rho, ell)[0]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from porescale.throats import (
-    _triangle_shape,
+    triangle_shape,
     base_conductance_canonical,
     canonical_isosceles_3d,
     canonical_pair_2d,
@@ -84,7 +84,7 @@ def test_isosceles_factor_matches_direct_fem_off_grid(beta, lam, ell):
     res = resolutions("isosceles_3d", beta, lam)
     (g1, _), (g2, _) = (fem_conductance(canonical_isosceles_3d(beta, lam, ell), r) for r in res)
     c_fem = richardson(g1, g2, *res) / base_conductance_canonical("isosceles_3d", beta, lam, ell)
-    side, _ = _triangle_shape(isosceles_triangle(beta, lam))
+    side, _ = triangle_shape(isosceles_triangle(beta, lam))
     c_net = isosceles_factor(side[:, [1, 2, 0]], np.ones((1, 3)), np.array([ell]))[0]   # any vertex order
     assert c_net == pytest.approx(size_factor("isosceles_3d", [beta], [lam], [ell])[0], rel=1e-12)
     assert c_net == pytest.approx(c_fem, rel=0.08)
