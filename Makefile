@@ -17,7 +17,7 @@ SYSPKGS := libglu1-mesa libgl1 libxcursor1 libxft2 libxinerama1 libgomp1 libegl1
 export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export MPLBACKEND := Agg
 
-.PHONY: setup sysdeps lock petsc demo test bench clean
+.PHONY: setup sysdeps lock petsc demo test bench docs clean
 
 setup: sysdeps $(STAMP) $(NUMBA_STAMP)
 
@@ -94,6 +94,16 @@ test: setup
 
 bench: setup
 	$(BIN)/python benchmarks/dem_throughput.py
+
+# API reference of the public names (their docstrings) into docs/api/ (git-ignored): pdoc is
+# installed into the venv when missing (not part of the lock: nothing else needs it). Optional
+# extras that are not installed (petsc4py, mpi4py, OpenPNM) are imported lazily, so every module
+# imports without them.
+docs: setup
+	@$(BIN)/python -c "import pdoc" 2>/dev/null || $(BIN)/pip install -q "pdoc>=14,<16"
+	rm -rf docs/api
+	$(BIN)/pdoc -o docs/api chemcompact_core dem porescale chemcompact
+	@echo "API reference: docs/api/index.html"
 
 clean:
 	rm -rf $(VENV) outputs .pytest_cache
