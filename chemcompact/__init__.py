@@ -9,3 +9,28 @@ the pipeline that runs a study stage by stage, the command line, sweeps, experim
 import chemcompact_core as _core  # noqa: F401  (runs the Numba cache guard first)
 
 __version__ = "0.1.0"
+
+_EXPORTS = {
+    "Config": "chemcompact.config",
+    "load_config": "chemcompact.config",
+    "validate": "chemcompact.config",
+    "run_study": "chemcompact.pipeline",
+    "main": "chemcompact.cli",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    """Import a public name's module on first use (keeps ``import chemcompact`` cheap)."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -16,3 +16,11 @@ from chemcompact_core import numba_cache as _numba_cache
 
 _numba_cache.check()        # stale Numba machine code after a source edit can crash: drop it first
 _numba_cache.guard_saves()  # two processes compiling one kernel at once must not mix up its cache entries
+
+from chemcompact_core.atomic import atomic_path, write_text  # noqa: E402
+from chemcompact_core.errors import (  # noqa: E402
+    ChemcompactError, ConvergenceError, ImplausibleValueWarning, InputError, StudyError, require,
+)
+
+__all__ = ["ChemcompactError", "ConvergenceError", "ImplausibleValueWarning", "InputError",
+           "StudyError", "atomic_path", "require", "write_text"]

@@ -1,4 +1,4 @@
-"""Open against closed pore fluid at 20 °C and 300 °C (issue 11; paper abstract and Fig. 2:
+"""Open against closed pore fluid at 20 °C and 300 °C (paper abstract and Fig. 2:
 compaction is halted by the growth of the contact area or by the saturation of the pore fluid).
 
 Variants per temperature: the open system (flushed at 1e-5 1/s toward C_eq^h), the closed system,
@@ -11,16 +11,18 @@ Findings checked:
 * at 300 °C the open system reprecipitates almost all it dissolves (precipitated / dissolved ≥ 0.98),
   so it follows the closed system; at 20 °C it exports most of it instead.
 
-Writes closed_system.csv (one row per variant) and closed_system.png (porosity and volumetric
-strain vs time). Reprecipitation fills pore space, so the closed system can end at a lower
+Every variant runs over ``--seeds`` (1 in ``--quick``). Writes closed_system.csv (one row per
+variant: means, spreads and per-seed values) and closed_system.png (porosity and volumetric strain
+vs time, first seed). Reprecipitation fills pore space, so the closed system can end at a lower
 porosity with less strain than the open one (20 °C).
 """
 
-from _figure import base, parse
+import numpy as np
+from _figure import base, parse, run
 
 from chemcompact_core.atomic import atomic_path, write_text
 from chemcompact.config import SECONDS_PER_YEAR
-from chemcompact.experiments import merge, run_variants, summary_table, verdict
+from chemcompact.experiments import ensemble_table, merge, verdict
 
 args = parse(__doc__, "closed_system")
 args.out.mkdir(parents=True, exist_ok=True)
@@ -35,7 +37,7 @@ for T, years in T_END_YEARS.items():
         variants[f"T{int(T)}C_{name}"] = merge(base(args), {"loading": {"temperature_C": T, "system": system},
                                                            "chemistry": {"parameters": chem},
                                                            "stages": {"t_end_years": years}})
-out = run_variants(variants, args.out)
+ensembles = run(args, variants)
 
 
 def _frac(o, key):
@@ -43,12 +45,14 @@ def _frac(o, key):
     return float(o.summary.get(key, float("nan"))) / d if d else float("nan")
 
 
-extra = {k: {"precipitated_over_dissolved": _frac(o, "mass_precipitated"),
-             "exported_over_dissolved": _frac(o, "mass_exported"),
-             "strain_vol": float(o.summary.get("strain_vol", float("nan"))),
-             "sigma_a_max_over_sigma_c": float(o.summary.get("sigma_a_max_ratio", float("nan")))}
-         for k, o in out.items()}
-summary_table(out, args.out / "closed_system.csv", extra=extra)
+QUANTITIES = {"precipitated_over_dissolved": lambda o: _frac(o, "mass_precipitated"),
+              "exported_over_dissolved": lambda o: _frac(o, "mass_exported"),
+              "strain_vol": lambda o: float(o.summary.get("strain_vol", float("nan"))),
+              "sigma_a_max_over_sigma_c": lambda o: float(o.summary.get("sigma_a_max_ratio", float("nan")))}
+judged = {q: {k: e.values(f) for k, e in ensembles.items()} for q, f in QUANTITIES.items()}
+ensemble_table(ensembles, args.out / "closed_system.csv", judged=judged)
+out = {k: next(iter(e.runs.values())) for k, e in ensembles.items()}   # first seed, for the plot
+extra = {k: {q: float(v[0]) for q, v in ((q, judged[q][k]) for q in QUANTITIES)} for k in out}
 
 import matplotlib
 
@@ -77,13 +81,18 @@ plt.close(fig)
 
 ok = True
 for T in T_END_YEARS:
-    o = out[f"T{int(T)}C_closed_coated"]
+    label = f"T{int(T)}C_closed_coated"
+    e = ensembles[label]
+    reasons = [o.summary.get("stop_reason") for o in e.runs.values()]
+    ratio = judged["sigma_a_max_over_sigma_c"][label]
     ok &= verdict(f"closed, coated grains, {T:g} °C: halted by saturation",
-                  o.summary.get("stop_reason") == "saturated" and extra[o.label]["sigma_a_max_over_sigma_c"] > 1.0,
-                  f"stop_reason {o.summary.get('stop_reason')}, sigma_a/sigma_c up to "
-                  f"{extra[o.label]['sigma_a_max_over_sigma_c']:.2f}, porosity loss {o.porosity_loss:.4f}")
-hot, cold = extra["T300C_open"]["precipitated_over_dissolved"], extra["T20C_open"]["precipitated_over_dissolved"]
-ok &= verdict("open at 300 °C reprecipitates what dissolves (behaves as closed)", hot >= 0.98 and cold < hot,
-              f"precipitated/dissolved {hot:.4f} at 300 °C, {cold:.4f} at 20 °C; final porosity open "
-              f"{out['T300C_open'].col('porosity')[-1]:.4f} vs closed {out['T300C_closed'].col('porosity')[-1]:.4f}")
+                  all(r == "saturated" for r in reasons) and bool(np.all(ratio > 1.0)),
+                  f"stop_reason {', '.join(map(str, reasons))} over {len(reasons)} seed(s), sigma_a/sigma_c up to "
+                  f"{np.nanmin(ratio):.2f}-{np.nanmax(ratio):.2f}, porosity loss "
+                  f"{np.nanmean(e.values(lambda o: o.porosity_loss)):.4f}")
+hot, cold = judged["precipitated_over_dissolved"]["T300C_open"], judged["precipitated_over_dissolved"]["T20C_open"]
+ok &= verdict("open at 300 °C reprecipitates what dissolves (behaves as closed)",
+              bool(np.all(hot >= 0.98)) and float(np.max(cold)) < float(np.min(hot)),
+              f"precipitated/dissolved {np.min(hot):.4f}-{np.max(hot):.4f} at 300 °C, {np.min(cold):.4f}-"
+              f"{np.max(cold):.4f} at 20 °C over {hot.size} seed(s)")
 raise SystemExit(0 if ok else 1)
