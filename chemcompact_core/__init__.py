@@ -1,8 +1,10 @@
 """The ground floor of chemcompact: what the science packages and the application share.
 
 Errors with one-line messages (:mod:`~chemcompact_core.errors`), atomic file writes
-(:mod:`~chemcompact_core.atomic`), exact disk/sphere union geometry
-(:mod:`~chemcompact_core.geometry`), Delaunay/power triangulation
+(:mod:`~chemcompact_core.atomic`) and versioned ``.npz`` files (:mod:`~chemcompact_core.npz`), exact
+disk/sphere union geometry (:mod:`~chemcompact_core.geometry`), the sample region and its porosity
+(:mod:`~chemcompact_core.region`), cell grids for neighbour search (:mod:`~chemcompact_core.cells`),
+Delaunay/power triangulation
 (:mod:`~chemcompact_core.triangulation`) and the Numba cache guard
 (:mod:`~chemcompact_core.numba_cache`). It imports numpy, scipy, numba and the standard
 library only, and never :mod:`dem`, :mod:`porescale` or :mod:`chemcompact`.
