@@ -64,7 +64,7 @@ lock: sysdeps
 	"$$tmp/venv/bin/pip" install -q '.[test,dev]' && \
 	"$$tmp/venv/bin/python" .ci/lock.py --root . --out $(or $(LOCK),requirements.lock)
 
-# Optional: the PETSc back end of the 3-D Stokes solve (porescale.petsc_stokes; README
+# Optional: the PETSc back end of the 3-D Stokes solve (porescale.petsc_stokes; docs/install.md
 # "Optional: PETSc"). Debian's PETSc (apt petsc-dev, with Open MPI), petsc4py of the same
 # version built against it and this venv's numpy (in a throwaway venv: petsc4py 3.18's setup.py
 # needs setuptools < 70), and mpi4py. Not part of setup or test; `make setup` after a change of

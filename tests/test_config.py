@@ -127,7 +127,7 @@ def test_drop_unused_reports_what_a_template_merge_left_behind():
     assert len(dropped) == 2 and all("unused with distribution" in d for d in dropped)
 
 
-def test_key_listing_covers_the_schema_and_matches_the_readme():
+def test_key_listing_covers_the_schema_and_matches_the_docs():
     from pathlib import Path
 
     from chemcompact.config import SCHEMA, keys_markdown, keys_text
@@ -138,8 +138,8 @@ def test_key_listing_covers_the_schema_and_matches_the_readme():
         for name, key in keys.items():
             assert key.help, f"[{sec}] {name} has no meaning"
             assert f"`[{sec}] {name}`" in keys_markdown()
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert keys_markdown() in readme, "README key table is stale: paste `chemcompact keys --markdown` into it"
+    page = (Path(__file__).resolve().parents[1] / "docs" / "config.md").read_text()
+    assert keys_markdown() in page, "docs/config.md key table is stale: paste `chemcompact keys --markdown` into it"
 
 
 def test_a_key_added_later_leaves_old_study_folders_resumable_at_its_default():
