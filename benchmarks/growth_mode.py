@@ -1,6 +1,6 @@
-"""Issue 11: what the mass-consistent growth changes. Runs one study (the demo config, or the small
-Fig. 16-like study: Gaussian 160-350 µm, 39 MPa, 300 °C) with growth_mode "sphere" (the default
-before issue 11) and "union" (now), permeability off, and prints final porosity, volumetric
+"""What the mass-consistent growth changes. Runs one study (the demo config, or the small
+Fig. 16-like study: Gaussian 160-350 µm, 39 MPa, 300 °C) with growth_mode "sphere" (the older
+whole-sphere growth, kept as an option) and "union" (the default), permeability off, and prints final porosity, volumetric
 strain, the share of the precipitated solid the porosity misses, and the reprecipitated share of
 the dissolved mass. Last line: one JSON object.
 

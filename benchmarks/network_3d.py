@@ -1,4 +1,4 @@
-"""3-D network permeability against Stokes on an ensemble of random packs (issue 13, item 2).
+"""3-D network permeability against Stokes on an ensemble of random packs.
 
 Packs: DEM radius-expansion packs (Gaussian sizes, porosity 0.40, ``--dem-seeds``) and random
 sequential packs (``porescale.poremesh.random_pack``, solid fraction 0.45, ``--rsa-seeds``), ``--n``

@@ -1,4 +1,4 @@
-"""Preconditioners for the 3-D Stokes solve (issue 13), on captured blocks.
+"""Preconditioners for the 3-D Stokes solve, on captured blocks.
 
 Measures, for the saddle system ``[[diag(A_c), -B^T], [-B, 0]]`` that
 ``porescale.stokes._solve_3d`` hands its iterative solver, how many iterations and how much
@@ -16,12 +16,12 @@ approximates the Schur complement ``S = B A^-1 B^T`` (see :func:`solve`), ``K`` 
 ``--schur code``: the solver of this checkout's porescale.stokes. Run one process at a time
 (timings), with ``OMP_NUM_THREADS=OPENBLAS_NUM_THREADS=1``. The last line printed is one JSON object.
 
-Results (2026-12-22, 2-core AMD EPYC, two other jobs running, load 2-3; wall s of the linear
+Results (2-core AMD EPYC, two other jobs running, load 2-3; wall s of the linear
 solve incl. setup; dQ: Q_in against FLUX_TOL = RES_TOL = 1e-10; Lsum = Mp^-1 + (B D^-1 B^T)^-1,
 D = diag A, one V-cycle; lap = (B D^-1 B^T)^-1 alone)::
 
     pack (unknowns)           preconditioner                       it    wall   peak MB  dQ
-    100 sph, res 1.2 (148 k)  MINRES diag(AMG, Mp) (code before)   224   8.3    216     +2e-7
+    100 sph, res 1.2 (148 k)  MINRES diag(AMG, Mp) (baseline)      224   8.3    216     +2e-7
                               MINRES diag(AMG, Lsum)               122   5.5    163     +6e-11
                               MINRES diag(AMG, Lsum), weight 0.3   116   5.1    162     -3e-10
                               MINRES diag(AMG, lap)                130   5.8    162     +1e-9
@@ -29,7 +29,7 @@ D = diag A, one V-cycle; lap = (B D^-1 B^T)^-1 alone)::
                               FGMRES(50) triangular, Lsum           43   2.4    265     +9e-8
                               GMRES(30) triangular, Lsum (code)     44   2.7    257     -2e-8
                               GMRES(30) triangular, LSC             41   2.8    198     +7e-6
-    400 sph, res 1.0 (372 k)  MINRES diag(AMG, Mp) (code before)   661  59.4    351     -7e-7
+    400 sph, res 1.0 (372 k)  MINRES diag(AMG, Mp) (baseline)      661  59.4    351     -7e-7
                               MINRES diag(AMG, Lsum)               325  37.8    300     +2e-8
                               MINRES diag(AMG, lap)                332  37.3    299     +1e-7
                               FGMRES(50) triangular, Mp            284  32.0    545     +5e-6
@@ -39,7 +39,7 @@ D = diag A, one V-cycle; lap = (B D^-1 B^T)^-1 alone)::
                               GMRES(50) triangular, Lsum            71   9.8    444     +1e-6
                               GMRES(30) triangular, lap             78  10.4    387     +1e-6
                               GMRES(30) triangular, LSC             75  12.1    387     +5e-6
-    1000 sph, res 1.0 (1.01 M) MINRES diag(AMG, Mp) (code before)   535 161.8    628     +1e-6
+    1000 sph, res 1.0 (1.01 M) MINRES diag(AMG, Mp) (baseline)      535 161.8    628     +1e-6
                               MINRES diag(AMG, Lsum)               163  62.7    674     -1e-10
                               GMRES(30) triangular, Lsum (code)     42  21.3    925     +5e-7
                               GMRES(50) triangular, Lsum            49  23.7   1031     -8e-7
@@ -98,7 +98,7 @@ def capture(n_grains, resolution, out, phi=0.45, seed=0):
         np.save(os.path.join(out, "f.npy"), f)
         raise _Captured()
 
-    st._solve_minres = st._solve_gmres = grab          # the iterative solver, before and after this change
+    st._solve_minres = st._solve_gmres = grab          # either iterative solver the code may call
     t0 = time.perf_counter()
     try:
         r = st.stokes_permeability(snap, 0, resolution=resolution, keep_fields=False)

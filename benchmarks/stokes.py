@@ -19,12 +19,12 @@
 (m) not in the default parts: the 100-sphere pack of (c) through converged_permeability with
     its memory-aware default (3 levels within memory_gb = 8): needs up to ~8 GB.
 (n) not in the default parts: 3-D scaling, random packs of ``--sizes`` spheres (default 100;
-    issue 13 asks 100, 1,000, 3,000) through converged_permeability (start ``--start``,
+    the targets are 100, 1,000, 3,000) through converged_permeability (start ``--start``,
     ``--levels`` levels at most, rtol 1 %), each size in its own process: per level unknowns,
     wall and CPU time per phase (geometry = snapping + OCC boolean, gmsh, assembly, linear
     solve; with the mesh helper of converged_permeability, ``--overlap``, its mesh time and
     this process's wait for it), unknowns per second, and the peak RSS per unknown (this
-    process plus the helper); converged k with its Richardson error, along ``--axis``. Issue 13's target: 1,000 spheres converged to 1 % in <= 10 min
+    process plus the helper); converged k with its Richardson error, along ``--axis``. The target: 1,000 spheres converged to 1 % in <= 10 min
     and <= 12 GB on 2 cores. Check ``free -g`` first: 1,000 spheres needs several GB.
 
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.

@@ -1,4 +1,4 @@
-"""The 3-D network's wall throats against FEM on a canonical wall cell (issue 13, item 2).
+"""The 3-D network's wall throats against FEM on a canonical wall cell.
 
 Four equal spheres (r = 1) on a square lattice of spacing ``d`` in the x-z plane, centred between
 two free-slip walls ``y = 0`` and ``y = 2 (1 + w)``: every facet of the cell's network has a wall

@@ -1,4 +1,4 @@
-"""Mirror-extended 3-D networks: the faces of a box as exact symmetry planes (issue 13.2).
+"""Mirror-extended 3-D networks: the faces of a box as exact symmetry planes.
 
 The Stokes solve of a box sample (:mod:`porescale.stokes`) has free-slip side walls and normal-flow
 inlet / outlet faces at imposed pressure. Both are symmetry conditions: a free-slip wall is a mirror

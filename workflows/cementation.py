@@ -1,4 +1,4 @@
-"""Cementation (issue 11.6; paper section 3.1, Eq. 15-18): does the solid that reprecipitates at the
+"""Cementation (paper section 3.1, Eq. 15-18): does the solid that reprecipitates at the
 contacts during pressure solution give the compacted pack strength?
 
 Per seed, one 2-D pack (the figure base: Gaussian 160-320 µm, 20 MPa, 300 °C, open system) is loaded

@@ -23,8 +23,8 @@ def contrast(a: float, b: float) -> float:
 def main() -> int:
     args = parse(__doc__, "fig16", medium=True)
     variants = {"39MPa": merge(base(args), {"pack": {"d_hi_um": 350.0}, "loading": {"stress_MPa": 39.0},
-                                            # quick: 5 stages, not 3: with the mass-consistent growth (issue 11)
-                                            # the 40-disk pack no longer percolates at 5.6e8 s (porosity 0.065),
+                                            # quick: 5 stages, not 3: with the mass-consistent growth
+                                            # the 40-disk pack does not percolate at 5.6e8 s (porosity 0.065),
                                             # so the last flowing stage must come between 1e6 s and then
                                             "stages": {"n_stages": 5 if args.quick else 8},
                                             "permeability": {"network": True, "stokes": True,

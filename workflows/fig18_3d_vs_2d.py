@@ -12,7 +12,7 @@ default 1e10 N/m is E_c t for E_c = 10 GPa, t = 1 m; the 3-D k_n is set to the s
 deformability value for two equal grains of the mean radius, pi E_c r/2 (1.7e6 N/m). A 3-D contact of
 1e10 N/m would be ~6000 times stiffer than that (tiny overlaps, an ~80 times smaller time step).
 
-Also judged (issue 13 part 4): the paper's vertical-versus-horizontal anisotropy (Fig. 16: k parallel to
+Also judged: the paper's vertical-versus-horizontal anisotropy (Fig. 16: k parallel to
 loading > perpendicular) in 3-D, from the Stokes-calibrated network k of the 3-D runs at their last
 percolating stage: the contrasts (k_z - k_x)/(k_z + k_x) and (k_z - k_y)/(k_z + k_y) (z is the loading
 axis) against 0. The network is of the whole sample, walls included; the figures run no Stokes.
