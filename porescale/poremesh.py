@@ -1111,9 +1111,9 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             P, tri, H = size_background_2d(C, R, L, side_axes, resolution,
                                            (c_size - lo) / s, r_size / s)
             vtag = gmsh.view.add("size")
-            nt = len(tri)
-            data = np.column_stack([P[tri, 0], P[tri, 1], np.zeros((nt, 3)), H[tri]]).ravel()
-            gmsh.view.addListData(vtag, "ST", nt, data)
+            n_tri = len(tri)
+            data = np.column_stack([P[tri, 0], P[tri, 1], np.zeros((n_tri, 3)), H[tri]]).ravel()
+            gmsh.view.addListData(vtag, "ST", n_tri, data)
             fpv = fld.add("PostView")
             fld.setNumber(fpv, "ViewTag", vtag)
             fld.setAsBackgroundMesh(fpv)
