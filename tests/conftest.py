@@ -1,4 +1,4 @@
-"""Perturbed reruns of the tests that integrate a DEM or compaction trajectory (issue 10).
+"""Perturbed reruns of the tests that integrate a DEM or compaction trajectory.
 
 A DEM path is chaotic: the last bit of any input changes it, so a test that holds for one path and
 not for its neighbours tests the machine, not the model. Such a test is marked

@@ -1,4 +1,4 @@
-"""Cementation (issue 11.6, Eq. 15-18): the deposit at the contacts forms parallel bonds whose
+"""Cementation (Eq. 15-18): the deposit at the contacts forms parallel bonds whose
 cross-section follows the cement volume, and a cemented pack has unconfined strength."""
 
 from __future__ import annotations

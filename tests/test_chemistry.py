@@ -391,7 +391,7 @@ def test_pore_without_contacts_and_large_system():
     assert abs(st.budget_residual) <= 1e-11 * scale
 
 
-# ------------------------------------------------------------------ solid the porosity sees (issue 11)
+# ------------------------------------------------------------------ solid the porosity sees
 def _overlapping_pack(dim, n, seed, porosity=0.2):
     """Random grains with contact overlaps of a few 1e-3 of the radius inside a box (pairs, centre
     distances), as the compaction driver sees them."""

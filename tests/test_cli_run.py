@@ -1,4 +1,4 @@
-"""The command line as a user meets it (issue 14): progress on a terminal and in a log file, Ctrl-C during
+"""The command line as a user meets it: progress on a terminal and in a log file, Ctrl-C during
 gmsh, resume messages, and a stage table that never looks complete before the study is."""
 
 import io
@@ -165,7 +165,7 @@ def test_run_flags_override_the_permeability_section_and_say_so(tmp_path, capsys
 
 
 def test_stokes_estimate_before_each_axis_is_within_a_factor_two():
-    """The one-line estimate before a Stokes solve (issue 14: a 3-D solve ran minutes without a word).
+    """The one-line estimate before a Stokes solve (a 3-D solve runs minutes; the user sees its size first).
     Measured (estimate / actual unknowns, 2 seeds x 24 and 60 disks x resolution 2 and 4, both axes):
     0.70-1.04, smaller packs lower (boundary layers); the test allows 0.5-2."""
     import re

@@ -1,4 +1,4 @@
-"""Issue 11: compaction halted by pore-fluid saturation (paper abstract and Fig. 2: "compaction is
+"""Compaction halted by pore-fluid saturation (paper abstract and Fig. 2: "compaction is
 halted either by the amelioration of the driving stress ... or by the saturation of the fluid in
 the pore space"). A closed system whose grains take up little silica (surface_roughness 1e-6:
 coated pore walls, precipitation suppressed) fills its pore with silica up to C_eq^σ of the

@@ -138,8 +138,9 @@ def test_stages_are_hit_exactly(open_run):
 
 @pytest.mark.trajectory
 def test_nothing_happens_below_critical_stress(pack36, perturbation, tmp_path):
-    """Fails on this branch for p0-p4 alike (relax cannot reach 50 kPa: unbalanced ratio 6.4e-3 ..
-    2.2e-2 after 200,000 steps), a defect of relax, not of one path (issue 10, branch pack)."""
+    """Below sigma_c (50 kPa) nothing happens. Relax must bring the pack to 50 kPa: a relax that
+    cannot (unbalanced ratio 6.4e-3 .. 2.2e-2 after 200,000 steps) fails this for p0-p4 alike, a
+    defect of relax, not of one path."""
     sim = _sim(pack36)
     tb = _log(tmp_path, "low")
     res = compact(sim, None, CompactionSettings(temperature=573.15, stress=5e4, **FAST), runlog=tb)
@@ -165,10 +166,10 @@ def test_finer_grains_compact_faster_at_same_strain(perturbation, tmp_path):
     """Fig. 12: at equal volumetric strain the finer uniform pack creeps faster.
 
     The rate is the secant over strains 0.75-1.25 x the target (:func:`_strain_rate_at`). Ratio
-    measured over 5 variants (1e-12 jitter, p0-p4) at both strains on an AMD EPYC machine
-    (2026-12-23): 1.401 .. 1.579, mean 1.48 (expected 1.5). The earlier estimator (median of 5
-    logged instantaneous rates) gave 1.476 .. 1.522 on session 8's machine but 1.348 .. 1.568 on
-    this one, with p0 below the old bound 1.35. Bounds (1.25, 1.75): 2.5x the largest deviation
+    measured over 5 variants (1e-12 jitter, p0-p4) at both strains on an AMD EPYC machine:
+    1.401 .. 1.579, mean 1.48 (expected 1.5). The median of 5 logged instantaneous rates is not
+    used: its ratio depends on the machine (1.476 .. 1.522 on one, 1.348 .. 1.568 on the AMD EPYC,
+    p0 below 1.35 there). Bounds (1.25, 1.75): 2.5x the largest deviation
     from 1.5 (0.10) each side; no size effect would give 1.0."""
     rates = {}
     for d in (120e-6, 180e-6):

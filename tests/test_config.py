@@ -40,7 +40,7 @@ def test_linear_stiffness_reaches_the_material():
      r"normal_stiffness_N_per_m is unused with stiffness = \"deformability\" \(it needs stiffness = \"linear\"\)"),
     ({"mechanics": {"stiffness": "linear", "contact_modulus_GPa": 5.0}}, r"contact_modulus_GPa is unused"),
     ({"mechanics": {"stiffness": "linear", "normal_stiffness_N_per_m": -1.0}}, r"normal_stiffness_N_per_m = -1 N/m is below"),
-    # keys the chosen options ignore (issue 14: d_lo_um/d_hi_um were silently dropped with bimodal)
+    # keys the chosen options ignore are reported, never silently dropped (d_lo_um/d_hi_um with bimodal)
     ({"pack": {"distribution": "bimodal", "d_lo_um": 160.0}},
      r"\[pack\] d_lo_um is unused with distribution = \"bimodal\" \(it needs distribution = \"linear\" or \"gaussian\"\)"),
     ({"pack": {"distribution": "uniform", "d_hi_um": 320.0}}, r"d_hi_um is unused with distribution = \"uniform\""),

@@ -1,4 +1,4 @@
-"""Capillary network vs. Stokes permeability on packs made by the DEM (issue 4, docs/crosscheck.md).
+"""Capillary network vs. Stokes permeability on packs made by the DEM (docs/crosscheck.md).
 
 Two DEM compaction sequences of 60-disk packs from ``dem.packing.generate_pack``, both under
 uniaxial strain (lateral walls fixed, top wall servoed):
@@ -13,8 +13,8 @@ use seeds (7, 8) that are NOT in the data set that fixed the bands (benchmarks/c
 seeds 101/102, mechanical loading only): the chemical stages also test that the band carries
 over to the other compaction mechanism.
 
-Perturbed (``--perturb``: 1e-12 jitter of the generated pack), measured over p0-p3 (session 6, the
-chemical sequence at the pipeline's creep step 0.3 instead of 0.1): porosity loss 0.0706 .. 0.0707
+Perturbed (``--perturb``: 1e-12 jitter of the generated pack), measured over p0-p3 (the
+chemical sequence at the pipeline's creep step 0.3, not the settings' default 0.1): porosity loss 0.0706 .. 0.0707
 (oedometric) and 0.0497 .. 0.0501 (chemical), > 0.04; k_Stokes,x last / first 0.079 .. 0.080 and
 0.174 .. 0.176 (< 0.5); the largest stage-to-stage ratio of any k 0.40 .. 0.85 (< 1); k_y / k_x at the
 last stage 2.52 .. 2.55 / 2.01 .. 2.01 (Stokes, > 1.5), 2.34 .. 2.37 / 2.27 .. 2.29 (hr), 2.12 .. 2.13 /
@@ -148,7 +148,7 @@ def test_ratio_in_established_band(sequence, request):
             assert abs(math.log(row[f"ratio_lub_{ax}"])) < abs(math.log(row[f"ratio_hr_{ax}"]))
 
 
-# issue 13.2 goal for the Stokes-calibrated network (porescale.throats): every ratio within 0.8 .. 1.25 and
+# the target of the Stokes-calibrated network (porescale.throats): every ratio within 0.8 .. 1.25 and
 # the anisotropy k_y / k_x within 15 % of Stokes. Measured on the 18-pack benchmark set (144 ratios):
 # 0.929 .. 0.996 (median 0.968), anisotropy network / Stokes 0.975 .. 1.035 (docs/crosscheck.md).
 CAL_BAND = (0.8, 1.25)
@@ -161,7 +161,7 @@ def test_calibrated_network_matches_stokes(sequence, request):
 
     Unlike the bands above this is the goal itself, not a measured envelope: the network's
     throats are sized by FEM solves of canonical throats, never fitted to these packs. Measured
-    over p0-p3 (session 6): ratios 0.916 .. 0.972 (oedometric) and 0.964 .. 0.974 (chemical);
+    over p0-p3: ratios 0.916 .. 0.972 (oedometric) and 0.964 .. 0.974 (chemical);
     anisotropy network / Stokes 0.961 .. 0.999 and 1.002 .. 1.005: spread <= 0.003, two orders
     below the distance to the band edges.
     """

@@ -58,10 +58,10 @@ def _save(sim, path):
 def test_set_radii_keeps_contact_forces(dim, n_side, perturbation):
     """Growth with compensation keeps every grain and wall contact force (exact, rtol 1e-9).
 
-    Wall contacts are matched by (particle, wall), not by sorted force: on some paths (e.g. the
-    AMD EPYC run of issue 10) a grain ends the relaxation closer to a wall than its growth
+    Wall contacts are matched by (particle, wall), not by sorted force: on some paths (e.g. one
+    run on an AMD EPYC machine) a grain ends the relaxation closer to a wall than its growth
     (up to 1e-3 r) and touches it afterwards -- a new, genuine contact whose force may exceed the
-    weakest old one, which shifted a sorted comparison by one entry."""
+    weakest old one, which would shift a sorted comparison by one entry."""
     sim = servo_sim(dim, n_side, stress=1e6, seed=perturbation.seed(0))
     sim.relax(tol=1e-3, max_steps=100_000)
     before = sim.contacts

@@ -111,8 +111,8 @@ def test_relax_converges_at_any_stress(tiny_packs, dim, stress):
     its default 200,000 steps and gives the requested targets back. Below the rearrangement
     stress (1e-3 E_c) a stalled direct relaxation goes via that stress. Measured (seeds 3, 4):
     2-D 18-30k steps at 10-50 kPa, 300-500 at 100 MPa; 3-D 46-104k at 10-50 kPa, 700-900 at
-    100 MPa. Direct relaxation only (the code before issue 10) on the same packs: 4 of the 8
-    low-stress cases took 60-180k steps and 4 did not converge in 200,000 (2-D seed 3 at 50 kPa,
+    100 MPa. Direct relaxation alone (no detour via the rearrangement stress) on the same packs: 4 of the 8
+    low-stress cases take 60-180k steps and 4 do not converge in 200,000 (2-D seed 3 at 50 kPa,
     ratio 3.8e-3; 2-D seed 4 and both 3-D seeds at 10 kPa, ratio 0.06-0.14)."""
     for seed in (3, 4):
         sim = tiny_packs[(dim, seed)].to_simulation({"friction": 0.5})

@@ -1,4 +1,4 @@
-"""The library route (issue 14): diameters in, SI warnings, one table of step defaults, Snapshot.from_simulation."""
+"""The library route: diameters in, SI warnings, one table of step defaults, Snapshot.from_simulation."""
 
 import warnings
 

@@ -1,4 +1,4 @@
-"""Opt-in mechanism switches (issue 11, part 4; docs/figures.md "Mechanism switches"): the literal
+"""Opt-in mechanism switches (docs/figures.md "Mechanism switches"): the literal
 Eq. 9 contact area with its 2-D force normalisation, Table 3's fixed force on the top particles
 instead of the stress servo, and the paper's fixed explicit chemical step without the limiter.
 Each test asserts what the switch changes, and that the default is unchanged."""

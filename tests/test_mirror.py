@@ -138,7 +138,7 @@ def test_mirrored_calibrated_network_matches_fem_on_cubic_arrays(kind):
 
 
 def test_calibrated_network_matches_stokes_on_a_random_pack(pack):
-    """Issue 13.2's goal in 3-D: k_network / k_Stokes in 0.8-1.25 on every axis, anisotropy within 15 %.
+    """The calibrated network's target in 3-D: k_network / k_Stokes in 0.8-1.25 on every axis, anisotropy within 15 %.
 
     40-sphere DEM pack, Stokes at resolution 2 (one level, ~6 s per axis; it is 2-5 % above the
     converged k). Spread measured (benchmarks/network_3d.py, 5 packs of 60 spheres x 3 axes,
@@ -161,7 +161,7 @@ def test_no_slip_calibrated_network_matches_stokes_on_a_random_pack(pack):
     Spread measured (benchmarks/network_3d.py --side-bc no-slip, 5 packs of 60 spheres, 14 pack-axes,
     Richardson Stokes): 0.893-0.937, mean 0.917, sd 0.013; the wall-point network 0.795-1.065 (DEM packs 0.80-0.85,
     RSA 1.00-1.07); the free-slip mirror rule 1.13-2.17 (no-slip Stokes is 0.5 x free-slip on these DEM
-    packs). Band: the issue's 0.8-1.25.
+    packs). Band: the calibrated network's target 0.8-1.25.
     """
     from porescale.stokes import stokes_permeability
 
@@ -214,7 +214,7 @@ def test_cylinder_mirror_domains_tile_it_and_do_not_depend_on_a_certified_margin
 
 
 def test_cylinder_network_matches_stokes_along_its_axis(cylinder):
-    """Issue 13.2 on the default 3-D sample: the calibrated network of a whole DEM cylinder (80 spheres)
+    """The calibrated network's target on the default 3-D sample: the calibrated network of a whole DEM cylinder (80 spheres)
     with a no-slip mantle against Stokes of the whole cylinder (porescale.stokes, mantle no-slip), one
     level at resolution 1.5 (~25 s; it lies 6-7 % above the converged k: 0.943 against 0.999 Richardson).
 
@@ -237,7 +237,7 @@ def test_window_network_tiles_its_window_and_matches_the_window_stokes_k():
 
     Spread measured (DEM packs of 200 spheres, seeds 21, 22, box_window of 60 grains, 3 axes, Richardson
     Stokes from 2 and 3): 1.06-1.20, mean 1.13; not exact, since Stokes mirrors the window's contents across its faces
-    while these domains see the pack beyond them. Band: the issue's 0.8-1.25.
+    while these domains see the pack beyond them. Band: the calibrated network's target 0.8-1.25.
     """
     from porescale.mirror import window_domains
     from porescale.stokes import box_window, stokes_permeability

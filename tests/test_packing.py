@@ -58,8 +58,9 @@ def test_2d_box_given_bimodal_keeps_volume_fraction(perturbation):
 
 @pytest.mark.trajectory
 def test_3d_cylinder_and_box_reach_target(perturbation, tmp_path):
-    """The wall overlap is generate_pack's stated tolerance (10 % of r). Measured before the
-    issue-10 packer fix over seeds 2, 1002, .., 4002 (p0-p4): 0.110 .. 0.137 (every seed failed)."""
+    """The wall overlap is generate_pack's stated tolerance (10 % of r). Without generate_pack's
+    stiffer wall springs and wall re-relaxation, seeds 2, 1002, .., 4002 (p0-p4) give 0.110 .. 0.137
+    (every seed fails)."""
     g = distribution_from_diameters("gaussian", d_lo=180e-6, d_hi=250e-6)
     p = generate_pack(g, 0.38, dim=3, shape="cylinder", cylinder_radius=0.8e-3, cylinder_height=1.6e-3,
                       seed=perturbation.seed(2))

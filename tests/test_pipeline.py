@@ -177,7 +177,8 @@ plots = false
 
 
 def test_pack_pack_compact_run_replay_is_refused(tmp_path, capsys):
-    """Issue 14: pack bimodal.toml, then pack demo.toml into the same folder reused the bimodal pack."""
+    """pack bimodal.toml, then pack, compact or run another config into the same folder: refused with
+    one line naming the differing key, never a silent reuse of the bimodal pack."""
     (tmp_path / "bimodal.toml").write_text(BIMODAL)
     (tmp_path / "gauss.toml").write_text(GAUSS)
     f = str(tmp_path / "f")

@@ -271,23 +271,23 @@ def test_driver_fast_exchange_reduces_to_the_well_mixed_reservoir(runs2d):
     reservoir: from the same loaded pack both runs agree to round-off step by step until the
     chaotic DEM path amplifies the round-off, and end within the spread that leaves.
 
-    Measured over 6 variants (1e-12 position jitter, p0-p5): step-by-step agreement to 1e-12 in
-    porosity and pore concentration for the first 13-47 steps (before the issue-10 fix of the new
-    films' concentration in _reconcile_domains: 7.5e-6 apart at step 3); at arrest (~400 steps)
+    Measured over 6 variants (1e-12 position jitter, p0-p5), growth_mode "sphere": step-by-step
+    agreement to 1e-12 in porosity and pore concentration for the first 13-47 steps (a wrong
+    concentration of the new films in _reconcile_domains puts them 7.5e-6 apart at step 3); at arrest (~400 steps)
     porosity 4.8e-7 .. 1.9e-4 relative apart, dissolved mass 1.2e-5 .. 1.6e-3, last pore
     concentration 1.8e-6 .. 8.1e-6. The path noise of the model itself is larger: the final porosity
     of the well-mixed run alone spreads 3.3e-3 relative over the same variants (its dissolved mass
-    1.2e-2 between p0 and p1). With the mass-consistent growth (growth_mode "union", issue 11) the
+    1.2e-2 between p0 and p1). With the mass-consistent growth (growth_mode "union", the default) the
     two paths part earlier: its λ iteration stops within 1e-10 of each step's deposit, so the growths
     differ at that level and the chaotic path amplifies it from step 6-11 on (measured p0 >= 14, p1 7,
     p2 11, p3 8, p4 6; first 5 steps <= 1.8e-13 for p0-p4). At arrest, union growth, p0-p5: porosity
     4.7e-6 .. 1.16e-3 relative apart, dissolved mass 6.7e-5 .. 8.2e-3, last pore concentration
     1.8e-6 .. 7.7e-6; the well-mixed run alone spreads 3.5e-3 (porosity) and 2.4e-2 (dissolved) over
-    the same variants. Re-measured after the creep closure became one Numba kernel (session 6: the
-    per-contact Newton stops at the round-off of the lens increment), p0-p5: first 5 steps <= 1.9e-15;
+    the same variants. With the creep closure as one Numba kernel (its per-contact Newton stops at
+    the round-off of the lens increment), p0-p5: first 5 steps <= 1.9e-15;
     at arrest porosity 1.4e-5 .. 1.15e-4 relative apart, dissolved mass 1.6e-4 .. 9.1e-4, last pore
     concentration 2.8e-6 .. 8.5e-6; the well-mixed run alone spreads 1.8e-3 (porosity) and 1.2e-2
-    (dissolved). On an AMD EPYC machine (2026-12-23), p0-p5: the first 2 steps agree to <= 1.7e-15
+    (dissolved). On an AMD EPYC machine, p0-p5: the first 2 steps agree to <= 1.7e-15
     in every variant, but p3 and p4 part from step 3 (2.4e-12 and 9.4e-13 there; p3 jumps to 3.4e-3
     at step 5, a contact event; p4 grows 4.7e-11, 4.2e-9, 7.6e-8 ...), so 5 steps of round-off
     agreement is a property of one machine's paths, not of the model; at arrest porosity 3.6e-6 ..

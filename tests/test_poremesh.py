@@ -36,8 +36,8 @@ def test_snapping_decides_each_near_pair_once():
 
 
 def test_snapping_terminates_on_dense_packs():
-    """The old pass-by-pass rule flipped the same grains until its pass limit (issue 12:
-    13 pairs of a 100-sphere pack never left the band). The joint solve ends with no
+    """A pass-by-pass snapping rule flips the same grains until its pass limit (13 pairs of a
+    100-sphere pack never leave the band). The joint solve ends with no
     near pair left, changes every radius by < 1.2 g_min and is done in a few seconds."""
     for dim, n in ((2, 1000), (3, 400)):
         snap = random_pack(n, dim=dim, phi=0.45, seed=0, near_tangent=0.2, hydraulic_factor=1.0)
@@ -248,8 +248,8 @@ def test_broken_occ_cut_is_caught_and_retried(monkeypatch):
 def test_fast_entities_are_skfems(dim):
     """The facet/edge tables that to_skfem puts into skfem's caches (``_build_entities``,
     int64 keys) are skfem's own arrays, element for element, so DOF numbering and every
-    result are unchanged; and match_facets finds each boundary facet as the old
-    ``np.unique(axis=0)`` matching did (checked on a shuffled subset)."""
+    result are unchanged; and match_facets finds each boundary facet as a plain
+    ``np.unique(axis=0)`` matching does (checked on a shuffled subset)."""
     from skfem import MeshTet, MeshTri
 
     from porescale.poremesh import _build_entities, match_facets

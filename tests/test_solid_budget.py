@@ -1,4 +1,4 @@
-"""Issue 11: the solid volume the porosity sees follows the chemistry. In every chemical step of
+"""The solid volume the porosity sees follows the chemistry. In every chemical step of
 dem.compaction the grains grow at fixed centres by what precipitated, and every contact closes by
 the chemical overlap whose lens removes what dissolved. Checked step by step from outside the
 driver: the engine calls are intercepted, and the union / lens volumes are recomputed with
@@ -136,7 +136,7 @@ def test_every_chemical_step_changes_the_exact_2d_union_by_the_mass_budget(run2d
 
 
 def test_whole_grain_growth_hides_the_deposit_in_the_lenses(tmp_path):
-    """growth_mode 'sphere' (the default before issue 11): the union misses a share of every
+    """growth_mode 'sphere' (the older whole-sphere growth, kept as an option): the union misses a share of every
     step's deposit (measured 4.7 % at the first step, 8.6 % at the 30th, as the overlaps grow); the
     run reports it."""
     sim = _sim(2, 36, 3, 0.2)

@@ -113,8 +113,8 @@ def test_periodic_tensor_vs_sangani_acrivos(c, where):
 
 @pytest.mark.parametrize("c, resolution", [(0.77, 16), (0.78, 6), (np.pi / 4, 6)])
 def test_periodic_tensor_near_touching_does_not_crash(c, resolution):
-    """Issue 12: c = 0.77 with the grain on the corner crashed ('periodic mesh faces do not
-    match': snapping changed 3 of the 4 corner images). Snapping through the periodic
+    """A grain on the corner at c = 0.77 must not crash the periodic mesher ('periodic mesh faces
+    do not match' when snapping changes 3 of the 4 corner images). Snapping through the periodic
     images changes every image alike, up to touching (c = pi / 4); the message says so."""
     a = 1e-4
     L = np.sqrt(np.pi * a * a / c)
@@ -234,8 +234,8 @@ def test_periodic_cell_without_open_pores_gives_zero(rfac):
 def test_snapping_moves_k_by_less_than_one_percent(seed):
     """Dense 2-D pack (30 grains, hydraulic factor 1, 30 % of them within 1 % of touching):
     k with the default band g_min = 0.02 against a band ten times narrower (which changes
-    almost nothing). Measured on seeds 1, 2, 3: -0.44 %, +0.16 %, -0.01 % (the old
-    pass-by-pass rule: up to -2.4 %)."""
+    almost nothing). Measured on seeds 1, 2, 3: -0.44 %, +0.16 %, -0.01 % (a
+    pass-by-pass snapping rule: up to -2.4 %)."""
     snap = random_pack(30, phi=0.55, seed=seed, near_tangent=0.3, max_overlap=0.1, hydraulic_factor=1.0)
     r = stokes_permeability(snap, 0, resolution=3, keep_fields=False)
     r_fine = stokes_permeability(snap, 0, resolution=3, g_min=0.002, keep_fields=False)
@@ -246,8 +246,8 @@ def test_snapping_moves_k_by_less_than_one_percent(seed):
 
 
 def test_symmetry_wall_gap_is_the_mirror_gap():
-    """Issue 12: one cell of a square array at c = 0.76 has a grain-wall distance of
-    0.0166 a, inside the old band, so the grain was shrunk and k came out +72 %. The gap
+    """One cell of a square array at c = 0.76 has a grain-wall distance of 0.0166 a, inside
+    the snapping band; shrinking the grain for it would put k +72 % off. The gap
     the flow sees is to the mirror image (0.033 a): nothing is snapped, and the
     flow-through k equals the periodic-cell k. At c = 0.77 (mirror gap 0.0199 a) the
     geometry is changed and the message says so."""
@@ -262,9 +262,9 @@ def test_symmetry_wall_gap_is_the_mirror_gap():
 
 
 def test_hydraulic_factor_and_porosity_are_shown():
-    """Issue 12: a 2-D Snapshot defaults to hydraulic factor 0.9 and its porosity was NaN
-    unless set. The factor now shows in the repr, in every result and its message; the
-    porosity is the exact one of the box when none was stored."""
+    """A 2-D Snapshot defaults to hydraulic factor 0.9. The factor shows in the repr, in every
+    result and its message; the porosity is the exact one of the box when none is stored
+    (never NaN)."""
     from chemcompact_core.geometry import porosity_2d
     a, c = 1e-4, 0.3
     L = np.sqrt(np.pi * a * a / c)

@@ -55,7 +55,7 @@ def test_richardson_converged_k_vs_zick_homsy():
 def test_small_random_3d_pack():
     """The iterative 3-D solver (block-triangular GMRES, stopped on mass balance) meets
     |Q_in - Q_out| / Q < FLUX_TOL = 1e-5 for both side conditions, and a tightened FLUX_TOL
-    (issue 12: 1.2-2.2e-3 with no-slip walls on a 100-sphere pack before)."""
+    (a stop on the residual alone leaves 1.2-2.2e-3 with no-slip walls on a 100-sphere pack)."""
     import porescale.stokes as st
     snap = random_pack(8, dim=3, phi=0.35, seed=4, hydraulic_factor=1.0)
     for bc in ("free-slip", "no-slip"):
@@ -73,7 +73,7 @@ def test_small_random_3d_pack():
 
 
 def test_window_in_cylinder():
-    """A Stokes k on a window of a cylinder snapshot (issue 13: the 3-D pipeline needs one):
+    """A Stokes k on a window of a cylinder snapshot (the 3-D pipeline uses one):
     the window must lie inside the cylinder, ``cylinder_window`` gives one holding the
     grains asked for, and the window k is the k of the sub-box (free-slip faces): the same
     as a box snapshot of the window with the same grains (same geometry and mesh; 3e-9

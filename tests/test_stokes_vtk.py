@@ -17,7 +17,7 @@ def test_vtk_roundtrip(tmp_path):
     assert m.point_data["velocity"].shape == (len(m.points), 3)
     assert np.allclose(m.point_data["velocity"][:, :2], r.velocity)
     assert np.allclose(m.point_data["pressure"], r.pressure)
-    # the k in the file says which grains the flow saw (issue 12: a silent 0.9 gave 2.35 x k);
+    # the k in the file says which grains the flow saw (an unstated factor 0.9 gives 2.35 x k);
     # read by VTK itself (meshio's VTU reader ignores field data)
     import pyvista as pv
     fd = pv.read(path).field_data

@@ -2,7 +2,7 @@
 
 Run the way users run it: the CLI in its own process, once against a ``dask scheduler`` and a
 ``dask worker`` started as separate processes on 127.0.0.1, once through the default
-LocalCluster. Dask runs every task outside the main thread, where gmsh used to fail
+LocalCluster. Dask runs every task outside the main thread, where gmsh can fail
 (``signal only works in main thread``). Each study: 40 disks, one stage, coarse Stokes mesh.
 
 Not marked ``trajectory`` (two Dask clusters and four Stokes studies per variant would cost ~1 min

@@ -9,7 +9,7 @@ verdict FAILs, and writes its table and figures. --quick runs one seed per varia
 verdict is marked "(1 seed, spread not measured)"; the fig13 test runs two seeds over two Dask workers
 and checks that the verdicts are judged on their spread.
 
-Which way a one-seed quick verdict goes is a property of one DEM path (issue 10), so it is not asserted:
+Which way a one-seed quick verdict goes is a property of one DEM path, so it is not asserted:
 the paper's claims are judged on seed ensembles in the full and medium modes (docs/figures.md), and the
 model properties behind them are trajectory tests with perturbed variants (tests/test_compaction.py:
 finer grains faster, higher temperature faster and further, closed against open, the two-grain lattice,
@@ -138,13 +138,14 @@ def test_fig14_quick_judges_load_against_chemical_strain(tmp_path):
 
 
 def test_fig18_quick_judges_3d_against_2d_and_the_phi_phi0_control(tmp_path):
-    """Both Fig. 18 findings are judged, and the 3-D anisotropy (k_z against k_x, k_y, calibrated network), (absolute loss and the phi/phi0 control, the paper's same initial
-    porosity) and the exit status follows the verdicts. The verdicts themselves are not asserted: quick
-    mode (40 disks / 60 spheres, 10 years, one seed) is too small for the paper's claim. Before the
-    mass-consistent growth (issue 11) it passed by 4 % (3-D 5.49e7 s against 2-D 5.70e7 s to lose 0.040);
-    with it the 2-D pack loses more (0.089 against 0.080) and 3-D takes 6.44e7 s against 5.60e7 s to lose
+    """Both Fig. 18 findings (absolute loss and the phi/phi0 control, the paper's same initial
+    porosity) and the 3-D anisotropy (k_z against k_x, k_y, calibrated network) are judged, and the
+    exit status follows the verdicts. The verdicts themselves are not asserted: quick
+    mode (40 disks / 60 spheres, 10 years, one seed) is too small for the paper's claim. With the
+    whole-sphere growth (growth_mode 'sphere') it passes by 4 % (3-D 5.49e7 s against 2-D 5.70e7 s to lose
+    0.040); with the mass-consistent growth (the default) the 2-D pack loses more (0.089 against 0.080) and 3-D takes 6.44e7 s against 5.60e7 s to lose
     0.0447: a FAIL of one small seed, which is why the claim is judged on full-mode ensembles
-    (docs/figures.md). Over seeds 1-3 (issue 11) the first verdict is UNRESOLVED (3-D 5.3e7-8.5e7 s,
+    (docs/figures.md). Over seeds 1-3 the first verdict is UNRESOLVED (3-D 5.3e7-8.5e7 s,
     2-D 3.4e7-6.4e7 s to lose 0.0478): seed spread; the phi/phi0 control FAILs for every seed, since the
     60-sphere box needs a mean initial overlap of 0.08-0.10 of the radius to reach 0.38 (the disks 0.04-0.05)."""
     out = tmp_path / "fig18"
@@ -160,8 +161,8 @@ def test_fig18_quick_judges_3d_against_2d_and_the_phi_phi0_control(tmp_path):
 
 def test_fig14_largest_rise_leaves_out_the_rows_repeated_after_an_arrest():
     """The rows after an arrest repeat the arrested stage (same time, same k_avg): no time passed, so they
-    are no stage-to-stage change. Counted, they made every run's largest rise exactly 0 and the
-    "k_avg falls" verdict UNRESOLVED (0 against 0) in the full-mode ensemble of 2026-12-22."""
+    are no stage-to-stage change. Counted, they make every run's largest rise exactly 0 and the
+    "k_avg falls" verdict UNRESOLVED (0 against 0) in a full-mode ensemble."""
     import importlib
 
     import numpy as np
