@@ -18,6 +18,7 @@ _EXPORTS = {
     "build_domains": "porescale.domains",
     "network_permeability": "porescale.network",
     "network_permeabilities": "porescale.network",
+    "CONDUCTANCE_MODELS": "porescale.conductance",
     "stokes_permeability": "porescale.stokes",
     "converged_permeability": "porescale.stokes",
     "box_window": "porescale.stokes",

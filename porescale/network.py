@@ -60,11 +60,11 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 
 from chemcompact_core.errors import require
+from porescale.conductance import CONDUCTANCE_MODELS, DEFAULT_MODEL, local_permeability_eq28
 from porescale.domains import Domains, build_domains
 from porescale.snapshot import Cylinder
 
-MODELS = ("calibrated", "eq28", "hydraulic_radius")
-DEFAULT_MODEL = "calibrated"
+MODELS = tuple(CONDUCTANCE_MODELS)
 AXIS_NAMES = "xyz"
 
 
@@ -109,47 +109,19 @@ class NetworkResult:
                 "mirror": self.mirror}
 
 
-# ----------------------------------------------------------------------------- local permeability
-
-def local_permeability_eq28(dom: Domains, eq28_2d: str = "section") -> np.ndarray:
-    """Path permeability (P,) from Eq. 28 of both domains, harmonic mean; 0 where A_v = 0."""
-    require(eq28_2d in ("section", "literal"), f"eq28_2d {eq28_2d!r} is unknown: use 'section' or 'literal'")
-    n = dom.porosity
-    vv = dom.void_volume
-    a, b = dom.pair[:, 0], dom.pair[:, 1]
-    d0 = dom.d0
-    if dom.dim == 2 and eq28_2d == "section":
-        def kd(i):
-            delta = vv[i] / dom.thickness / d0
-            return n[i] * delta * delta / 96.0  # Eq. 26 with delta from the 2-D section of Eq. 27
-    else:
-        def kd(i):
-            return n[i] * vv[i] / (24.0 * np.pi * d0)  # Eq. 28
-    ka, kb = kd(a), kd(b)
-    k = np.where(ka + kb > 0, 2.0 * ka * kb / np.maximum(ka + kb, 1e-300), 0.0)
-    return np.where(dom.open_area > 0, k, 0.0)
-
+# ----------------------------------------------------------------------------- conductance of the paths
 
 def path_conductance(dom: Domains, model: str = DEFAULT_MODEL, mu: float = 1e-3, eq28_2d: str = "section",
                      axis: int = 0, side_bc: str = "free-slip"):
-    """Conductance g (P,) [m^3/(s Pa)] and equivalent local permeability (P,) [m^2] of every path.
+    """Conductance g (P,) [m^3/(s Pa)] and equivalent local permeability (P,) [m^2] of every path,
+    by the model ``model`` of :data:`porescale.conductance.CONDUCTANCE_MODELS`.
 
     ``axis`` and ``side_bc`` matter only to ``"calibrated"`` with no-slip side walls (the walls of
     the other axes bound the boundary throats); Eq. 28 and the hydraulic radius know no walls.
     """
     require(model in MODELS, f"network model {model!r} is unknown: use one of {', '.join(MODELS)}")
     require(mu > 0, f"viscosity mu={mu} Pa s is not positive: give mu > 0 (water 1e-3)")
-    if model == "calibrated":
-        from porescale.throats import calibrated_conductance
-
-        g = np.where(dom.open_area > 0, calibrated_conductance(dom, axis, mu, side_bc), 0.0)
-        k = g * mu * dom.length / np.maximum(dom.facet_area, 1e-300)
-    elif model == "eq28":
-        k = local_permeability_eq28(dom, eq28_2d)
-        g = k * dom.facet_area / (mu * dom.length)
-    else:
-        g = np.where(dom.open_area > 0, dom.hyd_coeff / (mu * dom.length), 0.0)
-        k = g * mu * dom.length / np.maximum(dom.facet_area, 1e-300)
+    g, k = CONDUCTANCE_MODELS[model](dom, mu=mu, axis=axis, side_bc=side_bc, eq28_2d=eq28_2d)
     if dom.path_weight is not None:   # mirror domains: a path in a symmetry plane is shared with its image
         g = g * dom.path_weight
         if model == "calibrated" and side_bc == "no-slip":
