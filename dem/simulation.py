@@ -31,6 +31,7 @@ from numba import njit
 
 from chemcompact_core.errors import ConvergenceError, InputError, require
 
+from . import checkpoint
 from . import integrate as _int
 from . import neighbors as _nb
 from .contact.kernel import contact_rows, pack_params, wall_sums
@@ -53,6 +54,10 @@ GROWTH_SKIN = 0.1   # set_radii(compensate=True) rebuilds once grain growth sinc
 # Servo targets whose contact strain (overlap / radius, ~σ/E_c) is below REARRANGE_STRAIN relax by way of
 # a higher stress when a direct relaxation stalls (see Simulation.relax).
 REARRANGE_STRAIN = 1e-3
+# keys every engine state dict has (states of older files may lack fext, top_loaded, top_weight, ids, grown)
+STATE_KEYS = ("material", "params", "gravity", "csr_offs", "csr_entries", "woffs", "xref", "wref", "wforce",
+              "wstiff", "wcount", "ref_lo", "ref_hi", "scalars", "counters", "servo_vmax", "vmax_user",
+              "w_kind", "w_names", "p_x", "c_i", "wc_p")
 
 
 @dataclass
@@ -247,6 +252,7 @@ class Simulation:
         self.walls.gain = float(options.get("servo_gain", self.walls.gain))
         require(0 < self.walls.gain <= 1, f"servo_gain {self.walls.gain:g} is outside (0, 1]: give 0 < gain <= 1")
         self._servo_vmax = options.get("servo_vmax")
+        self._vmax_user = None                          # per-wall servo velocity caps given to set_servo
         self.params = pack_params(self.mat)
         self.with_bonds = False
         self._update_mass()
@@ -329,7 +335,7 @@ class Simulation:
     def _vmax_auto(self):
         rmin = float(self.p.r.min())
         vm = self._servo_vmax if self._servo_vmax is not None else 0.005 * rmin / self._dt
-        user = getattr(self, "_vmax_user", None)
+        user = self._vmax_user
         self.walls.vmax[:] = float(vm) if user is None else np.where(np.isnan(user), float(vm), user)
         self.kref = float(kn_wall(np.mean(self.p.r), self.dim, self.mat.E_c, self.mat.thickness, self.mat.kn))
 
@@ -626,7 +632,7 @@ class Simulation:
         self.walls.target[k] = check_servo_target(target_stress)
         if vmax is not None:
             require(math.isfinite(vmax) and vmax > 0, f"servo vmax {vmax!r} is invalid: give a velocity > 0 m/s")
-            if getattr(self, "_vmax_user", None) is None:
+            if self._vmax_user is None:
                 self._vmax_user = np.full(self.walls.n, np.nan)
             self._vmax_user[k] = float(vmax)
             self.walls.vmax[k] = float(vmax)
@@ -881,16 +887,85 @@ class Simulation:
             ratio = self.unbalanced_ratio()
             serr = self.stress_error()
 
-    # ---------------------------------------------------------- checkpoint
+    # ---------------------------------------------------------- state io
+    def state_dict(self) -> dict:
+        """The whole engine state as a plain dict of numpy arrays (copies), the keys of the
+        checkpoint file (:mod:`dem.checkpoint`): :meth:`from_state_dict` / :meth:`restore` of it
+        continue stepping bit-identically."""
+        d = {}
+        for k, a in self.p.arrays().items():
+            d["p_" + k] = a
+        for k, a in self.pairs.arrays().items():
+            d["c_" + k] = a
+        for k, a in self.wc.arrays().items():
+            d["wc_" + k] = a
+        d.update(self.walls.arrays())
+        d.update(material=self.mat.as_array(), params=self.params, gravity=self.gravity, fext=self.fext,
+                 top_loaded=self.top_loaded, top_weight=self.top_weight, ids=self.ids, csr_offs=self.csr_offs,
+                 csr_entries=self.csr_entries, woffs=self.woffs, xref=self.xref, wref=self.wref,
+                 wforce=self.wforce, wstiff=self.wstiff, wcount=self.wcount, ref_lo=self._ref_lo, ref_hi=self._ref_hi,
+                 scalars=np.array([self._dt, self.skin, self.dt_safety, self._time_base, self.kref]),
+                 grown=np.array(self._grown),
+                 counters=np.array([self.nsteps, self._steps_base, self.n_rebuilds, self.n_state,
+                                    int(self.with_bonds), int(self.mass_scaling), int(self.serial)], dtype=np.int64),
+                 servo_vmax=np.array(np.nan if self._servo_vmax is None else float(self._servo_vmax)),
+                 vmax_user=np.full(self.walls.n, np.nan) if self._vmax_user is None else self._vmax_user)
+        return {k: np.array(a, copy=True) for k, a in d.items()}
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> Simulation:
+        """A Simulation holding ``state`` (a :meth:`state_dict`, or the dict a checkpoint file holds)."""
+        sim = cls.__new__(cls)
+        sim.restore(state)
+        return sim
+
+    def restore(self, state: dict) -> None:
+        """Overwrite this Simulation with ``state`` (a :meth:`state_dict`); the arrays are copied.
+        Keys of states written before the applied top force, the input order (``ids``) or grain
+        growth between rebuilds take their neutral values; other keys (e.g. a driver's) are ignored."""
+        d = state
+        missing = [k for k in STATE_KEYS if k not in d]
+        require(not missing, f"engine state lacks {', '.join(missing)}: give a dict from Simulation.state_dict")
+        a = {}
+        a["p"] = Particles(**{k[2:]: d[k].copy() for k in d if k.startswith("p_")})
+        a["pairs"] = PairStore(**{k[2:]: d[k].copy() for k in d if k.startswith("c_")})
+        a["wc"] = WallStore(**{k[3:]: d[k].copy() for k in d if k.startswith("wc_")})
+        a["walls"] = Walls.from_arrays(d)
+        a["mat"] = Material.from_array(d["material"])
+        a["params"] = pack_params(a["mat"])  # derived from the material; older states lack the linear k_n slot
+        require(np.array_equal(a["params"][:d["params"].size], d["params"]),
+                "engine state holds kernel parameters that differ from its material: re-save it with this code")
+        n = a["p"].n
+        a["gravity"] = d["gravity"].copy()
+        a["fext"] = d["fext"].copy() if "fext" in d else np.zeros((n, 3))
+        a["top_loaded"] = d["top_loaded"].astype(np.int64) if "top_loaded" in d else np.zeros(0, np.int64)
+        a["top_weight"] = d["top_weight"].copy() if "top_weight" in d else np.zeros(0)
+        a["ids"] = d["ids"].copy() if "ids" in d else np.arange(n, dtype=np.int64)
+        for k in ("csr_offs", "csr_entries", "woffs", "xref", "wref", "wforce", "wstiff", "wcount"):
+            a[k] = d[k].copy()
+        a["_ref_lo"] = d["ref_lo"].copy()
+        a["_ref_hi"] = d["ref_hi"].copy()
+        a["_dt"], a["skin"], a["dt_safety"], a["_time_base"], a["kref"] = (float(v) for v in d["scalars"])
+        a["_grown"] = float(d["grown"]) if "grown" in d else 0.0     # radius growth since the last rebuild
+        c = [int(v) for v in d["counters"]]
+        a["nsteps"], a["_steps_base"], a["n_rebuilds"], a["n_state"] = c[:4]
+        a["with_bonds"], a["mass_scaling"], a["serial"] = bool(c[4]), bool(c[5]), bool(c[6])
+        vm = float(d["servo_vmax"])
+        a["_servo_vmax"] = None if np.isnan(vm) else vm
+        a["_vmax_user"] = None if np.all(np.isnan(d["vmax_user"])) else d["vmax_user"].copy()
+        a["_chunk"] = np.zeros(min(_int.NCHUNK, n))
+        self.__dict__.clear()
+        self.__dict__.update(a)
+
     def save(self, path) -> None:
         """Write the full state to ``path`` (.npz, atomic); see :mod:`dem.checkpoint`."""
-        from .checkpoint import save
-
-        save(self, path)
+        checkpoint.write(path, self.state_dict())
 
     @classmethod
     def load(cls, path) -> Simulation:
         """Read a checkpoint written by :meth:`save`; stepping continues bit-identically."""
-        from .checkpoint import load
-
-        return load(path)
+        d = checkpoint.read(path)
+        try:
+            return cls.from_state_dict(d)
+        except InputError as exc:
+            raise InputError(f"{path}: {exc}") from None
