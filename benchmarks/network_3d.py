@@ -1,7 +1,7 @@
 """3-D network permeability against Stokes on an ensemble of random packs.
 
 Packs: DEM radius-expansion packs (Gaussian sizes, porosity 0.40, ``--dem-seeds``) and random
-sequential packs (``porescale.poremesh.random_pack``, solid fraction 0.45, ``--rsa-seeds``), ``--n``
+sequential packs (``porescale.synthetic.random_pack``, solid fraction 0.45, ``--rsa-seeds``), ``--n``
 spheres each, free-slip side walls. Stokes on every axis at resolutions ``--res`` (two levels,
 Richardson-extrapolated, order 2); the calibrated network (mirror domains, the default), the same
 network with wall points (``mirror=False``), Eq. 28 and the hydraulic-radius network on the same
@@ -53,11 +53,11 @@ def cylinder_packs(radius, height, dem_seeds):
 
 def packs(n, dem_seeds, rsa_seeds):
     from benchmarks.stokes import sphere_pack_of
-    from porescale.crosscheck import dem_pack, snapshot_of
+    from chemcompact.crosscheck import box_snapshot, dem_pack
 
     for seed in dem_seeds:
         p = dem_pack(n, 0.40, seed=seed, dim=3)
-        yield f"dem_{n}_s{seed}", snapshot_of(p.centers, p.radii, p.lo, p.hi)
+        yield f"dem_{n}_s{seed}", box_snapshot(p.centers, p.radii, p.lo, p.hi)
     for seed in rsa_seeds:
         yield f"rsa_{n}_s{seed}", sphere_pack_of(n, seed)
 

@@ -1,7 +1,7 @@
 """Preconditioners for the 3-D Stokes solve, on captured blocks.
 
 Measures, for the saddle system ``[[diag(A_c), -B^T], [-B, 0]]`` that
-``porescale.stokes._solve_3d`` hands its iterative solver, how many iterations and how much
+``porescale.stokes.solvers.solve_blocks`` hands its iterative back end, how many iterations and how much
 wall time (AMG setup included) a preconditioner needs under the solver's own stopping rule
 (mass balance ``|1^T B u| / |f^T u| < FLUX_TOL``, ``Q_in = f^T u`` settled over 10 iterations,
 relative residual < ``RES_TOL``), the process peak RSS, and ``Q_in`` (k is proportional to
@@ -84,12 +84,13 @@ class _Captured(Exception):
 
 def capture(n_grains, resolution, out, phi=0.45, seed=0):
     import porescale.stokes as st
-    from porescale.poremesh import random_pack
+    from porescale.stokes import solvers
+    from porescale.synthetic import random_pack
     print("porescale from", st.__file__, flush=True)
     snap = random_pack(n_grains, dim=3, phi=phi, seed=seed, polydispersity=0.3, max_overlap=0.1,
                        near_tangent=0.2, hydraulic_factor=1.0)
 
-    def grab(Ab, Bf, Mp, f, **kw):
+    def grab(Ab, Bf, Mp, f, free, **kw):
         os.makedirs(out, exist_ok=True)
         for c, a in enumerate(Ab):
             sp.save_npz(os.path.join(out, f"A{c}.npz"), a.tocsr())
@@ -98,7 +99,7 @@ def capture(n_grains, resolution, out, phi=0.45, seed=0):
         np.save(os.path.join(out, "f.npy"), f)
         raise _Captured()
 
-    st._solve_minres = st._solve_gmres = grab          # either iterative solver the code may call
+    solvers.BACKENDS["builtin"] = grab          # the iterative back end solve_blocks calls
     t0 = time.perf_counter()
     try:
         r = st.stokes_permeability(snap, 0, resolution=resolution, keep_fields=False)
@@ -119,7 +120,7 @@ def load(d):
     return Ab, Bf, Mp, f
 
 
-FLUX_TOL, RES_TOL = 1e-5, 1e-6        # as porescale.stokes
+FLUX_TOL, RES_TOL = 1e-5, 1e-6        # as porescale.stokes.linalg
 
 
 class _Stop(Exception):
@@ -151,16 +152,16 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
       lsc    scaled BFBt, L^-1 (B D^-1 A D^-1 B^T) L^-1
       lscm   alpha Mp^-1 + beta * lsc
     krylov: minres (block diagonal), gmres or fgmres (block upper triangular, restart ``restart``:
-    porescale.stokes._gmres_flux, the solver's own GMRES and stopping rule).
+    porescale.stokes.linalg.gmres_flux, the solver's own GMRES and stopping rule).
     """
     from scipy.sparse.linalg import LinearOperator, minres
 
-    import porescale.stokes as st  # this checkout's solver: its operator, GMRES, stopping rule
+    from porescale.stokes import linalg as st  # this checkout's solver: its operator, GMRES, stopping rule
     Ab, Bf, Mp, f = load(d)
     if schur == "code":                       # the solver itself
         t0 = time.perf_counter()
         with st.blas_threads(1):
-            x, name = getattr(st, "_solve_gmres", getattr(st, "_solve_minres", None))(Ab, Bf, Mp, f)
+            x, name = st.solve_gmres(Ab, Bf, Mp, f)
         t_all = time.perf_counter() - t0
         nuf = sum(a.shape[0] for a in Ab)
         w = np.asarray(Bf.sum(axis=0)).ravel()
@@ -246,7 +247,7 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
         G = np.zeros((2, n))
         G[0, :nuf], G[1, :nuf] = f, w
         st.RES_TOL = RES_TOL                  # --res-tol reaches the solver's true-residual test
-        out = st._gmres_flux(kmv, prec, rhs, G, FLUX_TOL, maxiter, m=restart, flexible=krylov == "fgmres")
+        out = st.gmres_flux(kmv, prec, rhs, G, FLUX_TOL, maxiter, m=restart, flexible=krylov == "fgmres")
         if out is None:
             raise SystemExit(f"GMRES ended without the stopping rule in {maxiter} iterations")
         x, iterations = out

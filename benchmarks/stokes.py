@@ -14,7 +14,7 @@
     Richardson-extrapolated by converged_permeability (start 2, rtol 0.5 %);
 (p) not in the default parts: the PETSc back end (``make petsc``) against the built-in solver on
     (c)'s pack (or ``--sizes`` spheres) at ``--start`` (default 1.2; 2 for (c)'s mesh): one solve each, built-in in this
-    process, PETSc under ``mpiexec -n 1`` and ``-n --ranks`` (``python -m porescale.petsc_stokes``);
+    process, PETSc under ``mpiexec -n 1`` and ``-n --ranks`` (``python -m porescale.stokes.petsc_main``);
     k, linear-solve time, iterations and rank 0's peak RSS;
 (m) not in the default parts: the 100-sphere pack of (c) through converged_permeability with
     its memory-aware default (3 levels within memory_gb = 8): needs up to ~8 GB.
@@ -66,7 +66,7 @@ def _children_cpu():
 
 
 def part_a(n_packs, n_grains=40, resolution=2.5):
-    from porescale.poremesh import random_pack
+    from porescale.synthetic import random_pack
     from porescale.stokes import stokes_permeability
     t0 = time.perf_counter()
     fails, nonperc, ks, mism, nu = [], 0, [], [], []
@@ -99,7 +99,7 @@ def part_a(n_packs, n_grains=40, resolution=2.5):
 
 
 def _pack_b(n_grains):
-    from porescale.poremesh import random_pack
+    from porescale.synthetic import random_pack
     return random_pack(n_grains, phi=0.55, seed=7, polydispersity=0.3, max_overlap=0.1,
                        near_tangent=0.2, hydraulic_factor=0.9)
 
@@ -146,7 +146,7 @@ def part_r(n_grains=1000, resolution=3.5):
 
 
 def part_c(n_grains=100, resolution=2.0):
-    from porescale.poremesh import random_pack
+    from porescale.synthetic import random_pack
     from porescale.stokes import stokes_permeability
     snap = random_pack(n_grains, dim=3, phi=0.45, seed=0, polydispersity=0.3, max_overlap=0.1,
                        near_tangent=0.2, hydraulic_factor=1.0)
@@ -167,7 +167,7 @@ def part_p(n_grains=100, resolution=2.0, ranks=2):
     import shutil
     import tempfile
 
-    from porescale import petsc_stokes
+    from porescale.stokes import petsc as petsc_stokes
     from porescale.snapshot import write_snapshot
     from porescale.stokes import stokes_permeability
     if not petsc_stokes.available() or shutil.which("mpiexec") is None:
@@ -184,7 +184,7 @@ def part_p(n_grains=100, resolution=2.0, ranks=2):
         for n in sorted({1, ranks}):
             out = os.path.join(tmp, f"k{n}.json")
             cmd = ["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", str(n), sys.executable, "-m",
-                   "porescale.petsc_stokes", path, "--axis", "x", "--resolution", str(resolution), "--out", out]
+                   "porescale.stokes.petsc_main", path, "--axis", "x", "--resolution", str(resolution), "--out", out]
             proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
                 print(proc.stderr[-3000:], flush=True)
@@ -265,7 +265,7 @@ def part_z(cs=(0.027, 0.125, 0.216, 0.343, 0.45)):
 
 
 def part_m(n_grains=100):
-    from porescale.poremesh import random_pack
+    from porescale.synthetic import random_pack
     from porescale.stokes import converged_permeability
     snap = random_pack(n_grains, dim=3, phi=0.45, seed=0, polydispersity=0.3, max_overlap=0.1,
                        near_tangent=0.2, hydraulic_factor=1.0)
@@ -283,7 +283,7 @@ def part_m(n_grains=100):
 
 def sphere_pack_of(n_grains, seed=0):
     """The random sequential 3-D pack of the (n) sizes (solid fraction 0.45; also benchmarks/network_3d.py)."""
-    from porescale.poremesh import random_pack
+    from porescale.synthetic import random_pack
     return random_pack(n_grains, dim=3, phi=0.45, seed=seed, polydispersity=0.3, max_overlap=0.1,
                        near_tangent=0.2, hydraulic_factor=1.0)
 
@@ -291,10 +291,10 @@ def sphere_pack_of(n_grains, seed=0):
 def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, overlap="auto", guess="on"):
     """One size of (n), in its own process (its peak RSS is its own; with the mesh helper
     process, the helper's peak is added: an upper value of the two together)."""
-    from porescale import poremesh, stokes
-    from porescale.stokes import converged_permeability
-    poremesh.MESH_THREADS = mesh_threads      # opt-in parallel surface meshing (0: numba's count)
-    stokes.GUESS_FROM_PREVIOUS = guess == "on"    # GMRES from the previous level's field (the default)
+    from porescale.poremesh import build as mesh_build
+    from porescale.stokes import converge, converged_permeability
+    mesh_build.MESH_THREADS = mesh_threads    # opt-in parallel surface meshing (0: numba's count)
+    converge.GUESS_FROM_PREVIOUS = guess == "on"  # GMRES from the previous level's field (the default)
     snap = sphere_pack_of(n_grains)
     load0 = os.getloadavg()[0]
     t0, c0, h0 = time.perf_counter(), time.process_time(), _children_cpu()
@@ -335,7 +335,7 @@ def part_n1(n_grains, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, ove
                 wall_s=round(wall, 1), cpu_s=round(cpu, 1), cpu_helper_s=round(cpu_helper, 1), peak_mb=round(peak),
                 bytes_per_unknown=round(bpu),
                 load=round(load0, 1), memory_gb=memory_gb,
-                mesh_threads=poremesh.mesh_threads(3), message=out["message"])
+                mesh_threads=mesh_build.mesh_threads(3), message=out["message"])
 
 
 def part_n(sizes, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, overlap="auto", guess="on"):
@@ -367,12 +367,12 @@ def main(argv=None):
     ap.add_argument("--memory-gb", type=float, default=12.0,
                     help="(n): converged_permeability's memory_gb (its model's budget; the peak RSS is measured)")
     ap.add_argument("--mesh-threads", type=int, default=0,
-                    help="(n): gmsh threads (poremesh.MESH_THREADS; 0: numba's count; the library default is 1)")
+                    help="(n): gmsh threads (porescale.poremesh.build.MESH_THREADS; 0: numba's count; the library default is 1)")
     ap.add_argument("--axis", type=int, default=0, help="(n): flow axis (0, 1, 2)")
     ap.add_argument("--overlap", choices=("auto", "on", "off"), default="auto",
                     help="(n): mesh the next level in a helper process while this one solves (auto: from 0.3 M unknowns)")
     ap.add_argument("--guess", choices=("on", "off"), default="on",
-                    help="(n): start each level's GMRES from the previous level's field (stokes.GUESS_FROM_PREVIOUS)")
+                    help="(n): start each level's GMRES from the previous level's field (porescale.stokes.converge.GUESS_FROM_PREVIOUS)")
     ap.add_argument("--ranks", type=int, default=2, help="(p): MPI ranks of the second PETSc run")
     ap.add_argument("--part", help=argparse.SUPPRESS)            # internal: run one part in-process
     args = ap.parse_args(argv)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from porescale.poremesh import G_MIN, build_pore_mesh, prepare_grains, random_pack
+from porescale.poremesh import G_MIN, build_pore_mesh, prepare_grains
+from porescale.synthetic import random_pack
 
 
 def _pair_gaps(c, r):
@@ -108,10 +109,10 @@ def _tet_volume(pm):
 
 
 def test_3d_pore_solid_is_reused_per_pack_only():
-    """The OCC boolean is made once per pack and reused across levels (poremesh._pore_solid_3d):
+    """The OCC boolean is made once per pack and reused across levels (solid3d.pore_solid_3d):
     each mesh fills box minus spheres (flat facets inside the spheres: +0 to +2 %), and another
     pack gets its own solid, not the cached one."""
-    from porescale import poremesh
+    from porescale.poremesh import solid3d
     g = np.array([0.25, 0.75])
     c = np.array([[x, y, z] for x in g for y in g for z in g])
     vols = {}
@@ -122,16 +123,16 @@ def test_3d_pore_solid_is_reused_per_pack_only():
             assert pm.percolates and pm.stats["n_grains"] == 8
             vols[(r, res)] = _tet_volume(pm)
             assert 0 <= vols[(r, res)] / exact - 1 < 0.02
-        assert len(poremesh._SOLID_CACHE) == 1
+        assert len(solid3d._SOLID_CACHE) == 1
     assert vols[(0.15, 1.5)] > vols[(0.2, 2.0)] + 0.01
 
 
 def test_3d_mesh_is_reproducible_from_the_cached_solid():
     """Meshing the same pack again (the pore solid now read from the cache) gives the identical mesh:
-    with the default one gmsh thread the mesh is bit-reproducible (poremesh.MESH_THREADS)."""
-    from porescale import poremesh
+    with the default one gmsh thread the mesh is bit-reproducible (porescale.poremesh.build.MESH_THREADS)."""
+    from porescale.poremesh import solid3d
     snap = random_pack(20, dim=3, phi=0.35, seed=2, hydraulic_factor=1.0)
-    poremesh._SOLID_CACHE.clear()
+    solid3d._SOLID_CACHE.clear()
     a = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.2)
     b = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.2)
     assert a.stats["mesh_threads"] == 1
@@ -139,11 +140,11 @@ def test_3d_mesh_is_reproducible_from_the_cached_solid():
 
 
 def test_subbox_counts_and_split_planes_avoid_tangent_planes():
-    """Large 3-D packs are cut as sub-boxes (poremesh.subbox_counts): one box up to
+    """Large 3-D packs are cut as sub-boxes (solid3d.subbox_counts): one box up to
     SUBBOX_MIN_GRAINS grains, and no sub-box above about SUBBOX_GRAINS; each interior plane
     stays inside its +-20 % window and keeps clear of every grain's tangent plane (c +- r), where
     the cut would leave a vanishing circle for the mesher."""
-    from porescale.poremesh import SUBBOX_GRAINS, SUBBOX_MIN_GRAINS, split_planes, subbox_counts
+    from porescale.poremesh.solid3d import SUBBOX_GRAINS, SUBBOX_MIN_GRAINS, split_planes, subbox_counts
     L = np.ones(3)
     assert subbox_counts(1000, L) == (1, 1, 1) and subbox_counts(SUBBOX_MIN_GRAINS, L) == (1, 1, 1)
     for n in (3000, 6000, 20_000):
@@ -184,13 +185,13 @@ def test_subbox_cut_is_the_same_pore_space(monkeypatch, seed):
     Tolerances: volume 0.5 % of the one-piece mesh, k 1 %."""
     from scipy.spatial import cKDTree
 
-    from porescale import poremesh
+    from porescale.poremesh import solid3d
     from porescale.stokes import stokes_permeability
     snap = random_pack(24, dim=3, phi=0.4, seed=seed, hydraulic_factor=1.0)
     one = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.2)
     k_one = stokes_permeability(snap, 0, resolution=1.2, keep_fields=False).k
-    monkeypatch.setattr(poremesh, "SUBBOX_MIN_GRAINS", 4)
-    monkeypatch.setattr(poremesh, "SUBBOX_GRAINS", 4)
+    monkeypatch.setattr(solid3d, "SUBBOX_MIN_GRAINS", 4)      # read by solid3d.subbox_counts
+    monkeypatch.setattr(solid3d, "SUBBOX_GRAINS", 4)
     pm = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.2)
     s = pm.stats
     assert pm.percolates and s["subboxes"] == [2, 2, 2] and s["n_volumes"] == 8 and s["n_regions"] == 1
@@ -209,39 +210,39 @@ def test_subbox_cut_is_the_same_pore_space(monkeypatch, seed):
 
 def test_broken_occ_cut_is_caught_and_retried(monkeypatch):
     """An OCC cut can come back broken (on the 3,000-sphere pack one sub-box of 619 grains gave
-    68 pieces of negative volume; docs/stokes.md). poremesh._valid_cut rejects a result whose
+    68 pieces of negative volume; docs/stokes.md). solid3d._valid_cut rejects a result whose
     volume is not between box minus all spheres and the box, and the next strategy is used: with
     the first strategy forced to return the spheres instead of the pore space, the retried solid
     has the volume of the normal one; when every strategy fails the error is one line that says so."""
     import gmsh
 
     from chemcompact_core.errors import ChemcompactError
-    from porescale import poremesh
+    from porescale.poremesh import solid3d
     snap = random_pack(24, dim=3, phi=0.4, seed=2, hydraulic_factor=1.0)
-    monkeypatch.setattr(poremesh, "SUBBOX_MIN_GRAINS", 4)
-    monkeypatch.setattr(poremesh, "SUBBOX_GRAINS", 4)
-    poremesh._drop_solid_cache()
+    monkeypatch.setattr(solid3d, "SUBBOX_MIN_GRAINS", 4)
+    monkeypatch.setattr(solid3d, "SUBBOX_GRAINS", 4)
+    solid3d.drop_solid_cache()
     good = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.0)
     assert good.stats["cut_retries"] == 0
-    cut = poremesh._cut_box
+    cut = solid3d._cut_box
 
     def broken(occ, blo, bhi, C, R, strategy, cyl=None, bad=("one cut",)):
         if strategy in bad:            # the spheres themselves: positive volumes, far too little
-            return [(3, occ.addSphere(*C[k], R[k])) for k in poremesh._reaching(C, R, blo, bhi)] or [(3, occ.addSphere(*blo, 1e-3))]
+            return [(3, occ.addSphere(*C[k], R[k])) for k in solid3d._reaching(C, R, blo, bhi)] or [(3, occ.addSphere(*blo, 1e-3))]
         return cut(occ, blo, bhi, C, R, strategy, cyl)
 
-    monkeypatch.setattr(poremesh, "_cut_box", broken)
-    poremesh._drop_solid_cache()
+    monkeypatch.setattr(solid3d, "_cut_box", broken)          # called by solid3d._cut_pieces
+    solid3d.drop_solid_cache()
     pm = build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.0)
     assert pm.percolates and pm.stats["cut_retries"] == 8 and pm.stats["n_regions"] == 1
     assert abs(_tet_volume(pm) / _tet_volume(good) - 1) < 0.005
-    monkeypatch.setattr(poremesh, "_cut_box", lambda *a: broken(*a, bad=poremesh.CUT_STRATEGIES))
-    poremesh._drop_solid_cache()
+    monkeypatch.setattr(solid3d, "_cut_box", lambda *a: broken(*a, bad=solid3d.CUT_STRATEGIES))
+    solid3d.drop_solid_cache()
     with pytest.raises(ChemcompactError, match="failed on sub-box .* with every strategy") as e:
         build_pore_mesh(snap.centers, snap.radii, snap.lo, snap.hi, axis=0, resolution=1.0)
     assert "\n" not in str(e.value)
     assert not gmsh.isInitialized()
-    poremesh._drop_solid_cache()
+    solid3d.drop_solid_cache()
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -252,7 +253,8 @@ def test_fast_entities_are_skfems(dim):
     ``np.unique(axis=0)`` matching does (checked on a shuffled subset)."""
     from skfem import MeshTet, MeshTri
 
-    from porescale.poremesh import _build_entities, match_facets
+    from porescale.poremesh import match_facets
+    from porescale.poremesh.model import _build_entities
     rng = np.random.default_rng(dim)
     m = (MeshTri if dim == 2 else MeshTet).init_tensor(*[np.sort(rng.random(9 if dim == 3 else 30))] * dim)
     tables = [m.elem.refdom.facets] + ([m.elem.refdom.edges] if dim == 3 else [])
@@ -271,12 +273,12 @@ def test_fast_entities_are_skfems(dim):
 
 def test_fast_entities_above_46k_vertices():
     """``_set_entities`` bounds the int64 key per entity (vertices^3 for the facets of a tet
-    mesh), not per element: with the element's four nodes it silently left every mesh above
-    46,341 vertices (a 1,000-sphere pack at resolution 0.8) to skfem's slow tables. On a
+    mesh), not per element (with the element's four nodes every mesh above 46,341 vertices,
+    a 1,000-sphere pack at resolution 0.8, would be left to skfem's slow tables). On a
     50,653-vertex tet mesh the caches are filled and equal skfem's."""
     from skfem import MeshTet
 
-    from porescale.poremesh import _set_entities
+    from porescale.poremesh.model import _set_entities
     m = MeshTet.init_tensor(*[np.linspace(0, 1, 37)] * 3)
     assert m.nvertices > 46_341
     _set_entities(m)

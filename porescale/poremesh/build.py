@@ -1,0 +1,373 @@
+"""Mesh the pore space of a box (or cylinder) of grains with gmsh, in-process.
+
+:func:`build_pore_mesh` snaps the grains (:func:`porescale.poremesh.prepare_grains`), cuts them
+out of the box with OCC, keeps the pore regions that carry flow, sets the size field
+(:mod:`porescale.poremesh.sizing`), meshes, and returns a :class:`PoreMesh` in metres with the
+nodes (3-D) in Z-order. The geometry is built in units of ``r_med`` with the box corner at the
+origin (OCC's absolute tolerance 1e-7 would otherwise be 0.1 % of a 100 um grain).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numba
+import numpy as np
+
+from chemcompact_core.errors import require
+from porescale.snapshot import Cylinder
+
+from .grains import prepare_grains, snap_message
+from .model import G_MIN, PoreMesh
+from .ordering import spatial_order
+from .periodic import periodic_images, periodic_shift, set_periodic_2d, tile_images
+from .sizing import size_fields_3d, size_view_2d
+from .solid3d import pore_solid_3d
+
+__all__ = ["ALGORITHM_2D", "ALGORITHM_3D", "LC_INTEGRATION_PRECISION", "MAX_MESH_THREADS", "MESH_THREADS",
+           "SLIVER", "build_pore_mesh", "mesh_threads"]
+
+SLIVER = 0.05         # fragments smaller than (SLIVER * r_min)^dim are dropped
+#: gmsh 3-D algorithm: 1 Delaunay. HXT (10) meshes a 100-sphere pack with ~25 % less CPU and
+#: 13 % fewer tets, but its levels refine less regularly: on the simple cubic array
+#: (c = 0.125) converged_permeability's error estimate stays at 0.63 % after 5 levels
+#: (Delaunay: 0.32 % after 4), so Richardson needs more levels and the saving is lost
+ALGORITHM_3D = 1
+#: gmsh's precision of the size integral along each curve (Mesh.LcIntegrationPrecision): its
+#: default 1e-9 makes 1-D meshing 15x slower than the whole 2-D meshing, and half of 3-D surface
+#: meshing (300 spheres: 14.0 -> 7.5 s, the same mesh to 3 tets in 117,600). The meshes differ a
+#: little from the default's (the 100-sphere convergence study, docs/stokes.md)
+LC_INTEGRATION_PRECISION = 1e-3
+ALGORITHM_2D = {2: 5, 3: 6}          # gmsh 2-D / surface algorithm per dimension
+
+#: gmsh threads for 3-D meshes (0: numba's thread count, what a sweep worker was given; capped at 8).
+#: The default 1 keeps every mesh bit-reproducible: with threads gmsh meshes surfaces in parallel
+#: (300 spheres: surface meshing 7.5 -> 4.8 s wall on 2 threads), but the mesh then varies by a few
+#: elements from run to run (60 spheres: 30,316 or 30,317 tets), so k varies at ~1e-5.
+#: 2-D meshes one surface: always one thread.
+MESH_THREADS = 1
+MAX_MESH_THREADS = 8
+
+
+def mesh_threads(dim: int) -> int:
+    """gmsh threads for a ``dim``-D mesh (:data:`MESH_THREADS`)."""
+    if dim != 3:
+        return 1
+    n = MESH_THREADS if MESH_THREADS > 0 else numba.get_num_threads()
+    return int(max(1, min(MAX_MESH_THREADS, n)))
+
+
+def _check_arguments(dim, resolution, axis, periodic, side_bc, cylinder):
+    require(dim in (2, 3), f"dimension {dim} is not supported: give 2-D or 3-D geometry")
+    require(resolution > 0, f"resolution {resolution} is not positive: give elements per median radius > 0")
+    require(periodic or 0 <= axis < dim, f"flow axis {axis} is out of range: use 0..{dim - 1}")
+    require(side_bc in ("free-slip", "no-slip"), f"side_bc {side_bc!r} is unknown: use 'free-slip' or 'no-slip'")
+    require(not periodic or dim == 2, "periodic meshes are 2-D only: use a flow-through solve in 3-D")
+    if cylinder is not None:
+        require(dim == 3 and not periodic, "a cylinder sample is 3-D: give a 3-D box around it")
+        require(cylinder.axis == axis == 2, f"Stokes on a whole cylinder flows along its axis (z): axis {axis} "
+                                            "needs a window (porescale.stokes.cylinder_window)")
+        require(side_bc == "no-slip", "the cylinder mantle is a no-slip wall: give side_bc='no-slip' "
+                                      "(free-slip needs a window, porescale.stokes.cylinder_window)")
+
+
+def _snapped_grains(centers, radii, lo, hi, axis, g_min, periodic, side_bc, cylinder):
+    """The grains to mesh (snapped, and in a periodic cell shifted and imaged), the grains the
+    size function sees, and the snapping report: ``(c, r, snap, c_size, r_size)``."""
+    dim = len(lo)
+    if periodic:
+        c, r, snap = prepare_grains(centers, radii, lo, hi, g_min, periodic=True)
+        shift = periodic_shift(c, r, lo, hi, g_min)
+        c = lo + np.mod(c - lo - shift, hi - lo)
+        snap["periodic_shift"] = shift
+        c_size, r_size = tile_images(c, r, lo, hi)      # what the size function sees
+        c, r = periodic_images(c, r, lo, hi)             # what is meshed
+    else:
+        ff = np.full(dim, 2.0 if side_bc == "free-slip" else 1.0)
+        if cylinder is not None:
+            ff[:] = 0.0           # the box faces along the axis only touch the mantle
+        ff[axis] = 2.0            # inlet/outlet: normal inflow is a mirror condition
+        c, r, snap = prepare_grains(centers, radii, lo, hi, g_min, face_factor=ff, cylinder=cylinder)
+        c_size, r_size = c, r
+    return c, r, snap, c_size, r_size
+
+
+def _on_face(bb, dim, a, value, eps):
+    return abs(bb[a] - value) < eps and abs(bb[a + 3] - value) < eps
+
+
+def _face_classifier(dim, L, axis, periodic, cyl, eps):
+    """``classify(bdim, btag)``: the name of a boundary entity of the current gmsh model
+    (``inlet``, ``outlet``, ``walls`` or ``grains``; in a periodic cell ``lo<a>``/``hi<a>``)."""
+    import gmsh
+    face_of = {}
+
+    def classify(bdim, btag):
+        if (bdim, btag) in face_of:
+            return face_of[(bdim, btag)]
+        bb = gmsh.model.getBoundingBox(bdim, btag)
+        name = "grains"
+        if cyl is not None and bdim == 2 and gmsh.model.getType(bdim, btag) == "Cylinder":
+            name = "walls"
+        for a in range(dim):
+            if _on_face(bb, dim, a, 0.0, eps):
+                name = ("inlet" if (not periodic and a == axis) else f"lo{a}")
+            elif _on_face(bb, dim, a, L[a], eps):
+                name = ("outlet" if (not periodic and a == axis) else f"hi{a}")
+        if name.startswith(("lo", "hi")) and not periodic:
+            name = "walls"
+        face_of[(bdim, btag)] = name
+        return name
+
+    return classify
+
+
+def _regions(ents, bnd_of):
+    """Volumes joined through shared faces (the sub-box interfaces of a large 3-D pack; a
+    one-piece cut gives one volume per region): root index -> list of entities."""
+    parent = list(range(len(ents)))
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    owner = {}
+    for i, e in enumerate(ents):
+        for b in bnd_of[e]:
+            if b in owner:
+                parent[root(i)] = root(owner[b])
+            else:
+                owner[b] = i
+    regions: dict[int, list] = {}
+    for i, e in enumerate(ents):
+        regions.setdefault(root(i), []).append(e)
+    return regions
+
+
+def _sort_regions(occ, regions, bnd_of, classify, tiny, periodic):
+    """Keep the regions that carry flow: ``(keep, drop, n_slivers, n_isolated)``. Dropped are
+    slivers (volume below ``tiny``) and regions not touching both the inlet and the outlet (in a
+    periodic cell: touching no face)."""
+    keep, drop = [], []
+    n_isolated = n_sliver = 0
+    for vols in regions.values():
+        mass = sum(occ.getMass(*e) for e in vols)
+        names = {classify(*b) for e in vols for b in bnd_of[e]}
+        # periodic: a small piece on a face is part of a pore wrapped across the cell (a grain
+        # passing near a corner); dropping it would leave its face curves unmatched
+        if mass < tiny and not (periodic and any(n != "grains" for n in names)):
+            drop += vols
+            n_sliver += 1
+        elif periodic:
+            if any(n != "grains" for n in names):
+                keep += vols
+            else:
+                drop += vols
+                n_isolated += 1
+        elif "inlet" in names and "outlet" in names:
+            keep += vols
+        else:
+            drop += vols
+            n_isolated += 1
+    return keep, drop, n_sliver, n_isolated
+
+
+def _boundary_groups(keep, bnd_of, classify):
+    """Name -> boundary entity tags of the kept volumes; a face shared by two of them is an
+    interface, not a boundary."""
+    seen: dict = {}
+    for e in keep:
+        for b in bnd_of[e]:
+            seen[b] = seen.get(b, 0) + 1
+    groups: dict[str, list[int]] = {}
+    for b, count in seen.items():
+        if count == 1:
+            groups.setdefault(classify(*b), []).append(b[1])
+    return groups
+
+
+def _generate(dim, nt, stats):
+    """Mesh the current gmsh model (surfaces, then the volume) with the module's algorithm
+    options; records the thread count and the wall and CPU times."""
+    import gmsh
+    gmsh.option.setNumber("Mesh.LcIntegrationPrecision", LC_INTEGRATION_PRECISION)
+    stats["mesh_threads"] = nt
+    gmsh.option.setNumber("Mesh.Algorithm", ALGORITHM_2D[dim])
+    gmsh.option.setNumber("Mesh.Algorithm3D", ALGORITHM_3D)
+    gmsh.option.setNumber("Mesh.Optimize", 1)
+    gmsh.option.setNumber("Mesh.SaveAll", 0)
+    t1, c1 = time.perf_counter(), time.process_time()
+    gmsh.model.mesh.generate(dim - 1)
+    stats.update(t_mesh_surface=time.perf_counter() - t1, cpu_mesh_surface=time.process_time() - c1)
+    gmsh.model.mesh.generate(dim)
+    stats.update(t_mesh=time.perf_counter() - t1, cpu_mesh=time.process_time() - c1)
+
+
+def _extract(dim, keep, groups, order_check):
+    """The mesh of the kept pore entities: ``(node tags, coordinates (n, dim), cells (m, dim+1) by
+    node tag, boundary facets by name, element qualities or None)``."""
+    import gmsh
+    ntags, coords, _ = gmsh.model.mesh.getNodes()
+    coords = coords.reshape(-1, 3)[:, :dim]
+    etype = 2 if dim == 2 else 4
+    cells = []
+    for e in keep:
+        types, _, enodes = gmsh.model.mesh.getElements(dim, e[1])
+        for ty, en in zip(types, enodes):
+            if ty == etype:
+                cells.append(en.reshape(-1, dim + 1))
+    cells = np.vstack(cells).astype(np.int64)
+    ftype = 1 if dim == 2 else 2
+    bfac = {}
+    for name, tags in groups.items():
+        lst = []
+        for tg in sorted(set(tags)):
+            types, _, enodes = gmsh.model.mesh.getElements(dim - 1, tg)
+            for ty, en in zip(types, enodes):
+                if ty == ftype:
+                    lst.append(en.reshape(-1, dim))
+        bfac[name] = np.vstack(lst).astype(np.int64) if lst else np.zeros((0, dim), np.int64)
+    quality = None
+    if order_check:
+        q = []
+        for e in keep:
+            types, etags, _ = gmsh.model.mesh.getElements(dim, e[1])
+            for ty, et in zip(types, etags):
+                if ty == etype and len(et):
+                    q.append(gmsh.model.mesh.getElementQualities(et, "minSICN"))
+        quality = np.concatenate(q)
+    return ntags, coords, cells, bfac, quality
+
+
+def _renumber(ntags, coords, cells, bfac, L, s, lo, hi):
+    """Points (dim, n) [m], cells (dim+1, m) and boundary facets numbered over the used nodes;
+    in 3-D nodes and cells in Z-order (:func:`spatial_order`)."""
+    dim = coords.shape[1]
+    tag_to_row = np.full(int(ntags.max()) + 1, -1, dtype=np.int64)
+    tag_to_row[ntags] = np.arange(len(ntags))
+    used = np.unique(cells)
+    if dim == 3:
+        used = used[spatial_order(coords[tag_to_row[used]], np.zeros(dim), L)]
+    new = np.full(int(ntags.max()) + 1, -1, dtype=np.int64)
+    new[used] = np.arange(len(used))
+    pts = coords[tag_to_row[used]].T * s + lo[:, None]
+    t_ = new[cells].T
+    if dim == 3:
+        t_ = np.ascontiguousarray(t_[:, spatial_order(pts[:, t_].mean(axis=1).T, lo, hi)])
+    bfac = {k: new[v] for k, v in bfac.items()}
+    for k, v in bfac.items():
+        require(bool(np.all(v >= 0)), f"boundary '{k}' has nodes outside the pore mesh: report this geometry as a bug")
+    return pts, t_, bfac
+
+
+def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
+                    side_axes=None, periodic=False, order_check=True, verbose=False,
+                    surface_refine: bool | None = None, side_bc: str = "free-slip",
+                    cylinder: Cylinder | None = None) -> PoreMesh:
+    """Mesh box ``[lo, hi]`` minus the grains (already at hydraulic radii).
+
+    ``axis``: flow axis (inlet at ``lo[axis]``, outlet at ``hi[axis]``); regions not
+    touching both are dropped. ``side_bc`` only sets how near-contact snapping judges
+    the gap at a side face (:func:`prepare_grains`: to the mirror image for
+    ``"free-slip"``, to the wall for ``"no-slip"``). With ``periodic=True`` (2-D only)
+    the grains are those of one cell: they are snapped through their periodic images,
+    imaged across the faces (:func:`periodic_images`), the size function sees every
+    image, and the opposite faces get matching meshes (gmsh ``setPeriodic``); only
+    regions touching no face are dropped. ``stats`` holds the snapping report
+    (:func:`prepare_grains`) and the message says when any grain was changed.
+    ``cylinder`` (3-D, flow along its axis): the sample is that cylinder between the box faces
+    normal to ``axis``; its mantle is the boundary ``"walls"``, a no-slip wall (``side_bc`` must be
+    ``"no-slip"``); ``stats["cross_section"]`` is its area pi R^2 (the k of the flow-through experiment).
+    """
+    import gmsh
+
+    t0 = time.perf_counter()
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    dim = len(lo)
+    _check_arguments(dim, resolution, axis, periodic, side_bc, cylinder)
+    c, r, snap, c_size, r_size = _snapped_grains(centers, radii, lo, hi, axis, g_min, periodic, side_bc, cylinder)
+    snap_msg = snap_message(snap)
+    r_med = float(np.median(radii)) if len(radii) else float(np.min(hi - lo)) / 10
+    s = r_med                      # length scale of the OCC model
+    C = (c - lo) / s
+    R = r / s
+    L = (hi - lo) / s
+    h0 = 1.0 / resolution
+    n_gap = max(1.0, 0.75 * resolution)   # elements across a 3-D neck: in proportion, so levels refine alike
+    if side_axes is None:
+        side_axes = [] if (periodic or cylinder is not None) else [a for a in range(dim) if a != axis]
+    cyl_m = None if cylinder is None else cylinder.scaled(lo, s)
+    stats = dict(n_grains=int(len(r)), resolution=float(resolution), h0=h0 * s, **snap)
+    if cylinder is not None:
+        stats["cross_section"] = float(np.pi * cylinder.radius ** 2)
+
+    # interruptible=False: gmsh would set SIGINT to SIG_DFL (kill without a word, never restored) and
+    # fail outside the main thread (Dask workers); Python's handler stays, Ctrl-C raises on return.
+    nt = mesh_threads(dim)
+    gmsh.initialize(["", "-nt", str(nt)], readConfigFiles=False, interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 1 if verbose else 0)
+        gmsh.option.setNumber("General.Verbosity", 2 if verbose else 0)
+        gmsh.option.setNumber("General.NumThreads", nt)
+        gmsh.model.add("pore")
+        occ = gmsh.model.occ
+        if dim == 2:
+            box = occ.addRectangle(0, 0, 0, L[0], L[1])
+            tools = [(2, occ.addDisk(C[k, 0], C[k, 1], 0, R[k], R[k])) for k in range(len(R))]
+            if tools:
+                occ.cut([(dim, box)], tools, removeObject=True, removeTool=True)
+        else:
+            stats.update(pore_solid_3d(occ, C, R, L, cyl_m))
+        occ.synchronize()
+        ents = [e for e in gmsh.model.getEntities(dim)]
+        eps = 1e-6 * max(1.0, float(L.max()))
+        tiny = (SLIVER * (R.min() if len(R) else 1.0)) ** dim
+        classify = _face_classifier(dim, L, axis, periodic, cyl_m, eps)
+        bnd_of = {e: [(b[0], abs(b[1])) for b in gmsh.model.getBoundary([e], combined=False, oriented=False,
+                                                                          recursive=False)] for e in ents}
+        regions = _regions(ents, bnd_of)
+        keep, drop, n_sliver, n_isolated = _sort_regions(occ, regions, bnd_of, classify, tiny, periodic)
+        n_kept = len(regions) - n_sliver - n_isolated
+        stats.update(n_regions=len(regions), n_regions_kept=n_kept, n_regions_isolated=n_isolated,
+                     n_slivers=n_sliver, n_volumes=len(ents), t_geometry=time.perf_counter() - t0)
+        if not keep:
+            msg = ((f"no pore region of the periodic cell reaches a face ({len(regions)} closed regions)" if periodic
+                    else f"pore space does not percolate along axis {axis}: no pore region touches both "
+                         f"the inlet and the outlet face ({len(regions)} regions)")
+                   + (f"; {snap_msg}" if snap_msg else ""))
+            return PoreMesh(np.zeros((dim, 0)), np.zeros((dim + 1, 0), int), {}, lo, hi, axis,
+                            False, msg, stats, cylinder=cylinder)
+        if drop:
+            occ.remove(drop, recursive=True)
+            occ.synchronize()
+        groups = _boundary_groups(keep, bnd_of, classify)
+        for name, tags in groups.items():
+            gmsh.model.addPhysicalGroup(dim - 1, sorted(set(tags)), name=name)
+        gmsh.model.addPhysicalGroup(dim, [e[1] for e in keep], name="pore")
+        if periodic:
+            set_periodic_2d(groups, L, eps)
+
+        fld = gmsh.model.mesh.field
+        if dim == 2:
+            size_view_2d(fld, C, R, L, side_axes, resolution, (c_size - lo) / s, r_size / s, stats)
+        else:
+            size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution,
+                           surface_refine, stats, cyl_m)
+        _generate(dim, nt, stats)
+        ntags, coords, cells, bfac, quality = _extract(dim, keep, groups, order_check)
+    finally:
+        gmsh.finalize()
+
+    pts, t_, bfac = _renumber(ntags, coords, cells, bfac, L, s, lo, hi)
+    stats.update(n_nodes=int(pts.shape[1]), n_cells=int(t_.shape[1]), t_total=time.perf_counter() - t0)
+    if quality is not None:
+        stats.update(min_quality=float(quality.min()), q01=float(np.quantile(quality, 0.01)))
+    msg = ("periodic cell meshed" if periodic else
+           f"pore space percolates along axis {axis} ({n_kept} of {len(regions)} regions kept)")
+    if snap_msg:
+        msg += f"; {snap_msg}"
+    return PoreMesh(np.ascontiguousarray(pts), np.ascontiguousarray(t_), bfac, lo, hi,
+                    None if periodic else axis, True, msg, stats, (c.copy(), r.copy()), cylinder)
