@@ -15,7 +15,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from chemcompact_core.errors import require
-from chemcompact_core.geometry import porosity_2d, porosity_3d_box, porosity_3d_cylinder
+from chemcompact_core.region import Region, porosity as exact_porosity
 from porescale.snapshot import Cylinder
 
 from .model import G_MIN
@@ -315,16 +315,16 @@ def prepare_grains(centers, radii, lo, hi, g_min=G_MIN, face_factor=2.0, periodi
 
 
 def _box_porosity(centers, radii, lo, hi, periodic, cylinder=None):
-    """Exact porosity of the box or cylinder (2-D union area; 3-D slab quadrature to 1e-5)."""
+    """Exact porosity of the box or cylinder (2-D union area; 3-D slab quadrature to 1e-5); a
+    periodic cell with the images of the grains crossing its faces."""
     if cylinder is not None:
         require(cylinder.axis == 2, "a cylinder sample needs its axis along z (axis 2)")
-        return float(porosity_3d_cylinder(centers, radii, cylinder.center, cylinder.radius, lo[2], hi[2],
-                                          rel_tol=1e-5))
-    if periodic:
-        centers, radii = periodic_images(centers, radii, lo, hi)
-    if len(lo) == 2:
-        return float(porosity_2d(centers, radii, lo, hi))
-    return float(porosity_3d_box(centers, radii, lo, hi, rel_tol=1e-5))
+        region = Region.from_bounds(lo, hi, shape="cylinder", radius=cylinder.radius, center=cylinder.center, axis=2)
+    else:
+        region = Region.box(lo, hi)
+        if periodic:
+            centers, radii = periodic_images(centers, radii, lo, hi)
+    return float(exact_porosity(centers, radii, region, rel_tol=1e-5))
 
 
 def snap_message(info) -> str:
