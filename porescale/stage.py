@@ -41,7 +41,7 @@ class StageSettings:
     #: (:func:`porescale.stokes.box_window`), else whole
     stokes_window_grains: int = 500
     stokes_window_box: bool = False
-    stokes_solver: str = "builtin"  # 3-D iterative solves: "builtin" or "petsc" (porescale.petsc_stokes)
+    stokes_solver: str = "builtin"  # 3-D iterative solves: "builtin" or "petsc" (porescale.stokes.petsc)
 
 
 def stokes_domain(snap: Snapshot, settings: StageSettings) -> dict:
@@ -137,7 +137,7 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
 
 def write_stage_vtk(result: StagePermeability, out_dir: str | Path, stage: int) -> list[Path]:
     """Flow fields (Stokes) and networks (line cells) of a stage as VTK files."""
-    from porescale.flow_vtk import write_flow_vtk
+    from porescale.stokes import write_flow_vtk
     from porescale.network_vtk import write_network_vtk
 
     out_dir = Path(out_dir)

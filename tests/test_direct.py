@@ -1,4 +1,4 @@
-"""Sparse direct solves of the Stokes saddle systems (porescale.direct)."""
+"""Sparse direct solves of the Stokes saddle systems (porescale.stokes.direct)."""
 
 import numpy as np
 import pytest
@@ -6,8 +6,11 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 import porescale.stokes as st
-from porescale.direct import _pardiso, direct_solve, node_graph, node_order, unknown_order
 from porescale.poremesh import build_pore_mesh, random_pack
+from porescale.stokes import dofs, solvers
+from porescale.stokes.direct import _pardiso, direct_solve, node_graph, node_order, unknown_order
+from porescale.stokes.forms import assemble_2d
+from porescale.stokes.permeability import mesh_job
 
 needs_pardiso = pytest.mark.skipif(_pardiso() is None, reason="PARDISO (pypardiso + MKL) is not installed")
 
@@ -15,20 +18,19 @@ needs_pardiso = pytest.mark.skipif(_pardiso() is None, reason="PARDISO (pypardis
 def _saddle(n_grains=25, seed=4, resolution=3.0):
     """A 2-D flow-through system (K, b, node_of, late) as solve_on_mesh builds it."""
     snap = random_pack(n_grains, phi=0.5, seed=seed, hydraulic_factor=0.9)
-    args, kw = st._mesh_job(snap, 0, resolution)
+    args, kw = mesh_job(snap, 0, resolution)
     pm = build_pore_mesh(*args, **kw)
     mesh = pm.scaled(pm.lo, float(pm.hi[0] - pm.lo[0])).to_skfem()
-    bu, bp, A, B, _ = st._assemble(mesh, 2)
+    bu, bp, A, B, _ = assemble_2d(mesh, 2)
     nb = mesh.boundaries
-    D = st._fixed_dofs(nb, mesh, None, None, 2, 0, "no-slip", "normal-flow",
-                       lambda fc, cs: st._velocity_dofs(bu, fc, cs))
+    D = dofs.fixed_dofs(nb, mesh, 2, 0, "no-slip", "normal-flow", lambda fc, cs: dofs.velocity_dofs(bu, fc, cs))
     D = np.unique(np.concatenate(D))
     free = np.setdiff1d(np.arange(bu.N), D)
     K = sp.bmat([[A[free][:, free], -B[:, free].T], [-B[:, free], None]], format="csr")
     rng = np.random.default_rng(0)
     b = np.concatenate([rng.normal(size=len(free)), np.zeros(bp.N)])
-    node_u, node_p = st._dof_nodes(bu, bp)
-    node_of, late = st._saddle_nodes(node_u[free], node_p)
+    node_u, node_p = dofs.dof_nodes(bu, bp)
+    node_of, late = dofs.saddle_nodes(node_u[free], node_p)
     return K, b, node_of, late, bu, bp
 
 
@@ -36,7 +38,7 @@ def test_dof_nodes_are_the_mesh_nodes():
     """Both velocity components of a node and the pressure of a vertex sit at the node's
     coordinates (the ordering groups them): skfem numbers vertex DOFs first, by vertex."""
     _, _, _, _, bu, bp = _saddle(12, resolution=2.0)
-    node_u, node_p = st._dof_nodes(bu, bp)
+    node_u, node_p = dofs.dof_nodes(bu, bp)
     xs = bu.with_element(bu.elem.elem).doflocs                     # scalar P2 nodes
     assert np.allclose(bu.doflocs, xs[:, node_u])
     assert np.allclose(bp.doflocs, xs[:, node_p])
@@ -87,11 +89,18 @@ def test_residual_check_rejects_a_wrong_symmetric_solve():
 
 def test_flow_through_k_does_not_depend_on_the_direct_method(monkeypatch):
     """k of a 2-D pack with the node ordering equals k with PARDISO's default (or SuperLU)
-    to 1e-9 relative: the same system, solved to round-off."""
+    to 1e-9 relative: the same system, solved to round-off (the 2-D solve reads
+    ``direct_solve`` in porescale.stokes.solvers, where it is replaced)."""
     snap = random_pack(30, phi=0.5, seed=2, hydraulic_factor=0.9)
     r1 = st.stokes_permeability(snap, 0, resolution=3.0, keep_fields=False)
-    import porescale.direct as dr
-    monkeypatch.setattr(st, "direct_solve", lambda K, b, rtol=1e-8, node_of=None, late=None: dr.direct_solve(K, b, rtol))
+    calls = []
+
+    def without_nodes(K, b, rtol=1e-8, node_of=None, late=None):
+        calls.append(K.shape[0])
+        return direct_solve(K, b, rtol)
+
+    monkeypatch.setattr(solvers, "direct_solve", without_nodes)
     r2 = st.stokes_permeability(snap, 0, resolution=3.0, keep_fields=False)
+    assert calls == [r2.n_unknowns]
     assert r1.solver != r2.solver or _pardiso() is None
     assert r1.k == pytest.approx(r2.k, rel=1e-9)

@@ -1,4 +1,4 @@
-"""The mesh helper process (porescale.meshworker) and converged_permeability's overlap."""
+"""The mesh helper process (porescale.stokes.meshworker) and converged_permeability's overlap."""
 
 import os
 
@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from chemcompact_core.errors import InputError
-from porescale.meshworker import MeshWorker
+from porescale.stokes.meshworker import MeshWorker
 from porescale.poremesh import build_pore_mesh, random_pack
-from porescale.stokes import _mesh_job, _predicted_unknowns, converged_permeability
+from porescale.stokes import converged_permeability
+from porescale.stokes.converge import predicted_unknowns
+from porescale.stokes.permeability import mesh_job
 
 
 def _pack():
@@ -20,7 +22,7 @@ def test_helper_mesh_is_the_in_process_mesh():
     is the in-process one, node for node; its error comes back as the same one-line error;
     the predicted unknowns bound the solve's (measured 1.64-1.70 x; the overlap test below)."""
     snap = _pack()
-    args, kwargs = _mesh_job(snap, 0, 1.5)
+    args, kwargs = mesh_job(snap, 0, 1.5)
     ref = build_pore_mesh(*args, **kwargs)
     with MeshWorker(1) as w:
         w.submit(1.5, *args, **kwargs)
@@ -37,7 +39,7 @@ def test_helper_killed_mid_mesh_leaves_nothing():
     """Closing the helper while it meshes (a level that turned out not to be needed) kills
     it and removes its temporary directory (the cached pore solid)."""
     snap = _pack()
-    args, kwargs = _mesh_job(snap, 0, 3.0)
+    args, kwargs = mesh_job(snap, 0, 3.0)
     w = MeshWorker(1)
     w.submit(3.0, *args, **kwargs)
     w.close()
@@ -61,7 +63,7 @@ def test_overlapped_levels_equal_sequential_levels():
     assert ["t_mesh_helper" in st for st in ovl["stats_levels"]] == [False, True, True]
     assert ovl["wall"] > 0 and seq["wall"] >= 0.99 * sum(seq["wall_levels"])
     st0 = ovl["stats_levels"][0]
-    assert ovl["n_unknowns"][0] <= _predicted_unknowns(st0["n_nodes"], st0["n_cells"]) < 2 * ovl["n_unknowns"][0]
+    assert ovl["n_unknowns"][0] <= predicted_unknowns(st0["n_nodes"], st0["n_cells"]) < 2 * ovl["n_unknowns"][0]
 
 
 def test_overlapped_levels_equal_sequential_levels_2d():
@@ -73,7 +75,7 @@ def test_overlapped_levels_equal_sequential_levels_2d():
     ovl = converged_permeability(snap, 0, overlap=True, **kw)
     assert ovl["overlap"] and ovl["k_levels"] == seq["k_levels"] and ovl["n_unknowns"] == seq["n_unknowns"]
     st0 = ovl["stats_levels"][0]
-    assert ovl["n_unknowns"][0] <= _predicted_unknowns(st0["n_nodes"], st0["n_cells"], 2) < 1.5 * ovl["n_unknowns"][0]
+    assert ovl["n_unknowns"][0] <= predicted_unknowns(st0["n_nodes"], st0["n_cells"], 2) < 1.5 * ovl["n_unknowns"][0]
 
 
 def test_unknown_keyword_is_named():

@@ -1,4 +1,4 @@
-"""porescale.multigrid: the parallel V-cycle on pyamg's hierarchy.
+"""porescale.stokes.multigrid: the parallel V-cycle on pyamg's hierarchy.
 
 Facts checked: with one smoother block and no renumbering the cycle is pyamg's own V-cycle
 to round-off; the cycle is a symmetric linear map (so a fixed preconditioner); its result is
@@ -17,7 +17,7 @@ from scipy.sparse.linalg import LinearOperator, cg
 
 pyamg = pytest.importorskip("pyamg")
 
-from porescale import multigrid as mg  # noqa: E402
+from porescale.stokes import multigrid as mg  # noqa: E402
 
 
 def _laplacian(n=24, seed=0):

@@ -1,4 +1,4 @@
-"""The optional PETSc back end of the 3-D Stokes solve (porescale.petsc_stokes).
+"""The optional PETSc back end of the 3-D Stokes solve (porescale.stokes.petsc).
 
 The solver tests run only where the extra is installed (``make petsc``); the default install
 and CI skip them. The error paths without the extra always run.
@@ -14,7 +14,8 @@ import pytest
 
 import porescale.stokes as st
 from chemcompact_core.errors import InputError
-from porescale import petsc_stokes
+from porescale.stokes import petsc as petsc_stokes
+from porescale.stokes import solvers
 from porescale.poremesh import random_pack
 from porescale.snapshot import write_snapshot
 
@@ -29,8 +30,9 @@ def test_petsc_solve_matches_builtin_and_zick_homsy(monkeypatch):
     """Both iterative solvers on the same one-sphere simple cubic cell (resolution 3, 27.8 k
     unknowns; the direct path switched off): the same k to 1e-4 (measured 4e-7: each stops
     on the mass balance at FLUX_TOL = 1e-5), both within 2 % of Zick & Homsy (measured
-    +1.24 %, the mesh's error), and PETSc's mass balance below FLUX_TOL."""
-    monkeypatch.setattr(st, "DIRECT_MAX_3D", 0)
+    +1.24 %, the mesh's error), and PETSc's mass balance below FLUX_TOL (DIRECT_MAX_3D, read
+    by porescale.stokes.solvers, set to 0: both solves stay iterative whatever its default, asserted below)."""
+    monkeypatch.setattr(solvers, "DIRECT_MAX_3D", 0)
     a, c = 1e-4, 0.125
     snap = sc_cell(a, c)
     rb = st.stokes_permeability(snap, 0, resolution=3, keep_fields=False)
@@ -45,7 +47,7 @@ def test_petsc_solve_matches_builtin_and_zick_homsy(monkeypatch):
 @needs_petsc
 @pytest.mark.skipif(shutil.which("mpiexec") is None, reason="no mpiexec")
 def test_mpi_two_ranks_give_the_serial_k(tmp_path):
-    """``mpiexec -n 2 python -m porescale.petsc_stokes`` on an 8-sphere random pack
+    """``mpiexec -n 2 python -m porescale.stokes.petsc_main`` on an 8-sphere random pack
     (resolution 1.4, 19.9 k unknowns: the iterative path) returns the built-in serial k to
     1e-4 (measured 3e-6) with its mass balance below FLUX_TOL, and exits (no rank left
     waiting at the end)."""
@@ -55,7 +57,7 @@ def test_mpi_two_ranks_give_the_serial_k(tmp_path):
     assert ref.n_unknowns > st.DIRECT_MAX_3D
     out = tmp_path / "k.json"
     run = subprocess.run(["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", "2", sys.executable, "-m",
-                          "porescale.petsc_stokes", str(path), "--axis", "x", "--resolution", "1.4", "--out", str(out)],
+                          "porescale.stokes.petsc_main", str(path), "--axis", "x", "--resolution", "1.4", "--out", str(out)],
                          capture_output=True, text=True, timeout=240, env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert run.returncode == 0, run.stderr[-2000:]
     row = json.loads(out.read_text().splitlines()[0])
@@ -71,12 +73,14 @@ def test_solver_name_and_missing_extra_give_one_line_errors(monkeypatch):
     snap = random_pack(4, dim=3, phi=0.35, seed=0, hydraulic_factor=1.0)
     with pytest.raises(InputError, match="'pets' is unknown: use 'builtin' or 'petsc'"):
         st.stokes_permeability(snap, 0, solver="pets")
-    monkeypatch.setattr(petsc_stokes, "available", lambda: False)
+    asked = []
+    monkeypatch.setattr(petsc_stokes, "available", lambda: asked.append(1) and False)   # read by check_solver
     for call in (lambda: st.stokes_permeability(snap, 0, solver="petsc"),
                  lambda: st.converged_permeability(snap, 0, solver="petsc")):
         with pytest.raises(InputError, match="make petsc") as e:
             call()
         assert "\n" not in str(e.value)
+    assert len(asked) == 2
 
 
 def test_config_petsc_without_the_extra(monkeypatch):
@@ -88,6 +92,17 @@ def test_config_petsc_without_the_extra(monkeypatch):
         validate({"pack": {"dim": 3}, "permeability": {"stokes_solver": "petsc"}})
     cfg = validate({"pack": {"dim": 3}, "permeability": {"stokes_solver": "builtin"}})
     assert cfg["permeability"]["stokes_solver"] == "builtin"
+
+
+def test_old_module_command_runs_the_mpi_entry():
+    """``python -m porescale.petsc_stokes`` (README, Makefile, CLI message) runs the MPI entry
+    :mod:`porescale.stokes.petsc_main` (``--help`` needs no PETSc), and the old import path is
+    the same module object as the new one."""
+    import porescale.petsc_stokes as old
+    assert old is petsc_stokes
+    run = subprocess.run([sys.executable, "-m", "porescale.petsc_stokes", "--help"], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0 and "SNAPSHOT" in run.stdout.upper() and "--axis" in run.stdout, run.stderr[-2000:]
 
 
 def test_row_blocks_cover_the_rows():

@@ -202,11 +202,11 @@ def test_scalar_block_assembly_equals_vector_assembly():
     """A and B built from the scalar P2 basis equal skfem's vector-element assembly."""
     from skfem import MeshTet, MeshTri
 
-    from porescale.stokes import _assemble, _assemble_vector
+    from porescale.stokes.forms import assemble_2d, assemble_vector
     for m in (MeshTri().refined(2), MeshTet().refined(1)):
         dim = m.p.shape[0]
-        _, _, A, B, _ = _assemble(m, dim)
-        A2, B2 = _assemble_vector(m, dim)
+        _, _, A, B, _ = assemble_2d(m, dim)
+        A2, B2 = assemble_vector(m, dim)
         assert abs(A - A2).max() < 1e-12 and abs(B - B2).max() < 1e-12
 
 

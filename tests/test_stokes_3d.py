@@ -29,10 +29,10 @@ def test_simple_cubic_array_one_sphere():
     computed +1.2 % at c = 0.125 (resolution 4: +0.7 %); tolerance 2 %."""
     a, c = 1e-4, 0.125
     snap = sc_cell(a, c)
-    import porescale.stokes as st
+    from porescale.stokes import FLUX_TOL
     r = stokes_permeability(snap, 0, resolution=3)
     assert abs(r.k / k_simple_cubic(a, c) - 1) < 0.02
-    assert r.flux_mismatch < st.FLUX_TOL
+    assert r.flux_mismatch < FLUX_TOL
     # cubic symmetry: the same k along z
     assert abs(stokes_permeability(snap, 2, resolution=3, keep_fields=False).k / r.k - 1) < 1e-3
 
@@ -52,23 +52,22 @@ def test_richardson_converged_k_vs_zick_homsy():
     assert out["k"] < out["k_finest"] < out["k_levels"][0]          # from above
 
 
-def test_small_random_3d_pack():
+def test_small_random_3d_pack(monkeypatch):
     """The iterative 3-D solver (block-triangular GMRES, stopped on mass balance) meets
     |Q_in - Q_out| / Q < FLUX_TOL = 1e-5 for both side conditions, and a tightened FLUX_TOL
-    (a stop on the residual alone leaves 1.2-2.2e-3 with no-slip walls on a 100-sphere pack)."""
-    import porescale.stokes as st
+    (a stop on the residual alone leaves 1.2-2.2e-3 with no-slip walls on a 100-sphere pack),
+    set where porescale.stokes.linalg reads it (the iterations rise)."""
+    from porescale.stokes import linalg
     snap = random_pack(8, dim=3, phi=0.35, seed=4, hydraulic_factor=1.0)
     for bc in ("free-slip", "no-slip"):
         r = stokes_permeability(snap, 2, resolution=1.5, side_bc=bc)
         assert r.percolates and r.k > 0 and "GMRES" in r.solver
         assert r.flux_mismatch < 1e-4
     assert r.velocity.shape == (r.points.shape[1], 3)
-    old = st.FLUX_TOL
-    try:                                   # a tighter target is met by tightening MINRES
-        st.FLUX_TOL = 1e-9
-        r2 = stokes_permeability(snap, 2, resolution=1.5, side_bc="no-slip", keep_fields=False)
-    finally:
-        st.FLUX_TOL = old
+    monkeypatch.setattr(linalg, "FLUX_TOL", 1e-9)    # a tighter target is met by more GMRES iterations
+    r2 = stokes_permeability(snap, 2, resolution=1.5, side_bc="no-slip", keep_fields=False)
+    iterations = [int(x.solver.split(" (")[-1].split()[0]) for x in (r, r2)]
+    assert iterations[1] > iterations[0]                                # the tightened target was used
     assert r2.flux_mismatch < 1e-9 and abs(r2.k / r.k - 1) < 1e-4
 
 
@@ -77,7 +76,7 @@ def test_window_in_cylinder():
     the window must lie inside the cylinder, ``cylinder_window`` gives one holding the
     grains asked for, and the window k is the k of the sub-box (free-slip faces): the same
     as a box snapshot of the window with the same grains (same geometry and mesh; 3e-9
-    measured, the MINRES stop; ~10 s CPU)."""
+    measured, the GMRES stop; ~10 s CPU)."""
     import pytest
 
     from chemcompact_core.errors import InputError
@@ -104,18 +103,18 @@ def test_window_in_cylinder():
 
 def test_chunked_block_assembly_equals_vector_assembly():
     """The 3-D component-block assembly (scalar P2 Laplacian, one divergence block per
-    component; straight tets: the row-parallel kernels of porescale.assembly, curved:
+    component; straight tets: the row-parallel kernels of porescale.stokes.assemble, curved:
     skfem in element chunks) equals skfem's vector-element assembly, block by block."""
     from skfem import Basis, MeshTet, MeshTet2
 
-    from porescale.stokes import _assemble_blocks, _assemble_vector, _elements
+    from porescale.stokes.forms import assemble_blocks, assemble_vector, elements
     m = MeshTet().refined(2)
-    A2, B2 = _assemble_vector(m, 3)
-    split = Basis(m, _elements(3)[0], intorder=2).split_indices()
+    A2, B2 = assemble_vector(m, 3)
+    split = Basis(m, elements(3)[0], intorder=2).split_indices()
     # MeshTet: the affine fast path (reference integrals x Jacobians); MeshTet2 of the same
     # straight tets: skfem's quadrature assembly in chunks
     for mesh in (m, MeshTet2.from_mesh(m)):
-        _, _, As, Bs, Mp = _assemble_blocks(mesh, chunk=37)          # several uneven chunks
+        _, _, As, Bs, Mp = assemble_blocks(mesh, chunk=37)          # several uneven chunks
         for c, ix in enumerate(split):
             assert abs(A2[ix][:, ix] - As).max() < 1e-12
             assert abs(B2[:, ix] - Bs[c]).max() < 1e-12
@@ -127,12 +126,12 @@ def test_chunked_block_assembly_equals_vector_assembly():
 
 
 def test_submatrix_and_index_union_equal_scipy_and_numpy():
-    """The one-pass CSR extraction of the free DOFs (porescale.assembly.submatrix) is
+    """The one-pass CSR extraction of the free DOFs (porescale.stokes.assemble.submatrix) is
     scipy's ``a[rows][:, cols]``, entry for entry, also from a non-canonical matrix
     (duplicates, unsorted columns); index_union is ``np.unique`` of the concatenation."""
     import scipy.sparse as sp
 
-    from porescale.assembly import index_union, submatrix
+    from porescale.stokes.assemble import index_union, submatrix
     rng = np.random.default_rng(5)
     a = sp.random(300, 200, density=0.05, random_state=rng, format="csr")
     ptr, ind, val = [0], [], []                     # the same matrix, rows shuffled, one entry split

@@ -3,9 +3,8 @@
 import meshio
 import numpy as np
 
-from porescale.flow_vtk import write_flow_vtk
 from porescale.poremesh import random_pack
-from porescale.stokes import stokes_permeability
+from porescale.stokes import stokes_permeability, write_flow_vtk
 
 
 def test_vtk_roundtrip(tmp_path):

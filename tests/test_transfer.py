@@ -1,9 +1,9 @@
-"""Carrying a P2-P1 field to another mesh (porescale.transfer): the next level's GMRES start."""
+"""Carrying a P2-P1 field to another mesh (porescale.stokes.transfer): the next level's GMRES start."""
 
 import numpy as np
 from skfem import MeshTet
 
-from porescale.transfer import P2Field, interpolate, p2_nodes
+from porescale.stokes.transfer import P2Field, interpolate, p2_nodes
 
 
 def _quadratic(X):

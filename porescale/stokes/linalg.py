@@ -1,0 +1,238 @@
+"""Linear algebra of the 3-D Stokes solve: the block operator, the pressure Laplacian, GMRES.
+
+The 3-D system is assembled in velocity-component blocks (scalar P2 Laplacian ``A_c``, one
+divergence block per component, :mod:`porescale.stokes.forms`) and never as one saddle
+matrix. :func:`solve_gmres` is the built-in iterative back end: right-preconditioned
+GMRES with a block-triangular preconditioner (SA-AMG per velocity component, cycled in
+parallel by :mod:`porescale.stokes.multigrid`; on the Schur block the lumped pressure mass
+plus the pressure Laplacian ``B D^-1 B^T``, which carries the Darcy behaviour across
+grains), stopped on mass balance (``FLUX_TOL``) and residual (``RES_TOL``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import solve_triangular
+from scipy.sparse.linalg import splu
+
+from chemcompact_core.errors import ConvergenceError
+
+from .multigrid import ParallelCSR, smoothed_aggregation
+
+__all__ = ["FLUX_TOL", "GMRES_RESTART", "RES_TOL", "blas_threads", "block_saddle", "gmres_flux",
+           "pressure_laplacian", "solve_gmres"]
+
+FLUX_TOL = 1e-5     # 3-D GMRES: relative mass-balance error |Q_in - Q_out| / Q it is driven below
+RES_TOL = 1e-6      # 3-D GMRES: and relative residual |K x - b| / |b| below this
+GMRES_RESTART = 30  # 3-D GMRES: basis vectors kept (31 x 8 bytes per unknown; 50: 1.5x the memory, same time)
+
+
+@contextlib.contextmanager
+def blas_threads(n=1):
+    """Limit OpenBLAS threads inside the block (best effort, via ctypes).
+
+    The iterative solve does many small BLAS-1 calls (norms, dots); with OpenBLAS
+    threading on a loaded 2-core machine each took ~8 ms instead of ~10 us (3-D solve
+    26 s -> 6.6 s with one thread). Restores the previous count on exit.
+    """
+    setters = []
+    try:
+        libs = {ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln.lower() and ln.rstrip().endswith(".so")}
+    except OSError:
+        libs = set()
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for suffix in ("64_", ""):
+            set_, get_ = (getattr(lib, f"{p}openblas_{w}_num_threads{suffix}", None)
+                          for p in ("scipy_",) for w in ("set", "get"))
+            if set_ is None:
+                set_, get_ = (getattr(lib, f"openblas_{w}_num_threads{suffix}", None) for w in ("set", "get"))
+            if set_ is not None and get_ is not None:
+                setters.append((set_, int(get_())))
+                break
+    for set_, _ in setters:
+        set_(int(n))
+    try:
+        yield
+    finally:
+        for set_, old in setters:
+            set_(old)
+
+
+def block_saddle(Ab, Bf):
+    """The 3-D Stokes operator on component blocks, never assembled: ``(kmv, amv, B^T, off)``
+    with ``kmv(x) = [[diag(A_c), -B^T], [-B, 0]] x``, ``amv(u) = diag(A_c) u`` and ``off`` the
+    offsets of the velocity components in ``x`` (the pressure starts at ``off[-1]``)."""
+    off = np.concatenate([[0], np.cumsum([a.shape[0] for a in Ab])])
+    nuf = int(off[-1])
+    BT = ParallelCSR(Bf.T.tocsr())
+    Ab, Bf = [ParallelCSR(a) for a in Ab], ParallelCSR(Bf)
+
+    def amv(u):
+        y = np.empty_like(u)
+        for c, a in enumerate(Ab):
+            y[off[c]:off[c + 1]] = a @ u[off[c]:off[c + 1]]
+        return y
+
+    def kmv(x):
+        u, p = x[:nuf], x[nuf:]
+        y = np.empty_like(x)
+        y[:nuf] = amv(u) - BT @ p
+        y[nuf:] = -(Bf @ u)
+        return y
+
+    return kmv, amv, BT, off
+
+
+def pressure_laplacian(Ab, Bf, mp, shift=1e-6):
+    """``B D^-1 B^T`` (``D = diag A``, the SIMPLE pressure Laplacian) plus ``shift`` x the
+    median ``L_ii / m_ii`` times the lumped pressure mass ``mp``: a pressure node with a
+    round-off B row (one on a 400-sphere pack: ``L_ii`` 1e-32 of the median) leaves L
+    singular and the AMG smoother dividing by it."""
+    L = (Bf @ sp.diags(1.0 / np.concatenate([a.diagonal() for a in Ab])) @ Bf.T).tocsr()
+    return (L + sp.diags(shift * np.median(L.diagonal() / mp) * mp)).tocsr()
+
+
+def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=None):
+    """GMRES on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, right-preconditioned by
+    the block upper-triangular ``[[A, -B^T], [0, -S~]]`` with ``S~^-1 = diag(Mp)^-1 +
+    (B D^-1 B^T)^-1`` (``D = diag(A)``).
+
+    Why: in a porous medium the Schur complement ``S = B A^-1 B^T`` (mu = 1 in scaled
+    units) is like the pressure mass matrix only at the pore scale; across grains it is a
+    Darcy Laplacian ``-div(k grad p)``, which the mass matrix misses (Lanczos on 100 spheres:
+    eig(Mp^-1 S) down to 1.2e-3, condition 713), so MINRES with ``diag(AMG, Mp)`` needed
+    many iterations on the larger packs (224 on 100 spheres, 661 on 400, 535 on 1,000).
+    ``B D^-1 B^T`` (the SIMPLE pressure Laplacian: P1 pressures, zero flux through the grains)
+    carries that large-scale part; the sum of inverses is Cahouet & Chabard's (1988, Int. J.
+    Numer. Methods Fluids 8, 869) form for a mass plus a Laplacian (condition 49). The
+    triangular form (Elman, Silvester & Wathen 2014, Finite Elements and Fast Iterative
+    Solvers, sec. 9.2) clusters the velocity part at 1. Measured (docs/stokes.md,
+    benchmarks/precond_experiment.py): 224 -> 44 iterations on 100 spheres, 661 -> 75 on 400
+    (solve 59 -> 10 s), 535 -> 42 on 1,000 (1.01 M unknowns, 162 -> 21 s).
+
+    The operator is applied block by block (the saddle matrix is never assembled). Each
+    velocity component block and ``B D^-1 B^T`` get a scalar smoothed-aggregation hierarchy
+    (pyamg's set-up; one V-cycle each, run in parallel by :mod:`porescale.stokes.multigrid`); without
+    pyamg, exact LUs (SuperLU, symmetric minimum-degree ordering). The preconditioner is a fixed linear map, so plain right-preconditioned GMRES
+    (restart ``GMRES_RESTART``: only the Arnoldi basis is stored) is enough.
+
+    Stopping: what the user sees is mass balance, ``Q_in - Q_out = -1^T B u`` (P1 holds
+    the constants) against ``Q_in = f^T u``. GMRES runs until the mismatch is below
+    ``flux_tol`` and ``Q_in`` changed by less than ``flux_tol`` over the last 10
+    iterations and the relative residual is below ``RES_TOL`` (the Arnoldi residual, then
+    the true one). Both functionals are followed every iteration from their values on the
+    preconditioned basis vectors, without forming the iterate.
+    """
+    kmv, _, BT, off = block_saddle(Ab, Bf)
+    nuf, npp = int(off[-1]), Bf.shape[0]
+    n = nuf + npp
+    mp = np.asarray(Mp.sum(axis=1)).ravel()
+    L = pressure_laplacian(Ab, Bf, mp)
+    try:
+        import pyamg  # noqa: F401  (the hierarchies are pyamg's, cycled by porescale.stokes.multigrid)
+        inv = [smoothed_aggregation(a) for a in (*Ab, L)]
+        name = ("GMRES + block-triangular SA-AMG (pyamg set-up, parallel V-cycles) per velocity component "
+                "/ Schur lumped Mp + AMG(B D^-1 B^T)")
+    except ImportError:
+        inv = [splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A").solve for a in (*Ab, L)]
+        name = ("GMRES + block-triangular LU per velocity component / Schur lumped Mp + LU(B D^-1 B^T) "
+                "(install pyamg for speed)")
+    vel, lap = inv[:3], inv[3]
+    del L
+
+    def prec(r):                                    # [[A, -B^T], [0, -S~]]^-1 r
+        y = np.empty_like(r)
+        p = -(r[nuf:] / mp + lap(r[nuf:]))
+        y[nuf:] = p
+        ru = r[:nuf] + BT @ p
+        for c, M_ in enumerate(vel):
+            y[off[c]:off[c + 1]] = M_(ru[off[c]:off[c + 1]])
+        return y
+
+    rhs = np.concatenate([f, np.zeros(npp)])
+    bn = np.linalg.norm(rhs)
+    G = np.zeros((2, n))                            # Q_in = f^T u and the mass balance 1^T B u
+    G[0, :nuf], G[1, :nuf] = f, np.asarray(Bf.sum(axis=0)).ravel()
+    flux_tol = FLUX_TOL if flux_tol is None else flux_tol
+    out = gmres_flux(kmv, prec, rhs, G, flux_tol, maxiter, x0=x0)
+    if out is None:
+        raise ConvergenceError(f"GMRES did not reach |Q_in - Q_out|/Q < {flux_tol:g} in {maxiter} "
+                               "iterations: lower the resolution or report the pack")
+    x, it = out
+    res = np.linalg.norm(kmv(x) - rhs) / bn
+    if verbose:
+        print(f"GMRES: {it} iterations, relative residual {res:.1e}")
+    return x, f"{name} ({it} it, residual {res:.0e})"
+
+
+def gmres_flux(kmv, prec, b, G, flux_tol, maxiter, m=None, flexible=False, x0=None):
+    """Right-preconditioned GMRES(m) (Saad & Schultz 1986; Givens rotations, classical
+    Gram-Schmidt applied twice) stopped by the flux rule of :func:`solve_gmres` on the
+    functionals ``G x``: ``(Q_in, 1^T B u)``. Returns ``(x, iterations)`` or None.
+    ``flexible``: keep the preconditioned vectors (FGMRES, Saad 1993; twice the memory), for a
+    preconditioner that changes between iterations (benchmarks/precond_experiment.py)."""
+    m = GMRES_RESTART if m is None else m
+    n, bn = len(b), np.linalg.norm(b)
+    x = np.zeros(n) if x0 is None else np.array(x0, float)
+    hist = []
+    V = np.empty((m + 1, n))
+    Z = np.empty((m, n)) if flexible else None
+
+    def update(y):                                  # x_m - x_0 = M^-1 V y, or Z y (flexible)
+        return Z[:len(y)].T @ y if flexible else prec(V[:len(y)].T @ y)
+
+    while len(hist) < maxiter:
+        r = b - kmv(x)
+        beta = np.linalg.norm(r)
+        if beta == 0:
+            return x, len(hist)
+        V[0] = r / beta
+        R = np.zeros((m + 1, m))
+        cs, sn, g = np.zeros(m), np.zeros(m), np.zeros(m + 1)
+        g[0] = beta
+        GZ, gx = np.zeros((G.shape[0], m)), G @ x
+        y = np.zeros(0)
+        for j in range(m):
+            z = prec(V[j])
+            if flexible:
+                Z[j] = z
+            GZ[:, j] = G @ z
+            w = kmv(z)
+            del z
+            h = V[:j + 1] @ w
+            w -= V[:j + 1].T @ h
+            h2 = V[:j + 1] @ w
+            w -= V[:j + 1].T @ h2
+            col = np.append(h + h2, np.linalg.norm(w))
+            V[j + 1] = w / col[-1] if col[-1] > 0 else 0.0
+            for i in range(j):
+                col[i], col[i + 1] = cs[i] * col[i] + sn[i] * col[i + 1], -sn[i] * col[i] + cs[i] * col[i + 1]
+            d = np.hypot(col[j], col[j + 1])
+            if d == 0:                                  # K z = 0: no progress from this basis
+                break
+            cs[j], sn[j] = col[j] / d, col[j + 1] / d
+            col[j], col[j + 1] = d, 0.0
+            g[j], g[j + 1] = cs[j] * g[j], -sn[j] * g[j]
+            R[:j + 1, j] = col[:j + 1]
+            y = solve_triangular(R[:j + 1, :j + 1], g[:j + 1])
+            q, mis = gx + GZ[:, :j + 1] @ y
+            hist.append(float(q))
+            if (len(hist) > 10 and abs(q) > 0 and abs(mis) <= flux_tol * abs(q)
+                    and abs(q - hist[-11]) <= flux_tol * abs(q) and abs(g[j + 1]) <= RES_TOL * bn):
+                xt = x + update(y)
+                if np.linalg.norm(kmv(xt) - b) <= RES_TOL * bn:
+                    return xt, len(hist)
+            if len(hist) >= maxiter or g[j + 1] == 0:
+                break
+        if d == 0 and j == 0:
+            return None
+        x = x + update(y)
+    return None
