@@ -29,10 +29,20 @@ def test_helper_mesh_is_the_in_process_mesh():
         pm, wall, peak = w.result()
         assert np.array_equal(pm.points, ref.points) and np.array_equal(pm.cells, ref.cells)
         assert {k: len(v) for k, v in pm.boundaries.items()} == {k: len(v) for k, v in ref.boundaries.items()}
-        assert wall > 0 and peak > 10e6
+        assert wall > 0 and peak > 10e6 and pm.stats["mesh_threads"] == 1
         w.submit(-1, *args, **dict(kwargs, resolution=-1.0))
         with pytest.raises(InputError, match="resolution -1.0 is not positive"):
             w.result()
+
+
+def test_helper_meshes_with_the_threads_it_is_given():
+    """The helper sets the gmsh thread count where build_pore_mesh reads it
+    (porescale.poremesh.build.MESH_THREADS): the mesh records the count asked for."""
+    args, kwargs = mesh_job(_pack(), 0, 1.0)
+    with MeshWorker(2) as w:
+        w.submit(1.0, *args, **kwargs)
+        pm, _, _ = w.result()
+    assert pm.stats["mesh_threads"] == 2
 
 
 def test_helper_killed_mid_mesh_leaves_nothing():

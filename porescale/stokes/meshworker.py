@@ -25,7 +25,8 @@ import tempfile
 import time
 from multiprocessing.connection import Connection
 
-from .. import poremesh
+from ..poremesh import build as mesh_build
+from ..poremesh import build_pore_mesh, drop_solid_cache
 
 __all__ = ["MeshWorker", "MeshWorkerError", "main"]
 
@@ -103,7 +104,7 @@ def _serve(r_job: int, w_res: int, mesh_threads: int, tmp: str):
     """The helper's loop: receive ``(args, kwargs)``, send ``(status, mesh or error, wall, peak)``."""
     import resource  # Unix only: the helper runs where os.pipe file descriptors can be passed
     tempfile.tempdir = tmp
-    poremesh.MESH_THREADS = mesh_threads
+    mesh_build.MESH_THREADS = mesh_threads           # read there by build_pore_mesh
     jobs, results = Connection(r_job, writable=False), Connection(w_res, readable=False)
     try:
         while True:
@@ -115,7 +116,7 @@ def _serve(r_job: int, w_res: int, mesh_threads: int, tmp: str):
                 break
             t0 = time.perf_counter()
             try:
-                out = ("ok", poremesh.build_pore_mesh(*job[0], **job[1]))
+                out = ("ok", build_pore_mesh(*job[0], **job[1]))
             except Exception as exc:         # the caller re-raises it
                 out = ("error", exc)
             peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -124,7 +125,7 @@ def _serve(r_job: int, w_res: int, mesh_threads: int, tmp: str):
             except OSError:              # the caller is gone
                 break
     finally:
-        poremesh._drop_solid_cache()
+        drop_solid_cache()
         shutil.rmtree(tmp, ignore_errors=True)
 
 
