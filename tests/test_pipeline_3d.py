@@ -46,8 +46,8 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(tmp_path):
     Over --perturb 3 (other seeds) k_stokes spans 1.3-2.9e-11 m^2 on every axis (an 8-grain window is
     no representative volume: x up to 43 %, z up to 124 % from p0), so only k > 0 is asserted; all 6
     variants of --perturb 5 pass, 7.6-15.9 s each (p0 pays the imports), loaded 2-core machine. One
-    seed (p1, pack seed 1003) needs the MINRES fallback of a singular direct solve
-    (porescale.stokes._solve_3d): the test runs that seed. Not marked ``trajectory``: nothing asserted
+    seed (p1, pack seed 1003) needs the GMRES fallback of a singular direct solve
+    (porescale.stokes.solvers.solve_blocks): the test runs that seed. Not marked ``trajectory``: nothing asserted
     depends on the path (the same holds for every variant measured), and a variant costs 8-16 s.
     """
     cfg = tmp_path / "cyl.toml"
