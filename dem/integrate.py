@@ -24,8 +24,10 @@ import numpy as np
 from numba import njit, prange
 
 from .contact.damping import local
-from .contact.kernel import _acc_row
+from .contact.kernel import accumulate_row
 from .state import kn_pair
+
+__all__ = ["NCHUNK", "critical_dt", "particle_stiffness", "scaled_masses", "update_particles"]
 
 #: number of particle chunks of the per-particle pass (fixed: results do not depend on threads)
 NCHUNK = 256
@@ -51,7 +53,7 @@ def _chunk(c, nc, x, v, w, f, t, r, m, inertia, xref, chunk_max, delta, fvec, cv
     mx = 0.0
     for p in range(lo, hi):
         if gather:
-            _acc_row(p, r, delta, fvec, cvec, offs, entries, wdelta, wfvec, wcvec, woffs, f, t, gravity, m, fext)
+            accumulate_row(p, r, delta, fvec, cvec, offs, entries, wdelta, wfvec, wcvec, woffs, f, t, gravity, m, fext)
         if kick2:
             _kick_row(p, v, w, f, t, m, inertia, alpha, hdt)
         if advance:

@@ -13,11 +13,23 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
 from chemcompact_core.errors import InputError, require
+
+__all__ = [
+    "RHO_CRIT_WATER",
+    "R_GAS",
+    "T_CRIT_WATER",
+    "T_FREEZE",
+    "Arrhenius",
+    "QuartzParams",
+    "RateLaw",
+    "default_toml_text",
+    "load_params",
+]
 
 R_GAS = 8.314462618  # J/(mol K), CODATA 2018
 T_CRIT_WATER = 647.096  # K, IAPWS-95 critical temperature
@@ -275,6 +287,3 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
         source = source + " + overrides"
     return _from_dict(base, source)
 
-
-def field_names() -> tuple[str, ...]:
-    return tuple(f.name for f in fields(QuartzParams))

@@ -26,6 +26,20 @@ import numpy as np
 
 from chemcompact_core.errors import InputError, require
 
+__all__ = [
+    "BOND_BROKEN",
+    "BOND_INTACT",
+    "BOND_NONE",
+    "Contacts",
+    "Material",
+    "PairStore",
+    "Particles",
+    "WallStore",
+    "kn_pair",
+    "kn_wall",
+    "mass_inertia",
+]
+
 
 def _finite(value, name: str) -> float:
     try:
@@ -63,7 +77,7 @@ class Material:
     bond_ks: float = 5.0e12
     bond_tensile_strength: float = 1.0e7
     bond_shear_strength: float = 1.0e7
-    kn: float = 0.0  # last field: older checkpoints (without it) load as deformability
+    kn: float = 0.0  # last field: a checkpoint without it loads as deformability
 
     def __post_init__(self):
         for f in fields(self):
@@ -215,7 +229,7 @@ class PairStore:
     state: np.ndarray
     fvec: np.ndarray
     cvec: np.ndarray
-    barea: np.ndarray | None = None   # bond cross-section per pair [m²] (bonds only); None: older checkpoints
+    barea: np.ndarray | None = None   # bond cross-section per pair [m²] (bonds only); None: a checkpoint without it
 
     def __post_init__(self):
         if self.barea is None and self.bfn is not None:   # a checkpoint written before per-pair bond areas

@@ -9,6 +9,8 @@ to the limiter pay (docs/compaction.md, "Step settings in 3-D"). Plain data, no 
 the config layer can read it without loading the engine.
 """
 
+__all__ = ["STEP_DEFAULTS"]
+
 STEP_DEFAULTS = {
     2: {"frac_overlap": 0.3, "frac_stress": 0.05, "relax_tol": 1e-3, "transient_fraction": 0.0,
         "dt_resolve_fraction": 0.9},

@@ -24,6 +24,17 @@ from numba import njit
 
 from chemcompact_core.errors import InputError, require
 
+__all__ = [
+    "AXES",
+    "KIND_CYLINDER",
+    "KIND_PLANE",
+    "Walls",
+    "area_tables",
+    "check_servo_target",
+    "servo",
+    "wall_area",
+]
+
 AXES = "xyz"
 KIND_PLANE, KIND_CYLINDER = 0, 1
 

@@ -16,6 +16,10 @@ import math
 
 from numba import njit
 
+__all__ = ["STATE_COLUMNS", "broken", "increment", "moment_increment", "section"]
+
+STATE_COLUMNS = 0     # per-contact state columns (dem.contact.layout): bond forces and areas have arrays of their own (``bfn``, ``bfs``, ``barea``)
+
 
 @njit(cache=True, inline="always")
 def increment(bfn, b0, b1, b2, vn, vt0, vt1, vt2, dt, area, kbn, kbs):

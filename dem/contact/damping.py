@@ -9,6 +9,10 @@ import math
 
 from numba import njit
 
+__all__ = ["STATE_COLUMNS", "dashpot", "local"]
+
+STATE_COLUMNS = 0     # per-contact state columns (dem.contact.layout): no history
+
 
 @njit(cache=True, inline="always")
 def dashpot(beta, k, meff, vrel):

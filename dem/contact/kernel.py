@@ -4,7 +4,7 @@
 particle–wall rows) and each row writes only to itself (force on i ``fvec``,
 ``cvec`` = n × fvec, overlap, history), so it is deterministic. With bonds ``bfs`` holds the
 bond shear force (dim columns) and the bond moment on i (nrot columns), and ``cvec`` the bond
-moment after n × fvec (``_acc_row`` adds +M to i and −M to j). ``_acc_row``
+moment after n × fvec (``accumulate_row`` adds +M to i and −M to j). ``accumulate_row``
 sums the rows of one particle through its CSR list in a fixed order (used by
 the per-particle update in :mod:`dem.integrate`); ``wall_sums`` adds up the
 wall rows serially.
@@ -14,26 +14,36 @@ is the middle of the overlap, lever arms l_i = r_i − δ/2, l_j = r_j − δ/2,
 angular momentum is conserved exactly. 2-D is computed as 3-D with z = 0 and
 ω = (0, 0, ω_z).
 
-``params`` layout (see :func:`pack_params`): E_c, thickness, κ, μ, β, λ, k̄_n,
-k̄_s, σ̄_c, τ̄_c, μ_wall, k_n of the linear model (0: deformability).
+``params``: the vector of :func:`dem.contact.layout.pack_params`, read through its named
+slots ``P_*``.
 """
 
 import math
 
-import numpy as np
 from numba import njit, prange
 
 from . import bond as _bond
 from . import damping as _damp
 from . import normal as _normal
 from . import tangential as _tang
+from .layout import (
+    P_BOND_KN,
+    P_BOND_KS,
+    P_BOND_RADIUS_FACTOR,
+    P_BOND_SHEAR_STRENGTH,
+    P_BOND_TENSILE_STRENGTH,
+    P_E_C,
+    P_FRICTION,
+    P_KAPPA,
+    P_KN,
+    P_THICKNESS,
+    P_VISCOUS_DAMPING,
+    P_WALL_FRICTION,
+    pack_params,
+)
 from .stiffness import bond_area, kn_pair, kn_wall
 
-
-def pack_params(mat) -> np.ndarray:
-    return np.array([mat.E_c, mat.thickness, mat.kappa, mat.friction, mat.viscous_damping,
-                     mat.bond_radius_factor, mat.bond_kn, mat.bond_ks, mat.bond_tensile_strength,
-                     mat.bond_shear_strength, mat.wall_friction, mat.kn], dtype=np.float64)
+__all__ = ["accumulate_row", "contact_rows", "pack_params", "wall_sums"]
 
 
 @njit(cache=True, inline="always")
@@ -105,16 +115,16 @@ def _reset_row(k, dim, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, w
 @njit(cache=True, inline="always")
 def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, params, dt):
     dim = x.shape[1]
-    E_c = params[0]
-    thick = params[1]
-    kappa = params[2]
-    mu = params[3]
-    beta = params[4]
-    lam = params[5]
-    kbn = params[6]
-    kbs = params[7]
-    sig_c = params[8]
-    tau_c = params[9]
+    E_c = params[P_E_C]
+    thick = params[P_THICKNESS]
+    kappa = params[P_KAPPA]
+    mu = params[P_FRICTION]
+    beta = params[P_VISCOUS_DAMPING]
+    lam = params[P_BOND_RADIUS_FACTOR]
+    kbn = params[P_BOND_KN]
+    kbs = params[P_BOND_KS]
+    sig_c = params[P_BOND_TENSILE_STRENGTH]
+    tau_c = params[P_BOND_SHEAR_STRENGTH]
     with_bonds = bfn.size > 0
     i = pi[k]
     j = pj[k]
@@ -154,7 +164,7 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, bar
     vt0 = vr0 - vn * n0
     vt1 = vr1 - vn * n1
     vt2 = vr2 - vn * n2
-    kn = kn_pair(ri, rj, dim, E_c, thick, params[11])
+    kn = kn_pair(ri, rj, dim, E_c, thick, params[P_KN])
     ks = kn / kappa
     meff = m[i] * m[j] / (m[i] + m[j])
     # normal: Hooke on δ − u_ch, plus dashpot, no tension
@@ -185,7 +195,7 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, bar
     f1 = -fnt * n1 + fs1
     f2 = -fnt * n2 + fs2
     nrot = 1 if dim == 2 else 3
-    moments = bfs.shape[1] > dim and cvec.shape[1] > nrot   # bond moments (older checkpoints: none)
+    moments = bfs.shape[1] > dim and cvec.shape[1] > nrot   # bond moments (none in a checkpoint without them)
     q0 = 0.0
     q1 = 0.0
     q2 = 0.0
@@ -223,12 +233,12 @@ def _pair_row(k, x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, bar
     _store3(fvec, k, dim, f0, f1, f2)
     c0, c1, c2 = _cross(n0, n1, n2, f0, f1, f2)
     _store_rot(cvec, k, dim, c0, c1, c2, 0)
-    if cvec.shape[1] > nrot:            # bond moment on i (−M on j), added by _acc_row without lever
+    if cvec.shape[1] > nrot:            # bond moment on i (−M on j), added by accumulate_row without lever
         _store_rot(cvec, k, dim, q0, q1, q2, nrot)
 
 
 @njit(cache=True, inline="always")
-def _acc_row(p, r, delta, fvec, cvec, offs, entries, wdelta, wfvec, wcvec, woffs, f, t, gravity, m, fext):
+def accumulate_row(p, r, delta, fvec, cvec, offs, entries, wdelta, wfvec, wcvec, woffs, f, t, gravity, m, fext):
     dim = f.shape[1]
     a0 = m[p] * gravity[0] + fext[p, 0]      # body force + applied external force (top-particle loading)
     a1 = m[p] * gravity[1] + fext[p, 1]
@@ -288,11 +298,11 @@ def _wall_row(k, x, v, w, r, m, wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wk
               wcen, params, dt):
     """One particle–wall row: normal spring (with u_ch) + dashpot + Coulomb friction."""
     dim = x.shape[1]
-    E_c = params[0]
-    thick = params[1]
-    kappa = params[2]
-    beta = params[4]
-    mu = params[10]
+    E_c = params[P_E_C]
+    thick = params[P_THICKNESS]
+    kappa = params[P_KAPPA]
+    beta = params[P_VISCOUS_DAMPING]
+    mu = params[P_WALL_FRICTION]
     p = wp[k]
     wi = ww[k]
     x0, x1, x2 = _load3(x, p, dim)
@@ -355,7 +365,7 @@ def _wall_row(k, x, v, w, r, m, wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wk
     vt0 = vr0 - vn * n0
     vt1 = vr1 - vn * n1
     vt2 = vr2 - vn * n2
-    kn = kn_wall(rp, dim, E_c, thick, params[11])
+    kn = kn_wall(rp, dim, E_c, thick, params[P_KN])
     ks = kn / kappa
     fspring = _normal.hooke(kn, dl, wuch[k])
     fnt = fspring - _damp.dashpot(beta, kn, m[p], vn)
@@ -416,5 +426,5 @@ def wall_sums(r, wp, ww, wdelta, wfn, params, dim, wforce, wstiff, wcount):
         if wdelta[k] > 0.0:
             a = ww[k]
             wforce[a] += wfn[k]
-            wstiff[a] += kn_wall(r[wp[k]], dim, params[0], params[1], params[11])
+            wstiff[a] += kn_wall(r[wp[k]], dim, params[P_E_C], params[P_THICKNESS], params[P_KN])
             wcount[a] += 1

@@ -8,6 +8,10 @@ the particles move to restore equilibrium).
 
 from numba import njit
 
+__all__ = ["STATE_COLUMNS", "hooke"]
+
+STATE_COLUMNS = 0     # per-contact state columns (dem.contact.layout): the overlap and u_ch have arrays of their own
+
 
 @njit(cache=True, inline="always")
 def hooke(kn, delta, u_ch):
@@ -16,10 +20,3 @@ def hooke(kn, delta, u_ch):
         return kn * d
     return 0.0
 
-
-@njit(cache=True, inline="always")
-def elastic_energy(kn, delta, u_ch):
-    d = delta - u_ch
-    if d > 0.0:
-        return 0.5 * kn * d * d
-    return 0.0

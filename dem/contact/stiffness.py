@@ -7,6 +7,8 @@ a constant k_n = ``kn_lin`` [N/m] whatever the radii (``kn_lin`` > 0); walls are
 
 from numba import njit
 
+__all__ = ["bond_area", "kn_pair", "kn_wall"]
+
 
 @njit(cache=True, inline="always")
 def kn_pair(ri, rj, dim, E_c, thickness, kn_lin):

@@ -9,6 +9,10 @@ import math
 
 from numba import njit
 
+__all__ = ["STATE_COLUMNS", "coulomb_spring", "rotate_into_plane"]
+
+STATE_COLUMNS = 0     # per-contact state columns (dem.contact.layout): the spring displacement u_s has an array of its own (``us``)
+
 
 @njit(cache=True, inline="always")
 def rotate_into_plane(u0, u1, u2, n0, n1, n2):
