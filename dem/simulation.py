@@ -13,28 +13,32 @@ Typical use (2-D or 3-D, same API)::
     sim.set_radii(r_new)                     # grain growth, forces kept (u_ch compensation)
     sim.save("state.npz"); sim2 = Simulation.load("state.npz")   # bit-identical restart
 
-Everything hot runs in one Numba driver (:func:`_advance`) that only returns to
-Python when the Verlet list must be rebuilt (some particle moved > skin/2 since
-the last build, or a wall moved > skin/2); the rebuild check sits at a fixed
-point of the step, so the schedule is part of the state and restarts are
-bit-identical.
+The class is composed of its parts: construction, stepping, contacts and radii here; loading
+and the sample region in :mod:`dem.loading`, relaxation in :mod:`dem.relax`, the state dict and
+checkpoint file in :mod:`dem.state_io`; the compiled driver (:func:`dem.stepping.advance`)
+returns to Python only when the Verlet list must be rebuilt, at a fixed point of the step, so
+restarts are bit-identical.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from chemcompact_core.errors import ConvergenceError, InputError, require
 
-from . import checkpoint
 from . import integrate as _int
 from . import neighbors as _nb
-from .contact.kernel import contact_rows, pack_params, wall_sums
+from .contact.layout import (
+    CEMENTATION_STATE_COLUMNS,
+    CHEMISTRY_STATE_COLUMNS,
+    pack_params,
+    state_columns,
+)
+from .loading import Loading, top_layer
+from .relax import REARRANGE_STRAIN, RELAX_OPTIONS, Relaxation, RelaxResult
 from .state import (
     BOND_INTACT,
     Contacts,
@@ -46,131 +50,26 @@ from .state import (
     kn_wall,
     mass_inertia,
 )
-from .walls import KIND_PLANE, Walls, area_tables, check_servo_target, servo, wall_area
+from .state_io import STATE_KEYS, StateIO
+from .stepping import advance, forces_now
+from .walls import Walls, area_tables
 
-OPTIONS = ("serial", "sort", "skin", "dt_safety", "n_contact_state", "gravity", "mass_scaling", "servo_gain", "servo_vmax")
-RELAX_OPTIONS = ("check_every", "on_fail", "rearrange")
+__all__ = [
+    "CEMENTATION_STATE_COLUMNS",
+    "CHEMISTRY_STATE_COLUMNS",
+    "GROWTH_SKIN",
+    "OPTIONS",
+    "REARRANGE_STRAIN",
+    "RELAX_OPTIONS",
+    "STATE_KEYS",
+    "RelaxResult",
+    "Simulation",
+    "top_layer",
+]
+
+OPTIONS = ("serial", "sort", "skin", "dt_safety", "contact_state", "n_contact_state", "gravity", "mass_scaling",
+           "servo_gain", "servo_vmax")
 GROWTH_SKIN = 0.1   # set_radii(compensate=True) rebuilds once grain growth since the last build exceeds this × skin
-# Servo targets whose contact strain (overlap / radius, ~σ/E_c) is below REARRANGE_STRAIN relax by way of
-# a higher stress when a direct relaxation stalls (see Simulation.relax).
-REARRANGE_STRAIN = 1e-3
-# keys every engine state dict has (states of older files may lack fext, top_loaded, top_weight, ids, grown)
-STATE_KEYS = ("material", "params", "gravity", "csr_offs", "csr_entries", "woffs", "xref", "wref", "wforce",
-              "wstiff", "wcount", "ref_lo", "ref_hi", "scalars", "counters", "servo_vmax", "vmax_user",
-              "w_kind", "w_names", "p_x", "c_i", "wc_p")
-
-
-@dataclass
-class RelaxResult:
-    """Outcome of :meth:`Simulation.relax`."""
-
-    converged: bool
-    steps: int
-    ratio: float
-    stress_error: float
-    message: str = ""
-    via_stress: float = 0.0     # > 0: the stress [Pa] the servo targets went through (low-stress relax)
-
-    def __bool__(self) -> bool:
-        return self.converged
-
-
-@njit(cache=True)
-def _forces(x, v, w, f, t, r, m, inertia, xref, chunk,
-            pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, offs, entries,
-            wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, woffs,
-            wkind, waxis, wside, wpos, wvel, wcen, params, gravity, fext, wforce, wstiff, wcount, serial):
-    """Forces of the current configuration without advancing history (dt = 0)."""
-    contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec,
-                 wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wkind, waxis, wside, wpos, wvel, wcen,
-                 params, 0.0, serial)
-    _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
-                          wdelta, wfvec, wcvec, woffs, gravity, fext, 0.0, 0.0, bool(True), bool(False), bool(False), serial)
-    wall_sums(r, wp, ww, wdelta, wfn, params, x.shape[1], wforce, wstiff, wcount)
-
-
-@njit(cache=True)
-def _advance(nsteps, resume, dt, alpha, skin, x, v, w, f, t, r, m, inertia, xref, chunk,
-             pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec, offs, entries,
-             wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, woffs,
-             wkind, waxis, wside, wpos, wvel, wcen, wref, target, vmax, gain, kref, lo_idx, hi_idx, cyl,
-             params, gravity, fext, wforce, wstiff, wcount, serial):
-    """Run up to ``nsteps`` velocity-Verlet steps; stop early (mid-step) when a rebuild is due.
-
-    Two passes per step: all contact rows (parallel), then one per-particle pass
-    (gather forces, closing half kick, opening half kick and drift of the next
-    step); walls and servo in between, serially. Returns (completed steps,
-    rebuild needed). With ``resume`` the first step starts at the force
-    evaluation (its opening kick and drift were done before the rebuild).
-    """
-    lim2 = 0.25 * skin * skin
-    dim = x.shape[1]
-    thick = params[1]
-    if nsteps == 0:
-        return 0, False
-    s = 0
-    if not resume:
-        d2 = _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
-                                   wdelta, wfvec, wcvec, woffs, gravity, fext, alpha, dt, bool(False), bool(False), bool(True), serial)
-        wd = _wall_drift(wpos, wvel, wref, dt)
-        if d2 > lim2 or wd > 0.5 * skin:
-            return 0, True
-    while True:
-        contact_rows(x, v, w, r, m, pi, pj, delta, fn, us, u_ch, bond, bfn, bfs, barea, state, fvec, cvec,
-                     wp, ww, wdelta, wfn, wus, wuch, wfvec, wcvec, wkind, waxis, wside, wpos, wvel, wcen,
-                     params, dt, serial)
-        last = s + 1 == nsteps
-        d2 = _int.update_particles(x, v, w, f, t, r, m, inertia, xref, chunk, delta, fvec, cvec, offs, entries,
-                                   wdelta, wfvec, wcvec, woffs, gravity, fext, alpha, dt, bool(True), bool(True), not last, serial)
-        wall_sums(r, wp, ww, wdelta, wfn, params, dim, wforce, wstiff, wcount)
-        servo(wkind, waxis, wside, wpos, wvel, target, vmax, gain, kref, wforce, wstiff,
-              lo_idx, hi_idx, cyl, dim, thick, dt)
-        s += 1
-        if last:
-            return s, False
-        wd = _wall_drift(wpos, wvel, wref, dt)
-        if d2 > lim2 or wd > 0.5 * skin:
-            return s, True
-
-
-@njit(cache=True)
-def _wall_drift(wpos, wvel, wref, dt):
-    wd = 0.0
-    for k in range(wpos.size):
-        wpos[k] += wvel[k] * dt
-        dd = abs(wpos[k] - wref[k])
-        wd = max(wd, dd)
-    return wd
-
-
-def top_layer(x, r, walls: Walls, n_samples: int = 4000):
-    """The grains of the top layer and their share of the top face: at ``n_samples`` points of
-    the face (2-D: evenly along x; 3-D: a grid, inside the cylinder if any) the grain whose surface
-    is highest there; each grain's share is its fraction of the points. Returns (indices, shares)."""
-    lo, hi = walls.bounds()
-    dim = x.shape[1]
-    zt = x[:, -1] + r
-    cand = np.flatnonzero(zt >= zt.max() - 4.0 * float(r.max()))   # only grains near the top can be topmost
-    if dim == 2:
-        pts = lo[0] + (np.arange(n_samples) + 0.5) / n_samples * (hi[0] - lo[0])
-        rho2 = (pts[None, :] - x[cand, 0][:, None]) ** 2
-    else:
-        m = int(math.ceil(math.sqrt(n_samples)))
-        g = (np.arange(m) + 0.5) / m
-        px, py = np.meshgrid(lo[0] + g * (hi[0] - lo[0]), lo[1] + g * (hi[1] - lo[1]))
-        px, py = px.ravel(), py.ravel()
-        cyl = np.flatnonzero(walls.kind == 1)
-        if cyl.size:
-            c, R = walls.center[cyl[0]], walls.pos[cyl[0]]
-            keep = (px - c[0]) ** 2 + (py - c[1]) ** 2 < R * R
-            px, py = px[keep], py[keep]
-        rho2 = (px[None, :] - x[cand, 0][:, None]) ** 2 + (py[None, :] - x[cand, 1][:, None]) ** 2
-    h2 = r[cand][:, None] ** 2 - rho2
-    surf = np.where(h2 >= 0, x[cand, -1][:, None] + np.sqrt(np.maximum(h2, 0.0)), -np.inf)
-    hit = np.isfinite(surf.max(axis=0))
-    owner = cand[np.argmax(surf[:, hit], axis=0)]
-    p, count = np.unique(owner, return_counts=True)
-    return p.astype(np.int64), count / count.sum()
 
 
 def _as_particles(particles) -> Particles:
@@ -186,7 +85,7 @@ def _as_particles(particles) -> Particles:
     return Particles.create(particles[0], particles[1])
 
 
-class Simulation:
+class Simulation(Loading, Relaxation, StateIO):
     """DEM of disks (2-D) or spheres (3-D) between rigid walls.
 
     Parameters: ``particles`` (:class:`~dem.state.Particles`, ``(positions, radii)``
@@ -195,7 +94,10 @@ class Simulation:
     Options: ``serial`` (plain loops instead of threads; default: N < 20000; results
     are identical), ``sort`` (hold the particles in cell order for memory locality,
     default False; then particle k of every array is input particle ``ids[k]``), ``skin`` (Verlet skin, default 0.25 r_min), ``dt_safety`` (0.2),
-    ``n_contact_state`` (columns of the per-contact float state, 0),
+    ``contact_state`` (the users of the per-contact float state beyond the contact sub-models,
+    e.g. ``("chemistry",)`` or ``("cementation",)``: the Simulation holds the columns they need,
+    :func:`dem.contact.layout.state_columns`; default none), ``n_contact_state`` (a column count
+    instead of ``contact_state``; kept for one release),
     ``gravity`` (vector, default 0), ``mass_scaling`` (density scaling so every
     particle is stable at ``dt``, default False), ``servo_gain`` (α_s = 0.5),
     ``servo_vmax`` (servo velocity cap, default 0.005 r_min / dt).
@@ -234,8 +136,9 @@ class Simulation:
         require(math.isfinite(self.skin) and self.skin > 0, f"skin {self.skin:g} m is not positive: give skin > 0")
         self.dt_safety = float(options.get("dt_safety", 0.2))
         require(0 < self.dt_safety <= 1, f"dt_safety {self.dt_safety:g} is outside (0, 1]: give a safety factor in (0, 1]")
-        self.n_state = int(options.get("n_contact_state", 0))
-        require(self.n_state >= 0, f"n_contact_state {self.n_state} is negative: give >= 0")
+        n_cols = int(options.get("n_contact_state", 0))
+        require(n_cols >= 0, f"n_contact_state {n_cols} is negative: give >= 0")
+        self.n_state = max(n_cols, state_columns(options.get("contact_state", ())))
         g = np.zeros(3)
         if options.get("gravity") is not None:
             gg = np.asarray(options["gravity"], dtype=float)
@@ -361,7 +264,7 @@ class Simulation:
 
     def _eval_forces(self):
         """Forces of the current configuration without advancing history (dt = 0)."""
-        _forces(*self._kernel_args(), self.params, self.gravity, self.fext, self.wforce, self.wstiff, self.wcount,
+        forces_now(*self._kernel_args(), self.params, self.gravity, self.fext, self.wforce, self.wstiff, self.wcount,
                 self.serial)
 
     # ------------------------------------------------------------------ step
@@ -376,7 +279,7 @@ class Simulation:
         while done < n:
             a = self._kernel_args()
             # grain growth since the build used up part of the Verlet skin (set_radii without a rebuild)
-            k, need = _advance(n - done, resume, self._dt, self.mat.local_damping, self.skin - 2.0 * self._grown, *a[:10],
+            k, need = advance(n - done, resume, self._dt, self.mat.local_damping, self.skin - 2.0 * self._grown, *a[:10],
                                *a[10:34], *a[34:40], self.wref, wl.target, wl.vmax, wl.gain, self.kref,
                                lo_idx, hi_idx, cyl, self.params, self.gravity, self.fext, self.wforce, self.wstiff,
                                self.wcount, self.serial)
@@ -625,136 +528,6 @@ class Simulation:
             self._eval_forces()
 
     # --------------------------------------------------------------- walls
-    def set_servo(self, wall, target_stress: float, vmax: float | None = None) -> None:
-        """Servo ``wall`` (name like ``"z+"`` or index) to a compressive normal stress [Pa]."""
-        k = self.walls.index(wall)
-        require(self.walls.kind[k] == KIND_PLANE, f"wall {self.walls.names[k]!r} is the cylinder: only planar walls can be servoed")
-        self.walls.target[k] = check_servo_target(target_stress)
-        if vmax is not None:
-            require(math.isfinite(vmax) and vmax > 0, f"servo vmax {vmax!r} is invalid: give a velocity > 0 m/s")
-            if self._vmax_user is None:
-                self._vmax_user = np.full(self.walls.n, np.nan)
-            self._vmax_user[k] = float(vmax)
-            self.walls.vmax[k] = float(vmax)
-
-    def clear_servo(self, wall=None) -> None:
-        """Stop servoing one wall (or all) and hold it (velocity 0)."""
-        ks = range(self.walls.n) if wall is None else [self.walls.index(wall)]
-        for k in ks:
-            self.walls.target[k] = np.nan
-            self.walls.vel[k] = 0.0
-
-    def set_wall_velocity(self, wall, velocity: float) -> None:
-        """Move a (non-servoed) planar wall at a constant velocity along its axis [m/s]."""
-        k = self.walls.index(wall)
-        require(math.isfinite(velocity), f"wall velocity {velocity!r} is not finite: give a finite velocity")
-        require(self.walls.kind[k] == KIND_PLANE, "the cylinder wall is fixed: move the platens instead")
-        self.walls.target[k] = np.nan
-        self.walls.vel[k] = float(velocity)
-
-    def set_loading(self, mode: str, stress: float) -> None:
-        """Loading mode: ``"oedometric"`` (= ``"uniaxial_strain"``: lateral walls and bottom fixed,
-        top wall of the last axis servoed) or ``"isotropic"`` (all planar walls servoed)."""
-        modes = ("oedometric", "uniaxial_strain", "isotropic")
-        require(mode in modes, f"unknown loading mode {mode!r}: use one of {', '.join(modes)}")
-        stress = check_servo_target(stress)
-        self.clear_servo()
-        if mode == "isotropic":
-            require(self.walls.geometry == "box", "isotropic loading needs a box: use 'oedometric' in a cylinder")
-            for k in range(self.walls.n):
-                self.set_servo(k, stress)
-        else:
-            top = f"{'xyz'[self.dim - 1]}+"
-            self.set_servo(top, stress)
-
-    def set_top_force(self, total_force: float, particles=None, weights=None) -> np.ndarray:
-        """Table 3 loading (paper: "Loading Applied on the Top Particles"): a fixed total force
-        [N] along −(last axis) on the top particles instead of the top wall's stress servo.
-
-        Default particles: the top layer, every grain that is the topmost one somewhere over the
-        top face (:func:`top_layer`), each with the share of the force of the width (2-D) or area
-        (3-D) of the face it covers, so the load is a uniform pressure σ = F/A on the free
-        surface; ``particles`` (engine indices) with ``weights`` (default equal) set it by hand.
-        The top wall stops being servoed and is moved up out of reach (2 r_max + skin), and
-        :meth:`box` takes the sample top as the share-weighted mean top (centre + radius) of the
-        loaded grains: porosity and strain are measured below that surface. Oedometric only
-        (fixed lateral walls: a lateral servo would take its area from the moved wall).
-        ``total_force = 0`` removes the load (the wall stays where it is). Returns the loaded
-        particles."""
-        require(isinstance(total_force, (int, float, np.floating)) and math.isfinite(total_force)
-                and total_force >= 0, f"total force {total_force!r} N is invalid: give a force >= 0 N")
-        wl = self.walls
-        a = self.dim - 1
-        top = wl.index(f"{'xyz'[a]}+")
-        other = np.delete(wl.target, top)
-        require(not np.any(other > 0), "top-particle loading needs fixed lateral walls: use oedometric loading "
-                "(no other wall servoed)")
-        self.fext[:] = 0.0
-        if total_force == 0:
-            self.top_loaded, self.top_weight = np.zeros(0, np.int64), np.zeros(0)
-            self._eval_forces()
-            return self.top_loaded
-        if particles is None:
-            p, w = top_layer(self.p.x, self.p.r, wl)
-        else:
-            p = np.asarray(particles, dtype=np.int64)
-            require(p.size > 0 and np.unique(p).size == p.size, "top particles are empty or repeated: give "
-                    "distinct particle indices")
-            w = np.ones(p.size) if weights is None else np.asarray(weights, dtype=float)
-            require(w.shape == p.shape and bool(np.all(w > 0)), "top-particle weights must be positive, one "
-                    "per particle")
-        require(p.min() >= 0 and p.max() < self.n, f"top particles out of range: give indices 0..{self.n - 1}")
-        w = w / w.sum()
-        self.fext[p, a] = -float(total_force) * w
-        self.top_loaded, self.top_weight = p, w
-        self.clear_servo(top)
-        pos = wl.pos.copy()
-        pos[top] += 2.0 * float(self.p.r.max()) + self.skin
-        self.set_positions(self.p.x.copy(), wall_positions=pos)
-        return p
-
-    @property
-    def top_force(self) -> float:
-        """Total applied external force on the top particles [N] (0: servo or no load)."""
-        return float(-self.fext[:, self.dim - 1].sum())
-
-    def wall_stress(self) -> dict:
-        """Compressive normal stress on each wall [Pa], by name (2-D: force / (length × thickness))."""
-        lo_idx, hi_idx, cyl = area_tables(self.walls)
-        wl = self.walls
-        return {wl.names[k]: float(self.wforce[k] / wall_area(k, wl.kind, wl.axis, wl.pos, lo_idx, hi_idx, cyl,
-                                                             self.dim, self.mat.thickness))
-                for k in range(wl.n)}
-
-    def wall_forces(self) -> dict:
-        """Total force the particles exert on each wall (vector, N), by name."""
-        out = {name: np.zeros(self.dim) for name in self.walls.names}
-        W = self.wc
-        tot = np.zeros((self.walls.n, self.dim))
-        np.add.at(tot, W.w, -W.fvec)
-        for k, name in enumerate(self.walls.names):
-            out[name] = tot[k]
-        return out
-
-    def box(self):
-        """(lo, hi) sample bounds from the wall positions; under top-particle loading
-        (:meth:`set_top_force`) the top is the mean top (centre + radius) of the loaded particles."""
-        lo, hi = self.walls.bounds()
-        if self.top_loaded.size:
-            p = self.top_loaded
-            hi[self.dim - 1] = float(np.dot(self.top_weight, self.p.x[p, self.dim - 1] + self.p.r[p]))
-        return lo, hi
-
-    def strain(self) -> np.ndarray:
-        """Compressive strain per axis, (L0 − L)/L0, relative to :meth:`set_strain_reference`."""
-        lo, hi = self.box()
-        L0 = self._ref_hi - self._ref_lo
-        return (L0 - (hi - lo)) / L0
-
-    def set_strain_reference(self) -> None:
-        lo, hi = self.box()
-        self._ref_lo, self._ref_hi = lo.copy(), hi.copy()
-
     # -------------------------------------------------------------- energy
     def kinetic_energy(self) -> float:
         p = self.p
@@ -772,200 +545,3 @@ class Simulation:
         return float(e)
 
     # --------------------------------------------------------------- relax
-    def unbalanced_ratio(self) -> float:
-        """Mean |net force on particles| / mean |contact force| (PFC unbalanced-force ratio)."""
-        net = np.linalg.norm(self.p.f, axis=1).mean()
-        P, W = self.pairs, self.wc
-        act = (P.delta > 0) | (P.bond == BOND_INTACT)
-        cf = np.concatenate([np.linalg.norm(P.fvec[act], axis=1), W.fn[W.delta > 0]])
-        cf = cf[cf > 0]
-        if cf.size == 0:
-            return 0.0 if net == 0 else math.inf
-        return float(net / cf.mean())
-
-    def stress_error(self) -> float:
-        """Max relative deviation |σ − σ_t|/σ_t over servoed walls (0 if none)."""
-        s = self.wall_stress()
-        err = 0.0
-        for k, name in enumerate(self.walls.names):
-            tg = self.walls.target[k]
-            if tg > 0:
-                err = max(err, abs(s[name] - tg) / tg)
-        return err
-
-    def rearrangement_stress(self) -> float:
-        """Stress [Pa] at which a contact's elastic overlap is REARRANGE_STRAIN of the mean radius.
-
-        Per time step a grain moves about (net force / contact stiffness), i.e. a fraction of its
-        elastic overlap, and that overlap scales with the stress (δ/r ≈ σ/E_c). A pack that must
-        rearrange (re-jam after unloading, yield under a servo) by a fraction of a grain radius
-        therefore needs ~E_c/σ steps: at 10-100 kPa against E_c = 1e10 Pa that is 1e5-1e6 steps.
-        At this stress rearrangement takes ~1e3-1e4 steps (measured on tiny packs)."""
-        rb = float(np.mean(self.p.r))
-        thick = self.mat.thickness if self.dim == 2 else 1.0
-        return REARRANGE_STRAIN * self.kref * rb / ((2.0 * rb) ** (self.dim - 1) * thick)
-
-    def relax(self, tol: float = 1e-4, stress_tol: float = 5e-3, max_steps: int = 200_000, **options) -> RelaxResult:
-        """Step until unbalanced ratio < ``tol`` and every servo stress is within ``stress_tol``.
-
-        Low servo stress (below :meth:`rearrangement_stress`: 10 MPa in 2-D, 7.9 MPa in 3-D at
-        E_c = 1e10 Pa): if a direct relaxation has not converged within 1/20 of ``max_steps``, the
-        servo targets are raised to the rearrangement stress, where the pack re-jams within a few
-        thousand steps, and brought back to the requested targets in half-decades, relaxing at
-        each (a jammed frictional pack unloads almost elastically, so each stage is short); the
-        result is an equilibrium at the requested targets. The final stage gets the remaining
-        steps; the message says the detour was taken.
-
-        The detour loads the pack above the requested stress, so it is part of the mechanical
-        history: ``result.via_stress`` says it was taken; ``rearrange=False`` forbids it (e.g. to
-        re-equilibrate during a compaction run, where an overload would compact the sample).
-
-        Options: ``check_every`` (steps between checks, 100), ``on_fail``: ``"raise"``
-        (default, :class:`~chemcompact_core.errors.ConvergenceError`) or ``"return"``
-        (a :class:`RelaxResult` with ``converged=False``), ``rearrange`` (True).
-        """
-        for k in options:
-            require(k in RELAX_OPTIONS, f"unknown relax option {k!r}: use one of {', '.join(RELAX_OPTIONS)}")
-        on_fail = options.get("on_fail", "raise")
-        require(on_fail in ("raise", "return"), f"on_fail {on_fail!r} is unknown: use 'raise' or 'return'")
-        every = int(options.get("check_every", 100))
-        require(every >= 1, f"check_every {every} is not positive: give >= 1")
-        for name, v in (("tol", tol), ("stress_tol", stress_tol)):
-            require(isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0,
-                    f"relax {name} {v!r} is invalid: give a positive tolerance")
-        require(isinstance(max_steps, (int, np.integer)) and max_steps >= 1,
-                f"max_steps {max_steps!r} is invalid: give an integer >= 1")
-        max_steps = int(max_steps)
-        target = self.walls.target.copy()
-        servoed = target > 0
-        s_r = self.rearrangement_stress()
-        via = ""
-        if (options.get("rearrange", True) and servoed.any() and float(target[servoed].max()) < s_r
-                and max_steps >= 20 * every):
-            res = self._relax_steps(tol, stress_tol, max_steps // 20, every)
-            if not res.converged:
-                # stress continuation: re-jam at the rearrangement stress, unload in half-decades
-                factor = s_r / float(target[servoed].max())
-                stages = np.geomspace(factor, 1.0, int(math.ceil(2 * math.log10(factor))) + 1)[:-1]
-                done = res.steps
-                try:
-                    for f in stages:
-                        self.walls.target[servoed] = target[servoed] * f
-                        budget = (max_steps - done) // (len(stages) + 1)
-                        done += self._relax_steps(tol, stress_tol, max(budget, every), every).steps
-                finally:
-                    self.walls.target[:] = target
-                res = self._relax_steps(tol, stress_tol, max(max_steps - done, every), every)
-                res.steps += done
-                res.via_stress = s_r
-                via = f", after a direct try and loading via {s_r:.3g} Pa (rearrangement stress)"
-        else:
-            res = self._relax_steps(tol, stress_tol, max_steps, every)
-        if res.converged:
-            if via:
-                res.message = f"converged{via}"
-            return res
-        res.message = (f"relax did not converge in {res.steps} steps{via} (unbalanced ratio {res.ratio:.2e} vs tol "
-                       f"{tol:.0e}, stress error {res.stress_error:.2e} vs {stress_tol:.0e}): raise max_steps or loosen tol")
-        if on_fail == "raise":
-            raise ConvergenceError(res.message)
-        return res
-
-    def _relax_steps(self, tol, stress_tol, max_steps, every) -> RelaxResult:
-        """Step in blocks of ``every`` until converged (see :meth:`relax`) or ``max_steps`` are done."""
-        done = 0
-        ratio = self.unbalanced_ratio()
-        serr = self.stress_error()
-        while True:
-            if ratio < tol and serr < stress_tol and done > 0:
-                return RelaxResult(True, done, ratio, serr, "converged")
-            if done >= max_steps:
-                return RelaxResult(False, done, ratio, serr, "not converged")
-            k = min(every, max_steps - done)
-            self.step(k)
-            done += k
-            ratio = self.unbalanced_ratio()
-            serr = self.stress_error()
-
-    # ---------------------------------------------------------- state io
-    def state_dict(self) -> dict:
-        """The whole engine state as a plain dict of numpy arrays (copies), the keys of the
-        checkpoint file (:mod:`dem.checkpoint`): :meth:`from_state_dict` / :meth:`restore` of it
-        continue stepping bit-identically."""
-        d = {}
-        for k, a in self.p.arrays().items():
-            d["p_" + k] = a
-        for k, a in self.pairs.arrays().items():
-            d["c_" + k] = a
-        for k, a in self.wc.arrays().items():
-            d["wc_" + k] = a
-        d.update(self.walls.arrays())
-        d.update(material=self.mat.as_array(), params=self.params, gravity=self.gravity, fext=self.fext,
-                 top_loaded=self.top_loaded, top_weight=self.top_weight, ids=self.ids, csr_offs=self.csr_offs,
-                 csr_entries=self.csr_entries, woffs=self.woffs, xref=self.xref, wref=self.wref,
-                 wforce=self.wforce, wstiff=self.wstiff, wcount=self.wcount, ref_lo=self._ref_lo, ref_hi=self._ref_hi,
-                 scalars=np.array([self._dt, self.skin, self.dt_safety, self._time_base, self.kref]),
-                 grown=np.array(self._grown),
-                 counters=np.array([self.nsteps, self._steps_base, self.n_rebuilds, self.n_state,
-                                    int(self.with_bonds), int(self.mass_scaling), int(self.serial)], dtype=np.int64),
-                 servo_vmax=np.array(np.nan if self._servo_vmax is None else float(self._servo_vmax)),
-                 vmax_user=np.full(self.walls.n, np.nan) if self._vmax_user is None else self._vmax_user)
-        return {k: np.array(a, copy=True) for k, a in d.items()}
-
-    @classmethod
-    def from_state_dict(cls, state: dict) -> Simulation:
-        """A Simulation holding ``state`` (a :meth:`state_dict`, or the dict a checkpoint file holds)."""
-        sim = cls.__new__(cls)
-        sim.restore(state)
-        return sim
-
-    def restore(self, state: dict) -> None:
-        """Overwrite this Simulation with ``state`` (a :meth:`state_dict`); the arrays are copied.
-        Keys of states written before the applied top force, the input order (``ids``) or grain
-        growth between rebuilds take their neutral values; other keys (e.g. a driver's) are ignored."""
-        d = state
-        missing = [k for k in STATE_KEYS if k not in d]
-        require(not missing, f"engine state lacks {', '.join(missing)}: give a dict from Simulation.state_dict")
-        a = {}
-        a["p"] = Particles(**{k[2:]: d[k].copy() for k in d if k.startswith("p_")})
-        a["pairs"] = PairStore(**{k[2:]: d[k].copy() for k in d if k.startswith("c_")})
-        a["wc"] = WallStore(**{k[3:]: d[k].copy() for k in d if k.startswith("wc_")})
-        a["walls"] = Walls.from_arrays(d)
-        a["mat"] = Material.from_array(d["material"])
-        a["params"] = pack_params(a["mat"])  # derived from the material; older states lack the linear k_n slot
-        require(np.array_equal(a["params"][:d["params"].size], d["params"]),
-                "engine state holds kernel parameters that differ from its material: re-save it with this code")
-        n = a["p"].n
-        a["gravity"] = d["gravity"].copy()
-        a["fext"] = d["fext"].copy() if "fext" in d else np.zeros((n, 3))
-        a["top_loaded"] = d["top_loaded"].astype(np.int64) if "top_loaded" in d else np.zeros(0, np.int64)
-        a["top_weight"] = d["top_weight"].copy() if "top_weight" in d else np.zeros(0)
-        a["ids"] = d["ids"].copy() if "ids" in d else np.arange(n, dtype=np.int64)
-        for k in ("csr_offs", "csr_entries", "woffs", "xref", "wref", "wforce", "wstiff", "wcount"):
-            a[k] = d[k].copy()
-        a["_ref_lo"] = d["ref_lo"].copy()
-        a["_ref_hi"] = d["ref_hi"].copy()
-        a["_dt"], a["skin"], a["dt_safety"], a["_time_base"], a["kref"] = (float(v) for v in d["scalars"])
-        a["_grown"] = float(d["grown"]) if "grown" in d else 0.0     # radius growth since the last rebuild
-        c = [int(v) for v in d["counters"]]
-        a["nsteps"], a["_steps_base"], a["n_rebuilds"], a["n_state"] = c[:4]
-        a["with_bonds"], a["mass_scaling"], a["serial"] = bool(c[4]), bool(c[5]), bool(c[6])
-        vm = float(d["servo_vmax"])
-        a["_servo_vmax"] = None if np.isnan(vm) else vm
-        a["_vmax_user"] = None if np.all(np.isnan(d["vmax_user"])) else d["vmax_user"].copy()
-        a["_chunk"] = np.zeros(min(_int.NCHUNK, n))
-        self.__dict__.clear()
-        self.__dict__.update(a)
-
-    def save(self, path) -> None:
-        """Write the full state to ``path`` (.npz, atomic); see :mod:`dem.checkpoint`."""
-        checkpoint.write(path, self.state_dict())
-
-    @classmethod
-    def load(cls, path) -> Simulation:
-        """Read a checkpoint written by :meth:`save`; stepping continues bit-identically."""
-        d = checkpoint.read(path)
-        try:
-            return cls.from_state_dict(d)
-        except InputError as exc:
-            raise InputError(f"{path}: {exc}") from None

@@ -64,7 +64,7 @@ def pytest_sessionstart(session):
             or os.environ.get("CHEMCOMPACT_WARM", "1") == "0":
         return
     root = Path(__file__).resolve().parent.parent
-    if any((root / "dem" / "__pycache__").glob("simulation._advance-*.nbi")):
+    if any((root / "dem" / "__pycache__").glob("stepping.advance-*.nbi")):
         return
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     script = str(root / "tests" / "warm_numba.py")
