@@ -58,7 +58,7 @@ def build(dim3: bool, quick: bool, seed: int, cache: str | None = None, n: int |
     if cache and not Path(cache).exists():
         pk.save(cache)
     pk.info["benchmark_generate_s"] = time.perf_counter() - t0      # 0-ish when read from the cache
-    sim = Simulation((pk.centers, pk.radii), walls, Material(friction=0.5), n_contact_state=2, serial=serial)
+    sim = Simulation((pk.centers, pk.radii), walls, Material(friction=0.5), contact_state=("chemistry",), serial=serial)
     return sim, pk, time.perf_counter() - t0
 
 

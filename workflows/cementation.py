@@ -55,7 +55,7 @@ def loaded(cfg):
     """The pack, mechanically loaded to the study stress (t = 0 of the chemical run)."""
     pack = pack_from_config(cfg["pack"], max_overlap=cfg["pack"]["max_overlap"])
     sim = pack.to_simulation(material_from_config(cfg, pack), overlaps=cfg["pack"]["initial_overlap"],
-                             n_contact_state=3)
+                             contact_state=("cementation",))
     sim.set_loading(cfg["loading"]["mode"], cfg["loading"]["stress"])
     sim.relax(tol=cfg["mechanics"]["relax_tol"], on_fail="raise")
     sim.set_strain_reference()

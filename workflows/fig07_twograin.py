@@ -40,7 +40,7 @@ def main() -> int:
     X, Y = np.meshgrid(xs, xs)
     sim = Simulation((np.c_[X.ravel(), Y.ravel()], np.full(n * n, r)), Walls.box([0, 0], [n * L, n * L]),
                      Material(friction=0.0, kn=E * 1.0),  # linear k_n = E t (t = 1 m): the two-grain spring
-                     n_contact_state=2)
+                     contact_state=("chemistry",))
     u0 = 2 * r * sig / (E + sig)
     # At 69.9 MPa a square lattice closes its pores before the contacts reach sigma_c (phi -> sigma/sigma_c
     # = 0.96), so compare over the longest time the two-grain model runs without closing.
