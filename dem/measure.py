@@ -21,7 +21,9 @@ import math
 
 import numpy as np
 
-from chemcompact_core.errors import InputError, require
+from chemcompact_core.errors import require
+from chemcompact_core.region import Region
+from chemcompact_core.region import porosity as region_porosity
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -61,41 +63,25 @@ def porosity(centers, radii, lo, hi, *, shape: str = "box", cylinder_radius: flo
              center_xy=None, rel_tol: float = 1e-4, return_error: bool = False):
     """Porosity of a measurement region, exact: ``1 - union(grains within region) / region``.
 
-    Delegates the union area/volume to :mod:`chemcompact_core.geometry` (overlaps counted once,
-    grains clipped to the region). 2-D: box ``[lo, hi]``. 3-D: box, or cylinder of radius
-    ``cylinder_radius`` about ``center_xy`` (default the box centre) between ``lo[2]`` and
-    ``hi[2]``. 3-D volumes are computed to ``rel_tol``; ``return_error=True`` also returns
-    the bound on the porosity error.
+    :func:`chemcompact_core.region.porosity` on the region (overlaps counted once, grains clipped
+    to the region). 2-D: box ``[lo, hi]``. 3-D: box, or cylinder of radius ``cylinder_radius``
+    about ``center_xy`` (default the box centre) between ``lo[2]`` and ``hi[2]``. 3-D volumes are
+    computed to ``rel_tol``; ``return_error=True`` also returns the bound on the porosity error.
     """
-    from chemcompact_core import geometry  # colleague's module; imported lazily
-
     c = _arr(centers, "centers", 2)
     r = _arr(radii, "radii", 1)
     require(c.shape[0] == r.shape[0], f"{c.shape[0]} centres but {r.shape[0]} radii: give one radius per centre")
     dim = c.shape[1]
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    if dim == 2:
-        vol = region_volume(lo, hi, dim=2, thickness=1.0)
-        solid, err = float(geometry.disk_union_area_in_rect(c, r, lo, hi)), 0.0
+    region_volume(lo, hi, dim=dim, shape="box" if dim == 2 else shape, cylinder_radius=cylinder_radius)
+    if dim == 3 and shape == "cylinder":
+        region = Region.from_bounds(lo, hi, shape="cylinder", radius=float(cylinder_radius), center=center_xy)
     else:
-        vol = region_volume(lo, hi, dim=3, shape=shape, cylinder_radius=cylinder_radius)
-        if shape == "cylinder":
-            cxy = np.asarray(center_xy if center_xy is not None else 0.5 * (lo[:2] + hi[:2]), float)
-            solid, err = geometry.sphere_union_volume_in_cylinder(c, r, cxy, float(cylinder_radius),
-                                                                  float(lo[2]), float(hi[2]), rel_tol)
-        else:
-            solid, err = geometry.sphere_union_volume_in_box(c, r, lo, hi, rel_tol)
-    phi = 1.0 - float(solid) / vol
-    return (phi, float(err) / vol) if return_error else phi
+        region = Region.box(lo, hi)
+    return region_porosity(c, r, region, rel_tol, return_error=return_error)
 
 
 # ----------------------------------------------------------------------------- coordination
-def contact_counts(pairs, n: int) -> np.ndarray:
-    """Number of particle-particle contacts of each of ``n`` particles."""
-    p = _pairs(pairs, n)
-    return np.bincount(p.ravel(), minlength=n).astype(np.int64)
-
-
 def coordination_number(pairs, n: int, *, mechanical: bool = False, min_contacts: int = 2,
                         iterative: bool = False) -> float:
     """Mean number of contacts per particle, ``2 C / N``.
@@ -220,12 +206,6 @@ def particle_stress(centers, radii, pairs, forces, *, thickness: float = 1.0, br
     return out / particle_volumes(r, dim, thickness)[:, None, None]
 
 
-def mean_stress(sigma) -> float:
-    """Mean normal stress ``tr(sigma)/dim``."""
-    s = np.asarray(sigma, float)
-    return float(np.trace(s)) / s.shape[0]
-
-
 def simulation_stress(sim, volume: float | None = None, *, walls: bool = True) -> np.ndarray:
     """Love-Weber stress (compression +) of a :class:`dem.simulation.Simulation` state.
 
@@ -309,6 +289,6 @@ def cylinder_strains(radius0, height0, radius, height) -> dict:
             "volumetric": float(1.0 - (radius**2 * height) / (radius0**2 * height0))}
 
 
-__all__ = ["region_volume", "porosity", "contact_counts", "coordination_number", "love_weber_stress",
-           "contact_points", "particle_volumes", "particle_stress", "mean_stress", "strains", "box_strains",
-           "cylinder_strains", "simulation_stress", "simulation_particle_stress", "InputError"]
+__all__ = ["region_volume", "porosity", "coordination_number", "love_weber_stress", "contact_points",
+           "particle_volumes", "particle_stress", "strains", "box_strains", "cylinder_strains", "simulation_stress",
+           "simulation_particle_stress"]

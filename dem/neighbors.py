@@ -20,41 +20,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from chemcompact_core.cells import bin_points
+
 from .state import PairStore, WallStore
+
+__all__ = ["MAX_CELLS_PER_PARTICLE", "SERIAL_BELOW", "grid", "pair_lists", "build_pairs", "build_pairs_serial",
+           "carry_history", "rebuild_pairs", "build_csr", "rebuild_walls", "wall_offsets", "spatial_order"]
 
 MAX_CELLS_PER_PARTICLE = 4
 #: packs smaller than this run the kernels serially (thread start-up would dominate)
 SERIAL_BELOW = 20000
-
-
-@njit(cache=True)
-def _bin(x, h, lo, ncell):
-    """Counting sort of particles into cells: (cell start offsets, particle order)."""
-    n, dim = x.shape
-    ntot = 1
-    for a in range(dim):
-        ntot *= ncell[a]
-    cell = np.empty(n, np.int64)
-    count = np.zeros(ntot + 1, np.int64)
-    for p in range(n):
-        c = 0
-        for a in range(dim):
-            ia = int((x[p, a] - lo[a]) / h)
-            ia = max(ia, 0)
-            if ia >= ncell[a]:
-                ia = ncell[a] - 1
-            c = c * ncell[a] + ia
-        cell[p] = c
-        count[c + 1] += 1
-    for c in range(ntot):
-        count[c + 1] += count[c]
-    fill = count[:-1].copy()
-    order = np.empty(n, np.int64)
-    for p in range(n):
-        c = cell[p]
-        order[fill[c]] = p
-        fill[c] += 1
-    return count, order, cell
 
 
 @njit(parallel=True, cache=True)
@@ -75,7 +50,7 @@ def _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill,
 @njit(cache=True, inline="always")
 def _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill):
     dim = x.shape[1]
-    # cell coordinates of i (last axis fastest, as in _bin)
+    # cell coordinates of i (last axis fastest, as in chemcompact_core.cells)
     c = cell[i]
     if dim == 3:
         c2 = c % ncell[2]
@@ -176,7 +151,7 @@ def grid(x: np.ndarray, r: np.ndarray, skin: float):
 def _pair_lists(x, r, skin, serial):
     n = x.shape[0]
     h, lo, ncell = _grid(x, r, skin)
-    start, order, cell = _bin(x, h, lo, ncell)
+    start, order, cell = bin_points(x, lo, h, ncell)
     xs = np.empty((n, x.shape[1]))
     rs = np.empty(n)
     for q in range(n):

@@ -44,11 +44,17 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import spsolve
 
-from chemcompact_core.atomic import atomic_path
 from chemcompact_core.errors import InputError, require
+from chemcompact_core.npz import NpzFormat, read_npz, write_npz
 from porescale.network import NetworkResult, flow_faces
 
+__all__ = ["SCALARS", "NETWORK_FORMAT", "PoreNetwork", "to_openpnm_dict", "save_openpnm", "load_openpnm",
+           "from_openpnm", "to_openpnm", "solve_darcy"]
+
 SCALARS = ("axis", "model", "mu", "dp", "A", "L", "k")
+# the network file: OpenPNM's arrays plus the experiment's scalars (no format tag: any such npz loads)
+NETWORK_FORMAT = NpzFormat(what="network", writer="save_openpnm",
+                           required=("pore.coords", "throat.conns", "throat.hydraulic_conductance", *SCALARS))
 
 
 @dataclass
@@ -128,25 +134,14 @@ def to_openpnm_dict(result: NetworkResult, percolating_only: bool = True) -> Por
 
 def save_openpnm(path: str | Path, net: PoreNetwork) -> Path:
     """Write ``net`` atomically as ``.npz`` (the arrays under their OpenPNM names, plus the scalars)."""
-    path = Path(path)
-    with atomic_path(path, suffix=".npz") as tmp:
-        with open(tmp, "wb") as f:
-            np.savez(f, **net.arrays, **{k: getattr(net, k) for k in SCALARS})
-    return path
+    return write_npz(path, NETWORK_FORMAT, {**net.arrays, **{k: getattr(net, k) for k in SCALARS}})
 
 
 def load_openpnm(path: str | Path) -> PoreNetwork:
     """Read a network written by :func:`save_openpnm` (or any npz of OpenPNM arrays plus the scalars)."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"network file {path} does not exist: give the .npz that save_openpnm wrote")
-    with np.load(path, allow_pickle=False) as z:
-        missing = [k for k in ("pore.coords", "throat.conns", "throat.hydraulic_conductance", *SCALARS)
-                   if k not in z.files]
-        if missing:
-            raise InputError(f"{path} lacks {', '.join(missing)}: it is not a network written by save_openpnm")
-        arrays = {k: z[k] for k in z.files if k.startswith(("pore.", "throat."))}
-        sc = {k: z[k].item() for k in SCALARS}
+    z = read_npz(path, NETWORK_FORMAT)
+    arrays = {k: v for k, v in z.items() if k.startswith(("pore.", "throat."))}
+    sc = {k: z[k].item() for k in SCALARS}
     return PoreNetwork(arrays=arrays, axis=int(sc["axis"]), model=str(sc["model"]), mu=float(sc["mu"]),
                        dp=float(sc["dp"]), A=float(sc["A"]), L=float(sc["L"]), k=float(sc["k"]))
 

@@ -35,14 +35,48 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
-from chemcompact_core.atomic import atomic_path
-from chemcompact_core.errors import InputError, require
+from chemcompact_core.errors import require
+from chemcompact_core.npz import NpzFormat, read_npz, write_npz
+from chemcompact_core.region import Region
+from chemcompact_core.region import porosity as region_porosity
+
+__all__ = ["FORMAT", "VERSION", "SNAPSHOT_FORMAT", "Cylinder", "DemState", "Snapshot", "write_snapshot",
+           "read_snapshot"]
 
 FORMAT = "chemcompact-snapshot"
 VERSION = 1
+_KEYS = ("centers", "radii", "initial_radii", "lo", "hi", "shape", "cylinder_radius", "loading_axis", "time",
+         "stage", "porosity", "thickness", "hydraulic_factor", "metadata")
+SNAPSHOT_FORMAT = NpzFormat(what="chemcompact snapshot", writer="write_snapshot", tag=FORMAT, version=VERSION,
+                            required=_KEYS)
+
+
+class DemState(Protocol):
+    """What :meth:`Snapshot.from_simulation` reads of a DEM state (``dem.simulation.Simulation``
+    provides it; porescale never imports dem):
+
+    - ``dim`` (2 or 3), ``positions`` (N, dim) [m], ``radii`` (N,) [m];
+    - ``box()`` -> (lo, hi), the sample bounds [m]; ``strain()`` -> (dim,) engineering strains
+      since the strain reference, compression positive;
+    - ``mat.thickness``: the 2-D disk thickness [m];
+    - ``walls.geometry``: ``"box"`` or ``"cylinder"``; for a cylinder, ``walls.names`` (the wall
+      names, the cylinder wall named ``"cyl"``) and ``walls.pos`` (each wall's position, the
+      cylinder wall's being its radius [m]).
+    """
+
+    dim: int
+    positions: np.ndarray
+    radii: np.ndarray
+    mat: object
+    walls: object
+
+    def box(self) -> tuple: ...
+
+    def strain(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -133,13 +167,22 @@ class Snapshot:
         """Radii used for flow only (the same for network and Stokes)."""
         return self.radii * self.hydraulic_factor
 
-    # --- from a DEM state (chemcompact issue 14: one call that keeps the strains and the loading axis)
+    @property
+    def region(self) -> Region:
+        """The sample region: the box ``lo..hi`` (2-D: disks of ``thickness``) or the cylinder along the
+        loading axis, centred in the box (3-D)."""
+        if self.shape == "cylinder" and self.dim == 3:
+            return Region.from_bounds(self.lo, self.hi, shape="cylinder", radius=self.cylinder_radius,
+                                      axis=self.loading_axis)
+        return Region.box(self.lo, self.hi, thickness=self.thickness)
+
+    # --- from a DEM state: one call that keeps the strains and the loading axis
     @classmethod
-    def from_simulation(cls, sim, *, stage: int = 0, time: float = 0.0, porosity: float = float("nan"),
+    def from_simulation(cls, sim: DemState, *, stage: int = 0, time: float = 0.0, porosity: float = float("nan"),
                         loading_axis: int | None = None, hydraulic_factor: float | None = None,
                         metadata: dict | None = None) -> Snapshot:
-        """Snapshot of a DEM state ``sim`` (a ``dem.simulation.Simulation``, used duck-typed:
-        porescale does not import dem).
+        """Snapshot of a DEM state ``sim`` (a ``dem.simulation.Simulation``; what is read of it is
+        :class:`DemState`: porescale does not import dem).
 
         Keeps the sample bounds and shape (a cylinder keeps its radius), the disk thickness, the
         loading axis (the last one, y in 2-D and z in 3-D: the axis the servo loads; give
@@ -181,18 +224,7 @@ def _porosity_get(self) -> float:
     cache = self.__dict__.get("_porosity_cache")
     if cache is not None and cache[0] == key:
         return cache[1]
-    from chemcompact_core import geometry as g
-    if self.dim == 2:
-        phi = g.porosity_2d(self.centers, self.radii, self.lo, self.hi)
-    elif self.shape == "box":
-        phi = g.porosity_3d_box(self.centers, self.radii, self.lo, self.hi, rel_tol=1e-4)
-    else:
-        ax = self.loading_axis                 # cylinder axis: move it to z
-        perm = [a for a in range(3) if a != ax] + [ax]
-        c = self.centers[:, perm]
-        mid = 0.5 * (self.lo + self.hi)[perm]
-        phi = g.porosity_3d_cylinder(c, self.radii, mid[:2], self.cylinder_radius,
-                                     self.lo[ax], self.hi[ax], rel_tol=1e-4)
+    phi = region_porosity(self.centers, self.radii, self.region, rel_tol=1e-4)
     self.__dict__["_porosity_cache"] = (key, float(phi))
     return float(phi)
 
@@ -208,40 +240,24 @@ Snapshot.porosity = property(_porosity_get, _porosity_set)
 
 def write_snapshot(path: str | Path, snap: Snapshot) -> Path:
     """Write ``snap`` atomically to ``path`` (``.npz``) and return the path."""
-    path = Path(path)
-    with atomic_path(path, suffix=".npz") as tmp:
-        np.savez(
-            tmp,
-            format=np.array(FORMAT), version=np.array(VERSION),
-            centers=snap.centers, radii=snap.radii, initial_radii=snap.initial_radii,
-            lo=snap.lo, hi=snap.hi, shape=np.array(snap.shape),
-            cylinder_radius=np.array(snap.cylinder_radius), loading_axis=np.array(snap.loading_axis),
-            time=np.array(snap.time), stage=np.array(snap.stage), porosity=np.array(snap.porosity),
-            thickness=np.array(snap.thickness), hydraulic_factor=np.array(snap.hydraulic_factor),
-            metadata=np.array(json.dumps(snap.metadata, default=float)),
-        )
-    return path
+    return write_npz(path, SNAPSHOT_FORMAT, dict(
+        centers=snap.centers, radii=snap.radii, initial_radii=snap.initial_radii,
+        lo=snap.lo, hi=snap.hi, shape=np.array(snap.shape),
+        cylinder_radius=np.array(snap.cylinder_radius), loading_axis=np.array(snap.loading_axis),
+        time=np.array(snap.time), stage=np.array(snap.stage), porosity=np.array(snap.porosity),
+        thickness=np.array(snap.thickness), hydraulic_factor=np.array(snap.hydraulic_factor),
+        metadata=np.array(json.dumps(snap.metadata, default=float)),
+    ))
 
 
 def read_snapshot(path: str | Path) -> Snapshot:
-    """Read a snapshot written by :func:`write_snapshot`, checking format and version."""
-    path = Path(path)
-    require(path.exists(), f"snapshot file {path} does not exist: give the path of a stage_*.npz file")
-    try:
-        data = np.load(path, allow_pickle=False)
-    except Exception as exc:  # not an npz at all
-        raise InputError(f"{path} is not a chemcompact snapshot ({exc.__class__.__name__}): give a stage_*.npz file") from None
-    with data:
-        require("format" in data and str(data["format"]) == FORMAT,
-                f"{path} is not a chemcompact snapshot: give a file written by write_snapshot")
-        version = int(data["version"])
-        require(version == VERSION,
-                f"{path} has snapshot version {version}, this code reads {VERSION}: re-export it with this version")
-        return Snapshot(
-            centers=data["centers"], radii=data["radii"], initial_radii=data["initial_radii"],
-            lo=data["lo"], hi=data["hi"], shape=str(data["shape"]),
-            cylinder_radius=float(data["cylinder_radius"]), loading_axis=int(data["loading_axis"]),
-            time=float(data["time"]), stage=int(data["stage"]), porosity=float(data["porosity"]),
-            thickness=float(data["thickness"]), hydraulic_factor=float(data["hydraulic_factor"]),
-            metadata=json.loads(str(data["metadata"])),
-        )
+    """Read a snapshot written by :func:`write_snapshot`, checking format, version and keys."""
+    data = read_npz(path, SNAPSHOT_FORMAT)
+    return Snapshot(
+        centers=data["centers"], radii=data["radii"], initial_radii=data["initial_radii"],
+        lo=data["lo"], hi=data["hi"], shape=str(data["shape"]),
+        cylinder_radius=float(data["cylinder_radius"]), loading_axis=int(data["loading_axis"]),
+        time=float(data["time"]), stage=int(data["stage"]), porosity=float(data["porosity"]),
+        thickness=float(data["thickness"]), hydraulic_factor=float(data["hydraulic_factor"]),
+        metadata=json.loads(str(data["metadata"])),
+    )
