@@ -33,17 +33,6 @@ ALLOWED = {
 CORE_THIRD_PARTY = {"numpy", "scipy", "numba"}
 
 KNOWN = {
-    "chemcompact/pipeline.py imports the private name chemcompact.config._toml_value",
-    "dem/integrate.py imports the private name dem.contact.kernel._acc_row",
-    "module cycle: dem.checkpoint <-> dem.simulation",
-    "module cycle: porescale.petsc_stokes <-> porescale.stokes",
-    "porescale/crosscheck.py imports dem.compaction (porescale may not import dem)",
-    "porescale/crosscheck.py imports dem.measure (porescale may not import dem)",
-    "porescale/crosscheck.py imports dem.packing (porescale may not import dem)",
-    "porescale/crosscheck.py imports dem.psd (porescale may not import dem)",
-    "porescale/crosscheck.py imports dem.simulation (porescale may not import dem)",
-    "porescale/crosscheck.py imports dem.state (porescale may not import dem)",
-    "porescale/crosscheck.py imports dem.walls (porescale may not import dem)",
     "porescale/crosscheck.py imports the private name porescale.domains._facet_sections_2d",
 }
 
