@@ -93,3 +93,24 @@ def test_npz_untagged_format_writes_only_the_arrays(tmp_path):
     fmt = NpzFormat(what="pack", writer="Pack.save")
     p = write_npz(tmp_path / "pack", fmt, {"x": np.ones(2)})
     assert p == tmp_path / "pack" and p.is_file() and list(read_npz(p, fmt)) == ["x"]
+
+
+def test_file_readers_turn_a_truncated_file_into_one_line(tmp_path):
+    from dem.packing import Pack
+    from porescale.openpnm_io import load_openpnm
+    from porescale.snapshot import Snapshot, read_snapshot, write_snapshot
+
+    c, r = _pack(2, n=5)
+    pack = Pack(centers=c, radii=r, lo=np.zeros(2), hi=np.ones(2), dim=2, info={"k": 1})
+    back = Pack.load(pack.save(tmp_path / "pack.npz"))
+    assert np.array_equal(back.centers, c) and back.info == {"k": 1}
+    snap = write_snapshot(tmp_path / "stage.npz", Snapshot(centers=c, radii=r, lo=[0, 0], hi=[1, 1]))
+    for name, load in (("pack.npz", Pack.load), ("stage.npz", read_snapshot), ("stage.npz", load_openpnm)):
+        whole = (tmp_path / name).read_bytes()
+        cut = tmp_path / f"cut_{name}"
+        cut.write_bytes(whole[: len(whole) // 2])
+        with pytest.raises(InputError, match="truncated, corrupt or not an npz") as e:
+            load(cut)
+        assert "\n" not in str(e.value) and str(cut) in str(e.value)
+    with pytest.raises(InputError, match="lacks pore.coords"):
+        load_openpnm(snap)
