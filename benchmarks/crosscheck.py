@@ -1,7 +1,7 @@
 """Network vs. Stokes permeability on DEM compaction sequences: the data behind docs/crosscheck.md.
 
 For every pack (PSD x generated porosity x seed) the DEM compacts it oedometrically
-(top wall servoed to each stress, lateral walls fixed, ``porescale.crosscheck``);
+(top wall servoed to each stress, lateral walls fixed, ``chemcompact.crosscheck``);
 every stage gets k_cal (Stokes-calibrated network, porescale.throats), k_eq28, k_hr
 (network, Eq. 28 / hydraulic radius), k_avg (Eq. 31),
 k_lub (network with lubrication throats, diagnostic) and k_Stokes along x and y.
@@ -28,8 +28,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from chemcompact_core.errors import ConvergenceError
-from porescale.crosscheck import (
+from chemcompact.crosscheck import (
     AXES,
+    chemical_sequence,
     compare,
     dem_pack,
     lubrication_permeability,
@@ -114,7 +115,6 @@ def main(argv=None):
                           f"(res {c['resolutions'][-1]:.2f}): {d:.2%}", flush=True)
     rows_ch = []
     for psd in PSDS if a.chemical else ():
-        from porescale.crosscheck import chemical_sequence
         for seed in range(201, 201 + a.chemical):
             snaps = chemical_sequence(dem_pack(a.n, 0.2, seed=seed, psd=psd))
             for s in snaps:

@@ -1,141 +1,60 @@
-"""Network vs. Stokes permeability cross-check on packs made by the DEM (GitHub issue 4).
+"""Network vs. Stokes permeability on one stage snapshot: the cross-check's measurements.
 
-Helpers shared by ``tests/test_crosscheck.py`` and ``benchmarks/crosscheck.py``
-(docs/crosscheck.md):
+* :func:`box_snapshot` -- a :class:`~porescale.snapshot.Snapshot` of grains in a box, with the
+  exact porosity of the box;
+* :func:`compare` -- one table row per snapshot: porosity, k_network (Stokes-calibrated, Eq. 28
+  and hydraulic radius), k_avg (Eq. 31), k_Stokes per axis and the ratios k_network / k_Stokes;
+* :func:`ratios` -- the ratios of one network model over many rows;
+* :func:`lubrication_domains`, :func:`lubrication_permeability` -- a diagnostic network with
+  lubrication (Reynolds) throats.
 
-* :func:`dem_pack` -- a 2-D/3-D pack from :func:`dem.packing.generate_pack`;
-* :func:`oedometric_sequence` -- compaction stages made by the DEM engine
-  (:class:`dem.simulation.Simulation`): lateral walls and the bottom fixed, the top
-  wall servoed to increasing effective stress, relaxed to equilibrium at each step
-  (uniaxial strain: the pore geometry becomes anisotropic, contacts along the
-  loading axis overlap most, Zheng & Elsworth 2012 sec. 4.4, Fig. 16);
-* :func:`chemical_sequence` -- stages of pressure-solution compaction
-  (:func:`dem.compaction.compact`, Eq. 3-25) at a held stress;
-* :func:`compare` -- one table row per snapshot: porosity, k_network (Eq. 28 and
-  hydraulic radius), k_avg (Eq. 31), k_Stokes per axis and the ratios
-  k_network / k_Stokes.
-
-Only this module imports both :mod:`dem` and :mod:`porescale`; it passes
-:class:`porescale.snapshot.Snapshot` objects between them, as the pipeline does.
+The compaction sequences these run on are made by the DEM in the application
+(:mod:`chemcompact.crosscheck`); this module sees only snapshots (docs/crosscheck.md).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from chemcompact_core.errors import require
+from chemcompact_core.region import Region
+from chemcompact_core.region import porosity as region_porosity
+from porescale.domains import _facet_sections_2d, build_domains
+from porescale.network import network_permeabilities, network_permeability
 from porescale.snapshot import Snapshot
+from porescale.stokes import converged_permeability, stokes_permeability
+
+__all__ = ["AXES", "NET_TAGS", "box_snapshot", "compare", "lubrication_domains", "lubrication_permeability",
+           "ratios"]
 
 AXES = "xyz"
-#: Soft contact modulus so that a few tens of MPa give percent-level strains in a
-#: test-sized pack (the DEM's quartz value 1e10 Pa needs ~10x the stress for the same
-#: overlaps; the pore geometry only depends on the overlaps, not on E_c).
-SOFT_MATERIAL = {"E_c": 1.0e9, "friction": 0.3, "local_damping": 0.7}
 
 
-def dem_pack(n: int = 60, porosity: float = 0.2, seed: int = 0, psd: str = "gaussian",
-             r_lo: float = 80e-6, r_hi: float = 160e-6, dim: int = 2, aspect: float = 1.0):
-    """Pack of ``n`` grains at ``porosity`` by :func:`dem.packing.generate_pack` (radius expansion)."""
-    from dem.packing import generate_pack
-    from dem.psd import make_distribution
-
-    if psd == "uniform":
-        dist = make_distribution("uniform", r=0.5 * (r_lo + r_hi))
-    elif psd == "bimodal":
-        dist = make_distribution("bimodal", r_small=r_lo, r_large=r_hi, small_fraction=0.3)
-    else:
-        dist = make_distribution(psd, r_lo=r_lo, r_hi=r_hi)
-    return generate_pack(dist, porosity, dim=dim, n=n, seed=seed, aspect=aspect)
+def _box_porosity(centers, radii, lo, hi) -> float:
+    """Exact porosity of the grains in the box ``[lo, hi]`` (3-D volumes to 1e-3)."""
+    return float(region_porosity(centers, radii, Region.box(lo, hi), rel_tol=1e-3))
 
 
-def snapshot_of(centers, radii, lo, hi, *, stage=0, porosity=None, initial_radii=None,
-                loading_axis=None, hydraulic_factor=None, metadata=None) -> Snapshot:
-    """Snapshot (2-D hydraulic factor 0.9, 3-D 1.0) with the exact porosity of the box."""
-    from dem.measure import porosity as measure
-
+def box_snapshot(centers, radii, lo, hi, *, stage=0, porosity=None, initial_radii=None,
+                 loading_axis=None, hydraulic_factor=None, metadata=None) -> Snapshot:
+    """Snapshot of grains in the box ``[lo, hi]`` (2-D hydraulic factor 0.9, 3-D 1.0), with the exact
+    porosity of the box unless ``porosity`` is given; the loading axis defaults to the last one."""
     centers = np.asarray(centers, float)
     dim = centers.shape[1]
     if porosity is None:
-        porosity = float(measure(centers, radii, lo, hi, rel_tol=1e-3))
+        porosity = _box_porosity(centers, radii, lo, hi)
     return Snapshot(centers=centers, radii=np.asarray(radii, float), lo=np.asarray(lo, float),
                     hi=np.asarray(hi, float), loading_axis=dim - 1 if loading_axis is None else loading_axis,
                     stage=stage, porosity=float(porosity), initial_radii=initial_radii,
                     hydraulic_factor=hydraulic_factor, metadata=dict(metadata or {}))
 
 
-def oedometric_sequence(pack, stresses=(1e6, 2e7, 5e7, 1e8), material=None, tol: float = 1e-3,
-                        max_steps: int = 400_000) -> list[Snapshot]:
-    """Compaction stages of ``pack`` by the DEM: uniaxial-strain loading at each stress [Pa].
-
-    The top wall of the last axis is servoed (``Simulation.set_loading("oedometric")``),
-    the other walls are held; each stage is relaxed to equilibrium (unbalanced ratio
-    < ``tol``, stress within 0.5 %) and exported with the walls' box as sample bounds.
-    Stage 0 is the generated pack as it is.
-    """
-    from dem.simulation import Simulation
-    from dem.state import Material
-    from dem.walls import Walls
-
-    require(len(stresses) >= 1 and all(s > 0 for s in stresses),
-            f"stresses {list(stresses)} must be positive: give increasing effective stresses in Pa")
-    mat = Material(**(material or SOFT_MATERIAL))
-    r0 = pack.radii.copy()
-    sim = Simulation((pack.centers.copy(), pack.radii.copy()), Walls.box(pack.lo, pack.hi), mat)
-    sim.set_strain_reference()
-    snaps = [snapshot_of(pack.centers, pack.radii, pack.lo, pack.hi, stage=0, initial_radii=r0,
-                         metadata={"stress_Pa": 0.0, "strain_axial": 0.0, "strain_vol": 0.0})]
-    for k, s in enumerate(stresses, start=1):
-        sim.set_loading("oedometric", float(s))
-        t0 = time.perf_counter()
-        res = sim.relax(tol=tol, stress_tol=5e-3, max_steps=max_steps)
-        lo, hi = sim.box()
-        eps = sim.strain()
-        snaps.append(snapshot_of(sim.positions.copy(), sim.radii.copy(), lo.copy(), hi.copy(), stage=k,
-                                 initial_radii=r0,
-                                 metadata={"stress_Pa": float(s), "strain_axial": float(eps[-1]),
-                                           "strain_vol": float(1 - np.prod(1 - eps)), "relax_steps": res.steps,
-                                           "relax_s": time.perf_counter() - t0}))
-    return snaps
-
-
-def chemical_sequence(pack, stress: float = 20e6, temperature: float = 573.15, stage_times=(1e7,),
-                      t_end: float = 1e8, loading: str = "oedometric", material=None, **settings) -> list[Snapshot]:
-    """Compaction stages of ``pack`` by pressure solution (:func:`dem.compaction.compact`).
-
-    The driver loads the pack mechanically (``loading``, default uniaxial strain at
-    ``stress``), then dissolves contacts and reprecipitates on the grains (Eq. 3-25) at
-    ``temperature`` in an open system; a Snapshot is taken at t = 0 (after loading), at each
-    of ``stage_times`` and at the end (``t_end`` or arrest). ``settings`` go to
-    :class:`dem.compaction.CompactionSettings` (default ``frac_overlap=0.1, frac_stress=0.05``,
-    the step fractions of tests/test_compaction.py).
-    """
-    from dem.compaction import CompactionSettings, compact
-    from dem.simulation import Simulation
-    from dem.state import Material
-    from dem.walls import Walls
-
-    mat = Material(**(material or {"friction": 0.5}))
-    sim = Simulation((pack.centers.copy(), pack.radii.copy()), Walls.box(pack.lo, pack.hi), mat, n_contact_state=2)
-    r0 = pack.radii.copy()
-    snaps = []
-
-    def on_stage(k, t, sm, chem):
-        lo, hi = sm.box()
-        eps = sm.strain()
-        snaps.append(snapshot_of(sm.positions.copy(), sm.radii.copy(), lo.copy(), hi.copy(), stage=len(snaps),
-                                 initial_radii=r0,
-                                 metadata={"time_s": float(t), "stress_Pa": float(stress),
-                                           "strain_axial": float(eps[-1]), "strain_vol": float(1 - np.prod(1 - eps))}))
-
-    kw = {"frac_overlap": 0.1, "frac_stress": 0.05}
-    kw.update(settings)
-    s = CompactionSettings(temperature=temperature, stress=stress, stage_times=tuple(stage_times), t_end=t_end,
-                           loading=loading, **kw)
-    compact(sim, None, s, on_stage=on_stage)
-    return snaps
+#: the name :func:`box_snapshot` is also known by, for callers written against it
+snapshot_of = box_snapshot
 
 
 NET_TAGS = (("calibrated", "cal"), ("eq28", "eq28"), ("hydraulic_radius", "hr"))
@@ -152,12 +71,8 @@ def compare(snap: Snapshot, resolution: float = 1.5, stokes: bool = True, mu: fl
     :func:`porescale.stokes.converged_permeability` from ``resolution`` (Richardson-extrapolated
     k, its relative error estimate in ``stokes_k_error_<ax>``).
     """
-    from dem.measure import porosity as measure
-    from porescale.domains import build_domains
-    from porescale.network import network_permeabilities
-
     row = {"stage": snap.stage, "n": snap.n, "dim": snap.dim, "porosity": snap.porosity,
-           "porosity_h": float(measure(snap.centers, snap.hydraulic_radii, snap.lo, snap.hi, rel_tol=1e-3)),
+           "porosity_h": _box_porosity(snap.centers, snap.hydraulic_radii, snap.lo, snap.hi),
            "loading_axis": snap.loading_axis, "hydraulic_factor": snap.hydraulic_factor, "side_bc": side_bc}
     row.update({k: v for k, v in snap.metadata.items() if isinstance(v, (int, float))})
     t0 = time.perf_counter()
@@ -169,8 +84,6 @@ def compare(snap: Snapshot, resolution: float = 1.5, stokes: bool = True, mu: fl
         for m, tag in NET_TAGS:
             row[f"k_{tag}_{AXES[a]}"] = net[m][a].k
     if stokes:
-        from porescale.stokes import converged_permeability, stokes_permeability
-
         t0 = time.perf_counter()
         for a in (range(snap.dim) if axes is None else axes):
             if converge:
@@ -213,10 +126,6 @@ def lubrication_domains(snap: Snapshot, dom=None):
     with ``hyd_coeff = g mu L`` so that ``network_permeability(model="hydraulic_radius")``
     solves the same network with lubrication throats (pore-body resistance still 0).
     """
-    from dataclasses import replace
-
-    from porescale.domains import _facet_sections_2d, build_domains
-
     require(snap.dim == 2, "lubrication_domains is 2-D only: give a 2-D snapshot")
     dom = dom if dom is not None else build_domains(snap)
     simp, sdom, pts, ng = dom.simplices, dom.simplex_domain, dom.points, dom.n_grains
@@ -257,7 +166,5 @@ def lubrication_domains(snap: Snapshot, dom=None):
 
 def lubrication_permeability(snap: Snapshot, axis: int, mu: float = 1e-3, dom=None) -> float:
     """Network permeability with lubrication throats (see :func:`lubrication_domains`) [m^2]."""
-    from porescale.network import network_permeability
-
     d = lubrication_domains(snap, dom)
     return network_permeability(axis=axis, model="hydraulic_radius", mu=mu, domains=d).k

@@ -28,13 +28,13 @@ import math
 import numpy as np
 import pytest
 
-from porescale.crosscheck import (
+from chemcompact.crosscheck import (
+    box_snapshot,
     chemical_sequence,
     compare,
     dem_pack,
     lubrication_permeability,
     oedometric_sequence,
-    snapshot_of,
 )
 from porescale.network import network_permeabilities
 from porescale.stokes import stokes_permeability
@@ -187,7 +187,7 @@ def test_stokes_resolution_is_adequate(oedometric, perturbation):
 def test_non_percolating_gives_zero_for_both(oedometric):
     snaps, _ = oedometric
     s = snaps[-1]
-    closed = snapshot_of(s.centers, 1.3 * s.radii, s.lo, s.hi, initial_radii=s.initial_radii)
+    closed = box_snapshot(s.centers, 1.3 * s.radii, s.lo, s.hi, initial_radii=s.initial_radii)
     net = network_permeabilities(closed)
     row = compare(closed, resolution=RES)
     for a, ax in enumerate("xy"):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from chemcompact_core.errors import InputError
-from porescale.crosscheck import dem_pack, snapshot_of
+from chemcompact.crosscheck import box_snapshot, dem_pack
 from porescale.domains import build_domains
 from porescale.mirror import ghost_snapshot, mirror_domains
 from porescale.network import network_permeability
@@ -28,7 +28,7 @@ def _cubic(n=3, c=0.216, a=1e-4, on_faces=True):
 @pytest.fixture(scope="module")
 def pack():
     p = dem_pack(40, 0.40, seed=3, dim=3)
-    return snapshot_of(p.centers, p.radii, p.lo, p.hi)
+    return box_snapshot(p.centers, p.radii, p.lo, p.hi)
 
 
 def test_cubic_array_on_the_faces_equals_the_exact_wall_point_network():
@@ -88,7 +88,7 @@ def test_default_uses_the_mirror_wherever_it_applies(pack):
     assert free.mirror and noslip.mirror and 0 < noslip.k < free.k
     assert not network_permeability(axis=2, model="eq28", domains=dom).mirror
     p2 = dem_pack(30, 0.2, seed=1, dim=2)
-    flat = build_domains(snapshot_of(p2.centers, p2.radii, p2.lo, p2.hi))
+    flat = build_domains(box_snapshot(p2.centers, p2.radii, p2.lo, p2.hi))
     assert not network_permeability(axis=1, model="calibrated", domains=flat).mirror
     with pytest.raises(InputError, match="mirror=True needs a 3-D"):
         network_permeability(axis=1, model="calibrated", domains=flat, mirror=True)
@@ -242,7 +242,7 @@ def test_window_network_tiles_its_window_and_matches_the_window_stokes_k():
     from porescale.mirror import window_domains
     from porescale.stokes import box_window, stokes_permeability
     p = dem_pack(200, 0.40, seed=21, dim=3)
-    snap = snapshot_of(p.centers, p.radii, p.lo, p.hi)
+    snap = box_snapshot(p.centers, p.radii, p.lo, p.hi)
     wl, wh = box_window(snap, 60)
     wd = window_domains(snap, wl, wh)
     assert wd.volume.sum() == pytest.approx(float(np.prod(wh - wl)), rel=0.015)

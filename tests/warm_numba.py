@@ -47,12 +47,12 @@ def engine() -> None:
 def geometry() -> None:
     from dem.packing import generate_pack
     from dem.psd import Gaussian
-    from porescale.crosscheck import snapshot_of
+    from porescale.crosscheck import box_snapshot
     from porescale.network import network_permeabilities
 
     for dim, n, phi in ((2, 30, 0.2), (3, 40, 0.42)):
         pk = generate_pack(Gaussian.from_diameters(160e-6, 320e-6), porosity=phi, dim=dim, n=n, seed=1)
-        network_permeabilities(snapshot_of(pk.centers, pk.radii, pk.lo, pk.hi))
+        network_permeabilities(box_snapshot(pk.centers, pk.radii, pk.lo, pk.hi))
 
 
 def study(dim: int) -> None:
