@@ -17,24 +17,30 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
-from chemcompact_core.errors import ChemcompactError
+from chemcompact import __version__
+from chemcompact_core.errors import ChemcompactError, InputError, require
+from chemcompact.folder import Paths, check_out_dir
+from chemcompact.progress import Progress
+
+# The modules that run a command (chemcompact.config and .pipeline, which load dem; .sweep;
+# porescale) are imported inside the command functions, so that ``chemcompact --help`` and a
+# mistyped command answer at once.
+
+__all__ = ["build_parser", "main"]
 
 _BAR = None   # the progress bar on screen, cleared before any message and on interrupt
 
 
 def _out_dir(args) -> Path:
-    from chemcompact.pipeline import check_out_dir
-
     return check_out_dir(Path(args.out) if args.out else Path("outputs") / Path(args.config).stem)
 
 
 def _progress(args, label: str):
     global _BAR
-    from chemcompact.progress import Progress
-
     _BAR = Progress(label, quiet=args.quiet)
     return _BAR
 
@@ -59,8 +65,6 @@ def _study_config(args):
     over = {}
     if getattr(args, "no_stokes", False) and (getattr(args, "stokes_resolution", None) is not None
                                               or getattr(args, "stokes_stages", None) is not None):
-        from chemcompact_core.errors import InputError
-
         raise InputError("--no-stokes contradicts --stokes-resolution/--stokes-stages: give one or the other")
     if getattr(args, "no_stokes", False):
         over["stokes"] = False
@@ -78,8 +82,6 @@ def _study_config(args):
 
 
 def _stage_list(text: str) -> list[int]:
-    from chemcompact_core.errors import InputError
-
     try:
         out = [int(x) for x in text.replace(" ", "").split(",") if x]
     except ValueError:
@@ -99,7 +101,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_pack(args) -> int:
-    from chemcompact.pipeline import Paths, claim_folder, make_pack
+    from chemcompact.pipeline import make_pack
+    from chemcompact.provenance import claim_folder
 
     cfg = _study_config(args)
     paths = Paths(_out_dir(args))
@@ -110,14 +113,8 @@ def cmd_pack(args) -> int:
 
 
 def cmd_compact(args) -> int:
-    from chemcompact.pipeline import (
-        Paths,
-        check_study,
-        claim_folder,
-        load_mechanically,
-        make_pack,
-        run_compaction,
-    )
+    from chemcompact.pipeline import check_study, load_mechanically, make_pack, run_compaction
+    from chemcompact.provenance import claim_folder
 
     cfg = _study_config(args)
     check_study(cfg)
@@ -132,7 +129,6 @@ def cmd_compact(args) -> int:
 
 
 def cmd_permeability(args) -> int:
-    from chemcompact_core.errors import require
     from chemcompact.pipeline import stage_row
     from porescale.snapshot import read_snapshot
     from porescale.stage import StageSettings, write_stage_vtk
@@ -154,7 +150,7 @@ def cmd_permeability(args) -> int:
 
 def cmd_plot(args) -> int:
     from chemcompact.config import load_config
-    from chemcompact.pipeline import Paths, make_plots
+    from chemcompact.pipeline import make_plots
 
     paths = Paths(args.dir)
     cfg = load_config(args.config) if args.config else _config_of(paths)
@@ -165,7 +161,6 @@ def cmd_plot(args) -> int:
 
 def _config_of(paths):
     from chemcompact.config import load_config
-    from chemcompact_core.errors import require
 
     require(paths.root.is_dir(), f"{paths.root} is not a study folder: give the --out folder of a run")
     cfg_file = paths.resolved_config if paths.resolved_config.exists() else paths.config
@@ -183,15 +178,14 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_keys(args) -> int:
-    from chemcompact.config import keys_markdown, keys_text
+    from chemcompact.schema import keys_markdown, keys_text
 
     print(keys_markdown() if args.markdown else keys_text(args.dim))
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from chemcompact import __version__
-
+    """The ``chemcompact`` argument parser: one sub-command per study step, sweeps and the key listing."""
     parser = argparse.ArgumentParser(prog="chemcompact", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"chemcompact {__version__}")
@@ -242,7 +236,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _mpi_world_size() -> int:
     """The MPI world size this process was started in by ``mpiexec`` (from the environment
     Open MPI's and MPICH's launchers set), 1 if none; MPI itself is not started."""
-    import os
     for key in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE"):
         if os.environ.get(key, "").isdigit():
             return int(os.environ[key])
@@ -250,6 +243,8 @@ def _mpi_world_size() -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); the exit status: 0, 2 on an input
+    error (one line on stderr), 130 on Ctrl-C."""
     global _BAR
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -258,7 +253,6 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     _BAR = None
     try:
-        from chemcompact_core.errors import InputError
         n = _mpi_world_size()
         if n > 1:
             raise InputError(f"chemcompact was started on {n} MPI ranks, and every rank would run the whole study: "

@@ -34,8 +34,16 @@ from pathlib import Path
 
 import numpy as np
 
+from chemcompact_core.atomic import atomic_path, write_text
 from chemcompact.config import SECONDS_PER_YEAR, drop_unused
+from chemcompact.folder import Paths
 from chemcompact.results import column, read_csv
+from chemcompact.sweep import run_studies
+from dem.packing import Pack
+
+__all__ = ["Ensemble", "Outcome", "band", "chain", "compare", "ensemble_plot", "ensemble_table", "exit_code",
+           "first_vs_rest", "fixed_times", "judge", "judge_history", "mean", "merge", "run_ensembles",
+           "seed_folder", "spread", "value_at", "verdict", "years"]
 
 
 def merge(base: dict, over: dict) -> dict:
@@ -58,8 +66,6 @@ class Outcome:
 
     @classmethod
     def load(cls, label: str, folder: str | Path) -> "Outcome":
-        from chemcompact.pipeline import Paths
-
         p = Paths(folder)
         return cls(label, p.root, read_csv(p.runlog) if p.runlog.exists() else [],
                    read_csv(p.results) if p.results.exists() else [],
@@ -78,8 +84,6 @@ class Outcome:
         """Mean grain-grain overlap / smaller radius of the generated pack (``pack.npz``, before loading): the
         overlap a pack denser than jamming needs, booked as stress-free (chemical) overlap when ``[pack]
         initial_overlap = "chemical"`` (the default); 0 for a pack generated above jamming."""
-        from dem.packing import Pack
-
         f = self.folder / "pack.npz"
         return float(Pack.load(f).mean_overlap) if f.exists() else math.nan
 
@@ -135,8 +139,6 @@ def run_ensembles(variants: dict[str, dict], out_root: str | Path, seeds, n_work
                   log=print) -> dict[str, Ensemble]:
     """Run every variant (label -> raw config) once per seed (``[pack] seed``) into
     ``out_root/label/seed<N>``, all (variant, seed) studies in parallel; return label -> :class:`Ensemble`."""
-    from chemcompact.sweep import run_studies
-
     seeds = [int(s) for s in seeds]
     pruned = {}
     for label, raw in variants.items():
@@ -288,8 +290,6 @@ def ensemble_table(ensembles: dict[str, Ensemble], path: str | Path, judged: dic
     values (``;``-separated): initial/final porosity, loss, the pack's mean initial overlap, time to half of the own loss, end time, and
     every judged quantity (``judged``: name -> label -> per-seed values; NaN for a variant a quantity was not
     judged on); the stop reasons last."""
-    from chemcompact_core.atomic import write_text
-
     std = {"porosity_initial": lambda o: o.col("porosity")[0] if o.runlog else math.nan,
            "porosity_final": lambda o: o.col("porosity")[-1] if o.runlog else math.nan,
            "porosity_loss": lambda o: o.porosity_loss,
@@ -370,8 +370,6 @@ def ensemble_plot(ensembles: dict[str, Ensemble], path: str | Path, y: str = "po
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from chemcompact_core.atomic import atomic_path
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
     n_max = 1

@@ -1,32 +1,11 @@
 """The study pipeline: pack -> mechanical loading -> chemical compaction -> permeability per stage.
 
-Every step is a plain function of plain data, and every step writes its result
-atomically into the output folder before the next one starts, so rerunning a
-config skips what is finished and a run killed at any moment (SIGKILL
-included) resumes from its last file or checkpoint:
-
-==========================  ==================================================
-``pack.npz``                the generated pack (:class:`dem.packing.Pack`)
-``loaded.npz``              DEM state in equilibrium under the applied stress
-``compaction.ckpt.npz``     rolling checkpoint of the chemical run
-``runlog.csv``              one row per chemical step
-``snapshots/stage_NNNN.npz``  stage snapshots (:mod:`porescale.snapshot`)
-``results.partial.csv``     stage rows while the study runs (renamed when every stage is done)
-``results.csv``             one row per stage: time, arrested flag, porosity, strains, k per method
-                            and axis (only written once the whole study is done)
-``vtk/*.pvd``               ParaView series: particles, contacts, pore flow, network
-``networks/*.npz``          each stage's percolating networks in OpenPNM's names (:mod:`porescale.openpnm_io`)
-``plots/*.png``             figures
-``compaction.json``         how the chemical run ended (written when it is done)
-``config.toml``             the config as given (the latest one every step here agrees with)
-``resolved_config.toml``    every key the study used, defaults filled in, with version and lock
-``provenance.json``         per step: the hash and the resolved config keys it was made from
-==========================  ==================================================
-
-Provenance: each step (``pack``, ``load``, ``compact``, ``permeability``) records the hash of
-the resolved config keys it reads (:data:`chemcompact.config.STEP_INPUTS`) before it writes
-anything; a folder whose recorded steps disagree with the config is refused with one line, so a
-folder never mixes two studies, and a folder that finished no step never blocks.
+Every step is a plain function of plain data, and every step writes its result atomically into
+the study folder (:mod:`chemcompact.folder` lists its files) before the next one starts, so
+rerunning a config skips what is finished and a run killed at any moment (SIGKILL included)
+resumes from its last file or checkpoint. Each step first checks and records which config keys
+it is made from (:mod:`chemcompact.provenance`); the library objects it runs on come from the
+config through :mod:`chemcompact.adapters`.
 """
 
 from __future__ import annotations
@@ -35,228 +14,60 @@ import json
 import math
 import os
 import time
-import warnings
-from dataclasses import asdict, dataclass, is_dataclass
+from dataclasses import asdict, is_dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from chemcompact_core.atomic import write_text
-from chemcompact.config import SECONDS_PER_YEAR, STEPS, Config, dump_toml
-from chemcompact_core.errors import ImplausibleValueWarning, InputError, require
+from chemcompact_core.errors import InputError, require
+from chemcompact.adapters import (
+    compaction_settings,
+    material_from_config,
+    stage_settings,
+    stage_snapshot,
+    stage_times,
+    study_pack,
+    study_params,
+)
+from chemcompact.config import SECONDS_PER_YEAR, Config
+from chemcompact.folder import STEP_FILES, Paths, check_out_dir, step_artefacts
 from chemcompact.progress import Progress
+from chemcompact.provenance import (
+    begin_step,
+    check_step,
+    claim_folder,
+    lock_name,
+    read_provenance,
+    record_step,
+    resolved_config_text,
+    software_versions,
+)
 from chemcompact.results import RUNLOG_COLUMNS, Table, read_csv, stage_columns
+from dem import vtk as dvtk
+from dem.compaction import check_settings, compact, resume_simulation
+from dem.packing import Pack
+from dem.simulation import Simulation
 from porescale.snapshot import Snapshot, read_snapshot, write_snapshot
+from porescale.stage import AXES, StageSettings, stage_permeability, stokes_domain, write_stage_networks, write_stage_vtk
+
+__all__ = ["STOKES_COST", "check_stokes_window", "check_study", "describe_distribution", "export_stage", "fmt_time",
+           "load_mechanically", "make_pack", "make_plots", "run_compaction", "run_permeability", "run_study",
+           "stage_row", "stokes_estimate",
+           # the names of chemcompact.adapters, .folder and .provenance, read from here by existing callers
+           "STEP_FILES", "Paths", "begin_step", "check_out_dir", "check_step", "claim_folder", "compaction_settings",
+           "lock_name", "material_from_config", "read_provenance", "record_step", "resolved_config_text",
+           "software_versions", "stage_settings", "stage_snapshot", "stage_times", "step_artefacts", "study_pack",
+           "study_params"]
 
 
-@dataclass
-class Paths:
-    """File layout of one study's output folder."""
-
-    root: Path
-
-    def __post_init__(self):
-        self.root = Path(self.root)
-
-    pack = property(lambda s: s.root / "pack.npz")
-    loaded = property(lambda s: s.root / "loaded.npz")
-    checkpoint = property(lambda s: s.root / "compaction.ckpt.npz")
-    compaction_done = property(lambda s: s.root / "compaction.json")
-    runlog = property(lambda s: s.root / "runlog.csv")
-    results = property(lambda s: s.root / "results.csv")
-    results_partial = property(lambda s: s.root / "results.partial.csv")
-    provenance = property(lambda s: s.root / "provenance.json")
-    config = property(lambda s: s.root / "config.toml")
-    resolved_config = property(lambda s: s.root / "resolved_config.toml")
-    snapshots = property(lambda s: s.root / "snapshots")
-    vtk = property(lambda s: s.root / "vtk")
-    networks = property(lambda s: s.root / "networks")
-    plots = property(lambda s: s.root / "plots")
-
-    def snapshot(self, stage: int) -> Path:
-        return self.snapshots / f"stage_{stage:04d}.npz"
-
-
-def stage_times(cfg: Config) -> np.ndarray:
-    """Export times [s] of the chemical stages 1..n (stage 0 is t = 0, after mechanical loading)."""
-    st = cfg["stages"]
-    n, t_end = st["n_stages"], st["t_end"]
-    if st["spacing"] == "log":
-        t_first = min(st["t_first"], t_end)
-        return np.geomspace(t_first, t_end, n) if n > 1 else np.array([t_end])
-    return np.linspace(t_end / n, t_end, n)
-
-
-# ----------------------------------------------------------------------------- provenance
-STEP_FILES = {"pack": ("pack.npz",), "load": ("loaded.npz",),
-              "compact": ("compaction.ckpt.npz", "compaction.json", "runlog.csv", "snapshots"),
-              "permeability": ("results.partial.csv", "results.csv")}
-
-
-def step_artefacts(paths: Paths, step: str) -> list[str]:
-    """Names of the files of ``step`` present in the folder (a non-empty ``snapshots/`` counts)."""
-    out = []
-    for name in STEP_FILES[step]:
-        f = paths.root / name
-        if f.is_dir():
-            if any(f.glob("stage_*.npz")):
-                out.append(name + "/")
-        elif f.exists():
-            out.append(name)
-    return out
-
-
-def check_out_dir(out: str | Path) -> Path:
-    """The output folder, checked before any work: not a file, and creatable."""
-    root = Path(out)
-    require(not root.exists() or root.is_dir(), f"--out {root} is an existing file, not a folder: give a folder path")
-    for parent in root.parents:
-        require(not parent.exists() or parent.is_dir(),
-                f"--out {root}: {parent} is a file, not a folder: give a folder path")
-        if parent.exists():
-            break
-    return root
-
-
-def lock_name(root: Path | None = None) -> str:
-    """Header line of the dependency lock file at the repository root, or ``'unlocked'``."""
-    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
-    preferred = ["pylock.toml", "requirements.lock", "requirements-lock.txt", "uv.lock", "poetry.lock"]
-    found = [root / n for n in preferred if (root / n).is_file()]
-    found += sorted(f for f in root.glob("*lock*") if f.is_file() and f not in found and not f.name.startswith("."))
-    for f in found:
-        with open(f, errors="replace") as fh:
-            head = fh.readline().strip().lstrip("#").strip()
-        return f"{f.name}: {head}" if head else f.name
-    return "unlocked"
-
-
-def software_versions() -> dict:
-    """chemcompact and the versions of the packages its results depend on."""
-    from importlib import metadata
-
-    import chemcompact
-
-    out = {"chemcompact": chemcompact.__version__}
-    for pkg in ("numpy", "numba", "scipy", "gmsh", "scikit-fem", "meshio"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "absent"
-    return out
-
-
-def read_provenance(paths: Paths) -> dict:
-    if not paths.provenance.exists():
-        return {"steps": {}}
-    try:
-        d = json.loads(paths.provenance.read_text())
-    except ValueError:
-        raise InputError(f"{paths.provenance} is not valid JSON: delete the folder or give another --out") from None
-    d.setdefault("steps", {})
-    return d
-
-
-def _legacy_records(paths: Paths) -> dict:
-    """Step records of a folder written before provenance.json existed, from its config.toml."""
-    from chemcompact.config import load_config
-
-    if not paths.config.exists():
-        return {}
-    try:
-        old = load_config(paths.config)
-    except InputError:
-        return {}
-    return {step: {"hash": old.step_hash(step), "inputs": old.step_inputs(step)} for step in STEPS}
-
-
-def _difference(old: dict, new: dict) -> str:
-    """The first resolved key that differs between two ``step_inputs``, as text."""
-    from chemcompact.config import _toml_value
-
-    for sec in list(new) + [x for x in old if x not in new]:        # schema order: options before their keys
-        a, b = old.get(sec, {}), new.get(sec, {})
-        for k in list(b) + [x for x in a if x not in b]:
-            if a.get(k, "(unset)") != b.get(k, "(unset)"):
-                fmt = lambda v: v if v == "(unset)" else _toml_value(v)
-                return f"[{sec}] {k} = {fmt(a.get(k, '(unset)'))} there, {fmt(b.get(k, '(unset)'))} here"
-    return "same keys, other version of the code"
-
-
-def check_step(cfg: Config, paths: Paths, step: str, prov: dict | None = None) -> None:
-    """Refuse (one line) when ``step``'s files in the folder were made from other config keys."""
-    files = step_artefacts(paths, step)
-    if not files:
-        return
-    prov = read_provenance(paths) if prov is None else prov
-    rec = prov["steps"].get(step) or _legacy_records(paths).get(step)
-    require(rec is not None, f"{paths.root} holds results ({', '.join(files)}) without a provenance record: "
-            "give another --out or delete the folder")
-    if rec["hash"] != cfg.step_hash(step):
-        raise InputError(f"{paths.root} holds results of a different config ({step}: {', '.join(files)}; "
-                         f"{_difference(rec.get('inputs', {}), cfg.step_inputs(step))}): "
-                         "give another --out or delete the folder")
-
-
-def claim_folder(cfg: Config, paths: Paths, log=print) -> None:
-    """Check every step the folder holds against ``cfg``; then store config.toml, resolved_config.toml."""
-    check_out_dir(paths.root)
-    paths.root.mkdir(parents=True, exist_ok=True)
-    prov = read_provenance(paths)
-    for step in STEPS:
-        check_step(cfg, paths, step, prov)
-    if cfg.text and (not paths.config.exists() or paths.config.read_text() != cfg.text):
-        write_text(paths.config, cfg.text)
-    text = resolved_config_text(cfg)
-    if not paths.resolved_config.exists() or paths.resolved_config.read_text() != text:
-        write_text(paths.resolved_config, text)
-
-
-def resolved_config_text(cfg: Config) -> str:
-    """``resolved_config.toml``: what the study used, runnable as a config of its own."""
-    v = software_versions()
-    head = [f"# Resolved config of {cfg.source}: every key the study uses, defaults filled in,",
-            "# units as in the key names (keys the chosen options ignore are left out).",
-            f"# chemcompact {v.pop('chemcompact')}, lock: {lock_name()}",
-            "# " + ", ".join(f"{k} {x}" for k, x in v.items()),
-            "# step hashes: " + ", ".join(f"{s} {cfg.step_hash(s)}" for s in STEPS), ""]
-    return "\n".join(head) + "\n" + dump_toml(cfg.resolved)
-
-
-def record_step(cfg: Config, paths: Paths, step: str, state: str) -> None:
-    """Store in provenance.json that ``step`` was ``state`` ("started" / "done") with ``cfg``'s keys."""
-    prov = read_provenance(paths)
-    rec = prov["steps"].get(step, {})
-    h = cfg.step_hash(step)
-    if rec.get("hash") == h and rec.get("state") == "done" and state == "started":
-        return
-    prov["steps"][step] = {"hash": h, "state": state, "inputs": cfg.step_inputs(step),
-                           "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    prov["software"] = software_versions()
-    prov["lock"] = lock_name()
-    write_text(paths.provenance, json.dumps(prov, indent=1, default=str))
-
-
-def begin_step(cfg: Config, paths: Paths, step: str) -> None:
-    check_step(cfg, paths, step)
-    paths.root.mkdir(parents=True, exist_ok=True)
-    record_step(cfg, paths, step, "started")
-
-
-# ----------------------------------------------------------------------------- steps
 def make_pack(cfg: Config, paths: Paths, log=print):
     """Step 1: the pack (skipped when ``pack.npz`` exists)."""
-    from dem.packing import Pack, pack_from_config
-
     begin_step(cfg, paths, "pack")
     if paths.pack.exists():
         return Pack.load(paths.pack)
     t0 = time.perf_counter()
-    try:
-        pack = pack_from_config(cfg["pack"], max_overlap=cfg["pack"]["max_overlap"])
-    except InputError as exc:   # the generator's hint names its argument; name the config keys
-        msg = str(exc).replace("raise the porosity or max_overlap", "raise [pack] porosity or [pack] max_overlap")
-        raise InputError(msg.replace("max_overlap=", "[pack] max_overlap = ")) from None
+    pack = study_pack(cfg)
     pack.save(paths.pack)
     record_step(cfg, paths, "pack", "done")
     log(f"pack: {pack.n} grains, {describe_distribution(cfg)}, porosity {pack.porosity:.4f} "
@@ -278,25 +89,8 @@ def describe_distribution(cfg: Config) -> str:
     return f"{len(r['diameters_um'])} listed diameters"
 
 
-def material_from_config(cfg: Config, pack):
-    from dem.state import Material
-
-    m = cfg["mechanics"]
-    kn = m["normal_stiffness"] if m["stiffness"] == "linear" else 0.0
-    mat = Material(E_c=m["contact_modulus"], kn=kn, kappa=m["stiffness_ratio"], friction=m["friction"],
-                   local_damping=m["local_damping"], thickness=pack.thickness)
-    if m["cementation"]:
-        from dem.cementation import cement_material
-
-        mat = cement_material(mat, pack.radii, cfg["pack"]["dim"], m["cement_tensile_strength"],
-                              m["cement_shear_strength"])
-    return mat
-
-
 def load_mechanically(cfg: Config, pack, paths: Paths, log=print):
     """Step 2: servo the sample to the applied effective stress and relax (skipped when done)."""
-    from dem.simulation import Simulation
-
     begin_step(cfg, paths, "load")
     if paths.loaded.exists():
         return Simulation.load(paths.loaded)
@@ -319,60 +113,16 @@ def _n_state() -> int:
     return compaction.N_STATE
 
 
-def study_params(cfg: Config):
-    """The chemistry parameter set of the study (``quartz`` or a TOML file overriding it)."""
-    from dem.params import load_params
-
-    name = cfg["chemistry"]["parameters"]
-    return load_params(None if name == "quartz" else name)
-
-
 def check_study(cfg: Config) -> None:
     """Reject settings the chemical run would refuse (T above melting, ...) before any work starts."""
-    from dem.compaction import check_settings
-
     check_settings(compaction_settings(cfg, stage_times(cfg)), study_params(cfg))
-
-
-def compaction_settings(cfg: Config, times):
-    """The chemical run's settings of a study (SI). The config's keys carry their units, so the
-    library's "meant in other units?" warning (e.g. t_end below a day) is not raised here."""
-    from dem.compaction import CompactionSettings
-
-    ld = cfg["loading"]
-    nu = cfg["numerics"]
-    ch = cfg["chemistry"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ImplausibleValueWarning)
-        return CompactionSettings(temperature=ld["temperature"], stress=ld["stress"], system=ld["system"],
-                                  exchange_rate=ld["exchange_rate"], pore_fluid=ld["pore_fluid"], loading=ld["mode"],
-                                  t_end=cfg["stages"]["t_end"], stage_times=tuple(float(t) for t in times),
-                                  frac_overlap=nu["chem_frac_overlap"], frac_stress=nu["chem_frac_stress"],
-                                  relax_tol=nu["chem_relax_tol"], dt_resolve_fraction=nu["chem_resolve_fraction"],
-                                  transient_fraction=nu["chem_transient_fraction"], growth_mode=nu["growth_mode"],
-                                  pore_diffusivity=ld["pore_diffusivity"],
-                                  pore_domain_rebuild_steps=ld["pore_domain_rebuild_steps"],
-                                  cementation=cfg["mechanics"]["cementation"],
-                                  cement_fraction=cfg["mechanics"]["cement_fraction"],
-                                  load_by=ld["load_by"], fixed_dt=nu["chem_fixed_dt"],
-                                  contact_area=ch["contact_area"], eq9_force_length=ch["eq9_force_length"])
-
-
-def snapshot_of(sim, cfg: Config, stage: int, t: float, porosity: float, metadata: dict | None = None) -> Snapshot:
-    """The stage snapshot of the current DEM state (the only thing porescale sees)."""
-    return Snapshot.from_simulation(sim, stage=stage, time=t, porosity=porosity,
-                                    hydraulic_factor=cfg["permeability"]["hydraulic_factor"] if sim.dim == 2 else 1.0,
-                                    metadata={"stress_Pa": cfg["loading"]["stress"],
-                                              "temperature_K": cfg["loading"]["temperature"], **(metadata or {})})
 
 
 def export_stage(sim, chem, cfg: Config, paths: Paths, stage: int, t: float, metadata: dict | None = None,
                  vtk: bool = True) -> Path:
     """Write the stage snapshot and (``vtk``) the particle/contact VTK files of this stage."""
-    from dem import vtk as dvtk
-
     porosity = float(getattr(chem, "porosity", math.nan))
-    snap = snapshot_of(sim, cfg, stage, t, porosity, metadata)
+    snap = stage_snapshot(sim, cfg, stage, t, porosity, metadata)
     write_snapshot(paths.snapshot(stage), snap)
     if cfg["output"]["vtk"] and vtk:
         c = sim.contacts
@@ -406,9 +156,7 @@ def _unchanged_since(paths: Paths, stage: int, sim) -> bool:
 
 def _register(pvd: Path, t: float, file: Path, part: int = 0) -> None:
     """Add ``file`` to a .pvd series once (re-exports after a resume replace the entry)."""
-    from dem.vtk import PVDSeries
-
-    series = PVDSeries(pvd, resume=True)
+    series = dvtk.PVDSeries(pvd, resume=True)
     series.entries = [e for e in series.entries if Path(e[2]).name != Path(file).name]
     series.add(t, file, part)
 
@@ -425,8 +173,6 @@ def run_compaction(cfg: Config, sim, paths: Paths, log=print, progress: Progress
     changes, so those stages carry the arrest time, ``arrested = 1`` and their nominal time in
     ``time_nominal_s`` (their VTK files are not repeated).
     """
-    from dem.compaction import compact, resume_simulation
-
     begin_step(cfg, paths, "compact")
     if paths.compaction_done.exists():
         return json.loads(paths.compaction_done.read_text())
@@ -458,7 +204,7 @@ def run_compaction(cfg: Config, sim, paths: Paths, log=print, progress: Progress
             frac = math.log1p(info["time"] / t_ref) / math.log1p(t_end / t_ref)
             progress.set(frac * progress.total, f"t={info['time'] / SECONDS_PER_YEAR:.3g} y phi={info['porosity']:.4f}")
 
-    result = compact(sim, params, settings, runlog=runlog, on_stage=on_stage, checkpoint=paths.checkpoint,
+    result = compact(sim, settings, params=params, runlog=runlog, on_stage=on_stage, checkpoint=paths.checkpoint,
                      checkpoint_every=cfg["stages"]["checkpoint_every"], progress=report)
     if progress is not None:
         progress.close()
@@ -499,10 +245,6 @@ def stokes_estimate(snap: Snapshot, resolution: float, measured: dict | None = N
 
 def stage_row(snap: Snapshot, settings, stokes: bool, log=print, measured: dict | None = None):
     """Permeability of one stage: network first, then Stokes axis by axis with a cost estimate before each."""
-    import dataclasses
-
-    from porescale.stage import AXES, stage_permeability, stokes_domain
-
     est = {}
     dom = None
     if stokes:
@@ -528,7 +270,7 @@ def stage_row(snap: Snapshot, settings, stokes: bool, log=print, measured: dict 
             measured.update(n=float(res.n_unknowns), x=est["x"], s=wall)
         log(f"stage {snap.stage} stokes {AXES[axis]}: k = {res.k:.3e} m² ({res.n_unknowns} unknowns, {wall:.1f} s)")
 
-    return stage_permeability(snap, dataclasses.replace(settings, stokes=stokes), before_stokes=before,
+    return stage_permeability(snap, replace(settings, stokes=stokes), before_stokes=before,
                               after_stokes=after)
 
 
@@ -539,16 +281,9 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
     file becomes ``results.csv``, so a results.csv is always complete. A stage whose grains are
     those of the previous one (after an arrest) gets that stage's permeability, not a new solve.
     """
-    from porescale.stage import StageSettings, write_stage_networks, write_stage_vtk
-
     begin_step(cfg, paths, "permeability")
     pc = cfg["permeability"]
-    settings = StageSettings(network=pc["network"], stokes=pc["stokes"], stokes_resolution=pc["stokes_resolution"],
-                             converge=pc["converge"], mu=pc["viscosity"], side_bc=pc["side_bc"],
-                             stokes_solver=pc.get("stokes_solver", "builtin"))
-    if settings.stokes:
-        settings.stokes_window_grains = pc["stokes_window_grains"]
-        settings.stokes_window_box = pc["stokes_window_box"]
+    settings = stage_settings(cfg)
     files = sorted(paths.snapshots.glob("stage_*.npz"))
     require(files, f"no stage snapshots in {paths.snapshots}: run the compaction step first")
     dim = read_snapshot(files[0]).dim
@@ -661,8 +396,6 @@ def make_plots(cfg: Config, paths: Paths, log=print) -> list[Path]:
 def check_stokes_window(cfg: Config, pack) -> None:
     """Refuse, before any DEM work, a Stokes window the pack cannot fill (the permeability step
     checks each stage snapshot again; grains move little between the pack and the stages)."""
-    from porescale.stage import StageSettings, stokes_domain
-
     pc = cfg["permeability"]
     if not pc["stokes"] or not (pack.shape == "cylinder" or pc["stokes_window_box"]):
         return

@@ -14,11 +14,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
+from matplotlib.colors import Normalize  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 from chemcompact_core.atomic import atomic_path  # noqa: E402
 from chemcompact.config import SECONDS_PER_YEAR  # noqa: E402
 from chemcompact.results import AXES, METHODS, column  # noqa: E402
+
+__all__ = ["AXIS_STYLE", "METHOD_COLOR", "METHOD_LABEL", "plot_pack_stress", "plot_runlog", "plot_stages"]
 
 METHOD_LABEL = {"cal": "network (Stokes-calibrated)", "eq28": "network (Eq. 28)", "hr": "network (hydraulic radius)", "stokes": "Stokes"}
 AXIS_STYLE = {"x": "-", "y": "--", "z": ":"}
@@ -83,8 +87,6 @@ def plot_stages(rows: list[dict], out_dir: str | Path, dim: int, t_arrest: float
     Colour = method, line style = flow axis; the two legends (outside the axes, so they cover no
     curve) show both. ``skipped`` (a list) receives one line per method without values and why.
     """
-    from matplotlib.lines import Line2D
-
     out_dir = Path(out_dir)
     t, phi = _years(column(rows, "time_s")), column(rows, "porosity")
     paths = []
@@ -152,8 +154,6 @@ def plot_pack_stress(centers, radii, pairs, sigma_a, path: str | Path, lo=None, 
     Lengths in mm; ``vmax`` [Pa] fixes the top of the σ_a colour scale (give the largest σ_a of all
     stages so every stage's picture shares one scale).
     """
-    from matplotlib.colors import Normalize
-
     centers, radii = np.asarray(centers, float), np.asarray(radii, float)
     pairs, sigma_a = np.asarray(pairs, int).reshape(-1, 2), np.asarray(sigma_a, float)
     dim = centers.shape[1]

@@ -12,6 +12,8 @@ from __future__ import annotations
 import sys
 import time
 
+__all__ = ["Progress"]
+
 
 class Progress:
     """A one-line progress bar: ``label [#####-----] 50% 12s elapsed, ETA 12s``.

@@ -42,6 +42,8 @@ import numpy as np
 
 from chemcompact_core.atomic import write_text
 
+__all__ = ["AXES", "METHODS", "RUNLOG_COLUMNS", "Table", "column", "read_csv", "stage_columns"]
+
 AXES = "xyz"
 METHODS = ("cal", "eq28", "hr", "stokes")
 

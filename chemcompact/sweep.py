@@ -14,12 +14,19 @@ studies in parallel on one machine, start workers as ``dask worker ADDRESS --nwo
 
 from __future__ import annotations
 
+import os
 import threading
 from pathlib import Path
 
+import numba
+
 from chemcompact_core.atomic import write_text
 from chemcompact_core.errors import StudyError, require
+from chemcompact.config import load_config, validate
+from chemcompact.pipeline import run_study
 from chemcompact.results import read_csv, stage_columns
+
+__all__ = ["run_studies", "run_sweep"]
 
 # One study at a time per worker process: gmsh is one global session per process and Numba's
 # parallel kernels must not be entered from two threads at once, so a worker with several
@@ -34,8 +41,6 @@ def run_sweep(configs: list[Path], out: Path, scheduler: str | None = None, n_wo
 
     Each study keeps its file's own text (comments included) as its config.toml.
     """
-    from chemcompact.config import load_config
-
     require(len(configs) > 0, "sweep got no configs: give one or more study TOML files")
     configs = [Path(c) for c in configs]
     names = [c.stem for c in configs]
@@ -58,17 +63,11 @@ def run_sweep(configs: list[Path], out: Path, scheduler: str | None = None, n_wo
 
 def _config(raw, name: str):
     """A study config from a raw dict, or from a TOML file (its text kept for config.toml)."""
-    from chemcompact.config import load_config, validate
-
     return load_config(raw) if isinstance(raw, (str, Path)) else validate(raw, name)
 
 
 def _run_study_job(raw, name: str, out_dir: str, numba_threads: int) -> str:
     """One study (raw config dict or TOML path) into ``out_dir`` (a Dask task); its log goes to ``out_dir/log.txt``."""
-    import numba
-
-    from chemcompact.pipeline import run_study
-
     numba.set_num_threads(max(1, min(numba_threads, numba.config.NUMBA_NUM_THREADS)))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -92,10 +91,6 @@ def run_studies(jobs: list[tuple[str, dict | Path, Path]], n_workers: int | None
     validated before anything starts. A failed job does not stop the others: all finish first, then the
     first failure is raised with its job name (the folders are resumable, so a rerun redoes only it).
     """
-    import os
-
-    from chemcompact.pipeline import run_study
-
     require(len(jobs) > 0, "run_studies got no jobs: give one or more (name, config, folder)")
     names = [name for name, _, _ in jobs]
     require(len(set(names)) == len(names), "two study jobs share a name: give every job a unique name")
