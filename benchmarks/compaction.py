@@ -144,7 +144,7 @@ def main(argv=None):
     c0 = time.process_time()
     t0 = time.perf_counter()
     try:
-        res = compact(sim, None, s, runlog=runlog, progress=prog)
+        res = compact(sim, s, runlog=runlog, progress=prog)
     except _WallLimit:
         res = None
     wall = time.perf_counter() - t0

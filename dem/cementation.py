@@ -44,6 +44,9 @@ import numpy as np
 from chemcompact_core.errors import require
 from dem import chemistry as ch
 
+__all__ = ["QUARTZ_CEMENT_STRENGTH", "apportion", "cement_material", "contact_half_width", "install_bonds",
+           "neck_area"]
+
 #: Pa, tensile strength of the quartz cement: the design tensile strength of fused quartz, 4.8e7 Pa
 #: (7000 psi; manufacturers' data, e.g. Momentive/GE and Heraeus fused-quartz property tables).
 #: Assumption: the cement is as strong as bulk silica glass (crystalline overgrowths are stronger,

@@ -52,6 +52,9 @@ from chemcompact_core.triangulation import (
 )
 from dem import chemistry as ch
 
+__all__ = ["DEFAULT_PORE_DIFFUSIVITY", "DEFAULT_REBUILD_STEPS", "VOID_FLOOR", "PoreDomains", "build", "film_weights",
+           "remap", "update_concentrations_domains", "wall_areas"]
+
 VOID_FLOOR = 0.02            # domain void estimate >= this fraction of its simplex volume
 DEFAULT_PORE_DIFFUSIVITY = 1e-9   # m²/s, aqueous silica order of magnitude (assumed)
 DEFAULT_REBUILD_STEPS = 20   # chemical steps between rebuilds of the triangulation

@@ -87,7 +87,7 @@ def runs(perturbation):
         def progress(info, sim=sim, mid=mid):
             if info["step"] == 5 and "c" not in mid:
                 mid["c"] = sim.contacts
-        out[name] = compact(sim, None, s, progress=progress)
+        out[name] = compact(sim, s, progress=progress)
         out[name + "_mid"] = mid.get("c")
     return out
 

@@ -30,7 +30,7 @@ def _run(system, pore_fluid="well-mixed", seed=3, **kw):
     views = []
     s = CompactionSettings(temperature=293.15, stress=20e6, system=system, pore_fluid=pore_fluid, t_end=3.15e13,
                            params_overrides=COATED, **{**FAST, **kw})
-    res = compact(_sim(seed), None, s, on_stage=lambda k, t, sim, chem: views.append(chem))
+    res = compact(_sim(seed), s, on_stage=lambda k, t, sim, chem: views.append(chem))
     return res, views[-1]
 
 

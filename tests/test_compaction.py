@@ -56,7 +56,7 @@ def open_run(pack36, perturbation, tmp_path_factory):
     stages = []
     sim = _sim(pack36)
     s = CompactionSettings(temperature=573.15, stress=10e6, stage_times=(1e6, 1e8), **FAST)
-    res = compact(sim, None, s, runlog=tb, on_stage=lambda k, t, sm, chem: stages.append((k, t, chem)))
+    res = compact(sim, s, runlog=tb, on_stage=lambda k, t, sm, chem: stages.append((k, t, chem)))
     return sim, res, tb, stages, perturbation
 
 
@@ -68,17 +68,17 @@ def test_input_errors():
            {"temperature": 573.15, "stress": 1e7, "stage_times": (2e9, 1e9)}]
     for kw in bad:
         with pytest.raises(InputError) as e:
-            compact(sim, None, CompactionSettings(**kw))
+            compact(sim, CompactionSettings(**kw))
         assert "\n" not in str(e.value)
     with pytest.raises(InputError, match="unknown compaction option 'temprature'"):
         CompactionSettings.from_dict({"temprature": 300.0, "stress": 1e7})
     assert CompactionSettings.from_dict({"temperature": 500.0, "stress": 1e7, "stage_times": [1.0]}).stage_times == (1.0,)
     with pytest.raises(InputError, match="pore_fluid 'patchy' is unknown"):
-        compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, pore_fluid="patchy"))
+        compact(sim, CompactionSettings(temperature=573.15, stress=1e7, pore_fluid="patchy"))
     with pytest.raises(InputError, match="unknown parameter key"):
-        compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, params_overrides={"k_plsu": 1}))
+        compact(sim, CompactionSettings(temperature=573.15, stress=1e7, params_overrides={"k_plsu": 1}))
     with pytest.raises(InputError, match=r"frac_overlap 2.5 is outside \(0, 2\]"):
-        compact(sim, None, CompactionSettings(temperature=573.15, stress=1e7, frac_overlap=2.5))
+        compact(sim, CompactionSettings(temperature=573.15, stress=1e7, frac_overlap=2.5))
 
 
 @pytest.mark.trajectory
@@ -143,7 +143,7 @@ def test_nothing_happens_below_critical_stress(pack36, perturbation, tmp_path):
     defect of relax, not of one path."""
     sim = _sim(pack36)
     tb = _log(tmp_path, "low")
-    res = compact(sim, None, CompactionSettings(temperature=573.15, stress=5e4, **FAST), runlog=tb)
+    res = compact(sim, CompactionSettings(temperature=573.15, stress=5e4, **FAST), runlog=tb)
     assert res.stop_reason == "arrested" and res.n_chem_steps == 0
     assert res.porosity_final == res.porosity_initial
     assert res.mass_dissolved == 0.0 and len(tb.rows) == 1
@@ -175,7 +175,7 @@ def test_finer_grains_compact_faster_at_same_strain(perturbation, tmp_path):
     for d in (120e-6, 180e-6):
         tb = _log(tmp_path, f"d{d}")
         s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e8, **FAST)
-        compact(_sim(perturbation.pack(_pack(d=d))), None, s, runlog=tb)
+        compact(_sim(perturbation.pack(_pack(d=d))), s, runlog=tb)
         rates[d] = [_strain_rate_at(tb, e) for e in (0.005, 0.01)]
     for a, b in zip(rates[120e-6], rates[180e-6]):
         # Eq. 6-7: U_ch = eps_dot d does not depend on size at similar geometry, so the sample
@@ -197,7 +197,7 @@ def test_a_2d_pack_scaled_x2_arrests_at_the_same_porosity_more_slowly(pack36, pe
         pk = dataclasses.replace(pack36, centers=pack36.centers * f, radii=pack36.radii * f, lo=pack36.lo * f,
                                  hi=pack36.hi * f)
         tb = _log(tmp_path, f"x{f}")
-        res = compact(_sim(pk), None, CompactionSettings(temperature=573.15, stress=10e6, t_end=3e10, **FAST),
+        res = compact(_sim(pk), CompactionSettings(temperature=573.15, stress=10e6, t_end=3e10, **FAST),
                       runlog=tb)
         assert res.stop_reason == "arrested"
         t, phi = _col(tb, "time_s"), _col(tb, "porosity")
@@ -218,7 +218,7 @@ def test_higher_temperature_compacts_faster_and_further(pack36, perturbation, tm
     out = {}
     for T in (473.15, 573.15):
         tb = _log(tmp_path, f"T{T}")
-        res = compact(_sim(pack36), None, CompactionSettings(temperature=T, stress=10e6, t_end=3e10, **FAST),
+        res = compact(_sim(pack36), CompactionSettings(temperature=T, stress=10e6, t_end=3e10, **FAST),
                       runlog=tb)
         assert res.stop_reason == "arrested"
         out[T] = (res, tb)
@@ -239,7 +239,7 @@ def test_closed_system_compacts_less_than_open(pack36, perturbation, tmp_path):
     strains = {}
     for system in ("open", "closed"):
         s = CompactionSettings(temperature=573.15, stress=10e6, system=system, exchange_rate=1e-2, **FAST)
-        res = compact(_sim(pack36), None, s)
+        res = compact(_sim(pack36), s)
         assert perturbation.measure(f"budget_rel_error_{system}", res.budget_rel_error) <= 1e-9
         strains[system] = res
     assert perturbation.measure("strain_closed/open", strains["closed"].strain_vol / strains["open"].strain_vol) < 1
@@ -266,7 +266,7 @@ def test_regular_packing_reproduces_two_grain_model(perturbation, tmp_path):
     s = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.02, frac_stress=0.02,
                            stress_tol=1e-3, t_end=3.15e10)
     tb = _log(tmp_path, "lattice")
-    res = compact(sim, P, s, runlog=tb)
+    res = compact(sim, s, params=P, runlog=tb)
     assert res.stop_reason == "arrested"
     u0 = 2 * r * sig / (E + sig)     # elastic overlap of the loaded lattice, F = sigma L t = k_n u0
     tg = run_twograin(2 * r, sig, T, P, t_end=res.time * 1.5, n_out=300, open_system=True, dim=2, u0=u0,
@@ -284,18 +284,18 @@ def test_restart_from_checkpoint_is_bit_identical(pack36, tmp_path):
     s = CompactionSettings(temperature=573.15, stress=10e6, t_end=2e8, stage_times=(3e6,), **FAST)
     ref_sim = _sim(pack36)
     ref_tb = _log(tmp_path, "ref")
-    ref = compact(ref_sim, None, s, runlog=ref_tb)
+    ref = compact(ref_sim, s, runlog=ref_tb)
     assert ref.n_chem_steps > 40
 
     ck = tmp_path / "run.ckpt.npz"
     tb = _log(tmp_path, "cut")
     with pytest.raises(Crash):
-        compact(_sim(pack36), None, s, runlog=tb, checkpoint=ck, checkpoint_every=10, progress=crash_at(37))
+        compact(_sim(pack36), s, runlog=tb, checkpoint=ck, checkpoint_every=10, progress=crash_at(37))
     _sim_ck, state = resume_simulation(ck)
     assert state["step"] == 30
     tb2 = Table(tmp_path / "cut.csv", RUNLOG_COLUMNS)
     sim2 = _sim(pack36)     # overwritten in place by the checkpoint
-    res = compact(sim2, None, s, runlog=tb2, checkpoint=ck, checkpoint_every=10)
+    res = compact(sim2, s, runlog=tb2, checkpoint=ck, checkpoint_every=10)
     assert res.resumed_from_step == 30
     assert (tmp_path / "cut.csv").read_text() == (tmp_path / "ref.csv").read_text()
     for a, b in ((sim2.positions, ref_sim.positions), (sim2.radii, ref_sim.radii),
@@ -306,7 +306,7 @@ def test_restart_from_checkpoint_is_bit_identical(pack36, tmp_path):
         assert getattr(res, f) == getattr(ref, f)
     # different physics cannot resume from this checkpoint
     with pytest.raises(InputError, match="different settings"):
-        compact(None, None, dataclasses.replace(s, temperature=500.0), checkpoint=ck)
+        compact(None, dataclasses.replace(s, temperature=500.0), checkpoint=ck)
 
 
 def test_regular_packing_3d_reproduces_two_grain_model(tmp_path):
@@ -326,7 +326,7 @@ def test_regular_packing_3d_reproduces_two_grain_model(tmp_path):
     s = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.05, frac_stress=0.05,
                            stress_tol=1e-3, t_end=3.15e11)
     tb = _log(tmp_path, "lattice3")
-    res = compact(sim, P, s, runlog=tb)
+    res = compact(sim, s, params=P, runlog=tb)
     assert res.stop_reason == "arrested" and res.budget_rel_error <= 1e-9
     u0 = 0.0   # elastic overlap: sigma L^2 = k_n u0, k_n = E pi r / 2, L = 2r - u0
     for _ in range(50):
@@ -345,7 +345,7 @@ def test_creep_limiter_caps_each_increment():
     min(the increment that takes σ_a to σ_c at constant force, max(frac_overlap, 1/2) × its elastic
     overlap); over a short step it creeps U̇Δt."""
     from dem import chemistry as ch
-    from dem.compaction import _limited_rate
+    from dem.compaction.timestep import limited_rate
 
     P, T = load_params(), 573.15
     r = np.full(3, 1e-4)
@@ -356,11 +356,11 @@ def test_creep_limiter_caps_each_increment():
     to_sc = np.log(law.sigma_a / law.sigma_c) / law.dlnA_ddelta
     for fo in (0.3, 1.0, 2.0):
         cap = np.minimum(max(fo, 0.5) * elastic, to_sc)
-        long_ = _limited_rate(law, elastic, 1e12, fo) * 1e12
+        long_ = limited_rate(law, elastic, 1e12, fo) * 1e12
         np.testing.assert_allclose(long_, cap, rtol=1e-9)
-        short = _limited_rate(law, elastic, 1e-3, fo) * 1e-3
+        short = limited_rate(law, elastic, 1e-3, fo) * 1e-3
         np.testing.assert_allclose(short, law.U_dot_kinetic * 1e-3, rtol=1e-6)
-    assert _limited_rate(law, elastic, 1e12, 1.0)[0] * 1e12 > 1.9 * _limited_rate(law, elastic, 1e12, 0.3)[0] * 1e12
+    assert limited_rate(law, elastic, 1e12, 1.0)[0] * 1e12 > 1.9 * limited_rate(law, elastic, 1e12, 0.3)[0] * 1e12
 
 
 def test_fast_transients_do_not_set_the_time_step():
@@ -368,7 +368,7 @@ def test_fast_transients_do_not_set_the_time_step():
     3-D contact at σ_a ≈ E_c/2 with a tiny elastic overlap) is left to the limiter; Δt then comes
     from the slow, mature contact. Without it the fresh contact sets a far smaller Δt."""
     from dem import chemistry as ch
-    from dem.compaction import _time_step
+    from dem.compaction.timestep import time_step
 
     P, T = load_params(), 573.15
     r = np.full(2, 1e-4)
@@ -381,12 +381,12 @@ def test_fast_transients_do_not_set_the_time_step():
     assert tau[0] < 1e-3 * tau[1]
     base = {"temperature": T, "stress": 1e7, "frac_overlap": 1.0, "frac_stress": 0.05, "dt_resolve_fraction": 1.0}
     t = 1e4 * np.sqrt(tau[0] * tau[1])                       # fresh is fast (tau < 1e-4 t), mature is not
-    plain = _time_step(law, elastic, F, CompactionSettings(**base), t)
-    lumped = _time_step(law, elastic, F, CompactionSettings(**base, transient_fraction=1e-4), t)
+    plain = time_step(law, elastic, F, CompactionSettings(**base), t)
+    lumped = time_step(law, elastic, F, CompactionSettings(**base, transient_fraction=1e-4), t)
     assert plain <= tau[0] * 1.0001
     assert lumped > 100 * plain
     only_mature = ch.chemical_time_step(law, elastic, U_dot=np.array([0.0, law.U_dot_kinetic[1]]),
                                         frac_overlap=1.0, frac_stress=0.05)
     assert lumped == pytest.approx(only_mature)
     with pytest.raises(InputError, match=r"transient_fraction 1.5 is outside \[0, 1\)"):
-        compact(None, None, CompactionSettings(**base, transient_fraction=1.5))
+        compact(None, CompactionSettings(**base, transient_fraction=1.5))

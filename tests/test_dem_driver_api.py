@@ -1,6 +1,6 @@
 """Public engine methods the compaction driver uses (wall chemical overlap, moving walls and grains
 without a rebuild, growing the contact state) and the 3-D porosity tracking between exact
-union-volume measurements (dem.compaction._pair_solid)."""
+union-volume measurements (dem.compaction.sample.pair_solid)."""
 
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from test_dem_util import Crash, crash_at, lattice_pack, servo_sim
 
 from chemcompact_core import geometry as geo
 from chemcompact_core.errors import InputError
-from dem.compaction import _pair_solid
+from dem.compaction.sample import pair_solid
 from dem.simulation import Simulation
 from dem.state import Material
 from dem.walls import Walls
@@ -102,9 +102,9 @@ def test_pairwise_solid_volume_tracks_exact_union_increments():
     def exact(s):
         return geo.sphere_union_volume_in_cylinder(s.positions, s.radii, (0.0, 0.0), R, 0.0, H, rel_tol=1e-6)[0]
 
-    V0, P0 = exact(sim), _pair_solid(sim, sim.contacts, sim.radii)
+    V0, P0 = exact(sim), pair_solid(sim, sim.contacts, sim.radii)
     sim.set_radii(radii * 1.12, compensate=False)
-    V1, P1 = exact(sim), _pair_solid(sim, sim.contacts, sim.radii)
+    V1, P1 = exact(sim), pair_solid(sim, sim.contacts, sim.radii)
     assert len(sim.contacts) > 20 and sim.wall_contacts["index"].size > 5
     dV = V1 - V0
     assert dV > 0.03 * V0                         # a real change
@@ -131,16 +131,16 @@ def test_3d_restart_with_tracked_porosity_is_bit_identical(perturbation, tmp_pat
 
     s = CompactionSettings(temperature=573.15, stress=20e6, t_end=3e6, frac_overlap=0.3, frac_stress=0.05,
                            relax_tol=1e-3, porosity_refresh=2e-3)
-    ref = compact(sim(), None, s, runlog=Table(tmp_path / "ref.csv", RUNLOG_COLUMNS))
+    ref = compact(sim(), s, runlog=Table(tmp_path / "ref.csv", RUNLOG_COLUMNS))
     assert perturbation.measure("n_chem_steps", ref.n_chem_steps) > 30
     assert perturbation.measure("n_porosity_exact", ref.n_porosity_exact) >= 3
     assert perturbation.measure("porosity_track_error", abs(ref.porosity_track_error)) < 1e-4
 
     ck = tmp_path / "run.ckpt.npz"
     with pytest.raises(Crash):
-        compact(sim(), None, s, runlog=Table(tmp_path / "cut.csv", RUNLOG_COLUMNS), checkpoint=ck,
+        compact(sim(), s, runlog=Table(tmp_path / "cut.csv", RUNLOG_COLUMNS), checkpoint=ck,
                 checkpoint_every=10, progress=crash_at(23))
-    res = compact(None, None, s, runlog=Table(tmp_path / "cut.csv", RUNLOG_COLUMNS), checkpoint=ck,
+    res = compact(None, s, runlog=Table(tmp_path / "cut.csv", RUNLOG_COLUMNS), checkpoint=ck,
                   checkpoint_every=10)
     assert res.resumed_from_step == 20
     assert (tmp_path / "cut.csv").read_text() == (tmp_path / "ref.csv").read_text()

@@ -71,7 +71,7 @@ def test_top_particle_force_replaces_the_servo(perturbation, tmp_path):
     sim = _sim(perturbation)
     W = float(np.diff(sim.box()[0][:1].tolist() + sim.box()[1][:1].tolist())[0])
     s = CompactionSettings(temperature=T, stress=10e6, load_by="top-particles", max_chem_steps=1, **FAST)
-    compact(sim, None, s)
+    compact(sim, s)
     F = 10e6 * W * sim.mat.thickness
     assert sim.top_force == pytest.approx(F, rel=1e-12)
     assert np.isnan(sim.walls.target).all()                      # no servo left
@@ -89,7 +89,7 @@ def test_top_particle_force_replaces_the_servo(perturbation, tmp_path):
     np.testing.assert_array_equal(back.fext, sim.fext)
     np.testing.assert_array_equal(back.box()[1], sim.box()[1])
     with pytest.raises(InputError, match="needs fixed lateral walls"):
-        compact(_sim(perturbation), None, CompactionSettings(temperature=T, stress=10e6, load_by="top-particles",
+        compact(_sim(perturbation), CompactionSettings(temperature=T, stress=10e6, load_by="top-particles",
                                                             loading="isotropic"))
 
 
@@ -99,7 +99,7 @@ def test_fixed_explicit_step_has_no_limiter(perturbation, tmp_path):
     limiter, so one step's dissolved mass is proportional to Δt (film far from saturation) although
     at Δt = 1e6 s U̇Δt is 16-18x (median) to 23.5x (max) the elastic overlap of the creeping contacts.
     Measured over 5 variants (p0-p4): dissolved(1e6 s) / dissolved(1e5 s) = 10 to 5e-15 with
-    fixed_dt; the driver's constant-force limiter (_limited_rate) would give 1.091 .. 1.096 at the
+    fixed_dt; the driver's constant-force limiter (limited_rate) would give 1.091 .. 1.096 at the
     same two steps (measured by hand on the same packs)."""
     out = {}
     sim = _sim(perturbation)
@@ -108,7 +108,7 @@ def test_fixed_explicit_step_has_no_limiter(perturbation, tmp_path):
     sim.save(tmp_path / "loaded.npz")            # both runs start from the same loaded pack
     for dt in (1e5, 1e6):
         sim = Simulation.load(tmp_path / "loaded.npz")
-        res = compact(sim, None, CompactionSettings(temperature=T, stress=10e6, fixed_dt=dt, max_chem_steps=1,
+        res = compact(sim, CompactionSettings(temperature=T, stress=10e6, fixed_dt=dt, max_chem_steps=1,
                                                     **FAST))
         assert res.n_chem_steps == 1 and res.time == dt
         out[dt] = res.mass_dissolved

@@ -231,7 +231,7 @@ def runs2d(perturbation, tmp_path_factory):
                      ("slow", {"pore_fluid": "per-domain", "pore_diffusivity": 1e-16, "max_chem_steps": CAP})):
         tb = Table(d / f"{name}.csv", RUNLOG_COLUMNS)
         s = CompactionSettings(temperature=573.15, stress=10e6, t_end=2e8, **FAST, **kw)
-        out[name] = (compact(_sim(pk), None, s, runlog=tb), tb, s)
+        out[name] = (compact(_sim(pk), s, runlog=tb), tb, s)
     return pk, out, perturbation
 
 
@@ -320,12 +320,12 @@ def test_per_domain_restart_is_bit_identical(runs2d, tmp_path):
     ck = tmp_path / "run.ckpt.npz"
     tb = Table(tmp_path / "cut.csv", RUNLOG_COLUMNS)
     with pytest.raises(Crash):
-        compact(_sim(pk), None, s, runlog=tb, checkpoint=ck, checkpoint_every=10, progress=crash_at(37))
+        compact(_sim(pk), s, runlog=tb, checkpoint=ck, checkpoint_every=10, progress=crash_at(37))
     _, state = resume_simulation(ck)
     assert state["step"] == 30       # between two rebuilds (every 7 steps): the domains come from the file
     tb2 = Table(tmp_path / "cut.csv", RUNLOG_COLUMNS)
     sim2 = _sim(pk)
-    res = compact(sim2, None, s, runlog=tb2, checkpoint=ck, checkpoint_every=10)
+    res = compact(sim2, s, runlog=tb2, checkpoint=ck, checkpoint_every=10)
     assert res.resumed_from_step == 30
     assert (tmp_path / "cut.csv").read_text() == ref_tb.path.read_text()
     for a, b in ((sim2.positions, ref.sim.positions), (sim2.radii, ref.sim.radii), (sim2.pairs.state, ref.sim.pairs.state)):
@@ -333,7 +333,7 @@ def test_per_domain_restart_is_bit_identical(runs2d, tmp_path):
     for f in ("time", "n_chem_steps", "porosity_final", "budget_rel_error", "mass_dissolved"):
         assert getattr(res, f) == getattr(ref, f)
     with pytest.raises(InputError, match="different settings"):
-        compact(None, None, dataclasses.replace(s, pore_diffusivity=2e-9), checkpoint=ck)
+        compact(None, dataclasses.replace(s, pore_diffusivity=2e-9), checkpoint=ck)
 
 
 @pytest.mark.trajectory
@@ -342,7 +342,7 @@ def test_driver_per_domain_3d(perturbation, tmp_path):
     tb = Table(tmp_path / "log3.csv", RUNLOG_COLUMNS)
     s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e7, max_chem_steps=30, pore_fluid="per-domain",
                            pore_domain_rebuild_steps=5, pore_diffusivity=1e-16, **FAST)
-    res = compact(_sim(pk), None, s, runlog=tb)
+    res = compact(_sim(pk), s, runlog=tb)
     assert res.n_chem_steps == 30
     assert perturbation.measure("porosity_loss", res.porosity_initial - res.porosity_final) > 0
     assert res.budget_rel_error <= 1e-9
@@ -387,6 +387,6 @@ def test_driver_per_domain_3d_cylinder(perturbation):
     seen = []
     s = CompactionSettings(temperature=573.15, stress=10e6, max_chem_steps=6, pore_fluid="per-domain",
                            pore_domain_rebuild_steps=3, frac_overlap=0.3, frac_stress=0.05, relax_tol=1e-3)
-    res = compact(sim, None, s, on_stage=lambda k, t, sm, chem: seen.append(chem.C_pore.size))
+    res = compact(sim, s, on_stage=lambda k, t, sm, chem: seen.append(chem.C_pore.size))
     assert res.n_chem_steps == 6 and perturbation.measure("budget_rel_error", res.budget_rel_error) <= 1e-9
     assert seen[0] > sim.n and len(seen) == 2

@@ -111,7 +111,7 @@ def run2d(tmp_path_factory):
     spy = _Spy(sim)
     tb = Table(tmp_path_factory.mktemp("b2") / "log.csv", RUNLOG_COLUMNS)
     s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e8, max_chem_steps=120, **FAST)
-    res = compact(sim, None, s, runlog=tb)
+    res = compact(sim, s, runlog=tb)
     return sim, spy, tb, res
 
 
@@ -143,7 +143,7 @@ def test_whole_grain_growth_hides_the_deposit_in_the_lenses(tmp_path):
     spy = _Spy(sim)
     tb = Table(tmp_path / "log.csv", RUNLOG_COLUMNS)
     s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e8, max_chem_steps=30, growth_mode="sphere", **FAST)
-    res = compact(sim, None, s, runlog=tb)
+    res = compact(sim, s, runlog=tb)
     grow, prec, *_ = _budget(sim, spy, tb).T
     missing = 1.0 - grow / prec
     assert np.all(missing > 0.03) and missing[-1] > missing[0]
@@ -161,7 +161,7 @@ def test_3d_steps_change_the_union_to_the_pairwise_accuracy(tmp_path):
     spy = _Spy(sim)
     tb = Table(tmp_path / "log.csv", RUNLOG_COLUMNS)
     s = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e8, max_chem_steps=60, **FAST)
-    res = compact(sim, None, s, runlog=tb)
+    res = compact(sim, s, runlog=tb)
     grow, prec, creep, diss, _ = _budget(sim, spy, tb, last=3).T
     assert res.n_chem_steps == 60 and np.all(prec > 0)
     assert np.all(np.abs(grow - prec) <= 1e-6 * prec)
@@ -175,7 +175,7 @@ def test_old_checkpoint_without_growth_mode_resumes_as_sphere(tmp_path):
     with the new default is refused by a one-line error that names the fix."""
     ck = tmp_path / "old.ckpt.npz"
     s_old = CompactionSettings(temperature=573.15, stress=10e6, t_end=3e8, max_chem_steps=6, growth_mode="sphere", **FAST)
-    compact(_sim(2, 25, 4, 0.2), None, s_old, checkpoint=ck, checkpoint_every=3)
+    compact(_sim(2, 25, 4, 0.2), s_old, checkpoint=ck, checkpoint_every=3)
     with np.load(ck, allow_pickle=False) as z:
         d = {k: z[k] for k in z.files}
     key = json.loads(str(d["cc_settings"]))
@@ -187,8 +187,8 @@ def test_old_checkpoint_without_growth_mode_resumes_as_sphere(tmp_path):
     _, state = resume_simulation(ck)
     assert state["settings"]["growth_mode"] == "sphere" and state["growth_err_max"] == 0.0
     with pytest.raises(InputError, match="growth_mode='sphere'") as e:
-        compact(None, None, CompactionSettings(temperature=573.15, stress=10e6, t_end=3e8, max_chem_steps=9, **FAST),
+        compact(None, CompactionSettings(temperature=573.15, stress=10e6, t_end=3e8, max_chem_steps=9, **FAST),
                 checkpoint=ck)
     assert "\n" not in str(e.value)
-    res = compact(None, None, CompactionSettings(**{**s_old.__dict__, "max_chem_steps": 9}), checkpoint=ck)
+    res = compact(None, CompactionSettings(**{**s_old.__dict__, "max_chem_steps": 9}), checkpoint=ck)
     assert res.resumed_from_step == 6 and res.n_chem_steps == 9

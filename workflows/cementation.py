@@ -78,7 +78,7 @@ for seed in args.seeds:
     out = {}
     for name, cemented in (("without", False), ("with", True)):
         cfg = config(seed, cemented)
-        res = compact(copy.deepcopy(sim0), study_params(cfg), compaction_settings(cfg, stage_times(cfg)))
+        res = compact(copy.deepcopy(sim0), compaction_settings(cfg, stage_times(cfg)), params=study_params(cfg))
         out[name] = (res, ucs(res.sim))
     rn, un = out["without"]
     rc, uc = out["with"]

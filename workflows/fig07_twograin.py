@@ -56,7 +56,7 @@ def main() -> int:
                                   stress_tol=1e-3, t_end=float(t_cmp))
     log = Table(args.out / "lattice_runlog.csv", RUNLOG_COLUMNS)
     log.truncate(0)
-    res = compact(sim, P, settings, runlog=log)
+    res = compact(sim, settings, params=P, runlog=log)
     t = np.array([row["time_s"] for row in log.rows], float)
     phi = np.array([row["porosity"] for row in log.rows], float)
     m = t > 0

@@ -1,0 +1,182 @@
+"""One chemical step of the driver (docs/compaction.md steps 3-5): concentrations of films and
+pores (Eq. 13), reprecipitation as grain growth (Eq. 15-17), creep of the contacts by the
+chemical overlap (Eq. 9, 19); the affine predictor and, for cemented runs, the cement and its bonds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dem import cementation as _cem
+from dem import chemistry as ch
+from dem.compaction.evaluate import ContactSnapshot, film_volumes
+from dem.compaction.reservoir import domain_step
+from dem.compaction.sample import seen_solid
+from dem.compaction.settings import (
+    COL_CEMENT,
+    COL_CINT,
+    COL_INIT,
+    GROWTH_REL_TOL,
+    CompactionSettings,
+)
+from dem.compaction.state import DriverState
+from dem.compaction.timestep import limited_rate
+
+__all__ = ["chem_step", "install_cement_bonds", "predict"]
+
+
+def chem_step(sim, P, s: CompactionSettings, st: DriverState, snap: ContactSnapshot, dt: float, q: float, cin):
+    """Concentrations, creep and growth over dt (steps 3-5). Returns (ConcentrationStep, new radii
+    or None); the caller applies the radii with compensation (one neighbour rebuild per step)."""
+    dim, t = sim.dim, sim.mat.thickness
+    law, M = snap.law, snap.M
+    Vi, Vpc = film_volumes(st.V_p, snap.weight)
+    if snap.weight.size == 0:
+        Vi = np.zeros(0)
+    A_tot = float(snap.A_free.sum())
+    # constant-force relaxation limiter (stiff small contacts); the dissolution source follows it,
+    # so dissolved mass and overlap stay consistent
+    # (fixed_dt: the paper's explicit step, U̇ Δt as it comes; a contact may overshoot σ_c or unload)
+    U_lim = law.U_dot_kinetic if s.fixed_dt > 0 else limited_rate(law, snap.elastic, dt, s.frac_overlap)
+    S = P.rho_g * law.area * U_lim * snap.weight
+    if st.pore is not None:
+        step, walls_of_pore, cp_film = domain_step(sim, P, s, st, snap, dt, q, cin, Vi, Vpc, S)
+    else:
+        D2 = ch.precipitation_conductance(P, s.temperature, st.V_p, A_free=A_tot)
+        step = ch.update_concentrations(dt, snap.C_int, [st.C_pore], Vi if Vi.size else np.zeros(0), Vpc,
+                                        law.D1 * snap.weight, S, law.C_eq_sigma, D2,
+                                        law.C_eq_h, exchange_rate=q, C_inflow=cin)
+        cp_film = np.full(S.size, float(step.C_pore[0]))
+    st.saturated = int(_saturated(law, S, step.dissolution_rate, cp_film, s.arrest_tol))
+    # films back into the engine state (before any rebuild) and the wall map
+    if M:
+        state = snap.c.state.copy()
+        state[:, COL_CINT] = step.C_int[:M]
+        state[:, COL_INIT] = 1.0
+        sim.set_contact_state(state, snap.c.index)
+    order = np.argsort(snap.wkeys, kind="stable")
+    st.wall_keys = snap.wkeys[order].astype(np.int64)
+    st.wall_C = step.C_int[M:][order].copy()
+    b = st.budget()
+    b.record(step)
+    st.store_budget(b)
+    # reprecipitation (Eq. 15-17): per domain onto the grains walling it, or onto all free surface
+    if st.pore is not None:
+        prec = step.precipitated
+        wg, wd, wa = walls_of_pore
+        onto = {"wall_grain": wg, "wall_pore": wd, "wall_area": wa}
+        grows = bool(np.any(prec != 0.0))
+    else:
+        st.C_pore = float(step.C_pore[0])
+        prec = float(step.precipitated[0])
+        onto = {"free_area": snap.A_free}
+        grows = prec != 0.0 and A_tot > 0
+    r0 = sim.radii.copy()
+    r1 = None
+    if grows:
+        r1 = _grow(sim, P, s, st, snap, prec, r0, onto)
+        if s.cementation and M:
+            _cement(sim, P, s, st, snap, prec, r0, onto, state)
+    # creep (Eq. 9, 19): each contact closes by the Δu whose lens increment, at the grown radii and
+    # the current centres, is the dissolved volume (pair: centre approach; wall: the mirror approach,
+    # twice the grain-to-wall approach); u_ch carries it, the relaxation closes the contact
+    rr = r0 if r1 is None else r1
+    gi, gj = np.concatenate([snap.c.i, snap.wp]), np.concatenate([snap.c.j, snap.wp])
+    du = ch.creep_closure(step.dissolution_rate * dt / P.rho_g, rr[gi], rr[gj], snap.d, dim, t, weight=snap.weight)
+    if snap.widx.size:
+        sim.add_wall_u_ch(0.5 * du[M:], snap.widx)
+    sim.add_u_ch(du[:M], snap.c.index)            # Eq. 19; re-evaluates forces
+    return step, r1
+
+
+def _saturated(law: ch.ContactLaw, S: np.ndarray, s: np.ndarray, cp_film: np.ndarray, tol: float) -> bool:
+    """True when the pore fluid, not the stress, holds the compaction (paper sec. 2, Fig. 2): every
+    contact above σ_c (1 + tol) borders pore fluid within tol of its C_eq^σ, measured on the
+    driving difference C_eq^σ − C_eq^h, and together they dissolve at most tol of their (limited)
+    kinetic rate S. What remains is the creep that precipitation elsewhere allows."""
+    over = (law.sigma_a > law.sigma_c * (1.0 + tol)) & (S > 0)
+    if not np.any(over):
+        return False
+    ceq = np.asarray(law.C_eq_sigma)[over]
+    full = ceq - float(law.C_eq_h)
+    wet = np.all(ceq - cp_film[over] <= tol * full)
+    return bool(wet and float(s[over].sum()) <= tol * float(S[over].sum()))
+
+
+def _grow(sim, P, s: CompactionSettings, st: DriverState, snap: ContactSnapshot, prec, r0, onto) -> np.ndarray:
+    """Radii after reprecipitation (Eq. 15-17), at the current centres. growth_mode "union": the
+    Eq. 17 deposit thickness scaled (:func:`dem.chemistry.scale_growth_to_volume`) so the solid the
+    porosity sees (:func:`seen_solid`) gains exactly the precipitated volume; "sphere" / "eq17" as
+    :func:`dem.chemistry.precipitation_delta_r`. Books ρ × the seen gain in st.solid_added and the
+    worst step's miss in st.growth_err_max (relative to the step's volume, beyond the round-off of
+    the measure: in 2-D n × 2.2e-16 of the solid, at least 1e-14, for the exact union of n disks, whose
+    value moves by 3-5e-14 of the solid under a 1e-10 change of λ on 300 disks; 1e-15 for the 3-D
+    pairwise volume)."""
+    dim, t = sim.dim, sim.mat.thickness
+    dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, mode=s.growth_mode, **onto)
+    seen = seen_solid(sim, snap.c)
+    target = float(np.sum(prec)) / P.rho_g
+    # round-off of the measure per unit solid: the union sums O(n) arcs; the pairwise volume (3-D)
+    floor = max(1e-14, r0.size * np.finfo(float).eps) if dim == 2 else 1e-15
+    if s.growth_mode == "union":
+        dr, err, dv = ch.scale_growth_to_volume(r0, dr, target, seen, rel_tol=GROWTH_REL_TOL, floor_rel=floor)
+    else:
+        v0 = seen(r0)
+        dv = seen(r0 + dr) - v0
+        err = max(abs(dv - target) - floor * v0, 0.0) / abs(target) if target else 0.0
+    st.solid_added += P.rho_g * dv
+    st.growth_err_max = max(st.growth_err_max, err)
+    return r0 + dr
+
+
+def _cement(sim, P, s: CompactionSettings, st: DriverState, snap: ContactSnapshot, prec, r0, onto, state) -> None:
+    """Cementation (dem.cementation): the step's deposit per grain (Eq. 15-16, the masses the growth
+    books) apportioned to the grain's contacts; each grain-grain contact's share is added to its
+    cement volume (state column COL_CEMENT, clipped at 0 where pore walls dissolve)."""
+    _, mg = ch.precipitation_delta_r(prec, r0, P.rho_g, sim.dim, sim.mat.thickness, mode=s.growth_mode, **onto)
+    dv, _ = _cem.apportion(mg, snap.c.i, snap.c.j, sim.wall_contacts["particle"], P.rho_g, s.cement_fraction)
+    st.cement_added += float(dv.sum())
+    state[:, COL_CEMENT] = np.maximum(state[:, COL_CEMENT] + dv, 0.0)
+    sim.set_contact_state(state, snap.c.index)
+
+
+def install_cement_bonds(sim) -> dict:
+    """At the end of a cemented run: a stress-free parallel bond on every contact with cement."""
+    c = sim.contacts
+    return _cem.install_bonds(sim, c.state[:, COL_CEMENT] if len(c) else np.zeros(0), c)
+
+
+def predict(sim, st: DriverState, dt: float) -> bool:
+    """Affine predictor: strain the grains and the servoed walls by the last step's strain
+    increment scaled to this Δt (compaction only), so that re-equilibration only has to correct
+    local rearrangements instead of propagating the wall motion through the pack. Axes with both
+    walls servoed scale about the centre, with one servoed wall about the fixed one."""
+    if not math.isfinite(st.dt_prev) or st.dt_prev <= 0:
+        return False
+    wl = sim.walls
+    de = np.maximum(st.de_prev[: sim.dim], 0.0) * (dt / st.dt_prev)
+    if not np.any(de > 0):
+        return False
+    x = sim.positions.copy()
+    pos = wl.pos.copy()   # plane coordinates (cylinder radius unchanged)
+    moved = False
+    for a in range(sim.dim):
+        ks = [k for k in range(wl.n) if wl.kind[k] == 0 and wl.axis[k] == a]
+        if len(ks) != 2 or de[a] <= 0:
+            continue
+        lo_k = ks[0] if wl.side[ks[0]] < 0 else ks[1]
+        hi_k = ks[1] if lo_k == ks[0] else ks[0]
+        servo_lo, servo_hi = np.isfinite(wl.target[lo_k]), np.isfinite(wl.target[hi_k])
+        if not (servo_lo or servo_hi):
+            continue
+        lo, hi = pos[lo_k], pos[hi_k]
+        c = 0.5 * (lo + hi) if (servo_lo and servo_hi) else (lo if servo_hi else hi)
+        f = 1.0 - min(float(de[a]), 0.01)
+        x[:, a] = c + (x[:, a] - c) * f
+        pos[lo_k] = c + (lo - c) * f
+        pos[hi_k] = c + (hi - c) * f
+        moved = True
+    if moved:   # no rebuild here: the caller rebuilds once (set_radii or set_positions)
+        sim.set_positions(x, wall_positions=pos, rebuild=False)
+    return moved
