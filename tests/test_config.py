@@ -13,7 +13,7 @@ def test_units_are_converted_to_si_and_suffixes_dropped():
 
 
 def test_linear_stiffness_reaches_the_material():
-    from chemcompact.pipeline import material_from_config
+    from chemcompact.adapters import material_from_config
 
     class _Pack:
         thickness = 1.0

@@ -34,8 +34,8 @@ def test_si_entry_points_warn_once_on_values_meant_in_other_units():
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_library_and_pipeline_share_one_table_of_step_defaults(dim):
+    from chemcompact.adapters import compaction_settings
     from chemcompact.config import validate
-    from chemcompact.pipeline import compaction_settings
     from dem.step_defaults import STEP_DEFAULTS
 
     lib = CompactionSettings.pipeline_defaults(dim, temperature=573.15, stress=20e6)
