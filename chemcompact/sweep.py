@@ -5,11 +5,11 @@ Each config runs :func:`chemcompact.pipeline.run_study` in its own folder
 merged table (``<out>/sweep.csv``) has one row per stage of every study, with
 the study name in the first column.
 
-One study, or one worker, runs in this process; otherwise every study runs in a Dask worker thread,
-not the main thread (gmsh is initialised non-interruptibly for that, porescale/poremesh.py), and one
-at a time per worker process: for
-studies in parallel on one machine, start workers as ``dask worker ADDRESS --nworkers N
---nthreads 1`` (the default LocalCluster does this).
+One study, or one worker, runs in this process; otherwise every study runs in a Dask worker
+thread, not the main thread (gmsh is initialised non-interruptibly for that,
+porescale/poremesh/build.py), and one at a time per worker process: for studies in parallel on
+one machine, start workers as ``dask worker ADDRESS --nworkers N --nthreads 1`` (the default
+LocalCluster does this).
 """
 
 from __future__ import annotations
