@@ -9,17 +9,20 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact_core.errors import InputError, require
+from chemcompact_core.npz import NpzFormat, read_npz
 from dem import checkpoint as _engine_file
 from dem.compaction.settings import CompactionSettings
 from dem.compaction.state import INT_FIELDS, SCALAR_FIELDS, DriverState
 
-__all__ = ["CKPT_FORMAT", "CKPT_VERSION", "LEGACY_GROWTH_MODE", "load_checkpoint", "read_checkpoint",
+__all__ = ["CKPT_FORMAT", "CKPT_NPZ", "CKPT_VERSION", "LEGACY_GROWTH_MODE", "load_checkpoint", "read_checkpoint",
            "resume_simulation", "save_checkpoint"]
 
 CKPT_FORMAT = "chemcompact-compaction-checkpoint"
 CKPT_VERSION = 1
 LEGACY_GROWTH_MODE = "sphere"   # growth of a checkpoint whose settings do not record growth_mode
+CKPT_NPZ = NpzFormat(what="compaction checkpoint", writer="compact(checkpoint=...)", tag=CKPT_FORMAT,
+                     version=CKPT_VERSION, format_key="cc_format", version_key="cc_version",
+                     required=("cc_scalars", "cc_ints", "cc_wall_keys", "cc_wall_C", "cc_de_prev", "cc_settings"))
 
 
 def save_checkpoint(path: Path, sim, st: DriverState, s: CompactionSettings) -> None:
@@ -44,18 +47,8 @@ def resume_simulation(checkpoint):
 
 def read_checkpoint(path: Path):
     """(engine state dict, DriverState, physics settings) from a file written by
-    :func:`save_checkpoint`; a one-line InputError for anything else."""
-    require(path.exists(), f"checkpoint {path} does not exist: give a file written by compact(checkpoint=...)")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            ok = "cc_format" in z.files and str(z["cc_format"]) == CKPT_FORMAT
-            d = {k: z[k] for k in z.files if k.startswith("cc_")}
-    except (OSError, ValueError, KeyError) as exc:
-        raise InputError(f"{path} is not a compaction checkpoint ({exc.__class__.__name__}): "
-                         "give a file written by compact(checkpoint=...)") from None
-    require(ok, f"{path} is not a compaction checkpoint: give a file written by compact(checkpoint=...)")
-    v = int(d["cc_version"])
-    require(v == CKPT_VERSION, f"{path} has compaction checkpoint version {v}, this code reads {CKPT_VERSION}")
+    :func:`save_checkpoint`; a one-line InputError for anything else (chemcompact_core.npz)."""
+    d = read_npz(path, CKPT_NPZ, keys=lambda k: k.startswith("cc_"))
     state = _engine_file.read(path)
     key = json.loads(str(d["cc_settings"]))
     key.setdefault("growth_mode", LEGACY_GROWTH_MODE)   # a file that does not record it grew as "sphere"
