@@ -379,8 +379,9 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
     symmetric M-matrix in the domain concentrations; the film states (kinetic / held / off) are
     found by an active-set iteration (exact piecewise-linear solve, no tolerance), and a
     uniform correction of the domains (the mode that fast exchange leaves ill-conditioned; solved
-    exactly on the piece of the piecewise-linear balance that holds its root) makes ΔM_solution = dissolved − precipitated − exported
-    hold to round-off whatever the conditioning (the inter-domain terms cancel exactly in the sum).
+    exactly on the piece of the piecewise-linear balance that holds its root) makes
+    ΔM_solution = dissolved − precipitated − exported hold to round-off whatever the conditioning
+    (the inter-domain terms cancel exactly in the sum).
     """
     require(isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0,
             f"time step {dt!r} s is not positive and finite: give dt > 0")
@@ -407,75 +408,11 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
     diag0 = Vp / dt + d2 + X + np.asarray(Wm.T @ d1).ravel()
     rhs0 = Vp / dt * Cp + d2 * ceq + X * cin
     base = (sparse.diags(diag0) + Lap).tocsc()
+    bal = _FilmDomainBalance(dt=dt, Ci=Ci, Vi=Vi, Vp=Vp, d1=d1, S=S, cap=cap, d2=d2, ceq=ceq, X=X, cin=cin, Wm=Wm, a=a,
+                             m0=float(np.dot(Vi, Ci) + np.dot(Vp, Cp)),
+                             rsum=np.asarray(Wm.sum(axis=1)).ravel())   # rsum 1 to round-off: Cbar moves by rsum·δ
 
-    def states(Cb):
-        need = a * (cap - Ci) + d1 * (cap - Cb)
-        return np.where(need >= S, 0, np.where(need <= 0, 2, 1)), need
-
-    m0 = float(np.dot(Vi, Ci) + np.dot(Vp, Cp))
-
-    def films(Cb):
-        need = a * (cap - Ci) + d1 * (cap - Cb)
-        s = np.clip(need, 0.0, S)
-        return (a * Ci + s + d1 * Cb) / (a + d1), s, (need > 0) & (need < S)
-
-    rsum = np.asarray(Wm.sum(axis=1)).ravel()     # 1 to round-off: Cbar moves by rsum·δ
-
-    def mean_corrected(Cn):
-        """Uniform shift δ of the domains that closes the global mass balance E(δ) = 0. The mean is
-        the mode the inter-domain Laplacian leaves ill-conditioned when G Δt ≫ V; the inter-domain
-        terms cancel exactly from E, so this holds mass to round-off whatever G. E is monotone and
-        piecewise linear in δ (free films dC'/dδ = β, held films ds/dδ = −D1), with kinks where a
-        film's need crosses S or 0. The piece that holds the root is found by bisection over the
-        sorted kinks and solved exactly: a Newton step that jumps over a whole held interval (a
-        film from s = S straight to s = 0) is not on one linear piece and lost mass."""
-        def E_of(dl):
-            Cs = Cn + dl
-            Cf, s, _ = films(np.asarray(Wm @ Cs).ravel())
-            m1 = float(np.dot(Vi, Cf) + np.dot(Vp, Cs))
-            ds, dp, dx = float(np.sum(s)) * dt, float(np.sum(d2 * (Cs - ceq))) * dt, float(np.sum(X * (Cs - cin))) * dt
-            return (m1 - m0) - (ds - dp - dx), 1e-15 * max(m0, abs(m1), abs(ds), abs(dp), abs(dx))
-
-        def slope_at(dl):
-            held = states(np.asarray(Wm @ (Cn + dl)).ravel())[0] == 1
-            return float(np.sum(Vp) + dt * np.sum(d2 + X) + np.sum(np.where(held, 0.0, Vi * d1 * rsum / (a + d1)))
-                         + dt * np.sum(np.where(held, d1 * rsum, 0.0)))
-
-        E0, tol = E_of(0.0)
-        if abs(E0) <= tol:
-            return Cn
-        _, need0 = states(np.asarray(Wm @ Cn).ravel())
-        g = d1 * rsum                   # need(δ) = need0 − g δ
-        k = g > 0
-        kinks = np.unique(np.concatenate([need0[k] / g[k], (need0[k] - S[k]) / g[k]]))
-        lo, hi = 0, kinks.size          # root between kinks[lo - 1] and kinks[lo] after the search
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if E_of(float(kinks[mid]))[0] <= 0.0:
-                lo = mid + 1
-            else:
-                hi = mid
-        left = float(kinks[lo - 1]) if lo > 0 else -math.inf
-        right = float(kinks[lo]) if lo < kinks.size else math.inf
-        if math.isfinite(left) and math.isfinite(right):
-            inner, end = 0.5 * (left + right), left
-        elif math.isfinite(left):
-            inner, end = left + 1.0 + abs(left), left
-        elif math.isfinite(right):
-            inner, end = right - 1.0 - abs(right), right
-        else:
-            inner, end = 0.0, 0.0
-        dl = end - E_of(end)[0] / slope_at(inner)
-        best = (math.inf, dl)
-        for _ in range(3):              # round-off polish on the same piece; keep the smallest residual
-            E, tol = E_of(dl)
-            best = min(best, (abs(E), dl))
-            if abs(E) <= tol:
-                break
-            dl -= E / slope_at(dl)
-        return Cn + best[1]
-
-    st, _ = states(np.asarray(Wm @ Cp).ravel())
+    st, _ = bal.states(np.asarray(Wm @ Cp).ravel())
     seen = set()
     for _ in range(max_iter):
         free = st != 1
@@ -490,8 +427,8 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
                   options={"SymmetricMode": True})
         Cn = lu.solve(rhs)
         Cn += lu.solve(rhs - A @ Cn)        # one refinement step
-        Cn = mean_corrected(Cn)
-        new, _ = states(np.asarray(Wm @ Cn).ravel())
+        Cn = bal.mean_corrected(Cn)
+        new, _ = bal.states(np.asarray(Wm @ Cn).ravel())
         if np.array_equal(new, st):
             break
         sig = new.tobytes()
@@ -503,8 +440,106 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
         raise ConvergenceError(f"per-domain concentration solve did not settle its film states in {max_iter} "
                                "iterations: reduce the time step")
     Cb = np.asarray(Wm @ Cn).ravel()
-    Cf, s, _ = films(Cb)
+    Cf, s, _ = bal.films(Cb)
     return ch.ConcentrationStep(dt=float(dt), C_int=Cf, C_pore=Cn, dissolution_rate=s, dissolved=s * dt,
                                 diffused=d1 * (Cf - Cb) * dt, precipitated=d2 * (Cn - ceq) * dt,
-                                exported=X * (Cn - cin) * dt, mass_in_solution_before=m0,
+                                exported=X * (Cn - cin) * dt, mass_in_solution_before=bal.m0,
                                 mass_in_solution_after=float(np.dot(Vi, Cf) + np.dot(Vp, Cn)))
+
+
+@dataclass
+class _FilmDomainBalance:
+    """The films of one step of :func:`update_concentrations_domains` at given domain
+    concentrations: their states, concentrations and sources, and the global mass balance."""
+
+    dt: float
+    Ci: np.ndarray       # film concentrations at the start of the step
+    Vi: np.ndarray       # film volumes
+    Vp: np.ndarray       # domain volumes
+    d1: np.ndarray
+    S: np.ndarray        # kinetic dissolution rates S_max
+    cap: np.ndarray      # C_eq^σ
+    d2: np.ndarray
+    ceq: np.ndarray
+    X: np.ndarray        # open-system exchange q V_p
+    cin: np.ndarray
+    Wm: object           # films x domains weights (csr)
+    a: np.ndarray        # V_int / Δt
+    m0: float            # mass in solution at the start of the step
+    rsum: np.ndarray     # row sums of Wm (1 to round-off)
+
+    def states(self, Cb):
+        """Film states at mean domain concentrations Cb: 0 kinetic, 1 held at C_eq^σ, 2 off; and
+        the source each film would need to sit at C_eq^σ."""
+        need = self.a * (self.cap - self.Ci) + self.d1 * (self.cap - Cb)
+        return np.where(need >= self.S, 0, np.where(need <= 0, 2, 1)), need
+
+    def films(self, Cb):
+        """(film concentrations, sources, held mask) at mean domain concentrations Cb."""
+        a, d1 = self.a, self.d1
+        need = a * (self.cap - self.Ci) + d1 * (self.cap - Cb)
+        s = np.clip(need, 0.0, self.S)
+        return (a * self.Ci + s + d1 * Cb) / (a + d1), s, (need > 0) & (need < self.S)
+
+    def _mass_error(self, Cn, dl):
+        """(E(δ), its round-off): ΔM_solution − (dissolved − precipitated − exported) with the
+        domains at Cn + δ."""
+        dt = self.dt
+        Cs = Cn + dl
+        Cf, s, _ = self.films(np.asarray(self.Wm @ Cs).ravel())
+        m1 = float(np.dot(self.Vi, Cf) + np.dot(self.Vp, Cs))
+        ds, dp = float(np.sum(s)) * dt, float(np.sum(self.d2 * (Cs - self.ceq))) * dt
+        dx = float(np.sum(self.X * (Cs - self.cin))) * dt
+        m0 = self.m0
+        return (m1 - m0) - (ds - dp - dx), 1e-15 * max(m0, abs(m1), abs(ds), abs(dp), abs(dx))
+
+    def _slope(self, Cn, dl):
+        """dE/dδ on the linear piece at δ (free films dC'/dδ = β, held films ds/dδ = −D1)."""
+        dt, a, d1, rsum = self.dt, self.a, self.d1, self.rsum
+        held = self.states(np.asarray(self.Wm @ (Cn + dl)).ravel())[0] == 1
+        return float(np.sum(self.Vp) + dt * np.sum(self.d2 + self.X)
+                     + np.sum(np.where(held, 0.0, self.Vi * d1 * rsum / (a + d1)))
+                     + dt * np.sum(np.where(held, d1 * rsum, 0.0)))
+
+    def mean_corrected(self, Cn):
+        """Uniform shift δ of the domains that closes the global mass balance E(δ) = 0. The mean is
+        the mode the inter-domain Laplacian leaves ill-conditioned when G Δt ≫ V; the inter-domain
+        terms cancel exactly from E, so this holds mass to round-off whatever G. E is monotone and
+        piecewise linear in δ (free films dC'/dδ = β, held films ds/dδ = −D1), with kinks where a
+        film's need crosses S or 0. The piece that holds the root is found by bisection over the
+        sorted kinks and solved exactly: a Newton step that jumps over a whole held interval (a
+        film from s = S straight to s = 0) is not on one linear piece and loses mass."""
+        S = self.S
+        E0, tol = self._mass_error(Cn, 0.0)
+        if abs(E0) <= tol:
+            return Cn
+        _, need0 = self.states(np.asarray(self.Wm @ Cn).ravel())
+        g = self.d1 * self.rsum         # need(δ) = need0 − g δ
+        k = g > 0
+        kinks = np.unique(np.concatenate([need0[k] / g[k], (need0[k] - S[k]) / g[k]]))
+        lo, hi = 0, kinks.size          # root between kinks[lo - 1] and kinks[lo] after the search
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if self._mass_error(Cn, float(kinks[mid]))[0] <= 0.0:
+                lo = mid + 1
+            else:
+                hi = mid
+        left = float(kinks[lo - 1]) if lo > 0 else -math.inf
+        right = float(kinks[lo]) if lo < kinks.size else math.inf
+        if math.isfinite(left) and math.isfinite(right):
+            inner, end = 0.5 * (left + right), left
+        elif math.isfinite(left):
+            inner, end = left + 1.0 + abs(left), left
+        elif math.isfinite(right):
+            inner, end = right - 1.0 - abs(right), right
+        else:
+            inner, end = 0.0, 0.0
+        dl = end - self._mass_error(Cn, end)[0] / self._slope(Cn, inner)
+        best = (math.inf, dl)
+        for _ in range(3):              # round-off polish on the same piece; keep the smallest residual
+            E, tol = self._mass_error(Cn, dl)
+            best = min(best, (abs(E), dl))
+            if abs(E) <= tol:
+                break
+            dl -= E / self._slope(Cn, dl)
+        return Cn + best[1]
