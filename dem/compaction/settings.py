@@ -12,6 +12,7 @@ import numpy as np
 from chemcompact_core.errors import require
 from dem import chemistry as ch
 from dem import porefluid as _pf
+from dem.contact.layout import CHEMISTRY_STATE_COLUMNS, state_offset
 from dem.params import QuartzParams, load_params
 
 __all__ = [
@@ -29,10 +30,10 @@ __all__ = [
     "validate_settings",
 ]
 
-COL_CINT = 0          # per-contact state column: film concentration C_int (kg/m³)
-COL_INIT = 1          # per-contact state column: 1.0 once the film is initialised
-N_STATE = 2
-COL_CEMENT = 2        # per-contact state column with cementation: cement volume in the neck (m³, dem.cementation)
+COL_CINT = state_offset("chemistry")   # per-contact state column: film concentration C_int (kg/m³)
+COL_INIT = COL_CINT + 1                # per-contact state column: 1.0 once the film is initialised
+N_STATE = CHEMISTRY_STATE_COLUMNS      # state columns the driver needs (dem.contact.layout)
+COL_CEMENT = state_offset("cementation")   # with cementation: cement volume in the neck (m³, dem.cementation)
 DEFAULT_EXCHANGE_RATE = 1e-5   # 1/s, open-system flushing (residence ~1 day; as dem.twograin, assumed)
 GROWTH_CAP = 1.5      # Δt grows at most by this factor per chemical step
 GROWTH_REL_TOL = 1e-10   # growth_mode "union": seen solid gain = precipitated volume to this (2-D)
