@@ -27,6 +27,7 @@ __all__ = [
     "Arrhenius",
     "QuartzParams",
     "RateLaw",
+    "KNOWN_KEYS",
     "default_toml_text",
     "load_params",
 ]
@@ -181,13 +182,30 @@ class QuartzParams:
         _validate(p)
         return p
 
+    def as_dict(self) -> dict:
+        """The parameter set in the shape of dem/data/quartz.toml (tables as dicts)."""
+        d = {k: getattr(self, k) for k in _SCALARS + _STRINGS}
+        d["A_over_M"] = "geometric" if self.A_over_M is None else self.A_over_M
+        for name, law in (("k_plus", self.k_plus_law), ("k_minus", self.k_minus_law)):
+            d[name] = {"log10_A": law.log10_A, "B": law.B, "C": law.C}
+        d["D_b"] = {"D0": self.D_b_law.D0, "E": self.D_b_law.E}
+        return d
+
+    def with_overrides(self, overrides: dict, source: str = "overrides") -> QuartzParams:
+        """Copy with ``overrides`` (a dict shaped as for :func:`load_params`; tables merge key by key)
+        applied and validated; an unknown key raises a one-line InputError naming ``source``."""
+        for k in overrides:
+            require(k in KNOWN_KEYS, f"unknown parameter key {k!r} in {source}: allowed keys are "
+                    f"{', '.join(sorted(KNOWN_KEYS))}")
+        return _from_dict(_merge(self.as_dict(), overrides), f"params + {source}")
+
 
 # ---------------------------------------------------------------------------- loading
 _SCALARS = ("E_m", "T_m", "V_m", "molar_mass", "rho_g", "omega", "a", "surface_roughness",
             "thickness_2d")
 _TABLES = {"k_plus": ("log10_A", "B", "C"), "k_minus": ("log10_A", "B", "C"), "D_b": ("D0", "E")}
 _STRINGS = ("solubility_model", "water_density_model")
-_KNOWN = set(_SCALARS) | set(_TABLES) | set(_STRINGS) | {"A_over_M"}
+KNOWN_KEYS = frozenset(_SCALARS) | frozenset(_TABLES) | frozenset(_STRINGS) | {"A_over_M"}
 
 
 def _num(table: str, key: str, v) -> float:
@@ -214,8 +232,8 @@ def _validate(p: QuartzParams) -> None:
 
 def _from_dict(d: dict, source: str) -> QuartzParams:
     for k in d:
-        require(k in _KNOWN, f"unknown parameter key {k!r} in {source}: "
-                f"allowed keys are {', '.join(sorted(_KNOWN))}")
+        require(k in KNOWN_KEYS, f"unknown parameter key {k!r} in {source}: "
+                f"allowed keys are {', '.join(sorted(KNOWN_KEYS))}")
     kw = {}
     for k in _SCALARS:
         require(k in d, f"parameter {k!r} is missing from {source}: add it")
@@ -275,14 +293,14 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
         except tomllib.TOMLDecodeError as exc:
             raise InputError(f"parameter file {str(p)!r} is not valid TOML ({exc}): fix the syntax") from None
         for k in user:  # name the user's file in the error, not the defaults
-            require(k in _KNOWN, f"unknown parameter key {k!r} in {p}: "
-                    f"allowed keys are {', '.join(sorted(_KNOWN))}")
+            require(k in KNOWN_KEYS, f"unknown parameter key {k!r} in {p}: "
+                    f"allowed keys are {', '.join(sorted(KNOWN_KEYS))}")
         base = _merge(base, user)
         source = str(p)
     if overrides:
         for k in overrides:
-            require(k in _KNOWN, f"unknown parameter key {k!r} in overrides: "
-                    f"allowed keys are {', '.join(sorted(_KNOWN))}")
+            require(k in KNOWN_KEYS, f"unknown parameter key {k!r} in overrides: "
+                    f"allowed keys are {', '.join(sorted(KNOWN_KEYS))}")
         base = _merge(base, overrides)
         source = source + " + overrides"
     return _from_dict(base, source)

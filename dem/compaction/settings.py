@@ -209,26 +209,11 @@ def check_settings(settings: CompactionSettings, params=None) -> None:
     validate_settings(settings, resolve_params(params, settings.params_overrides))
 
 
-def _params_dict(p: QuartzParams) -> dict:
-    d = {k: getattr(p, k) for k in ("E_m", "T_m", "V_m", "molar_mass", "rho_g", "omega", "a", "surface_roughness",
-                                    "thickness_2d", "solubility_model", "water_density_model")}
-    d["A_over_M"] = "geometric" if p.A_over_M is None else p.A_over_M
-    for name, law in (("k_plus", p.k_plus_law), ("k_minus", p.k_minus_law)):
-        d[name] = {"log10_A": law.log10_A, "B": law.B, "C": law.C}
-    d["D_b"] = {"D0": p.D_b_law.D0, "E": p.D_b_law.E}
-    return d
-
-
 def resolve_params(params, overrides) -> QuartzParams:
     """params (QuartzParams or None = defaults) with ``overrides`` (dict as for load_params) applied."""
-    from dem import params as _p
-
     if params is None:
         return load_params(overrides=overrides or None)
     require(isinstance(params, QuartzParams), f"params is a {type(params).__name__}: give dem.params.QuartzParams or None")
     if not overrides:
         return params
-    for k in overrides:
-        require(k in _p._KNOWN, f"unknown parameter key {k!r} in params_overrides: allowed keys are "
-                f"{', '.join(sorted(_p._KNOWN))}")
-    return _p._from_dict(_p._merge(_params_dict(params), overrides), "params + params_overrides")
+    return params.with_overrides(overrides, "params_overrides")
