@@ -7,7 +7,8 @@ Every import of every source file is parsed with :mod:`ast`, lazy ones inside fu
   never the application (:class:`porescale.Snapshot` is the contract between them);
 - L2 ``chemcompact`` (the application) imports anything below it;
 - L3 ``workflows`` and ``benchmarks`` are scripts on top;
-- nowhere is a ``_private`` name imported from another module, and the modules have no cycle.
+- nowhere is a ``_private`` name imported from another module or reached through one
+  (``module._name``), and the modules have no cycle.
 
 ``KNOWN`` lists the violations still to be removed: a new violation fails, and so does a listed one
 that no longer occurs (so the list only shrinks).
@@ -55,27 +56,59 @@ def _is_module(name: str) -> bool:
     return p.with_suffix(".py").is_file() or (p / "__init__.py").is_file()
 
 
+def _imports_of(node: ast.ImportFrom, path: Path, module: str):
+    """(target module, imported names, line) of one ``from ... import``; a submodule is its own target."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    if node.level:
+        base = package.split(".")
+        base = base[: len(base) - node.level + 1]
+        target = ".".join(base + ([node.module] if node.module else []))
+    else:
+        target = node.module
+    names = [a.name for a in node.names]
+    subs = [n for n in names if _is_module(f"{target}.{n}")]
+    for n in subs:
+        yield f"{target}.{n}", [], node.lineno
+    rest = [n for n in names if n not in subs]
+    if rest or not subs:
+        yield target, rest, node.lineno
+
+
 def _imports(path: Path, module: str):
     """(target module, imported names, line) for every import in ``path``; relative ones resolved."""
-    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             for a in node.names:
                 yield a.name, [], node.lineno
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - node.level + 1]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module
-            names = [a.name for a in node.names]
-            subs = [n for n in names if _is_module(f"{target}.{n}")]
-            for n in subs:
-                yield f"{target}.{n}", [], node.lineno
-            rest = [n for n in names if n not in subs]
-            if rest or not subs:
-                yield target, rest, node.lineno
+            yield from _imports_of(node, path, module)
+
+
+def _module_aliases(path: Path, module: str) -> dict[str, str]:
+    """Local name -> project module for every module bound by an import in ``path``."""
+    bound = {}
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] in PACKAGES + SCRIPTS:
+                    bound[a.asname or a.name.split(".")[0]] = a.name if a.asname else a.name.split(".")[0]
+        elif isinstance(node, ast.ImportFrom) and node.names[0].name != "*":
+            for target, names, _line in _imports_of(node, path, module):
+                if not names and target.split(".")[0] in PACKAGES + SCRIPTS:
+                    short = target.rpartition(".")[2]
+                    for a in node.names:
+                        if a.name == short:
+                            bound[a.asname or a.name] = target
+    return bound
+
+
+def _private_attributes(path: Path, module: str):
+    """``alias._name`` where ``alias`` is another project module: a private name reached through it."""
+    bound = _module_aliases(path, module)
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in bound \
+                and node.attr.startswith("_") and not node.attr.startswith("__") and bound[node.value.id] != module:
+            yield f"{bound[node.value.id]}.{node.attr}"
 
 
 def _scan():
@@ -99,6 +132,8 @@ def _scan():
             elif top == "chemcompact_core" and ttop not in CORE_THIRD_PARTY \
                     and ttop not in sys.stdlib_module_names and ttop != "__future__":
                 violations.add(f"{rel} imports {target} (chemcompact_core: stdlib, numpy, scipy, numba only)")
+        for name in _private_attributes(path, module):
+            violations.add(f"{rel} uses the private name {name}")
     return violations, graph
 
 
@@ -162,9 +197,11 @@ def test_the_guard_sees_a_violation(tmp_path, monkeypatch):
     (tmp_path / "porescale" / "b.py").write_text("from . import c\n")
     (tmp_path / "porescale" / "c.py").write_text("from porescale import b\n")
     (tmp_path / "chemcompact_core" / "d.py").write_text("import matplotlib\nfrom chemcompact import x\n")
+    (tmp_path / "chemcompact" / "e.py").write_text("from porescale import b as mod\nmod._h()\n")
     found = "\n".join(sorted(_all_violations()))
     assert "dem may not import porescale" in found
     assert "private name porescale.b._g" in found
     assert "module cycle: porescale.b <-> porescale.c" in found
     assert "matplotlib (chemcompact_core" in found
     assert "chemcompact_core may not import chemcompact" in found
+    assert "chemcompact/e.py uses the private name porescale.b._h" in found
