@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from chemcompact_core.errors import require
+from chemcompact_core.geometry.lens import lens_area_open
 
 TABLE_PATH = Path(__file__).with_name("data") / "throat_factors.json"
 #: the coordinates of each size-factor table, in order (``log_``: interpolated in the log)
@@ -102,18 +103,6 @@ def base_resistance_2d(w, r1, r2, ell):
     return np.sum(ws * 12.0 / h ** 3, axis=1)
 
 
-def _lens(d, a, b):
-    """Area of the intersection of two disks of radii a, b at centre distance d (vectorised)."""
-    d = np.maximum(d, 1e-300)
-    full = d <= np.abs(a - b)
-    none = d >= a + b
-    ca = np.clip((d * d + a * a - b * b) / (2 * d * np.maximum(a, 1e-300)), -1, 1)
-    cb = np.clip((d * d + b * b - a * a) / (2 * d * np.maximum(b, 1e-300)), -1, 1)
-    k = (-d + a + b) * (d + a - b) * (d - a + b) * (d + a + b)
-    lens = a * a * np.arccos(ca) + b * b * np.arccos(cb) - 0.5 * np.sqrt(np.maximum(k, 0.0))
-    return np.where(none, 0.0, np.where(full, np.pi * np.minimum(a, b) ** 2, lens))
-
-
 def triangle_section(side, angle, rho, wall_edge=None, clip=True):
     """Open area and wetted perimeter of a triangle minus disks centred on its vertices.
 
@@ -132,7 +121,7 @@ def triangle_section(side, angle, rho, wall_edge=None, clip=True):
         j = (k + 1) % 3
         d = side[..., k]
         a, b = rho[..., k], rho[..., j]
-        cov = cov - 0.5 * _lens(d, a, b)
+        cov = cov - 0.5 * lens_area_open(d, a, b)
         # half-angle of the arc of disk k inside disk j (and vice versa)
         ov = (a + b > d) & (a > 0) & (b > 0)
         cka = np.where(ov, np.arccos(np.clip((d * d + a * a - b * b) / np.maximum(2 * d * a, 1e-300), -1, 1)), 0.0)

@@ -32,15 +32,17 @@ every overlap, triple overlaps included, is counted once.
 All inputs are SI and numpy arrays; bad input raises :class:`InputError`.
 
 Modules: :mod:`.arcs` (angular intervals on circles), :mod:`.union2d` (the 2-D Green kernel),
-:mod:`.checks` (input validation), :mod:`.area2d` (2-D areas, lens area), :mod:`.volume3d`
-(box / cylinder volumes, lens volume) and :mod:`.tetrahedra` (per-tetrahedron volumes).
+:mod:`.checks` (input validation), :mod:`.lens` (the pair overlap lens, area and volume),
+:mod:`.area2d` (2-D areas), :mod:`.volume3d` (box / cylinder volumes) and :mod:`.tetrahedra`
+(per-tetrahedron volumes).
 """
 
 from .area2d import (disk_intersection_area, disk_union_area_in_disk, disk_union_area_in_polygon,
-                     disk_union_area_in_rect, disk_union_area_in_triangles, lens_area, porosity_2d,
+                     disk_union_area_in_rect, disk_union_area_in_triangles, porosity_2d,
                      three_circle_overlap_area, union_area_in_rect_at)
+from .lens import lens_area, lens_area_open, lens_measure, lens_volume
 from .tetrahedra import sphere_union_volume_in_tetrahedra
-from .volume3d import (lens_volume, porosity_3d_box, porosity_3d_cylinder, sphere_union_volume_in_box,
+from .volume3d import (porosity_3d_box, porosity_3d_cylinder, sphere_union_volume_in_box,
                        sphere_union_volume_in_cylinder)
 
 __all__ = [
@@ -51,6 +53,8 @@ __all__ = [
     "union_area_in_rect_at",
     "disk_union_area_in_triangles",
     "lens_area",
+    "lens_area_open",
+    "lens_measure",
     "lens_volume",
     "porosity_2d",
     "porosity_3d_box",

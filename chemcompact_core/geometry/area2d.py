@@ -14,11 +14,12 @@ from chemcompact_core.cells import bin_points
 from chemcompact_core.errors import require
 
 from .checks import as_disks, check_box, check_polygon, prefilter_bbox
+from .lens import lens_area  # noqa: F401  (re-exported: the 2-D lens lives in .lens)
 from .union2d import intersection_area, union_area
 
 __all__ = ["disk_union_area_in_polygon", "disk_union_area_in_rect", "union_area_in_rect_at",
            "disk_union_area_in_disk", "disk_union_area_in_triangles", "disk_intersection_area",
-           "three_circle_overlap_area", "lens_area", "porosity_2d"]
+           "three_circle_overlap_area", "porosity_2d"]
 
 
 @njit(cache=True, parallel=True)
@@ -218,25 +219,6 @@ def three_circle_overlap_area(c, r) -> float:
     require(c.shape == (3, 2), f"c has shape {c.shape}: give three centres as a (3, 2) array")
     require(r.shape == (3,), f"r has shape {r.shape}: give three radii")
     return disk_intersection_area(c, r)
-
-
-def lens_area(r1, r2, d):
-    """Area (m²) of the overlap lens of two disks of radii r1, r2 at centre distance d (vectorised)."""
-    r1 = np.asarray(r1, dtype=np.float64)
-    r2 = np.asarray(r2, dtype=np.float64)
-    d = np.abs(np.asarray(d, dtype=np.float64))
-    require(bool(np.all(r1 > 0) and np.all(r2 > 0)), "lens_area radius is not positive: give r1, r2 > 0")
-    r1, r2, d = np.broadcast_arrays(r1, r2, d)
-    out = np.zeros(r1.shape)
-    inside = d <= np.abs(r1 - r2)
-    out[inside] = np.pi * np.minimum(r1, r2)[inside] ** 2
-    part = (~inside) & (d < r1 + r2)
-    a, b, s = r1[part], r2[part], d[part]
-    ca = np.clip((s * s + a * a - b * b) / (2 * s * a), -1, 1)
-    cb = np.clip((s * s + b * b - a * a) / (2 * s * b), -1, 1)
-    k = np.clip((-s + a + b) * (s + a - b) * (s - a + b) * (s + a + b), 0, None)
-    out[part] = a * a * np.arccos(ca) + b * b * np.arccos(cb) - 0.5 * np.sqrt(k)
-    return out if out.ndim else float(out)
 
 
 def porosity_2d(centers, radii, lo, hi) -> float:

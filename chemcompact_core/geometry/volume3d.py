@@ -17,10 +17,11 @@ from numba import njit, prange
 from chemcompact_core.errors import require
 
 from .checks import as_disks, check_box, prefilter_bbox
+from .lens import lens_volume  # noqa: F401  (re-exported: the 3-D lens lives in .lens)
 from .union2d import union_area
 
 __all__ = ["XK", "WK", "WG", "sphere_union_volume_in_box", "sphere_union_volume_in_cylinder",
-           "porosity_3d_box", "porosity_3d_cylinder", "lens_volume"]
+           "porosity_3d_box", "porosity_3d_cylinder"]
 
 # Gauss 3-point rule embedded in its 7-point Kronrod extension on [-1, 1].
 XK = np.array([-0.960491268708020283423507092629080, -0.774596669241483377035853079956480,
@@ -305,19 +306,4 @@ def porosity_3d_cylinder(centers, radii, center_xy, radius, zlo, zhi, rel_tol=1e
     """Porosity of a vertical cylinder: 1 − (union volume)/(π R² H), good to ``rel_tol``."""
     V, _ = sphere_union_volume_in_cylinder(centers, radii, center_xy, radius, zlo, zhi, rel_tol)
     return 1.0 - V / (math.pi * float(radius) ** 2 * (float(zhi) - float(zlo)))
-
-def lens_volume(r1, r2, d):
-    """Volume (m³) of the overlap lens of two spheres of radii r1, r2 at centre distance d (vectorised)."""
-    r1 = np.asarray(r1, dtype=np.float64)
-    r2 = np.asarray(r2, dtype=np.float64)
-    d = np.abs(np.asarray(d, dtype=np.float64))
-    require(bool(np.all(r1 > 0) and np.all(r2 > 0)), "lens_volume radius is not positive: give r1, r2 > 0")
-    r1, r2, d = np.broadcast_arrays(r1, r2, d)
-    out = np.zeros(r1.shape)
-    inside = d <= np.abs(r1 - r2)
-    out[inside] = 4.0 / 3.0 * np.pi * np.minimum(r1, r2)[inside] ** 3
-    part = (~inside) & (d < r1 + r2)
-    a, b, s = r1[part], r2[part], d[part]
-    out[part] = np.pi * (a + b - s) ** 2 * (s * s + 2 * s * b - 3 * b * b + 2 * s * a + 6 * a * b - 3 * a * a) / (12 * s)
-    return out if out.ndim else float(out)
 

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from chemcompact_core.errors import require
+from chemcompact_core.geometry.lens import lens_measure
 from dem.chemistry.checks import as_f64, check_dim
 
 __all__ = ["contact_cap_areas", "contact_geometry", "creep_closure", "free_surface_area"]
@@ -53,23 +54,6 @@ def _geometry_kernel(ri, rj, d, dim, t, h_out, area_out, phi_out, dlnA_out):
 
 
 @njit(cache=True)
-def _lens(a, b, s, dim, t):
-    """Overlap lens of radii a, b at centre distance s: volume (3-D) or area × t (2-D), as
-    chemcompact_core.geometry.lens_volume / lens_area."""
-    if s <= abs(a - b):
-        m = min(a, b)
-        return 4.0 / 3.0 * math.pi * m ** 3 if dim == 3 else t * math.pi * m * m
-    if s >= a + b:
-        return 0.0
-    if dim == 3:
-        return math.pi * (a + b - s) ** 2 * (s * s + 2 * s * b - 3 * b * b + 2 * s * a + 6 * a * b - 3 * a * a) / (12 * s)
-    ca = min(max((s * s + a * a - b * b) / (2 * s * a), -1.0), 1.0)
-    cb = min(max((s * s + b * b - a * a) / (2 * s * b), -1.0), 1.0)
-    k = max((-s + a + b) * (s + a - b) * (s - a + b) * (s + a + b), 0.0)
-    return t * (a * a * math.acos(ca) + b * b * math.acos(cb) - 0.5 * math.sqrt(k))
-
-
-@njit(cache=True)
 def _closure_kernel(V, ri, rj, d, w, dim, t, out):
     """Per contact the approach Δu with lens(d − Δu) − lens(d) = V / w (see creep_closure).
     Returns the index of a dissolving contact without contact area, or -1."""
@@ -87,13 +71,13 @@ def _closure_kernel(V, ri, rj, d, w, dim, t, out):
         if u * dln < 1e-4:      # quadratic series: A Δu + ½ A' Δu² = V
             out[k] = 2.0 * Vw / (A + math.sqrt(A * A + 2.0 * A * dln * Vw))
             continue
-        L0 = _lens(a, b, s0, dim, t)
+        L0 = lens_measure(a, b, s0, dim, t)
         prev = np.inf
         for _ in range(30):   # Δlens convex in Δu: from the slab value Newton decreases monotonically
             q = max(s0 - u, 1e-300)
             hq, gq = _half_width2(a, b, q)
             Aq, _ = _area_dln(hq, gq, dim, t)
-            step = ((_lens(a, b, q, dim, t) - L0) - Vw) / Aq
+            step = ((lens_measure(a, b, q, dim, t) - L0) - Vw) / Aq
             u -= step
             if abs(step) <= 1e-13 * u or abs(step) >= prev:   # converged, or at the round-off of Δlens
                 break
