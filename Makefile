@@ -64,7 +64,7 @@ lock: sysdeps
 	"$$tmp/venv/bin/pip" install -q '.[test,dev]' && \
 	"$$tmp/venv/bin/python" .ci/lock.py --root . --out $(or $(LOCK),requirements.lock)
 
-# Optional: the PETSc back end of the 3-D Stokes solve (porescale.petsc_stokes; docs/install.md
+# Optional: the PETSc back end of the 3-D Stokes solve (porescale.stokes.petsc; docs/install.md
 # "Optional: PETSc"). Debian's PETSc (apt petsc-dev, with Open MPI), petsc4py of the same
 # version built against it and this venv's numpy (in a throwaway venv: petsc4py 3.18's setup.py
 # needs setuptools < 70), and mpi4py. Not part of setup or test; `make setup` after a change of
@@ -84,7 +84,7 @@ petsc: setup
 	  "$$tmp/venv/bin/pip" install -q "numpy==$$npv" "setuptools<70" wheel && \
 	  PETSC_DIR=$(PETSC_DIR) "$$tmp/venv/bin/pip" wheel -q --no-build-isolation --no-deps -w "$$tmp/wheels" "petsc4py==$$ver" && \
 	  $(BIN)/pip install -q --no-deps "$$tmp"/wheels/petsc4py-*.whl "mpi4py>=4,<5"; fi
-	$(BIN)/python -c "from porescale.petsc_stokes import available; assert available(); print('PETSc back end ready')"
+	$(BIN)/python -c "from porescale.stokes.petsc import available; assert available(); print('PETSc back end ready')"
 
 demo: setup
 	$(BIN)/python workflows/demo.py --out outputs/demo
