@@ -107,7 +107,7 @@ def chemical_sequence(pack, stress: float = 20e6, temperature: float = 573.15, s
     the step fractions of tests/test_compaction.py).
     """
     mat = Material(**(material or {"friction": 0.5}))
-    sim = Simulation((pack.centers.copy(), pack.radii.copy()), Walls.box(pack.lo, pack.hi), mat, n_contact_state=2)
+    sim = Simulation((pack.centers.copy(), pack.radii.copy()), Walls.box(pack.lo, pack.hi), mat, contact_state=("chemistry",))
     r0 = pack.radii.copy()
     snaps = []
 

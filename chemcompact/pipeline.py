@@ -96,7 +96,7 @@ def load_mechanically(cfg: Config, pack, paths: Paths, log=print):
         return Simulation.load(paths.loaded)
     t0 = time.perf_counter()
     sim = pack.to_simulation(material_from_config(cfg, pack), overlaps=cfg["pack"]["initial_overlap"],
-                             n_contact_state=_n_state())
+                             contact_state=("chemistry",))
     sim.set_loading(cfg["loading"]["mode"], cfg["loading"]["stress"])
     res = sim.relax(tol=cfg["mechanics"]["relax_tol"], on_fail="raise")
     sim.set_strain_reference()
@@ -105,12 +105,6 @@ def load_mechanically(cfg: Config, pack, paths: Paths, log=print):
     log(f"mechanical loading: {res.steps} steps, unbalanced ratio {res.ratio:.2e}, "
         f"{time.perf_counter() - t0:.1f} s")
     return sim
-
-
-def _n_state() -> int:
-    from dem import compaction
-
-    return compaction.N_STATE
 
 
 def check_study(cfg: Config) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 from chemcompact_core.errors import require
 from chemcompact_core.region import Region
 from chemcompact_core.region import porosity as region_porosity
-from porescale.domains import _facet_sections_2d, build_domains
+from porescale.domains import facet_sections_2d, build_domains
 from porescale.network import network_permeabilities, network_permeability
 from porescale.snapshot import Snapshot
 from porescale.stokes import converged_permeability, stokes_permeability
@@ -147,7 +147,7 @@ def lubrication_domains(snap: Snapshot, dom=None):
     m = da != db
     e_id, da, db = e_id[m], da[m], db[m]
     ev = uniq[e_id]
-    w_open, w3 = _facet_sections_2d(pts, ev, snap.centers, rh)
+    w_open, w3 = facet_sections_2d(pts, ev, snap.centers, rh)
     w = np.cbrt(w3)  # one gap per facet (exact when only the two end grains cross it)
     ra, rb = rv[ev[:, 0]], rv[ev[:, 1]]
     reff = np.where((ra > 0) & (rb > 0), ra * rb / np.maximum(ra + rb, 1e-300), np.maximum(ra, rb))

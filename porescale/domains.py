@@ -190,7 +190,7 @@ def _segment_gaps(fid, t0, t1, nf, length):
     return open_len, cube
 
 
-def _facet_sections_2d(pts, tri, centers, radii):
+def facet_sections_2d(pts, tri, centers, radii):
     """Open length and sum of cubed gap widths of 2-D facets (segments ``tri`` (F, 2)).
 
     Every grain that crosses the segment covers an interval of it (exact union:
@@ -382,7 +382,7 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
     inner = (fn > fs) & (sdom[fs] != sdom[np.maximum(fn, 0)])
     fs, fn, fverts = fs[inner], fn[inner], fverts[inner]
     if dim == 2:
-        w, w3 = _facet_sections_2d(pts, fverts, snap.centers, rh)  # open length (A_v / t), sum of gap^3
+        w, w3 = facet_sections_2d(pts, fverts, snap.centers, rh)  # open length (A_v / t), sum of gap^3
         gap3 = w3
         farea = np.linalg.norm(pts[fverts[:, 0]] - pts[fverts[:, 1]], axis=1) * thick
         oarea = w * thick

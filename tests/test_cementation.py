@@ -71,7 +71,7 @@ def _sim(seed, perturbation):
     dist = distribution_from_diameters("linear", d_lo=150e-6, d_hi=300e-6)
     pk = perturbation.pack(generate_pack(dist, 0.2, dim=2, n=25, seed=perturbation.seed(seed)))
     mat = cem.cement_material(Material(friction=0.5), pk.radii, 2)
-    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), mat, n_contact_state=3)
+    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), mat, contact_state=("cementation",))
 
 
 @pytest.fixture(scope="module")
@@ -134,7 +134,7 @@ def _hex_sim(perturbation, nx=4, ny=5, r=1e-4, squeeze=0.999):
     hi = np.array([2 * r * nx + r, 2 * r + (ny - 1) * d * math.sqrt(3) / 2])
     rad = np.full(len(x), r)
     return Simulation((x, rad), Walls.box(np.zeros(2), hi), cem.cement_material(Material(friction=0.5), rad, 2),
-                      n_contact_state=3)
+                      contact_state=("cementation",))
 
 
 @pytest.mark.trajectory

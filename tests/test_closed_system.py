@@ -23,7 +23,7 @@ COATED = {"surface_roughness": 1e-6}
 
 def _sim(seed=3):
     pk = generate_pack(distribution_from_diameters("uniform", d=150e-6), 0.2, dim=2, n=36, seed=seed)
-    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), Material(friction=0.5), n_contact_state=2)
+    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), Material(friction=0.5), contact_state=("chemistry",))
 
 
 def _run(system, pore_fluid="well-mixed", seed=3, **kw):

@@ -34,7 +34,7 @@ def _pack(d=150e-6, n=36, seed=3, kind="uniform", porosity=0.2):
 
 def _sim(pk, friction=0.5):
     return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), Material(friction=friction),
-                      n_contact_state=2)
+                      contact_state=("chemistry",))
 
 
 def _log(tmp_path, name):
@@ -262,7 +262,7 @@ def test_regular_packing_reproduces_two_grain_model(perturbation, tmp_path):
     X, Y = np.meshgrid(xs, xs)
     sim = Simulation((perturbation.jitter(np.c_[X.ravel(), Y.ravel()]), np.full(n * n, r)),
                      Walls.box([0, 0], [n * L, n * L]),
-                     Material(friction=0.0, E_c=E), n_contact_state=2)
+                     Material(friction=0.0, E_c=E), contact_state=("chemistry",))
     s = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.02, frac_stress=0.02,
                            stress_tol=1e-3, t_end=3.15e10)
     tb = _log(tmp_path, "lattice")
@@ -322,7 +322,7 @@ def test_regular_packing_3d_reproduces_two_grain_model(tmp_path):
     xs = (np.arange(n) + 0.5) * L
     X, Y, Z = np.meshgrid(xs, xs, xs)
     sim = Simulation((np.c_[X.ravel(), Y.ravel(), Z.ravel()], np.full(n ** 3, r)),
-                     Walls.box([0, 0, 0], [n * L] * 3), Material(friction=0.0, E_c=E), n_contact_state=2)
+                     Walls.box([0, 0, 0], [n * L] * 3), Material(friction=0.0, E_c=E), contact_state=("chemistry",))
     s = CompactionSettings(temperature=T, stress=sig, growth_mode="eq17", frac_overlap=0.05, frac_stress=0.05,
                            stress_tol=1e-3, t_end=3.15e11)
     tb = _log(tmp_path, "lattice3")

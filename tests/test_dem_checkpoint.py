@@ -24,7 +24,7 @@ def _state(sim):
 @pytest.mark.parametrize("dim,n_side", [(2, 10), (3, 5)])
 def test_checkpoint_restart_is_bit_identical(dim, n_side, perturbation, tmp_path):
     sim = servo_sim(dim, n_side, stress=1e6, mode="isotropic" if dim == 3 else "oedometric",
-                    seed=perturbation.seed(0), opts={"n_contact_state": 2})
+                    seed=perturbation.seed(0), opts={"contact_state": ("chemistry",)})
     sim.step(300)
     c = sim.contacts
     sim.add_u_ch(np.full(len(c), 1e-9))

@@ -127,7 +127,7 @@ def test_3d_restart_with_tracked_porosity_is_bit_identical(perturbation, tmp_pat
     r = r * 1.25
 
     def sim():
-        return Simulation((x, r), Walls.box(lo, hi), Material(friction=0.5), n_contact_state=2)
+        return Simulation((x, r), Walls.box(lo, hi), Material(friction=0.5), contact_state=("chemistry",))
 
     s = CompactionSettings(temperature=573.15, stress=20e6, t_end=3e6, frac_overlap=0.3, frac_stress=0.05,
                            relax_tol=1e-3, porosity_refresh=2e-3)

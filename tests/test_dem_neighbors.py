@@ -44,7 +44,7 @@ def test_history_survives_rebuilds_and_schedule():
     """u_ch and the contact state survive neighbour rebuilds; pairs stay sorted by key."""
     x = np.array([[4e-4, 5e-4], [5.99e-4, 5e-4], [8e-4, 5e-4]])
     r = np.full(3, 1e-4)
-    sim = Simulation((x, r), Walls.box([0, 0], [1.5e-3, 1e-3]), Material(E_c=1e8), n_contact_state=2,
+    sim = Simulation((x, r), Walls.box([0, 0], [1.5e-3, 1e-3]), Material(E_c=1e8), contact_state=("chemistry",),
                      skin=2e-6)
     sim.set_u_ch([1.5e-6])                      # > overlap (1e-6): the contact carries no force
     sim.set_contact_state([[1.5, -2.0]])

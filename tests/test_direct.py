@@ -6,7 +6,8 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 import porescale.stokes as st
-from porescale.poremesh import build_pore_mesh, random_pack
+from porescale.poremesh import build_pore_mesh
+from porescale.synthetic import random_pack
 from porescale.stokes import dofs, solvers
 from porescale.stokes.direct import _pardiso, direct_solve, node_graph, node_order, unknown_order
 from porescale.stokes.forms import assemble_2d

@@ -33,9 +33,7 @@ ALLOWED = {
 }
 CORE_THIRD_PARTY = {"numpy", "scipy", "numba"}
 
-KNOWN = {
-    "porescale/crosscheck.py imports the private name porescale.domains._facet_sections_2d",
-}
+KNOWN: set[str] = set()
 
 
 def _module_name(path: Path) -> str:

@@ -30,7 +30,7 @@ FAST = {"frac_overlap": 0.1, "frac_stress": 0.05, "relax_tol": 1e-3, "loading": 
 
 def _sim(perturbation, d=150e-6, n=36):
     pk = perturbation.pack(generate_pack(distribution_from_diameters("uniform", d=d), 0.2, dim=2, n=n, seed=3))
-    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), Material(), n_contact_state=2)
+    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), Material(), contact_state=("chemistry",))
 
 
 def test_eq9_area_stresses_contacts_by_the_stated_normalisation():

@@ -7,7 +7,8 @@ import pytest
 
 from chemcompact_core.errors import InputError
 from porescale.stokes.meshworker import MeshWorker
-from porescale.poremesh import build_pore_mesh, random_pack
+from porescale.poremesh import build_pore_mesh
+from porescale.synthetic import random_pack
 from porescale.stokes import converged_permeability
 from porescale.stokes.converge import predicted_unknowns
 from porescale.stokes.permeability import mesh_job

@@ -212,15 +212,15 @@ def test_vtk_reads_back_with_expected_arrays(tmp_path):
 
 
 def test_a_third_grain_across_a_2d_facet_is_counted_once():
-    from porescale.domains import _facet_sections_2d
+    from porescale.domains import facet_sections_2d
     pts = np.array([[0.0, 0.0], [1.0, 0.0]])
     centers = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.05], [0.55, 0.0]])
     radii = np.array([0.2, 0.2, 0.1, 0.02])  # the last grain lies inside the third: no extra cover
-    w, w3 = _facet_sections_2d(pts, np.array([[0, 1]]), centers, radii)
+    w, w3 = facet_sections_2d(pts, np.array([[0, 1]]), centers, radii)
     half = np.sqrt(0.1 ** 2 - 0.05 ** 2)
     gap = 0.5 - half - 0.2
     assert w[0] == pytest.approx(2 * gap, rel=1e-12) and w3[0] == pytest.approx(2 * gap ** 3, rel=1e-12)
-    w, _ = _facet_sections_2d(pts, np.array([[0, 1]]), centers[:2], np.array([0.6, 0.5]))
+    w, _ = facet_sections_2d(pts, np.array([[0, 1]]), centers[:2], np.array([0.6, 0.5]))
     assert w[0] == 0.0  # overlapping end grains close the facet
 
 

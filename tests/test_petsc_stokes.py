@@ -16,7 +16,7 @@ import porescale.stokes as st
 from chemcompact_core.errors import InputError
 from porescale.stokes import petsc as petsc_stokes
 from porescale.stokes import solvers
-from porescale.poremesh import random_pack
+from porescale.synthetic import random_pack
 from porescale.snapshot import write_snapshot
 
 from test_stokes_3d import k_simple_cubic, sc_cell

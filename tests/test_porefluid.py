@@ -33,7 +33,7 @@ def _pack(dim=2, n=36, seed=3, porosity=None):
 
 
 def _sim(pk):
-    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), Material(friction=0.5), n_contact_state=2)
+    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), Material(friction=0.5), contact_state=("chemistry",))
 
 
 def _col(tb, name):
@@ -383,7 +383,7 @@ def test_driver_per_domain_3d_cylinder(perturbation):
     pk = generate_pack(dist, 0.40, dim=3, shape="cylinder", cylinder_radius=R, cylinder_height=H, seed=1)
     pk = perturbation.pack(pk)
     sim = Simulation((pk.centers, pk.radii), Walls.cylinder(R, pk.lo[2], pk.hi[2], center=tuple(pk.center_xy)),
-                     Material(friction=0.5), n_contact_state=2)
+                     Material(friction=0.5), contact_state=("chemistry",))
     seen = []
     s = CompactionSettings(temperature=573.15, stress=10e6, max_chem_steps=6, pore_fluid="per-domain",
                            pore_domain_rebuild_steps=3, frac_overlap=0.3, frac_stress=0.05, relax_tol=1e-3)

@@ -29,7 +29,7 @@ FAST = {"frac_overlap": 0.1, "frac_stress": 0.05, "relax_tol": 1e-3}
 def _sim(dim, n, seed, porosity):
     dist = distribution_from_diameters("linear", d_lo=150e-6, d_hi=300e-6)
     pk = generate_pack(dist, porosity, dim=dim, n=n, seed=seed)
-    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), Material(friction=0.5), n_contact_state=2)
+    return Simulation((pk.centers, pk.radii), Walls.box(pk.lo, pk.hi), Material(friction=0.5), contact_state=("chemistry",))
 
 
 class _Spy:

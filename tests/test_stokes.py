@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from chemcompact_core.errors import InputError
-from porescale.poremesh import random_pack
+from porescale.synthetic import random_pack
 from porescale.snapshot import Snapshot
 from porescale.square_array import square_array_drag
 from porescale.stokes import converged_permeability, stokes_permeability, stokes_tensor_periodic_2d

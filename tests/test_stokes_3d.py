@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from porescale.poremesh import random_pack
+from porescale.synthetic import random_pack
 from porescale.snapshot import Snapshot
 from porescale.stokes import converged_permeability, stokes_permeability
 

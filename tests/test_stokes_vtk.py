@@ -3,7 +3,7 @@
 import meshio
 import numpy as np
 
-from porescale.poremesh import random_pack
+from porescale.synthetic import random_pack
 from porescale.stokes import stokes_permeability, write_flow_vtk
 
 

@@ -39,7 +39,7 @@ def engine() -> None:
 
     for dim in (2, 3):
         c, r, lo, hi = _lattice(dim)
-        sim = Simulation((c, r), Walls.box(lo, hi), Material(friction=0.5), n_contact_state=2)
+        sim = Simulation((c, r), Walls.box(lo, hi), Material(friction=0.5), contact_state=("chemistry",))
         sim.set_loading("oedometric", 1e7)
         sim.relax(tol=1e-3, on_fail="return")
 

@@ -31,7 +31,7 @@ from _figure import base, parse
 from chemcompact_core.atomic import atomic_path, write_text
 from chemcompact.config import SECONDS_PER_YEAR, validate
 from chemcompact.experiments import exit_code, judge, mean, merge, spread, verdict
-from chemcompact.pipeline import (
+from chemcompact.adapters import (
     compaction_settings,
     material_from_config,
     stage_times,

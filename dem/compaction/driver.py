@@ -83,7 +83,7 @@ def compact(sim, settings: CompactionSettings, *, params=None, runlog=None, on_s
     else:
         st = _load(sim, P, s)
     require(sim.n_state >= N_STATE, f"the simulation has {sim.n_state} contact-state columns: "
-            f"build it with n_contact_state >= {N_STATE}")
+            f"build it with contact_state=(\"chemistry\",) (or n_contact_state >= {N_STATE})")
     run = _Run(sim=sim, P=P, s=s, stages=tuple(float(x) for x in s.stage_times), q=q, cin=s.C_inflow,
                runlog=runlog, on_stage=on_stage, ckpt=ckpt, every=checkpoint_every, progress=progress)
     snap = evaluate(sim, P, s, st)

@@ -42,7 +42,6 @@ from .sizing import channel_size_2d, find_necks, size_background_2d
 from .solid3d import CUT_STRATEGIES, drop_solid_cache, split_planes, subbox_counts
 from ..synthetic import random_pack         # re-exported for one release (porescale.synthetic is its home)
 
-_drop_solid_cache = drop_solid_cache              # for one release: porescale.stokes.meshworker calls it by this name
 
 __all__ = ["CUT_STRATEGIES", "G_MIN", "PoreMesh", "build_pore_mesh", "channel_size_2d", "drop_solid_cache",
            "find_necks", "match_facets", "mesh_threads", "morton_keys", "periodic_images", "periodic_shift",

@@ -1,7 +1,7 @@
 """The 3-D Stokes solve through PETSc: GMRES + fieldsplit (Schur, upper) + GAMG, over MPI.
 
 An optional back end (``solver="petsc"``, config ``[permeability] stokes_solver``; install
-with ``make petsc``, README "Optional: PETSc") for the system and preconditioner of
+with ``make petsc``, docs/install.md "Optional: PETSc") for the system and preconditioner of
 :func:`porescale.stokes.linalg.solve_gmres`, for users who outgrow one machine. The default install
 and the test suite never need it.
 
@@ -45,7 +45,7 @@ __all__ = ["INSTALL_HINT", "MAX_TIGHTEN", "available", "finalize", "load_petsc",
            "solve_saddle", "stop_workers"]
 
 MAX_TIGHTEN = 3          # tenfold tightenings of the GMRES tolerance to meet the mass balance
-INSTALL_HINT = ("install the PETSc extra with `make petsc` (README, 'Optional: PETSc') "
+INSTALL_HINT = ("install the PETSc extra with `make petsc` (docs/install.md, 'Optional: PETSc') "
                 "or use the built-in solver (stokes_solver = 'builtin')")
 
 
