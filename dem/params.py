@@ -17,6 +17,8 @@ from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 from chemcompact_core.errors import InputError, require
 
 __all__ = [
@@ -170,8 +172,6 @@ class QuartzParams:
 
         Accepts a scalar or an array of contact stresses σ_a (Pa).
         """
-        import numpy as np
-
         T = self.check_T_water(T)
         x = np.minimum(np.asarray(sigma_a, dtype=float) * self.V_m / (R_GAS * T), 700.0)  # no overflow
         return self.solubility(T) * np.exp(x)

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from chemcompact_core.errors import require
+from dem.walls import KIND_PLANE
 
 
 @dataclass
@@ -73,8 +74,6 @@ def unconfined_compression(sim, strain_rate: float | None = None, max_strain: fl
                            smooth_strain: float = 2e-5) -> UCSResult:
     """UCS of the pack of ``sim`` (a box; see the module docstring). ``strain_rate`` [1/s]; None:
     ``strain_per_step`` of axial strain per time step (5e-8: 20 000 steps per 0.1 % of strain)."""
-    from dem.walls import KIND_PLANE
-
     require(sim.walls.geometry == "box", "unconfined compression needs a box sample: build the walls with Walls.box")
     require(0 < max_strain < 0.5, f"max_strain {max_strain!r} is outside (0, 0.5): use e.g. 0.01")
     require(0 <= stop_fraction < 1, f"stop_fraction {stop_fraction!r} is outside [0, 1): use e.g. 0.5")

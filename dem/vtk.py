@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -182,8 +183,6 @@ class PVDSeries:
 
     @staticmethod
     def _read(path):
-        import xml.etree.ElementTree as ET
-
         root = ET.parse(path).getroot()
         return [(float(d.get("timestep")), int(d.get("part", 0)), d.get("file"))
                 for d in root.iter("DataSet")]

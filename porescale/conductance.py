@@ -14,6 +14,7 @@ import numpy as np
 
 from chemcompact_core.errors import require
 from porescale.domains import Domains
+from porescale.throats import calibrated_conductance
 
 __all__ = ["CONDUCTANCE_MODELS", "DEFAULT_MODEL", "calibrated", "eq28", "hydraulic_radius",
            "local_permeability_eq28"]
@@ -42,8 +43,6 @@ def local_permeability_eq28(dom: Domains, eq28_2d: str = "section") -> np.ndarra
 
 def calibrated(dom: Domains, *, mu: float, axis: int = 0, side_bc: str = "free-slip", **_):
     """Stokes-calibrated pore body - throat - pore body conduits (:mod:`porescale.throats`)."""
-    from porescale.throats import calibrated_conductance
-
     g = np.where(dom.open_area > 0, calibrated_conductance(dom, axis, mu, side_bc), 0.0)
     k = g * mu * dom.length / np.maximum(dom.facet_area, 1e-300)
     return g, k

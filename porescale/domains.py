@@ -40,6 +40,7 @@ simplices, facet cross-sections) comes from
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +48,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from chemcompact_core.errors import require
+from chemcompact_core.geometry import disk_union_area_in_triangles, sphere_union_volume_in_tetrahedra
 from chemcompact_core.triangulation import merge_simplices
 from chemcompact_core.triangulation import simplex_volumes as _simplex_volumes
 from chemcompact_core.triangulation import triangulate as _triangulate
@@ -58,13 +60,11 @@ TRIANGULATIONS = ("regular", "delaunay")
 
 def _area_in_triangles(centers, radii, tris, vertices):
     """Exact grain area inside each triangle (chemcompact_core.geometry)."""
-    from chemcompact_core.geometry import disk_union_area_in_triangles
     return disk_union_area_in_triangles(centers, radii, tris, vertices=vertices)
 
 
 def _volume_in_tets(centers, radii, tets, vertices, rel_tol=1e-3):
     """Grain volume inside each tetrahedron (exact union; chemcompact_core.geometry)."""
-    from chemcompact_core.geometry import sphere_union_volume_in_tetrahedra
     return sphere_union_volume_in_tetrahedra(centers, radii, tets, vertices=vertices, rel_tol=rel_tol)
 
 
@@ -300,8 +300,6 @@ def build_domains(snap, triangulation: str = "regular", merge_tol: float = 1e-8,
     per domain (left 0: porosity 1), which only conductance-only networks may do
     (:mod:`porescale.mirror`).
     """
-    import time
-
     require(triangulation in TRIANGULATIONS,
             f"triangulation {triangulation!r} is unknown: use one of {', '.join(TRIANGULATIONS)}")
     require(snap.n >= snap.dim + 1, f"pack has {snap.n} grains: give at least {snap.dim + 1} for a network")

@@ -39,12 +39,15 @@ volume and facet area inside, sampled) instead of by the symmetry.
 
 from __future__ import annotations
 
+import itertools
+import time
+
 import numpy as np
 from scipy.spatial import cKDTree
 
 from chemcompact_core.errors import require
 from porescale.domains import Domains, build_domains, face_bits
-from porescale.snapshot import Cylinder
+from porescale.snapshot import Cylinder, Snapshot
 
 #: default margin of mirrored grains around the box, in mean grain diameters (1.0 and 2.5 already give
 #: the same k to 1e-13 on the packs tested; 1.5 leaves room for larger pores)
@@ -82,8 +85,6 @@ def ghost_snapshot(snap, margin: float):
 def _with_images(snap, images, lo, hi):
     """Box snapshot ``[lo, hi]`` of the grains ``(centres, keep)`` of each of ``images`` (the grains of ``snap``
     placed elsewhere; the identity among them), an image on another grain left out; ``metadata["ghost_of"]``."""
-    from porescale.snapshot import Snapshot
-
     c = np.vstack([ci[k] for ci, k in images])
     r = np.concatenate([snap.radii[k] for _, k in images])
     r0 = np.concatenate([snap.initial_radii[k] for _, k in images])
@@ -141,8 +142,6 @@ def mirror_domains(snap, margin: float | None = None, triangulation: str = "regu
     margin its pores need), ``n_crossing`` (paths that would cross a face: 0 in exact arithmetic; any
     found are dropped), ``n_face_paths``.
     """
-    import time
-
     t0 = time.perf_counter()
     lo, hi = snap.lo.astype(float), snap.hi.astype(float)
     tol = 1e-7 * float(np.mean(snap.radii))
@@ -259,7 +258,6 @@ def ghost_cylinder(snap, margin: float):
 
 def _lattice(n_vertices: int, n: int) -> np.ndarray:
     """Barycentric sample points (Q, n_vertices) strictly inside a simplex: a lattice of ``n`` steps, shifted."""
-    import itertools
     idx = [c for c in itertools.product(range(n + 1), repeat=n_vertices - 1) if sum(c) <= n]
     b = np.array([list(c) + [n - sum(c)] for c in idx], float)
     return (b + 1.0 / n_vertices) / (n + 1.0)
@@ -281,8 +279,6 @@ def _cut_domains(full: Domains, frac, inside, snap, lo, hi, ghost_of, flow_axes,
     """The domains of ``full`` cut by a convex sample: each keeps its volume share inside (``frac`` per simplex),
     each path its facets' area share (``path_weight``, 45 lattice points per triangle); what lies wholly outside
     is dropped. A kept domain reaching across the sample's face normal to an axis of ``flow_axes`` touches it."""
-    import time
-
     P = full.points[full.simplices]
     vol = np.abs(np.einsum("ij,ij->i", np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]), P[:, 3] - P[:, 0])) / 6
     D = full.n_domains
@@ -344,8 +340,6 @@ def cylinder_mirror_domains(snap, margin: float | None = None, triangulation: st
     along the axis; across it, the inscribed prism of :func:`porescale.network.flow_faces` selects as for the
     wall-point domains. ``timings``: ``margin_m``, ``n_uncertified``, ``n_cut_domains``, ``n_cut_paths``.
     """
-    import time
-
     t0 = time.perf_counter()
     cyl = Cylinder.of(snap)
     la, t, c0, R = cyl.axis, cyl.perp, np.asarray(cyl.center), cyl.radius
@@ -385,8 +379,6 @@ def window_domains(snap, lo, hi, triangulation: str = "regular", tet_rel_tol: fl
     solve meshes (``stokes_permeability(window=...)``), for the cross-check beside it: not exact, since the
     solve mirrors the window's contents across its faces while these domains see the pack beyond them, and
     the cut cells hold the face pressure at their centroids; measured in docs/crosscheck.md."""
-    import time
-
     t0 = time.perf_counter()
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     require(snap.dim == 3, "window networks are 3-D: give a 3-D snapshot")

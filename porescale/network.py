@@ -62,7 +62,9 @@ from scipy.sparse.linalg import spsolve
 from chemcompact_core.errors import require
 from porescale.conductance import CONDUCTANCE_MODELS, DEFAULT_MODEL, local_permeability_eq28
 from porescale.domains import Domains, build_domains
+from porescale.mirror import cylinder_mirror_domains, mirror_domains
 from porescale.snapshot import Cylinder
+from porescale.throats import mirror_wall_factor
 
 MODELS = tuple(CONDUCTANCE_MODELS)
 AXIS_NAMES = "xyz"
@@ -125,7 +127,6 @@ def path_conductance(dom: Domains, model: str = DEFAULT_MODEL, mu: float = 1e-3,
     if dom.path_weight is not None:   # mirror domains: a path in a symmetry plane is shared with its image
         g = g * dom.path_weight
         if model == "calibrated" and side_bc == "no-slip":
-            from porescale.throats import mirror_wall_factor
             g = g * mirror_wall_factor(dom, axis)
     return g, k
 
@@ -255,8 +256,6 @@ def _mirror_refusal(dom: Domains, side_bc: str) -> str | None:
 def mirror_domains_of(dom: Domains) -> Domains:
     """The mirror domains (:func:`porescale.mirror.mirror_domains`, :func:`~porescale.mirror.cylinder_mirror_domains`)
     of the box or cylinder ``dom`` was built from, cached."""
-    from porescale.mirror import cylinder_mirror_domains, mirror_domains
-
     if "mirror" not in dom.cache:
         require(dom.source is not None, "these domains do not know their snapshot: build them with build_domains")
         make = cylinder_mirror_domains if dom.shape == "cylinder" else mirror_domains

@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from porescale.network import network_permeabilities, network_permeability
 from porescale.domains import build_domains
+from porescale.mirror import window_domains
+from porescale.network import network_permeabilities, network_permeability
+from porescale.network_vtk import write_network_vtk
 from porescale.snapshot import Snapshot
 
 AXES = "xyz"
@@ -126,8 +128,6 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
                 out.messages.append(f"stokes {AXES[axis]}: {res.message}")
         if s.network and dom["window"] is not None and snap.dim == 3:
             # the calibrated network of the window Stokes solved: the same sample, for the cross-check
-            from porescale.mirror import window_domains
-
             wd = window_domains(snap, dom["lo"], dom["hi"], s.triangulation)
             for axis in range(3):
                 row[f"k_cal_window_{AXES[axis]}_m2"] = network_permeability(axis=axis, domains=wd, mu=s.mu,
@@ -138,8 +138,6 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
 def write_stage_vtk(result: StagePermeability, out_dir: str | Path, stage: int) -> list[Path]:
     """Flow fields (Stokes) and networks (line cells) of a stage as VTK files."""
     from porescale.stokes import write_flow_vtk
-    from porescale.network_vtk import write_network_vtk
-
     out_dir = Path(out_dir)
     paths = []
     for axis, res in result.stokes.items():

@@ -52,6 +52,8 @@ import numpy as np
 
 from chemcompact_core.errors import require
 from chemcompact_core.geometry.lens import lens_area_open
+from porescale.domains import MANTLE_BIT
+from porescale.snapshot import Cylinder, Snapshot
 
 TABLE_PATH = Path(__file__).with_name("data") / "throat_factors.json"
 #: the coordinates of each size-factor table, in order (``log_``: interpolated in the log)
@@ -245,7 +247,6 @@ def _facet_lengths(dom):
 def _side_wall_mask(dom, axis, side_bc):
     """(N,) bool: the vertex is a wall point on a no-slip side wall of flow ``axis`` (a cylinder's
     mantle is one for every axis: across the cylinder the sample is its inscribed prism)."""
-    from porescale.domains import MANTLE_BIT
     if side_bc == "free-slip":
         return np.zeros(len(dom.points), bool)
     side_bits = MANTLE_BIT
@@ -354,7 +355,6 @@ def _wall_functions(dom, axis: int) -> list:
     walls = []
     planes = [a for a in range(3) if a != axis]
     if dom.shape == "cylinder":
-        from porescale.snapshot import Cylinder
         cyl = Cylinder.of(dom)
         walls.append(lambda x: cyl.radial(x)[0] - cyl.radius)
         planes = [cyl.axis] if axis != cyl.axis else []
@@ -446,8 +446,6 @@ def calibrated_conductance(dom, axis: int = 0, mu: float = 1e-3, side_bc: str = 
 # ----------------------------------------------------------------------------- canonical throats (FEM)
 def canonical_pair_2d(w: float, rho: float, ell: float, r1: float = 1.0):
     """Snapshot of the 2-D canonical throat: disks r1, rho r1 at gap w r1 on the walls of a channel |x| <= ell r1."""
-    from porescale.snapshot import Snapshot
-
     r2 = rho * r1
     d = r1 + r2 + w * r1
     return Snapshot(centers=np.array([[0.0, 0.0], [0.0, d]]), radii=np.array([r1, r2]),
@@ -456,8 +454,6 @@ def canonical_pair_2d(w: float, rho: float, ell: float, r1: float = 1.0):
 
 def canonical_wall_2d(w: float, ell: float, r: float = 1.0):
     """Snapshot of a disk r centred in a channel |x| <= ell r, |y| <= r + w r (two disk - wall throats)."""
-    from porescale.snapshot import Snapshot
-
     h = r + w * r
     return Snapshot(centers=np.array([[0.0, 0.0]]), radii=np.array([r]), lo=np.array([-ell * r, -h]),
                     hi=np.array([ell * r, h]), loading_axis=0, hydraulic_factor=1.0)
@@ -498,8 +494,6 @@ def canonical_isosceles_3d(beta: float, lam: float, ell: float, r: float = 1.0):
     are isosceles triangles with base gap ``beta r`` and leg gaps ``lam r``. The mirror cell
     [0, a/2] x [0, h] x [-ell, ell] (its sides are mirror planes of the layer) carries the flow of one
     throat. ``lam = beta`` is the equilateral layer of :func:`canonical_lattice_3d` (d = 2 + beta)."""
-    from porescale.snapshot import Snapshot
-
     require(isosceles_valid(beta, lam), f"isosceles cell beta={beta}, lam={lam} is too flat (height < r): "
                                         "give a larger leg gap or a smaller base gap")
     a, h = (2.0 + beta) * r, isosceles_height(beta, lam) * r
@@ -515,8 +509,6 @@ def canonical_wall_3d(d: float, w: float, n: int = 2, r: float = 1.0):
     """Snapshot of a 3-D wall cell: n x n spheres r (spacing d r) in the x-z plane, centred between
     the walls y = 0 and y = 2 (1 + w) r (gap w r to each): every facet of its network has a wall
     point (benchmarks/wall_cell_3d.py; the cell a 3-D wall-throat table would be made on)."""
-    from porescale.snapshot import Snapshot
-
     d, h = d * r, (1 + w) * r
     c = np.array([[d * (i + 0.5), h, d * (j + 0.5)] for i in range(n) for j in range(n)])
     return Snapshot(centers=c, radii=np.full(len(c), r), lo=np.zeros(3), hi=np.array([n * d, 2 * h, n * d]),

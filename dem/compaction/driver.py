@@ -35,6 +35,8 @@ from dem.compaction.settings import (
 from dem.compaction.state import DriverState
 from dem.compaction.step import chem_step, install_cement_bonds, predict
 from dem.compaction.timestep import time_step
+from dem.simulation import Simulation
+from dem.walls import area_tables, wall_area
 
 __all__ = ["compact"]
 
@@ -101,8 +103,6 @@ def _resume(sim, s: CompactionSettings, ckpt: Path, runlog):
     """(sim, state) of the checkpoint ``ckpt``, refused unless it was written with the physics of
     ``s``; ``sim`` (if given) is restored in place (:meth:`Simulation.restore`); the run log is cut
     to the steps the checkpoint covers."""
-    from dem.simulation import Simulation
-
     state, st, key = read_checkpoint(ckpt)
     want = json.loads(json.dumps(s.physics_key(), sort_keys=True, default=str))
     bad = sorted(k for k in want if want[k] != key.get(k))
@@ -124,8 +124,6 @@ def _resume(sim, s: CompactionSettings, ckpt: Path, runlog):
 def _load(sim, P, s: CompactionSettings) -> DriverState:
     """Mechanical loading to the applied stress (servo; then the top-particle force if asked), the
     strain reference, and the initial films and pore at C_eq^h."""
-    from dem.simulation import Simulation
-
     require(isinstance(sim, Simulation), f"sim is a {type(sim).__name__}: give a dem.simulation.Simulation")
     _ensure_state_columns(sim)
     if s.cementation:
@@ -352,8 +350,6 @@ def _load_top_particles(sim, s: CompactionSettings, mode: str) -> None:
     replaced by the fixed total force F = σ·A (A: the top wall's area now, W·t in 2-D), shared
     equally by the grains pressing on that wall (:meth:`Simulation.set_top_force`), and the pack
     re-equilibrates under it (no rearrangement detour: that would overload it)."""
-    from dem.walls import area_tables, wall_area
-
     require(mode == "oedometric", "load_by 'top-particles' needs fixed lateral walls: use loading 'oedometric'")
     wl = sim.walls
     k = wl.index(f"{'xyz'[sim.dim - 1]}+")

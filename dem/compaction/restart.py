@@ -13,6 +13,7 @@ from chemcompact_core.npz import NpzFormat, read_npz
 from dem import checkpoint as _engine_file
 from dem.compaction.settings import CompactionSettings
 from dem.compaction.state import INT_FIELDS, SCALAR_FIELDS, DriverState
+from dem.simulation import Simulation
 
 __all__ = ["CKPT_FORMAT", "CKPT_NPZ", "CKPT_VERSION", "LEGACY_GROWTH_MODE", "load_checkpoint", "read_checkpoint",
            "resume_simulation", "save_checkpoint"]
@@ -57,7 +58,5 @@ def read_checkpoint(path: Path):
 
 def load_checkpoint(path: Path):
     """(sim, DriverState, physics settings) from a file written by :func:`save_checkpoint`."""
-    from dem.simulation import Simulation
-
     state, st, key = read_checkpoint(path)
     return Simulation.from_state_dict(state), st, key

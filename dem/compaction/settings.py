@@ -3,17 +3,19 @@ parameters it runs with; the driver's constants (per-contact state columns, step
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from chemcompact_core.errors import require
+from chemcompact_core.errors import require, warn_implausible
 from dem import chemistry as ch
 from dem import porefluid as _pf
 from dem.contact.layout import CHEMISTRY_STATE_COLUMNS, state_offset
 from dem.params import QuartzParams, load_params
+from dem.step_defaults import STEP_DEFAULTS
 
 __all__ = [
     "COL_CEMENT",
@@ -82,8 +84,6 @@ class CompactionSettings:
 
     def __post_init__(self):
         # SI entry point: a value meant in °C, MPa or years runs without error, so say so once
-        from chemcompact_core.errors import warn_implausible
-
         checks = ((self.temperature, 200.0, (f"temperature={self.temperature!r} K is below 200 K: CompactionSettings "
                                              "takes kelvin (300 °C is 573.15)")),
                   (self.stress, 1e3, (f"stress={self.stress!r} Pa is below 1 kPa: CompactionSettings takes pascal "
@@ -99,16 +99,12 @@ class CompactionSettings:
         """Settings as a study of dimension ``dim`` runs them: the step settings of ``[numerics]``
         (one table, :data:`dem.step_defaults.STEP_DEFAULTS`) and oedometric loading; ``kw``
         (``temperature``, ``stress`` in SI, anything else) on top."""
-        from dem.step_defaults import STEP_DEFAULTS
-
         require(dim in STEP_DEFAULTS, f"dim {dim!r} is not 2 or 3: give dim=2 (disks) or dim=3 (spheres)")
         return cls.from_dict({**STEP_DEFAULTS[dim], "loading": "oedometric", **kw})
 
     @classmethod
     def from_dict(cls, d: dict) -> CompactionSettings:
         """Settings from a mapping (e.g. a config section); unknown keys raise a one-line InputError."""
-        import dataclasses
-
         require(isinstance(d, dict), f"compaction settings are a {type(d).__name__}: give a mapping")
         known = [f.name for f in dataclasses.fields(cls)]
         for k in d:

@@ -13,6 +13,7 @@ from chemcompact_core.region import Region
 from chemcompact_core.region import porosity as region_porosity
 
 from ..psd import Distribution, distribution_from_config, grain_measure, make_rng, sample_radii
+from ..simulation import Simulation
 from .kernels import contact_stats, fire_relax, rsa_place, wall_overlap
 from .pack import Pack, pack_material, region_walls
 
@@ -370,8 +371,6 @@ class _DemRelaxer:
 
     def __init__(self, pos, order, L, lo, hi, is_cyl, R, cxy, r_start, material, options, tol, max_steps,
                  thickness):
-        from ..simulation import Simulation
-
         # the engine holds the grains in the caller's (original) order; pos is largest-first
         self.pos, self.L, self.order = pos, L, order
         self.inv = np.empty_like(order)
@@ -391,8 +390,6 @@ class _DemRelaxer:
         return res.steps, res.converged
 
     def restore_friction(self):
-        from ..simulation import Simulation
-
         sim = Simulation((self.sim.positions, self.sim.radii), self.walls, self.material, **self.options)
         res = sim.relax(tol=self.tol, max_steps=self.max_steps, on_fail="return")
         self.pos[:] = sim.positions[self.order] / self.L

@@ -14,6 +14,10 @@ from chemcompact_core.npz import NpzFormat, read_npz, write_npz
 from chemcompact_core.region import Region
 from chemcompact_core.region import porosity as region_porosity
 
+from ..simulation import Simulation
+from ..state import Material
+from ..vtk import write_particles, write_walls
+from ..walls import Walls
 from .kernels import contact_stats
 
 __all__ = ["PACK_FORMAT", "Pack", "region_walls", "pack_material", "to_simulation"]
@@ -91,8 +95,6 @@ class Pack:
 
     def write_vtk(self, path, walls_path=None) -> Path:
         """Grains as a ``.vtu`` (radius, material 0) and, optionally, the region outline."""
-        from ..vtk import write_particles, write_walls
-
         out = write_particles(path, self.centers, self.radii)
         if walls_path is not None:
             write_walls(walls_path, self.lo, self.hi, shape=self.shape,
@@ -110,16 +112,12 @@ class Pack:
 
 
 def region_walls(lo, hi, shape, R, cxy):
-    from ..walls import Walls
-
     if shape == "cylinder":
         return Walls.cylinder(float(R), float(lo[2]), float(hi[2]), center=tuple(map(float, cxy)))
     return Walls.box(lo, hi)
 
 
 def pack_material(material, thickness, frictionless=False):
-    from ..state import Material
-
     if material is None:
         material = Material(thickness=thickness)
     elif isinstance(material, dict):
@@ -151,8 +149,6 @@ def to_simulation(pack: Pack, material=None, *, relax: bool = False, tol: float 
     that pressure solution already produced before loading (the paper's reading of its
     16 % starting packs, sec. 4.1), so the pack starts stress-free at the target porosity.
     """
-    from ..simulation import Simulation
-
     require(isinstance(pack, Pack), f"pack is a {type(pack).__name__}: give a dem.packing.Pack")
     require(overlaps in ("elastic", "chemical"), f"overlaps={overlaps!r} is not 'elastic' or 'chemical': pick one")
     mat = pack_material(material, pack.thickness)
