@@ -12,6 +12,7 @@ import chemcompact_core as _core  # noqa: F401,E402  (the Numba cache guard runs
 _EXPORTS = {
     "Pack": "dem.packing",
     "generate_pack": "dem.packing",
+    "pack_from_config": "dem.packing",
     "Distribution": "dem.psd",
     "Uniform": "dem.psd",
     "Linear": "dem.psd",

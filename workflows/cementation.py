@@ -28,18 +28,16 @@ import time
 import numpy as np
 from _figure import base, parse
 
-from chemcompact_core.atomic import atomic_path, write_text
-from chemcompact.config import SECONDS_PER_YEAR, validate
-from chemcompact.experiments import exit_code, judge, mean, merge, spread, verdict
 from chemcompact.adapters import (
     compaction_settings,
     material_from_config,
     stage_times,
     study_params,
 )
-from dem.compaction import compact
-from dem.packing import pack_from_config
-from dem.strength import unconfined_compression
+from chemcompact.config import SECONDS_PER_YEAR, validate
+from chemcompact.experiments import exit_code, judge, mean, merge, spread, verdict
+from chemcompact_core import atomic_path, write_text
+from dem import compact, pack_from_config, unconfined_compression
 
 args = parse(__doc__, "cementation")
 args.out.mkdir(parents=True, exist_ok=True)

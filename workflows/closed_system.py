@@ -20,9 +20,9 @@ porosity with less strain than the open one (20 °C).
 import numpy as np
 from _figure import base, parse, run
 
-from chemcompact_core.atomic import atomic_path, write_text
 from chemcompact.config import SECONDS_PER_YEAR
 from chemcompact.experiments import ensemble_table, merge, verdict
+from chemcompact_core import atomic_path, write_text
 
 args = parse(__doc__, "closed_system")
 args.out.mkdir(parents=True, exist_ok=True)

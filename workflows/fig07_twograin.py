@@ -15,16 +15,10 @@ difference exceeds the seed spread).
 import numpy as np
 from _figure import base, parse, run
 
-from chemcompact_core.atomic import atomic_path
-from chemcompact_core.errors import InputError
 from chemcompact.experiments import band, ensemble_table, exit_code, judge, merge, verdict
 from chemcompact.results import RUNLOG_COLUMNS, Table
-from dem.compaction import CompactionSettings, compact
-from dem.params import load_params
-from dem.simulation import Simulation
-from dem.state import Material
-from dem.twograin import run_twograin
-from dem.walls import Walls
+from chemcompact_core import InputError, atomic_path
+from dem import CompactionSettings, Material, Simulation, Walls, compact, load_params, run_twograin
 
 
 def main() -> int:
@@ -81,7 +75,7 @@ def main() -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: E402
 
-    from dem.packing import Pack  # noqa: E402
+    from dem import Pack  # noqa: E402
 
     phi_pack = {o.folder: Pack.load(o.folder / "pack.npz").porosity for o in het.runs.values()}  # before loading
     fig, ax = plt.subplots(figsize=(5.5, 4))

@@ -20,8 +20,16 @@ Controls (``--controls``, on in the full and medium modes; written to fig09_cont
 
 from _figure import base, no_overlap_porosity, overlap_note, parse, run
 
-from chemcompact.experiments import (ensemble_plot, ensemble_table, exit_code, first_vs_rest, judge,
-                                     judge_history, merge, mean)
+from chemcompact.experiments import (
+    ensemble_plot,
+    ensemble_table,
+    exit_code,
+    first_vs_rest,
+    judge,
+    judge_history,
+    mean,
+    merge,
+)
 
 NO_OV = " above-jamming"     # label suffix of the control variants
 

@@ -15,8 +15,7 @@ the 20 MPa load compact it mechanically before the chemistry starts.
 
 from _figure import base, no_overlap_porosity, overlap_note, parse, run
 
-from chemcompact.experiments import (chain, ensemble_plot, ensemble_table, exit_code, judge, judge_history,
-                                     merge, mean)
+from chemcompact.experiments import chain, ensemble_plot, ensemble_table, exit_code, judge, judge_history, mean, merge
 
 NO_OV = " above-jamming"     # label suffix of the control variants
 

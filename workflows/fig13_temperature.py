@@ -7,7 +7,7 @@ of the smallest mean final loss).
 
 from _figure import base, parse, run
 
-from chemcompact.experiments import chain, ensemble_plot, ensemble_table, exit_code, judge, judge_history, merge, mean
+from chemcompact.experiments import chain, ensemble_plot, ensemble_table, exit_code, judge, judge_history, mean, merge
 
 
 def main() -> int:

@@ -12,7 +12,7 @@ statement, which contradicts parallel > average, so the printout names it.
 import numpy as np
 from _figure import base, parse, run
 
-from chemcompact.experiments import ensemble_table, exit_code, judge, merge, mean, verdict
+from chemcompact.experiments import ensemble_table, exit_code, judge, mean, merge, verdict
 from chemcompact.plots import plot_stages
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from _figure import base, parse, run
 from fig16_anisotropy import contrast
 
-from chemcompact.experiments import ensemble_plot, ensemble_table, exit_code, judge, merge, mean, verdict
+from chemcompact.experiments import ensemble_plot, ensemble_table, exit_code, judge, mean, merge, verdict
 
 
 def main() -> int:
