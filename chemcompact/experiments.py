@@ -14,9 +14,11 @@ A claim "a > b" *holds* when mean_a - mean_b > max(spread_a, spread_b), is *viol
 mean_b - mean_a > max(spread_a, spread_b), and is *unresolved* otherwise (the difference lies
 within the seed-to-seed spread). A finding is a set of such pairwise claims (an ordering chain, or
 one variant against each other one): PASS when every pair holds, FAIL when any pair is violated,
-otherwise ``UNRESOLVED (spread ...)``. With one seed no spread is measured: the verdict is the
-plain comparison, marked ``(1 seed, spread not measured)``. A script exits 0 when no verdict is
-FAIL (UNRESOLVED does not fail the exit status: the ensemble could not decide) and 1 otherwise.
+otherwise ``UNRESOLVED (spread ...)``. With one seed no spread is measured, so nothing is judged:
+the status is ``NOT JUDGED (one seed: spread not measured; ...)``, the line naming what the plain
+comparison would say. A script exits 1 when a verdict is FAIL, else 3 when a finding was NOT JUDGED
+(a one-seed run claims no finding), else 0 (UNRESOLVED does not fail the exit status: the ensemble
+could not decide).
 A claim about a time history is judged at the end and, by :func:`judge_history`, at fixed times
 (:func:`fixed_times`: log-spaced up to the first end of any run; values by :func:`value_at`, linear
 in log time). A time a run never reaches is inf: it is later than any finite time, and the spread of
@@ -41,9 +43,12 @@ from chemcompact.results import column, read_csv
 from chemcompact.sweep import run_studies
 from dem.packing import Pack
 
-__all__ = ["Ensemble", "Outcome", "band", "chain", "compare", "ensemble_plot", "ensemble_table", "exit_code",
-           "first_vs_rest", "fixed_times", "judge", "judge_history", "mean", "merge", "run_ensembles",
-           "seed_folder", "spread", "value_at", "verdict", "years"]
+__all__ = ["EXIT_NOT_JUDGED", "Ensemble", "NOT_JUDGED", "Outcome", "band", "chain", "compare", "ensemble_plot",
+           "ensemble_table", "exit_code", "first_vs_rest", "fixed_times", "judge", "judge_history", "mean", "merge",
+           "run_ensembles", "seed_folder", "spread", "value_at", "verdict", "years"]
+
+NOT_JUDGED = "NOT JUDGED"   # the status of a finding on one seed (no spread measured)
+EXIT_NOT_JUDGED = 3         # the exit status of a run whose findings were not judged (and none FAILed)
 
 
 def merge(base: dict, over: dict) -> dict:
@@ -205,7 +210,8 @@ def _g(x: float, fmt: str) -> str:
 def judge(name: str, where: str, values: dict[str, np.ndarray], pairs: list[tuple[str, str]], sense: str = ">",
           fmt: str = ".4g", quantity: str = "", note: str = "") -> str:
     """Print the verdict of a finding made of pairwise claims (a ``sense`` b for every pair) and return its
-    status, ``"PASS"``, ``"FAIL"`` or ``"UNRESOLVED"``; the rule is in the module docstring.
+    status, ``"PASS"``, ``"FAIL"``, ``"UNRESOLVED"`` or, with one seed, ``"NOT JUDGED"``; the rule is in
+    the module docstring.
 
     ``values``: label -> per-seed values (a constant is a one-element array); ``where``: when the
     quantity is taken ("at arrest", "at t = 1 yr", ...), printed in brackets after ``name``; ``note`` ends the line.
@@ -223,7 +229,10 @@ def judge(name: str, where: str, values: dict[str, np.ndarray], pairs: list[tupl
         head = (f"UNRESOLVED (spread {_g(worst[4], fmt)} >= |difference| {_g(abs(worst[3]), fmt)} "
                 f"for {worst[0]} {sense} {worst[1]})")
     if n == 1:
-        head += " (1 seed, spread not measured)"
+        plain = "the plain comparison holds" if status == "PASS" else (
+            "the plain comparison is violated" if status == "FAIL" else "the plain comparison is a tie")
+        status = NOT_JUDGED
+        head = f"{NOT_JUDGED} (one seed: spread not measured; {plain})"
     per = "; ".join(f"{k} {_g(mean(v), fmt)}" + (f" [{_g(np.nanmin(v), fmt)}, {_g(np.nanmax(v), fmt)}]"
                                                   if np.size(v) > 1 else "") for k, v in values.items())
     pr = "; ".join(f"{a} {sense} {b}: {r} (difference {_g(d, fmt)}, spread {_g(s, fmt)})" for a, b, r, d, s in res)
@@ -240,8 +249,12 @@ def verdict(name: str, ok: bool, detail: str) -> str:
 
 
 def exit_code(statuses) -> int:
-    """0 when no verdict is FAIL (UNRESOLVED does not fail), 1 otherwise."""
-    return 1 if any(s == "FAIL" for s in statuses) else 0
+    """1 when a verdict is FAIL; else 3 when a finding is NOT JUDGED (one seed: the run claims no
+    finding); else 0 (UNRESOLVED does not fail)."""
+    statuses = list(statuses)
+    if any(s == "FAIL" for s in statuses):
+        return 1
+    return EXIT_NOT_JUDGED if any(s == NOT_JUDGED for s in statuses) else 0
 
 
 def fixed_times(ensembles: dict[str, Ensemble], n: int = 3) -> np.ndarray:

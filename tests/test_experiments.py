@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from chemcompact_core.errors import InputError
-from chemcompact.experiments import (Ensemble, Outcome, band, chain, compare, ensemble_table, exit_code,
-                                     first_vs_rest, fixed_times, judge, judge_history, spread, value_at)
+from chemcompact.experiments import (EXIT_NOT_JUDGED, Ensemble, Outcome, band, chain, compare, ensemble_table,
+                                     exit_code, first_vs_rest, fixed_times, judge, judge_history, spread, value_at)
 from chemcompact.results import read_csv
 from chemcompact.sweep import run_studies
 
@@ -66,18 +66,26 @@ def test_judge_prints_pass_fail_unresolved_with_the_spread(capsys):
     assert "fine > mid: holds (difference 0.011, spread 0.004)" in lines[1]
 
 
-def test_judge_with_one_seed_says_the_spread_is_unknown(capsys):
+def test_judge_with_one_seed_is_not_judged_and_names_the_plain_comparison(capsys):
+    """One seed measures no spread: never PASS or FAIL, whichever way the plain comparison goes."""
     assert judge("hotter faster", "time to lose 0.01", {"T150C": [2e7], "T300C": [1e7]}, chain(["T150C", "T300C"]))\
-        == "PASS"
-    assert judge("against a constant", "every stage", {"no rise": [0.0], "A": [0.01]}, [("no rise", "A")]) == "FAIL"
+        == "NOT JUDGED"
+    assert judge("against a constant", "every stage", {"no rise": [0.0], "A": [0.01]}, [("no rise", "A")]) \
+        == "NOT JUDGED"
     out = capsys.readouterr().out.splitlines()
-    assert out[0].startswith("PASS (1 seed, spread not measured): hotter faster [time to lose 0.01]")
-    assert out[1].startswith("FAIL (1 seed, spread not measured): against a constant")
+    assert out[0].startswith("NOT JUDGED (one seed: spread not measured; the plain comparison holds): "
+                             "hotter faster [time to lose 0.01]"), out[0]
+    assert out[1].startswith("NOT JUDGED (one seed: spread not measured; the plain comparison is violated): "
+                             "against a constant"), out[1]
+    assert not any(line.startswith(("PASS", "FAIL")) for line in out)
 
 
-def test_exit_code_fails_only_on_fail():
+def test_exit_code_fails_on_fail_and_claims_nothing_when_not_judged():
     assert exit_code(["PASS", "UNRESOLVED", "PASS"]) == 0
     assert exit_code(["PASS", "FAIL", "UNRESOLVED"]) == 1
+    assert exit_code(["NOT JUDGED", "FAIL"]) == 1
+    assert exit_code(["PASS", "NOT JUDGED"]) == EXIT_NOT_JUDGED == 3   # a deterministic PASS beside one-seed findings
+    assert exit_code(iter(["NOT JUDGED"])) == 3
     assert exit_code([]) == 0
 
 

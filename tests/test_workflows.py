@@ -3,11 +3,13 @@ seeds and verdicts with the coarser chemical step of a 3-D study (chemcompact.co
 half the time; the same code path, other numbers.
 
 What they check is the plumbing every script owes its user, whatever the path: it runs to the end, prints
-each of the paper's findings as a judged verdict (PASS, FAIL or UNRESOLVED; "[t = ... yr]" at three fixed
-times as well as at the end where the claim is about a time history), exits with status 1 exactly when a
-verdict FAILs, and writes its table and figures. --quick runs one seed per variant (40 grains), so every
-verdict is marked "(1 seed, spread not measured)"; the fig13 test runs two seeds over two Dask workers
-and checks that the verdicts are judged on their spread.
+each of the paper's findings as a verdict (PASS, FAIL or UNRESOLVED on seed ensembles, NOT JUDGED on one
+seed; "[t = ... yr]" at three fixed times as well as at the end where the claim is about a time history),
+exits with status 1 exactly when a verdict FAILs, else 3 when a finding is NOT JUDGED, else 0, and writes
+its table and figures. --quick runs one seed per variant (40 grains), so every finding is
+"NOT JUDGED (one seed: spread not measured; ...)" and the exit status is 3 unless a deterministic check
+FAILs; the fig13 test runs two seeds over two Dask workers and checks that the verdicts are judged on
+their spread.
 
 Which way a one-seed quick verdict goes is a property of one DEM path, so it is not asserted:
 the paper's claims are judged on seed ensembles in the full and medium modes (docs/figures.md), and the
@@ -27,16 +29,16 @@ ROOT = Path(__file__).resolve().parent.parent
 def _run(script: str, out: Path, *extra: str):
     proc = subprocess.run([sys.executable, str(ROOT / "workflows" / script), "--smoke", "--out", str(out), *extra],
                           capture_output=True, text=True, timeout=900)
-    verdicts = [line for line in proc.stdout.splitlines() if line.startswith(("PASS", "FAIL", "UNRESOLVED"))]
+    verdicts = [line for line in proc.stdout.splitlines() if line.startswith(("PASS", "FAIL", "UNRESOLVED", "NOT JUDGED"))]
     return proc, verdicts
 
 
 def _one_seed(verdicts):
-    return all("(1 seed, spread not measured)" in v for v in verdicts)
+    return all(v.startswith("NOT JUDGED (one seed: spread not measured; the plain comparison ") for v in verdicts)
 
 
 def _status(verdict: str) -> str:
-    return verdict.split()[0].rstrip(":")
+    return "NOT JUDGED" if verdict.startswith("NOT JUDGED") else verdict.split()[0].rstrip(":")
 
 
 def _judged(proc, verdicts, n, at_times=0):
@@ -44,8 +46,10 @@ def _judged(proc, verdicts, n, at_times=0):
     text = "\n".join(verdicts)
     assert len(verdicts) == n, proc.stdout + proc.stderr
     assert sum("[t = " in v for v in verdicts) == at_times, text
-    assert all(_status(v) in ("PASS", "FAIL", "UNRESOLVED") for v in verdicts), text
-    assert proc.returncode == int(any(_status(v) == "FAIL" for v in verdicts)), proc.stdout + proc.stderr
+    statuses = [_status(v) for v in verdicts]
+    assert all(s in ("PASS", "FAIL", "UNRESOLVED", "NOT JUDGED") for s in statuses), text
+    expected = 1 if "FAIL" in statuses else 3 if "NOT JUDGED" in statuses else 0
+    assert proc.returncode == expected, proc.stdout + proc.stderr
 
 
 def test_fig13_quick_two_seeds_in_parallel_judge_the_temperature_finding(tmp_path):
@@ -88,7 +92,8 @@ def test_fig07_quick_dem_against_the_two_grain_model(tmp_path):
     out = tmp_path / "fig07"
     proc, verdicts = _run("fig07_twograin.py", out)
     _judged(proc, verdicts, 2)
-    assert "deterministic" in verdicts[0] and "(1 seed, spread not measured)" in verdicts[1], "\n".join(verdicts)
+    assert "deterministic" in verdicts[0] and _status(verdicts[0]) in ("PASS", "FAIL"), "\n".join(verdicts)
+    assert _one_seed(verdicts[1:]), "\n".join(verdicts)
     assert (out / "fig07.png").read_bytes()[:4] == b"\x89PNG"
 
 
