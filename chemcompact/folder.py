@@ -3,7 +3,8 @@
 ==========================  ==================================================
 ``pack.npz``                the generated pack (:class:`dem.packing.Pack`)
 ``loaded.npz``              DEM state in equilibrium under the applied stress
-``compaction.ckpt.npz``     rolling checkpoint of the chemical run
+``compaction.ckpt.npz``     rolling checkpoint of the chemical run (the one before it:
+                            ``compaction.ckpt.prev.npz``)
 ``runlog.csv``              one row per chemical step
 ``snapshots/stage_NNNN.npz``  stage snapshots (:mod:`porescale.snapshot`)
 ``results.partial.csv``     stage rows while the study runs (renamed when every stage is done)
@@ -59,7 +60,7 @@ class Paths:
 
 #: the files (and folders) each study step writes
 STEP_FILES = {"pack": ("pack.npz",), "load": ("loaded.npz",),
-              "compact": ("compaction.ckpt.npz", "compaction.json", "runlog.csv", "snapshots"),
+              "compact": ("compaction.ckpt.npz", "compaction.ckpt.prev.npz", "compaction.json", "runlog.csv", "snapshots"),
               "permeability": ("results.partial.csv", "results.csv")}
 
 

@@ -6,7 +6,8 @@ writes it (``writer``), and optionally a format tag and an integer version store
 atomically (:mod:`chemcompact_core.atomic`: a crash never leaves a half-written file);
 :func:`read_npz` loads every array and raises a one-line
 :class:`~chemcompact_core.errors.InputError` that names the file, the problem and the fix for a
-missing, truncated, corrupt, foreign or wrong-version file, or one that lacks a key.
+missing, truncated, corrupt, foreign or wrong-version file, or one that lacks a key (a
+:class:`~chemcompact_core.errors.DamagedFileError` for a truncated or corrupt one).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from chemcompact_core.atomic import atomic_path
-from chemcompact_core.errors import InputError
+from chemcompact_core.errors import DamagedFileError, InputError
 
 __all__ = ["NpzFormat", "write_npz", "read_npz"]
 
@@ -87,5 +88,5 @@ def read_npz(path: str | os.PathLike, fmt: NpzFormat, keys=None) -> dict:
     except InputError:
         raise
     except (zipfile.BadZipFile, zlib.error, OSError, ValueError, EOFError, KeyError) as exc:
-        raise InputError(f"{path} is not a {fmt.what} ({exc.__class__.__name__}: truncated, corrupt or "
+        raise DamagedFileError(f"{path} is not a {fmt.what} ({exc.__class__.__name__}: truncated, corrupt or "
                          f"not an npz): delete it and rerun, or {fix}") from None

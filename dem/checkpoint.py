@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from chemcompact_core.atomic import atomic_path
-from chemcompact_core.errors import InputError, require
+from chemcompact_core.errors import DamagedFileError, InputError, require
 
 __all__ = ["FORMAT", "VERSION", "read", "write"]
 
@@ -53,4 +53,8 @@ def read(path) -> dict:
                 f"{path} is not a DEM checkpoint: give a file written by Simulation.save")
         v = int(data["version"])
         require(v == VERSION, f"{path} has checkpoint version {v}, this code reads {VERSION}: re-save it with this version")
-        return {k: data[k] for k in data.files if k not in _HEADER}
+        try:
+            return {k: data[k] for k in data.files if k not in _HEADER}
+        except Exception as exc:  # noqa: BLE001 - an array that cannot be read whole: a damaged file
+            raise DamagedFileError(f"checkpoint {path} is damaged ({exc.__class__.__name__}): delete it and "
+                                   "save it again") from None

@@ -36,6 +36,8 @@ Checkpoint/restart: ``compact(..., checkpoint=path)`` writes engine + chemistry 
 ``.npz`` (atomically) every ``checkpoint_every`` steps and at the end; calling ``compact`` again
 with the same path resumes from it (the ``sim`` passed in is overwritten in place; ``None`` is
 allowed) and reproduces the uninterrupted run bit for bit. :func:`resume_simulation` reads it.
+The previous checkpoint is kept next to it (:func:`previous_checkpoint`): a resume whose newest
+file is damaged goes on from that one (:func:`read_latest_checkpoint`), to the same results.
 
 Modules: ``settings`` (CompactionSettings, validation, constants), ``state`` (the driver state),
 ``result`` (CompactionResult, ChemView), ``sample`` (region, porosity, seen solid), ``evaluate``
@@ -51,6 +53,9 @@ from dem.compaction.restart import (
     CKPT_FORMAT,
     CKPT_VERSION,
     LEGACY_GROWTH_MODE,
+    has_checkpoint,
+    previous_checkpoint,
+    read_latest_checkpoint,
     resume_simulation,
 )
 from dem.compaction.result import ChemView, CompactionResult
@@ -86,6 +91,9 @@ __all__ = [
     "CompactionSettings",
     "check_settings",
     "compact",
+    "has_checkpoint",
+    "previous_checkpoint",
+    "read_latest_checkpoint",
     "resolve_params",
     "resume_simulation",
     "sample_porosity",

@@ -20,7 +20,11 @@ import numpy as np
 from chemcompact_core.errors import ConvergenceError, InputError, require
 from dem.compaction.evaluate import ContactSnapshot, evaluate
 from dem.compaction.reservoir import initialise, reconcile
-from dem.compaction.restart import read_checkpoint, save_checkpoint
+from dem.compaction.restart import (
+    has_checkpoint,
+    read_latest_checkpoint,
+    save_checkpoint,
+)
 from dem.compaction.result import ChemView, CompactionResult
 from dem.compaction.sample import sample_porosity, strains
 from dem.compaction.settings import (
@@ -79,7 +83,7 @@ def compact(sim, settings: CompactionSettings, *, params=None, runlog=None, on_s
     ckpt = Path(checkpoint) if checkpoint is not None else None
     q = 0.0 if s.system == "closed" else (DEFAULT_EXCHANGE_RATE if s.exchange_rate is None else float(s.exchange_rate))
     resumed = -1
-    if ckpt is not None and ckpt.exists():
+    if ckpt is not None and has_checkpoint(ckpt):
         sim, st = _resume(sim, s, ckpt, runlog)
         resumed = st.step
     else:
@@ -102,8 +106,11 @@ def compact(sim, settings: CompactionSettings, *, params=None, runlog=None, on_s
 def _resume(sim, s: CompactionSettings, ckpt: Path, runlog):
     """(sim, state) of the checkpoint ``ckpt``, refused unless it was written with the physics of
     ``s``; ``sim`` (if given) is restored in place (:meth:`Simulation.restore`); the run log is cut
-    to the steps the checkpoint covers."""
-    state, st, key = read_checkpoint(ckpt)
+    to the steps the checkpoint covers. A damaged newest file gives way to the previous one
+    (:func:`read_latest_checkpoint`), and is removed so that the next save keeps that one."""
+    state, st, key, used = read_latest_checkpoint(ckpt)
+    if used != ckpt and ckpt.exists():
+        ckpt.unlink()
     want = json.loads(json.dumps(s.physics_key(), sort_keys=True, default=str))
     bad = sorted(k for k in want if want[k] != key.get(k))
     if "growth_mode" in bad:
