@@ -35,6 +35,8 @@ import os
 import sys
 from pathlib import Path
 
+__all__ = ["PACKAGES", "check", "guard_saves", "source_stamp"]
+
 PACKAGES = ("chemcompact_core", "dem", "porescale", "chemcompact")
 
 

@@ -16,6 +16,8 @@ from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 
 from chemcompact_core.errors import InputError
 
+__all__ = ["merge_simplices", "power_centres", "simplex_volumes", "thin", "triangulate", "wall_points"]
+
 # ----------------------------------------------------------------------------- wall points
 
 def thin(points: np.ndarray, dmin: float) -> np.ndarray:

@@ -42,6 +42,8 @@ import numpy as np
 from chemcompact_core.errors import require
 from dem.walls import KIND_PLANE
 
+__all__ = ["UCSResult", "unconfined_compression"]
+
 
 @dataclass
 class UCSResult:

@@ -55,6 +55,8 @@ from chemcompact_core.triangulation import triangulate as _triangulate
 from chemcompact_core.triangulation import wall_points as _wall_points
 from porescale.snapshot import Cylinder
 
+__all__ = ["Domains", "MANTLE_BIT", "TRIANGULATIONS", "build_domains", "face_bits", "facet_sections_2d"]
+
 TRIANGULATIONS = ("regular", "delaunay")
 
 

@@ -49,6 +49,9 @@ from chemcompact_core.errors import require
 from porescale.domains import Domains, build_domains, face_bits
 from porescale.snapshot import Cylinder, Snapshot
 
+__all__ = ["MARGIN_DIAMETERS", "cylinder_mirror_domains", "ghost_cylinder", "ghost_snapshot",
+           "mirror_domains", "window_domains"]
+
 #: default margin of mirrored grains around the box, in mean grain diameters (1.0 and 2.5 already give
 #: the same k to 1e-13 on the packs tested; 1.5 leaves room for larger pores)
 MARGIN_DIAMETERS = 1.5

@@ -66,6 +66,9 @@ from porescale.mirror import cylinder_mirror_domains, mirror_domains
 from porescale.snapshot import Cylinder
 from porescale.throats import mirror_wall_factor
 
+__all__ = ["AXIS_NAMES", "MODELS", "NetworkResult", "flow_faces", "k_average_eq31", "mirror_applies",
+           "mirror_domains_of", "network_permeabilities", "network_permeability", "path_conductance"]
+
 MODELS = tuple(CONDUCTANCE_MODELS)
 AXIS_NAMES = "xyz"
 

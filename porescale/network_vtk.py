@@ -18,6 +18,8 @@ import numpy as np
 from chemcompact_core.atomic import atomic_path
 from porescale.network import NetworkResult, flow_faces
 
+__all__ = ["write_network_vtk"]
+
 
 def write_network_vtk(path: str | Path, result: NetworkResult) -> Path:
     """Write ``result``'s network atomically to ``path`` (``.vtu``) and return the path."""

@@ -24,6 +24,8 @@ import numpy as np
 from chemcompact_core.errors import require
 from porescale.stokes import blas_threads
 
+__all__ = ["square_array_drag"]
+
 
 def _kernel(z, kind, der):
     """Derivative ``der = (p, q)`` (x^p y^q) of the stream function of one singularity at

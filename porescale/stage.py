@@ -22,6 +22,9 @@ from porescale.network import network_permeabilities, network_permeability
 from porescale.network_vtk import write_network_vtk
 from porescale.snapshot import Snapshot
 
+__all__ = ["AXES", "NETWORK_TAGS", "StagePermeability", "StageSettings", "stage_permeability",
+           "stokes_domain", "write_stage_networks", "write_stage_vtk"]
+
 AXES = "xyz"
 #: network models of every stage row and their column tags (k_<tag>_<axis>_m2), the default first
 NETWORK_TAGS = (("calibrated", "cal"), ("eq28", "eq28"), ("hydraulic_radius", "hr"))

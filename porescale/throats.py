@@ -55,6 +55,13 @@ from chemcompact_core.geometry.lens import lens_area_open
 from porescale.domains import MANTLE_BIT
 from porescale.snapshot import Cylinder, Snapshot
 
+__all__ = ["L_MIN", "P_FLOOR", "SIDE_BCS", "TABLE_AXES", "TABLE_PATH", "aperture_2d",
+           "base_conductance_canonical", "base_resistance_2d", "base_resistance_3d", "calibrated_conductance",
+           "canonical_isosceles_3d", "canonical_lattice_3d", "canonical_pair_2d", "canonical_wall_2d",
+           "canonical_wall_3d", "facet_conductance", "fem_conductance", "isosceles_factor",
+           "isosceles_height", "isosceles_triangle", "isosceles_valid", "load_table", "mirror_wall_factor",
+           "size_factor", "throat_radius_3d", "triangle_section", "triangle_shape"]
+
 TABLE_PATH = Path(__file__).with_name("data") / "throat_factors.json"
 #: the coordinates of each size-factor table, in order (``log_``: interpolated in the log)
 TABLE_AXES = {"pair_2d": ("log_w", "rho", "ell"), "wall_2d": ("log_w", "ell"), "lattice_3d": ("log_x", "ell"),
