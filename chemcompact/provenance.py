@@ -20,6 +20,7 @@ from chemcompact_core.atomic import write_text
 from chemcompact_core.errors import InputError, require
 from chemcompact.config import STEPS, Config, dump_toml, load_config, toml_value
 from chemcompact.folder import Paths, check_out_dir, step_artefacts
+from chemcompact.lock import folder_lock
 
 __all__ = ["begin_step", "check_step", "claim_folder", "lock_name", "read_provenance", "record_step",
            "resolved_config_text", "software_versions"]
@@ -99,17 +100,34 @@ def check_step(cfg: Config, paths: Paths, step: str, prov: dict | None = None) -
 
 
 def claim_folder(cfg: Config, paths: Paths, log=print) -> None:
-    """Check every step the folder holds against ``cfg``; then store config.toml, resolved_config.toml."""
+    """Under the folder's lock (:func:`chemcompact.lock.folder_lock`, re-entrant: a command holds it
+    throughout), check the folder's steps against ``cfg`` and store its config files."""
+    check_out_dir(paths.root)
+    with folder_lock(paths.root, log=log):
+        _claim(cfg, paths, log)
+
+
+def _claim(cfg: Config, paths: Paths, log=print) -> None:
+    """Check every step the folder holds against ``cfg``; then store config.toml, resolved_config.toml
+    (only where the resolved keys changed: a rerun of a finished study writes nothing)."""
     check_out_dir(paths.root)
     paths.root.mkdir(parents=True, exist_ok=True)
     prov = read_provenance(paths)
     for step in STEPS:
         check_step(cfg, paths, step, prov)
-    if cfg.text and (not paths.config.exists() or paths.config.read_text() != cfg.text):
-        write_text(paths.config, cfg.text)
     text = resolved_config_text(cfg)
-    if not paths.resolved_config.exists() or paths.resolved_config.read_text() != text:
+    stored = paths.resolved_config.read_text() if paths.resolved_config.exists() else None
+    same = stored is not None and _keys_of(stored) == _keys_of(text)
+    if cfg.text and (not paths.config.exists() or not same and paths.config.read_text() != cfg.text):
+        write_text(paths.config, cfg.text)
+    if not same:
         write_text(paths.resolved_config, text)
+
+
+def _keys_of(resolved_text: str) -> str:
+    """The keys of a ``resolved_config.toml`` without its comment header (config path, versions):
+    a rerun with the same keys from another path or software version rewrites nothing."""
+    return "\n".join(x for x in resolved_text.splitlines() if not x.startswith("#"))
 
 
 def resolved_config_text(cfg: Config) -> str:
@@ -124,7 +142,13 @@ def resolved_config_text(cfg: Config) -> str:
 
 
 def record_step(cfg: Config, paths: Paths, step: str, state: str) -> None:
-    """Store in provenance.json that ``step`` was ``state`` ("started" / "done") with ``cfg``'s keys."""
+    """Store in provenance.json that ``step`` was ``state`` ("started" / "done") with ``cfg``'s keys,
+    under the folder's lock."""
+    with folder_lock(paths.root):
+        _record(cfg, paths, step, state)
+
+
+def _record(cfg: Config, paths: Paths, step: str, state: str) -> None:
     prov = read_provenance(paths)
     rec = prov["steps"].get(step, {})
     h = cfg.step_hash(step)
@@ -138,8 +162,9 @@ def record_step(cfg: Config, paths: Paths, step: str, state: str) -> None:
 
 
 def begin_step(cfg: Config, paths: Paths, step: str) -> None:
-    """Check that the folder's files of ``step`` are ``cfg``'s, then record the step as started."""
-    check_step(cfg, paths, step)
-    paths.root.mkdir(parents=True, exist_ok=True)
-    record_step(cfg, paths, step, "started")
+    """Check that the folder's files of ``step`` are ``cfg``'s, then record the step as started
+    (both under the folder's lock, so no other command records between the check and the record)."""
+    with folder_lock(paths.root):
+        check_step(cfg, paths, step)
+        record_step(cfg, paths, step, "started")
 

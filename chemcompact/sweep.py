@@ -3,7 +3,9 @@
 Each config runs :func:`chemcompact.pipeline.run_study` in its own folder
 (``<out>/<config stem>``), so a sweep is as resumable as a single study. The
 merged table (``<out>/sweep.csv``) has one row per stage of every study, with
-the study name in the first column.
+the study name in the first column. The sweep holds its folder's lock (:mod:`chemcompact.lock`)
+throughout, and the process that runs a study holds that study's folder: a second sweep into the
+same folder, or a command on one of its studies, is refused at once.
 
 One study, or one worker, runs in this process; otherwise every study runs in a Dask worker
 thread, not the main thread (gmsh is initialised non-interruptibly for that,
@@ -23,6 +25,7 @@ import numba
 from chemcompact_core.atomic import write_text
 from chemcompact_core.errors import StudyError, require
 from chemcompact.config import load_config, validate
+from chemcompact.lock import folder_lock
 from chemcompact.pipeline import run_study
 from chemcompact.results import read_csv, stage_columns
 
@@ -47,17 +50,17 @@ def run_sweep(configs: list[Path], out: Path, scheduler: str | None = None, n_wo
     require(len(set(names)) == len(names), "two sweep configs share a file name: give every config a unique name")
     dims = {load_config(c)["pack"]["dim"] for c in configs}  # validates every config before starting
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    folders = run_studies([(n, c.resolve(), out / n) for n, c in zip(names, configs)], n_workers=n_workers,
-                          scheduler=scheduler, log=log)
-    cols = ["study"] + stage_columns(max(dims))
-    lines = [",".join(cols)]
-    for name, folder in zip(names, folders):
-        for row in read_csv(folder / "results.csv"):
-            lines.append(",".join([name] + [repr(row[c]) if isinstance(row.get(c), float) else str(row.get(c, "nan"))
-                                            for c in cols[1:]]))
-    table = out / "sweep.csv"
-    write_text(table, "\n".join(lines) + "\n")
+    with folder_lock(out, log=log):     # one sweep per folder; each study locks its own folder too
+        folders = run_studies([(n, c.resolve(), out / n) for n, c in zip(names, configs)], n_workers=n_workers,
+                              scheduler=scheduler, log=log)
+        cols = ["study"] + stage_columns(max(dims))
+        lines = [",".join(cols)]
+        for name, folder in zip(names, folders):
+            for row in read_csv(folder / "results.csv"):
+                lines.append(",".join([name] + [repr(row[c]) if isinstance(row.get(c), float)
+                                                else str(row.get(c, "nan")) for c in cols[1:]]))
+        table = out / "sweep.csv"
+        write_text(table, "\n".join(lines) + "\n")
     return table
 
 
@@ -71,7 +74,7 @@ def _run_study_job(raw, name: str, out_dir: str, numba_threads: int) -> str:
     numba.set_num_threads(max(1, min(numba_threads, numba.config.NUMBA_NUM_THREADS)))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with _STUDY_LOCK, open(out / "log.txt", "a") as fh:
+    with _STUDY_LOCK, folder_lock(out), open(out / "log.txt", "a") as fh:
         run_study(_config(raw, name), out, log=lambda *a, **k: print(*a, file=fh, flush=True))
     return out_dir
 
