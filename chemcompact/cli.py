@@ -30,7 +30,7 @@ from chemcompact.progress import Progress
 # porescale) are imported inside the command functions, so that ``chemcompact --help`` and a
 # mistyped command answer at once.
 
-__all__ = ["build_parser", "main"]
+__all__ = ["COMPILE_MESSAGE", "build_parser", "main", "numba_cache_cold"]
 
 _BAR = None   # the progress bar on screen, cleared before any message and on interrupt
 
@@ -55,6 +55,30 @@ def _logger(args):
         print(msg, file=sys.stderr, flush=True)
 
     return log
+
+
+COMPILE_MESSAGE = "compiling Numba kernels (first run only, about 1-2 min)"
+
+
+def numba_cache_cold() -> bool:
+    """True when the on-disk Numba cache holds no compiled DEM driver kernel (``stepping.advance``),
+    so the command's first kernel call compiles; looked up without importing ``dem``."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("dem")
+    if spec is None or not spec.submodule_search_locations:
+        return False
+    pattern = "stepping.advance-*.nbi"
+    if any(next((Path(d) / "__pycache__").glob(pattern), None) for d in spec.submodule_search_locations):
+        return False
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR")
+    return not (cache_dir and next(Path(cache_dir).rglob(pattern), None))
+
+
+def _note_compile(args) -> None:
+    """Say on stderr (not with --quiet) that the first kernel call compiles, when the cache is cold."""
+    if numba_cache_cold():
+        _logger(args)(COMPILE_MESSAGE)
 
 
 def _study_config(args):
@@ -95,6 +119,7 @@ def cmd_run(args) -> int:
     from chemcompact.pipeline import run_study
 
     cfg = _study_config(args)
+    _note_compile(args)
     paths = run_study(cfg, _out_dir(args), log=_logger(args), progress=_progress(args, "compaction"))
     print(paths.results)
     return 0
@@ -105,6 +130,7 @@ def cmd_pack(args) -> int:
     from chemcompact.provenance import claim_folder
 
     cfg = _study_config(args)
+    _note_compile(args)
     paths = Paths(_out_dir(args))
     claim_folder(cfg, paths)
     make_pack(cfg, paths, log=_logger(args))
@@ -118,6 +144,7 @@ def cmd_compact(args) -> int:
 
     cfg = _study_config(args)
     check_study(cfg)
+    _note_compile(args)
     paths = Paths(_out_dir(args))
     claim_folder(cfg, paths)
     log = _logger(args)
