@@ -104,7 +104,7 @@ def test_two_runs_of_one_config_into_one_folder_one_is_refused_at_once(tmp_path)
 
 def test_two_runs_of_different_configs_into_one_folder_the_folder_is_the_winners(tmp_path):
     hot, cold = _config(tmp_path, "hot", T=300), _config(tmp_path, "cold", T=200, seed=5)
-    winner, loser, out = _race(tmp_path, hot, cold)
+    winner, _, out = _race(tmp_path, hot, cold)
     winner_cfg = hot if str(hot) in " ".join(winner.args) else cold
     assert (out / "config.toml").read_text() == winner_cfg.read_text()     # the refused run wrote nothing
     prov = json.loads((out / "provenance.json").read_text())
@@ -113,7 +113,7 @@ def test_two_runs_of_different_configs_into_one_folder_the_folder_is_the_winners
     # the killed winner's lock file stays behind and blocks nothing: a second command works
     assert (out / LOCK_FILE).exists()
     r = subprocess.run([sys.executable, "-m", "chemcompact.cli", "plot", "-q", str(out)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=300)
+                       capture_output=True, text=True, timeout=300, check=False)
     assert r.returncode == 0, r.stderr
     assert not (out / LOCK_FILE).exists()
 
@@ -142,12 +142,34 @@ def test_every_folder_writing_command_is_refused_while_another_holds_the_folder(
         holder.stdout.close()
     assert holder.returncode == 0 and not (out / LOCK_FILE).exists()      # released when the holder ended
     r = subprocess.run([sys.executable, "-m", "chemcompact.cli", "plot", "-q", str(out)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=300)
+                       capture_output=True, text=True, timeout=300, check=False)
     assert r.returncode == 0, r.stderr                                     # and the next command works
 
 
+def test_provenance_is_neither_checked_nor_recorded_while_another_process_holds_the_folder(tmp_path):
+    from chemcompact.config import load_config
+    from chemcompact.folder import Paths
+    from chemcompact.provenance import begin_step, claim_folder, record_step
+
+    cfg, paths = load_config(_config(tmp_path, "small")), Paths(tmp_path / "study")
+    holder = _holder(paths.root)
+    try:
+        for call in (lambda: claim_folder(cfg, paths), lambda: begin_step(cfg, paths, "pack"),
+                     lambda: record_step(cfg, paths, "pack", "done")):
+            with pytest.raises(FolderInUse, match=f"in use by pid {holder.pid} "):
+                call()
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=60)
+        holder.stdout.close()
+    assert not paths.provenance.exists() and not paths.config.exists()
+    claim_folder(cfg, paths)                              # the holder gone, the folder is claimed
+    assert paths.config.read_text() == cfg.text
+
+
 def test_a_lock_file_without_a_holder_does_not_block(tmp_path):
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True,
+                          check=True)
     (tmp_path / LOCK_FILE).write_text(json.dumps({"pid": int(dead.stdout), "host": "x", "command": "chemcompact run",
                                                   "since": 0}))
     with folder_lock(tmp_path):
