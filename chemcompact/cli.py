@@ -16,21 +16,25 @@ Ctrl-C stops with exit status 130, and rerunning the same command resumes.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import sys
+from contextlib import ExitStack
 from pathlib import Path
 
 from chemcompact import __version__
-from chemcompact_core.errors import ChemcompactError, InputError, require
+from chemcompact_core.atomic import WRITE_ERRNOS
+from chemcompact_core.errors import ChemcompactError, InputError, OutputError, require
 from chemcompact.folder import Paths, check_out_dir
+from chemcompact.lock import folder_lock, study_folder_of
 from chemcompact.progress import Progress
 
 # The modules that run a command (chemcompact.config and .pipeline, which load dem; .sweep;
 # porescale) are imported inside the command functions, so that ``chemcompact --help`` and a
 # mistyped command answer at once.
 
-__all__ = ["COMPILE_MESSAGE", "build_parser", "main", "numba_cache_cold"]
+__all__ = ["COMPILE_MESSAGE", "build_parser", "error_line", "main", "numba_cache_cold"]
 
 _BAR = None   # the progress bar on screen, cleared before any message and on interrupt
 
@@ -81,6 +85,11 @@ def _note_compile(args) -> None:
         _logger(args)(COMPILE_MESSAGE)
 
 
+def _hold(args, folder: Path, hint: str = "wait for it or give another --out") -> None:
+    """Lock ``folder`` (:func:`chemcompact.lock.folder_lock`) until the command ends."""
+    args.locks.enter_context(folder_lock(folder, hint=hint, log=_logger(args)))
+
+
 def _study_config(args):
     """The config of a run/pack/compact command, with the command-line overrides applied and reported."""
     from chemcompact.config import load_config, with_overrides
@@ -94,15 +103,31 @@ def _study_config(args):
         over["stokes"] = False
     if getattr(args, "stokes_resolution", None) is not None:
         over["stokes"] = True
-        over["stokes_resolution"] = float(args.stokes_resolution)
+        over["stokes_resolution"] = _flag_number("--stokes-resolution", args.stokes_resolution, "stokes_resolution",
+                                                 cfg["pack"]["dim"])
     if getattr(args, "stokes_stages", None) is not None:
         over["stokes"] = True
         over["stokes_stages"] = _stage_list(args.stokes_stages)
+        n = cfg["stages"]["n_stages"]
+        bad = [k for k in over["stokes_stages"] if k > n]
+        if bad:
+            raise InputError(f"--stokes-stages {args.stokes_stages}: stage {bad[0]} is not a stage of this study, "
+                             f"which has stages 0..{n} ([stages] n_stages = {n}): give stages from 0 to {n}")
     if over:
         cfg, lines = with_overrides(cfg, {"permeability": over})
         for line in lines:
             _logger(args)(f"override: {line}")
     return cfg
+
+
+def _flag_number(flag: str, value: float, key: str, dim: int = 2) -> float:
+    """A number given on the command line for the ``[permeability]`` key ``key``, checked as the config
+    checks it (finite, in the allowed range); errors name the flag and the key."""
+    from chemcompact.schema import SCHEMA
+
+    SCHEMA["permeability"][key].convert("permeability", key, float(value), dim,
+                                        where=f"{flag} ([permeability] {key})")
+    return float(value)
 
 
 def _stage_list(text: str) -> list[int]:
@@ -132,6 +157,7 @@ def cmd_pack(args) -> int:
     cfg = _study_config(args)
     _note_compile(args)
     paths = Paths(_out_dir(args))
+    _hold(args, paths.root)
     claim_folder(cfg, paths)
     make_pack(cfg, paths, log=_logger(args))
     print(paths.pack)
@@ -143,9 +169,10 @@ def cmd_compact(args) -> int:
     from chemcompact.provenance import claim_folder
 
     cfg = _study_config(args)
-    check_study(cfg)
+    check_study(cfg, _logger(args))
     _note_compile(args)
     paths = Paths(_out_dir(args))
+    _hold(args, paths.root)
     claim_folder(cfg, paths)
     log = _logger(args)
     pack = make_pack(cfg, paths, log)
@@ -160,18 +187,29 @@ def cmd_permeability(args) -> int:
     from porescale.snapshot import read_snapshot
     from porescale.stage import StageSettings, write_stage_vtk
 
+    study = study_folder_of(args.vtk) if args.vtk else None
+    if study is not None:             # VTK files into a study folder: one writer there
+        _hold(args, study, hint="wait for it or give another --vtk folder")
     snap = read_snapshot(args.snapshot)
+    if not args.no_stokes:
+        _flag_number("--resolution", args.resolution, "stokes_resolution", snap.dim)
     if args.hydraulic_factor is not None:
-        snap.hydraulic_factor = args.hydraulic_factor
+        snap.hydraulic_factor = _flag_number("--hydraulic-factor", args.hydraulic_factor, "hydraulic_factor", snap.dim)
     require(args.window_grains >= 1, f"--window-grains {args.window_grains}: give at least 1 grain")
     settings = StageSettings(stokes=not args.no_stokes, stokes_resolution=args.resolution, converge=args.converge,
                              stokes_window_grains=args.window_grains, stokes_window_box=args.window_box)
     sp = stage_row(snap, settings, not args.no_stokes, _logger(args), {})
-    if args.vtk:
-        write_stage_vtk(sp, args.vtk, snap.stage)
     for m in sp.messages:
         _logger(args)(m)
-    print(json.dumps(sp.row, indent=1))
+    print(json.dumps(sp.row, indent=1), flush=True)    # the result first: a failing VTK write keeps it
+    if args.vtk:
+        try:
+            write_stage_vtk(sp, args.vtk, snap.stage)
+        except OSError as exc:
+            if exc.errno not in WRITE_ERRNOS:
+                raise
+            raise InputError(f"cannot write {exc.filename}: {exc.strerror}: the row above is complete; "
+                             "give a writable --vtk folder") from None
     return 0
 
 
@@ -269,6 +307,18 @@ def _mpi_world_size() -> int:
     return 1
 
 
+def error_line(exc: Exception) -> str | None:
+    """The one line for an error the user can act on: a ChemcompactError's message; a file the system
+    refuses to write (read-only, disk full, no permission) with its path and the ``--out`` fix;
+    None for any other OSError (a bug: its traceback is kept)."""
+    if isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS:
+        what = "write" if isinstance(exc, OutputError) or exc.errno not in (errno.EACCES, errno.EPERM) else "access"
+        fix = "free disk space or give another --out" if exc.errno in (errno.ENOSPC, errno.EDQUOT) \
+            else "give a writable --out"
+        return f"cannot {what} {exc.filename or 'an output file'}: {exc.strerror or exc}: {fix}"
+    return str(exc) if isinstance(exc, ChemcompactError) else None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); the exit status: 0, 2 on an input
     error (one line on stderr), 130 on Ctrl-C."""
@@ -286,11 +336,16 @@ def main(argv: list[str] | None = None) -> int:
                              "run it without mpiexec (stokes_solver = \"petsc\" works on one rank), and a stage's "
                              "Stokes solve on N ranks with `mpiexec -n N python -m porescale.petsc_stokes "
                              "STUDY/snapshots/stage_NNNN.npz`")
-        return args.func(args)
-    except ChemcompactError as exc:
+        with ExitStack() as held:     # the study folders a command locks (chemcompact.lock), until it ends
+            args.locks = held
+            return args.func(args)
+    except (ChemcompactError, OSError) as exc:
+        line = error_line(exc)
+        if line is None:
+            raise
         if _BAR is not None:
             _BAR.clear()
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         if _BAR is not None:

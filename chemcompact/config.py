@@ -194,10 +194,11 @@ def validate(raw: dict, source: str = "<dict>") -> Config:
     if st["spacing"] == "log" and st["n_stages"] > 1:
         require(st["t_first"] < st["t_end"], f"{source}: [stages] t_first_s = {st['t_first']:g} s is not before "
                 f"t_end_years ({st['t_end'] / SECONDS_PER_YEAR:g} years): lower t_first_s")
-    bad = [k for k in out["permeability"]["stokes_stages"] if k > st["n_stages"] + 1]
+    bad = [k for k in out["permeability"]["stokes_stages"] if k > st["n_stages"]]
     if bad:
         raise InputError(f"{source}: [permeability] stokes_stages names stage {bad[0]}, but the study has stages "
-                         f"0..{st['n_stages']} (and {st['n_stages'] + 1}, the end state, if the run stops early): drop it")
+                         f"0..{st['n_stages']} ([stages] n_stages = {st['n_stages']}): give stages from 0 to "
+                         f"{st['n_stages']}")
     if out["permeability"]["stokes"] and out["permeability"].get("stokes_solver") == "petsc":
         from porescale.stokes import check_solver
         check_solver("petsc", f"{source}: [permeability] stokes_solver = \"petsc\"")

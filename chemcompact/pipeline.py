@@ -31,7 +31,9 @@ from chemcompact.adapters import (
     study_params,
 )
 from chemcompact.config import SECONDS_PER_YEAR, Config
+from chemcompact.checks import check_up_front
 from chemcompact.folder import STEP_FILES, Paths, check_out_dir, step_artefacts
+from chemcompact.lock import folder_lock
 from chemcompact.progress import Progress
 from chemcompact.provenance import (
     begin_step,
@@ -45,7 +47,7 @@ from chemcompact.provenance import (
 )
 from chemcompact.results import RUNLOG_COLUMNS, Table, read_csv, stage_columns
 from dem import vtk as dvtk
-from dem.compaction import check_settings, compact, resume_simulation
+from dem.compaction import check_settings, compact, has_checkpoint, read_latest_checkpoint
 from dem.packing import Pack
 from dem.simulation import Simulation
 from porescale.snapshot import Snapshot, read_snapshot, write_snapshot
@@ -107,9 +109,12 @@ def load_mechanically(cfg: Config, pack, paths: Paths, log=print):
     return sim
 
 
-def check_study(cfg: Config) -> None:
-    """Reject settings the chemical run would refuse (T above melting, ...) before any work starts."""
+def check_study(cfg: Config, log=print) -> None:
+    """Reject, before any work starts, settings the chemical run would refuse (T above melting, ...)
+    and a Stokes window or memory the expected pack does not allow (:func:`chemcompact.checks.check_up_front`:
+    a default window too large for a small sample shrinks to fit, said in the log)."""
     check_settings(compaction_settings(cfg, stage_times(cfg)), study_params(cfg))
+    check_up_front(cfg, STOKES_COST, log)
 
 
 def export_stage(sim, chem, cfg: Config, paths: Paths, stage: int, t: float, metadata: dict | None = None,
@@ -174,9 +179,9 @@ def run_compaction(cfg: Config, sim, paths: Paths, log=print, progress: Progress
     times = stage_times(cfg)
     settings = compaction_settings(cfg, times)
     runlog = Table(paths.runlog, RUNLOG_COLUMNS)
-    if paths.checkpoint.exists():
-        st = resume_simulation(paths.checkpoint)[1]
-        log(f"resuming from step {st['step']} (t = {fmt_time(st['time'])}) of {paths.checkpoint.name}")
+    if has_checkpoint(paths.checkpoint):
+        st, used = read_latest_checkpoint(paths.checkpoint, log)[1::2]
+        log(f"resuming from step {st.step} (t = {fmt_time(st.time)}) of {used.name}")
 
     def on_stage(stage, t, sim_, chem):
         t_state = float(runlog.rows[-1]["time_s"]) if runlog.rows else 0.0
@@ -335,7 +340,13 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
 
 
 def make_plots(cfg: Config, paths: Paths, log=print) -> list[Path]:
-    """Step 5: figures from the run log and the stage table; says what it skipped and why."""
+    """Step 5: figures from the run log and the stage table; says what it skipped and why (under the
+    folder's lock: refused while another command writes the folder)."""
+    with folder_lock(paths.root, hint="wait for it to finish", log=log):
+        return _plots(cfg, paths, log)
+
+
+def _plots(cfg: Config, paths: Paths, log=print) -> list[Path]:
     from chemcompact import plots
 
     out = []
@@ -405,13 +416,14 @@ def check_stokes_window(cfg: Config, pack) -> None:
 def run_study(cfg: Config, out_dir: str | Path, log=print, progress: Progress | None = None) -> Paths:
     """Run the whole study of ``cfg`` into ``out_dir`` (resumable; see module docstring)."""
     paths = Paths(check_out_dir(out_dir))
-    check_study(cfg)
-    claim_folder(cfg, paths, log)
-    pack = make_pack(cfg, paths, log)
-    check_stokes_window(cfg, pack)
-    sim = None if paths.compaction_done.exists() else load_mechanically(cfg, pack, paths, log)
-    run_compaction(cfg, sim, paths, log, progress)
-    run_permeability(cfg, paths, log, progress)
-    if cfg["output"]["plots"]:
-        make_plots(cfg, paths, log=lambda *a: None)
+    check_study(cfg, log)
+    with folder_lock(paths.root, log=log):       # one writer for the whole study (chemcompact.lock)
+        claim_folder(cfg, paths, log)
+        pack = make_pack(cfg, paths, log)
+        check_stokes_window(cfg, pack)
+        sim = None if paths.compaction_done.exists() else load_mechanically(cfg, pack, paths, log)
+        run_compaction(cfg, sim, paths, log, progress)
+        run_permeability(cfg, paths, log, progress)
+        if cfg["output"]["plots"]:
+            make_plots(cfg, paths, log=lambda *a: None)
     return paths

@@ -10,13 +10,14 @@ folder's provenance, :mod:`chemcompact.provenance`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 from chemcompact_core.errors import InputError, require
 from dem.step_defaults import STEP_DEFAULTS
 
-__all__ = ["DEFAULTS_3D", "Key", "NUMERICS_3D", "NUMERICS_FIELDS", "SCHEMA", "SECONDS_PER_YEAR", "STEPS",
+__all__ = ["DEFAULTS_3D", "Key", "NUMERICS_3D", "NUMERICS_FIELDS", "QUANTITIES", "SCHEMA", "SECONDS_PER_YEAR", "STEPS",
            "STEP_INPUTS", "UNIT_LABELS", "key_rows", "keys_markdown", "keys_text", "si_name", "toml_value",
            "unit_of"]
 
@@ -45,6 +46,12 @@ def unit_of(key: str) -> str:
 
 def _num(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+#: what a value of each unit is, for messages ("give a temperature in °C")
+QUANTITIES = {"°C": "a temperature", "MPa": "a stress", "GPa": "a modulus", "µm": "a length", "mm": "a length",
+              "m": "a length", "years": "a time", "s": "a time", "1/s": "a rate", "m²/s": "a diffusivity",
+              "Pa s": "a viscosity", "N/m": "a stiffness"}
 
 
 @dataclass(frozen=True)
@@ -124,6 +131,12 @@ class Key:
     def _check_range(self, where: str, name: str, value, dim: int) -> None:
         lo, hi = self.bounds(dim)
         unit = f" {unit_of(name)}" if unit_of(name) else ""
+        if not math.isfinite(value):
+            example = self.default[0] if isinstance(self.default, list) and self.default else self.default
+            example = example if isinstance(example, (int, float)) and not isinstance(example, bool) else lo
+            what = f"{QUANTITIES.get(unit_of(name), 'a number')}{' in ' + unit_of(name) if unit else ''}"
+            raise InputError(f"{where} = {value!r}{unit} is not a finite number: give {what}"
+                             f"{f', e.g. {_num(example)}' if example is not None else ''}")
         allowed = self.range_text(name, dim)
         if lo is not None and (value <= lo if self.lo_open else value < lo):
             raise InputError(f"{where} = {_num(value)}{unit} is below the allowed range {allowed}"
@@ -132,8 +145,9 @@ class Key:
             raise InputError(f"{where} = {_num(value)}{unit} is above the allowed range {allowed}"
                              f"{': ' + self.hint_hi if self.hint_hi else ''}: lower it")
 
-    def convert(self, section: str, name: str, value, dim: int = 2):
-        where = f"[{section}] {name}"
+    def convert(self, section: str, name: str, value, dim: int = 2, where: str | None = None):
+        """``value`` in SI, checked (type, finite, range); errors name ``where`` (default ``[section] name``)."""
+        where = where or f"[{section}] {name}"
         if self.kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if self.kind is list:

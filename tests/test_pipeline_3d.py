@@ -113,12 +113,12 @@ def test_stokes_domain_is_the_whole_box_unless_asked_and_a_window_in_a_cylinder(
         stage_row(cyl, StageSettings(network=False), stokes=True, log=lambda *a: None)
 
 
-def test_a_window_the_cylinder_pack_cannot_fill_is_refused_before_the_dem(tmp_path, capsys):
-    """75 spheres cannot give the default 500-grain window: one line naming the key, after the
-    pack (1 s) and before mechanical loading."""
+def test_a_window_the_cylinder_pack_cannot_fill_is_refused_before_the_pack(tmp_path, capsys):
+    """75 spheres cannot give an explicit 500-grain window: one line naming the key, before the
+    pack is built (the default window shrinks to fit instead, tests/test_checks_up_front.py)."""
     cfg = tmp_path / "cyl.toml"
-    cfg.write_text(CYLINDER.format(seed=3).replace("stokes_window_grains = 8\n", ""))
-    assert main(["run", str(cfg), "--out", str(tmp_path / "out"), "--quiet"]) != 0
+    cfg.write_text(CYLINDER.format(seed=3).replace("stokes_window_grains = 8", "stokes_window_grains = 500"))
+    assert main(["run", str(cfg), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "stokes_window_grains = 500" in err and "ask for fewer grains" in err
-    assert (tmp_path / "out" / "pack.npz").exists() and not (tmp_path / "out" / "loaded.npz").exists()
+    assert "error: [permeability] stokes_window_grains = 500: the cylinder's inscribed square prism holds" in err
+    assert not (tmp_path / "out" / "pack.npz").exists()
