@@ -21,7 +21,7 @@ import numpy as np
 from _figure import base, parse, run
 
 from chemcompact.config import SECONDS_PER_YEAR
-from chemcompact.experiments import ensemble_table, merge, verdict
+from chemcompact.experiments import ensemble_table, exit_code, merge, verdict
 from chemcompact_core import atomic_path, write_text
 
 args = parse(__doc__, "closed_system")
@@ -79,20 +79,20 @@ with atomic_path(args.out / "closed_system.png") as tmp:
     fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
 plt.close(fig)
 
-ok = True
+statuses = []
 for T in T_END_YEARS:
     label = f"T{int(T)}C_closed_coated"
     e = ensembles[label]
     reasons = [o.summary.get("stop_reason") for o in e.runs.values()]
     ratio = judged["sigma_a_max_over_sigma_c"][label]
-    ok &= verdict(f"closed, coated grains, {T:g} °C: halted by saturation",
-                  all(r == "saturated" for r in reasons) and bool(np.all(ratio > 1.0)),
-                  f"stop_reason {', '.join(map(str, reasons))} over {len(reasons)} seed(s), sigma_a/sigma_c up to "
-                  f"{np.nanmin(ratio):.2f}-{np.nanmax(ratio):.2f}, porosity loss "
-                  f"{np.nanmean(e.values(lambda o: o.porosity_loss)):.4f}")
+    statuses.append(verdict(f"closed, coated grains, {T:g} °C: halted by saturation",
+                            all(r == "saturated" for r in reasons) and bool(np.all(ratio > 1.0)),
+                            f"stop_reason {', '.join(map(str, reasons))} over {len(reasons)} seed(s), sigma_a/sigma_c up to "
+                            f"{np.nanmin(ratio):.2f}-{np.nanmax(ratio):.2f}, porosity loss "
+                            f"{np.nanmean(e.values(lambda o: o.porosity_loss)):.4f}"))
 hot, cold = judged["precipitated_over_dissolved"]["T300C_open"], judged["precipitated_over_dissolved"]["T20C_open"]
-ok &= verdict("open at 300 °C reprecipitates what dissolves (behaves as closed)",
-              bool(np.all(hot >= 0.98)) and float(np.max(cold)) < float(np.min(hot)),
-              f"precipitated/dissolved {np.min(hot):.4f}-{np.max(hot):.4f} at 300 °C, {np.min(cold):.4f}-"
-              f"{np.max(cold):.4f} at 20 °C over {hot.size} seed(s)")
-raise SystemExit(0 if ok else 1)
+statuses.append(verdict("open at 300 °C reprecipitates what dissolves (behaves as closed)",
+                        bool(np.all(hot >= 0.98)) and float(np.max(cold)) < float(np.min(hot)),
+                        f"precipitated/dissolved {np.min(hot):.4f}-{np.max(hot):.4f} at 300 °C, {np.min(cold):.4f}-"
+                        f"{np.max(cold):.4f} at 20 °C over {hot.size} seed(s)"))
+raise SystemExit(exit_code(statuses))
