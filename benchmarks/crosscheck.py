@@ -51,7 +51,7 @@ def _stats(x):
             "log10_sd": float(np.std(np.log10(x)))}
 
 
-def main(argv=None):
+def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=60, help="grains per pack (default 60)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102], help="seeds per PSD x porosity")
@@ -71,13 +71,16 @@ def main(argv=None):
     ap.add_argument("--save-snapshots", default="", help="write the 3-D stage snapshots (.npz) to this folder")
     ap.add_argument("--side-bc", default="free-slip", choices=("free-slip", "no-slip"),
                     help="side walls of Stokes and the calibrated network")
-    a = ap.parse_args(argv)
+    return ap.parse_args(argv)
+
+
+def run_2d(a):
+    """The oedometric sequences of every 2-D pack: (rows, skipped, convergence checks, n_configs)."""
     configs = ([("gaussian", 0.2, s) for s in (101, 102, 103)] if a.quick else
                [(p, phi, s) for p in PSDS for phi in POROSITIES for s in a.seeds])
     if a.skip2d:
         configs = []
     rows, skipped, conv = [], [], []
-    t_all = time.perf_counter()
     hdr = (f"{'psd':8s} {'phi0':>5s} {'seed':>4s} {'st':>2s} {'ax':>2s} {'phi':>6s} {'phi_h':>6s} "
            f"{'k_stokes':>9s} {'cal/S':>6s} {'eq28/S':>7s} {'hr/S':>6s} {'lub/S':>6s} {'avg31/S':>7s}")
     print(hdr)
@@ -113,6 +116,11 @@ def main(argv=None):
                                  "levels": c["resolutions"], "k_levels": c["k_levels"], "converged": c["converged"]})
                     print(f"#   convergence {AXES[ax]}: k(res {a.resolution}) vs converged "
                           f"(res {c['resolutions'][-1]:.2f}): {d:.2%}", flush=True)
+    return rows, skipped, conv, len(configs)
+
+
+def run_chemical(a):
+    """``--chemical`` pressure-solution sequences per PSD: their rows."""
     rows_ch = []
     for psd in PSDS if a.chemical else ():
         for seed in range(201, 201 + a.chemical):
@@ -129,6 +137,11 @@ def main(argv=None):
                           f"{r[f'ratio_cal_{AXES[ax]}']:6.3f} {r[f'ratio_eq28_{AXES[ax]}']:7.3f} {r[f'ratio_hr_{AXES[ax]}']:6.3f} "
                           f"{r[f'ratio_lub_{AXES[ax]}']:6.3f}", flush=True)
                 rows_ch.append(r)
+    return rows_ch
+
+
+def run_3d(a):
+    """``--dim3`` 3-D packs, stage 0 and one oedometric stage: their rows."""
     rows3 = []
     for seed in range(1, a.dim3 + 1):
         pack = dem_pack(a.n3, 0.40, seed=seed, dim=3)
@@ -149,17 +162,17 @@ def main(argv=None):
                               f"hr/S {r[f'ratio_hr_{x}']:.3f}" for x in AXES[:3])
                   + f"; k_par/k_perp: Stokes {r['aniso_stokes']:.3f} cal {r['aniso_cal']:.3f} "
                     f"eq28 {r['aniso_eq28']:.3f} hr {r['aniso_hr']:.3f} ({r['t_stokes_s']:.0f} s)", flush=True)
-    if a.out:
-        with open(a.out, "w") as fh:
-            for r in rows + rows_ch + rows3:
-                fh.write(json.dumps(r, default=float) + "\n")
+    return rows3
 
+
+def summary(a, rows, skipped, conv, n_configs, rows_ch, rows3, wall_s):
+    """Band statistics, monotonicity and direction ordering of all rows: the JSON object."""
     # ---- statistics
     def collect(tag, pick=lambda r, ax: True):
         return [r[f"ratio_{tag}_{AXES[ax]}"] for r in rows for ax in range(r["dim"]) if pick(r, ax)]
 
-    out = {"benchmark": "crosscheck", "n_grains": a.n, "n_packs": len(configs) - len(skipped),
-           "n_stages": len(rows), "resolution": a.resolution, "wall_s": time.perf_counter() - t_all}
+    out = {"benchmark": "crosscheck", "n_grains": a.n, "n_packs": n_configs - len(skipped),
+           "n_stages": len(rows), "resolution": a.resolution, "wall_s": wall_s}
     for tag in ("cal", "eq28", "hr", "lub", "avg"):
         out[f"ratio_{tag}"] = _stats(collect(tag))
         out[f"ratio_{tag}_stage0"] = _stats(collect(tag, lambda r, ax: r["stage"] == 0))
@@ -209,6 +222,21 @@ def main(argv=None):
                           for t in ("cal", "eq28", "hr")},
                        **{f"aniso_{m}_over_stokes": _stats([r[f"aniso_{m}"] / r["aniso_stokes"] for r in rows3])
                           for m in ("cal", "eq28", "hr")}}
+    return out
+
+
+def main(argv=None):
+    a = parse_args(argv)
+    t_all = time.perf_counter()
+    rows, skipped, conv, n_configs = run_2d(a)
+    rows_ch = run_chemical(a)
+    rows3 = run_3d(a)
+    if a.out:
+        with open(a.out, "w") as fh:
+            for r in rows + rows_ch + rows3:
+                fh.write(json.dumps(r, default=float) + "\n")
+
+    out = summary(a, rows, skipped, conv, n_configs, rows_ch, rows3, time.perf_counter() - t_all)
     print()
     for tag in ("cal", "eq28", "hr", "lub", "avg"):
         s = out[f"ratio_{tag}"]
@@ -218,6 +246,7 @@ def main(argv=None):
     print(f"monotonic decrease over stages 1..: {out['monotonic']}; ordering agrees with Stokes: "
           f"{out['ordering_agrees']}")
     print(json.dumps(out, default=float))
+
 
 
 if __name__ == "__main__":
