@@ -7,6 +7,7 @@ the pipeline that runs a study stage by stage, the command line, sweeps, experim
 """
 
 import chemcompact_core as _core  # noqa: F401  (runs the Numba cache guard first)
+from chemcompact_core.lazy import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -18,19 +19,4 @@ _EXPORTS = {
     "main": "chemcompact.cli",
 }
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    """Import a public name's module on first use (keeps ``import chemcompact`` cheap)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)

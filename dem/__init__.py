@@ -8,6 +8,7 @@ Eq. 1-25). Public names are imported from their modules on first use.
 """
 
 import chemcompact_core as _core  # noqa: F401,E402  (the Numba cache guard runs before any kernel of this package is compiled)
+from chemcompact_core.lazy import lazy_exports
 
 _EXPORTS = {
     "Pack": "dem.packing",
@@ -34,18 +35,4 @@ _EXPORTS = {
     "unconfined_compression": "dem.strength",
 }
 __all__ = sorted(_EXPORTS)
-
-def __getattr__(name):
-    """Import a public name's module on first use (keeps ``import dem`` cheap)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)

@@ -8,6 +8,7 @@ are imported from their modules on first use (gmsh and scikit-fem only when a so
 """
 
 import chemcompact_core as _core  # noqa: F401,E402  (the Numba cache guard runs before any kernel of this package is compiled)
+from chemcompact_core.lazy import lazy_exports
 
 _EXPORTS = {
     "Snapshot": "porescale.snapshot",
@@ -26,18 +27,4 @@ _EXPORTS = {
     "write_network_vtk": "porescale.network_vtk",
 }
 __all__ = sorted(_EXPORTS)
-
-def __getattr__(name):
-    """Import a public name's module on first use (keeps ``import porescale`` cheap)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
