@@ -311,7 +311,7 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
         twin_stokes = twin is not None and settings.stokes and (wanted is None or twin.stage in wanted)
         if twin is not None and _same_grains(twin, snap) and twin.stage in rows and twin_stokes == stokes:
             row = {k: v for k, v in rows[twin.stage].items()
-                   if k.startswith(("k_", "stokes_window")) or k in ("hydraulic_factor", "side_bc", "cal_mirror")}
+                   if k.startswith(("k_", "stokes_window")) or k in ("hydraulic_factor", "side_bc", "cal_mirror", "flags")}
             table.append({**row, "stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
                           "strain_axial": snap.metadata.get("strain_axial", math.nan),
                           "strain_vol": snap.metadata.get("strain_vol", math.nan), **meta})
@@ -324,6 +324,8 @@ def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | 
                     _register(paths.vtk / f"{p.stem.rsplit('_', 1)[0]}.pvd", snap.time, p)
             write_stage_networks(sp, paths.networks, snap.stage)
             table.append({**sp.row, **meta})
+            if sp.row.get("flags"):
+                log(f"stage {snap.stage}: outside the validated range: {sp.row['flags']}")
             for m in sp.messages:
                 log(f"stage {snap.stage}: {m}")
         if bar:

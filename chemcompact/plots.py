@@ -22,7 +22,7 @@ from chemcompact_core.atomic import atomic_path  # noqa: E402
 from chemcompact.config import SECONDS_PER_YEAR  # noqa: E402
 from chemcompact.results import AXES, METHODS, column  # noqa: E402
 
-__all__ = ["AXIS_STYLE", "METHOD_COLOR", "METHOD_LABEL", "plot_pack_stress", "plot_runlog", "plot_stages"]
+__all__ = ["AXIS_STYLE", "METHOD_COLOR", "METHOD_LABEL", "WINDOW_LABEL", "plot_pack_stress", "plot_runlog", "plot_stages"]
 
 METHOD_LABEL = {"cal": "network (Stokes-calibrated)", "eq28": "network (Eq. 28)", "hr": "network (hydraulic radius)", "stokes": "Stokes"}
 AXIS_STYLE = {"x": "-", "y": "--", "z": ":"}
@@ -77,7 +77,17 @@ def plot_runlog(rows: list[dict], out_dir: str | Path, label: str = "", t_arrest
     return paths
 
 
-METHOD_COLOR = {"cal": "C3", "eq28": "C0", "hr": "C1", "stokes": "C2"}
+METHOD_COLOR = {"cal": "C3", "eq28": "C0", "hr": "C1", "stokes": "C2", "cal_window": "C4"}
+#: labels where the Stokes k is of a window: the network methods are of the whole sample
+WINDOW_LABEL = {"cal": "network (Stokes-calibrated), whole sample", "eq28": "network (Eq. 28), whole sample",
+                "hr": "network (hydraulic radius), whole sample", "stokes": "Stokes, window",
+                "cal_window": "network (Stokes-calibrated), window"}
+
+
+def _windowed(rows: list[dict]) -> np.ndarray:
+    """Rows whose Stokes k is of a window of the sample (``stokes_window = 1``)."""
+    w = column(rows, "stokes_window")
+    return np.isfinite(w) & (w == 1)
 
 
 def plot_stages(rows: list[dict], out_dir: str | Path, dim: int, t_arrest: float | None = None,
@@ -89,13 +99,18 @@ def plot_stages(rows: list[dict], out_dir: str | Path, dim: int, t_arrest: float
     """
     out_dir = Path(out_dir)
     t, phi = _years(column(rows, "time_s")), column(rows, "porosity")
+    win = _windowed(rows)
+    labels = WINDOW_LABEL if win.any() else METHOD_LABEL
+    # a window's k (Stokes, its calibrated network) is at the window's own porosity
+    phi_win = np.where(win, column(rows, "stokes_window_porosity"), phi)
     paths = []
     shown = set()
-    for xname, x, fname, logx in (("time [years]", t, "permeability_vs_time.png", True),
-                                  ("porosity [-]", phi, "permeability_vs_porosity.png", False)):
+    for xname, x0, fname, logx in (("time [years]", t, "permeability_vs_time.png", True),
+                                   ("porosity [-]", phi, "permeability_vs_porosity.png", False)):
         fig, ax = plt.subplots(figsize=(7.2, 4))
         methods, axes = [], []
-        for m in METHODS:
+        for m in METHODS + (("cal_window",) if win.any() else ()):
+            x = phi_win if (not logx and m in ("stokes", "cal_window")) else x0
             for a in AXES[:dim]:
                 k = column(rows, f"k_{m}_{a}_m2")
                 ok = np.isfinite(k) & (k > 0) & np.isfinite(x) & ((x > 0) if logx else True)
@@ -104,6 +119,7 @@ def plot_stages(rows: list[dict], out_dir: str | Path, dim: int, t_arrest: float
                     methods.append(m) if m not in methods else None
                     axes.append(a) if a not in axes else None
                     shown.add(m)
+        x = x0
         kav = column(rows, "k_avg_eq31_m2")
         ok = np.isfinite(kav) & (kav > 0) & ((x > 0) if logx else True)
         if ok.any():
@@ -113,12 +129,13 @@ def plot_stages(rows: list[dict], out_dir: str | Path, dim: int, t_arrest: float
         ax.set_yscale("log")
         if logx:
             ax.set_xscale("log")
-        ax.set(xlabel=xname, ylabel="permeability [m²]")
+        ax.set(xlabel=xname if logx or not win.any() else "porosity [-] (Stokes and network of the window: "
+               "the window's; the others: the whole sample's)", ylabel="permeability [m²]")
         h1 = [Line2D([], [], color=METHOD_COLOR[m], marker="o", ms=4, lw=2) for m in methods]
-        l1 = [METHOD_LABEL[m] for m in methods]
+        l1 = [labels[m] for m in methods]
         if ok.any():
             h1.append(Line2D([], [], color="0.2", ls="-.", lw=1.2))
-            l1.append("average (Eq. 31)")
+            l1.append("average (Eq. 31)" + (", whole sample" if win.any() else ""))
         if logx and t_arrest is not None and np.isfinite(t_arrest) and t_arrest > 0:
             h1.append(Line2D([], [], color="0.3", ls=":", lw=1.2))
             l1.append(f"arrest ({_years(t_arrest):.3g} years)")

@@ -13,6 +13,10 @@ Stage table columns (one row per compaction stage)::
     stokes_window, stokes_window_grains, stokes_window_<axis>_m
     k_cal_window_<axis>_m2 the calibrated network of the Stokes window (3-D; NaN without a window)
     k_avg_eq31_m2
+    stokes_window_porosity the porosity of the Stokes box itself (the whole sample's without a window)
+    flags                  why the configuration is outside the validated range ("; "-separated;
+                           empty when validated): a free-slip cylinder mantle, a cylinder radius
+                           below 5 median grain radii
 
 ``side_bc`` is the side-wall condition of the calibrated network and Stokes ("free-slip" or
 "no-slip"). The Stokes k is of the box in ``stokes_window_*`` (grain centres in it, edges):
@@ -54,7 +58,7 @@ def stage_columns(dim: int) -> list[str]:
     cols += [f"k_{m}_{a}_m2" for m in METHODS for a in AXES[:dim]]
     cols += ["stokes_window", "stokes_window_grains"] + [f"stokes_window_{a}_m" for a in AXES[:dim]]
     cols += [f"k_cal_window_{a}_m2" for a in AXES[:dim]]
-    return cols + ["k_avg_eq31_m2"]
+    return cols + ["k_avg_eq31_m2", "stokes_window_porosity", "flags"]
 
 
 RUNLOG_COLUMNS = [

@@ -16,18 +16,22 @@ from pathlib import Path
 
 import numpy as np
 
+from chemcompact_core.region import Region
+from chemcompact_core.region import porosity as region_porosity
 from porescale.domains import build_domains
 from porescale.mirror import window_domains
 from porescale.network import network_permeabilities, network_permeability
 from porescale.network_vtk import write_network_vtk
 from porescale.snapshot import Snapshot
 
-__all__ = ["AXES", "NETWORK_TAGS", "StagePermeability", "StageSettings", "stage_permeability",
-           "stokes_domain", "write_stage_networks", "write_stage_vtk"]
+__all__ = ["AXES", "MIN_CYLINDER_RADII", "NETWORK_TAGS", "StagePermeability", "StageSettings", "stage_flags",
+           "stage_permeability", "stokes_domain", "write_stage_networks", "write_stage_vtk"]
 
 AXES = "xyz"
 #: network models of every stage row and their column tags (k_<tag>_<axis>_m2), the default first
 NETWORK_TAGS = (("calibrated", "cal"), ("eq28", "eq28"), ("hydraulic_radius", "hr"))
+#: smallest validated cylinder radius, in median grain radii
+MIN_CYLINDER_RADII = 5.0
 
 
 @dataclass
@@ -64,6 +68,20 @@ def stokes_domain(snap: Snapshot, settings: StageSettings) -> dict:
     return dict(window=window, lo=np.asarray(lo, float), hi=np.asarray(hi, float), n_grains=n)
 
 
+def stage_flags(snap: Snapshot, settings: StageSettings) -> str:
+    """Why a stage's configuration is outside the validated range ("; "-separated), "" when inside:
+    a free-slip cylinder mantle, or a cylinder radius below :data:`MIN_CYLINDER_RADII` median grain radii."""
+    flags = []
+    if snap.shape == "cylinder":
+        if settings.side_bc == "free-slip":
+            flags.append("free-slip cylinder mantle not validated")
+        r_med = float(np.median(snap.radii))
+        if snap.cylinder_radius < MIN_CYLINDER_RADII * r_med:
+            flags.append(f"cylinder radius {snap.cylinder_radius / r_med:.3g} median grain radii "
+                         f"< {MIN_CYLINDER_RADII:g} not validated")
+    return "; ".join(flags)
+
+
 @dataclass
 class StagePermeability:
     """Row values plus the full results (for VTK output)."""
@@ -83,8 +101,9 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
     and ``after_stokes(axis, result, wall_s)`` are called around each axis's Stokes solve (progress
     and cost estimates of the command line). Stokes meshes :func:`stokes_domain`: a 3-D cylinder
     a window of ``stokes_window_grains`` grain centres, reported in the row (``stokes_window``
-    1/0, ``stokes_window_grains``, edges ``stokes_window_<axis>_m``) beside the
-    side condition ``side_bc`` -- a window k is that of the sub-box with ``side_bc`` on its faces.
+    1/0, ``stokes_window_grains``, edges ``stokes_window_<axis>_m``, its own porosity
+    ``stokes_window_porosity``) beside the side condition ``side_bc`` -- a window k is that of the
+    sub-box with ``side_bc`` on its faces. ``flags`` is :func:`stage_flags` ("" when validated).
     """
     s = settings or StageSettings()
     row = {"stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
@@ -112,6 +131,8 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
         row["stokes_window_grains"] = dom["n_grains"]
         for a in range(snap.dim):
             row[f"stokes_window_{AXES[a]}_m"] = float(dom["hi"][a] - dom["lo"][a])
+        row["stokes_window_porosity"] = (snap.porosity if dom["window"] is None else float(region_porosity(
+            snap.centers, snap.radii, Region.box(dom["lo"], dom["hi"], thickness=snap.thickness), rel_tol=1e-4)))
         for axis in range(snap.dim):
             if before_stokes is not None:
                 before_stokes(axis)
@@ -135,6 +156,7 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
             for axis in range(3):
                 row[f"k_cal_window_{AXES[axis]}_m2"] = network_permeability(axis=axis, domains=wd, mu=s.mu,
                                                                             side_bc=s.side_bc).k
+    row["flags"] = stage_flags(snap, s)
     return out
 
 

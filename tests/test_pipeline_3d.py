@@ -75,6 +75,18 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(tmp_path):
         assert math.isfinite(r0[f"k_cal_window_{ax}_m2"]) and r0[f"k_cal_window_{ax}_m2"] > 0  # the window's network
         assert math.isnan(r1[f"k_cal_window_{ax}_m2"])                         # no Stokes window at stage 1
     assert math.isnan(r1["k_stokes_x_m2"]) and math.isnan(r1["stokes_window"])  # stokes_stages = [0]
+    # the window's own porosity (exact on the window box), not the whole cylinder's
+    from chemcompact_core.region import Region, porosity
+    from porescale.snapshot import read_snapshot
+
+    snap = read_snapshot(out / "snapshots" / "stage_0000.npz")
+    lo = 0.5 * (snap.lo + snap.hi) - edges / 2
+    assert r0["stokes_window_porosity"] == pytest.approx(
+        porosity(snap.centers, snap.radii, Region.box(lo, lo + edges), rel_tol=1e-4), abs=2e-4)
+    assert abs(r0["stokes_window_porosity"] - r0["porosity"]) > 1e-3
+    assert math.isnan(r1["stokes_window_porosity"])                             # no Stokes at stage 1
+    for r in (r0, r1):                                                          # free-slip mantle: outside the validated range
+        assert "free-slip cylinder mantle not validated" in r["flags"]
 
 
 def _random_snapshot(shape, n=200, seed=0):
@@ -111,6 +123,22 @@ def test_stokes_domain_is_the_whole_box_unless_asked_and_a_window_in_a_cylinder(
     assert np.hypot(*(0.5 * (d["hi"] - d["lo"])[:2])) <= 0.5 * (1 + 1e-9)
     with pytest.raises(InputError, match=r"stokes_window_grains = 500: .*ask for fewer grains"):
         stage_row(cyl, StageSettings(network=False), stokes=True, log=lambda *a: None)
+
+
+def test_flags_name_the_unvalidated_configurations():
+    """A box row carries no flag; a cylinder with a free-slip mantle, or a radius below 5 median
+    grain radii, carries one naming why."""
+    from porescale.snapshot import Snapshot
+    from porescale.stage import StageSettings, stage_flags
+
+    box, cyl = _random_snapshot("box"), _random_snapshot("cylinder")
+    assert stage_flags(box, StageSettings()) == "" and stage_flags(box, StageSettings(side_bc="no-slip")) == ""
+    assert stage_flags(cyl, StageSettings()) == "free-slip cylinder mantle not validated"
+    assert stage_flags(cyl, StageSettings(side_bc="no-slip")) == ""                # R = 10 grain radii
+    thin = Snapshot(cyl.centers, np.full(len(cyl.centers), 0.125), cyl.lo, cyl.hi, shape="cylinder",
+                    cylinder_radius=0.5, loading_axis=2)                          # R = 4 grain radii
+    assert stage_flags(thin, StageSettings(side_bc="no-slip")) == (
+        "cylinder radius 4 median grain radii < 5 not validated")
 
 
 def test_a_window_the_cylinder_pack_cannot_fill_is_refused_before_the_pack(tmp_path, capsys):

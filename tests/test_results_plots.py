@@ -114,3 +114,25 @@ def test_arrest_is_marked_on_the_time_plots(tmp_path, monkeypatch):
     for fig in figs[:2]:
         labels = [line.get_label() for line in fig.axes[0].get_lines()]
         assert "arrest (31.7 years)" in labels
+
+
+def test_a_window_stokes_k_is_plotted_at_the_window_porosity_beside_the_window_network(tmp_path, monkeypatch):
+    """3-D rows with a Stokes window: Stokes and k_cal_window_* at stokes_window_porosity, the other
+    networks at the whole sample's porosity, and the legend says which is which."""
+    from matplotlib.legend import Legend
+
+    figs = _capture(monkeypatch)
+    rows = [{"stage": i, "time_s": 1e7 * (i + 1), "porosity": 0.3 - 0.02 * i, "stokes_window": 1,
+             "stokes_window_porosity": 0.4 - 0.02 * i,
+             **{f"k_{m}_{a}_m2": 1e-11 / (i + 1) for m in ("cal", "stokes", "cal_window") for a in "xyz"}}
+            for i in range(3)]
+    plot_stages(rows, tmp_path, dim=3)
+    ax = figs[1].axes[0]                                             # permeability_vs_porosity.png
+    colour = {}
+    for line in ax.get_lines():
+        colour.setdefault(line.get_color(), set()).update(np.round(line.get_xdata(), 9))
+    assert colour["C2"] == colour["C4"] == {0.4, 0.38, 0.36}         # Stokes, window network: window porosity
+    assert colour["C3"] == {0.3, 0.28, 0.26}                         # whole-sample network
+    texts = [x.get_text() for lg in ax.get_children() if isinstance(lg, Legend) for x in lg.get_texts()]
+    assert {"Stokes, window", "network (Stokes-calibrated), window",
+            "network (Stokes-calibrated), whole sample"} <= set(texts)
