@@ -9,28 +9,8 @@ import pytest
 
 from chemcompact.cli import main
 from chemcompact.results import read_csv
+from tiny_studies import tiny_cylinder
 
-CYLINDER = """
-[pack]
-dim = 3
-shape = "cylinder"
-cylinder_radius_mm = 0.55
-cylinder_height_mm = 1.0
-seed = {seed}
-[loading]
-stress_MPa = 30.0
-temperature_C = 300.0
-[stages]
-t_end_years = 0.01
-n_stages = 1
-t_first_s = 1.0e5
-[permeability]
-stokes_resolution = 1.0
-stokes_window_grains = 8
-stokes_stages = [0]
-[output]
-plots = false
-"""
 
 
 def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(tmp_path):
@@ -51,7 +31,7 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(tmp_path):
     depends on the path (the same holds for every variant measured), and a variant costs 8-16 s.
     """
     cfg = tmp_path / "cyl.toml"
-    cfg.write_text(CYLINDER.format(seed=1003))
+    cfg.write_text(tiny_cylinder(seed=1003))
     out = tmp_path / "out"
     assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
     rows = read_csv(out / "results.csv")
@@ -145,7 +125,7 @@ def test_a_window_the_cylinder_pack_cannot_fill_is_refused_before_the_pack(tmp_p
     """75 spheres cannot give an explicit 500-grain window: one line naming the key, before the
     pack is built (the default window shrinks to fit instead, tests/test_checks_up_front.py)."""
     cfg = tmp_path / "cyl.toml"
-    cfg.write_text(CYLINDER.format(seed=3).replace("stokes_window_grains = 8", "stokes_window_grains = 500"))
+    cfg.write_text(tiny_cylinder(seed=3, window_grains=500))
     assert main(["run", str(cfg), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "error: [permeability] stokes_window_grains = 500: the cylinder's inscribed square prism holds" in err

@@ -11,6 +11,7 @@ from chemcompact.cli import main
 from chemcompact.results import read_csv, stage_columns
 from chemcompact_core.errors import InputError
 from porescale.stokes import SAFETY, level_error
+from tiny_studies import tiny_cylinder
 
 #: the stage table's columns in the order every existing results.csv has them: new ones only follow
 COLUMNS_3D = ["stage", "time_s", "arrested", "time_nominal_s", "porosity", "hydraulic_factor", "strain_axial",
@@ -21,29 +22,8 @@ COLUMNS_3D = ["stage", "time_s", "arrested", "time_nominal_s", "porosity", "hydr
               "k_cal_window_x_m2", "k_cal_window_y_m2", "k_cal_window_z_m2", "k_avg_eq31_m2",
               "stokes_window_porosity", "flags"]
 
-WHOLE_CYLINDER = """
-[pack]
-dim = 3
-shape = "cylinder"
-cylinder_radius_mm = 0.55
-cylinder_height_mm = 1.0
-seed = 1003
-[loading]
-stress_MPa = 30.0
-temperature_C = 300.0
-[stages]
-t_end_years = 0.01
-n_stages = 1
-t_first_s = 1.0e5
-[permeability]
-stokes_resolution = 1.0
-stokes_window_grains = 0
-side_bc = "no-slip"
-stokes_stages = [0]
-[output]
-plots = false
-vtk = false
-"""
+WHOLE_CYLINDER = tiny_cylinder(seed=1003, window_grains=0, permeability_extra='side_bc = "no-slip"\n',
+                               output_extra="vtk = false\n")
 
 
 def test_the_error_columns_follow_every_existing_column():
