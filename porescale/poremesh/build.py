@@ -47,6 +47,7 @@ ALGORITHM_2D = {2: 5, 3: 6}          # gmsh 2-D / surface algorithm per dimensio
 #: 2-D meshes one surface: always one thread.
 MESH_THREADS = 1
 MAX_MESH_THREADS = 8
+RENUMBER_SURFACE = False
 
 
 def mesh_threads(dim: int) -> int:
@@ -200,9 +201,14 @@ def _generate(dim, nt, stats):
     gmsh.option.setNumber("Mesh.SaveAll", 0)
     t1, c1 = time.perf_counter(), time.process_time()
     gmsh.model.mesh.generate(dim - 1)
-    stats.update(t_mesh_surface=time.perf_counter() - t1, cpu_mesh_surface=time.process_time() - c1)
+    if RENUMBER_SURFACE:
+        gmsh.model.mesh.renumberNodes()
+        gmsh.model.mesh.renumberElements()
+    t2, c2 = time.perf_counter(), time.process_time()
+    stats.update(t_mesh_surface=t2 - t1, cpu_mesh_surface=c2 - c1)
     gmsh.model.mesh.generate(dim)
-    stats.update(t_mesh=time.perf_counter() - t1, cpu_mesh=time.process_time() - c1)
+    t3, c3 = time.perf_counter(), time.process_time()
+    stats.update(t_mesh_volume=t3 - t2, cpu_mesh_volume=c3 - c2, t_mesh=t3 - t1, cpu_mesh=c3 - c1)
 
 
 def _extract(dim, keep, groups, order_check):
@@ -290,6 +296,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     _check_arguments(dim, resolution, axis, periodic, side_bc, cylinder)
     c, r, snap, c_size, r_size = _snapped_grains(centers, radii, lo, hi, axis, g_min, periodic, side_bc, cylinder)
     snap_msg = snap_message(snap)
+    t_snap = time.perf_counter() - t0
     r_med = float(np.median(radii)) if len(radii) else float(np.min(hi - lo)) / 10
     s = r_med                      # length scale of the OCC model
     C = (c - lo) / s
@@ -300,7 +307,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     if side_axes is None:
         side_axes = [] if (periodic or cylinder is not None) else [a for a in range(dim) if a != axis]
     cyl_m = None if cylinder is None else cylinder.scaled(lo, s)
-    stats = dict(n_grains=int(len(r)), resolution=float(resolution), h0=h0 * s, **snap)
+    stats = dict(n_grains=int(len(r)), resolution=float(resolution), h0=h0 * s, t_snap=t_snap, **snap)
     if cylinder is not None:
         stats["cross_section"] = float(np.pi * cylinder.radius ** 2)
 
@@ -354,15 +361,21 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         if dim == 2:
             size_view_2d(fld, C, R, L, side_axes, resolution, (c_size - lo) / s, r_size / s, stats)
         else:
+            t_s = time.perf_counter()
             size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution,
                            surface_refine, stats, cyl_m)
+            stats["t_size"] = time.perf_counter() - t_s
         _generate(dim, nt, stats)
+        t_x = time.perf_counter()
         ntags, coords, cells, bfac, quality = _extract(dim, keep, groups, order_check)
+        stats["t_extract"] = time.perf_counter() - t_x
     finally:
         gmsh.finalize()
 
+    t_r = time.perf_counter()
     pts, t_, bfac = _renumber(ntags, coords, cells, bfac, L, s, lo, hi)
-    stats.update(n_nodes=int(pts.shape[1]), n_cells=int(t_.shape[1]), t_total=time.perf_counter() - t0)
+    t_end = time.perf_counter()
+    stats.update(n_nodes=int(pts.shape[1]), n_cells=int(t_.shape[1]), t_renumber=t_end - t_r, t_total=t_end - t0)
     if quality is not None:
         stats.update(min_quality=float(quality.min()), q01=float(np.quantile(quality, 0.01)))
     msg = ("periodic cell meshed" if periodic else

@@ -21,7 +21,7 @@ from scipy.spatial import cKDTree
 from chemcompact_core.errors import ChemcompactError
 from porescale.snapshot import Cylinder
 
-__all__ = ["CUT_STRATEGIES", "SUBBOX_GRAINS", "SUBBOX_MIN_GRAINS", "drop_solid_cache", "pore_solid_3d",
+__all__ = ["CUT_STRATEGIES", "OCC_PARALLEL", "SUBBOX_GRAINS", "SUBBOX_MIN_GRAINS", "drop_solid_cache", "pore_solid_3d",
            "split_planes", "subbox_counts"]
 
 _SOLID_CACHE: dict = {}     # key -> (BREP path, sub-box report) of the last 3-D pore solid (one entry)
@@ -36,6 +36,10 @@ SUBBOX_GRAINS = 600
 #: retries for an OCC cut that comes back broken (a box minus spheres with negative-volume pieces:
 #: the sub-box of 619 grains of the 3,000-sphere pack in docs/stokes.md); each is tried in turn
 CUT_STRATEGIES = ("one cut", "4 chunks", "fuse then cut", "fuzzy 1e-5")
+
+#: OCC's multi-threaded boolean operators (gmsh ``Geometry.OCCParallel``) for the cut and the glue,
+#: on as many threads as gmsh was given (``porescale.poremesh.build.MESH_THREADS``)
+OCC_PARALLEL = False
 
 
 def subbox_counts(n_grains: int, L) -> tuple[int, ...]:
@@ -199,7 +203,8 @@ def _cut_pieces(occ, C, R, L, planes, cyl: Cylinder | None = None):
 
 def pore_solid_3d(occ, C, R, L, cyl: Cylinder | None = None):
     """Add the 3-D pore solid (box, or the cylinder ``cyl``, minus spheres, model units) to the OCC
-    model; returns its sub-box report (``subboxes``, ``split_planes``, ``cut_retries``, ``t_boolean``).
+    model; returns its sub-box report (``subboxes``, ``split_planes``, ``cut_retries``, ``t_boolean``, ``cpu_boolean``)
+    and the time of reading the cached solid back (``t_import``).
     A cylinder is cut in one piece.
 
     The boolean is the same at every mesh level of a pack (snapping does not depend on the
@@ -218,12 +223,13 @@ def pore_solid_3d(occ, C, R, L, cyl: Cylinder | None = None):
     path, info = _SOLID_CACHE.get(key, (None, None))
     if path is None or not os.path.exists(path):
         drop_solid_cache()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         planes = split_planes(C, R, L, counts) if max(counts) > 1 else [np.zeros(0)] * 3
         # built in a model of its own, dropped whole once written: removing the entities one by
         # one (occ.remove) takes 167 s on the 3,000-sphere solid, dropping the model 0.14 s
         main = gmsh.model.getCurrent()
         gmsh.model.add("pore-solid")
+        gmsh.option.setNumber("Geometry.OCCParallel", 1 if OCC_PARALLEL else 0)
         try:
             strategies = _cut_pieces(occ, C, R, L, planes, cyl)
             fd, path = tempfile.mkstemp(prefix="chemcompact-pore-", suffix=".brep")
@@ -235,10 +241,11 @@ def pore_solid_3d(occ, C, R, L, cyl: Cylinder | None = None):
             gmsh.model.setCurrent(main)
         info = dict(subboxes=list(counts), split_planes=[p.tolist() for p in planes],
                     cut_retries=sum(u != CUT_STRATEGIES[0] for u in strategies),
-                    t_boolean=time.perf_counter() - t0)
+                    t_boolean=time.perf_counter() - t0, cpu_boolean=time.process_time() - c0)
         _SOLID_CACHE[key] = (path, info)
+    t_i = time.perf_counter()
     occ.importShapes(path)
-    return dict(info)
+    return dict(info, t_import=time.perf_counter() - t_i)
 
 
 @atexit.register
