@@ -10,7 +10,8 @@
 
 Errors in the input print one line (error: ...) and exit with status 2.
 A study folder records what made it (provenance.json, resolved_config.toml);
-Ctrl-C stops with exit status 130, and rerunning the same command resumes.
+Ctrl-C stops with exit status 130, and rerunning the same command resumes; ``--restart`` (run,
+compact) discards an unfinished compaction's checkpoints and reruns it from the loaded state.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from pathlib import Path
 from chemcompact import __version__
 from chemcompact_core.atomic import WRITE_ERRNOS
 from chemcompact_core.errors import ChemcompactError, InputError, OutputError, require
-from chemcompact.folder import Paths, check_out_dir
+from chemcompact.folder import Paths, check_out_dir, discard_compaction
 from chemcompact.lock import folder_lock, study_folder_of
 from chemcompact.progress import Progress
 
@@ -145,7 +146,8 @@ def cmd_run(args) -> int:
 
     cfg = _study_config(args)
     _note_compile(args)
-    paths = run_study(cfg, _out_dir(args), log=_logger(args), progress=_progress(args, "compaction"))
+    paths = run_study(cfg, _out_dir(args), log=_logger(args), progress=_progress(args, "compaction"),
+                      restart=args.restart)
     print(paths.results)
     return 0
 
@@ -176,6 +178,8 @@ def cmd_compact(args) -> int:
     claim_folder(cfg, paths)
     log = _logger(args)
     pack = make_pack(cfg, paths, log)
+    if args.restart:
+        discard_compaction(paths, log)
     sim = None if paths.compaction_done.exists() else load_mechanically(cfg, pack, paths, log)
     run_compaction(cfg, sim, paths, log, _progress(args, "compaction"))
     print(paths.runlog)
@@ -263,6 +267,10 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, parents=[common], help=helptext, description=helptext)
         p.add_argument("config", help="study TOML file")
         p.add_argument("--out", help="output folder (default outputs/<config name>)")
+        if name != "pack":
+            p.add_argument("--restart", action="store_true",
+                           help="discard an unfinished compaction's checkpoints (a damaged one, say) and rerun it "
+                                "from the last step fully written (loaded.npz)")
         if name == "run":
             p.add_argument("--no-stokes", action="store_true", help="network permeability only ([permeability] stokes = false)")
             p.add_argument("--stokes-resolution", type=float, metavar="R",

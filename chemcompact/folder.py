@@ -27,7 +27,7 @@ from pathlib import Path
 
 from chemcompact_core.errors import require
 
-__all__ = ["STEP_FILES", "Paths", "check_out_dir", "step_artefacts"]
+__all__ = ["STEP_FILES", "Paths", "check_out_dir", "discard_compaction", "step_artefacts"]
 
 
 @dataclass
@@ -75,6 +75,35 @@ def step_artefacts(paths: Paths, step: str) -> list[str]:
         elif f.exists():
             out.append(name)
     return out
+
+
+def discard_compaction(paths: Paths, log=print) -> list[str]:
+    """``--restart``: remove the files of an unfinished compaction and of the steps made from it (its
+    checkpoints, run log, stage snapshots, stage tables), so that the compaction reruns from the last
+    step fully written (``loaded.npz``, else the pack, else from scratch), to the results of an
+    uninterrupted run. A finished compaction (``compaction.json``) is kept. Says in one line what it
+    removed; returns the names."""
+    if paths.compaction_done.exists():
+        log(f"--restart: the compaction of {paths.root} is finished ({paths.compaction_done.name}): "
+            "nothing to restart")
+        return []
+    gone = []
+    for name in STEP_FILES["compact"] + STEP_FILES["permeability"]:
+        f = paths.root / name
+        if f.is_dir():
+            snaps = sorted(f.glob("stage_*.npz"))
+            for s in snaps:
+                s.unlink()
+            if snaps:
+                gone.append(f"{len(snaps)} stage snapshot{'s' if len(snaps) > 1 else ''}")
+        elif f.exists():
+            f.unlink()
+            gone.append(name)
+    start = next((p.name for p in (paths.loaded, paths.pack) if p.exists()), None)
+    whence = f"from {start}" if start else "from scratch"
+    log(f"--restart: discarded {', '.join(gone) if gone else 'nothing (no compaction files)'}; "
+        f"the compaction restarts {whence}")
+    return gone
 
 
 def check_out_dir(out: str | Path) -> Path:

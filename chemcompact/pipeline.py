@@ -31,8 +31,9 @@ from chemcompact.adapters import (
 )
 from chemcompact.checks import check_up_front, stokes_unknowns
 from chemcompact.config import SECONDS_PER_YEAR, Config
-from chemcompact.folder import STEP_FILES, Paths, check_out_dir, step_artefacts
+from chemcompact.folder import STEP_FILES, Paths, check_out_dir, discard_compaction, step_artefacts
 from chemcompact.lock import folder_lock
+from chemcompact.prepare import initial_overlap, prepare_start
 from chemcompact.progress import Progress
 from chemcompact.provenance import (
     begin_step,
@@ -46,7 +47,7 @@ from chemcompact.provenance import (
 )
 from chemcompact.results import RUNLOG_COLUMNS, Table, read_csv, stage_columns
 from chemcompact_core.atomic import write_text
-from chemcompact_core.errors import InputError, require
+from chemcompact_core.errors import DamagedFileError, InputError, require
 from dem import vtk as dvtk
 from dem.compaction import (
     check_settings,
@@ -110,15 +111,17 @@ def load_mechanically(cfg: Config, pack, paths: Paths, log=print):
     if paths.loaded.exists():
         return Simulation.load(paths.loaded)
     t0 = time.perf_counter()
-    sim = pack.to_simulation(material_from_config(cfg, pack), overlaps=cfg["pack"]["initial_overlap"],
+    sim = pack.to_simulation(material_from_config(cfg, pack), overlaps=initial_overlap(cfg),
                              contact_state=("chemistry",))
     sim.set_loading(cfg["loading"]["mode"], cfg["loading"]["stress"])
     res = sim.relax(tol=cfg["mechanics"]["relax_tol"], on_fail="raise")
     sim.set_strain_reference()
-    sim.save(paths.loaded)
-    record_step(cfg, paths, "load", "done")
     log(f"mechanical loading: {res.steps} steps, unbalanced ratio {res.ratio:.2e}, "
         f"{time.perf_counter() - t0:.1f} s")
+    # [pack] prepare = "compact": creep to [pack] porosity (chemcompact.prepare)
+    prepare_start(cfg, sim, paths.root, compaction_settings(cfg, ()), study_params(cfg), log)
+    sim.save(paths.loaded)
+    record_step(cfg, paths, "load", "done")
     return sim
 
 
@@ -193,7 +196,10 @@ def run_compaction(cfg: Config, sim, paths: Paths, log=print, progress: Progress
     settings = compaction_settings(cfg, times)
     runlog = Table(paths.runlog, RUNLOG_COLUMNS)
     if has_checkpoint(paths.checkpoint):
-        st, used = read_latest_checkpoint(paths.checkpoint, log)[1::2]
+        try:
+            st, used = read_latest_checkpoint(paths.checkpoint, log)[1::2]
+        except DamagedFileError as exc:
+            raise DamagedFileError(f"{exc}, or rerun with --restart") from None
         log(f"resuming from step {st.step} (t = {fmt_time(st.time)}) of {used.name}")
 
     def on_stage(stage, t, sim_, chem):
@@ -490,14 +496,19 @@ def check_stokes_window(cfg: Config, pack) -> None:
         raise InputError(f"the pack: [permeability] stokes_window_grains = {pc['stokes_window_grains']}: {exc}") from None
 
 
-def run_study(cfg: Config, out_dir: str | Path, log=print, progress: Progress | None = None) -> Paths:
-    """Run the whole study of ``cfg`` into ``out_dir`` (resumable; see module docstring)."""
+def run_study(cfg: Config, out_dir: str | Path, log=print, progress: Progress | None = None,
+              restart: bool = False) -> Paths:
+    """Run the whole study of ``cfg`` into ``out_dir`` (resumable; see module docstring). ``restart``
+    discards an unfinished compaction's checkpoints and what follows from them
+    (:func:`chemcompact.folder.discard_compaction`) before it reruns from the last step fully written."""
     paths = Paths(check_out_dir(out_dir))
     check_study(cfg, log)
     with folder_lock(paths.root, log=log):       # one writer for the whole study (chemcompact.lock)
         claim_folder(cfg, paths, log)
         pack = make_pack(cfg, paths, log)
         check_stokes_window(cfg, pack)
+        if restart:
+            discard_compaction(paths, log)
         sim = None if paths.compaction_done.exists() else load_mechanically(cfg, pack, paths, log)
         run_compaction(cfg, sim, paths, log, progress)
         run_permeability(cfg, paths, log, progress)

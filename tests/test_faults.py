@@ -152,4 +152,49 @@ def test_both_checkpoints_damaged_is_one_line_saying_to_delete_them(study, tmp_p
     assert main(["compact", str(run / "config.toml"), "--out", str(run), "--quiet"]) == 2
     line = _one_error_line(capsys.readouterr().err)
     assert line == (f"error: checkpoint {ck} and {previous_checkpoint(ck)} are damaged: delete them to rerun "
-                    "the compaction from its start (to the same results)")
+                    "the compaction from its start (to the same results), or rerun with --restart")
+
+
+@pytest.mark.parametrize("command", ["run", "compact"])
+def test_restart_discards_damaged_checkpoints_in_one_line_and_reruns_to_identical_results(study, tmp_path, capsys,
+                                                                                        command):
+    """Both checkpoints truncated (no whole one left): ``--restart`` says in one line what it removes and
+    reruns the compaction from loaded.npz; run log, end state and stage snapshots are those of the
+    uninterrupted run, bit for bit (the compaction is deterministic), and ``run`` rewrites the same
+    results.csv; pack.npz and loaded.npz are kept untouched."""
+    run = _unfinished_copy(study, tmp_path)
+    ck = run / "compaction.ckpt.npz"
+    _truncate(ck)
+    _truncate(previous_checkpoint(ck))
+    kept = {n: (run / n).stat().st_mtime_ns for n in ("pack.npz", "loaded.npz")}
+    assert main([command, str(run / "config.toml"), "--out", str(run), "--restart"]) == 0
+    err = capsys.readouterr().err
+    lines = [x for x in err.splitlines() if x.startswith("--restart")]
+    assert lines == ["--restart: discarded compaction.ckpt.npz, compaction.ckpt.prev.npz, runlog.csv, "
+                     "3 stage snapshots, results.csv; the compaction restarts from loaded.npz"], err
+    assert "damaged" not in err and "resuming" not in err
+    assert (run / "runlog.csv").read_text() == (study / "runlog.csv").read_text()
+    a, b = (json.loads((d / "compaction.json").read_text()) for d in (study, run))
+    for d in (a, b):
+        d.pop("wall_time_s")
+    assert a == b
+    names = sorted(f.name for f in (study / "snapshots").glob("*.npz"))
+    assert names == sorted(f.name for f in (run / "snapshots").glob("*.npz")) and len(names) == 3
+    for name in names:
+        x, y = np.load(study / "snapshots" / name), np.load(run / "snapshots" / name)
+        for key in ("centers", "radii"):
+            np.testing.assert_array_equal(x[key], y[key])
+    assert {n: (run / n).stat().st_mtime_ns for n in kept} == kept
+    assert read_latest_checkpoint(ck)[3] == ck                   # whole checkpoints again
+    if command == "run":
+        assert (run / "results.csv").read_text() == (study / "results.csv").read_text()
+
+
+def test_restart_of_a_finished_compaction_removes_nothing(study, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(study, run)
+    before = sorted(p.name for p in run.rglob("*"))
+    assert main(["compact", str(run / "config.toml"), "--out", str(run), "--restart"]) == 0
+    assert f"--restart: the compaction of {run} is finished (compaction.json): nothing to restart" in \
+        capsys.readouterr().err
+    assert sorted(p.name for p in run.rglob("*")) == before
