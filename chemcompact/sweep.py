@@ -29,7 +29,7 @@ from chemcompact.lock import folder_lock
 from chemcompact.pipeline import run_study
 from chemcompact.results import read_csv, stage_columns
 
-__all__ = ["run_studies", "run_sweep"]
+__all__ = ["run_studies", "run_study_job", "run_sweep"]
 
 # One study at a time per worker process: gmsh is one global session per process and Numba's
 # parallel kernels must not be entered from two threads at once, so a worker with several
@@ -69,12 +69,17 @@ def _config(raw, name: str):
     return load_config(raw) if isinstance(raw, (str, Path)) else validate(raw, name)
 
 
-def _run_study_job(raw, name: str, out_dir: str, numba_threads: int) -> str:
-    """One study (raw config dict or TOML path) into ``out_dir`` (a Dask task); its log goes to ``out_dir/log.txt``."""
+def run_study_job(raw, name: str, out_dir: str, numba_threads: int) -> str:
+    """One study (raw config dict or TOML path) into ``out_dir``: the task a Dask worker runs; its log
+    goes to ``out_dir/log.txt``. It holds the study folder's lock throughout, recorded as
+    ``chemcompact sweep: study NAME`` so that a command refused there names the sweep's study; a
+    folder another process holds is refused at once (:class:`chemcompact.lock.FolderInUse`, one line)."""
     numba.set_num_threads(max(1, min(numba_threads, numba.config.NUMBA_NUM_THREADS)))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with _STUDY_LOCK, folder_lock(out), open(out / "log.txt", "a") as fh:
+    with _STUDY_LOCK, folder_lock(out, command=f"chemcompact sweep: study {name}",
+                                  hint="wait for it or give the sweep another --out"), \
+            open(out / "log.txt", "a") as fh:
         run_study(_config(raw, name), out, log=lambda *a, **k: print(*a, file=fh, flush=True))
     return out_dir
 
@@ -129,7 +134,7 @@ def run_studies(jobs: list[tuple[str, dict | Path, Path]], n_workers: int | None
         client = Client(cluster)
         log(f"sweep: {len(jobs)} studies on {n_workers} local worker processes ({threads} numba threads each)")
     try:
-        futures = {client.submit(_run_study_job, raw, name, str(folder.resolve()), threads,
+        futures = {client.submit(run_study_job, raw, name, str(folder.resolve()), threads,
                                  key=f"study-{i}-{name}", pure=False): name
                    for i, (name, raw, folder) in enumerate(jobs)}
         for k, fut in enumerate(as_completed(futures), 1):

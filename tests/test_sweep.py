@@ -16,6 +16,7 @@ import csv
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -188,3 +189,63 @@ def test_sweep_in_process_runs_every_study_and_names_the_failed_one_in_one_line(
     assert "unreachable" in err[0] and "rerun" in err[0], err
     assert len(read_csv(out / "good" / "results.csv")) == 2
     assert (out / "good" / "config.toml").read_text() == good.read_text()
+
+
+# the task each Dask worker runs (chemcompact.sweep.run_study_job), in a worker thread of its own
+# process as Dask runs it; the exception it raises is printed as Dask hands it back (type: message)
+WORKER = """
+import sys, threading
+from chemcompact.sweep import run_study_job
+failed = []
+def job():
+    try:
+        run_study_job(sys.argv[1], sys.argv[2], sys.argv[3], 1)
+    except Exception as exc:
+        failed.append(exc)
+t = threading.Thread(target=job)
+t.start()
+t.join()
+if failed:
+    print(f"{type(failed[0]).__name__}: {failed[0]}", file=sys.stderr)
+    sys.exit(2)
+"""
+
+# 24 disks over 1,000 years: minutes of work, so the first worker is still running when the second starts
+LONG = CFG.format(temp=300.0).replace("n_grains = 40", "n_grains = 24").replace("t_end_years = 0.02", "t_end_years = 1000.0") \
+    .replace("n_stages = 1", "n_stages = 40").replace("stokes = true", "stokes = false").replace("stokes_resolution = 1.5\n", "")
+
+
+def test_two_sweep_workers_on_one_study_folder_the_second_is_refused_naming_the_first(tmp_path):
+    """Two worker processes given the same study folder (two sweeps into one --out): the second is
+    refused at once (within its start-up), in one line naming the first worker's pid and study."""
+    from chemcompact.lock import LOCK_FILE
+
+    cfg = tmp_path / "long.toml"
+    cfg.write_text(LONG)
+    out = tmp_path / "sweep" / "long"
+    first = subprocess.Popen([sys.executable, "-c", WORKER, str(cfg), "long", str(out)], cwd=ROOT, env=_env(),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.monotonic()
+        while True:                         # the first worker holds the folder
+            assert first.poll() is None, first.stderr.read()
+            assert time.monotonic() - t0 < 60, "the first worker did not lock its folder in 60 s"
+            try:
+                if json.loads((out / LOCK_FILE).read_text())["pid"] == first.pid:
+                    break
+            except (OSError, ValueError, KeyError):
+                pass
+            time.sleep(0.05)
+        time.sleep(0.5)
+        t1 = time.monotonic()
+        second = subprocess.run([sys.executable, "-c", WORKER, str(cfg), "long", str(out)], cwd=ROOT, env=_env(),
+                                capture_output=True, text=True, timeout=120, check=False)
+        assert first.poll() is None, "the first worker ended before the second was refused"
+    finally:
+        first.kill()
+        first.communicate()
+    lines = second.stderr.strip().splitlines()
+    assert second.returncode == 2 and len(lines) == 1, second.stderr
+    assert re.fullmatch(rf"FolderInUse: {re.escape(str(out))} is in use by pid {first.pid} \(chemcompact sweep: "
+                        r"study long\) since \d\d:\d\d: wait for it or give the sweep another --out", lines[0]), lines[0]
+    assert time.monotonic() - t1 < 60
