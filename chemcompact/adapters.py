@@ -30,7 +30,9 @@ def study_pack(cfg: Config):
     """The study's pack (:func:`dem.packing.pack_from_config` of ``[pack]``); a refusal of the
     generator names the config keys to change."""
     try:
-        return pack_from_config(cfg["pack"], max_overlap=cfg["pack"]["max_overlap"])
+        from chemcompact.prepare import generation_config
+
+        return pack_from_config(generation_config(cfg), max_overlap=cfg["pack"]["max_overlap"])
     except InputError as exc:   # the generator's hint names its argument; name the config keys
         msg = str(exc).replace("raise the porosity or max_overlap", "raise [pack] porosity or [pack] max_overlap")
         raise InputError(msg.replace("max_overlap=", "[pack] max_overlap = ")) from None

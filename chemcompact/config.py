@@ -93,7 +93,10 @@ class Config:
     def step_inputs(self, step: str) -> dict[str, dict[str, Any]]:
         """The resolved keys (units of the key names) the study step ``step`` depends on."""
         out = {}
-        for sec, keys in STEP_INPUTS[step]:
+        inputs = STEP_INPUTS[step]
+        if step == "load" and self.sections["pack"].get("prepare") == "compact":   # the creep of the preparation
+            inputs = inputs + (("loading", None), ("numerics", None), ("chemistry", None))
+        for sec, keys in inputs:
             vals = self.resolved.get(sec, {})
             out[sec] = {k: v for k, v in vals.items() if (keys is None or k in keys)
                         and not (SCHEMA[sec][k].later and v == SCHEMA[sec][k].default)}

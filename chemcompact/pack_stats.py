@@ -11,7 +11,11 @@ For a study folder, :func:`pack_stats` measures (and caches in ``pack_stats.json
   grain contacts per grain, walls excluded), the contact stresses σ_a/σ_c of Eq. 3-4 over the grain
   contacts (``sigma_ratio_mean``, ``_p10``, ``_p50``, ``_p90``, the force-weighted mean ``_fw`` and
   the share of creeping contacts ``creeping_fraction``), and the bond-orientational order
-  ``bond_order`` (ψ6 in 2-D, Steinhardt q6 in 3-D, :mod:`dem.structure`).
+  ``bond_order`` (ψ6 in 2-D, Steinhardt q6 in 3-D, :mod:`dem.structure`), and ``chemical_overlap``: the mean
+  chemical overlap u_ch / smaller radius of the grain contacts, booked or made by creep;
+* the preparation (``[pack] prepare``, :mod:`chemcompact.prepare`): ``prepare`` (0 generated, 1 prepared by
+  compaction), ``porosity_loaded`` (the porosity after mechanical loading, before any creep), and for a
+  prepared start ``prepare_time_s`` (the creep it took) and ``prepare_chem_steps`` (0 for a generated one).
 
 :func:`pack_columns` gives them per variant and seed in the form of the ``judged`` argument of
 :func:`chemcompact.experiments.ensemble_table`, so every figure CSV carries them;
@@ -36,12 +40,13 @@ __all__ = ["EQUAL_OVERLAP", "STAT_NAMES", "covariate_report", "pack_columns", "p
 
 STAT_NAMES = ("booked_overlap", "porosity_generated", "coordination_generated", "coordination", "sigma_ratio_mean",
               "sigma_ratio_p10", "sigma_ratio_p50", "sigma_ratio_p90", "sigma_ratio_fw", "creeping_fraction",
-              "bond_order")
+              "bond_order", "chemical_overlap", "prepare", "prepare_time_s", "prepare_chem_steps",
+              "porosity_loaded")
 EQUAL_OVERLAP = 0.015   # [pack] target_overlap of the figures' equal-start variants (the packs' booked overlaps
                         # at the paper's porosity span 0.013-0.026 at 400 grains)
 EQUAL_RTOL = 0.1        # a covariate whose runs lie within this fraction of its mean counts as equal
 _CACHE = "pack_stats.json"
-_VERSION = 1
+_VERSION = 2
 
 
 def _nan_stats() -> dict:
@@ -74,6 +79,7 @@ def pack_stats(folder: str | Path, refresh: bool = False) -> dict:
     out.update(_generated(p.pack, cfg))
     if p.loaded.exists():
         out.update(_loaded(p.loaded, cfg))
+        out.update(_prepared(p.root, cfg))
     write_text(cache, json.dumps({"version": _VERSION, "stamp": stamp, "stats": out}, indent=1) + "\n")
     return out
 
@@ -81,8 +87,10 @@ def pack_stats(folder: str | Path, refresh: bool = False) -> dict:
 def _generated(path, cfg) -> dict:
     from dem.packing import Pack
 
+    from chemcompact.prepare import initial_overlap
+
     pk = Pack.load(path)
-    booked = float(pk.mean_overlap) if cfg["pack"]["initial_overlap"] == "chemical" else 0.0
+    booked = float(pk.mean_overlap) if initial_overlap(cfg) == "chemical" else 0.0
     return {"booked_overlap": booked, "porosity_generated": float(pk.porosity),
             "coordination_generated": float(pk.coordination)}
 
@@ -97,8 +105,12 @@ def _loaded(path, cfg) -> dict:
     s = compaction_settings(cfg, stage_times(cfg))
     c = sim.contacts
     r, x = sim.radii, sim.positions
-    out = {"bond_order": bond_order(x, neighbour_pairs(x, r)), "coordination": 0.0}
+    from dem.compaction import sample_porosity
+
+    out = {"bond_order": bond_order(x, neighbour_pairs(x, r)), "coordination": 0.0, "chemical_overlap": 0.0,
+           "porosity_loaded": sample_porosity(sim)[0]}
     if len(c):
+        out["chemical_overlap"] = float(np.mean(np.asarray(c.u_ch, float) / np.minimum(r[c.i], r[c.j])))
         F = np.maximum(np.asarray(c.fn, float), 0.0)
         loaded = F > 0
         out["coordination"] = 2.0 * float(loaded.sum()) / len(r)
@@ -109,6 +121,17 @@ def _loaded(path, cfg) -> dict:
                     "sigma_ratio_p90": st["p90"], "sigma_ratio_fw": st["force_weighted"],
                     "creeping_fraction": st["above"]})
     return out
+
+
+def _prepared(root, cfg) -> dict:
+    from chemcompact.prepare import read_preparation
+
+    if cfg["pack"].get("prepare", "generate") != "compact":
+        return {"prepare": 0.0, "prepare_time_s": 0.0, "prepare_chem_steps": 0.0}
+    info = read_preparation(root)
+    return {"prepare": 1.0, "prepare_time_s": float(info.get("time_s", math.nan)),
+            "prepare_chem_steps": float(info.get("n_chem_steps", math.nan)),
+            "porosity_loaded": float(info.get("porosity_loaded", math.nan))}
 
 
 def pack_columns(ensembles: dict, names=STAT_NAMES) -> dict:
@@ -185,6 +208,6 @@ def start_covariates(name: str, ensembles: dict, outcome: dict, stats=("booked_o
     """:func:`covariate_report` of ``outcome`` (label -> per-seed values) on each starting-state statistic in
     ``stats`` of the runs of ``ensembles`` (label -> Ensemble); returns stat -> report."""
     cols = pack_columns(ensembles, stats)
-    words = {"booked_overlap": "booked overlap", "sigma_ratio_fw": "force-weighted sigma_a/sigma_c at t=0",
+    words = {"booked_overlap": "booked overlap", "chemical_overlap": "chemical overlap at t=0", "sigma_ratio_fw": "force-weighted sigma_a/sigma_c at t=0",
              "bond_order": "bond order", "coordination": "coordination at t=0"}
     return {k: covariate_report(name, outcome, cols[f"pack_{k}"], words.get(k, k), log=log) for k in stats}

@@ -225,12 +225,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "porosity": _f(0.20, lo=0, hi={2: 0.25, 3: 0.45}, lo_open=True,
                        hint_hi="looser than random loose packing (~0.25 for disks, ~0.45 for spheres): "
                                "the pack would be a loose gas that loading collapses",
-                       help="target porosity of the generated pack (denser than jamming: grains overlap)"),
+                       help="target porosity of the generated pack (denser than jamming: grains overlap); with "
+                            "prepare = 'compact' the porosity the creep of the preparation brings the pack to"),
         "max_overlap": _f(0.1, lo=0, hi=0.5, help="largest mean grain overlap (fraction of the smaller radius) a "
                                                    "pack denser than jamming may need"),
         "target_overlap": _f(0.0, lo=0, hi=0.5, later=True, help="> 0: generate the pack to this mean grain overlap (fraction "
                                                      "of the smaller radius) instead of the porosity, which then "
                                                      "follows: equal booked overlap across the packs of a comparison"),
+        "prepare": _s("generate", ("generate", "compact"), later=True,
+                      help="the study's start: 'generate' the pack at porosity (overlap booked per "
+                           "initial_overlap); 'compact': generated at jamming (nothing booked), loaded, then "
+                           "crept by the model's own chemistry to porosity (chemcompact.prepare)"),
         "seed": _i(1, lo=0, help="random seed of the pack (same seed, same pack)"),
         "shape": _s("box", ("box", "cylinder"), help="sample shape; cylinder needs dim = 3"),
         "aspect": _f(1.0, lo=0.1, hi=10.0, used_if=("shape", ("box",)), help="height / width of the box"),
