@@ -27,7 +27,8 @@ from pathlib import Path
 
 from chemcompact_core.errors import require
 
-__all__ = ["STEP_FILES", "Paths", "check_out_dir", "discard_compaction", "step_artefacts"]
+__all__ = ["STEP_FILES", "Paths", "check_out_dir", "discard_compaction", "plots_current", "step_artefacts",
+           "study_finished"]
 
 
 @dataclass
@@ -75,6 +76,20 @@ def step_artefacts(paths: Paths, step: str) -> list[str]:
         elif f.exists():
             out.append(name)
     return out
+
+
+def study_finished(paths: Paths) -> bool:
+    """Whether every step of the study is done: the compaction ended (``compaction.json``) and every
+    stage has its row (``results.csv``, no ``results.partial.csv``)."""
+    return paths.compaction_done.exists() and paths.results.exists() and not paths.results_partial.exists()
+
+
+def plots_current(paths: Paths) -> bool:
+    """Whether ``plots/`` holds figures none of which is older than the tables they are drawn from
+    (``results.csv``, ``runlog.csv``): a rerun of a finished study then draws nothing."""
+    pngs = list(paths.plots.glob("*.png")) if paths.plots.is_dir() else []
+    tables = [f.stat().st_mtime_ns for f in (paths.results, paths.runlog) if f.exists()]
+    return bool(pngs) and min(f.stat().st_mtime_ns for f in pngs) >= max(tables, default=0)
 
 
 def discard_compaction(paths: Paths, log=print) -> list[str]:

@@ -31,7 +31,15 @@ from chemcompact.adapters import (
 )
 from chemcompact.checks import check_up_front, stokes_unknowns
 from chemcompact.config import SECONDS_PER_YEAR, Config
-from chemcompact.folder import STEP_FILES, Paths, check_out_dir, discard_compaction, step_artefacts
+from chemcompact.folder import (
+    STEP_FILES,
+    Paths,
+    check_out_dir,
+    discard_compaction,
+    plots_current,
+    step_artefacts,
+    study_finished,
+)
 from chemcompact.lock import folder_lock
 from chemcompact.prepare import initial_overlap, prepare_start
 from chemcompact.progress import Progress
@@ -509,9 +517,12 @@ def run_study(cfg: Config, out_dir: str | Path, log=print, progress: Progress | 
         check_stokes_window(cfg, pack)
         if restart:
             discard_compaction(paths, log)
+        finished = study_finished(paths)     # a rerun of a finished study writes nothing
         sim = None if paths.compaction_done.exists() else load_mechanically(cfg, pack, paths, log)
         run_compaction(cfg, sim, paths, log, progress)
         run_permeability(cfg, paths, log, progress)
-        if cfg["output"]["plots"]:
+        if cfg["output"]["plots"] and not (finished and plots_current(paths)):
             make_plots(cfg, paths, log=lambda *a: None)
+        if finished:
+            log(f"{paths.root}: the study is finished, nothing to do")
     return paths

@@ -6,6 +6,9 @@ import errno
 import json
 import os
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,7 +33,7 @@ checkpoint_every = 5
 stokes = false
 [output]
 vtk = false
-plots = false
+plots = true
 """
 
 
@@ -92,6 +95,59 @@ def test_rerun_of_a_finished_study_writes_nothing(study, tmp_path):
     before = mtimes()
     assert main(["run", str(cfg), "--out", str(study), "--quiet"]) == 0
     assert mtimes() == before and len(before) > 10
+
+
+ROOT = Path(__file__).resolve().parents[1]
+# run "$@" in a mount namespace of its own where the folder $1 is a read-only bind mount of itself:
+# a read-only file system for that folder alone, gone with the process (chmod does not stop root)
+READ_ONLY = 'mount --bind "$1" "$1" && mount -o remount,bind,ro "$1" && shift && exec "$@"'
+
+
+def _on_read_only(folder, *command):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    return subprocess.run(["unshare", "-m", "sh", "-c", READ_ONLY, "sh", str(folder), *command], cwd=ROOT,
+                          env=env, capture_output=True, text=True, timeout=120, check=False)
+
+
+@pytest.fixture
+def read_only(tmp_path):
+    """Skips where this process may not mount (not root, no user namespaces, no unshare)."""
+    probe = tmp_path / "probe"
+    probe.mkdir()
+    try:
+        r = _on_read_only(probe, "sh", "-c", f"! touch {probe}/x 2>/dev/null")
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        pytest.skip(f"cannot make a read-only mount here: {exc}")
+    if r.returncode != 0 or (probe / "x").exists():
+        pytest.skip(f"cannot make a read-only mount here (unshare -m; mount --bind -o remount,ro): {r.stderr.strip()}")
+    return _on_read_only
+
+
+def _mtimes(folder):
+    return {p: p.stat().st_mtime_ns for p in folder.rglob("*")}
+
+
+def test_rerun_of_a_finished_study_on_a_read_only_folder_is_one_line_and_rc_0(study, tmp_path, read_only):
+    before = _mtimes(study)
+    r = read_only(study, sys.executable, "-m", "chemcompact.cli", "run", str(_config(tmp_path, "copy")),
+                  "--out", str(study))
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.strip().splitlines() == [f"{study}: the study is finished, nothing to do"], r.stderr
+    assert r.stdout.strip() == str(study / "results.csv")
+    assert _mtimes(study) == before and any(p.suffix == ".png" for p in before)
+
+
+def test_an_unfinished_study_on_a_read_only_folder_is_one_line_and_rc_2(study, tmp_path, read_only):
+    run = _unfinished_copy(study, tmp_path)
+    before = _mtimes(run)
+    for command in ("run", "compact"):
+        r = read_only(run, sys.executable, "-m", "chemcompact.cli", command, str(run / "config.toml"), "--out",
+                      str(run), "--quiet")
+        assert r.returncode == 2, r.stderr
+        line = _one_error_line(r.stderr)
+        assert line.startswith(f"error: cannot write {run}/") and \
+            line.endswith("Read-only file system: give a writable --out"), line
+    assert _mtimes(run) == before
 
 
 def test_permeability_prints_k_before_a_failing_vtk_write(study, tmp_path, monkeypatch, capsys):
