@@ -66,7 +66,7 @@ def test_cylinder_study_gives_window_stokes_k_on_three_axes_with_vtk(tmp_path):
     assert abs(r0["stokes_window_porosity"] - r0["porosity"]) > 1e-3
     assert math.isnan(r1["stokes_window_porosity"])                             # no Stokes at stage 1
     for r in (r0, r1):                                                          # free-slip mantle: outside the validated range
-        assert "free-slip cylinder mantle not validated" in r["flags"]
+        assert "free_slip_mantle" in r["flags"].split(";")
 
 
 def _random_snapshot(shape, n=200, seed=0):

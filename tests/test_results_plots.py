@@ -136,3 +136,48 @@ def test_a_window_stokes_k_is_plotted_at_the_window_porosity_beside_the_window_n
     texts = [x.get_text() for lg in ax.get_children() if isinstance(lg, Legend) for x in lg.get_texts()]
     assert {"Stokes, window", "network (Stokes-calibrated), window",
             "network (Stokes-calibrated), whole sample"} <= set(texts)
+
+
+def _snapshot(shape, grain_radius, n=60, seed=0):
+    from porescale.snapshot import Snapshot
+
+    rng = np.random.default_rng(seed)
+    lo, hi = np.zeros(3), np.array([1.0, 1.0, 2.0])
+    x = lo + rng.random((n, 3)) * (hi - lo)
+    kw = dict(shape="cylinder", cylinder_radius=0.5) if shape == "cylinder" else {}
+    return Snapshot(x, np.full(n, grain_radius), lo, hi, loading_axis=2, **kw)
+
+
+def test_flags_are_codes_of_the_same_tests_the_log_words_and_each_is_documented():
+    """The flags cell holds one FLAGS code per reason porescale.stage.stage_flags gives in words
+    (box: none; cylinder: a free-slip mantle, a radius < 5 median grain radii: 10 and 4 here), and
+    docs/config.md lists every code with its reason."""
+    from pathlib import Path
+
+    from chemcompact.results import FLAGS, stage_flag_codes
+    from porescale.stage import StageSettings, stage_flags
+
+    cases = {("box", 0.05, "free-slip"): "", ("box", 0.125, "no-slip"): "",
+             ("cylinder", 0.05, "no-slip"): "", ("cylinder", 0.05, "free-slip"): "free_slip_mantle",
+             ("cylinder", 0.125, "no-slip"): "thin_cylinder",
+             ("cylinder", 0.125, "free-slip"): "free_slip_mantle;thin_cylinder"}
+    for (shape, r, side), codes in cases.items():
+        snap = _snapshot(shape, r)
+        assert stage_flag_codes(snap, side) == codes, (shape, r, side)
+        words = stage_flags(snap, StageSettings(side_bc=side))
+        assert len([w for w in words.split("; ") if w]) == len([c for c in codes.split(";") if c])
+        assert set(filter(None, codes.split(";"))) <= set(FLAGS) and " " not in codes
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "config.md").read_text()
+    for code in FLAGS:
+        assert f"`{code}`" in docs, code
+
+
+def test_stage_row_puts_codes_in_the_row_and_the_reason_in_words_in_its_messages():
+    """A free-slip cylinder's network-only row (the permeability command's and the pipeline's path)."""
+    from chemcompact.pipeline import stage_row
+    from porescale.stage import StageSettings
+
+    sp = stage_row(_snapshot("cylinder", 0.05, n=40), StageSettings(side_bc="free-slip"), stokes=False,
+                   log=lambda *a: None)
+    assert sp.row["flags"] == "free_slip_mantle"
+    assert "outside the validated range: free-slip cylinder mantle not validated" in sp.messages
