@@ -85,9 +85,8 @@ def pack_stats(folder: str | Path, refresh: bool = False) -> dict:
 
 
 def _generated(path, cfg) -> dict:
-    from dem.packing import Pack
-
     from chemcompact.prepare import initial_overlap
+    from dem.packing import Pack
 
     pk = Pack.load(path)
     booked = float(pk.mean_overlap) if initial_overlap(cfg) == "chemical" else 0.0

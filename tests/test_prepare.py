@@ -83,7 +83,11 @@ def test_the_preparation_conserves_silica_in_every_step():
     the preparation the silica in solution, precipitated and exported, less what dissolved, stays the pore
     fluid's silica at t = 0 (to 1e-10), dissolution and precipitation only grow, the porosity path is the run log's, and the
     prepared state is the one the porosity measure sees."""
-    from chemcompact.adapters import compaction_settings, material_from_config, study_params
+    from chemcompact.adapters import (
+        compaction_settings,
+        material_from_config,
+        study_params,
+    )
     from chemcompact.prepare import generation_config
     from chemcompact.results import RUNLOG_COLUMNS
     from dem.compaction import sample_porosity

@@ -69,12 +69,27 @@ def test_fig13_quick_two_seeds_in_parallel_judge_the_temperature_finding(tmp_pat
 
 
 def test_fig11_quick_judges_more_fines_more_loss(tmp_path):
+    """The figure's findings, and the same findings from starts prepared by the model's own compaction
+    (``--controls prepared``): every prepared pack starts at the figure's porosity (0.18 quick, within one
+    chemical step below it: 1.7e-4 to 7.8e-4 with the smoke step, seed 1) with nothing booked, and the CSV says how long the creep took."""
+    import csv
+
     out = tmp_path / "fig11"
-    proc, verdicts = _run("fig11_bimodal.py", out)
-    _judged(proc, verdicts, 6, at_times=3)   # porosity at arrest + 3 fixed times, k_avg, speed
+    proc, verdicts = _run("fig11_bimodal.py", out, "--controls", "prepared")
+    _judged(proc, verdicts, 12, at_times=6)   # porosity at arrest + 3 fixed times, k_avg, speed; twice
     assert _one_seed(verdicts), "\n".join(verdicts)
+    assert sum("prepared by compaction" in v for v in verdicts) == 6, "\n".join(verdicts)
     assert (out / "fig11.csv").read_text().count("\n") == 4  # header + uniform + two bimodal ratios
     assert (out / "fig11_kavg.png").read_bytes()[:4] == b"\x89PNG"
+    rows = list(csv.DictReader((out / "fig11_prepared.csv").open()))
+    assert [r["variant"] for r in rows] == ["uniform-180 prepared", "bimodal-9:1 prepared", "bimodal-5:5 prepared"]
+    for r in rows:
+        assert float(r["pack_prepare_mean"]) == 1.0 and float(r["pack_booked_overlap_mean"]) == 0.0
+        assert 0.18 - 2e-3 < float(r["porosity_initial_mean"]) <= 0.18 + 1e-6   # smoke step: up to 8e-4 below
+        assert float(r["pack_prepare_time_s_mean"]) > 0
+        assert float(r["pack_porosity_loaded_mean"]) > 0.19    # 40 grains jam at 0.21-0.24
+    assert (out / "fig11_prepared.png").read_bytes()[:4] == b"\x89PNG"
+    assert "crept from" in proc.stdout
 
 
 def test_fig12_quick_judges_finer_grains_creep_faster(tmp_path):

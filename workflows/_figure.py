@@ -1,5 +1,5 @@
 """Command-line frame shared by the figure scripts: ``--quick``/``--smoke``/``--medium``, ``--stiffness``, ``--seeds``,
-``--workers``, ``--mechanism``, ``--controls`` (figs. 9, 11), ``--out``; exit status 1 when a verdict is FAIL, 3 when
+``--workers``, ``--mechanism``, ``--controls`` (figs. 9, 11: ``on``, ``off``, ``prepared``), ``--out``; exit status 1 when a verdict is FAIL, 3 when
 a finding is NOT JUDGED (one seed), else 0 (chemcompact.verdicts explains the ensemble verdicts: a 95 %
 interval test per claim, Holm over a figure; UNRESOLVED does not fail).
 
@@ -39,8 +39,10 @@ def parse(doc: str, name: str, medium: bool = False, controls: bool = False):
                          "'top-force' Table 3's fixed force on the top particles, 'fixed-dt=SECONDS' the "
                          "paper's fixed explicit chemical step")
     if controls:
-        ap.add_argument("--controls", choices=("on", "off"), default=None,
-                        help="also run the control variants (default: on in the full and medium modes, off in --quick)")
+        ap.add_argument("--controls", choices=("on", "off", "prepared"), default=None,
+                        help="also run the control variants (default: on in the full and medium modes, off in --quick); "
+                             "'prepared': only the equal starts prepared by the model's own compaction "
+                             "([pack] prepare = \"compact\")")
     ap.add_argument("--out", default=None, help=f"output folder (default outputs/{name}[-quick|-smoke|-medium])")
     args = ap.parse_args()
     args.quick = args.quick or args.smoke
@@ -49,7 +51,9 @@ def parse(doc: str, name: str, medium: bool = False, controls: bool = False):
     tag = "" if args.mode == "full" else ("-smoke" if args.smoke else f"-{args.mode}")
     tag += "" if args.stiffness == "linear" else f"-{args.stiffness}"
     tag += "" if args.mechanism is None else f"-{args.mechanism[0]}"
-    args.controls = (args.mode != "quick") if getattr(args, "controls", None) is None else args.controls == "on"
+    which = getattr(args, "controls", None)
+    args.prepared = which in ("on", "prepared") or (which is None and args.mode != "quick" and controls)
+    args.controls = (args.mode != "quick") if which is None else which == "on"
     args.seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     if args.workers is None and args.quick:
         args.workers = 1
@@ -148,13 +152,59 @@ def no_overlap_porosity(args) -> float:
     return 0.24 if args.mode == "quick" else 0.22 if args.mode == "medium" else 0.20
 
 
-def overlap_note(name: str, out: dict) -> None:
-    """Print each variant's mean initial grain overlap / smaller radius (booked as stress-free creep) and its
-    porosity after loading, means over the seeds: the confound the controls of figs. 9 and 11 remove."""
-    from chemcompact.experiments import mean
+PREPARED = " prepared"   # label suffix of the variants whose start the model's own compaction prepares
+PREPARE = {"pack": {"prepare": "compact"}}   # their config: generated at jamming, loaded, crept to [pack] porosity
 
-    ov = {k: mean(e.values(lambda o: o.initial_overlap)) for k, e in out.items()}
+
+def overlap_note(name: str, out: dict) -> None:
+    """Print each variant's mean initial grain overlap / smaller radius booked as stress-free creep (0 for a pack
+    generated above jamming or prepared by compaction) and its porosity at t = 0, means over the seeds: the
+    confound the controls of figs. 9 and 11 remove. Variants prepared by compaction add the creep it took."""
+    from chemcompact.config import SECONDS_PER_YEAR
+    from chemcompact.experiments import mean
+    from chemcompact.pack_stats import pack_columns
+
+    cols = pack_columns(out, ("booked_overlap", "prepare", "prepare_time_s", "porosity_loaded"))
     phi0 = {k: mean(e.values(lambda o: o.col("porosity")[0])) for k, e in out.items()}
+
+    def one(k):
+        text = f"{k} {mean(cols['pack_booked_overlap'][k]):.4f}, phi0 {phi0[k]:.4f}"
+        if mean(cols["pack_prepare"][k]) > 0:
+            text += (f" (crept from {mean(cols['pack_porosity_loaded'][k]):.4f} in "
+                     f"{mean(cols['pack_prepare_time_s'][k]) / SECONDS_PER_YEAR:.3g} years)")
+        return text
+
     print(f"NOTE: {name}: mean initial grain overlap / smaller radius of the generated packs (booked as stress-free "
-          "chemical overlap) and porosity after loading, means over seeds: "
-          + "; ".join(f"{k} {ov[k]:.4f}, phi0 {phi0[k]:.4f}" for k in out))
+          "chemical overlap) and porosity after loading, means over seeds: " + "; ".join(one(k) for k in out))
+
+
+def control_block(args, ens: dict, findings, *, verdicts: str, stem: str, title: str, note: str, covariates: str,
+                  stats=("booked_overlap", "sigma_ratio_fw"), table: dict | None = None, plot: dict | None = None,
+                  extra=None) -> list[str]:
+    """One equal-start control of figs. 9 and 11: the figure's ``findings(verdicts, ens, judged, csv)`` (one Holm
+    family, ``<stem>_verdicts.csv``), then ``extra(judged)`` (more families, their statuses), the table
+    ``<stem>.csv`` (of ``table``, default ``ens``), the plot ``<stem>.png`` (of ``plot``, default ``ens``), the overlap note and the starting-state
+    covariates of the loss at arrest (``stats``). Returns the verdict statuses."""
+    from chemcompact.experiments import ensemble_plot, ensemble_table
+    from chemcompact.pack_stats import start_covariates
+
+    judged: dict = {}
+    st = findings(verdicts, ens, judged, args.out / f"{stem}_verdicts.csv")
+    if extra is not None:
+        st += extra(judged)
+    ensemble_table(table or ens, args.out / f"{stem}.csv", judged)
+    ensemble_plot(plot or ens, args.out / f"{stem}.png", title=title)
+    overlap_note(note, table or ens)
+    start_covariates(f"{covariates} loss at arrest", ens, judged["loss_at_arrest"], stats=stats)
+    return st
+
+
+def prepared_block(args, name: str, stem: str, ens: dict, findings, porosity: float) -> list[str]:
+    """The equal-start control whose packs the model's own compaction prepares (:func:`control_block`): every pack
+    generated at jamming with nothing booked, loaded, and crept to the figure's ``porosity`` before t = 0; the
+    covariates are the chemical overlap creep made and the starting contact stress."""
+    return control_block(args, ens, findings, stem=f"{stem}_prepared",
+                         verdicts=f"{name} equal starts prepared by compaction (jamming, crept to porosity {porosity:g})",
+                         title=f"{name}: packs crept from jamming to porosity {porosity:g} before t = 0",
+                         note=f"{name} prepared", covariates=f"{name} prepared",
+                         stats=("chemical_overlap", "sigma_ratio_fw"))

@@ -18,6 +18,11 @@ Controls (``--controls``, on in the full and medium modes; written to fig09_cont
   grain overlap chemcompact.pack_stats.EQUAL_OVERLAP = 0.015 of the smaller radius (``[pack] target_overlap``),
   booked as stress-free chemical overlap, the porosity following the gradation (160-200 0.157-0.161, 160-480
   0.154-0.160 at 400 grains, seeds 1-3); the same findings are judged;
+* every gradation from a start prepared by the model's own compaction (``--controls prepared``, or ``on``;
+  fig09_prepared.csv/.png, variants ``... prepared``): generated at jamming with nothing booked, loaded to
+  20 MPa, and crept by the chemistry itself to the base porosity before t = 0 (``[pack] prepare = "compact"``,
+  chemcompact.prepare); the same findings are judged, with the chemical overlap creep made and the starting
+  contact stress as covariates;
 * a pair that separates the two things a gradation changes at once: mean size at fixed width
   (160-320 against 320-480 µm, width 160 µm) and width at fixed mean (320-480 against 160-640 µm,
   mean 400 µm), judged in both settings.
@@ -28,7 +33,17 @@ on the booked overlap and on the starting contact stress across the runs (COVARI
 interval, variant means adjusted to a common start).
 """
 
-from _figure import base, no_overlap_porosity, overlap_note, parse, run
+from _figure import (
+    PREPARE,
+    PREPARED,
+    base,
+    control_block,
+    no_overlap_porosity,
+    overlap_note,
+    parse,
+    prepared_block,
+    run,
+)
 
 from chemcompact.experiments import (
     FigureVerdicts,
@@ -98,6 +113,9 @@ def main() -> int:
             grad["320-480"] = {"pack": {"d_lo_um": 320.0, "d_hi_um": 480.0}}
             variants["320-480"] = merge(base(args), grad["320-480"])
             variants["320-480" + NO_OV] = merge(variants["320-480"], {"pack": {"porosity": phi_c}})
+    his_labels = [k for k in grad if k != "320-480"]
+    if args.prepared:   # equal starts by the model's own compaction: jamming, loaded, crept to the base porosity
+        variants.update({k + PREPARED: merge(base(args), merge(grad[k], PREPARE)) for k in his_labels})
     # the finest pack scaled x2 (same seed, same shape of the distribution): tests whether the model is scale-free
     variants["320-400 (x2)"] = merge(base(args), {"pack": {"d_lo_um": 320.0, "d_hi_um": 400.0}})
     res = run(args, variants)
@@ -111,31 +129,29 @@ def main() -> int:
     overlap_note("Fig. 9", out)
     start_covariates("Fig. 9 loss at arrest", out, judged["loss_at_arrest"])
     if args.controls:
-        ctrl = {k: res[k + NO_OV] for k in grad if k != "320-480"}
-        name = f"Fig. 9 control (no initial overlap: packs generated at porosity {phi_c:g}, loaded)"
-        cj = {}
-        st += gradation_findings(name, {k + NO_OV: e for k, e in ctrl.items()}, cj,
-                                 args.out / "fig09_controls_verdicts.csv")
-        if pair:
-            st += pair_findings("Fig. 9 pair", res, "", cj, args.out / "fig09_pair_verdicts.csv")
-            st += pair_findings("Fig. 9 pair, no initial overlap,", res, NO_OV, cj,
-                                args.out / "fig09_pair_no_overlap_verdicts.csv")
-        both = {k: res[k] for k in res if k.endswith(NO_OV) or k == "320-480"}
-        ensemble_table(both, args.out / "fig09_controls.csv", cj)
-        ensemble_plot({k: res[k] for k in res if k.endswith(NO_OV)}, args.out / "fig09_controls.png",
-                      title=f"Fig. 9 control: packs from porosity {phi_c:g} (no initial overlap)")
-        overlap_note("Fig. 9 controls", both)
-        start_covariates("Fig. 9 control loss at arrest", {k + NO_OV: e for k, e in ctrl.items()}, cj["loss_at_arrest"],
-                         stats=("sigma_ratio_fw",))
+        ctrl = {k + NO_OV: res[k + NO_OV] for k in grad if k != "320-480"}
+
+        def pairs(cj):
+            if not pair:
+                return []
+            return (pair_findings("Fig. 9 pair", res, "", cj, args.out / "fig09_pair_verdicts.csv")
+                    + pair_findings("Fig. 9 pair, no initial overlap,", res, NO_OV, cj,
+                                    args.out / "fig09_pair_no_overlap_verdicts.csv"))
+
+        st += control_block(args, ctrl, gradation_findings, extra=pairs, stem="fig09_controls",
+                            verdicts=f"Fig. 9 control (no initial overlap: packs generated at porosity {phi_c:g}, loaded)",
+                            table={k: res[k] for k in res if k.endswith(NO_OV) or k == "320-480"},
+                            plot={k: res[k] for k in res if k.endswith(NO_OV)},
+                            title=f"Fig. 9 control: packs from porosity {phi_c:g} (no initial overlap)",
+                            note="Fig. 9 controls", covariates="Fig. 9 control", stats=("sigma_ratio_fw",))
         eq = {k + EQ_OV: res[k + EQ_OV] for k in grad if k != "320-480"}
-        ej = {}
-        st += gradation_findings(f"Fig. 9 equal booked overlap ({EQUAL_OVERLAP:g} of the smaller radius)", eq, ej,
-                                 args.out / "fig09_equal_overlap_verdicts.csv")
-        ensemble_table(eq, args.out / "fig09_equal_overlap.csv", ej)
-        ensemble_plot(eq, args.out / "fig09_equal_overlap.png",
-                      title=f"Fig. 9: packs at equal booked overlap {EQUAL_OVERLAP:g}")
-        overlap_note("Fig. 9 equal overlap", eq)
-        start_covariates("Fig. 9 equal-overlap loss at arrest", eq, ej["loss_at_arrest"])
+        st += control_block(args, eq, gradation_findings, stem="fig09_equal_overlap",
+                            verdicts=f"Fig. 9 equal booked overlap ({EQUAL_OVERLAP:g} of the smaller radius)",
+                            title=f"Fig. 9: packs at equal booked overlap {EQUAL_OVERLAP:g}",
+                            note="Fig. 9 equal overlap", covariates="Fig. 9 equal-overlap")
+    if args.prepared:
+        st += prepared_block(args, "Fig. 9", "fig09", {k + PREPARED: res[k + PREPARED] for k in his_labels},
+                             gradation_findings, base(args)["pack"]["porosity"])
     fine = out[list(out)[0]]
     phi_f, phi_s = (mean(e.values(lambda o: o.col("porosity")[-1])) for e in (fine, scaled))
     t_f, t_s = (mean(e.values(lambda o: o.time_to_fraction(0.5))) for e in (fine, scaled))

@@ -22,14 +22,27 @@ Controls (``--controls``, on in the full and medium modes), the same findings fr
 * equal booked overlap (fig11_equal_overlap.csv/.png): every pack generated to the same mean grain overlap,
   chemcompact.pack_stats.EQUAL_OVERLAP = 0.015 of the smaller radius (``[pack] target_overlap``), booked as
   stress-free chemical overlap; the porosity follows the gradation (bimodal 9:1 0.160-0.163, 5:5 0.151-0.153 at
-  400 grains, seeds 1-3).
+  400 grains, seeds 1-3);
+* prepared by the model's own compaction (``--controls prepared``, or ``on``; fig11_prepared.csv/.png, variants
+  ``... prepared``): every pack generated at jamming with nothing booked, loaded to 20 MPa and crept by the
+  chemistry itself to the figure's porosity before t = 0 (``[pack] prepare = "compact"``, chemcompact.prepare).
 Every CSV carries each run's starting state (pack_* columns: booked overlap, coordination, sigma_a/sigma_c at
 t = 0, psi6), and where the starts still differ the loss at arrest is regressed on the booked overlap and on the
 starting contact stress across the runs (COVARIATE lines: slope with its 95 % interval, variant means adjusted
 to a common start).
 """
 
-from _figure import base, no_overlap_porosity, overlap_note, parse, run
+from _figure import (
+    PREPARE,
+    PREPARED,
+    base,
+    control_block,
+    no_overlap_porosity,
+    overlap_note,
+    parse,
+    prepared_block,
+    run,
+)
 
 from chemcompact.experiments import (
     FigureVerdicts,
@@ -87,6 +100,9 @@ def main() -> int:
             variants[k + NO_OV] = merge(variants[k], {"pack": {"porosity": phi_c}})
         for k in packs:
             variants[k + EQ_OV] = merge(variants[k], {"pack": {"target_overlap": EQUAL_OVERLAP}})
+    if args.prepared:   # equal starts by the model's own compaction: jamming, loaded, crept to the figure's porosity
+        for k in packs:
+            variants[k + PREPARED] = merge(variants[k], PREPARE)
     res = run(args, variants)
     out = {k: res[k] for k in packs}
     ensemble_plot(out, args.out / "fig11_porosity.png", title="Fig. 11 (top): porosity")
@@ -104,24 +120,18 @@ def main() -> int:
               f"mean over seeds: {half}")
     if args.controls:
         ctrl = {k + NO_OV: res[k + NO_OV] for k in packs}
-        cj = {}
-        st += fines_findings(f"Fig. 11 control (no initial overlap: packs generated at porosity "
-                             f"{phi_c:g}, loaded)", ctrl, cj, args.out / "fig11_controls_verdicts.csv")
-        ensemble_table(ctrl, args.out / "fig11_controls.csv", cj)
-        ensemble_plot(ctrl, args.out / "fig11_controls.png",
-                      title=f"Fig. 11 control: packs from porosity {phi_c:g} (no initial overlap)")
-        overlap_note("Fig. 11 control", ctrl)
-        start_covariates("Fig. 11 control loss at arrest", ctrl, cj["loss_at_arrest"], stats=("sigma_ratio_fw",))
+        st += control_block(args, ctrl, fines_findings, stem="fig11_controls",
+                            verdicts=f"Fig. 11 control (no initial overlap: packs generated at porosity {phi_c:g}, loaded)",
+                            title=f"Fig. 11 control: packs from porosity {phi_c:g} (no initial overlap)",
+                            note="Fig. 11 control", covariates="Fig. 11 control", stats=("sigma_ratio_fw",))
         eq = {k + EQ_OV: res[k + EQ_OV] for k in packs}
-        ej = {}
-        st += fines_findings(f"Fig. 11 equal booked overlap ({EQUAL_OVERLAP:g} of the smaller radius)", eq, ej,
-                             args.out / "fig11_equal_overlap_verdicts.csv")
-        ensemble_table(eq, args.out / "fig11_equal_overlap.csv", ej)
-        ensemble_plot(eq, args.out / "fig11_equal_overlap.png",
-                      title=f"Fig. 11: packs at equal booked overlap {EQUAL_OVERLAP:g}")
-        overlap_note("Fig. 11 equal overlap", eq)
-        start_covariates("Fig. 11 equal-overlap loss at arrest", eq, ej["loss_at_arrest"],
-                         stats=("booked_overlap", "sigma_ratio_fw"))
+        st += control_block(args, eq, fines_findings, stem="fig11_equal_overlap",
+                            verdicts=f"Fig. 11 equal booked overlap ({EQUAL_OVERLAP:g} of the smaller radius)",
+                            title=f"Fig. 11: packs at equal booked overlap {EQUAL_OVERLAP:g}",
+                            note="Fig. 11 equal overlap", covariates="Fig. 11 equal-overlap")
+    if args.prepared:
+        st += prepared_block(args, "Fig. 11", "fig11", {k + PREPARED: res[k + PREPARED] for k in packs},
+                             fines_findings, common["pack"]["porosity"])
     return exit_code(st)
 
 

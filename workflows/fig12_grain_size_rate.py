@@ -2,6 +2,11 @@
 
 Finding checked, on the seed ensemble (chemcompact.experiments): at equal volumetric strain (half the
 smallest final strain of any run), the finer the grain the higher the strain rate.
+
+"Uniform" d µm is a sieve fraction, as in Fig. 11: radii flat on d/2 (1 +- 0.15) (``[pack] size_dispersion =
+UNIFORM_DISPERSION``), because equal disks crystallise at these porosities (bond-orientational order psi6 of the
+packs in docs/figures.md, Fig. 12). The pack of one seed is the same for every d up to scale, so the sizes are
+compared on the same structure.
 """
 
 import numpy as np
@@ -17,6 +22,8 @@ from chemcompact.experiments import (
 )
 from chemcompact.references import apparent_law_lines
 
+UNIFORM_DISPERSION = 0.15    # [pack] size_dispersion of every "uniform" pack (Fig. 11's, module docstring)
+
 
 def rate_at(o, ev_ref: float) -> float:
     ev, rate = o.col("strain_vol"), o.col("strain_rate_vol_per_s")
@@ -29,7 +36,7 @@ def main() -> int:
     args = parse(__doc__, "fig12")
     sizes = (120.0, 180.0) if args.quick else (120.0, 150.0, 180.0)
     variants = {f"uniform-{int(d)}": merge(base(args), {
-        "pack": {"distribution": "uniform", "d_um": d},
+        "pack": {"distribution": "uniform", "d_um": d, "size_dispersion": UNIFORM_DISPERSION},
         "loading": {"stress_MPa": 30.0, "temperature_C": 20.0},
         "stages": {"t_end_years": 1.0e7, "t_first_s": 1.0e8}}) for d in sizes}
     out = run(args, variants)
