@@ -150,3 +150,76 @@ def test_study_with_stokes_solver_petsc_gives_the_builtin_k(tmp_path):
     for ax in "xyz":
         kb, kp = ks["builtin"][f"k_stokes_{ax}_m2"], ks["petsc"][f"k_stokes_{ax}_m2"]
         assert kb > 0 and abs(kp / kb - 1) < 1e-4, (ax, kb, kp)
+
+
+def test_partition_elements_is_balanced_and_spatial():
+    """Recursive coordinate bisection of 10,001 random centroids into 2, 3 and 5 parts: every
+    element in one part, part sizes within one element of ``ne / parts``, and with 2 parts
+    the cut is a plane normal to the longest axis (x here): the two parts' x ranges do not overlap."""
+    import numpy as np
+    from porescale.stokes.petsc_dist import partition_elements
+    rng = np.random.default_rng(0)
+    c = rng.random((3, 10_001)) * np.array([[3.0], [1.0], [1.0]])
+    for k in (2, 3, 5):
+        part = partition_elements(c, k)
+        counts = np.bincount(part, minlength=k)
+        assert counts.sum() == 10_001 and len(counts) == k
+        assert counts.max() - counts.min() <= 2, counts
+    part = partition_elements(c, 2)
+    assert c[0, part == 0].max() <= c[0, part == 1].min()
+
+
+def test_global_numbering_is_a_bijection_onto_contiguous_rank_blocks():
+    """The distributed numbering of 3 velocity components (some DOFs fixed) and pressures over
+    3 ranks: fixed DOFs get -1, the free ones and the pressures take 0..n-1 once each, and
+    rank r's block starts[r]:starts[r+1] holds exactly the unknowns it owns, velocities first."""
+    import numpy as np
+    from porescale.stokes.petsc_dist import global_numbering
+    rng = np.random.default_rng(1)
+    ns, npr, size = 50, 12, 3
+    owner_u, owner_p = rng.integers(0, size, ns), rng.integers(0, size, npr)
+    free = [np.sort(rng.choice(ns, 40 - 5 * c, replace=False)) for c in range(3)]
+    umap, pmap, starts, nu_rank = global_numbering(owner_u, free, owner_p, size)
+    n = sum(len(f) for f in free) + npr
+    allx = np.concatenate([umap[c][free[c]] for c in range(3)] + [pmap])
+    assert starts[-1] == n and np.array_equal(np.sort(allx), np.arange(n))
+    for c in range(3):
+        fixed = np.setdiff1d(np.arange(ns), free[c])
+        assert np.all(umap[c][fixed] == -1)
+    for r in range(size):
+        lo, hi = starts[r], starts[r + 1]
+        u_r = np.concatenate([umap[c][free[c][owner_u[free[c]] == r]] for c in range(3)])
+        p_r = pmap[owner_p == r]
+        assert np.array_equal(np.sort(u_r), np.arange(lo, lo + nu_rank[r]))
+        assert np.array_equal(np.sort(p_r), np.arange(lo + nu_rank[r], hi))
+
+
+@needs_petsc
+@pytest.mark.skipif(shutil.which("mpiexec") is None, reason="no mpiexec")
+def test_distributed_two_ranks_give_the_serial_k(tmp_path):
+    """``petsc_main --distributed`` on 2 ranks (each assembling only its half of the elements)
+    and on 1 rank, on the 8-sphere pack of the test above (resolution 1.4, 19.9 k unknowns):
+    the built-in serial k to 1e-4 (each solve stops on the mass balance at FLUX_TOL = 1e-5;
+    measured 2e-6), the same unknown count, the mass balance below FLUX_TOL, both ranks holding
+    about half of the elements and rows."""
+    snap = random_pack(8, dim=3, phi=0.35, seed=4, hydraulic_factor=1.0)
+    path = write_snapshot(tmp_path / "stage_0000.npz", snap)
+    ref = st.stokes_permeability(snap, 0, resolution=1.4, keep_fields=False)
+    mesh = tmp_path / "mesh.pkl"
+    for n in (2, 1):
+        out = tmp_path / f"k{n}.json"
+        extra = ["--save-mesh", str(mesh)] if n == 2 else ["--mesh", str(mesh)]
+        run = subprocess.run(["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", str(n), sys.executable, "-m",
+                              "porescale.stokes.petsc_main", str(path), "--axis", "x", "--resolution", "1.4",
+                              "--distributed", "--out", str(out)] + extra,
+                             capture_output=True, text=True, timeout=240,
+                             env={**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"})
+        assert run.returncode == 0, run.stderr[-2000:]
+        row = json.loads(out.read_text().splitlines()[0])
+        assert row["ranks"] == n and len(row["peak_mb_per_rank"]) == n
+        assert row["n_unknowns"] == ref.n_unknowns
+        assert row["mass_balance"] < st.FLUX_TOL
+        assert abs(row["k_m2"] / ref.k - 1) < 1e-4, (n, row["k_m2"], ref.k)
+        if n == 2:
+            assert min(row["n_elements_per_rank"]) >= 0.49 * sum(row["n_elements_per_rank"])
+            assert min(row["n_rows_per_rank"]) >= 0.35 * row["n_unknowns"]

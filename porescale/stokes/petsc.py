@@ -41,8 +41,8 @@ from chemcompact_core.errors import ConvergenceError, InputError
 
 from . import linalg
 
-__all__ = ["INSTALL_HINT", "MAX_TIGHTEN", "available", "finalize", "load_petsc", "row_blocks", "serve",
-           "solve_saddle", "stop_workers"]
+__all__ = ["INSTALL_HINT", "MAX_TIGHTEN", "available", "fieldsplit_solve", "finalize", "load_petsc", "row_blocks",
+           "serve", "solve_saddle", "stop_workers"]
 
 MAX_TIGHTEN = 3          # tenfold tightenings of the GMRES tolerance to meet the mass balance
 INSTALL_HINT = ("install the PETSc extra with `make petsc` (docs/install.md, 'Optional: PETSc') "
@@ -62,8 +62,8 @@ def available() -> bool:
 def load_petsc():
     """petsc4py's ``PETSc`` (initialised after mpi4py), or a one-line error naming the extra."""
     try:
-        from mpi4py import MPI  # noqa: F401  (first: MPI is initialised, and finalised last, by mpi4py)
         import petsc4py
+        from mpi4py import MPI  # noqa: F401  (first: MPI is initialised, and finalised last, by mpi4py)
         petsc4py.init()
         from petsc4py import PETSc
     except ImportError as e:
@@ -100,30 +100,27 @@ class _SchurApprox:
         y.array += self.inv_mp * x.array_r
 
 
-def _local_solve(PETSc, comm, job: dict):
-    """This rank's part of one solve: ``job`` holds the global sizes ``n``, ``nuf``, this
-    rank's rows ``r0:r1`` of K (``K``) and of the pressure Laplacian (``L``, its rows
-    ``max(r0, nuf) - nuf : max(r1, nuf) - nuf``), and its slices of the load ``f``, the start
-    ``x0``, ``1 / m_p`` and of the mass-balance functional ``g_bal`` (``Q_in = f^T x``).
-    Returns ``(x on rank 0 else None, iterations, ok, (PETSc reason, |Q_in - Q_out| / Q_in))``."""
-    n, nuf, r0, r1 = job["n"], job["nuf"], job["r0"], job["r1"]
-    Kp = _aij(PETSc, comm, job.pop("K"), n)              # PETSc's copy; the SciPy rows are let go
-    Lp = _aij(PETSc, comm, job.pop("L"), n - nuf)
+def fieldsplit_solve(PETSc, comm, Kp, Lp, is_u, is_p, inv_mp, b, x, g_bal, res_tol, flux_tol, maxiter,
+                     options=None, restart=None):
+    """GMRES + fieldsplit (Schur, upper; GAMG velocity, ``S~^-1 = diag(Mp)^-1 + GAMG(Lp)``) on the
+    distributed ``Kp x = b`` from ``x`` (a nonzero start where ``x`` is not zero), split by the
+    index sets ``is_u``, ``is_p`` (this rank's velocity and pressure rows), tightened tenfold
+    until ``|g_bal . x| <= flux_tol |b . x|`` (the mass balance; at most ``MAX_TIGHTEN`` times).
+    ``inv_mp``: ``1 / m_p`` on this rank's pressure rows. Collective; the caller owns ``Kp``,
+    ``Lp``, the index sets and vectors, every other object is destroyed here.
+    Returns ``(iterations, PETSc reason, Q_in = b . x, g_bal . x)``."""
+    options = dict(options or {})
     opts = PETSc.Options()
-    for key, val in job["options"].items():
+    for key, val in options.items():
         opts[key] = val
-
     ksp = PETSc.KSP().create(comm=comm)
     ksp.setOperators(Kp)
     ksp.setType("gmres")
-    ksp.setGMRESRestart(job["restart"])
+    ksp.setGMRESRestart(linalg.GMRES_RESTART if restart is None else restart)
     ksp.setPCSide(PETSc.PC.Side.RIGHT)
     ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
     pc = ksp.getPC()
     pc.setType("fieldsplit")
-    nu_loc = max(0, min(r1, nuf) - r0)
-    is_u = PETSc.IS().createStride(nu_loc, first=r0, step=1, comm=comm)
-    is_p = PETSc.IS().createStride(r1 - r0 - nu_loc, first=r0 + nu_loc, step=1, comm=comm)
     pc.setFieldSplitIS(("u", is_u), ("p", is_p))
     pc.setFieldSplitType(PETSc.PC.CompositeType.SCHUR)
     pc.setFieldSplitSchurFactType(PETSc.PC.SchurFactType.UPPER)
@@ -146,37 +143,57 @@ def _local_solve(PETSc, comm, job: dict):
     kp.setType("preonly")
     ps = kp.getPC()
     ps.setType("python")
-    ps.setPythonContext(_SchurApprox(job["inv_mp"], lap))
+    ps.setPythonContext(_SchurApprox(inv_mp, lap))
     kp.setFromOptions()
+    if x.norm() > 0:
+        ksp.setInitialGuessNonzero(True)
+    rtol, its = res_tol, 0
+    for _ in range(MAX_TIGHTEN + 1):
+        ksp.setTolerances(rtol=rtol, atol=0.0, max_it=max(1, maxiter - its))
+        ksp.solve(b, x)
+        its += ksp.getIterationNumber()
+        reason = ksp.getConvergedReason()
+        q, mis = b.dot(x), g_bal.dot(x)
+        if reason < 0 or abs(mis) <= flux_tol * abs(q):
+            break
+        rtol /= 10.0
+        ksp.setInitialGuessNonzero(True)
+    # every wrapper destroyed here, by every rank: a wrapper left to Python's collector is
+    # freed later through PETSc's deferred (collective) clean-up
+    ps.setPythonContext(None)
+    for o in (pu, ps, pl, ku, kp, pc, ksp, lap):
+        o.destroy()
+    for key in options:                              # the next solve starts from the defaults
+        opts.delValue(key)
+    return its, reason, q, mis
 
+
+def _local_solve(PETSc, comm, job: dict):
+    """This rank's part of one solve: ``job`` holds the global sizes ``n``, ``nuf``, this
+    rank's rows ``r0:r1`` of K (``K``) and of the pressure Laplacian (``L``, its rows
+    ``max(r0, nuf) - nuf : max(r1, nuf) - nuf``), and its slices of the load ``f``, the start
+    ``x0``, ``1 / m_p`` and of the mass-balance functional ``g_bal`` (``Q_in = f^T x``).
+    Returns ``(x on rank 0 else None, iterations, ok, (PETSc reason, |Q_in - Q_out| / Q_in))``."""
+    n, nuf, r0, r1 = job["n"], job["nuf"], job["r0"], job["r1"]
+    Kp = _aij(PETSc, comm, job.pop("K"), n)              # PETSc's copy; the SciPy rows are let go
+    Lp = _aij(PETSc, comm, job.pop("L"), n - nuf)
+    nu_loc = max(0, min(r1, nuf) - r0)
+    is_u = PETSc.IS().createStride(nu_loc, first=r0, step=1, comm=comm)
+    is_p = PETSc.IS().createStride(r1 - r0 - nu_loc, first=r0 + nu_loc, step=1, comm=comm)
     b, x = Kp.createVecs()
     b.array[:] = job["f"]
     if job["x0"] is not None:
         x.array[:] = job["x0"]
-        ksp.setInitialGuessNonzero(True)
-    g_in, g_bal = b.duplicate(), b.duplicate()
-    g_in.array[:], g_bal.array[:] = job["f"], job["g_bal"]
-    rtol, its = job["res_tol"], 0
-    for _ in range(MAX_TIGHTEN + 1):
-        ksp.setTolerances(rtol=rtol, atol=0.0, max_it=max(1, job["maxiter"] - its))
-        ksp.solve(b, x)
-        its += ksp.getIterationNumber()
-        reason = ksp.getConvergedReason()
-        q, mis = g_in.dot(x), g_bal.dot(x)
-        if reason < 0 or abs(mis) <= job["flux_tol"] * abs(q):
-            break
-        rtol /= 10.0
-        ksp.setInitialGuessNonzero(True)
+    g_bal = b.duplicate()
+    g_bal.array[:] = job["g_bal"]
+    its, reason, q, mis = fieldsplit_solve(PETSc, comm, Kp, Lp, is_u, is_p, job["inv_mp"], b, x, g_bal,
+                                           job["res_tol"], job["flux_tol"], job["maxiter"], job["options"],
+                                           job["restart"])
     scatter, full = PETSc.Scatter.toZero(x)
     scatter.scatter(x, full, addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
     out = full.getArray().copy() if comm.getRank() == 0 else None
-    # every wrapper destroyed here, by every rank: a wrapper left to Python's collector is
-    # freed later through PETSc's deferred (collective) clean-up
-    ps.setPythonContext(None)
-    for o in (scatter, full, pu, ps, pl, ku, kp, pc, ksp, lap, Kp, Lp, b, x, g_in, g_bal, is_u, is_p):
+    for o in (scatter, full, Kp, Lp, b, x, g_bal, is_u, is_p):
         o.destroy()
-    for key in job["options"]:                       # the next solve starts from the defaults
-        opts.delValue(key)
     ok = reason >= 0 and abs(mis) <= job["flux_tol"] * abs(q)
     return out, its, ok, (reason, abs(mis / q) if q else np.inf)
 

@@ -2,24 +2,32 @@
 
 Rank 0 reads the snapshot, meshes, assembles and calls the solve driver with ``solver="petsc"``;
 the other ranks wait in :func:`porescale.stokes.petsc.serve` and take part in each solve
-(:mod:`porescale.stokes.petsc`). ``python -m porescale.petsc_stokes`` runs this module too.
+(:mod:`porescale.stokes.petsc`). With ``--distributed`` rank 0 meshes (or ``--mesh`` names a
+pore mesh written by ``--save-mesh``), every rank reads the mesh and assembles and holds only
+its own elements and rows (:func:`porescale.stokes.petsc_dist.solve_distributed`).
+``python -m porescale.petsc_stokes`` runs this module too.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import pickle
 import resource
 import sys
+import tempfile
 import time
 
 from chemcompact_core.atomic import write_text
 from chemcompact_core.errors import ChemcompactError, InputError
 
+from ..poremesh import build_pore_mesh
 from ..snapshot import read_snapshot
 from .converge import converged_permeability
-from .permeability import stokes_permeability
+from .permeability import mesh_job, stokes_permeability
 from .petsc import finalize, load_petsc, serve, stop_workers
+from .petsc_dist import solve_distributed
 
 __all__ = ["AXES", "main"]
 
@@ -37,8 +45,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--converge", action="store_true", help="refine until the error estimate is < 0.5 %%")
     ap.add_argument("--side-bc", default="free-slip", choices=("free-slip", "no-slip"))
     ap.add_argument("--out", default=None, help="write the JSON lines here too")
+    ap.add_argument("--distributed", action="store_true",
+                    help="every rank assembles and holds only its own elements and rows (one resolution)")
+    ap.add_argument("--mesh", default=None, help="--distributed: solve this pore mesh (from --save-mesh), no meshing")
+    ap.add_argument("--save-mesh", default=None, help="--distributed: write rank 0's pore mesh here")
+    ap.add_argument("--window", default=None, help="--distributed: x0,y0,z0,x1,y1,z1 [m] (default: the whole sample)")
     args = ap.parse_args(argv)
     PETSc = load_petsc()
+    if args.distributed:
+        return main_distributed(args, PETSc)
     if PETSc.COMM_WORLD.getRank() != 0:
         serve()
         finalize()
@@ -79,6 +94,105 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         stop_workers()
         finalize()
+
+
+def _axes(text):
+    axes = [a.strip() for a in text.split(",")]
+    bad = [a for a in axes if a not in AXES]
+    if bad:
+        raise InputError(f"--axis {bad[0]!r} is not an axis: give x, y or z, e.g. --axis x,z")
+    return axes
+
+
+def _mesh_for(args, axis, mpi):
+    """The pore mesh for ``axis``: read from ``--mesh``, or built on rank 0 and read by every
+    rank from a temporary file (the serial part); ``None`` and an error line where it fails."""
+    path, err = args.mesh, None
+    if path is None and mpi.Get_rank() == 0:
+        try:
+            snap = read_snapshot(args.snapshot)
+            if snap.dim != 3:
+                raise InputError(f"{args.snapshot} is a {snap.dim}-D snapshot: the PETSc back end solves 3-D packs")
+            win = None
+            if args.window:
+                v = [float(x) for x in args.window.split(",")]
+                if len(v) != 6:
+                    raise InputError(f"--window {args.window!r} needs 6 numbers: x0,y0,z0,x1,y1,z1")
+                win = (v[:3], v[3:])
+            a, kw = mesh_job(snap, AXES[axis], args.resolution, side_bc=args.side_bc, window=win)
+            pm = build_pore_mesh(*a, **kw)
+            where = os.path.dirname(os.path.abspath(args.save_mesh)) if args.save_mesh else None
+            fd, path = tempfile.mkstemp(suffix=".pkl", dir=where)
+            with os.fdopen(fd, "wb") as fh:
+                pickle.dump(pm, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            del pm
+            if args.save_mesh:
+                os.replace(path, args.save_mesh)
+                path = args.save_mesh
+        except ChemcompactError as e:
+            err = str(e)
+    path, err = mpi.bcast((path, err), root=0)
+    if err:
+        return None, err
+    with open(path, "rb") as fh:
+        pm = pickle.load(fh)
+    mpi.Barrier()
+    if mpi.Get_rank() == 0 and args.mesh is None and not args.save_mesh:
+        os.remove(path)
+    return pm, None
+
+
+def main_distributed(args, PETSc) -> int:
+    """``--distributed``: every rank reads the mesh, assembles its elements, solves its rows;
+    rank 0 prints one JSON line per axis with every rank's peak resident memory."""
+    mpi = PETSc.COMM_WORLD.tompi4py()
+    rank = mpi.Get_rank()
+    rows, code = [], 0
+    try:
+        axes = _axes(args.axis)
+    except InputError as e:
+        axes, code = [], 2
+        if rank == 0:
+            print(f"error: {e}", file=sys.stderr)
+    for a in axes:
+        t0 = time.perf_counter()
+        pm, err = _mesh_for(args, a, mpi)
+        if err is None and not pm.percolates:
+            err = f"the pore space does not percolate along {a}: {pm.message}"
+        if err is not None:
+            if rank == 0:
+                print(f"error: {err}", file=sys.stderr)
+            code = 2
+            break
+        t_mesh = time.perf_counter() - t0
+        try:
+            r = solve_distributed(pm, AXES[a], side_bc=args.side_bc)
+            err = None
+        except ChemcompactError as e:
+            r, err = None, str(e)
+        del pm
+        peaks = mpi.gather(round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024), root=0)
+        elems = mpi.gather(None if r is None else r["n_elements_rank"], root=0)
+        nrows = mpi.gather(None if r is None else r["n_rows_rank"], root=0)
+        if rank != 0:
+            continue
+        if err is not None:
+            print(f"error: {err}", file=sys.stderr)
+            code = 2
+            break
+        row = dict(axis=a, k_m2=r["k"], n_unknowns=r["n_unknowns"], mass_balance=r["mass_balance"],
+                   iterations=r["iterations"], ranks=r["ranks"], t_mesh_s=round(t_mesh, 2),
+                   t_setup_s=round(r["t_setup"], 2), t_assemble_s=round(r["t_assemble"], 2),
+                   t_linear_s=round(r["t_linear"], 2), wall_s=round(time.perf_counter() - t0, 2),
+                   peak_mb_per_rank=peaks, n_elements_per_rank=elems, n_rows_per_rank=nrows,
+                   solver=f"PETSc distributed GMRES + fieldsplit Schur-upper ({r['iterations']} it, "
+                          f"{r['ranks']} MPI rank{'s' if r['ranks'] > 1 else ''})")
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    if rank == 0 and args.out and rows:
+        write_text(args.out, "".join(json.dumps(r) + "\n" for r in rows))
+    finalize()
+    return code
 
 
 if __name__ == "__main__":

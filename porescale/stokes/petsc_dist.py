@@ -1,0 +1,314 @@
+"""The distributed 3-D Stokes solve through PETSc: each MPI rank assembles and holds only its part.
+
+Where :func:`porescale.stokes.petsc.solve_saddle` lets rank 0 assemble the whole system and
+send each rank a block of rows, :func:`solve_distributed` runs on every rank of
+``PETSc.COMM_WORLD`` at once:
+
+1. **Serial part** (every rank): the pore mesh (points, tets, boundary facets), its
+   scikit-fem form and the global degree-of-freedom (DOF) numbering, the element partition
+   and the inlet/outlet load vectors. Memory ``O(mesh)`` on every rank: it does not divide.
+2. **Partition**: recursive coordinate bisection of the element centroids
+   (:func:`partition_elements`): sub-boxes with equal element counts (within one element).
+3. **Numbering** (:func:`global_numbering`): each free DOF belongs to one rank among its
+   elements' (the lowest or the highest, alternating with the DOF number); rank ``r`` owns one contiguous block of the global unknowns, its velocity
+   unknowns (component 0, 1, 2) then its pressures, so its fieldsplit index sets are strides.
+   Fixed DOFs (no-slip on grains and walls, the tangential velocity on inlet and outlet)
+   are numbered -1 and never enter the matrix: the Dirichlet rows and columns (zero data) are
+   removed on every rank at insertion, which leaves the same unknowns as the serial solve
+   (:func:`porescale.stokes.solvers.solve_blocks`), in another order.
+4. **Assembly**: each rank assembles its own elements only
+   (:func:`porescale.stokes.assemble.stokes_blocks` on the element subset) and adds them into
+   the distributed AIJ matrix ``[[A, -B^T], [B, 0]]``: the entries of rows owned by another
+   rank (its DOFs on the partition interfaces) are sent there (:func:`send_to_owners`, one
+   ``Alltoallv``: what ``MatSetValues`` with ``ADD_VALUES`` and ``MatAssembly`` do for off-rank
+   rows, done once so that each rank's rows are preallocated exactly) and summed with the
+   owner's (:func:`owned_rows_matrix`). petsc4py 3.18 has no ``MatSetPreallocationCOO``.
+5. **Solve**: the pressure Laplacian ``B D^-1 B^T`` (with the serial solve's small mass shift,
+   :func:`porescale.stokes.linalg.pressure_laplacian`) by a distributed product, then
+   :func:`porescale.stokes.petsc.fieldsplit_solve` (GMRES + fieldsplit + GAMG, the serial back
+   end's preconditioner and stopping rule).
+
+``k`` is Darcy's law on the outlet flux (:func:`porescale.stokes.solve.solve_on_mesh`'s
+scaling); no field is gathered.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from chemcompact_core.errors import ConvergenceError
+
+from . import linalg
+from .affine import reference_blocks
+from .assemble import index_complement, index_union, stokes_blocks
+from .dofs import fixed_dofs
+from .petsc import fieldsplit_solve, load_petsc
+
+__all__ = ["global_numbering", "owned_rows_matrix", "partition_elements", "send_to_owners", "solve_distributed",
+           "triplets"]
+
+
+def partition_elements(centroids: np.ndarray, nparts: int) -> np.ndarray:
+    """Part of each element (``centroids`` (3, ne)): recursive coordinate bisection, each cut
+    normal to the longest extent of its sub-box and placed so that the two halves hold
+    element counts in proportion to their part counts."""
+    ne = centroids.shape[1]
+    part = np.zeros(ne, np.int64)
+    stack = [(np.arange(ne), 0, nparts)]
+    while stack:
+        idx, first, k = stack.pop()
+        if k == 1 or len(idx) == 0:
+            part[idx] = first
+            continue
+        x = centroids[:, idx]
+        ax = int(np.argmax(x.max(axis=1) - x.min(axis=1)))
+        k0 = k // 2
+        m = int(round(len(idx) * k0 / k))
+        order = np.argpartition(x[ax], m - 1) if 0 < m < len(idx) else np.argsort(x[ax])
+        stack.append((idx[order[:m]], first, k0))
+        stack.append((idx[order[m:]], first + k0, k - k0))
+    return part
+
+
+def _owners(edofs: np.ndarray, part: np.ndarray, n: int) -> np.ndarray:
+    """Per DOF, the part that owns it (``edofs`` (nloc, ne)): of the parts of the elements
+    holding it, the lowest for an even DOF and the highest for an odd one, so that the rows
+    on a partition interface are split between its two sides."""
+    flat, parts = edofs.ravel(), np.broadcast_to(part, edofs.shape).ravel()
+    lo = np.full(n, np.iinfo(np.int64).max)
+    hi = np.full(n, -1)
+    np.minimum.at(lo, flat, parts)
+    np.maximum.at(hi, flat, parts)
+    return np.where(np.arange(n) % 2 == 0, lo, hi)
+
+
+def global_numbering(owner_u: np.ndarray, free: list, owner_p: np.ndarray, size: int):
+    """Global unknown of each DOF: ``(umap (3, Ns), pmap (Np,), starts (size + 1,), nu_rank (size,))``.
+
+    ``free[c]``: the sorted free scalar-P2 DOFs of velocity component ``c``; ``umap[c, i]``
+    is -1 for a fixed DOF. Rank ``r`` owns ``starts[r]:starts[r + 1]``, first its
+    ``nu_rank[r]`` velocity unknowns (components in order, DOFs ascending), then its pressures."""
+    ns, npr = len(owner_u), len(owner_p)
+    owner = np.concatenate([owner_u[f] for f in free] + [owner_p])
+    field = np.concatenate([np.full(len(f), c) for c, f in enumerate(free)] + [np.full(npr, 3)])
+    order = np.argsort(owner * 4 + field, kind="stable")   # stable: DOFs ascending within a group
+    new = np.empty(len(order), np.int64)
+    new[order] = np.arange(len(order))
+    counts = np.bincount(owner, minlength=size)
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    nu_rank = np.bincount(owner[field < 3], minlength=size)
+    umap = np.full((3, ns), -1, np.int64)
+    o = 0
+    for c, f in enumerate(free):
+        umap[c, f] = new[o:o + len(f)]
+        o += len(f)
+    return umap, new[o:], starts, nu_rank
+
+
+def triplets(As, Bs, umap, pmap):
+    """COO triplets ``(I, J, V)`` of ``[[A, -B^T], [B, 0]]`` in the global numbering from this
+    rank's (partial) blocks ``As``, ``Bs`` (skfem numbering); entries in a fixed DOF's row or
+    column are dropped."""
+    I, J, V = [], [], []
+    a = As.tocoo()
+    for c in range(3):
+        r, q = umap[c][a.row], umap[c][a.col]
+        k = (r >= 0) & (q >= 0)
+        I.append(r[k]), J.append(q[k]), V.append(a.data[k])
+    del a
+    for c in range(3):
+        b = Bs[c].tocoo()
+        p, q = pmap[b.row], umap[c][b.col]
+        k = q >= 0
+        I += [p[k], q[k]]
+        J += [q[k], p[k]]
+        V += [b.data[k], -b.data[k]]
+    return np.concatenate(I), np.concatenate(J), np.concatenate(V)
+
+
+def send_to_owners(mpi, I, J, V, starts):
+    """The triplets of the rows this rank owns: its own, and those other ranks computed for
+    them (their elements on the partition interfaces), exchanged in one ``Alltoallv``; rank
+    ``r`` owns the rows ``starts[r]:starts[r + 1]``."""
+    from mpi4py import MPI
+    size = mpi.Get_size()
+    dest = np.searchsorted(starts, I, side="right") - 1
+    order = np.argsort(dest, kind="stable")
+    counts = np.bincount(dest, minlength=size).astype(np.int64)
+    recv = np.array(mpi.alltoall(counts.tolist()), np.int64)
+    sd = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    rd = np.concatenate([[0], np.cumsum(recv)[:-1]])
+    out = []
+    for a, t in ((I, MPI.INT64_T), (J, MPI.INT64_T), (V, MPI.DOUBLE)):
+        buf = np.empty(int(recv.sum()), a.dtype)
+        mpi.Alltoallv([np.ascontiguousarray(a[order]), (counts, sd), t], [buf, (recv, rd), t])
+        out.append(buf)
+    return out
+
+
+def owned_rows_matrix(PETSc, comm, I, J, V, r0, r1, n):
+    """The distributed AIJ matrix (global ``n x n``) whose rows ``r0:r1`` on this rank are the
+    sums of the triplets ``(I, J, V)`` (all in those rows), preallocated exactly from their
+    pattern (PETSc's ``MatCreateMPIAIJWithArrays``)."""
+    import scipy.sparse as sp
+    m = sp.csr_matrix((V, (I - r0, J)), shape=(r1 - r0, n))
+    m.sum_duplicates()
+    m.sort_indices()
+    A = PETSc.Mat().createAIJ(size=((r1 - r0, n), (r1 - r0, n)), comm=comm,
+                              csr=(m.indptr.astype(PETSc.IntType), m.indices.astype(PETSc.IntType), m.data))
+    A.assemble()
+    return A
+
+
+def _scaled_mesh(pm, axis):
+    """The skfem mesh in units of the sample length along ``axis``, and that length."""
+    s = float((pm.hi - pm.lo)[axis])
+    return pm.scaled(pm.lo, s).to_skfem(), s
+
+
+def _dofs_and_loads(mesh, axis, side_bc, io_bc):
+    """Serial part: scalar P2 / P1 DOFs, fixed DOFs per component, inlet load and outlet form (3, Ns)."""
+    from skfem import ElementTetP1, ElementTetP2, FacetBasis, asm
+    from skfem.assembly import Dofs
+
+    from .forms import normal_load
+    es = ElementTetP2()
+    ds, dp_ = Dofs(mesh, es), Dofs(mesh, ElementTetP1())
+    nb = mesh.boundaries
+
+    def normal_forms(facets, sign):
+        fb = FacetBasis(mesh, es, facets=facets, intorder=2, dofs=ds, disable_doflocs=True)
+        return np.array([asm(normal_load(c, sign), fb) for c in range(3)])
+
+    comps = [[] for _ in range(3)]
+
+    def dofs_of(facets, cs):
+        d = ds.get_facet_dofs(np.asarray(facets)).all()
+        for c in cs:
+            comps[c].append(d)
+        return d
+
+    fixed_dofs(nb, mesh, 3, axis, side_bc, io_bc, dofs_of)
+    D = [index_union(ds.N, cl) for cl in comps]
+    return ds, dp_, D, normal_forms(nb["inlet"], -1.0), normal_forms(nb["outlet"], 1.0)
+
+
+def _owned(vals, free, umap, r0, nu_loc):
+    """This rank's velocity slice (length ``nu_loc``) of a (3, Ns) DOF array."""
+    out = np.empty(nu_loc)
+    for c, f in enumerate(free):
+        g = umap[c, f] - r0
+        k = (g >= 0) & (g < nu_loc)
+        out[g[k]] = vals[c][f[k]]
+    return out
+
+
+def _pressure_laplacian(PETSc, mpi, K, is_u, is_p, mp_loc, shift=1e-6):
+    """``L = B D^-1 B^T + shift median(L_ii / m_ii) diag(m_p)`` (``D = diag A``), distributed:
+    :func:`porescale.stokes.linalg.pressure_laplacian` of the serial back ends."""
+    B = K.createSubMatrix(is_p, is_u)                   # +B
+    Bt = K.createSubMatrix(is_u, is_p)                  # -B^T
+    A = K.createSubMatrix(is_u, is_u)
+    w = A.getDiagonal()
+    A.destroy()
+    w.reciprocal()
+    w.scale(-1.0)
+    Bt.diagonalScale(L=w)                               # D^-1 B^T
+    L = B.matMult(Bt)
+    d = L.getDiagonal()
+    ratio = np.concatenate(mpi.allgather(d.array_r / mp_loc))
+    d.array[:] = shift * float(np.median(ratio)) * mp_loc
+    L.setDiagonal(d, addv=PETSc.InsertMode.ADD_VALUES)
+    for o in (B, Bt, w, d):
+        o.destroy()
+    return L
+
+
+def solve_distributed(pm, axis: int, side_bc: str = "free-slip", io_bc: str = "normal-flow",
+                      res_tol=None, flux_tol=None, maxiter=3000, options: dict | None = None) -> dict:
+    """Stokes permeability of the pore mesh ``pm`` along ``axis``, solved with every rank
+    assembling and holding only its own elements and rows (module docstring). Collective:
+    call on every rank with the same mesh. Returns on every rank a dict with ``k`` [m^2],
+    ``Q_in``, ``Q_out`` (units of the scaled problem), ``mass_balance``, ``n_unknowns``,
+    ``iterations``, ``ranks``, this rank's ``n_elements_rank``, ``n_rows_rank``, and the times
+    ``t_setup`` (serial part), ``t_assemble``, ``t_linear`` [s] (rank 0's)."""
+    PETSc = load_petsc()
+    comm = PETSc.COMM_WORLD
+    mpi = comm.tompi4py()
+    rank, size = comm.getRank(), comm.getSize()
+    res_tol = linalg.RES_TOL if res_tol is None else res_tol
+    flux_tol = linalg.FLUX_TOL if flux_tol is None else flux_tol
+    t0 = time.perf_counter()
+    mesh, s = _scaled_mesh(pm, axis)
+    ds, dp_, D, f_in, g_out = _dofs_and_loads(mesh, axis, side_bc, io_bc)
+    ns, npr = ds.N, dp_.N
+    free = [index_complement(ns, d) for d in D]
+    part = partition_elements(mesh.p[:, mesh.t].mean(axis=1), size)
+    eu, ep = ds.element_dofs, dp_.element_dofs
+    umap, pmap, starts, nu_rank = global_numbering(_owners(eu, part, ns), free, _owners(ep, part, npr), size)
+    r0, r1, nu_loc = int(starts[rank]), int(starts[rank + 1]), int(nu_rank[rank])
+    n = int(starts[-1])
+    mine = np.flatnonzero(part == rank)
+    b_loc, gout_loc = _owned(f_in, free, umap, r0, nu_loc), _owned(g_out, free, umap, r0, nu_loc)
+    # this rank's elements on a compact local numbering of their vertices and DOFs
+    vt, t_loc = np.unique(mesh.t[:, mine], return_inverse=True)
+    uu, eu_loc = np.unique(eu[:, mine], return_inverse=True)
+    up, ep_loc = np.unique(ep[:, mine], return_inverse=True)
+    p_loc = np.ascontiguousarray(mesh.p[:, vt])
+    t_loc, eu_loc, ep_loc = (a.reshape(len(a) // len(mine), len(mine)) if len(mine) else a.reshape(-1, 0)
+                             for a in (t_loc.ravel(), eu_loc.ravel(), ep_loc.ravel()))
+    umap, pmap = umap[:, uu], pmap[up]
+    del mesh, ds, dp_, D, f_in, g_out, part, eu, ep, vt, uu, up
+    t_setup = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    As, Bs, Mp = stokes_blocks(p_loc, t_loc, eu_loc, ep_loc, len(umap[0]), len(pmap), *reference_blocks())
+    mp_all = np.asarray(Mp.sum(axis=1)).ravel()       # this rank's share of the lumped pressure mass
+    del Mp, t_loc, eu_loc, ep_loc, p_loc
+    I, J, V = triplets(As, Bs, umap, pmap)
+    del As, Bs
+    K = owned_rows_matrix(PETSc, comm, *send_to_owners(mpi, I, J, V, starts), r0, r1, n)
+    del I, J, V
+    mpv = K.createVecLeft()
+    nz = np.flatnonzero(mp_all)
+    mpv.setValues(pmap[nz].astype(PETSc.IntType), mp_all[nz], addv=PETSc.InsertMode.ADD_VALUES)
+    mpv.assemble()
+    mp_loc = mpv.array_r[nu_loc:].copy()
+    mpv.destroy()
+    del mp_all, umap, pmap
+    is_u = PETSc.IS().createStride(nu_loc, first=r0, step=1, comm=comm)
+    is_p = PETSc.IS().createStride(r1 - r0 - nu_loc, first=r0 + nu_loc, step=1, comm=comm)
+    L = _pressure_laplacian(PETSc, mpi, K, is_u, is_p, mp_loc)
+    b, x = K.createVecs()
+    b.array[:] = 0.0
+    b.array[:nu_loc] = b_loc
+    ep_vec, g_bal, gout = b.duplicate(), b.duplicate(), b.duplicate()
+    ep_vec.array[:] = 0.0
+    ep_vec.array[nu_loc:] = 1.0
+    K.multTranspose(ep_vec, g_bal)                      # B^T 1: the net outflow functional
+    gout.array[:] = 0.0
+    gout.array[:nu_loc] = gout_loc
+    x.set(0.0)
+    t_asm = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    its, reason, q_in, mis = fieldsplit_solve(PETSc, comm, K, L, is_u, is_p, 1.0 / mp_loc, b, x, g_bal, res_tol,
+                                              flux_tol, maxiter, options)
+    q_out = gout.dot(x)
+    t_lin = time.perf_counter() - t2
+    for o in (K, L, b, x, ep_vec, g_bal, gout, is_u, is_p):
+        o.destroy()
+    if reason < 0 or abs(mis) > flux_tol * abs(q_in):
+        why = (f"stopped (PETSc reason {reason})" if reason < 0
+               else f"did not reach |Q_in - Q_out|/Q < {flux_tol:g} (at {abs(mis / q_in):.1e})")
+        raise ConvergenceError(f"distributed PETSc GMRES {why} after {its} iterations: lower the resolution or "
+                               "report the pack")
+    ext = pm.hi - pm.lo
+    a_hat = (pm.stats["cross_section"] / s ** 2 if pm.cylinder is not None
+             else float(np.prod(np.delete(ext / s, axis))))
+    return dict(k=float(q_out / a_hat * s * s), Q_in=float(q_in), Q_out=float(q_out),
+                mass_balance=float(abs(mis / q_in)), n_unknowns=n, iterations=int(its), ranks=size,
+                n_elements_rank=int(len(mine)), n_rows_rank=r1 - r0,
+                t_setup=t_setup, t_assemble=t_asm, t_linear=t_lin)
