@@ -124,8 +124,15 @@ def plot_stages(rows: list[dict], out_dir: str | Path, dim: int, t_arrest: float
     t, phi = _years(column(rows, "time_s")), column(rows, "porosity")
     win = _windowed(rows)
     labels = WINDOW_LABEL if win.any() else METHOD_LABEL
-    # a window's k (Stokes, its calibrated network) is at the window's own porosity
-    phi_win = np.where(win, column(rows, "stokes_window_porosity"), phi)
+    # a window's k (Stokes, its calibrated network) is at the window's own porosity; a table without it
+    # (written before the column existed) keeps the whole sample's, and says so
+    phi_own = column(rows, "stokes_window_porosity")
+    unknown = win & ~np.isfinite(phi_own)
+    phi_win = np.where(win & ~unknown, phi_own, phi)
+    if unknown.any() and skipped is not None:
+        stages = ", ".join(str(r.get("stage", "?")) for r, u in zip(rows, unknown) if u)
+        skipped.append(f"the window porosity of stage {stages} (no stokes_window_porosity in the table): its "
+                       "window Stokes k is plotted at the whole sample's porosity")
     paths = []
     shown = set()
     for xname, x0, fname, logx in (("time [years]", t, "permeability_vs_time.png", True),

@@ -181,3 +181,32 @@ def test_stage_row_puts_codes_in_the_row_and_the_reason_in_words_in_its_messages
                    log=lambda *a: None)
     assert sp.row["flags"] == "free_slip_mantle"
     assert "outside the validated range: free-slip cylinder mantle not validated" in sp.messages
+
+
+def test_an_old_results_csv_without_the_window_columns_keeps_every_window_stokes_point(tmp_path, monkeypatch):
+    """A 3-D results.csv written before stokes_window_porosity, k_cal_window_*, flags, k_stokes_err_*
+    and stokes_levels: every stage's window Stokes k is still drawn (at the whole sample's porosity,
+    said in the skipped list), on both plots."""
+    figs = _capture(monkeypatch)
+    new = set(stage_columns(3))
+    old_cols = [c for c in stage_columns(3) if c not in {"stokes_window_porosity", "flags", "stokes_levels"}
+                and not c.startswith(("k_cal_window_", "k_stokes_err_"))]
+    assert len(old_cols) < len(new)
+    t = Table(tmp_path / "results.csv", old_cols)
+    for i in range(3):
+        t.append({"stage": i, "time_s": 1e7 * (i + 1), "porosity": 0.3 - 0.02 * i, "stokes_window": 1,
+                  "stokes_window_grains": 500,
+                  **{f"k_{m}_{a}_m2": 1e-11 / (i + 1) for m in ("cal", "stokes") for a in "xyz"}})
+    rows = read_csv(tmp_path / "results.csv")
+    assert "stokes_window_porosity" not in rows[0]
+    skipped = []
+    plot_stages(rows, tmp_path / "plots", dim=3, skipped=skipped)
+    from chemcompact.config import SECONDS_PER_YEAR
+
+    for fig, xs in zip(figs, ([1e7 * (i + 1) / SECONDS_PER_YEAR for i in range(3)], [0.3, 0.28, 0.26])):
+        stokes = [line for line in fig.axes[0].get_lines() if line.get_color() == "C2"]
+        assert len(stokes) == 3                                          # x, y, z
+        for line in stokes:
+            np.testing.assert_allclose(line.get_xdata(), xs, rtol=1e-9)
+            assert len(line.get_ydata()) == 3
+    assert any("window porosity of stage 0, 1, 2" in s and "whole sample's porosity" in s for s in skipped), skipped
