@@ -123,12 +123,14 @@ def _study_config(args):
 
 def _flag_number(flag: str, value: float, key: str, dim: int = 2) -> float:
     """A number given on the command line for the ``[permeability]`` key ``key``, checked as the config
-    checks it (finite, in the allowed range); errors name the flag and the key."""
+    checks it (finite, in the allowed range; a whole number for an integer key); errors name the flag
+    and the key."""
     from chemcompact.schema import SCHEMA
 
-    SCHEMA["permeability"][key].convert("permeability", key, float(value), dim,
-                                        where=f"{flag} ([permeability] {key})")
-    return float(value)
+    spec = SCHEMA["permeability"][key]
+    value = value if spec.kind is int else float(value)
+    spec.convert("permeability", key, value, dim, where=f"{flag} ([permeability] {key})")
+    return value
 
 
 def _stage_list(text: str) -> list[int]:
@@ -199,9 +201,15 @@ def cmd_permeability(args) -> int:
         _flag_number("--resolution", args.resolution, "stokes_resolution", snap.dim)
     if args.hydraulic_factor is not None:
         snap.hydraulic_factor = _flag_number("--hydraulic-factor", args.hydraulic_factor, "hydraulic_factor", snap.dim)
-    require(args.window_grains >= 1, f"--window-grains {args.window_grains}: give at least 1 grain")
+    if not args.no_stokes:
+        _flag_number("--window-grains", args.window_grains, "stokes_window_grains", snap.dim)
+        _flag_number("--levels", args.levels, "stokes_levels", snap.dim)
+        require(not (args.window_grains == 0 and snap.shape == "cylinder" and args.side_bc != "no-slip"),
+                "--window-grains 0 solves the whole cylinder, with its mantle a wall: add --side-bc no-slip, "
+                "or give --window-grains >= 1 for a window")
     settings = StageSettings(stokes=not args.no_stokes, stokes_resolution=args.resolution, converge=args.converge,
-                             stokes_window_grains=args.window_grains, stokes_window_box=args.window_box)
+                             stokes_window_grains=args.window_grains, stokes_window_box=args.window_box,
+                             stokes_levels=args.levels, side_bc=args.side_bc)
     sp = stage_row(snap, settings, not args.no_stokes, _logger(args), {})
     for m in sp.messages:
         _logger(args)(m)
@@ -283,8 +291,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resolution", type=float, default=4.0, help="Stokes elements per median grain radius")
     p.add_argument("--converge", action="store_true", help="refine the Stokes mesh until k changes < 1 %%")
     p.add_argument("--window-grains", type=int, default=500,
-                   help="Stokes window of a 3-D cylinder snapshot: grain centres in it (default 500)")
+                   help="Stokes window of a 3-D cylinder snapshot: grain centres in it (default 500); 0: the "
+                        "whole sample (a cylinder along its axis, with --side-bc no-slip)")
     p.add_argument("--window-box", action="store_true", help="a box snapshot too gets that window (default: whole box)")
+    p.add_argument("--levels", type=int, default=2, metavar="N",
+                   help="Stokes levels of each k for its error estimate k_stokes_err_<axis>: the solve at "
+                        "--resolution and N - 1 coarser ones (1: no estimate; default 2; [permeability] stokes_levels)")
+    p.add_argument("--side-bc", choices=("free-slip", "no-slip"), default="free-slip",
+                   help="side walls of the calibrated network and Stokes (default free-slip; [permeability] side_bc)")
     p.add_argument("--no-stokes", action="store_true", help="network only")
     p.add_argument("--hydraulic-factor", type=float, help="override the snapshot's flow radius factor")
     p.add_argument("--vtk", help="folder for flow/network VTK files")
