@@ -231,7 +231,15 @@ def cmd_plot(args) -> int:
 
     paths = Paths(args.dir)
     cfg = load_config(args.config) if args.config else _config_of(paths)
-    for p in make_plots(cfg, paths, log=_logger(args)):
+    try:
+        made = make_plots(cfg, paths, log=_logger(args))
+    except OSError as exc:
+        if exc.errno not in WRITE_ERRNOS:
+            raise
+        full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+        raise InputError(f"cannot write {exc.filename}: {exc.strerror}: the figures go into {paths.plots}: "
+                         + ("free disk space" if full else "plot a writable copy of the study folder")) from None
+    for p in made:
         print(p)
     return 0
 

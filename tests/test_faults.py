@@ -254,3 +254,13 @@ def test_restart_of_a_finished_compaction_removes_nothing(study, tmp_path, capsy
     assert f"--restart: the compaction of {run} is finished (compaction.json): nothing to restart" in \
         capsys.readouterr().err
     assert sorted(p.name for p in run.rglob("*")) == before
+
+
+def test_plot_of_a_study_on_a_read_only_folder_is_one_line_and_rc_2(study, read_only):
+    before = _mtimes(study)
+    r = read_only(study, sys.executable, "-m", "chemcompact.cli", "plot", str(study), "--quiet")
+    assert r.returncode == 2, r.stderr
+    line = _one_error_line(r.stderr)
+    assert line.startswith(f"error: cannot write {study}/plots/") and line.endswith(
+        f"Read-only file system: the figures go into {study}/plots: plot a writable copy of the study folder"), line
+    assert _mtimes(study) == before
