@@ -150,8 +150,10 @@ def main(argv=None):
     me = [sys.executable, os.path.abspath(__file__), "--resolution", str(args.resolution), "--axis", axis,
           "--side-bc", side_bc] + (["--cylinder"] if args.cylinder else [])
     try:
-        tiny = make_snapshot(8, False, os.path.join(tmp, "tiny.npz"))
-        base = _mpi(1, str(tiny), None, "x", "free-slip", args.resolution)
+        tiny, tiny_mesh = str(make_snapshot(8, False, os.path.join(tmp, "tiny.npz"))), os.path.join(tmp, "tiny.pkl")
+        _child([sys.executable, os.path.abspath(__file__), "--resolution", str(args.resolution), "--axis", "x",
+                "--mesh-only", tiny, tiny_mesh])
+        base = _mpi(1, tiny, tiny_mesh, "x", "free-slip", args.resolution)
         print(json.dumps(dict(part="constant", **base)), flush=True)
         snap = str(make_snapshot(args.grains, args.cylinder, os.path.join(tmp, "pack.npz")))
         mesh = os.path.join(tmp, "mesh.pkl")

@@ -34,6 +34,7 @@ scaling); no field is gathered.
 
 from __future__ import annotations
 
+import resource
 import time
 
 import numpy as np
@@ -44,6 +45,7 @@ from . import linalg
 from .affine import reference_blocks
 from .assemble import index_complement, index_union, stokes_blocks
 from .dofs import fixed_dofs
+from .forms import ChunkSum
 from .petsc import fieldsplit_solve, load_petsc
 
 __all__ = ["global_numbering", "owned_rows_matrix", "partition_elements", "send_to_owners", "solve_distributed",
@@ -107,31 +109,38 @@ def global_numbering(owner_u: np.ndarray, free: list, owner_p: np.ndarray, size:
     return umap, new[o:], starts, nu_rank
 
 
-def triplets(As, Bs, umap, pmap):
-    """COO triplets ``(I, J, V)`` of ``[[A, -B^T], [B, 0]]`` in the global numbering from this
-    rank's (partial) blocks ``As``, ``Bs`` (skfem numbering); entries in a fixed DOF's row or
-    column are dropped."""
-    I, J, V = [], [], []
-    a = As.tocoo()
-    for c in range(3):
-        r, q = umap[c][a.row], umap[c][a.col]
-        k = (r >= 0) & (q >= 0)
-        I.append(r[k]), J.append(q[k]), V.append(a.data[k])
-    del a
-    for c in range(3):
-        b = Bs[c].tocoo()
+def triplets(As, Bs, umap, pmap, r0, r1):
+    """COO triplets of ``[[A, -B^T], [B, 0]]`` in the global numbering from this rank's
+    (partial) blocks ``As``, ``Bs`` (its elements' DOFs, ``umap``, ``pmap`` their global
+    unknowns, -1 where fixed: those entries are dropped), split by row: ``(own, off)``, own a
+    list of one ``(i - r0, j, v)`` per block (int32 local rows and columns) in the rows
+    ``r0:r1``, off ``(i, j, v)`` of the rows other ranks own."""
+    a, bs = As.tocoo(), [b.tocoo() for b in Bs]
+
+    def block(k):
+        """Block ``k``: A of component k (0-2), B of component k - 3 (3-5), -B^T of k - 6 (6-8)."""
+        if k < 3:
+            return umap[k][a.row], umap[k][a.col], a.data
+        b, c = bs[k % 3], k % 3
         p, q = pmap[b.row], umap[c][b.col]
-        k = q >= 0
-        I += [p[k], q[k]]
-        J += [q[k], p[k]]
-        V += [b.data[k], -b.data[k]]
-    return np.concatenate(I), np.concatenate(J), np.concatenate(V)
+        return (p, q, b.data) if k < 6 else (q, p, -b.data)
+
+    own, off = [], ([], [], [])
+    for k in range(9):
+        i, j, v = block(k)
+        keep = (i >= 0) & (j >= 0)
+        i, j, v = i[keep], j[keep], v[keep]
+        mine = (i >= r0) & (i < r1)
+        own.append(((i[mine] - r0).astype(np.int32), j[mine].astype(np.int32), v[mine]))
+        for k, x in enumerate((i, j, v)):
+            off[k].append(x[~mine])
+    return own, tuple(np.concatenate(x) for x in off)
 
 
 def send_to_owners(mpi, I, J, V, starts):
-    """The triplets of the rows this rank owns: its own, and those other ranks computed for
-    them (their elements on the partition interfaces), exchanged in one ``Alltoallv``; rank
-    ``r`` owns the rows ``starts[r]:starts[r + 1]``."""
+    """The triplets ``(I, J, V)`` this rank computed for rows other ranks own (its elements on
+    the partition interfaces) sent to their owners, in one ``Alltoallv``; returns those the
+    other ranks computed for this rank's rows (rank ``r`` owns ``starts[r]:starts[r + 1]``)."""
     from mpi4py import MPI
     size = mpi.Get_size()
     dest = np.searchsorted(starts, I, side="right") - 1
@@ -148,12 +157,21 @@ def send_to_owners(mpi, I, J, V, starts):
     return out
 
 
-def owned_rows_matrix(PETSc, comm, I, J, V, r0, r1, n):
+def owned_rows_matrix(PETSc, comm, own, got, r0, r1, n):
     """The distributed AIJ matrix (global ``n x n``) whose rows ``r0:r1`` on this rank are the
-    sums of the triplets ``(I, J, V)`` (all in those rows), preallocated exactly from their
-    pattern (PETSc's ``MatCreateMPIAIJWithArrays``)."""
+    sums of this rank's triplet blocks ``own`` (local rows; the list is emptied) and of those
+    received, ``got`` (global rows), preallocated exactly from their pattern (PETSc's
+    ``MatCreateMPIAIJWithArrays``). Each block becomes CSR on its own and the sum grows
+    pairwise (:class:`porescale.stokes.forms.ChunkSum`): the triplets of one block at a time."""
     import scipy.sparse as sp
-    m = sp.csr_matrix((V, (I - r0, J)), shape=(r1 - r0, n))
+    m, shape = ChunkSum(), (r1 - r0, n)
+    own.append(((got[0] - r0).astype(np.int32), got[1].astype(np.int32), got[2]))
+    del got
+    while own:
+        i, j, v = own.pop(0)
+        m.add(sp.csr_matrix((v, (i, j)), shape=shape))
+        del i, j, v
+    m = m.total()
     m.sum_duplicates()
     m.sort_indices()
     A = PETSc.Mat().createAIJ(size=((r1 - r0, n), (r1 - r0, n)), comm=comm,
@@ -233,7 +251,8 @@ def solve_distributed(pm, axis: int, side_bc: str = "free-slip", io_bc: str = "n
     call on every rank with the same mesh. Returns on every rank a dict with ``k`` [m^2],
     ``Q_in``, ``Q_out`` (units of the scaled problem), ``mass_balance``, ``n_unknowns``,
     ``iterations``, ``ranks``, this rank's ``n_elements_rank``, ``n_rows_rank``, and the times
-    ``t_setup`` (serial part), ``t_assemble``, ``t_linear`` [s] (rank 0's)."""
+    ``t_setup`` (serial part), ``t_assemble``, ``t_linear`` [s] and this rank's peak RSS up to the
+    assembled matrix, ``peak_mb_assembly``."""
     PETSc = load_petsc()
     comm = PETSc.COMM_WORLD
     mpi = comm.tompi4py()
@@ -267,10 +286,13 @@ def solve_distributed(pm, axis: int, side_bc: str = "free-slip", io_bc: str = "n
     As, Bs, Mp = stokes_blocks(p_loc, t_loc, eu_loc, ep_loc, len(umap[0]), len(pmap), *reference_blocks())
     mp_all = np.asarray(Mp.sum(axis=1)).ravel()       # this rank's share of the lumped pressure mass
     del Mp, t_loc, eu_loc, ep_loc, p_loc
-    I, J, V = triplets(As, Bs, umap, pmap)
+    own, off = triplets(As, Bs, umap, pmap, r0, r1)
     del As, Bs
-    K = owned_rows_matrix(PETSc, comm, *send_to_owners(mpi, I, J, V, starts), r0, r1, n)
-    del I, J, V
+    got = send_to_owners(mpi, *off, starts)
+    del off
+    K = owned_rows_matrix(PETSc, comm, own, got, r0, r1, n)
+    del own, got
+    peak_assembly = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     mpv = K.createVecLeft()
     nz = np.flatnonzero(mp_all)
     mpv.setValues(pmap[nz].astype(PETSc.IntType), mp_all[nz], addv=PETSc.InsertMode.ADD_VALUES)
@@ -311,4 +333,4 @@ def solve_distributed(pm, axis: int, side_bc: str = "free-slip", io_bc: str = "n
     return dict(k=float(q_out / a_hat * s * s), Q_in=float(q_in), Q_out=float(q_out),
                 mass_balance=float(abs(mis / q_in)), n_unknowns=n, iterations=int(its), ranks=size,
                 n_elements_rank=int(len(mine)), n_rows_rank=r1 - r0,
-                t_setup=t_setup, t_assemble=t_asm, t_linear=t_lin)
+                t_setup=t_setup, t_assemble=t_asm, t_linear=t_lin, peak_mb_assembly=peak_assembly)

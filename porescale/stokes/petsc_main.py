@@ -174,6 +174,7 @@ def main_distributed(args, PETSc) -> int:
         peaks = mpi.gather(round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024), root=0)
         elems = mpi.gather(None if r is None else r["n_elements_rank"], root=0)
         nrows = mpi.gather(None if r is None else r["n_rows_rank"], root=0)
+        asm_peaks = mpi.gather(None if r is None else round(r["peak_mb_assembly"]), root=0)
         if rank != 0:
             continue
         if err is not None:
@@ -184,7 +185,7 @@ def main_distributed(args, PETSc) -> int:
                    iterations=r["iterations"], ranks=r["ranks"], t_mesh_s=round(t_mesh, 2),
                    t_setup_s=round(r["t_setup"], 2), t_assemble_s=round(r["t_assemble"], 2),
                    t_linear_s=round(r["t_linear"], 2), wall_s=round(time.perf_counter() - t0, 2),
-                   peak_mb_per_rank=peaks, n_elements_per_rank=elems, n_rows_per_rank=nrows,
+                   peak_mb_per_rank=peaks, peak_mb_assembly_per_rank=asm_peaks, n_elements_per_rank=elems, n_rows_per_rank=nrows,
                    solver=f"PETSc distributed GMRES + fieldsplit Schur-upper ({r['iterations']} it, "
                           f"{r['ranks']} MPI rank{'s' if r['ranks'] > 1 else ''})")
         rows.append(row)
