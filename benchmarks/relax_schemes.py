@@ -4,17 +4,21 @@ Runs the compaction benchmark's sample (benchmarks/compaction.py: 2-D Gaussian 1
 porosity 0.20, 20 MPa, or with --3d the Fig. 17 cylinder at 39 MPa; 300 °C, open system, to chemical
 arrest, a study's [numerics] step settings) for several seeds with each ``relax_scheme``
 ("damped": local damping α = 0.7, checks every 25 steps; "fire": dem.fire) and prints, per run,
-the final porosity, the arrest time, the volumetric and axial strain, the mass budget error,
-the chemical steps, the mechanical iterations per chemical step and the wall time.
+"implicit": dem.implicit, sparse solves of the contact stiffness finished by FIRE) and prints, per
+run, the final porosity, the arrest time, the volumetric and axial strain, the mass budget error,
+the chemical steps, the mechanical iterations per chemical step (for "implicit" solves + FIRE
+steps, and the solves apart) and the wall time.
 
 The same-physics check: for each of porosity, arrest time and strains, the largest per-seed
-difference |fire − damped| against the seed-to-seed spread (max − min over seeds) of "damped";
+difference |scheme − reference| against the seed-to-seed spread (max − min over seeds) of the
+reference scheme (``--reference``, default "damped");
 ``same_physics`` is true when every difference is within the spread and every mass budget error
 is <= 1e-12. Iterations per chemical step are the machine-independent cost; wall times depend on
 the load of the machine. The last line is one JSON object.
 
     .venv/bin/python benchmarks/relax_schemes.py --quick --seeds 1 2 3
     .venv/bin/python benchmarks/relax_schemes.py --quick --3d --seeds 1 2 3
+    .venv/bin/python benchmarks/relax_schemes.py --quick --schemes fire implicit --reference fire
 """
 
 from __future__ import annotations
@@ -71,24 +75,26 @@ def run(dim3: bool, quick: bool, seed: int, n: int | None, scheme: str, fire_che
             "arrest_time_years": res.time / YEAR, "strain_vol": res.strain_vol, "strain_axial": res.strain_axial,
             "budget_rel_error": res.budget_rel_error, "chem_steps": res.n_chem_steps,
             "mech_per_chem_step": round(res.mech_steps_per_chem_step, 1), "relax_failures": res.n_relax_failures,
-            "wall_s": round(wall, 2)}
+            "solves_per_chem_step": round(getattr(sim, "implicit_solves", 0) / max(res.n_chem_steps, 1), 2),
+            "mech_wall_s": round(res.wall_split_s.get("mechanics", float("nan")), 2), "wall_s": round(wall, 2)}
 
 
-def compare(rows: list, schemes: list, seeds: list) -> dict:
-    """Per-seed differences of each scheme against "damped" and the seed spread of "damped"."""
+def compare(rows: list, schemes: list, seeds: list, reference: str = "damped") -> dict:
+    """Per-seed differences of each scheme against ``reference`` and the seed spread of ``reference``."""
     by = {(r["scheme"], r["seed"]): r for r in rows}
-    ref = [by["damped", k] for k in seeds]
-    out = {"spread_damped": {q: max(r[q] for r in ref) - min(r[q] for r in ref) for q in QUANTITIES}}
+    ref = [by[reference, k] for k in seeds]
+    spread = {q: max(r[q] for r in ref) - min(r[q] for r in ref) for q in QUANTITIES}
+    out = {"reference": reference, "spread_reference": spread}
     ok = all(r["budget_rel_error"] <= 1e-12 for r in rows)
     for sc in schemes:
-        if sc == "damped":
+        if sc == reference:
             continue
-        diff = {q: max(abs(by[sc, k][q] - by["damped", k][q]) for k in seeds) for q in QUANTITIES}
-        within = {q: diff[q] <= out["spread_damped"][q] for q in QUANTITIES}
+        diff = {q: max(abs(by[sc, k][q] - by[reference, k][q]) for k in seeds) for q in QUANTITIES}
+        within = {q: diff[q] <= spread[q] for q in QUANTITIES}
         mech = [by[sc, k]["mech_per_chem_step"] for k in seeds]
-        mref = [by["damped", k]["mech_per_chem_step"] for k in seeds]
+        mref = [by[reference, k]["mech_per_chem_step"] for k in seeds]
         wall = sum(by[sc, k]["wall_s"] for k in seeds)
-        wref = sum(by["damped", k]["wall_s"] for k in seeds)
+        wref = sum(by[reference, k]["wall_s"] for k in seeds)
         out[sc] = {"max_diff": diff, "within_spread": within, "mech_per_chem_step_ratio": sum(mref) / sum(mech),
                    "wall_ratio": wref / wall}
         ok = ok and all(within.values())
@@ -102,27 +108,31 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="small sizes (300 disks / ~370 spheres)")
     ap.add_argument("--n", type=int, default=None, help="2-D grain count (default 2000, --quick 300)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    ap.add_argument("--schemes", nargs="+", default=["damped", "fire"], choices=("damped", "fire"))
+    ap.add_argument("--schemes", nargs="+", default=["damped", "fire"], choices=("damped", "fire", "implicit"))
+    ap.add_argument("--reference", default=None, choices=("damped", "fire", "implicit"),
+                    help="the scheme whose seed spread judges the others (default: damped, else the first)")
     ap.add_argument("--fire-check-every", type=int, default=1, help="fire: steps between convergence checks")
     a = ap.parse_args(argv)
-    schemes = ["damped"] + [s for s in a.schemes if s != "damped"]
+    reference = a.reference or ("damped" if "damped" in a.schemes else a.schemes[0])
+    schemes = [reference] + [s for s in dict.fromkeys(a.schemes) if s != reference]
     rows = []
-    hdr = (f"{'scheme':>7} {'seed':>4} {'porosity':>9} {'arrest_yr':>9} {'e_vol':>8} {'e_ax':>8} {'budget':>8} "
-           f"{'chem':>5} {'mech/chem':>9} {'wall_s':>7}")
+    hdr = (f"{'scheme':>8} {'seed':>4} {'porosity':>9} {'arrest_yr':>9} {'e_vol':>8} {'e_ax':>8} {'budget':>8} "
+           f"{'chem':>5} {'mech/chem':>9} {'solve/chem':>10} {'mech_s':>7} {'wall_s':>7}")
     print(hdr, flush=True)
     for seed in a.seeds:
         for sc in schemes:
             r = run(a.dim3, a.quick, seed, a.n, sc, a.fire_check_every)
             rows.append(r)
-            print(f"{sc:>7} {seed:>4} {r['porosity_final']:9.5f} {r['arrest_time_years']:9.3f} {r['strain_vol']:8.5f} "
+            print(f"{sc:>8} {seed:>4} {r['porosity_final']:9.5f} {r['arrest_time_years']:9.3f} {r['strain_vol']:8.5f} "
                   f"{r['strain_axial']:8.5f} {r['budget_rel_error']:8.1e} {r['chem_steps']:5d} "
-                  f"{r['mech_per_chem_step']:9.1f} {r['wall_s']:7.1f}", flush=True)
-    cmp = compare(rows, schemes, a.seeds)
+                  f"{r['mech_per_chem_step']:9.1f} {r['solves_per_chem_step']:10.2f} {r['mech_wall_s']:7.1f} "
+                  f"{r['wall_s']:7.1f}", flush=True)
+    cmp = compare(rows, schemes, a.seeds, reference)
     for sc in schemes[1:]:
         c = cmp[sc]
         for q in QUANTITIES:
-            print(f"{sc} vs damped, {q}: max per-seed difference {c['max_diff'][q]:.4g}, damped seed spread "
-                  f"{cmp['spread_damped'][q]:.4g} ({'within' if c['within_spread'][q] else 'OUTSIDE'})")
+            print(f"{sc} vs {reference}, {q}: max per-seed difference {c['max_diff'][q]:.4g}, {reference} seed spread "
+                  f"{cmp['spread_reference'][q]:.4g} ({'within' if c['within_spread'][q] else 'OUTSIDE'})")
         print(f"{sc}: {c['mech_per_chem_step_ratio']:.2f}x fewer mechanical iterations per chemical step, "
               f"{c['wall_ratio']:.2f}x less wall time (load average {os.getloadavg()[0]:.2f}, shared machine)")
     print(json.dumps({"benchmark": "relax_schemes", "dim": 3 if a.dim3 else 2, "quick": a.quick, "seeds": a.seeds,

@@ -16,7 +16,8 @@ from .state import BOND_INTACT
 __all__ = ["REARRANGE_STRAIN", "RELAX_OPTIONS", "RELAX_SCHEMES", "RelaxResult", "Relaxation"]
 
 RELAX_OPTIONS = ("check_every", "on_fail", "rearrange", "scheme")
-RELAX_SCHEMES = ("damped", "fire")   # relax(scheme=...): locally damped dynamics, or FIRE (dem.fire)
+RELAX_SCHEMES = ("damped", "fire", "implicit")   # relax(scheme=...): locally damped dynamics, FIRE (dem.fire),
+# or linear solves of the contact network's tangent stiffness finished by FIRE (dem.implicit)
 # Servo targets whose contact strain (overlap / radius, ~σ/E_c) is below REARRANGE_STRAIN relax by way of
 # a higher stress when a direct relaxation stalls (see Relaxation.relax).
 REARRANGE_STRAIN = 1e-3
@@ -93,8 +94,10 @@ class Relaxation:
         (a :class:`RelaxResult` with ``converged=False``), ``rearrange`` (True), ``scheme``:
         ``"damped"`` (default: the material's local damping, checks every ``check_every`` steps) or
         ``"fire"`` (:mod:`dem.fire`: FIRE mixing and adaptive step on the same contact rows,
-        the criterion checked in the kernel every ``check_every`` steps); both stop on the same
-        criterion.
+        the criterion checked in the kernel every ``check_every`` steps) or ``"implicit"``
+        (:mod:`dem.implicit`: sparse solves of the tangent stiffness of the contact network, applied
+        through the contact law, then FIRE steps; the solves count as iterations in ``steps``); all
+        stop on the same criterion.
         """
         for k in options:
             require(k in RELAX_OPTIONS, f"unknown relax option {k!r}: use one of {', '.join(RELAX_OPTIONS)}")
@@ -147,8 +150,14 @@ class Relaxation:
 
     def _relax_steps(self, tol, stress_tol, max_steps, every, scheme="damped") -> RelaxResult:
         """Step in blocks of ``every`` until converged (see :meth:`relax`) or ``max_steps`` are done."""
-        if scheme == "fire":
-            done, conv = self.fire_relax(tol, stress_tol, max_steps, every)
+        if scheme in ("fire", "implicit"):
+            if scheme == "fire":
+                done, conv = self.fire_relax(tol, stress_tol, max_steps, every)
+            else:
+                from .implicit import implicit_relax
+
+                done, conv, solves = implicit_relax(self, tol, stress_tol, max_steps, every)
+                self.implicit_solves = getattr(self, "implicit_solves", 0) + solves
             return RelaxResult(conv, done, self.unbalanced_ratio(), self.stress_error(),
                                "converged" if conv else "not converged")
         done = 0

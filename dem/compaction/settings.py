@@ -71,7 +71,7 @@ class CompactionSettings:
     porosity_rel_tol: float = 1e-3  # 3-D union-volume tolerance
     porosity_refresh: float = 5e-3  # 3-D: exact union volume again once the porosity moved this much (0: every step)
     relax_check_every: int = 25   # relax_scheme "damped": mechanical steps between convergence checks of sim.relax
-    relax_scheme: str = "fire"    # re-equilibration: "fire" (dem.fire) | "damped" (local damping); same criterion
+    relax_scheme: str = "fire"    # re-equilibration: "fire" (dem.fire) | "damped" (local damping) | "implicit" (dem.implicit); same criterion
     fire_check_every: int = 1     # relax_scheme "fire": steps between the in-kernel convergence checks
     predictor: bool = True        # affine pre-strain of grains and servoed walls before re-equilibration
     dt_resolve_fraction: float = 0.9  # Δt resolves the contacts carrying this fraction of Σ F·U̇ (others: limiter)
@@ -210,8 +210,9 @@ def validate_settings(s: CompactionSettings, P: QuartzParams) -> None:
 
 def relax_scheme(s: CompactionSettings) -> dict:
     """The re-equilibration options of ``sim.relax`` after a chemical step: the scheme and its check
-    interval (``relax_check_every`` for "damped", ``fire_check_every`` for "fire")."""
-    every = s.fire_check_every if s.relax_scheme == "fire" else s.relax_check_every
+    interval (``relax_check_every`` for "damped", ``fire_check_every`` for "fire" and for the FIRE
+    steps that finish "implicit")."""
+    every = s.fire_check_every if s.relax_scheme in ("fire", "implicit") else s.relax_check_every
     return {"scheme": s.relax_scheme, "check_every": int(every)}
 
 
