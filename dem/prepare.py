@@ -86,7 +86,8 @@ def compact_to_porosity(sim, settings: CompactionSettings, target: float, *, par
     chemical settings; its stage times and cementation are dropped (a preparation has no stages and
     installs no bonds), ``t_end`` becomes ``t_max`` (default: ``settings.t_end``). ``runlog``: a
     table with the driver's run-log columns (rows, columns, flush, truncate), e.g. :class:`MemoryLog`
-    or ``chemcompact.results.Table``; its rows are the preparation's porosity path and mass budget.
+    or ``chemcompact.results.Table``; its rows are the preparation's porosity path and mass budget
+    (without one the budget reads 0 and ``porosity_loaded`` is measured before the driver's loading).
     Returns a :class:`Preparation`; ``sim`` holds the prepared state."""
     require(isinstance(target, (int, float)) and 0.0 < float(target) < 1.0,
             f"target porosity {target!r} is not in (0, 1): give e.g. 0.16")
@@ -97,6 +98,7 @@ def compact_to_porosity(sim, settings: CompactionSettings, target: float, *, par
         s = replace(settings, stage_times=(), t_end=t_end, cementation=False)
     wall0 = _time.perf_counter()
     path: list = []
+    phi_before = sample_porosity(sim)[0] if runlog is None else math.nan
 
     def progress(info):
         path.append((float(info["time"]), float(info["porosity"])))
@@ -113,7 +115,7 @@ def compact_to_porosity(sim, settings: CompactionSettings, target: float, *, par
         runlog.flush()
     rows = runlog.rows if runlog is not None else []
     first, last = (rows[0], rows[-1]) if rows else ({}, {})
-    phi0 = float(first.get("porosity", math.nan)) if rows else sample_porosity(sim)[0]
+    phi0 = float(first.get("porosity", math.nan)) if rows else phi_before
     phi = path[-1][1] if path else phi0
     if phi0 <= target and stopped == "target":
         stopped = "already"
