@@ -143,7 +143,7 @@ def _vcycles(ml, k):
 
 
 def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, restart=50, maxiter=3000,
-          shift=1e-6):
+          shift=1e-6, velocity=None):
     """One solve of the saved blocks in ``d``; returns a dict of measurements.
 
     schur: the pressure block, an approximation of S^-1 (S = B A^-1 B^T):
@@ -162,15 +162,16 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
     )
     Ab, Bf, Mp, f = load(d)
     if schur.split(":")[0] == "code":         # the solver itself
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         with st.blas_threads(1):
-            x, name = st.solve_gmres(Ab, Bf, Mp, f, schur=schur.partition(":")[2] or None)
-        t_all = time.perf_counter() - t0
+            x, name = st.solve_gmres(Ab, Bf, Mp, f, schur=schur.partition(":")[2] or None, velocity=velocity)
+        t_all, cpu = time.perf_counter() - t0, time.process_time() - c0
         nuf = sum(a.shape[0] for a in Ab)
         w = np.asarray(Bf.sum(axis=0)).ravel()
         q = float(f @ x[:nuf])
-        return dict(schur=schur, krylov="code", solver=name, iterations=int(name.split("(")[-1].split()[0]),
-                    Q=q, mismatch=float(abs(w @ x[:nuf]) / abs(q)), t_solve=round(t_all, 2),
+        return dict(schur=schur, velocity=velocity or st.VELOCITY_AMG, krylov="code", solver=name, iterations=int(name.split("(")[-1].split()[0]),
+                    Q=q, mismatch=float(abs(w @ x[:nuf]) / abs(q)), t_solve=round(t_all, 2), cpu_s=round(cpu, 2),
+                    load=round(os.getloadavg()[0], 1),
                     n_unknowns=len(x), peak_mb=round(peak_mb()), file=st.__file__)
     t0 = time.perf_counter()
     kmv, amv, BT, off = st.block_saddle(Ab, Bf)
@@ -283,12 +284,14 @@ def main(argv=None):
     s.add_argument("--maxiter", type=int, default=3000)
     s.add_argument("--flux-tol", type=float, default=FLUX_TOL)
     s.add_argument("--res-tol", type=float, default=RES_TOL)
+    s.add_argument("--velocity", default=None,
+                   help="with --schur code:...: the velocity AMG's strength (porescale.stokes.linalg.VELOCITY_AMGS)")
     a = ap.parse_args(argv)
     if a.cmd == "capture":
         out = capture(a.n, a.resolution, a.out, a.phi, a.seed)
     else:
         globals().update(FLUX_TOL=a.flux_tol, RES_TOL=a.res_tol)
-        out = solve(a.dir, a.schur, a.krylov, a.alpha, a.beta, a.cycles, a.restart, a.maxiter)
+        out = solve(a.dir, a.schur, a.krylov, a.alpha, a.beta, a.cycles, a.restart, a.maxiter, velocity=a.velocity)
         out["dir"] = a.dir
     print(json.dumps({"benchmark": "precond_experiment", a.cmd: out}), flush=True)   # last line: one JSON object
 

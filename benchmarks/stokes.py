@@ -27,18 +27,20 @@
     process plus the helper); converged k with its Richardson error, along ``--axis``. The target: 1,000 spheres converged to 1 % in <= 10 min
     and <= 12 GB on 2 cores. Check ``free -g`` first: 1,000 spheres needs several GB.
 (i) not in the default parts: GMRES iterations per Schur approximation
-    (``porescale.stokes.linalg.SCHURS``) on the packs of (n), ``--sizes`` spheres (default 100,1000;
+    (``porescale.stokes.linalg.SCHURS``) and velocity AMG (``VELOCITY_AMGS``) on the packs of (n), ``--sizes`` spheres (default 100,1000;
     ``--full`` adds 3,000: check ``free -g`` for > 16 GB available first), one mesh per size at
     ``--start`` (resolution per grain, the same for every size), each size in its own process: the
     default solve through ``stokes_permeability`` (unknowns, k, mesh / assembly / linear-solve
-    time, unknowns per second of the whole solve, peak RSS per unknown), then each other Schur
-    approximation on the same blocks, the default's again last (iterations, linear-solve time with
-    the Numba kernels loaded, k against the default's from its inlet flux).
+    time, unknowns per second of the whole solve and of the warm linear solve, peak RSS per unknown:
+    ``summary`` per size), then (``--compare all``; ``velocity``: the velocity AMGs only) each other
+    Schur approximation and velocity AMG on the same blocks, the default's again last (iterations, linear-solve time with the Numba kernels
+    loaded, k against the default's from its inlet flux). A pack within the direct solver's size
+    says so (no iterations).
 
 Each part runs in its own subprocess so its peak memory (max RSS) is its own.
 Usage: ``python benchmarks/stokes.py [--parts abcvz|b|br|m|n|i] [--n-packs 100] [--quick] [--full]
 [--sizes 100,1000] [--start 1.2] [--levels 3] [--memory-gb 12] [--mesh-threads 0] [--axis 0]
-[--overlap auto|on|off] [--guess on|off] [--ranks 2]``.
+[--overlap auto|on|off] [--guess on|off] [--ranks 2] [--compare all|velocity|off]``.
 The last line printed is one JSON object.
 """
 
@@ -370,8 +372,10 @@ def part_n(sizes, start, levels, memory_gb=12.0, mesh_threads=0, axis=0, overlap
                                           "--overlap", overlap, "--guess", guess])
 
 
-def part_i1(n_grains, resolution, axis=0):
-    """One size of (i), in its own process (peak RSS after the default solve: its own)."""
+def part_i1(n_grains, resolution, axis=0, compare="all"):
+    """One size of (i), in its own process (peak RSS after the default solve: its own). A pack
+    small enough for the direct solver (``porescale.stokes.solvers.DIRECT_MAX_3D``) has no GMRES
+    system: the row says which solver was used and has no iteration rows."""
     from porescale.stokes import linalg, solvers, stokes_permeability
     snap = sphere_pack_of(n_grains)
     grabbed = {}
@@ -390,29 +394,42 @@ def part_i1(n_grains, resolution, axis=0):
     solvers.BACKENDS["builtin"] = builtin
     peak = peak_mb()
     st = r.mesh_stats
-    f, nuf = grabbed["f"], len(grabbed["f"])
-    q0 = float(f @ grabbed.pop("x")[:nuf])               # Q_in of the default (k is proportional to it)
-    rows = []
-    for schur in (*[x for x in linalg.SCHURS if x != linalg.SCHUR], linalg.SCHUR):   # warm: Numba kernels loaded
-        t1 = time.perf_counter()
-        with linalg.blas_threads(1):
-            x, name = linalg.solve_gmres(grabbed["Ab"], grabbed["Bf"], grabbed["Mp"], f, schur=schur)
-        rows.append(dict(schur=schur, iterations=_iterations(name), t_linear_s=round(time.perf_counter() - t1, 1),
-                         k_rel=float(f @ x[:nuf]) / q0 - 1, solver=name))
-    rows.reverse()                                       # the default first
     out = dict(n_grains=n_grains, resolution=resolution, axis=axis, n_unknowns=r.n_unknowns, k=r.k,
                flux_mismatch=r.flux_mismatch, wall_s=round(wall, 1), t_mesh_s=round(st.get("t_mesh", 0), 1),
                t_geometry_s=round(st.get("t_geometry", 0), 1), t_assemble_s=round(st.get("t_assemble", 0), 1),
-               t_linear_s=round(st.get("t_linear", 0), 1),
+               t_linear_s=round(st.get("t_linear", 0), 1), solver=r.solver, gmres="f" in grabbed,
+               schur=linalg.SCHUR, velocity_amg=linalg.VELOCITY_AMG,
                unknowns_per_s=round(r.n_unknowns / wall), peak_mb=round(peak),
-               bytes_per_unknown=round(peak * 2 ** 20 / r.n_unknowns), rows=rows, load=round(load0, 1))
+               bytes_per_unknown=round(peak * 2 ** 20 / r.n_unknowns), rows=[], load=round(load0, 1))
+    if "f" not in grabbed:
+        print(f"(i) {n_grains} spheres, resolution {resolution}, {r.n_unknowns} unknowns: no GMRES system, the "
+              f"direct solver was used (up to DIRECT_MAX_3D = {solvers.DIRECT_MAX_3D} unknowns) [{r.solver}]", flush=True)
+        return out
+    out["iterations"] = _iterations(r.solver)
+    f, nuf = grabbed["f"], len(grabbed["f"])
+    q0 = float(f @ grabbed.pop("x")[:nuf])               # Q_in of the default (k is proportional to it)
+    default = (linalg.SCHUR, linalg.VELOCITY_AMG)
+    variants = ([(x, default[1]) for x in linalg.SCHURS if x != default[0] and compare == "all"]
+                + [(default[0], v) for v in linalg.VELOCITY_AMGS if v != default[1] and compare != "off"])
+    rows = []
+    for schur, vel in (*variants, default):              # the default last: Numba kernels loaded
+        t1 = time.perf_counter()
+        with linalg.blas_threads(1):
+            x, name = linalg.solve_gmres(grabbed["Ab"], grabbed["Bf"], grabbed["Mp"], f, schur=schur, velocity=vel)
+        rows.append(dict(schur=schur, velocity_amg=vel, iterations=_iterations(name),
+                         t_linear_s=round(time.perf_counter() - t1, 1), k_rel=float(f @ x[:nuf]) / q0 - 1, solver=name))
+    rows.reverse()                                       # the default first
+    out["rows"] = rows
+    out["linear_unknowns_per_s"] = round(r.n_unknowns / max(rows[0]["t_linear_s"], 1e-9))
     for row in rows:
-        print(f"(i) {n_grains} spheres, resolution {resolution}, {r.n_unknowns} unknowns: Schur {row['schur']!r} "
-              f"{row['iterations']} GMRES iterations, linear solve {row['t_linear_s']} s, k {row['k_rel']:+.1e} "
-              f"against the default", flush=True)
+        print(f"(i) {n_grains} spheres, resolution {resolution}, {r.n_unknowns} unknowns: Schur {row['schur']!r}, "
+              f"velocity AMG {row['velocity_amg']!r}: {row['iterations']} GMRES iterations, linear solve "
+              f"{row['t_linear_s']} s, k {row['k_rel']:+.1e} against the default", flush=True)
     print(f"(i) {n_grains} spheres: default solve {wall:.0f} s (geometry {out['t_geometry_s']} s, gmsh {out['t_mesh_s']} s, "
-          f"assembly {out['t_assemble_s']} s, linear {out['t_linear_s']} s), {out['unknowns_per_s']} unknowns/s, peak {peak:.0f} MB = "
-          f"{out['bytes_per_unknown']} bytes per unknown; load {load0:.1f} -> {os.getloadavg()[0]:.1f}", flush=True)
+          f"assembly {out['t_assemble_s']} s, linear {out['t_linear_s']} s, {out['iterations']} iterations), "
+          f"{out['unknowns_per_s']} unknowns/s of the whole solve, {out['linear_unknowns_per_s']} of the warm linear "
+          f"solve, peak {peak:.0f} MB = {out['bytes_per_unknown']} bytes per unknown; load {load0:.1f} -> "
+          f"{os.getloadavg()[0]:.1f}", flush=True)
     return out
 
 
@@ -421,12 +438,16 @@ def _iterations(solver):
     return int(solver.rsplit("(", 1)[-1].split()[0])
 
 
-def part_i(sizes, resolution, axis=0):
-    res = _each_size_apart(sizes, "i1", ["--start", str(resolution), "--axis", str(axis)])
-    its = [row["iterations"] for r_ in res.values() if "rows" in r_ for row in r_["rows"][:1]]
+def part_i(sizes, resolution, axis=0, compare="all"):
+    res = _each_size_apart(sizes, "i1", ["--start", str(resolution), "--axis", str(axis), "--compare", compare])
+    keys = ("n_unknowns", "iterations", "t_linear_s", "wall_s", "unknowns_per_s", "linear_unknowns_per_s",
+            "bytes_per_unknown", "peak_mb", "solver")
+    res["summary"] = {n: {k: r_.get(k) for k in keys} for n, r_ in res.items() if "error" not in r_}
+    its = [r_["iterations"] for r_ in res.values() if "iterations" in r_]
     if its:
-        print(f"(i) default Schur approximation: GMRES iterations {its} over sizes {list(res)}, "
-              f"max/min {max(its) / min(its):.2f} (target <= 1.5)", flush=True)
+        print(f"(i) default preconditioner: GMRES iterations {its} over sizes "
+              f"{[n for n, r_ in res.items() if 'iterations' in r_]}, max/min {max(its) / min(its):.2f} (target <= 1.5)",
+              flush=True)
     return res
 
 
@@ -449,6 +470,9 @@ def main(argv=None):
     ap.add_argument("--guess", choices=("on", "off"), default="on",
                     help="(n): start each level's GMRES from the previous level's field (porescale.stokes.converge.GUESS_FROM_PREVIOUS)")
     ap.add_argument("--ranks", type=int, default=2, help="(p): MPI ranks of the second PETSc run")
+    ap.add_argument("--compare", choices=("all", "velocity", "off"), default="all",
+                    help="(i): also solve each other Schur approximation and velocity AMG (all), each other "
+                         "velocity AMG only (velocity), or neither, on the same blocks")
     ap.add_argument("--part", help=argparse.SUPPRESS)            # internal: run one part in-process
     args = ap.parse_args(argv)
     if args.sizes is None:
@@ -461,9 +485,10 @@ def main(argv=None):
             out = part_n1(sizes[0], args.start, args.levels, args.memory_gb, args.mesh_threads, args.axis, args.overlap,
                           args.guess)
         elif args.part == "i1":
-            out = part_i1(sizes[0], args.start, args.axis)
+            out = part_i1(sizes[0], args.start, args.axis, args.compare)
         elif args.part == "i":
-            out = part_i(sizes + ([3000] if args.full and 3000 not in sizes else []), args.start, args.axis)
+            out = part_i(sizes + ([3000] if args.full and 3000 not in sizes else []), args.start, args.axis,
+                         args.compare)
         elif args.part == "n":
             out = part_n(sizes, args.start, args.levels, args.memory_gb, args.mesh_threads, args.axis, args.overlap,
                          args.guess)
@@ -490,7 +515,7 @@ def main(argv=None):
         cmd = ([sys.executable, __file__, "--part", p, "--n-packs", str(args.n_packs), "--sizes", args.sizes,
                 "--start", str(args.start), "--levels", str(args.levels), "--memory-gb", str(args.memory_gb),
                 "--mesh-threads", str(args.mesh_threads), "--axis", str(args.axis), "--overlap", args.overlap,
-                "--guess", args.guess, "--ranks", str(args.ranks)]
+                "--guess", args.guess, "--ranks", str(args.ranks), "--compare", args.compare]
                + (["--quick"] if args.quick else []) + (["--full"] if args.full else []))
         proc = subprocess.run(cmd, capture_output=True, text=True)
         for line in proc.stdout.splitlines():

@@ -21,9 +21,10 @@ from scipy.sparse.linalg import splu
 
 from chemcompact_core.errors import ConvergenceError, require
 
-from .multigrid import ParallelCSR, smoothed_aggregation
+from .multigrid import STRENGTHS, ParallelCSR, smoothed_aggregation
 
-__all__ = ["FLUX_TOL", "GMRES_RESTART", "POISEUILLE_RTOL", "RES_TOL", "SCHUR", "SCHURS", "blas_threads",
+__all__ = ["FLUX_TOL", "GMRES_RESTART", "POISEUILLE_RTOL", "RES_TOL", "SCHUR", "SCHURS", "VELOCITY_AMG",
+           "VELOCITY_AMGS", "blas_threads",
            "block_saddle", "gmres_flux", "pcg", "poiseuille_factors", "pressure_laplacian", "solve_gmres"]
 
 FLUX_TOL = 1e-5     # 3-D GMRES: relative mass-balance error |Q_in - Q_out| / Q it is driven below
@@ -31,6 +32,8 @@ RES_TOL = 1e-6      # 3-D GMRES: and relative residual |K x - b| / |b| below thi
 GMRES_RESTART = 30  # 3-D GMRES: basis vectors kept (31 x 8 bytes per unknown; 50: 1.5x the memory, same time)
 SCHURS = ("poiseuille", "diagA")  # the Schur approximations of solve_gmres (see there)
 SCHUR = "poiseuille"  # the default of the built-in back end
+VELOCITY_AMGS = tuple(STRENGTHS)  # strength measures of the velocity blocks' AMG (multigrid.STRENGTHS)
+VELOCITY_AMG = "symmetric"  # the default of the built-in back end (see solve_gmres)
 POISEUILLE_RTOL = 0.1   # CG tolerance of the Poiseuille factors t_c = A_c^-1 diag(A_c) (a scaling:
                         # on 300 spheres 1e-2 and 0.1 both gave 77 GMRES iterations)
 
@@ -153,12 +156,14 @@ def poiseuille_factors(Ab, vel, rtol=None):
     return out
 
 
-def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=None, schur=None):
+def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=None, schur=None, velocity=None):
     """GMRES on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, right-preconditioned by
     the block upper-triangular ``[[A, -B^T], [0, -S~]]`` with ``S~^-1 = diag(Mp)^-1 +
     (B W B^T)^-1``; ``schur`` (default ``SCHUR``) picks ``W``: ``"poiseuille"``
     ``W = diag(t) D^-1`` with the Poiseuille factors ``t`` of :func:`poiseuille_factors`,
-    ``"diagA"`` ``W = D^-1`` (``D = diag(A)``).
+    ``"diagA"`` ``W = D^-1`` (``D = diag(A)``); ``velocity`` (default ``VELOCITY_AMG``) the
+    strength-of-connection measure of the velocity blocks' AMG (``VELOCITY_AMGS``,
+    :func:`porescale.stokes.multigrid.smoothed_aggregation`).
 
     Why: in a porous medium the Schur complement ``S = B A^-1 B^T`` (mu = 1 in scaled
     units) is like the pressure mass matrix only at the pore scale; across grains it is a
@@ -191,7 +196,10 @@ def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=No
     preconditioned basis vectors, without forming the iterate.
     """
     schur = SCHUR if schur is None else schur
+    velocity = VELOCITY_AMG if velocity is None else velocity
     require(schur in SCHURS, f"Schur approximation {schur!r} is unknown: use one of {', '.join(SCHURS)}")
+    require(velocity in VELOCITY_AMGS,
+            f"velocity AMG {velocity!r} is unknown: use one of {', '.join(VELOCITY_AMGS)}")
     kmv, _, BT, off = block_saddle(Ab, Bf)
     nuf, npp = int(off[-1]), Bf.shape[0]
     n = nuf + npp
@@ -200,13 +208,14 @@ def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=No
     try:
         import pyamg  # noqa: F401  (the hierarchies are pyamg's, cycled by porescale.stokes.multigrid)
         setup = smoothed_aggregation
-        name = ("GMRES + block-triangular SA-AMG (pyamg set-up, parallel V-cycles) per velocity component "
-                f"/ Schur lumped Mp + AMG({what})")
+        vsetup = lambda a: smoothed_aggregation(a, strength=velocity)
+        name = (f"GMRES + block-triangular SA-AMG (pyamg set-up, {velocity} strength, parallel V-cycles) per "
+                f"velocity component / Schur lumped Mp + AMG({what})")
     except ImportError:
-        setup = lambda a: splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A").solve
+        setup = vsetup = lambda a: splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A").solve
         name = (f"GMRES + block-triangular LU per velocity component / Schur lumped Mp + LU({what}) "
                 "(install pyamg for speed)")
-    vel = [setup(a) for a in Ab]
+    vel = [vsetup(a) for a in Ab]
     factors = poiseuille_factors(Ab, vel) if schur == "poiseuille" else None
     L = pressure_laplacian(Ab, Bf, mp, factors=factors)
     del factors

@@ -24,13 +24,16 @@ for plain GMRES.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from numba import njit, prange
 
-__all__ = ["N_BLOCKS", "SETUP_SEED", "Level", "ParallelCSR", "VCycle", "csr_axpby", "hybrid_sgs",
+from chemcompact_core.errors import require
+
+__all__ = ["N_BLOCKS", "SETUP_SEED", "STRENGTHS", "Level", "ParallelCSR", "VCycle", "csr_axpby", "hybrid_sgs",
            "smoothed_aggregation", "vcycle_from_pyamg"]
 
 N_BLOCKS = 8        # hybrid Gauss-Seidel blocks per level (fixed: results independent of threads)
@@ -164,9 +167,28 @@ def vcycle_from_pyamg(ml, n_blocks=N_BLOCKS, renumber=True) -> VCycle:
 #: seed of numpy's global generator during pyamg's set-up (restored after)
 SETUP_SEED = 20121
 
-def smoothed_aggregation(a, max_coarse=1000) -> VCycle:
+#: strength-of-connection measures of :func:`smoothed_aggregation`, as pyamg spells them
+STRENGTHS = {"symmetric": ("symmetric", {"theta": 0.0}), "evolution": ("evolution", {"k": 2, "epsilon": 4.0}),
+             "evolution-finest": [("evolution", {"k": 2, "epsilon": 4.0}), ("symmetric", {"theta": 0.0})]}
+
+
+def smoothed_aggregation(a, max_coarse=1000, strength="symmetric") -> VCycle:
     """pyamg's smoothed-aggregation hierarchy of the symmetric positive (semi)definite ``a``,
     cycled in parallel (:class:`VCycle`).
+
+    ``strength`` (a key of ``STRENGTHS``) picks which couplings aggregate: ``"symmetric"``
+    (pyamg's default, ``|a_ij| >= theta sqrt(a_ii a_jj)`` with ``theta = 0``: every coupling)
+    or ``"evolution"`` (Olson, Schroder & Tuminaro 2010, SIAM J. Sci. Comput. 32, 1607: how
+    strongly ``j`` feeds ``i`` under a few Jacobi-weighted steps ``(I - D^-1 A / rho)^k`` from
+    a point source, compared with the near-null vector). Why the choice matters: a P2 Laplacian
+    on an unstructured pore mesh has positive off-diagonals (edge-vertex couplings) and flat
+    sliver tetrahedra in the necks, so with every coupling strong the aggregates grow over walls
+    and throats (coarsening ratio ~20 per level) and one V-cycle stops being
+    size-independent: CG iterations to 1e-6 on a velocity block of the random packs at
+    resolution 1, one V-cycle as preconditioner, 100 / 300 / 1,000 spheres: ``"symmetric"``
+    14 / 29 / 30, ``"evolution"`` 10 / 14 / 13 (operator complexity 1.07-1.09 against
+    1.50-1.75, set-up ~4x longer). A threshold on the symmetric measure (theta 0.05, 0.25)
+    or energy-minimising prolongation left 28-29 at 300 spheres.
 
     pyamg starts its spectral-radius estimates (the Jacobi weight of the prolongation smoother)
     from ``np.random.rand`` vectors, so unseeded the hierarchy, the GMRES count and k change from
@@ -174,10 +196,12 @@ def smoothed_aggregation(a, max_coarse=1000) -> VCycle:
     seeded (``SETUP_SEED``) and its state restored after: the same matrix gives the same
     hierarchy, and a 3-D solve of the same mesh the same k, bit for bit."""
     import pyamg
+    require(strength in STRENGTHS, f"AMG strength {strength!r} is unknown: use one of {', '.join(STRENGTHS)}")
     state = np.random.get_state()
     np.random.seed(SETUP_SEED)
     try:
-        ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=max_coarse)
+        ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=max_coarse,
+                                               strength=copy.deepcopy(STRENGTHS[strength]))
     finally:
         np.random.set_state(state)
     return vcycle_from_pyamg(ml)
