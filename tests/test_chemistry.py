@@ -447,6 +447,40 @@ def test_union_growth_adds_the_deposited_volume_to_the_exact_union_2d(seed):
     assert abs((seen(r + dr2) - solid) - V) <= 1e-10 * abs(V) + 1e-14 * solid
 
 
+def test_union_growth_from_a_given_scale_and_start_value():
+    """The compaction driver starts the growth's secant from the previous step's λ, gives the
+    start value it already measured (the porosity measure) and stops once the miss is within the
+    measure's round-off (accept = 1). From the converged λ one measure confirms the gain (the
+    deposit to 1e-10 of it plus the floor, 1e-14 of the solid); from λ = 1 it takes three or more
+    (36 disks, deposit 1e-4 of the solid: λ − 1 ≈ 3e-4)."""
+    pk, x, r, i, j, d = _overlapping_pack(2, 36, 1)
+    t = 0.7
+    A = ch.free_surface_area(r, i, j, d, 2, t)
+    lo, hi = np.array(pk.lo) - 1.0, np.array(pk.hi) + 1.0
+    calls = []
+
+    def seen(rr):
+        calls.append(1)
+        return _union(2, x, rr, lo, hi, t)
+
+    solid = seen(r)
+    V = 1e-4 * solid
+    dr, _ = ch.precipitation_delta_r([V * 2650.0], r, 2650.0, 2, t, free_area=A, mode="union")
+    calls.clear()
+    dr1, _, _ = ch.scale_growth_to_volume(r, dr, V, seen, solid_volume0=solid)
+    n_cold = len(calls)
+    k = int(np.argmax(dr))
+    calls.clear()
+    dr2, err, dv = ch.scale_growth_to_volume(r, dr, V, seen, start=float(dr1[k] / dr[k]), solid_volume0=solid,
+                                             accept=1.0)
+    n_warm = len(calls)
+    floor = 1e-14 * solid
+    assert abs((seen(r + dr2) - solid) - V) <= 1e-10 * V + floor and abs(dv - V) <= 1e-10 * V + floor
+    assert err == 0.0 and n_warm == 1 and n_cold >= 3
+    with pytest.raises(InputError, match="start"):
+        ch.scale_growth_to_volume(r, dr, V, seen, start=3.0)
+
+
 def test_union_growth_3d_pairwise_against_exact_union():
     """3-D: the driver scales the growth on the pairwise volume (spheres − lenses), which the
     tracked porosity follows between exact union measurements. Against the exact union

@@ -16,6 +16,7 @@ from chemcompact_core import geometry as geo
 from chemcompact_core.errors import InputError
 from chemcompact.results import RUNLOG_COLUMNS, Table
 from dem.compaction import CompactionSettings, compact, resume_simulation
+from dem.compaction.state import SCALAR_FIELDS
 from dem.packing import generate_pack
 from dem.psd import distribution_from_diameters
 from dem.simulation import Simulation
@@ -181,7 +182,7 @@ def test_old_checkpoint_without_growth_mode_resumes_as_sphere(tmp_path):
     key = json.loads(str(d["cc_settings"]))
     del key["growth_mode"]
     d["cc_settings"] = np.array(json.dumps(key, sort_keys=True))
-    d["cc_scalars"] = d["cc_scalars"][:-2]          # no growth_err_max (nor cement_added): an older file
+    d["cc_scalars"] = d["cc_scalars"][:SCALAR_FIELDS.index("growth_err_max")]   # no growth diagnostics: an older file
     d["cc_ints"][4] = 0                              # not finished: resume it
     np.savez(ck, **d)
     _, state = resume_simulation(ck)
@@ -192,3 +193,26 @@ def test_old_checkpoint_without_growth_mode_resumes_as_sphere(tmp_path):
     assert "\n" not in str(e.value)
     res = compact(None, CompactionSettings(**{**s_old.__dict__, "max_chem_steps": 9}), checkpoint=ck)
     assert res.resumed_from_step == 6 and res.n_chem_steps == 9
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_growth_start_value_is_the_porosity_measure_to_the_bit(dim):
+    """The growth of a chemical step starts from the solid the porosity measure of the same state
+    saw (the driver measures it once): seen_solid_now gives exactly seen_solid(sim, c)(radii)
+    (2-D: the exact union area × t, the porosity 1 − area/box of sample_porosity; 3-D: the
+    pairwise volume), and nothing once a centre has moved."""
+    from dem.compaction.sample import sample_porosity, seen_solid, seen_solid_now, tracked_porosity
+    from dem.compaction.state import DriverState
+
+    sim = _sim(dim, 30 if dim == 2 else 40, 3, 0.3 if dim == 2 else 0.45)
+    s = CompactionSettings(temperature=573.15, stress=10e6, **FAST)
+    st = DriverState()
+    c = sim.contacts
+    por, _ = tracked_porosity(sim, s, st, c, force_exact=True)
+    assert seen_solid_now(sim, st) == seen_solid(sim, c)(sim.radii)
+    if dim == 2:
+        assert por == pytest.approx(sample_porosity(sim)[0], abs=1e-15)
+    x = sim.positions.copy()
+    x[0, 0] += 1e-9
+    sim.set_positions(x)
+    assert seen_solid_now(sim, st) is None

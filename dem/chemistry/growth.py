@@ -83,7 +83,8 @@ def precipitation_delta_r(mass_per_pore, radii, rho: float, dim: int, thickness:
 
 
 def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: float = 1e-10,
-                           max_iter: int = 12, floor_rel: float = 1e-14):
+                           max_iter: int = 12, floor_rel: float = 1e-14, start: float = 1.0,
+                           solid_volume0: float | None = None, accept: float = 0.1):
     """Scale the growth shape ``dr`` (e.g. the Eq. 17 thickness, Σ A_free,i dr_i = volume to first
     order) by λ so that the solid volume the porosity sees gains exactly ``volume`` (m³):
     solid_volume(radii + λ dr) − solid_volume(radii) = volume to ``rel_tol`` of |volume|.
@@ -92,15 +93,25 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     the pairwise volume in 3-D). The deposit that falls inside contact lenses (Eq. 17 to second
     order: the curvature of the free surface and the growth of the lenses) is so made up by a
     common factor λ = 1 + O(Δr/r), found by a secant iteration on λ that starts from the first-order
-    slope ``volume`` (λ kept in [0.5, 2]; 4.1 evaluations of the measure per call, the start
-    included, in the 300-disk compaction benchmark).
+    slope ``volume`` (λ kept in [0.5, 2]; from λ = 1, 4.8 evaluations of the measure per call, the
+    start included, on the 2,000-disk compaction benchmark; as the compaction driver calls it,
+    from the last step's λ, with the start value given and accept = 1, 2.2).
     The miss is counted beyond floor_rel × solid_volume(radii), the round-off of the measure (for
     the exact 2-D union about 3e-15 of the solid on 36 disks, 3-5e-14 on 300; 1e-16 for the 3-D
     pairwise volume), which a tiny step cannot resolve: iteration stops at
-    |miss| <= rel_tol |volume| + floor/10, or within rel_tol |volume| + floor once an iteration no
-    longer halves the miss (f is then round-off: iterating on would chase it through all max_iter
-    iterations), or after max_iter, keeping the best λ; the returned error is
-    max(|miss| − floor, 0)/|volume|.
+    |miss| <= rel_tol |volume| + accept × floor (accept 1/10: a little below the floor, the best of
+    a few tries), or within rel_tol |volume| + floor once an iteration no longer halves the miss (f
+    is then round-off: iterating on would chase it through all max_iter iterations), or after
+    max_iter, keeping the best λ; the returned error is max(|miss| − floor, 0)/|volume|. With
+    accept = 1 a miss within the round-off ends the iteration at once (the evaluations beyond it
+    only sample the round-off).
+
+    ``start`` is the first λ tried and sets the first slope to volume/start (the chord slope of a
+    measure that gains ``volume`` at λ = start): the λ of the previous chemical step, which moves
+    by ~5e-6 per step where λ − 1 is ~1e-4 (2,000-disk benchmark), so that the first secant step
+    lands within the measure's round-off and the call costs two evaluations instead of four.
+    ``solid_volume0`` is solid_volume(radii) when the caller has it already (the porosity measure
+    of the same state), saving one evaluation; it must be that value to the bit.
     Returns (λ dr, that error, solid_volume(radii + λ dr) − solid_volume(radii))."""
     r0 = np.asarray(radii, dtype=float)
     g = np.asarray(dr, dtype=float)
@@ -108,7 +119,9 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
     require(math.isfinite(volume), f"growth volume {volume!r} m3 is not finite")
     if volume == 0.0 or not np.any(g != 0.0):
         return np.zeros_like(g), 0.0, 0.0
-    V0 = float(solid_volume(r0))
+    require(math.isfinite(start) and 0.5 <= start <= 2.0, f"growth start λ {start!r} is outside [0.5, 2]: give 1.0 "
+            "or the last step's λ")
+    V0 = float(solid_volume(r0)) if solid_volume0 is None else float(solid_volume0)
     floor = floor_rel * abs(V0)
 
     def f(lam):
@@ -117,13 +130,14 @@ def scale_growth_to_volume(radii, dr, volume: float, solid_volume, rel_tol: floa
         dv = float(solid_volume(r1)) - V0
         return dv - volume, dv
 
-    lam, (f0, dv) = 1.0, f(1.0)
+    lam = float(start)
+    f0, dv = f(lam)
     best = (abs(f0), lam, dv)
-    slope = volume
+    slope = volume / lam
     for _ in range(max_iter):
-        if best[0] <= rel_tol * abs(volume) + 0.1 * floor:   # a little below the floor: best of a few tries
+        if best[0] <= rel_tol * abs(volume) + accept * floor:   # 0.1: a little below the floor, best of a few tries
             break
-        # first step with the first-order slope d(solid)/dλ = volume (off by O(Δr/r)); then the secant
+        # first step with the chord slope d(solid)/dλ = volume/start (off by O(Δr/r)); then the secant
         # slope, taken only where the change of f stands well above the measure's round-off and the
         # slope stays within [0.5, 2] × volume, so that round-off in f cannot throw it off
         lam1 = min(max(lam - f0 / slope, 0.5), 2.0)

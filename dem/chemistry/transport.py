@@ -77,11 +77,78 @@ def _pore_G(cp, idx, lo, hi, aS, a0, beta, cap, smax, D1, b, cp_old, D2, ceq, X,
 
 
 @njit(cache=True)
+def _piece_root(probe, idx, lo, hi, aS, a0, beta, cap, smax, D1, b, cp_old, D2, ceq, X, cin):
+    """Root of the pore balance on the linear piece of G that contains ``probe`` (exact linear
+    solve with every contact in its state at probe: Sherman-Morrison / arrowhead elimination)."""
+    c1 = b + D2 + X
+    c0 = b * cp_old + D2 * ceq + X * cin
+    for q in range(lo, hi):
+        k = idx[q]
+        st = _state_at(aS[k], a0[k], beta[k], cap[k], smax[k], probe)
+        if st == 0:
+            c1 += D1[k] * (1.0 - beta[k])
+            c0 += D1[k] * aS[k]
+        elif st == 1:
+            c1 += D1[k]
+            c0 += D1[k] * cap[k]
+        else:
+            c1 += D1[k] * (1.0 - beta[k])
+            c0 += D1[k] * a0[k]
+    return c0 / c1
+
+
+@njit(cache=True)
+def _same_piece(x, y, idx, lo, hi, aS, a0, beta, cap, smax):
+    """True when every contact of the pore is in the same state at x and at y: x and y lie on the
+    same linear piece of G (each contact's state only rises with the pore concentration, so the
+    pieces have distinct state patterns)."""
+    for q in range(lo, hi):
+        k = idx[q]
+        if _state_at(aS[k], a0[k], beta[k], cap[k], smax[k], x) != _state_at(aS[k], a0[k], beta[k], cap[k], smax[k], y):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _bisect_probe(idx, lo, hi, aS, a0, beta, cap, smax, D1, b, cp_old, D2, ceq, X, cin):
+    """A point on the linear piece of the (increasing) pore balance G that holds its root: the
+    breakpoints sorted, the piece found by bisection, its midpoint."""
+    nb = 0
+    bps = np.empty(2 * (hi - lo))
+    for q in range(lo, hi):
+        k = idx[q]
+        if smax[k] > 0.0 and beta[k] > 0.0:
+            bps[nb] = (cap[k] - aS[k]) / beta[k]
+            bps[nb + 1] = (cap[k] - a0[k]) / beta[k]
+            nb += 2
+    bps = np.sort(bps[:nb])
+    if nb == 0:
+        return cp_old
+    if _pore_G(bps[0], idx, lo, hi, aS, a0, beta, cap, smax, D1, b, cp_old, D2, ceq, X, cin) > 0.0:
+        return bps[0] - (abs(bps[0]) + 1.0)
+    if _pore_G(bps[nb - 1], idx, lo, hi, aS, a0, beta, cap, smax, D1, b, cp_old, D2, ceq, X, cin) <= 0.0:
+        return bps[nb - 1] + (abs(bps[nb - 1]) + 1.0)
+    i0 = 0
+    i1 = nb - 1  # G(bps[i0]) <= 0 < G(bps[i1])
+    while i1 - i0 > 1:
+        im = (i0 + i1) // 2
+        if _pore_G(bps[im], idx, lo, hi, aS, a0, beta, cap, smax, D1, b, cp_old, D2, ceq, X, cin) <= 0.0:
+            i0 = im
+        else:
+            i1 = im
+    return 0.5 * (bps[i0] + bps[i1])
+
+
+@njit(cache=True)
 def _solve_conc_kernel(dt, C_old, Cp_old, pore, V_int, V_pore, D1, smax, cap, D2, ceq, X, cin,
                        C_new, Cp_new, s_out):
     """Backward-Euler balance of Eq. 13 for contacts (film compartments) coupled to pore
     reservoirs (arrowhead system per pore), with the complementarity C_int <= C_eq^σ on
-    dissolving contacts. Exact piecewise-linear solve: O(M log M)."""
+    dissolving contacts. Exact piecewise-linear solve. The piece of the root is first sought from
+    the old pore concentration (solve on its piece, move to the root, until the root lies on the
+    piece it was solved on: O(M) per try, the root of a small step's piece after one or two);
+    after 4 tries, by bisection over the sorted breakpoints (O(M log M)). Either way the root
+    is the linear solve on its piece, the same operations on the same states."""
     M = C_old.size
     P = Cp_old.size
     aS = np.empty(M)
@@ -109,53 +176,17 @@ def _solve_conc_kernel(dt, C_old, Cp_old, pore, V_int, V_pore, D1, smax, cap, D2
         lo = start[p]
         hi = start[p + 1]
         b = V_pore[p] / dt
-        # breakpoints of the piecewise-linear pore balance
-        nb = 0
-        bps = np.empty(2 * (hi - lo))
-        for q in range(lo, hi):
-            k = idx[q]
-            if smax[k] > 0.0 and beta[k] > 0.0:
-                bps[nb] = (cap[k] - aS[k]) / beta[k]
-                bps[nb + 1] = (cap[k] - a0[k]) / beta[k]
-                nb += 2
-        bps = np.sort(bps[:nb])
-        # locate the linear piece containing the root (G increasing)
-        if nb == 0:
-            probe = Cp_old[p]
-        else:
-            if _pore_G(bps[0], idx, lo, hi, aS, a0, beta, cap, smax, D1, b, Cp_old[p], D2[p], ceq[p],
-                       X[p], cin[p]) > 0.0:
-                probe = bps[0] - (abs(bps[0]) + 1.0)
-            elif _pore_G(bps[nb - 1], idx, lo, hi, aS, a0, beta, cap, smax, D1, b, Cp_old[p], D2[p],
-                         ceq[p], X[p], cin[p]) <= 0.0:
-                probe = bps[nb - 1] + (abs(bps[nb - 1]) + 1.0)
-            else:
-                i0 = 0
-                i1 = nb - 1  # G(bps[i0]) <= 0 < G(bps[i1])
-                while i1 - i0 > 1:
-                    im = (i0 + i1) // 2
-                    if _pore_G(bps[im], idx, lo, hi, aS, a0, beta, cap, smax, D1, b, Cp_old[p], D2[p],
-                               ceq[p], X[p], cin[p]) <= 0.0:
-                        i0 = im
-                    else:
-                        i1 = im
-                probe = 0.5 * (bps[i0] + bps[i1])
-        # exact linear solve on that piece (Sherman-Morrison / arrowhead elimination)
-        c1 = b + D2[p] + X[p]
-        c0 = b * Cp_old[p] + D2[p] * ceq[p] + X[p] * cin[p]
-        for q in range(lo, hi):
-            k = idx[q]
-            st = _state_at(aS[k], a0[k], beta[k], cap[k], smax[k], probe)
-            if st == 0:
-                c1 += D1[k] * (1.0 - beta[k])
-                c0 += D1[k] * aS[k]
-            elif st == 1:
-                c1 += D1[k]
-                c0 += D1[k] * cap[k]
-            else:
-                c1 += D1[k] * (1.0 - beta[k])
-                c0 += D1[k] * a0[k]
-        cp = c0 / c1
+        probe = Cp_old[p]
+        found = False
+        for _ in range(4):
+            cp = _piece_root(probe, idx, lo, hi, aS, a0, beta, cap, smax, D1, b, Cp_old[p], D2[p], ceq[p], X[p], cin[p])
+            if _same_piece(probe, cp, idx, lo, hi, aS, a0, beta, cap, smax):
+                found = True
+                break
+            probe = cp
+        if not found:
+            probe = _bisect_probe(idx, lo, hi, aS, a0, beta, cap, smax, D1, b, Cp_old[p], D2[p], ceq[p], X[p], cin[p])
+            cp = _piece_root(probe, idx, lo, hi, aS, a0, beta, cap, smax, D1, b, Cp_old[p], D2[p], ceq[p], X[p], cin[p])
         Cp_new[p] = cp
         for q in range(lo, hi):
             k = idx[q]

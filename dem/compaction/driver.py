@@ -196,9 +196,9 @@ def _chemical_steps(run: _Run, st: DriverState, snap: ContactSnapshot) -> Contac
         st.dt_nat = dt_nat
         st.step += 1
         with part("geometry"):
-            reconcile(sim, P, s, st)
+            now = reconcile(sim, P, s, st)
         with part("chemistry"):
-            snap = evaluate(sim, P, s, st)
+            snap = evaluate(sim, P, s, st, now)
         with part("io"):
             _report_step(run, st, snap, dt, res.steps)
     return snap

@@ -46,23 +46,25 @@ def lookup(keys, vals, q, default):
     return np.where(found, vals[pos], float(default)), found
 
 
-def wall_rows(sim, with_walls: bool) -> dict:
-    """The active grain-wall contacts (``sim.wall_contacts``); none without wall dissolution."""
-    wc = sim.wall_contacts
+def wall_rows(sim, with_walls: bool, wall_contacts: dict | None = None) -> dict:
+    """The active grain-wall contacts (``sim.wall_contacts``, or ``wall_contacts`` when given);
+    none without wall dissolution."""
+    wc = sim.wall_contacts if wall_contacts is None else wall_contacts
     if not with_walls:
         return {k: v[:0] for k, v in wc.items()}
     return wc
 
 
-def evaluate(sim, P, s: CompactionSettings, st: DriverState) -> ContactSnapshot:
-    """Per-contact law at the current (relaxed) state; pure (does not change sim or st)."""
+def evaluate(sim, P, s: CompactionSettings, st: DriverState, now: tuple | None = None) -> ContactSnapshot:
+    """Per-contact law at the current (relaxed) state; pure (does not change sim or st). ``now``:
+    (sim.contacts, sim.wall_contacts) of this state when the caller has them (reconcile)."""
     T = s.temperature
     dim, t = sim.dim, sim.mat.thickness
     r = sim.radii
-    c = sim.contacts
+    c, wall_all = (sim.contacts, None) if now is None else now
     M = len(c)
     nw = sim.walls.n
-    wc = wall_rows(sim, s.wall_dissolution)
+    wc = wall_rows(sim, s.wall_dissolution, wall_all)
     widx, wp, ww = wc["index"], wc["particle"], wc["wall"]
     wkeys = wp * nw + ww
     xw = r[wp] - wc["overlap"]                      # centre-to-wall distance

@@ -21,20 +21,21 @@ __all__ = ["domain_step", "initialise", "reconcile"]
 
 def _films_after_relax(sim, s: CompactionSettings, st: DriverState):
     """The films after re-equilibration, for reconcile / _reconcile_domains: contacts, wall rows
-    and their keys, porosity, new pore volume, film weights, which films survived, and their C_int
-    (lost wall films 0, to be filled by the caller)."""
+    and their keys, porosity, new pore volume, film weights, which films survived, their C_int
+    (lost wall films 0, to be filled by the caller) and all wall contacts (sim.wall_contacts)."""
     c = sim.contacts
     por, vol = tracked_porosity(sim, s, st, c)
     V_new = por * vol
     require(V_new > 0, f"the pore space closed (porosity {por:.2e}): lower the stress or the run time",
             ConvergenceError)
-    wc = wall_rows(sim, s.wall_dissolution)
+    wall_all = sim.wall_contacts
+    wc = wall_rows(sim, s.wall_dissolution, wall_all)
     wkeys = (wc["particle"] * sim.walls.n + wc["wall"]).astype(np.int64)
     Cw, surv_w = lookup(st.wall_keys, st.wall_C, wkeys, 0.0)
     weight = np.concatenate([np.ones(len(c)), np.full(wkeys.size, 0.5)])
     surv = np.concatenate([c.state[:, COL_INIT] > 0.5, surv_w])
     C = np.concatenate([c.state[:, COL_CINT], Cw])
-    return c, wc, wkeys, por, V_new, weight, surv, C
+    return c, wc, wkeys, por, V_new, weight, surv, C, wall_all
 
 
 def _store_films(sim, st: DriverState, c, wkeys, C) -> None:
@@ -46,18 +47,19 @@ def _store_films(sim, st: DriverState, c, wkeys, C) -> None:
         state[:, COL_CINT] = C[:M]
         state[:, COL_INIT] = 1.0
         sim.set_contact_state(state, c.index)
+        c.state = state          # c stays what sim.contacts now returns (reconcile hands it on)
     order = np.argsort(wkeys, kind="stable")
     st.wall_keys = wkeys[order]
     st.wall_C = C[M:][order].copy()
 
 
-def reconcile(sim, P, s: CompactionSettings, st: DriverState) -> None:
-    """After re-equilibration: new pore volume, films of new/lost contacts, drained volume change."""
+def reconcile(sim, P, s: CompactionSettings, st: DriverState) -> tuple:
+    """After re-equilibration: new pore volume, films of new/lost contacts, drained volume change.
+    Returns (sim.contacts, sim.wall_contacts) as they are now, for :func:`evaluate` (``now``)."""
     if st.pore is not None:
-        _reconcile_domains(sim, s, st)
-        return
+        return _reconcile_domains(sim, s, st)
     m_old, V_old = st.b_solution, st.V_p
-    c, _wc, wkeys, por, V_new, weight, surv, C = _films_after_relax(sim, s, st)
+    c, _wc, wkeys, por, V_new, weight, surv, C, wall_all = _films_after_relax(sim, s, st)
     ViA, VpA = film_volumes(V_old, weight)
     if weight.size == 0:
         ViA = np.zeros(0)
@@ -81,6 +83,7 @@ def reconcile(sim, P, s: CompactionSettings, st: DriverState) -> None:
     st.C_pore = float(cp)
     st.V_p, st.porosity = V_new, por
     _store_films(sim, st, c, wkeys, C)
+    return c, wall_all
 
 
 def _build_domains(sim, C) -> _pf.PoreDomains:
@@ -151,7 +154,7 @@ def _reconcile_domains(sim, s: CompactionSettings, st: DriverState) -> None:
     rebuilt and the concentrations remapped (dissolved mass conserved exactly)."""
     pd = st.pore
     m_old, V_old = st.b_solution, st.V_p
-    c, wc, wkeys, por, V_new, weight, surv, C = _films_after_relax(sim, s, st)
+    c, wc, wkeys, por, V_new, weight, surv, C, wall_all = _films_after_relax(sim, s, st)
     nf = C.size
     ViA, VpA = film_volumes(V_old, weight)
     if nf == 0:
@@ -189,6 +192,7 @@ def _reconcile_domains(sim, s: CompactionSettings, st: DriverState) -> None:
     st.C_pore = float(np.dot(pd.share, pd.C))
     st.V_p, st.porosity = V_new, por
     _store_films(sim, st, c, wkeys, C)
+    return c, wall_all
 
 
 def initialise(sim, P, s: CompactionSettings, st: DriverState) -> None:

@@ -14,7 +14,8 @@ from dem.compaction.settings import CompactionSettings
 from dem.compaction.state import DriverState
 from dem.measure import simulation_region
 
-__all__ = ["pair_solid", "sample_porosity", "sample_region", "seen_solid", "strains", "tracked_porosity"]
+__all__ = ["pair_solid", "sample_porosity", "sample_region", "seen_solid", "seen_solid_now", "strains",
+           "tracked_porosity"]
 
 
 def sample_region(sim) -> tuple[Region, float]:
@@ -54,27 +55,64 @@ def seen_solid(sim, c):
     area × t inside the box (2-D, as :func:`sample_porosity`), the pairwise volume (3-D, what the
     tracked porosity follows between exact measurements, :func:`tracked_porosity`)."""
     if sim.dim == 2:
-        region, _ = sample_region(sim)
-        area, t = _geo.union_area_in_rect_at(sim.positions, region.lo, region.hi), sim.mat.thickness
+        area, t = _union_area_at(sim), sim.mat.thickness
         return lambda r: t * area(r)
     r0 = sim.radii.copy()
     return lambda r: pair_solid(sim, c, r, r0)
 
 
+def _union_area_at(sim):
+    """r -> exact union area (without the thickness) of the disks at the current centres inside
+    the box: the 2-D measure of the porosity and of the growth."""
+    region, _ = sample_region(sim)
+    return _geo.union_area_in_rect_at(sim.positions, region.lo, region.hi)
+
+
+def _remember(sim, st: DriverState, solid: float) -> None:
+    """Keep ``solid`` (seen_solid at sim.radii) with the state it was measured at."""
+    lo, hi = sim.box()
+    st.solid_memo = (sim.positions.copy(), sim.radii.copy(), np.concatenate([lo, hi, sim.walls.pos]), float(solid))
+
+
+def seen_solid_now(sim, st: DriverState) -> float | None:
+    """``seen_solid(sim, c)(sim.radii)`` where the last porosity measure (:func:`tracked_porosity`)
+    saw the same centres, radii and box, to the bit (the same operations on the same numbers);
+    None otherwise. The growth of a chemical step starts from the relaxed state that the porosity
+    was measured at, so it need not measure it again."""
+    memo = st.solid_memo
+    if memo is None:
+        return None
+    x, r, box, solid = memo
+    lo, hi = sim.box()
+    same = (np.array_equal(x, sim.positions) and np.array_equal(r, sim.radii)
+            and np.array_equal(box, np.concatenate([lo, hi, sim.walls.pos])))
+    return solid if same else None
+
+
 def tracked_porosity(sim, s: CompactionSettings, st: DriverState, c, force_exact: bool = False) -> tuple[float, float]:
     """(porosity, sample volume), updating the exact-measurement reference in ``st``.
 
-    2-D: the exact union area every step. 3-D: the exact union volume (to porosity_rel_tol) costs
+    2-D: the exact union area every step (the measure of :func:`sample_porosity`, at fixed centres
+    as :func:`seen_solid`, which the growth of the next step then starts from:
+    :func:`seen_solid_now`). 3-D: the exact union volume (to porosity_rel_tol) costs
     more than the mechanics of a step, so between exact measurements the solid volume follows the
     increments of the pairwise volume (:func:`pair_solid`), V = V_exact,ref + V_pair − V_pair,ref;
     it is measured exactly again once the tracked porosity moved porosity_refresh from the last
     exact value (and always with ``force_exact`` or porosity_refresh = 0)."""
-    if sim.dim == 2 or s.porosity_refresh <= 0:
+    st.solid_memo = None
+    if sim.dim == 2:
+        st.n_exact += 1
+        region, vol = sample_region(sim)
+        area = _union_area_at(sim)(sim.radii)
+        _remember(sim, st, sim.mat.thickness * area)
+        return 1.0 - area / region.content, vol
+    if s.porosity_refresh <= 0:
         st.n_exact += 1
         return sample_porosity(sim, s.porosity_rel_tol)
     vol = sample_region(sim)[1]
     r = sim.radii
     vp = pair_solid(sim, c, r)
+    _remember(sim, st, vp)
     if not force_exact and st.n_exact > 0:
         por = 1.0 - (st.solid_exact + vp - st.solid_pair) / vol
         if abs(por - st.porosity_exact) < s.porosity_refresh:

@@ -54,7 +54,7 @@ class WallClock:
 SCALAR_FIELDS = ("time", "dt_prev", "dt_nat", "V_p", "porosity", "porosity_initial", "C_pore", "eps_vol_prev",
                  "b_initial", "b_solution", "b_dissolved", "b_precipitated", "b_exported", "b_scale",
                  "solid_added", "sample_volume0", "solid_exact", "solid_pair", "porosity_exact", "growth_err_max",
-                 "cement_added")   # checkpoint order: append only
+                 "cement_added", "growth_lambda")   # checkpoint order: append only
 INT_FIELDS = ("step", "next_stage", "mech_total", "relax_failures", "finished", "arrested", "n_exact", "saturated")
 
 
@@ -91,6 +91,7 @@ class DriverState:
     porosity_exact: float = 0.0    # porosity then
     growth_err_max: float = 0.0    # worst step |seen solid gain − precipitated/ρ| / |precipitated/ρ| (0 where a checkpoint lacks it)
     cement_added: float = 0.0      # m³, cementation: cement volume apportioned to grain-grain contacts so far
+    growth_lambda: float = 1.0     # growth_mode "union": the last step's scale λ of the Eq. 17 thickness (next start)
     n_exact: int = 0               # exact measurements so far
     saturated: int = 0             # compaction stopped by a saturated pore fluid (0 where a checkpoint lacks it)
     de_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))   # strain increment of the last step
@@ -98,6 +99,9 @@ class DriverState:
     wall_C: np.ndarray = field(default_factory=lambda: np.zeros(0))
     pore: _pf.PoreDomains | None = None   # per-domain pore fluid (None: well-mixed)
     clock: WallClock = field(default_factory=WallClock, compare=False, repr=False)   # wall split, not saved
+    # the solid the porosity sees at the last porosity measure, with the centres, radii and box it was
+    # measured at (dem.compaction.sample.seen_solid_now); not saved: recomputed to the same bits
+    solid_memo: tuple | None = field(default=None, compare=False, repr=False)
 
     def budget(self) -> ch.MassBudget:
         """The running mass budget (Eq. 13 balance) these fields hold."""
