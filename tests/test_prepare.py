@@ -118,9 +118,9 @@ def test_the_preparation_conserves_silica_in_every_step():
 
 
 def test_a_target_creep_cannot_reach_is_refused_in_one_line(tmp_path):
-    """Above the loaded porosity (0.24 > jamming at 40 grains: nothing to creep) and below what creep reaches in
-    the time allowed (100 x t_end = 3.7 days, where it takes months) -- both one line naming [pack] porosity and
-    the fix."""
+    """Above the loaded porosity (0.24 > jamming at 40 grains: nothing to creep), below what creep reaches in
+    the time allowed (100 x t_end = 3.7 days, where it takes months), and below where creep arrests at a low
+    stress -- each one line naming [pack] porosity and the fix."""
     with pytest.raises(InputError) as e:
         _prepare(_cfg(porosity=0.24), tmp_path / "above")
     msg = str(e.value)
@@ -130,3 +130,9 @@ def test_a_target_creep_cannot_reach_is_refused_in_one_line(tmp_path):
     msg = str(e.value)
     assert "\n" not in msg and "[pack] porosity = 0.2 is below what the pack reaches by creep" in msg
     assert "give [pack] porosity above" in msg and not math.isnan(float(msg.split("above ")[-1].split(",")[0]))
+    # at 1 MPa the loaded pack's contacts barely creep: it arrests 6e-4 below its loaded porosity (0.2142 -> 0.2136
+    # in 124 chemical steps, seed 1; 0.2148 -> 0.2146 at 0.2 MPa, 0.2134 -> 0.2111 at 3 MPa), far above 0.20
+    with pytest.raises(InputError) as e:
+        _prepare(_cfg(stress=1.0), tmp_path / "arrests")
+    msg = str(e.value)
+    assert "\n" not in msg and "at 1 MPa, 300 °C: creep arrests" in msg and "give [pack] porosity above 0.2" in msg
