@@ -42,9 +42,8 @@ def test_a_start_prepared_by_creep_is_at_the_target_with_nothing_booked(tmp_path
     """The pack is generated at jamming (mean overlap 1e-3 of the smaller radius, within the generator's 5 %),
     its overlaps are elastic (nothing booked), the loaded pack creeps from its jamming porosity to the target,
     and the study's chemical run starts there: its first run-log row is at t = 0 and at the target porosity
-    within PHI_TOL (below it, never above). The preparation conserves silica: the driver's budget to round-off,
-    and the solid the porosity sees changes by exactly what precipitated minus what dissolved (relative to what
-    dissolved: to 1e-6; growth_mode 'union' and the creep closure make it exact in 2-D)."""
+    within PHI_TOL (below it, never above). The preparation's silica budget closes to round-off (step by step in
+    the next test), and its porosity path is written next to the study."""
     from chemcompact.pack_stats import pack_stats
     from chemcompact.pipeline import run_compaction
     from chemcompact.prepare import JAMMING_OVERLAP, PREPARE_RUNLOG, read_preparation
