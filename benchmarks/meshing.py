@@ -3,7 +3,8 @@ per meshing option, and what fraction of a Stokes level it is.
 
 The packs are those of ``benchmarks/stokes.py`` part n (random sequential packs, solid fraction
 0.45), meshed at ``--resolution`` elements per median radius along x with free-slip sides. Each
-(size, variant) runs in a fresh process (its own gmsh, no cached solid, its own peak RSS). The
+(size, variant) runs in a fresh process (its own gmsh, no cached solid, its own peak RSS; CPU
+seconds include the mesh workers'). The
 split, wall seconds (CPU seconds beside the gmsh phases):
 
 * ``snap``: near-contact snapping (``prepare_grains``);
@@ -11,7 +12,8 @@ split, wall seconds (CPU seconds beside the gmsh phases):
   ``SUBBOX_MIN_GRAINS``), written as BREP; ``import``: the BREP read back;
 * ``classify``: the pore regions, their boundary groups and the dropped pieces;
 * ``size``: the 3-D size fields (surface samples, necks);
-* ``surface`` / ``volume``: gmsh's 2-D and 3-D meshing (``Mesh.Optimize`` included);
+* ``surface`` / ``volume``: gmsh's 2-D and 3-D meshing (``Mesh.Optimize`` included; with workers,
+  ``volume`` is their wall time from the job sent to the merged mesh);
 * ``extract``: nodes, tets, facets and element qualities from the gmsh API;
 * ``renumber``: the Z-order numbering (``porescale.poremesh.ordering``).
 
@@ -19,7 +21,8 @@ Variants (``--variants``, comma-separated, each ``name`` or ``name:value``): ``b
 defaults: one gmsh thread, Delaunay), ``threads:N`` (``build.MESH_THREADS = N``: surface meshing in
 parallel), ``hxt`` (``build.ALGORITHM_3D = 10``, HXT, parallel on the gmsh threads), ``occpar``
 (``solid3d.OCC_PARALLEL``: OCC's parallel booleans), ``subbox:N`` (sub-box booleans from ``N``
-grains: ``solid3d.SUBBOX_MIN_GRAINS = N``); combined with ``+``, e.g. ``threads:2+hxt``.
+grains: ``solid3d.SUBBOX_MIN_GRAINS = N``), ``workers:N`` (``parallel.MESH_WORKERS = N``: the solid cut
+as at least N sub-boxes, the volumes meshed by N worker processes and merged); combined with ``+``, e.g. ``threads:2+hxt``.
 ``--solve`` also solves each mesh (``porescale.stokes.permeability.solve_job``, the built-in solver) and
 prints meshing / (meshing + solve), the fraction of a level that is meshing.
 
@@ -53,7 +56,7 @@ def sphere_pack_of(n_grains, seed=0):
 
 def apply_variant(variant: str) -> None:
     """Set the module options that ``variant`` names (module docstring)."""
-    from porescale.poremesh import build, solid3d
+    from porescale.poremesh import build, parallel, solid3d
     for part in filter(None, variant.split("+")):
         name, _, value = part.partition(":")
         if name == "base":
@@ -66,8 +69,16 @@ def apply_variant(variant: str) -> None:
             solid3d.OCC_PARALLEL = True
         elif name == "subbox":
             solid3d.SUBBOX_MIN_GRAINS = int(value)
+        elif name == "workers":
+            parallel.MESH_WORKERS = int(value or 2)
         else:
-            raise SystemExit(f"variant {part!r} is unknown: use base, threads:N, hxt, occpar, subbox:N")
+            raise SystemExit(f"variant {part!r} is unknown: use base, threads:N, hxt, occpar, subbox:N, workers:N")
+
+
+def children_cpu() -> float:
+    """CPU seconds of this process's ended children (the mesh workers)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def tet_volume(points, cells) -> float:
@@ -92,21 +103,20 @@ def split_of(st: dict) -> dict:
 
 def run_one(n: int, resolution: float, variant: str, solve: bool) -> dict:
     """Mesh (and with ``solve`` solve) the ``n``-sphere pack with ``variant``, in this process."""
-    from porescale.poremesh import build, build_pore_mesh
+    from porescale.poremesh import build, build_pore_mesh, prepare_grains
     from porescale.stokes.permeability import mesh_job, solve_job
-    from porescale.poremesh import prepare_grains
     apply_variant(variant)
     warm = sphere_pack_of(20)                              # Numba kernels compiled / loaded before timing
     prepare_grains(warm.centers, warm.hydraulic_radii, warm.lo, warm.hi)
     snap = sphere_pack_of(n)
     load0 = os.getloadavg()[0]
     args, kwargs = mesh_job(snap, 0, resolution)
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0, h0 = time.perf_counter(), time.process_time(), children_cpu()
     pm = build_pore_mesh(*args, **kwargs)
-    wall_mesh, cpu_mesh = time.perf_counter() - t0, time.process_time() - c0
+    wall_mesh, cpu_mesh = time.perf_counter() - t0, time.process_time() - c0 + children_cpu() - h0
     st = pm.stats
     out = dict(n_grains=n, variant=variant, resolution=resolution, mesh_threads=build.mesh_threads(3),
-               algorithm_3d=build.ALGORITHM_3D, n_nodes=st["n_nodes"], n_cells=st["n_cells"],
+               algorithm_3d=build.ALGORITHM_3D, mesh_workers=st.get("mesh_workers", 1), n_nodes=st["n_nodes"], n_cells=st["n_cells"],
                subboxes=st.get("subboxes"), n_volumes=st.get("n_volumes"),
                mesh_s=round(wall_mesh, 2), mesh_cpu_s=round(cpu_mesh, 2),
                cpu_boolean_s=round(st.get("cpu_boolean", 0.0), 2),
@@ -129,7 +139,7 @@ def run_one(n: int, resolution: float, variant: str, solve: bool) -> dict:
 def report(r: dict) -> str:
     sp = r["split"]
     parts = ", ".join(f"{k} {sp[k.rstrip('_')]:.1f}" for k in PHASES)
-    line = (f"{r['n_grains']} spheres, {r['variant']} ({r['mesh_threads']} gmsh threads, 3-D algorithm "
+    line = (f"{r['n_grains']} spheres, {r['variant']} ({r['mesh_threads']} gmsh threads, {r['mesh_workers']} workers, 3-D algorithm "
             f"{r['algorithm_3d']}): {r['n_cells']} tets, {r['n_nodes']} nodes, {r['n_volumes']} volumes; mesh "
             f"{r['mesh_s']:.1f} s wall, {r['mesh_cpu_s']:.1f} s CPU [{parts}; CPU boolean {r['cpu_boolean_s']:.1f}, surface "
             f"{r['cpu_surface_s']:.1f}, volume {r['cpu_volume_s']:.1f}]")
@@ -156,7 +166,7 @@ def main(argv=None):
         for variant in a.variants.split(","):
             cmd = [sys.executable, os.path.abspath(__file__), "--one", f"{n},{variant}",
                    "--resolution", str(a.resolution)] + (["--solve"] if a.solve else [])
-            proc = subprocess.run(cmd, capture_output=True, text=True)
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
             got = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
             if proc.returncode or not got:
                 print(f"{n} spheres, {variant}: exit status {proc.returncode}\n{proc.stderr[-2000:]}", flush=True)

@@ -24,12 +24,14 @@ Modules: :mod:`~porescale.poremesh.model` (:class:`PoreMesh`, its scikit-fem for
 :mod:`~porescale.poremesh.grains` (selection and near-contact snapping),
 :mod:`~porescale.poremesh.sizing` (size functions and fields),
 :mod:`~porescale.poremesh.solid3d` (the 3-D OCC boolean, sub-boxes, its BREP cache),
+:mod:`~porescale.poremesh.parallel` (3-D volumes meshed by worker processes and merged),
 :mod:`~porescale.poremesh.periodic` (periodic cells), :mod:`~porescale.poremesh.ordering`
 (Z-order numbering) and :mod:`~porescale.poremesh.build` (:func:`build_pore_mesh`).
 
 Settings are module globals, read where they are used, so set them on that module:
 ``porescale.poremesh.build.MESH_THREADS`` (gmsh threads in 3-D), ``.LC_INTEGRATION_PRECISION``,
-``.ALGORITHM_3D``; ``porescale.poremesh.solid3d.SUBBOX_MIN_GRAINS`` and ``.SUBBOX_GRAINS``;
+``.ALGORITHM_3D``; ``porescale.poremesh.solid3d.SUBBOX_MIN_GRAINS``, ``.SUBBOX_GRAINS`` and ``.OCC_PARALLEL``;
+``porescale.poremesh.parallel.MESH_WORKERS`` (worker processes for the 3-D volume mesh);
 ``porescale.poremesh.sizing.SURFACE_REFINE``; ``porescale.poremesh.model.CURVED``.
 """
 

@@ -9,6 +9,7 @@ origin (OCC's absolute tolerance 1e-7 would otherwise be 0.1 % of a 100 um grain
 
 from __future__ import annotations
 
+import pickle
 import time
 
 import numba
@@ -17,15 +18,23 @@ import numpy as np
 from chemcompact_core.errors import require
 from porescale.snapshot import Cylinder
 
+from . import parallel
 from .grains import prepare_grains, snap_message
 from .model import G_MIN, PoreMesh
 from .ordering import spatial_order
+from .parallel import (
+    MergeError,
+    deal_volumes,
+    mesh_in_workers,
+    start_workers,
+    stop_workers,
+)
 from .periodic import periodic_images, periodic_shift, set_periodic_2d, tile_images
 from .sizing import size_fields_3d, size_view_2d
 from .solid3d import pore_solid_3d
 
 __all__ = ["ALGORITHM_2D", "ALGORITHM_3D", "LC_INTEGRATION_PRECISION", "MAX_MESH_THREADS", "MESH_THREADS",
-           "SLIVER", "build_pore_mesh", "mesh_threads"]
+           "SLIVER", "build_pore_mesh", "mesh_threads", "mesh_volumes"]
 
 SLIVER = 0.05         # fragments smaller than (SLIVER * r_min)^dim are dropped
 #: gmsh 3-D algorithm: 1 Delaunay. HXT (10) meshes a 100-sphere pack with ~25 % less CPU and
@@ -47,7 +56,6 @@ ALGORITHM_2D = {2: 5, 3: 6}          # gmsh 2-D / surface algorithm per dimensio
 #: 2-D meshes one surface: always one thread.
 MESH_THREADS = 1
 MAX_MESH_THREADS = 8
-RENUMBER_SURFACE = False
 
 
 def mesh_threads(dim: int) -> int:
@@ -189,26 +197,30 @@ def _boundary_groups(keep, bnd_of, classify):
     return groups
 
 
-def _generate(dim, nt, stats):
-    """Mesh the current gmsh model (surfaces, then the volume) with the module's algorithm
-    options; records the thread count and the wall and CPU times."""
+def _mesh_options(dim):
+    """The module's meshing options in the current gmsh session."""
     import gmsh
     gmsh.option.setNumber("Mesh.LcIntegrationPrecision", LC_INTEGRATION_PRECISION)
-    stats["mesh_threads"] = nt
     gmsh.option.setNumber("Mesh.Algorithm", ALGORITHM_2D[dim])
     gmsh.option.setNumber("Mesh.Algorithm3D", ALGORITHM_3D)
     gmsh.option.setNumber("Mesh.Optimize", 1)
     gmsh.option.setNumber("Mesh.SaveAll", 0)
+
+
+def _generate(dim, nt, stats, volume=True):
+    """Mesh the current gmsh model (surfaces, then with ``volume`` the volume) with the module's
+    algorithm options; records the thread count and the wall and CPU times."""
+    import gmsh
+    _mesh_options(dim)
+    stats["mesh_threads"] = nt
     t1, c1 = time.perf_counter(), time.process_time()
     gmsh.model.mesh.generate(dim - 1)
-    if RENUMBER_SURFACE:
-        gmsh.model.mesh.renumberNodes()
-        gmsh.model.mesh.renumberElements()
     t2, c2 = time.perf_counter(), time.process_time()
     stats.update(t_mesh_surface=t2 - t1, cpu_mesh_surface=c2 - c1)
-    gmsh.model.mesh.generate(dim)
-    t3, c3 = time.perf_counter(), time.process_time()
-    stats.update(t_mesh_volume=t3 - t2, cpu_mesh_volume=c3 - c2, t_mesh=t3 - t1, cpu_mesh=c3 - c1)
+    if volume:
+        gmsh.model.mesh.generate(dim)
+        t3, c3 = time.perf_counter(), time.process_time()
+        stats.update(t_mesh_volume=t3 - t2, cpu_mesh_volume=c3 - c2, t_mesh=t3 - t1, cpu_mesh=c3 - c1)
 
 
 def _extract(dim, keep, groups, order_check):
@@ -268,6 +280,115 @@ def _renumber(ntags, coords, cells, bfac, L, s, lo, hi):
     return pts, t_, bfac
 
 
+def mesh_volumes(part, faces, node_xyz, C, R, L, h0, n_gap, side_axes, resolution, surface_refine,
+                 order_check, options):
+    """Volume-mesh one group of pore volumes inside its given surface mesh, with the size fields of
+    the whole pack and one gmsh thread: the worker side of :mod:`porescale.poremesh.parallel`.
+
+    ``part``: the volume tags (one gmsh volume here, bounded by all the faces); ``faces``: boundary
+    face tag -> triangles (k, 3) by global node index; ``node_xyz`` (n, 3): the surface nodes'
+    coordinates by global index (model units). The faces are discrete surfaces carrying these
+    triangles and nothing else (``Mesh.MeshOnlyEmpty``, ``Mesh.Renumber`` off), so every worker
+    sees the same interface triangles. Returns ``(tets (m, 4) by node index, indices of the new
+    nodes, their coordinates, qualities or None, stats)``; indices below ``len(node_xyz)`` are the
+    given nodes."""
+    import gmsh
+    global LC_INTEGRATION_PRECISION, ALGORITHM_3D
+    LC_INTEGRATION_PRECISION, ALGORITHM_3D = options["LC_INTEGRATION_PRECISION"], options["ALGORITHM_3D"]
+    stats = {}
+    gmsh.initialize(["", "-nt", "1"], readConfigFiles=False, interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.option.setNumber("General.Verbosity", 0)
+        gmsh.option.setNumber("General.NumThreads", 1)
+        gmsh.model.add("pore-part")
+        t_i = time.perf_counter()
+        added = np.zeros(len(node_xyz), bool)
+        for f, tri in faces.items():
+            gmsh.model.addDiscreteEntity(2, f)
+            t = np.unique(tri)
+            t = t[~added[t]]
+            added[t] = True
+            if len(t):
+                gmsh.model.mesh.addNodes(2, f, (t + 1).tolist(), node_xyz[t].ravel().tolist())
+        for f, tri in faces.items():
+            gmsh.model.mesh.addElementsByType(f, 2, [], (tri + 1).ravel().tolist())
+        vol = gmsh.model.geo.addVolume([gmsh.model.geo.addSurfaceLoop(sorted(faces))])
+        gmsh.model.geo.synchronize()
+        stats["t_import"] = time.perf_counter() - t_i
+        t_s = time.perf_counter()
+        size_fields_3d(gmsh.model.mesh.field, gmsh.model.occ, {"grains": [0]}, C, R, L, h0, n_gap, side_axes, 3,
+                       resolution, surface_refine, stats, None)
+        stats["t_size"] = time.perf_counter() - t_s
+        _mesh_options(3)
+        gmsh.option.setNumber("Mesh.MeshOnlyEmpty", 1)      # the given faces keep their triangles
+        gmsh.option.setNumber("Mesh.Renumber", 0)           # and their nodes their tags
+        t1, c1 = time.perf_counter(), time.process_time()
+        gmsh.model.mesh.generate(3)
+        stats.update(t_mesh_volume=time.perf_counter() - t1, cpu_mesh_volume=time.process_time() - c1)
+        t_x = time.perf_counter()
+        types, etags, enodes = gmsh.model.mesh.getElements(3, vol)
+        tets = np.vstack([en.reshape(-1, 4) for ty, en in zip(types, enodes) if ty == 4]).astype(np.int64) - 1
+        quality = None
+        if order_check:
+            quality = np.concatenate([gmsh.model.mesh.getElementQualities(et, "minSICN")
+                                      for ty, et in zip(types, etags) if ty == 4])
+        ntags, coords, _ = gmsh.model.mesh.getNodes()
+        ntags = ntags.astype(np.int64) - 1
+        new = np.isin(ntags, tets[tets >= len(node_xyz)])    # the size-field points' nodes are not used
+        stats["t_extract"] = time.perf_counter() - t_x
+    finally:
+        gmsh.finalize()
+    return tets, ntags[new], coords.reshape(-1, 3)[new], quality, stats
+
+
+def _surface_jobs(keep, groups, info, args):
+    """After the surface mesh: one job per group of sub-box volumes
+    (:func:`porescale.poremesh.parallel.deal_volumes`, :data:`porescale.poremesh.parallel.MESH_WORKERS`
+    groups) for :func:`mesh_volumes`, and the named boundary facets by global node index
+    (tag - 1); None when the volumes do not fill two groups. Runs in the caller's gmsh session."""
+    import gmsh
+    occ = gmsh.model.occ
+    planes = [np.asarray(p, float) for p in info["split_planes"]]
+    cm = [(occ.getCenterOfMass(*e), occ.getMass(*e)) for e in keep]
+    deal = deal_volumes([(e[1], m) for e, (_, m) in zip(keep, cm)], [c for c, _ in cm], planes,
+                        parallel.MESH_WORKERS)
+    if len(deal) < 2:
+        return None
+    ntags, xyz, _ = gmsh.model.mesh.getNodes()
+    node_xyz = np.zeros((int(ntags.max()), 3))
+    node_xyz[ntags.astype(np.int64) - 1] = xyz.reshape(-1, 3)
+    tri_of = {}
+
+    def tris(f):
+        if f not in tri_of:
+            types, _, enodes = gmsh.model.mesh.getElements(2, f)
+            tri_of[f] = np.vstack([en.reshape(-1, 3) for ty, en in zip(types, enodes) if ty == 2]
+                                  or [np.zeros((0, 3))]).astype(np.int64) - 1
+        return tri_of[f]
+
+    options = {"LC_INTEGRATION_PRECISION": LC_INTEGRATION_PRECISION, "ALGORITHM_3D": ALGORITHM_3D}
+    jobs = []
+    for vols in deal:
+        fs = sorted({abs(b[1]) for b in gmsh.model.getBoundary([(3, v) for v in vols], combined=False,
+                                                                oriented=False)})
+        jobs.append(dict(part=vols, faces={f: tris(f) for f in fs}, node_xyz=node_xyz,
+                         options=options, **args))
+    named = {k: np.vstack([tris(f) for f in sorted(set(v))]) for k, v in groups.items()}
+    return jobs, named, node_xyz
+
+
+def _worker_stats(stats, per, wall):
+    """The volume workers' timings into ``stats``: ``t_mesh_volume`` the workers' wall time (``wall``:
+    job sent, meshed, merged), ``cpu_mesh_volume`` all of them together, ``t_mesh_volume_parts`` and
+    ``cpu_mesh_volume_parts`` each one's gmsh volume meshing."""
+    stats.update(mesh_workers=len(per), t_mesh_volume=wall, t_mesh_volume_parts=[p["t_mesh_volume"] for p in per],
+                 cpu_mesh_volume_parts=[p["cpu_mesh_volume"] for p in per],
+                 cpu_mesh_volume=sum(p["cpu_mesh_volume"] for p in per), t_merge=per[0].get("t_merge", 0.0))
+    stats["t_mesh"] = stats["t_mesh_surface"] + wall
+    stats["cpu_mesh"] = stats["cpu_mesh_surface"] + stats["cpu_mesh_volume"]
+
+
 def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
                     side_axes=None, periodic=False, order_check=True, verbose=False,
                     surface_refine: bool | None = None, side_bc: str = "free-slip",
@@ -314,6 +435,9 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     # interruptible=False: gmsh would set SIGINT to SIG_DFL (kill without a word, never restored) and
     # fail outside the main thread (Dask workers); Python's handler stays, Ctrl-C raises on return.
     nt = mesh_threads(dim)
+    workers = int(parallel.MESH_WORKERS) if (dim == 3 and cylinder is None) else 1
+    par = None
+    procs = start_workers(workers) if workers > 1 else []
     gmsh.initialize(["", "-nt", str(nt)], readConfigFiles=False, interruptible=False)
     try:
         gmsh.option.setNumber("General.Terminal", 1 if verbose else 0)
@@ -327,7 +451,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             if tools:
                 occ.cut([(dim, box)], tools, removeObject=True, removeTool=True)
         else:
-            stats.update(pore_solid_3d(occ, C, R, L, cyl_m))
+            stats.update(pore_solid_3d(occ, C, R, L, cyl_m, min_parts=workers))
         occ.synchronize()
         ents = [e for e in gmsh.model.getEntities(dim)]
         eps = 1e-6 * max(1.0, float(L.max()))
@@ -365,12 +489,36 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution,
                            surface_refine, stats, cyl_m)
             stats["t_size"] = time.perf_counter() - t_s
-        _generate(dim, nt, stats)
-        t_x = time.perf_counter()
-        ntags, coords, cells, bfac, quality = _extract(dim, keep, groups, order_check)
-        stats["t_extract"] = time.perf_counter() - t_x
+        _generate(dim, nt, stats, volume=workers == 1)
+        if workers > 1:
+            par = _surface_jobs(keep, groups, stats, {"C": C, "R": R, "L": L, "h0": h0, "n_gap": n_gap,
+                                                      "side_axes": side_axes, "resolution": resolution,
+                                                      "surface_refine": surface_refine, "order_check": order_check})
+            if par is None:             # one volume group: this session meshes the volume
+                _generate(dim, nt, stats)
+        if par is None:
+            t_x = time.perf_counter()
+            ntags, coords, cells, bfac, quality = _extract(dim, keep, groups, order_check)
+            stats["t_extract"] = time.perf_counter() - t_x
     finally:
         gmsh.finalize()
+        if par is None:
+            stop_workers(procs)
+    if par is not None:
+        t_w = time.perf_counter()
+        try:
+            coords, cells, bfac, quality, per = mesh_in_workers(procs, *par)
+        except (MergeError, OSError, EOFError, pickle.UnpicklingError) as exc:   # a worker died or a gmsh fault
+            parallel.MESH_WORKERS = 1
+            try:
+                pm = build_pore_mesh(centers, radii, lo, hi, axis, resolution, g_min, side_axes, periodic,
+                                     order_check, verbose, surface_refine, side_bc, cylinder)
+            finally:
+                parallel.MESH_WORKERS = workers
+            pm.stats["mesh_workers_failed"] = f"{type(exc).__name__}: {exc}"
+            return pm
+        ntags = np.arange(len(coords))
+        _worker_stats(stats, per, time.perf_counter() - t_w)
 
     t_r = time.perf_counter()
     pts, t_, bfac = _renumber(ntags, coords, cells, bfac, L, s, lo, hi)

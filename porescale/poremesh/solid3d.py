@@ -21,8 +21,8 @@ from scipy.spatial import cKDTree
 from chemcompact_core.errors import ChemcompactError
 from porescale.snapshot import Cylinder
 
-__all__ = ["CUT_STRATEGIES", "OCC_PARALLEL", "SUBBOX_GRAINS", "SUBBOX_MIN_GRAINS", "drop_solid_cache", "pore_solid_3d",
-           "split_planes", "subbox_counts"]
+__all__ = ["CUT_STRATEGIES", "OCC_PARALLEL", "SUBBOX_GRAINS", "SUBBOX_MIN_GRAINS", "drop_solid_cache",
+           "pore_solid_3d", "solid_path", "split_planes", "subbox_counts"]
 
 _SOLID_CACHE: dict = {}     # key -> (BREP path, sub-box report) of the last 3-D pore solid (one entry)
 
@@ -42,15 +42,15 @@ CUT_STRATEGIES = ("one cut", "4 chunks", "fuse then cut", "fuzzy 1e-5")
 OCC_PARALLEL = False
 
 
-def subbox_counts(n_grains: int, L) -> tuple[int, ...]:
+def subbox_counts(n_grains: int, L, min_parts: int = 1) -> tuple[int, ...]:
     """Sub-boxes per axis for a pack of ``n_grains`` in a box of extent ``L``: one up to
     :data:`SUBBOX_MIN_GRAINS` grains; else the axis with the longest sub-box edge gets one more
-    sub-box until each holds at most about :data:`SUBBOX_GRAINS` grains."""
+    sub-box until each holds at most about :data:`SUBBOX_GRAINS` grains; and so on until there
+    are at least ``min_parts`` sub-boxes (one per mesh worker, :mod:`porescale.poremesh.parallel`)."""
     m = np.ones(len(L), int)
-    if n_grains <= SUBBOX_MIN_GRAINS:
-        return tuple(int(v) for v in m)
-    while n_grains / np.prod(m) > SUBBOX_GRAINS:
-        m[int(np.argmax(np.asarray(L, float) / m))] += 1
+    L = np.asarray(L, float)
+    while (n_grains > SUBBOX_MIN_GRAINS and n_grains / np.prod(m) > SUBBOX_GRAINS) or np.prod(m) < min_parts:
+        m[int(np.argmax(L / m))] += 1
     return tuple(int(v) for v in m)
 
 
@@ -201,11 +201,19 @@ def _cut_pieces(occ, C, R, L, planes, cyl: Cylinder | None = None):
     return used
 
 
-def pore_solid_3d(occ, C, R, L, cyl: Cylinder | None = None):
+def solid_path() -> str | None:
+    """The BREP file of the cached 3-D pore solid (the last :func:`pore_solid_3d`), or None."""
+    for path, _ in _SOLID_CACHE.values():
+        return path
+    return None
+
+
+def pore_solid_3d(occ, C, R, L, cyl: Cylinder | None = None, min_parts: int = 1):
     """Add the 3-D pore solid (box, or the cylinder ``cyl``, minus spheres, model units) to the OCC
     model; returns its sub-box report (``subboxes``, ``split_planes``, ``cut_retries``, ``t_boolean``, ``cpu_boolean``)
     and the time of reading the cached solid back (``t_import``).
-    A cylinder is cut in one piece.
+    A cylinder is cut in one piece. ``min_parts``: at least this many sub-boxes (one per mesh
+    worker, :mod:`porescale.poremesh.parallel`).
 
     The boolean is the same at every mesh level of a pack (snapping does not depend on the
     resolution) and costs ~11 s for 1,000 spheres; it is made once, written as BREP and read
@@ -217,7 +225,7 @@ def pore_solid_3d(occ, C, R, L, cyl: Cylinder | None = None):
     """
     import gmsh
 
-    counts = subbox_counts(len(R), L) if cyl is None else (1, 1, 1)
+    counts = subbox_counts(len(R), L, min_parts) if cyl is None else (1, 1, 1)
     ckey = [] if cyl is None else [cyl.axis, *cyl.center, cyl.radius]
     key = hashlib.sha1(np.ascontiguousarray(np.hstack([C.ravel(), R, L, counts, ckey])).tobytes()).hexdigest()
     path, info = _SOLID_CACHE.get(key, (None, None))
