@@ -17,15 +17,21 @@ generalised forces change by −Bᵀ D B Δq, so K = Σ Bᵀ D B (symmetric, pos
 Dofs: x, y, θ_z per disk (2-D), x, y, z, θ_x, θ_y, θ_z per sphere (3-D), and one dof per servoed
 wall, its displacement along its axis, loaded by the target force σ_t A (the servo as a stress
 boundary): its residual is side · (F_wall − σ_t A). Fixed walls are supports. The geometric
-stiffness f_n/|x_j − x_i| of the rotating normal is left out (f_n/(k_n d) ≈ δ/d ≈ 1e-3).
+stiffness f_n/|x_j − x_i| of the rotating normal is left out (f_n/(k_n d) ≈ δ/d, ~1e-3 at
+E_c = 1e10 Pa and 20 MPa).
 
 A step solves (K + ε diag) Δq = R (R: net forces and moments, the wall residuals; ε regularises
-floating particles, rattlers without contacts, and mechanisms) with SciPy's sparse LU (symmetric mode), caps each
-particle's move at ``CAP`` of the mean elastic overlap and applies Δq through the contact law, as the
-explicit step does (velocities Δq/h for one contact pass of step h, :func:`apply_increment`), so
-tangential springs, Coulomb slip and bond breakage follow the contact law; velocities are zero
-afterwards. Up to ``max_solves`` steps are taken while the unbalanced ratio falls by at least
-``SOLVE_GAIN``; FIRE then finishes (none when the solves already meet the criterion).
+floating particles, rattlers without contacts, and mechanisms) with SciPy's sparse LU (symmetric
+mode), caps each particle's move at ``CAP`` of the mean elastic overlap and applies Δq through the
+contact law, as the explicit step does (velocities Δq/h for one contact pass of step h,
+:func:`apply_increment`), so tangential springs, Coulomb slip and bond breakage follow the contact
+law; velocities are zero afterwards. Sliding contacts keep k_s by default (``SLIDE_FACTOR`` 1, the
+elastic predictor): without it the grains held only by sliding contacts are mechanisms and the
+solves diverge. K is assembled and factorised again for every solve (``REFACTOR``): the first
+solve's factors reused for the later ones diverge when contacts open or close. Up to
+``MAX_SOLVES`` steps are taken while each one cuts the unbalanced ratio below ``SOLVE_GAIN`` × the
+last; FIRE then finishes (no step when the solves already meet the criterion). Nothing is kept
+between relaxations, so a run continued from a saved state repeats the same solves.
 """
 
 from __future__ import annotations
