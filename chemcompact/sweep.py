@@ -7,6 +7,12 @@ the study name in the first column. The sweep holds its folder's lock (:mod:`che
 throughout, and the process that runs a study holds that study's folder: a second sweep into the
 same folder, or a command on one of its studies, is refused at once.
 
+A study already finished (:func:`chemcompact.folder.study_finished`) is not sent to a worker: it
+is checked in this process against its config (under its lock, as ``chemcompact run`` checks it),
+which writes nothing (figures older than their tables aside) and says in one line that it is
+finished; only the unfinished studies run, and ``sweep.csv`` is rewritten only where its content
+changes, so a rerun of a finished sweep writes nothing.
+
 One study, or one worker, runs in this process; otherwise every study runs in a Dask worker
 thread, not the main thread (gmsh is initialised non-interruptibly for that,
 porescale/poremesh/build.py), and one at a time per worker process: for studies in parallel on
@@ -25,6 +31,7 @@ import numba
 from chemcompact_core.atomic import write_text
 from chemcompact_core.errors import StudyError, require
 from chemcompact.config import load_config, validate
+from chemcompact.folder import Paths, study_finished
 from chemcompact.lock import folder_lock
 from chemcompact.pipeline import run_study
 from chemcompact.results import read_csv, stage_columns
@@ -60,7 +67,9 @@ def run_sweep(configs: list[Path], out: Path, scheduler: str | None = None, n_wo
                 lines.append(",".join([name] + [repr(row[c]) if isinstance(row.get(c), float)
                                                 else str(row.get(c, "nan")) for c in cols[1:]]))
         table = out / "sweep.csv"
-        write_text(table, "\n".join(lines) + "\n")
+        text = "\n".join(lines) + "\n"
+        if not (table.is_file() and table.read_text() == text):    # a finished sweep's rerun writes nothing
+            write_text(table, text)
     return table
 
 
@@ -96,8 +105,11 @@ def run_studies(jobs: list[tuple[str, dict | Path, Path]], n_workers: int | None
     threads split between them), or on the Dask scheduler at ``scheduler``; each worker's log goes to
     ``<folder>/log.txt``. Worker processes are spawned and import the calling script's ``__main__``
     again: a script that calls this must keep its work under ``if __name__ == "__main__":``. Every config is
-    validated before anything starts. A failed job does not stop the others: all finish first, then the
-    first failure is raised with its job name (the folders are resumable, so a rerun redoes only it).
+    validated before anything starts. A job whose folder holds a finished study is checked in this process
+    (:func:`chemcompact.pipeline.run_study`: its config against the folder, one line saying it is
+    finished, nothing written) and sent to no worker. A failed job does not stop the others: all finish
+    first, then the first failure is raised with its job name (the folders are resumable, so a rerun
+    redoes only it).
     """
     require(len(jobs) > 0, "run_studies got no jobs: give one or more (name, config, folder)")
     names = [name for name, _, _ in jobs]
@@ -106,10 +118,24 @@ def run_studies(jobs: list[tuple[str, dict | Path, Path]], n_workers: int | None
     require(len(set(f.resolve() for f in folders)) == len(folders),
             "two study jobs share an output folder: give every job its own folder")
     cfgs = [_config(raw, name) for name, raw, _ in jobs]
+    todo = [k for k, folder in enumerate(folders) if not study_finished(Paths(folder))]
+    for k in sorted(set(range(len(jobs))) - set(todo)):
+        run_study(cfgs[k], folders[k], log=log)   # refuses another config's folder; says it is finished
+    if not todo:
+        return folders
+    _run_unfinished([jobs[k] for k in todo], [cfgs[k] for k in todo], n_workers, scheduler, log)
+    return folders
+
+
+def _run_unfinished(jobs: list, cfgs: list, n_workers: int | None, scheduler: str | None, log) -> None:
+    """Run the jobs ``(name, config, folder)`` of :func:`run_studies` not yet finished (``cfgs``: their
+    validated configs): in this process, on a LocalCluster or on the scheduler at ``scheduler``."""
+    names = [name for name, _, _ in jobs]
+    folders = [Path(folder) for _, _, folder in jobs]
     if scheduler is None and len(jobs) == 1:
         log(f"--- {names[0]}")
         run_study(cfgs[0], folders[0], log=log)
-        return folders
+        return
     failed = []
     if scheduler is None and n_workers == 1:
         for k, (name, cfg, folder) in enumerate(zip(names, cfgs, folders), 1):
@@ -120,7 +146,7 @@ def run_studies(jobs: list[tuple[str, dict | Path, Path]], n_workers: int | None
                 failed.append((name, exc))
                 log(f"sweep: {name} FAILED ({k}/{len(jobs)}): {exc}")
         _raise_first(failed, len(jobs), "see the log above")
-        return folders
+        return
     from distributed import Client, LocalCluster, as_completed
 
     cores = os.cpu_count() or 1
@@ -148,7 +174,6 @@ def run_studies(jobs: list[tuple[str, dict | Path, Path]], n_workers: int | None
         if cluster is not None:
             cluster.close()
     _raise_first(failed, len(jobs), "see its log.txt, or rerun with one worker to run it in this process")
-    return folders
 
 
 def _raise_first(failed: list, n_jobs: int, where: str) -> None:

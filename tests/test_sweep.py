@@ -146,9 +146,14 @@ def test_sweep_with_stokes_on_a_separate_scheduler_and_worker(tmp_path, dask_sch
 
 
 def test_sweep_with_stokes_on_the_default_local_cluster(tmp_path):
+    """... and its rerun writes no file: no worker's log.txt, no sweep.csv (times and bytes)."""
     out = tmp_path / "sweep"
     _sweep([*_configs(tmp_path), "--out", str(out), "--workers", "2"])
     _check_merged(out)
+    before = _files(out)
+    assert {out / n / "log.txt" for n, _ in STUDIES} <= set(before)
+    _sweep([*_configs(tmp_path), "--out", str(out), "--workers", "2"])
+    assert _files(out) == before
 
 
 def test_pore_mesh_in_a_worker_thread_keeps_pythons_sigint_handler():
@@ -249,3 +254,55 @@ def test_two_sweep_workers_on_one_study_folder_the_second_is_refused_naming_the_
     assert re.fullmatch(rf"FolderInUse: {re.escape(str(out))} is in use by pid {first.pid} \(chemcompact sweep: "
                         r"study long\) since \d\d:\d\d: wait for it or give the sweep another --out", lines[0]), lines[0]
     assert time.monotonic() - t1 < 60
+
+
+def _files(folder):
+    """Every file under ``folder``: its modification time and bytes."""
+    return {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_sweep_rerun_runs_only_the_unfinished_studies_and_rewrites_sweep_csv_only_when_it_changes(tmp_path, capsys):
+    """Two 20-disk studies (no Stokes), in this process. A rerun of the finished sweep writes no file
+    (times and bytes), says in one line per study that it is finished, exit status 0; a study made
+    unfinished (its results.csv deleted) is the only one that runs: its table comes back byte-identical,
+    so sweep.csv keeps its time; a third study added runs alone and sweep.csv gets its rows."""
+    from chemcompact.cli import main
+
+    small = CFG.replace("n_grains = 40", "n_grains = 20").replace("stokes = true", "stokes = false") \
+        .replace("stokes_resolution = 1.5\n", "")
+    cfgs = []
+    for name, temp in (("cool", 150.0), ("hot", 300.0), ("warm", 200.0)):
+        cfgs.append(tmp_path / f"{name}.toml")
+        cfgs[-1].write_text(small.format(temp=temp))
+    out = tmp_path / "sweep"
+    sweep = lambda *c: main(["sweep", *map(str, c), "--out", str(out), "--workers", "1"])
+    assert sweep(*cfgs[:2]) == 0
+    capsys.readouterr()
+    before = _files(out)
+    assert len(before) > 10 and out / "sweep.csv" in before
+
+    assert sweep(*cfgs[:2]) == 0
+    cap = capsys.readouterr()
+    assert _files(out) == before
+    assert cap.err.splitlines() == [f"{out / n}: the study is finished, nothing to do" for n in ("cool", "hot")]
+    assert cap.out.strip() == str(out / "sweep.csv")
+
+    (out / "hot" / "results.csv").unlink()
+    assert sweep(*cfgs[:2]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err[:2] == [f"{out / 'cool'}: the study is finished, nothing to do", "--- hot"], err
+    after = _files(out)
+    hot = out / "hot"
+    assert after[hot / "results.csv"][1] == before[hot / "results.csv"][1]
+    assert {p: v for p, v in after.items() if hot not in p.parents} == \
+        {p: v for p, v in before.items() if hot not in p.parents}       # sweep.csv included: same content
+
+    assert sweep(*cfgs) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err[:3] == [f"{out / n}: the study is finished, nothing to do" for n in ("cool", "hot")] + ["--- warm"]
+    rows = read_csv(out / "sweep.csv")
+    assert [r["study"] for r in rows] == ["cool", "cool", "hot", "hot", "warm", "warm"]
+    assert [r["porosity"] for r in rows[4:]] == [r["porosity"] for r in read_csv(out / "warm" / "results.csv")]
+    assert (out / "sweep.csv").read_bytes().startswith(before[out / "sweep.csv"][1])
+    kept = {p: v for p, v in _files(out).items() if out / "warm" not in p.parents and p.name != "sweep.csv"}
+    assert kept == {p: v for p, v in after.items() if p.name != "sweep.csv"}
