@@ -53,7 +53,7 @@ from chemcompact.provenance import (
     resolved_config_text,
     software_versions,
 )
-from chemcompact.results import RUNLOG_COLUMNS, Table, read_csv, stage_columns, stage_flag_codes
+from chemcompact.results import RUNLOG_COLUMNS, Table, read_csv, stage_columns
 from chemcompact_core.atomic import write_text
 from chemcompact_core.errors import DamagedFileError, InputError, require
 from dem import vtk as dvtk
@@ -352,11 +352,7 @@ def stage_row(snap: Snapshot, settings, stokes: bool, log=print, measured: dict 
         log(f"stage {snap.stage} stokes {AXES[axis]}: k = {res.k:.3e} m²{note} ({res.n_unknowns} unknowns, "
             f"{wall:.1f} s)")
 
-    sp = stage_permeability(snap, replace(settings, stokes=stokes), before_stokes=before, after_stokes=after)
-    if sp.row.get("flags"):      # the row gets the codes (chemcompact.results.FLAGS), the log the words
-        sp.messages.insert(0, f"outside the validated range: {sp.row['flags']}")
-    sp.row["flags"] = stage_flag_codes(snap, settings.side_bc)
-    return sp
+    return stage_permeability(snap, replace(settings, stokes=stokes), before_stokes=before, after_stokes=after)
 
 
 def run_permeability(cfg: Config, paths: Paths, log=print, progress: Progress | None = None) -> Table:

@@ -15,8 +15,9 @@ Stage table columns (one row per compaction stage)::
     k_avg_eq31_m2
     stokes_window_porosity the porosity of the Stokes box itself (the whole sample's without a window)
     flags                  codes of why the configuration is outside the validated range
-                           (";"-separated, empty when validated; :data:`FLAGS` gives each code's
-                           reason, the log says it in words per stage)
+                           (";"-separated, empty when validated; porescale.stage.FLAGS gives each
+                           code's reason, porescale.stage.stage_flags the codes of a stage with
+                           their reasons in words, which the log says per stage)
     k_stokes_err_<axis>    the estimated relative discretisation error of k_stokes_<axis>_m2
                            (Richardson, from its coarser levels: porescale.stokes.level_error;
                            NaN with one level or without a solve)
@@ -51,35 +52,11 @@ from pathlib import Path
 import numpy as np
 
 from chemcompact_core.atomic import write_text
-from porescale.stage import MIN_CYLINDER_RADII
 
-__all__ = ["AXES", "FLAGS", "METHODS", "RUNLOG_COLUMNS", "Table", "column", "read_csv", "stage_columns",
-           "stage_flag_codes"]
+__all__ = ["AXES", "METHODS", "RUNLOG_COLUMNS", "Table", "column", "read_csv", "stage_columns"]
 
 AXES = "xyz"
 METHODS = ("cal", "eq28", "hr", "stokes")
-
-#: the codes of the stage table's ``flags`` column: a configuration outside the validated range, and why
-FLAGS = {
-    "free_slip_mantle": "a 3-D cylinder with a free-slip mantle ([permeability] side_bc = \"free-slip\"): "
-                        "only the no-slip mantle is validated (calibrated network against Stokes of whole "
-                        "DEM cylinders)",
-    "thin_cylinder": f"a cylinder radius below {MIN_CYLINDER_RADII:g} median grain radii: the ordered grain "
-                     "layer along the mantle is a large part of such a sample, outside the validated packs",
-}
-
-
-def stage_flag_codes(snap, side_bc: str) -> str:
-    """The ``flags`` cell of a stage row: the :data:`FLAGS` codes that apply to the snapshot ``snap``
-    with side condition ``side_bc``, ";"-separated ("" inside the validated range; the same tests as
-    :func:`porescale.stage.stage_flags`, which says them in words)."""
-    codes = []
-    if snap.shape == "cylinder":
-        if side_bc == "free-slip":
-            codes.append("free_slip_mantle")
-        if snap.cylinder_radius < MIN_CYLINDER_RADII * float(np.median(snap.radii)):
-            codes.append("thin_cylinder")
-    return ";".join(codes)
 
 
 def stage_columns(dim: int) -> list[str]:

@@ -25,14 +25,24 @@ from porescale.network import network_permeabilities, network_permeability
 from porescale.network_vtk import write_network_vtk
 from porescale.snapshot import Snapshot
 
-__all__ = ["AXES", "MIN_CYLINDER_RADII", "NETWORK_TAGS", "StagePermeability", "StageSettings", "stage_flags",
-           "stage_permeability", "stokes_axes", "stokes_domain", "write_stage_networks", "write_stage_vtk"]
+__all__ = ["AXES", "FLAGS", "MIN_CYLINDER_RADII", "NETWORK_TAGS", "StagePermeability", "StageSettings",
+           "stage_flags", "stage_permeability", "stokes_axes", "stokes_domain", "write_stage_networks",
+           "write_stage_vtk"]
 
 AXES = "xyz"
 #: network models of every stage row and their column tags (k_<tag>_<axis>_m2), the default first
 NETWORK_TAGS = (("calibrated", "cal"), ("eq28", "eq28"), ("hydraulic_radius", "hr"))
 #: smallest validated cylinder radius, in median grain radii
 MIN_CYLINDER_RADII = 5.0
+#: the codes of a stage row's ``flags`` cell (:func:`stage_flags`): a configuration outside the
+#: validated range, and why
+FLAGS = {
+    "free_slip_mantle": "a 3-D cylinder with a free-slip mantle ([permeability] side_bc = \"free-slip\"): "
+                        "only the no-slip mantle is validated (calibrated network against Stokes of whole "
+                        "DEM cylinders)",
+    "thin_cylinder": f"a cylinder radius below {MIN_CYLINDER_RADII:g} median grain radii: the ordered grain "
+                     "layer along the mantle is a large part of such a sample, outside the validated packs",
+}
 
 
 @dataclass
@@ -86,18 +96,20 @@ def stokes_axes(snap: Snapshot, domain: dict) -> list[int]:
     return list(range(snap.dim))
 
 
-def stage_flags(snap: Snapshot, settings: StageSettings) -> str:
-    """Why a stage's configuration is outside the validated range ("; "-separated), "" when inside:
-    a free-slip cylinder mantle, or a cylinder radius below :data:`MIN_CYLINDER_RADII` median grain radii."""
-    flags = []
+def stage_flags(snap: Snapshot, settings: StageSettings) -> dict[str, str]:
+    """Why a stage's configuration is outside the validated range: ``{code: reason in words}`` for
+    each :data:`FLAGS` code that applies, in the order of :data:`FLAGS` (empty when inside): a
+    free-slip cylinder mantle, a cylinder radius below :data:`MIN_CYLINDER_RADII` median grain radii.
+    The row's ``flags`` cell holds the codes (";"-separated), the stage's messages the words."""
+    flags = {}
     if snap.shape == "cylinder":
         if settings.side_bc == "free-slip":
-            flags.append("free-slip cylinder mantle not validated")
+            flags["free_slip_mantle"] = "free-slip cylinder mantle not validated"
         r_med = float(np.median(snap.radii))
         if snap.cylinder_radius < MIN_CYLINDER_RADII * r_med:
-            flags.append(f"cylinder radius {snap.cylinder_radius / r_med:.3g} median grain radii "
-                         f"< {MIN_CYLINDER_RADII:g} not validated")
-    return "; ".join(flags)
+            flags["thin_cylinder"] = (f"cylinder radius {snap.cylinder_radius / r_med:.3g} median grain radii "
+                                      f"< {MIN_CYLINDER_RADII:g} not validated")
+    return flags
 
 
 @dataclass
@@ -128,8 +140,9 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
     cylinder only along its axis, :func:`stokes_axes`). Each Stokes k is the solve at
     ``stokes_resolution`` with ``k_stokes_err_<axis>``, the estimated relative discretisation error
     of that k from ``stokes_levels`` levels (:func:`porescale.stokes.level_error`; with ``converge``
-    the refinement study's levels), and ``stokes_levels``. ``flags`` is :func:`stage_flags` ("" when
-    validated).
+    the refinement study's levels), and ``stokes_levels``. ``flags`` holds the codes of
+    :func:`stage_flags` (";"-separated, "" when validated), and the first message says their reasons
+    in words (``outside the validated range: ...``).
     """
     s = settings or StageSettings()
     row = {"stage": snap.stage, "time_s": snap.time, "porosity": snap.porosity,
@@ -193,7 +206,10 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
             for axis in range(3):
                 row[f"k_cal_window_{AXES[axis]}_m2"] = network_permeability(axis=axis, domains=wd, mu=s.mu,
                                                                             side_bc=s.side_bc).k
-    row["flags"] = stage_flags(snap, s)
+    flags = stage_flags(snap, s)
+    row["flags"] = ";".join(flags)
+    if flags:
+        out.messages.insert(0, f"outside the validated range: {'; '.join(flags.values())}")
     return out
 
 

@@ -112,13 +112,13 @@ def test_flags_name_the_unvalidated_configurations():
     from porescale.stage import StageSettings, stage_flags
 
     box, cyl = _random_snapshot("box"), _random_snapshot("cylinder")
-    assert stage_flags(box, StageSettings()) == "" and stage_flags(box, StageSettings(side_bc="no-slip")) == ""
-    assert stage_flags(cyl, StageSettings()) == "free-slip cylinder mantle not validated"
-    assert stage_flags(cyl, StageSettings(side_bc="no-slip")) == ""                # R = 10 grain radii
+    assert stage_flags(box, StageSettings()) == {} and stage_flags(box, StageSettings(side_bc="no-slip")) == {}
+    assert stage_flags(cyl, StageSettings()) == {"free_slip_mantle": "free-slip cylinder mantle not validated"}
+    assert stage_flags(cyl, StageSettings(side_bc="no-slip")) == {}                # R = 10 grain radii
     thin = Snapshot(cyl.centers, np.full(len(cyl.centers), 0.125), cyl.lo, cyl.hi, shape="cylinder",
                     cylinder_radius=0.5, loading_axis=2)                          # R = 4 grain radii
-    assert stage_flags(thin, StageSettings(side_bc="no-slip")) == (
-        "cylinder radius 4 median grain radii < 5 not validated")
+    assert stage_flags(thin, StageSettings(side_bc="no-slip")) == {
+        "thin_cylinder": "cylinder radius 4 median grain radii < 5 not validated"}
 
 
 def test_a_window_the_cylinder_pack_cannot_fill_is_refused_before_the_pack(tmp_path, capsys):

@@ -148,39 +148,46 @@ def _snapshot(shape, grain_radius, n=60, seed=0):
     return Snapshot(x, np.full(n, grain_radius), lo, hi, loading_axis=2, **kw)
 
 
-def test_flags_are_codes_of_the_same_tests_the_log_words_and_each_is_documented():
-    """The flags cell holds one FLAGS code per reason porescale.stage.stage_flags gives in words
-    (box: none; cylinder: a free-slip mantle, a radius < 5 median grain radii: 10 and 4 here), and
-    docs/config.md lists every code with its reason."""
+def test_flags_are_codes_with_their_reasons_in_words_and_each_code_is_documented():
+    """porescale.stage.stage_flags gives each code that applies with its reason in words (box: none;
+    cylinder: a free-slip mantle, a radius < 5 median grain radii: 10 and 4 here), every code is one
+    of FLAGS, and docs/config.md lists every code."""
     from pathlib import Path
 
-    from chemcompact.results import FLAGS, stage_flag_codes
-    from porescale.stage import StageSettings, stage_flags
+    from porescale.stage import FLAGS, StageSettings, stage_flags
 
-    cases = {("box", 0.05, "free-slip"): "", ("box", 0.125, "no-slip"): "",
-             ("cylinder", 0.05, "no-slip"): "", ("cylinder", 0.05, "free-slip"): "free_slip_mantle",
-             ("cylinder", 0.125, "no-slip"): "thin_cylinder",
-             ("cylinder", 0.125, "free-slip"): "free_slip_mantle;thin_cylinder"}
-    for (shape, r, side), codes in cases.items():
-        snap = _snapshot(shape, r)
-        assert stage_flag_codes(snap, side) == codes, (shape, r, side)
-        words = stage_flags(snap, StageSettings(side_bc=side))
-        assert len([w for w in words.split("; ") if w]) == len([c for c in codes.split(";") if c])
-        assert set(filter(None, codes.split(";"))) <= set(FLAGS) and " " not in codes
+    mantle, thin = "free-slip cylinder mantle not validated", "cylinder radius 4 median grain radii < 5 not validated"
+    cases = {("box", 0.05, "free-slip"): {}, ("box", 0.125, "no-slip"): {},
+             ("cylinder", 0.05, "no-slip"): {}, ("cylinder", 0.05, "free-slip"): {"free_slip_mantle": mantle},
+             ("cylinder", 0.125, "no-slip"): {"thin_cylinder": thin},
+             ("cylinder", 0.125, "free-slip"): {"free_slip_mantle": mantle, "thin_cylinder": thin}}
+    for (shape, r, side), flags in cases.items():
+        got = stage_flags(_snapshot(shape, r), StageSettings(side_bc=side))
+        assert list(got.items()) == list(flags.items()), (shape, r, side, got)     # in FLAGS order
+    assert set(FLAGS) == {"free_slip_mantle", "thin_cylinder"} and all(FLAGS.values())
     docs = (Path(__file__).resolve().parents[1] / "docs" / "config.md").read_text()
     for code in FLAGS:
         assert f"`{code}`" in docs, code
 
 
-def test_stage_row_puts_codes_in_the_row_and_the_reason_in_words_in_its_messages():
-    """A free-slip cylinder's network-only row (the permeability command's and the pipeline's path)."""
+def test_stage_rows_of_the_library_and_the_pipeline_hold_the_codes_and_their_messages_the_words():
+    """Network-only rows of a free-slip cylinder: porescale.stage.stage_permeability (a library caller)
+    and chemcompact.pipeline.stage_row (the permeability command's and the pipeline's path) give the
+    same ";"-separated codes in ``flags`` and the reasons in words as the first message."""
     from chemcompact.pipeline import stage_row
-    from porescale.stage import StageSettings
+    from porescale.stage import StageSettings, stage_permeability
 
+    thin = stage_permeability(_snapshot("cylinder", 0.125, n=40), StageSettings(side_bc="free-slip", stokes=False))
+    assert thin.row["flags"] == "free_slip_mantle;thin_cylinder"
+    assert thin.messages[0] == ("outside the validated range: free-slip cylinder mantle not validated; "
+                                "cylinder radius 4 median grain radii < 5 not validated")
     sp = stage_row(_snapshot("cylinder", 0.05, n=40), StageSettings(side_bc="free-slip"), stokes=False,
                    log=lambda *a: None)
     assert sp.row["flags"] == "free_slip_mantle"
-    assert "outside the validated range: free-slip cylinder mantle not validated" in sp.messages
+    assert sp.messages[0] == "outside the validated range: free-slip cylinder mantle not validated"
+    box = stage_row(_snapshot("box", 0.05, n=40), StageSettings(side_bc="free-slip"), stokes=False,
+                    log=lambda *a: None)
+    assert box.row["flags"] == "" and not any("validated" in m for m in box.messages)
 
 
 def test_an_old_results_csv_without_the_window_columns_keeps_every_window_stokes_point(tmp_path, monkeypatch):
