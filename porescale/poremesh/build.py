@@ -218,9 +218,17 @@ def _generate(dim, nt, stats, volume=True):
     t2, c2 = time.perf_counter(), time.process_time()
     stats.update(t_mesh_surface=t2 - t1, cpu_mesh_surface=c2 - c1)
     if volume:
-        gmsh.model.mesh.generate(dim)
-        t3, c3 = time.perf_counter(), time.process_time()
-        stats.update(t_mesh_volume=t3 - t2, cpu_mesh_volume=c3 - c2, t_mesh=t3 - t1, cpu_mesh=c3 - c1)
+        _generate_volume(dim, stats)
+
+
+def _generate_volume(dim, stats):
+    """The volume mesh of the current gmsh model, after :func:`_generate` meshed its surfaces."""
+    import gmsh
+    t2, c2 = time.perf_counter(), time.process_time()
+    gmsh.model.mesh.generate(dim)
+    t3, c3 = time.perf_counter(), time.process_time()
+    stats.update(t_mesh_volume=t3 - t2, cpu_mesh_volume=c3 - c2, t_mesh=stats["t_mesh_surface"] + t3 - t2,
+                 cpu_mesh=stats["cpu_mesh_surface"] + c3 - c2)
 
 
 def _extract(dim, keep, groups, order_check):
@@ -495,7 +503,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
                                                       "side_axes": side_axes, "resolution": resolution,
                                                       "surface_refine": surface_refine, "order_check": order_check})
             if par is None:             # one volume group: this session meshes the volume
-                _generate(dim, nt, stats)
+                _generate_volume(dim, stats)
         if par is None:
             t_x = time.perf_counter()
             ntags, coords, cells, bfac, quality = _extract(dim, keep, groups, order_check)

@@ -147,7 +147,10 @@ def mesh_in_workers(procs, jobs, named, node_xyz):
 def _worker():
     """A worker's entry: one pickled job on stdin, ``("ok", result)`` or ``("error", exc)`` on stdout."""
     from .build import mesh_volumes
-    job = pickle.loads(sys.stdin.buffer.read())
+    data = sys.stdin.buffer.read()
+    if not data:                      # the caller ended (or had no job for this worker)
+        return
+    job = pickle.loads(data)
     try:
         out = ("ok", mesh_volumes(**job))
     except Exception as exc:  # noqa: BLE001 -- the caller re-raises it

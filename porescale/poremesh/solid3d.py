@@ -22,7 +22,7 @@ from chemcompact_core.errors import ChemcompactError
 from porescale.snapshot import Cylinder
 
 __all__ = ["CUT_STRATEGIES", "OCC_PARALLEL", "SUBBOX_GRAINS", "SUBBOX_MIN_GRAINS", "drop_solid_cache",
-           "pore_solid_3d", "solid_path", "split_planes", "subbox_counts"]
+           "pore_solid_3d", "split_planes", "subbox_counts"]
 
 _SOLID_CACHE: dict = {}     # key -> (BREP path, sub-box report) of the last 3-D pore solid (one entry)
 
@@ -199,13 +199,6 @@ def _cut_pieces(occ, C, R, L, planes, cyl: Cylinder | None = None):
         finally:
             gmsh.option.setNumber("Geometry.OCCBooleanGlue", 0)
     return used
-
-
-def solid_path() -> str | None:
-    """The BREP file of the cached 3-D pore solid (the last :func:`pore_solid_3d`), or None."""
-    for path, _ in _SOLID_CACHE.values():
-        return path
-    return None
 
 
 def pore_solid_3d(occ, C, R, L, cyl: Cylinder | None = None, min_parts: int = 1):

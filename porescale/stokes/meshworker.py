@@ -27,6 +27,7 @@ from multiprocessing.connection import Connection
 
 from ..poremesh import build as mesh_build
 from ..poremesh import build_pore_mesh, drop_solid_cache
+from ..poremesh import parallel as mesh_parallel
 
 __all__ = ["MeshWorker", "MeshWorkerError", "main"]
 
@@ -38,14 +39,18 @@ class MeshWorkerError(RuntimeError):
 class MeshWorker:
     """One helper process; ``submit`` a mesh, later take its ``result``, ``close`` at the end."""
 
-    def __init__(self, mesh_threads: int = 1):
+    def __init__(self, mesh_threads: int = 1, mesh_workers: int | None = None):
+        """``mesh_workers``: :data:`porescale.poremesh.parallel.MESH_WORKERS` in the helper (None: this
+        process's value)."""
+        workers = mesh_parallel.MESH_WORKERS if mesh_workers is None else mesh_workers
         self.tmp = tempfile.mkdtemp(prefix="chemcompact-mesh-")
         r_job, w_job = os.pipe()
         r_res, w_res = os.pipe()
         root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "porescale.stokes.meshworker", str(r_job), str(w_res), str(int(mesh_threads)), self.tmp],
+            [sys.executable, "-m", "porescale.stokes.meshworker", str(r_job), str(w_res), str(int(mesh_threads)), self.tmp,
+             str(int(workers))],
             pass_fds=(r_job, w_res), env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
         os.close(r_job)
         os.close(w_res)
@@ -100,11 +105,12 @@ class MeshWorker:
         self.close()
 
 
-def _serve(r_job: int, w_res: int, mesh_threads: int, tmp: str):
+def _serve(r_job: int, w_res: int, mesh_threads: int, tmp: str, mesh_workers: int = 1):
     """The helper's loop: receive ``(args, kwargs)``, send ``(status, mesh or error, wall, peak)``."""
     import resource  # Unix only: the helper runs where os.pipe file descriptors can be passed
     tempfile.tempdir = tmp
     mesh_build.MESH_THREADS = mesh_threads           # read there by build_pore_mesh
+    mesh_parallel.MESH_WORKERS = mesh_workers
     jobs, results = Connection(r_job, writable=False), Connection(w_res, readable=False)
     try:
         while True:
@@ -130,8 +136,9 @@ def _serve(r_job: int, w_res: int, mesh_threads: int, tmp: str):
 
 
 def main(argv: list[str]) -> None:
-    """The helper's entry: ``argv`` = job pipe, result pipe, gmsh threads, temporary directory."""
-    _serve(int(argv[0]), int(argv[1]), int(argv[2]), argv[3])
+    """The helper's entry: ``argv`` = job pipe, result pipe, gmsh threads, temporary directory[, mesh
+    workers]."""
+    _serve(int(argv[0]), int(argv[1]), int(argv[2]), argv[3], int(argv[4]) if len(argv) > 4 else 1)
 
 
 if __name__ == "__main__":
