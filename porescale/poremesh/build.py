@@ -415,6 +415,9 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     ``cylinder`` (3-D, flow along its axis): the sample is that cylinder between the box faces
     normal to ``axis``; its mantle is the boundary ``"walls"``, a no-slip wall (``side_bc`` must be
     ``"no-slip"``); ``stats["cross_section"]`` is its area pi R^2 (the k of the flow-through experiment).
+    With :data:`porescale.poremesh.parallel.MESH_WORKERS` ``> 1`` a 3-D box's volumes are meshed by
+    worker processes inside this session's surface mesh and merged (that module; ``stats`` then has
+    ``mesh_workers`` and the per-worker ``t_mesh_volume_parts`` / ``cpu_mesh_volume_parts``).
     """
     import gmsh
 

@@ -8,7 +8,7 @@ as at least ``W`` sub-boxes glued by one OCC fragment (:func:`porescale.poremesh
 the interfaces are faces shared by two volumes), meshes every surface in its own gmsh session as
 before (one surface mesh: each interface face has one triangulation), deals the volumes to ``W``
 groups by sub-box (:func:`deal_volumes`) and sends each group's boundary triangles to a worker
-(a ``python -m porescale.poremesh.parallel`` child, started before the cut so that its imports
+(a ``python -m porescale.poremesh.volume_worker`` child, started before the cut so that its imports
 overlap it). The worker puts the triangles on discrete surfaces, fills them with tetrahedra
 (:func:`porescale.poremesh.build.mesh_volumes`: the same size fields, 3-D algorithm and
 optimiser, one gmsh thread) and sends the tets back.
@@ -96,11 +96,11 @@ def merge_parts(node_xyz, outs, named):
 
 
 def start_workers(n: int) -> list:
-    """Start ``n`` worker processes (``python -m porescale.poremesh.parallel``): they import while the
+    """Start ``n`` worker processes (``python -m porescale.poremesh.volume_worker``): they import while the
     caller cuts and surface-meshes, and wait for their job on stdin."""
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
-    return [subprocess.Popen([sys.executable, "-m", "porescale.poremesh.parallel"], stdin=subprocess.PIPE,
+    return [subprocess.Popen([sys.executable, "-m", "porescale.poremesh.volume_worker"], stdin=subprocess.PIPE,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env) for _ in range(n)]
 
 
@@ -142,22 +142,3 @@ def mesh_in_workers(procs, jobs, named, node_xyz):
     stats = [o[4] for o in outs]
     stats[0]["t_merge"] = time.perf_counter() - t_m
     return coords, cells, facets, (np.concatenate(q) if q else None), stats
-
-
-def _worker():
-    """A worker's entry: one pickled job on stdin, ``("ok", result)`` or ``("error", exc)`` on stdout."""
-    from .build import mesh_volumes
-    data = sys.stdin.buffer.read()
-    if not data:                      # the caller ended (or had no job for this worker)
-        return
-    job = pickle.loads(data)
-    try:
-        out = ("ok", mesh_volumes(**job))
-    except Exception as exc:  # noqa: BLE001 -- the caller re-raises it
-        out = ("error", exc)
-    sys.stdout.buffer.write(pickle.dumps(out))
-    sys.stdout.buffer.flush()
-
-
-if __name__ == "__main__":
-    _worker()
