@@ -6,17 +6,19 @@ spheres: axial flow, no-slip mantle):
 
 1. the pore mesh is built once in its own process (``--mesh-only``; its peak RSS is the
    meshing's, gmsh's serial part) and written to a file;
-2. ``mpiexec -n R python -m porescale.stokes.petsc_main --distributed --mesh FILE`` for each
-   ``R`` in ``--ranks``: k, iterations, times and every rank's peak RSS;
+2. for each ``R`` in ``--ranks``: the serial part (DOFs, partition, numbering) in one process,
+   ``python -m porescale.stokes.petsc_main --mesh FILE --partition R --parts PREFIX`` (its peak
+   RSS), then ``mpiexec -n R python -m porescale.stokes.petsc_main --distributed --parts PREFIX``,
+   each rank reading only its own share: k, iterations, times and every rank's peak RSS;
 3. ``--builtin``: the built-in solver on the same mesh in its own process (k, peak RSS);
 4. a tiny pack (8 spheres) on 1 rank gives the constant part (interpreter, numpy, PETSc).
 
-Memory model per rank: ``RSS(N, R) = c0 + s N + b N / R`` with ``N`` unknowns, ``c0`` the
-tiny run's peak, ``s`` the serial part per unknown (the mesh, its DOF numbering and the
-partition, on every rank) and ``b`` the distributed part per unknown, from the largest rank
-of the 1- and 2-rank runs (``b N = 2 (RSS_1 - RSS_2)``). From it: the unknowns of the Fig. 17
-cylinder (5,858 spheres) at ``--fig17-resolution`` (unknowns per grain measured here, scaled
-by resolution^3) and the ranks it needs for per-rank budgets of 4, 8 and 16 GB.
+Memory model per rank: ``RSS(N, R) = c + b N / R`` with ``N`` unknowns, from the largest
+rank of the 1- and 2-rank runs (``b N = 2 (RSS_1 - RSS_2)``); the serial steps (meshing,
+partition) run in one process each, their bytes per unknown above the tiny run's peak. From
+it: the unknowns of the Fig. 17 cylinder (5,858 spheres) at ``--fig17-resolution`` (unknowns
+per grain measured here, scaled by resolution^3), the memory of its serial steps and the
+ranks it needs for per-rank budgets of 4, 8 and 16 GB.
 
 Usage: ``python benchmarks/petsc_ranks.py [--grains 300] [--resolution 1.4] [--ranks 1,2]
 [--axis x] [--cylinder] [--builtin] [--fig17-resolution 2.0]``. The last line printed is one JSON object.
@@ -105,22 +107,29 @@ def _child(args, timeout=3600):
     return json.loads(run.stdout.strip().splitlines()[-1])
 
 
-def _mpi(n, snap, mesh, axis, side_bc, resolution):
+def _mpi(n, snap, mesh, axis, side_bc, resolution, parts=None):
+    where = ["--parts", parts] if parts else (["--mesh", mesh] if mesh else [])
     return _child(["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", str(n), sys.executable, "-m",
                    "porescale.stokes.petsc_main", snap, "--axis", axis, "--resolution", str(resolution),
-                   "--side-bc", side_bc, "--distributed"] + (["--mesh", mesh] if mesh else []))
+                   "--side-bc", side_bc, "--distributed"] + where)
 
 
-def memory_model(c0_mb, n, rss1_mb, rss2_mb):
-    """``(s, b)`` [bytes per unknown] of ``RSS = c0 + s N + b N / R`` from the 1- and 2-rank peaks."""
+def _partition(n, snap, mesh, axis, side_bc, prefix):
+    """The serial part for ``n`` ranks in one process (``petsc_main --partition``): its JSON line."""
+    return _child([sys.executable, "-m", "porescale.stokes.petsc_main", snap, "--axis", axis, "--side-bc", side_bc,
+                   "--mesh", mesh, "--partition", str(n), "--parts", prefix])
+
+
+def memory_model(n, rss1_mb, rss2_mb):
+    """``(c, b)``: the constant [MB] and the bytes per unknown of ``RSS = c + b N / R`` from the
+    largest rank's peak on 1 and 2 ranks (``b N = 2 (RSS_1 - RSS_2)``)."""
     b = 2.0 * (rss1_mb - rss2_mb) * 2 ** 20 / n
-    s = (rss1_mb - c0_mb) * 2 ** 20 / n - b
-    return s, b
+    return rss1_mb - b * n / 2 ** 20, b
 
 
-def ranks_needed(n, c0_mb, s, b, budget_gb):
-    """Fewest ranks whose per-rank peak ``c0 + s N + b N / R`` fits ``budget_gb`` (None: the serial part alone does not)."""
-    room = budget_gb * 2 ** 30 - c0_mb * 2 ** 20 - s * n
+def ranks_needed(n, c_mb, b, budget_gb):
+    """Fewest ranks whose per-rank peak ``c + b N / R`` fits ``budget_gb``."""
+    room = budget_gb * 2 ** 30 - c_mb * 2 ** 20
     return None if room <= 0 else max(1, math.ceil(b * n / room))
 
 
@@ -159,9 +168,12 @@ def main(argv=None):
         mesh = os.path.join(tmp, "mesh.pkl")
         m = _child(me + ["--mesh-only", snap, mesh])
         print(json.dumps(dict(part="mesh", **m)), flush=True)
-        runs = {}
+        runs, preps = {}, {}
         for r in ranks:
-            runs[r] = _mpi(r, snap, mesh, axis, side_bc, args.resolution)
+            prefix = os.path.join(tmp, f"parts{r}")
+            preps[r] = _partition(r, snap, mesh, axis, side_bc, prefix)
+            print(json.dumps(dict(part=f"partition {r}", **preps[r])), flush=True)
+            runs[r] = _mpi(r, snap, mesh, axis, side_bc, args.resolution, parts=prefix)
             print(json.dumps(dict(part=f"{r} ranks", **runs[r])), flush=True)
         ref = None
         if args.builtin:
@@ -174,21 +186,30 @@ def main(argv=None):
                unknowns_per_grain=round(n / m["grains"]), mesh_peak_mb=m["peak_mb"], t_mesh_s=m["t_mesh_s"],
                constant_mb=max(base["peak_mb_per_rank"]),
                runs={r: dict(k_m2=v["k_m2"], iterations=v["iterations"], peak_mb_per_rank=v["peak_mb_per_rank"],
+                             peak_mb_setup_per_rank=v["peak_mb_setup_per_rank"],
+                             peak_mb_assembly_per_rank=v["peak_mb_assembly_per_rank"],
                              t_setup_s=v["t_setup_s"], t_assemble_s=v["t_assemble_s"], t_linear_s=v["t_linear_s"])
                      for r, v in runs.items()})
     if ref is not None:
         out["builtin"] = dict(k_m2=ref["k_m2"], peak_mb=ref["peak_mb"], t_linear_s=ref["t_linear_s"],
                               solver=ref["solver"])
         out["k_rel_diff_vs_builtin"] = {r: abs(v["k_m2"] / ref["k_m2"] - 1) for r, v in runs.items()}
+    out["partition_peak_mb"] = {r: v["peak_mb"] for r, v in preps.items()}
     if 1 in runs and 2 in runs:
-        c0 = out["constant_mb"]
-        s, b = memory_model(c0, n, max(runs[1]["peak_mb_per_rank"]), max(runs[2]["peak_mb_per_rank"]))
+        c, b = memory_model(n, max(runs[1]["peak_mb_per_rank"]), max(runs[2]["peak_mb_per_rank"]))
         n17 = n / m["grains"] * FIG17_GRAINS * (args.fig17_resolution / args.resolution) ** 3
-        out["memory_model"] = dict(constant_mb=c0, serial_bytes_per_unknown=round(s), distributed_bytes_per_unknown=round(b))
+        per_unknown = lambda mb: round((mb - out["constant_mb"]) * 2 ** 20 / n)   # noqa: E731
+        out["memory_model"] = dict(rank_constant_mb=round(c), rank_bytes_per_unknown=round(b),
+                                   mesh_bytes_per_unknown=per_unknown(m["peak_mb"]),
+                                   partition_bytes_per_unknown=per_unknown(max(out["partition_peak_mb"].values())))
+        mm = out["memory_model"]
         out["fig17"] = dict(grains=FIG17_GRAINS, resolution=args.fig17_resolution, n_unknowns=round(n17),
-                            serial_part_gb=round((c0 * 2 ** 20 + s * n17) / 2 ** 30, 2),
-                            distributed_part_gb=round(b * n17 / 2 ** 30, 1),
-                            ranks_needed={f"{g} GB per rank": ranks_needed(n17, c0, s, b, g) for g in (4, 8, 16)})
+                            distributed_gb=round(b * n17 / 2 ** 30, 1),
+                            serial_mesh_gb=round((out["constant_mb"] * 2 ** 20 + mm["mesh_bytes_per_unknown"] * n17)
+                                                 / 2 ** 30, 1),
+                            serial_partition_gb=round((out["constant_mb"] * 2 ** 20
+                                                       + mm["partition_bytes_per_unknown"] * n17) / 2 ** 30, 1),
+                            ranks_needed={f"{g} GB per rank": ranks_needed(n17, c, b, g) for g in (4, 8, 16)})
     print(json.dumps(out))
 
 

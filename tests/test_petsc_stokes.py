@@ -197,29 +197,38 @@ def test_global_numbering_is_a_bijection_onto_contiguous_rank_blocks():
 @needs_petsc
 @pytest.mark.skipif(shutil.which("mpiexec") is None, reason="no mpiexec")
 def test_distributed_two_ranks_give_the_serial_k(tmp_path):
-    """``petsc_main --distributed`` on 2 ranks (each assembling only its half of the elements)
-    and on 1 rank, on the 8-sphere pack of the test above (resolution 1.4, 19.9 k unknowns):
-    the built-in serial k to 1e-4 (each solve stops on the mass balance at FLUX_TOL = 1e-5;
-    measured 2e-6), the same unknown count, the mass balance below FLUX_TOL, both ranks holding
-    about half of the elements and rows."""
+    """``petsc_main --distributed`` on the 8-sphere pack of the test above (resolution 1.4,
+    19.9 k unknowns), each rank assembling only its share of the elements: on 2 ranks with the
+    mesh read by both, on 2 ranks each reading only its own share written by ``--partition 2``,
+    and on 1 rank: the built-in serial k to 1e-4 (each solve stops on the mass balance at
+    FLUX_TOL = 1e-5; measured 3e-9 to 7e-7), the same unknown count, the mass balance below
+    FLUX_TOL, both ranks holding about half of the elements and rows; shares written for 2
+    ranks are refused on 1 rank with one line."""
     snap = random_pack(8, dim=3, phi=0.35, seed=4, hydraulic_factor=1.0)
     path = write_snapshot(tmp_path / "stage_0000.npz", snap)
     ref = st.stokes_permeability(snap, 0, resolution=1.4, keep_fields=False)
-    mesh = tmp_path / "mesh.pkl"
-    for n in (2, 1):
+    mesh, parts = tmp_path / "mesh.pkl", str(tmp_path / "parts")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    mpi = ["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n"]
+    cmd = [sys.executable, "-m", "porescale.stokes.petsc_main", str(path), "--axis", "x", "--resolution", "1.4"]
+    for n, extra in ((2, ["--save-mesh", str(mesh)]), (2, ["--parts", parts]), (1, ["--mesh", str(mesh)])):
+        if "--parts" in extra:
+            prep = subprocess.run(cmd + ["--mesh", str(mesh), "--partition", "2", "--parts", parts],
+                                  capture_output=True, text=True, timeout=120, env=env)
+            assert prep.returncode == 0, prep.stderr[-2000:]
         out = tmp_path / f"k{n}.json"
-        extra = ["--save-mesh", str(mesh)] if n == 2 else ["--mesh", str(mesh)]
-        run = subprocess.run(["mpiexec", "--allow-run-as-root", "--oversubscribe", "-n", str(n), sys.executable, "-m",
-                              "porescale.stokes.petsc_main", str(path), "--axis", "x", "--resolution", "1.4",
-                              "--distributed", "--out", str(out)] + extra,
-                             capture_output=True, text=True, timeout=240,
-                             env={**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"})
+        run = subprocess.run(mpi + [str(n)] + cmd + ["--distributed", "--out", str(out)] + extra,
+                             capture_output=True, text=True, timeout=240, env=env)
         assert run.returncode == 0, run.stderr[-2000:]
         row = json.loads(out.read_text().splitlines()[0])
+        out.unlink()
         assert row["ranks"] == n and len(row["peak_mb_per_rank"]) == n
         assert row["n_unknowns"] == ref.n_unknowns
         assert row["mass_balance"] < st.FLUX_TOL
-        assert abs(row["k_m2"] / ref.k - 1) < 1e-4, (n, row["k_m2"], ref.k)
+        assert abs(row["k_m2"] / ref.k - 1) < 1e-4, (n, extra, row["k_m2"], ref.k)
         if n == 2:
             assert min(row["n_elements_per_rank"]) >= 0.49 * sum(row["n_elements_per_rank"])
-            assert min(row["n_rows_per_rank"]) >= 0.35 * row["n_unknowns"]
+            assert min(row["n_rows_per_rank"]) >= 0.45 * row["n_unknowns"]
+    run = subprocess.run(mpi + ["1"] + cmd + ["--distributed", "--parts", parts], capture_output=True, text=True,
+                         timeout=120, env=env)
+    assert run.returncode == 2 and "holds 2 parts, not 1" in run.stderr

@@ -48,8 +48,8 @@ from .dofs import fixed_dofs
 from .forms import ChunkSum
 from .petsc import fieldsplit_solve, load_petsc
 
-__all__ = ["global_numbering", "owned_rows_matrix", "partition_elements", "send_to_owners", "solve_distributed",
-           "triplets"]
+__all__ = ["PART_KEYS", "global_numbering", "owned_rows_matrix", "partition_elements", "prepare_parts", "read_part",
+           "send_to_owners", "solve_distributed", "solve_part", "triplets", "write_parts"]
 
 
 def partition_elements(centroids: np.ndarray, nparts: int) -> np.ndarray:
@@ -244,48 +244,109 @@ def _pressure_laplacian(PETSc, mpi, K, is_u, is_p, mp_loc, shift=1e-6):
     return L
 
 
-def solve_distributed(pm, axis: int, side_bc: str = "free-slip", io_bc: str = "normal-flow",
-                      res_tol=None, flux_tol=None, maxiter=3000, options: dict | None = None) -> dict:
-    """Stokes permeability of the pore mesh ``pm`` along ``axis``, solved with every rank
-    assembling and holding only its own elements and rows (module docstring). Collective:
-    call on every rank with the same mesh. Returns on every rank a dict with ``k`` [m^2],
-    ``Q_in``, ``Q_out`` (units of the scaled problem), ``mass_balance``, ``n_unknowns``,
-    ``iterations``, ``ranks``, this rank's ``n_elements_rank``, ``n_rows_rank``, and the times
-    ``t_setup`` (serial part), ``t_assemble``, ``t_linear`` [s] and this rank's peak RSS up to the
-    assembled matrix, ``peak_mb_assembly``."""
+PART_KEYS = ("p", "t", "eu", "ep", "umap", "pmap", "starts", "nu_loc", "b", "gout", "s", "a_hat")
+
+
+def prepare_parts(pm, axis: int, nparts: int, side_bc: str = "free-slip", io_bc: str = "normal-flow",
+                  only: int | None = None) -> list:
+    """The serial part: mesh, DOFs, fixed DOFs, loads, partition and global numbering of the
+    pore mesh ``pm`` for ``nparts`` ranks, and each rank's share (``only``: that rank's
+    alone), a dict of ``PART_KEYS``: its elements' vertices ``p`` and tets ``t``, scalar P2 /
+    P1 element DOFs ``eu``, ``ep`` on a compact local numbering, their global unknowns
+    ``umap`` (3, n_local; -1 fixed) and ``pmap``, the ownership ``starts``, its velocity
+    row count ``nu_loc``, its slices of the inlet load ``b`` and outlet form ``gout``, the
+    length scale ``s`` and the scaled cross-section ``a_hat``."""
+    mesh, s = _scaled_mesh(pm, axis)
+    ds, dp_, D, f_in, g_out = _dofs_and_loads(mesh, axis, side_bc, io_bc)
+    ns, npr = ds.N, dp_.N
+    free = [index_complement(ns, d) for d in D]
+    del D
+    part = partition_elements(mesh.p[:, mesh.t].mean(axis=1), nparts)
+    eu, ep = ds.element_dofs, dp_.element_dofs
+    umap, pmap, starts, nu_rank = global_numbering(_owners(eu, part, ns), free, _owners(ep, part, npr), nparts)
+    ext = pm.hi - pm.lo
+    a_hat = (pm.stats["cross_section"] / s ** 2 if pm.cylinder is not None
+             else float(np.prod(np.delete(ext / s, axis))))
+    out = []
+    for r in range(nparts) if only is None else [only]:
+        r0, nu_loc = int(starts[r]), int(nu_rank[r])
+        mine = np.flatnonzero(part == r)
+        # this rank's elements on a compact local numbering of their vertices and DOFs
+        vt, t_loc = np.unique(mesh.t[:, mine], return_inverse=True)
+        uu, eu_loc = np.unique(eu[:, mine], return_inverse=True)
+        up, ep_loc = np.unique(ep[:, mine], return_inverse=True)
+        shape = lambda a: a.ravel().reshape(-1, len(mine)).astype(np.int64)   # noqa: E731
+        out.append(dict(p=np.ascontiguousarray(mesh.p[:, vt]), t=shape(t_loc), eu=shape(eu_loc), ep=shape(ep_loc),
+                        umap=umap[:, uu], pmap=pmap[up], starts=starts, nu_loc=nu_loc,
+                        b=_owned(f_in, free, umap, r0, nu_loc), gout=_owned(g_out, free, umap, r0, nu_loc),
+                        s=s, a_hat=a_hat))
+    return out
+
+
+def write_parts(parts: list, prefix: str) -> list:
+    """Each rank's share in its own file ``PREFIX.rank{r}.npz`` (what that rank reads)."""
+    paths = []
+    for r, part in enumerate(parts):
+        paths.append(f"{prefix}.rank{r}.npz")
+        np.savez(paths[-1], **part)
+    return paths
+
+
+def read_part(prefix: str, rank: int, size: int) -> dict:
+    """This rank's share written by :func:`write_parts`; a one-line error where the files
+    were written for another rank count."""
+    import os
+
+    from chemcompact_core.errors import require
+    path = f"{prefix}.rank{rank}.npz"
+    require(os.path.exists(path), f"{path} is missing: write the parts with --partition {size} --parts {prefix}")
+    with np.load(path) as z:
+        part = {k: z[k] for k in PART_KEYS}
+    require(len(part["starts"]) == size + 1, f"{prefix} holds {len(part['starts']) - 1} parts, not {size}: "
+                                             f"run mpiexec -n {len(part['starts']) - 1} or partition again")
+    part.update(nu_loc=int(part["nu_loc"]), s=float(part["s"]), a_hat=float(part["a_hat"]))
+    return part
+
+
+def solve_distributed(pm, axis: int, side_bc: str = "free-slip", io_bc: str = "normal-flow", **kw) -> dict:
+    """Stokes permeability of the pore mesh ``pm`` along ``axis``: every rank runs the serial
+    part (:func:`prepare_parts`, its own share only) and then :func:`solve_part`. Collective:
+    call on every rank with the same mesh; ``kw``: :func:`solve_part`'s tolerances."""
+    PETSc = load_petsc()
+    comm = PETSc.COMM_WORLD
+    t0 = time.perf_counter()
+    part = prepare_parts(pm, axis, comm.getSize(), side_bc, io_bc, only=comm.getRank())[0]
+    return solve_part(part, t_setup=time.perf_counter() - t0, **kw)
+
+
+def solve_part(part: dict, res_tol=None, flux_tol=None, maxiter=3000, options: dict | None = None,
+               t_setup: float = 0.0) -> dict:
+    """Assemble this rank's elements into its rows and solve, with every rank assembling and
+    holding only its own elements and rows (module docstring). Collective: every rank with
+    its share ``part`` (:func:`prepare_parts` or :func:`read_part`). Returns on every rank a dict
+    with ``k`` [m^2], ``Q_in``, ``Q_out`` (units of the scaled problem), ``mass_balance``,
+    ``n_unknowns``, ``iterations``, ``ranks``, this rank's ``n_elements_rank``,
+    ``n_rows_rank``, the times ``t_setup`` (given), ``t_assemble``, ``t_linear`` [s] and this
+    rank's peak RSS before assembly, ``peak_mb_setup``, and up to the assembled matrix,
+    ``peak_mb_assembly``."""
     PETSc = load_petsc()
     comm = PETSc.COMM_WORLD
     mpi = comm.tompi4py()
     rank, size = comm.getRank(), comm.getSize()
     res_tol = linalg.RES_TOL if res_tol is None else res_tol
     flux_tol = linalg.FLUX_TOL if flux_tol is None else flux_tol
-    t0 = time.perf_counter()
-    mesh, s = _scaled_mesh(pm, axis)
-    ds, dp_, D, f_in, g_out = _dofs_and_loads(mesh, axis, side_bc, io_bc)
-    ns, npr = ds.N, dp_.N
-    free = [index_complement(ns, d) for d in D]
-    part = partition_elements(mesh.p[:, mesh.t].mean(axis=1), size)
-    eu, ep = ds.element_dofs, dp_.element_dofs
-    umap, pmap, starts, nu_rank = global_numbering(_owners(eu, part, ns), free, _owners(ep, part, npr), size)
-    r0, r1, nu_loc = int(starts[rank]), int(starts[rank + 1]), int(nu_rank[rank])
-    n = int(starts[-1])
-    mine = np.flatnonzero(part == rank)
-    b_loc, gout_loc = _owned(f_in, free, umap, r0, nu_loc), _owned(g_out, free, umap, r0, nu_loc)
-    # this rank's elements on a compact local numbering of their vertices and DOFs
-    vt, t_loc = np.unique(mesh.t[:, mine], return_inverse=True)
-    uu, eu_loc = np.unique(eu[:, mine], return_inverse=True)
-    up, ep_loc = np.unique(ep[:, mine], return_inverse=True)
-    p_loc = np.ascontiguousarray(mesh.p[:, vt])
-    t_loc, eu_loc, ep_loc = (a.reshape(len(a) // len(mine), len(mine)) if len(mine) else a.reshape(-1, 0)
-                             for a in (t_loc.ravel(), eu_loc.ravel(), ep_loc.ravel()))
-    umap, pmap = umap[:, uu], pmap[up]
-    del mesh, ds, dp_, D, f_in, g_out, part, eu, ep, vt, uu, up
-    t_setup = time.perf_counter() - t0
+    peak_setup = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    starts, nu_loc, umap, pmap = part["starts"], part["nu_loc"], part["umap"], part["pmap"]
+    r0, r1, n = int(starts[rank]), int(starts[rank + 1]), int(starts[-1])
+    n_elem = part["t"].shape[1]
+    b_loc, gout_loc, s, a_hat = part["b"], part["gout"], part["s"], part["a_hat"]
 
     t1 = time.perf_counter()
-    As, Bs, Mp = stokes_blocks(p_loc, t_loc, eu_loc, ep_loc, len(umap[0]), len(pmap), *reference_blocks())
+    As, Bs, Mp = stokes_blocks(part["p"], part["t"], part["eu"], part["ep"], len(umap[0]), len(pmap),
+                               *reference_blocks())
     mp_all = np.asarray(Mp.sum(axis=1)).ravel()       # this rank's share of the lumped pressure mass
-    del Mp, t_loc, eu_loc, ep_loc, p_loc
+    del Mp
+    part.clear()
     own, off = triplets(As, Bs, umap, pmap, r0, r1)
     del As, Bs
     got = send_to_owners(mpi, *off, starts)
@@ -327,10 +388,8 @@ def solve_distributed(pm, axis: int, side_bc: str = "free-slip", io_bc: str = "n
                else f"did not reach |Q_in - Q_out|/Q < {flux_tol:g} (at {abs(mis / q_in):.1e})")
         raise ConvergenceError(f"distributed PETSc GMRES {why} after {its} iterations: lower the resolution or "
                                "report the pack")
-    ext = pm.hi - pm.lo
-    a_hat = (pm.stats["cross_section"] / s ** 2 if pm.cylinder is not None
-             else float(np.prod(np.delete(ext / s, axis))))
     return dict(k=float(q_out / a_hat * s * s), Q_in=float(q_in), Q_out=float(q_out),
                 mass_balance=float(abs(mis / q_in)), n_unknowns=n, iterations=int(its), ranks=size,
-                n_elements_rank=int(len(mine)), n_rows_rank=r1 - r0,
-                t_setup=t_setup, t_assemble=t_asm, t_linear=t_lin, peak_mb_assembly=peak_assembly)
+                n_elements_rank=int(n_elem), n_rows_rank=r1 - r0,
+                t_setup=t_setup, t_assemble=t_asm, t_linear=t_lin, peak_mb_setup=peak_setup,
+                peak_mb_assembly=peak_assembly)

@@ -27,7 +27,13 @@ from ..snapshot import read_snapshot
 from .converge import converged_permeability
 from .permeability import mesh_job, stokes_permeability
 from .petsc import finalize, load_petsc, serve, stop_workers
-from .petsc_dist import solve_distributed
+from .petsc_dist import (
+    prepare_parts,
+    read_part,
+    solve_distributed,
+    solve_part,
+    write_parts,
+)
 
 __all__ = ["AXES", "main"]
 
@@ -50,7 +56,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mesh", default=None, help="--distributed: solve this pore mesh (from --save-mesh), no meshing")
     ap.add_argument("--save-mesh", default=None, help="--distributed: write rank 0's pore mesh here")
     ap.add_argument("--window", default=None, help="--distributed: x0,y0,z0,x1,y1,z1 [m] (default: the whole sample)")
+    ap.add_argument("--partition", type=int, default=None, metavar="R",
+                    help="one process, no solve: write the serial part for R ranks to --parts PREFIX")
+    ap.add_argument("--parts", default=None, metavar="PREFIX",
+                    help="--distributed: each rank reads only its own share PREFIX.rank{r}.npz (from --partition)")
     args = ap.parse_args(argv)
+    if args.partition is not None:
+        return main_partition(args)
     PETSc = load_petsc()
     if args.distributed:
         return main_distributed(args, PETSc)
@@ -104,23 +116,56 @@ def _axes(text):
     return axes
 
 
+def _build_mesh(args, axis):
+    """Mesh the snapshot's pore space for ``axis`` (``--resolution``, ``--side-bc``, ``--window``)."""
+    snap = read_snapshot(args.snapshot)
+    if snap.dim != 3:
+        raise InputError(f"{args.snapshot} is a {snap.dim}-D snapshot: the PETSc back end solves 3-D packs")
+    win = None
+    if args.window:
+        v = [float(x) for x in args.window.split(",")]
+        if len(v) != 6:
+            raise InputError(f"--window {args.window!r} needs 6 numbers: x0,y0,z0,x1,y1,z1")
+        win = (v[:3], v[3:])
+    a, kw = mesh_job(snap, AXES[axis], args.resolution, side_bc=args.side_bc, window=win)
+    return build_pore_mesh(*a, **kw)
+
+
+def main_partition(args) -> int:
+    """``--partition R --parts PREFIX`` (one process): the serial part, written as one file
+    per rank (``PREFIX.rank{r}.npz``) for ``mpiexec -n R ... --distributed --parts PREFIX``;
+    prints one JSON line (unknowns, files, this process's peak RSS)."""
+    try:
+        axes = _axes(args.axis)
+        if len(axes) != 1 or not args.parts or args.partition < 1:
+            raise InputError("--partition R needs R >= 1, one --axis and --parts PREFIX")
+        t0 = time.perf_counter()
+        if args.mesh:
+            with open(args.mesh, "rb") as fh:
+                pm = pickle.load(fh)
+        else:
+            pm = _build_mesh(args, axes[0])
+        if not pm.percolates:
+            raise InputError(f"the pore space does not percolate along {axes[0]}: {pm.message}")
+        parts = prepare_parts(pm, AXES[axes[0]], args.partition, side_bc=args.side_bc)
+        del pm
+        paths = write_parts(parts, args.parts)
+    except ChemcompactError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(dict(axis=axes[0], parts=paths, n_unknowns=int(parts[0]["starts"][-1]),
+                          t_partition_s=round(time.perf_counter() - t0, 2),
+                          peak_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))), flush=True)
+    return 0
+
+
 def _mesh_for(args, axis, mpi):
     """The pore mesh for ``axis``: read from ``--mesh``, or built on rank 0 and read by every
     rank from a temporary file (the serial part); ``None`` and an error line where it fails."""
     path, err = args.mesh, None
     if path is None and mpi.Get_rank() == 0:
         try:
-            snap = read_snapshot(args.snapshot)
-            if snap.dim != 3:
-                raise InputError(f"{args.snapshot} is a {snap.dim}-D snapshot: the PETSc back end solves 3-D packs")
-            win = None
-            if args.window:
-                v = [float(x) for x in args.window.split(",")]
-                if len(v) != 6:
-                    raise InputError(f"--window {args.window!r} needs 6 numbers: x0,y0,z0,x1,y1,z1")
-                win = (v[:3], v[3:])
-            a, kw = mesh_job(snap, AXES[axis], args.resolution, side_bc=args.side_bc, window=win)
-            pm = build_pore_mesh(*a, **kw)
+            pm = _build_mesh(args, axis)
             where = os.path.dirname(os.path.abspath(args.save_mesh)) if args.save_mesh else None
             fd, path = tempfile.mkstemp(suffix=".pkl", dir=where)
             with os.fdopen(fd, "wb") as fh:
@@ -150,14 +195,24 @@ def main_distributed(args, PETSc) -> int:
     rows, code = [], 0
     try:
         axes = _axes(args.axis)
+        if args.parts and len(axes) != 1:
+            raise InputError(f"--parts {args.parts} holds the shares of one axis: give one --axis")
     except InputError as e:
         axes, code = [], 2
         if rank == 0:
             print(f"error: {e}", file=sys.stderr)
     for a in axes:
         t0 = time.perf_counter()
-        pm, err = _mesh_for(args, a, mpi)
-        if err is None and not pm.percolates:
+        if args.parts:
+            pm, err = None, None
+            try:
+                part = read_part(args.parts, rank, mpi.Get_size())
+            except ChemcompactError as e:
+                err = str(e)
+            err = next((e for e in mpi.allgather(err) if e), None)
+        else:
+            pm, err = _mesh_for(args, a, mpi)
+        if err is None and pm is not None and not pm.percolates:
             err = f"the pore space does not percolate along {a}: {pm.message}"
         if err is not None:
             if rank == 0:
@@ -166,7 +221,7 @@ def main_distributed(args, PETSc) -> int:
             break
         t_mesh = time.perf_counter() - t0
         try:
-            r = solve_distributed(pm, AXES[a], side_bc=args.side_bc)
+            r = (solve_part(part) if args.parts else solve_distributed(pm, AXES[a], side_bc=args.side_bc))
             err = None
         except ChemcompactError as e:
             r, err = None, str(e)
@@ -175,6 +230,7 @@ def main_distributed(args, PETSc) -> int:
         elems = mpi.gather(None if r is None else r["n_elements_rank"], root=0)
         nrows = mpi.gather(None if r is None else r["n_rows_rank"], root=0)
         asm_peaks = mpi.gather(None if r is None else round(r["peak_mb_assembly"]), root=0)
+        setup_peaks = mpi.gather(None if r is None else round(r["peak_mb_setup"]), root=0)
         if rank != 0:
             continue
         if err is not None:
@@ -185,7 +241,8 @@ def main_distributed(args, PETSc) -> int:
                    iterations=r["iterations"], ranks=r["ranks"], t_mesh_s=round(t_mesh, 2),
                    t_setup_s=round(r["t_setup"], 2), t_assemble_s=round(r["t_assemble"], 2),
                    t_linear_s=round(r["t_linear"], 2), wall_s=round(time.perf_counter() - t0, 2),
-                   peak_mb_per_rank=peaks, peak_mb_assembly_per_rank=asm_peaks, n_elements_per_rank=elems, n_rows_per_rank=nrows,
+                   peak_mb_per_rank=peaks, peak_mb_setup_per_rank=setup_peaks,
+                   peak_mb_assembly_per_rank=asm_peaks, n_elements_per_rank=elems, n_rows_per_rank=nrows,
                    solver=f"PETSc distributed GMRES + fieldsplit Schur-upper ({r['iterations']} it, "
                           f"{r['ranks']} MPI rank{'s' if r['ranks'] > 1 else ''})")
         rows.append(row)
