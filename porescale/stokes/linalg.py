@@ -180,7 +180,8 @@ def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=No
     its set-up is one CG solve per velocity block to 10 %). GMRES iterations at resolution 1
     (docs/benchmarks.md, part i), ``"diagA"`` / ``"poiseuille"``: 100 spheres 43 / 35, 300
     spheres 88 / 77, 1,000 spheres 58 / 40; with exact velocity solves the 100-sphere count
-    is 26, so part of what is left lies in the velocity V-cycle.
+    is 24, so part of what is left lies in the velocity V-cycle: with the evolution-strength
+    velocity AMG (``velocity="evolution"``) the Poiseuille counts are 27 / 35 / 36.
 
     The operator is applied block by block (the saddle matrix is never assembled). Each
     velocity component block and ``B W B^T`` get a scalar smoothed-aggregation hierarchy
