@@ -52,6 +52,12 @@ Lanczos (CG on S with exact inner solves, 100 spheres): eig(Mp^-1 S) 1.2e-3..0.8
 713), eig(Lsum^-1 S) 0.29..14 (49), exact (B D^-1 B^T)^-1 0.46..17 (38); one AMG V-cycle per
 velocity block: eig 0.20..1 (condition 5). A two-level additive Mp^-1 + P (P^T L P)^-1 P^T on
 the first SA level of L = B D^-1 B^T: condition 1,000-1,750 (worse than Mp alone).
+Velocity AMG (``--schur code:poiseuille --velocity V``, resolution 1, seed 0; shared 2-core machine
+at load 8-30, so wall times only compare within a row pair run at the same time):
+100 / 300 / 1,000 spheres (0.12 / 0.32 / 1.01 M unknowns), GMRES iterations ``symmetric`` 35 / 77 / 40,
+``evolution`` 27 / 35 / 36, ``evolution-finest`` 25 / 37 / 34; 1,000 spheres, ``symmetric`` and
+``evolution-finest`` side by side: 288 s wall / 38.4 s CPU / 1,158 MB against 331 s / 41.6 s /
+1,276 MB (``evolution``, alone: 574 s / 56.2 s / 1,368 MB).
 The 400-sphere pack holds a pressure node with a round-off B row (L_ii 1e-32 of the median):
 without the 1e-6 mass shift the AMG of L breaks MINRES down after 4 iterations.
 """
