@@ -13,9 +13,9 @@ import scipy.sparse as sp
 
 pytest.importorskip("pyamg")
 
-from chemcompact_core.errors import InputError  # noqa: E402
-from porescale.stokes import linalg, multigrid, solvers, stokes_permeability  # noqa: E402
-from porescale.synthetic import random_pack  # noqa: E402
+from chemcompact_core.errors import InputError
+from porescale.stokes import linalg, multigrid, solvers, stokes_permeability
+from porescale.synthetic import random_pack
 
 ITERATION_BOUND = 40
 
