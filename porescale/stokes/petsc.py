@@ -28,8 +28,9 @@ it is not met, GMRES goes on from its iterate with a tenfold tighter tolerance (
 MPI (``mpiexec -n N python -m porescale.stokes.petsc_main ...``, :mod:`porescale.stokes.petsc_main`): rank 0 meshes and
 assembles (gmsh and scikit-fem are serial), then sends each rank its block of rows; the
 Krylov solve, the GAMG set-ups and cycles are distributed, and the other ranks wait in
-:func:`serve` between solves. Rank 0 therefore still holds the whole assembled system
-(docs/stokes.md, "PETSc back end").
+:func:`serve` between solves. Rank 0 therefore holds the whole assembled system
+(docs/stokes.md, "PETSc back end"); in :mod:`porescale.stokes.petsc_dist` each rank assembles
+and holds only its own elements and rows, through the same :func:`fieldsplit_solve`.
 """
 
 from __future__ import annotations
