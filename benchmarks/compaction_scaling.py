@@ -6,8 +6,8 @@ twice the radius, 180-250 µm spheres at pack porosity 0.40, 39 MPa oedometric. 
 study's [numerics] defaults (chemcompact.config). Each run stops at arrest or after --max-wall
 seconds (then its row is marked "limit": the chemical time reached and the step counts so far).
 
-Prints a table (grains, chemical steps, mechanical iterations per chemical step, wall time, the
-wall split between mechanics, chemistry, geometry and I/O, CompactionResult.wall_split_s); the last
+Prints a table (grains, chemical steps, mechanical iterations per chemical step, wall and CPU
+time, the wall split between mechanics, chemistry, geometry and I/O, CompactionResult.wall_split_s); the last
 line is one JSON object. Wall times on a loaded machine are inflated: the steps and iterations
 are the load-free counts (a run's cost is about steps × iterations × the cost of one DEM step).
 """
@@ -42,6 +42,7 @@ def run_case(dim3: bool, size, seed: int, max_wall: float, scheme: str | None) -
     last = {}
     mech = [0]
     t_run = time.perf_counter()
+    c_run = time.process_time()      # CPU seconds: less inflated than the wall time on a loaded machine
 
     def prog(d):
         last.update(d)
@@ -57,12 +58,13 @@ def run_case(dim3: bool, size, seed: int, max_wall: float, scheme: str | None) -
         st = max(last["step"], 1)
         wall = time.perf_counter() - t_run
         return {**row, "stop_reason": "limit", "time_s": last["time"], "chem_steps": last["step"],
-                "iters_per_step": round(mech[0] / st, 1), "wall_s": round(wall, 1), "porosity_final": last["porosity"],
+                "iters_per_step": round(mech[0] / st, 1), "wall_s": round(wall, 1),
+                "cpu_s": round(time.process_time() - c_run, 1), "porosity_final": last["porosity"],
                 "wall_split_s": {k: round(v, 1) for k, v in last["wall_split_s"].items()},
                 "total_s": round(time.perf_counter() - t0, 1)}
     return {**row, "stop_reason": res.stop_reason, "time_s": res.time, "chem_steps": res.n_chem_steps,
             "iters_per_step": round(res.mech_steps_per_chem_step, 1), "wall_s": round(res.wall_time_s, 1),
-            "porosity_initial": res.porosity_initial, "porosity_final": res.porosity_final,
+            "cpu_s": round(time.process_time() - c_run, 1), "porosity_initial": res.porosity_initial, "porosity_final": res.porosity_final,
             "wall_split_s": {k: round(v, 1) for k, v in res.wall_split_s.items()},
             "total_s": round(time.perf_counter() - t0, 1)}
 
@@ -73,7 +75,7 @@ def table_line(r: dict) -> str:
     parts = " ".join(f"{100 * sp[k] / tot:4.0f}" for k in ("mechanics", "chemistry", "geometry", "io"))
     size = f"R {1e3 * r['radius_m']:.0f} mm" if r["radius_m"] else "box"
     return (f"{r['dim']}-D {size:>7} {r['n_grains']:7d} {r['chem_steps']:7d} {r['iters_per_step']:7.1f} "
-            f"{r['wall_s']:8.1f} {parts}   {r['stop_reason']}")
+            f"{r['wall_s']:8.1f} {r['cpu_s']:7.1f} {parts}   {r['stop_reason']}")
 
 
 def main(argv=None):
@@ -90,7 +92,7 @@ def main(argv=None):
     radii = [] if a.no_3d else (a.radii if a.radii is not None else list(RADII_3D + (FULL_3D if a.full else ())))
     cases = [(False, n) for n in sizes] + [(True, r) for r in radii]
     print(f"re-equilibration: {a.relax_scheme or bench_settings(False).relax_scheme}")
-    print(f"{'case':>11} {'grains':>7} {'steps':>7} {'it/step':>7} {'wall s':>8}  mech chem geom io (% of wall)")
+    print(f"{'case':>11} {'grains':>7} {'steps':>7} {'it/step':>7} {'wall s':>8} {'CPU s':>7}  mech chem geom io (% of wall)")
     rows = []
     for dim3, size in cases:
         r = run_case(dim3, size, a.seed, a.max_wall, a.relax_scheme)
