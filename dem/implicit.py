@@ -32,6 +32,17 @@ solve's factors reused for the later ones diverge when contacts open or close. U
 ``MAX_SOLVES`` steps are taken while each one cuts the unbalanced ratio below ``SOLVE_GAIN`` × the
 last; FIRE then finishes (no step when the solves already meet the criterion). Nothing is kept
 between relaxations, so a run continued from a saved state repeats the same solves.
+
+With ``reuse=True`` (relax scheme ``"implicit-reuse"``) the LU factors are kept on the simulation
+(``sim.implicit_factors``) from one relaxation to the next, as modified Newton steps
+Δq = K_old⁻¹ R: a chemical step changes the network little, and a back substitution costs a few
+per cent of an assembly and factorisation. A step with kept factors that does not cut the
+unbalanced ratio below ``SOLVE_GAIN`` × the last is followed by a fresh assembly and
+factorisation at the current state (the path above), whose factors are kept in turn; a step with
+fresh factors that fails hands over to FIRE. The factors are not saved with a checkpoint: the
+caller asks for fresh ones (``fresh=True``) at the relaxations a resumed run starts from (the
+compaction driver: after every chemical step whose index is a multiple of its checkpoint
+interval), so a resumed run factorises where the uninterrupted one did and repeats it bit for bit.
 """
 
 from __future__ import annotations
@@ -411,30 +422,47 @@ def apply_increment(sim, dp, dw, wdof) -> None:
 
 
 def implicit_relax(sim, tol: float, stress_tol: float, max_steps: int, check: int,
-                   max_solves: int | None = None, slide_factor: float | None = None):
+                   max_solves: int | None = None, slide_factor: float | None = None, reuse: bool = False,
+                   fresh: bool = False):
     """Up to ``max_solves`` implicit steps (module docstring), then FIRE until the criterion of
     :meth:`~dem.relax.Relaxation.relax` holds. Returns (iterations: solves + FIRE steps, converged,
-    solves). ``max_solves`` and ``slide_factor`` default to the module's ``MAX_SOLVES`` and
-    ``SLIDE_FACTOR``, read at the call."""
+    solves, factorisations). ``max_solves`` and ``slide_factor`` default to the module's
+    ``MAX_SOLVES`` and ``SLIDE_FACTOR``, read at the call. ``reuse``: start from the factors kept
+    on ``sim`` by the last relaxation and keep the last ones made (``fresh``: drop the kept ones
+    first)."""
     max_solves = MAX_SOLVES if max_solves is None else int(max_solves)
     slide_factor = SLIDE_FACTOR if slide_factor is None else float(slide_factor)
     ratio = sim.unbalanced_ratio()
     err = sim.stress_error()
     solves = 0
+    made = 0
     factors = None
+    if reuse and not fresh:
+        kept = getattr(sim, "implicit_factors", None)
+        if kept is not None and kept[0] == slide_factor and kept[1][2] == dof_layout(sim)[1]:
+            factors = kept[1]
+    new_factors = False     # the factors in hand were made at the state the step starts from
     while solves < max_solves and not (ratio < tol and err < stress_tol):
-        if factors is None or REFACTOR:
+        if factors is None or (REFACTOR and not reuse):
             factors = factorize(sim, slide_factor)
+            made += 1
+            new_factors = True
         dp, dw, wdof = solve_increment(sim, factors)
         apply_increment(sim, dp, dw, wdof)
         solves += 1
         new = sim.unbalanced_ratio()
         err = sim.stress_error()
-        if not math.isfinite(new) or new > SOLVE_GAIN * ratio:
-            ratio = new
-            break
+        failed = not math.isfinite(new) or new > SOLVE_GAIN * ratio
         ratio = new
+        if failed:
+            if reuse and not new_factors and math.isfinite(new):
+                factors = None      # kept factors too old: assemble and factorise at this state
+                continue
+            break
+        new_factors = False
+    if reuse:
+        sim.implicit_factors = None if factors is None else (slide_factor, factors)
     if ratio < tol and err < stress_tol:
-        return solves, True, solves
+        return solves, True, solves, made
     done, conv = sim.fire_relax(tol, stress_tol, max(max_steps - solves, 1), check)
-    return solves + done, conv, solves
+    return solves + done, conv, solves, made

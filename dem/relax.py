@@ -15,9 +15,10 @@ from .state import BOND_INTACT
 
 __all__ = ["REARRANGE_STRAIN", "RELAX_OPTIONS", "RELAX_SCHEMES", "RelaxResult", "Relaxation"]
 
-RELAX_OPTIONS = ("check_every", "on_fail", "rearrange", "scheme")
-RELAX_SCHEMES = ("damped", "fire", "implicit")   # relax(scheme=...): locally damped dynamics, FIRE (dem.fire),
-# or linear solves of the contact network's tangent stiffness finished by FIRE (dem.implicit)
+RELAX_OPTIONS = ("check_every", "fresh_factors", "on_fail", "rearrange", "scheme")
+RELAX_SCHEMES = ("damped", "fire", "implicit", "implicit-reuse")   # relax(scheme=...): locally damped dynamics,
+# FIRE (dem.fire), or linear solves of the contact network's tangent stiffness finished by FIRE (dem.implicit;
+# "implicit-reuse": the LU factors kept between relaxations)
 # Servo targets whose contact strain (overlap / radius, ~σ/E_c) is below REARRANGE_STRAIN relax by way of
 # a higher stress when a direct relaxation stalls (see Relaxation.relax).
 REARRANGE_STRAIN = 1e-3
@@ -96,8 +97,10 @@ class Relaxation:
         ``"fire"`` (:mod:`dem.fire`: FIRE mixing and adaptive step on the same contact rows,
         the criterion checked in the kernel every ``check_every`` steps) or ``"implicit"``
         (:mod:`dem.implicit`: sparse solves of the tangent stiffness of the contact network, applied
-        through the contact law, then FIRE steps; the solves count as iterations in ``steps``); all
-        stop on the same criterion.
+        through the contact law, then FIRE steps; the solves count as iterations in ``steps``) or
+        ``"implicit-reuse"`` (the same, with the LU factors kept from one relaxation to the next and
+        made again where a step with them fails; ``fresh_factors=True`` drops the kept ones first);
+        all stop on the same criterion.
         """
         for k in options:
             require(k in RELAX_OPTIONS, f"unknown relax option {k!r}: use one of {', '.join(RELAX_OPTIONS)}")
@@ -106,6 +109,8 @@ class Relaxation:
         scheme = options.get("scheme", "damped")
         require(scheme in RELAX_SCHEMES, f"relax scheme {scheme!r} is unknown: use one of {', '.join(RELAX_SCHEMES)}")
         every = int(options.get("check_every", 100))
+        if options.get("fresh_factors", False):
+            self.implicit_factors = None
         require(every >= 1, f"check_every {every} is not positive: give >= 1")
         for name, v in (("tol", tol), ("stress_tol", stress_tol)):
             require(isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0,
@@ -150,14 +155,16 @@ class Relaxation:
 
     def _relax_steps(self, tol, stress_tol, max_steps, every, scheme="damped") -> RelaxResult:
         """Step in blocks of ``every`` until converged (see :meth:`relax`) or ``max_steps`` are done."""
-        if scheme in ("fire", "implicit"):
+        if scheme in ("fire", "implicit", "implicit-reuse"):
             if scheme == "fire":
                 done, conv = self.fire_relax(tol, stress_tol, max_steps, every)
             else:
                 from .implicit import implicit_relax
 
-                done, conv, solves = implicit_relax(self, tol, stress_tol, max_steps, every)
+                done, conv, solves, made = implicit_relax(self, tol, stress_tol, max_steps, every,
+                                                          reuse=scheme == "implicit-reuse")
                 self.implicit_solves = getattr(self, "implicit_solves", 0) + solves
+                self.implicit_factorizations = getattr(self, "implicit_factorizations", 0) + made
             return RelaxResult(conv, done, self.unbalanced_ratio(), self.stress_error(),
                                "converged" if conv else "not converged")
         done = 0

@@ -127,16 +127,22 @@ def _sim(pk):
                       contact_state=("chemistry",))
 
 
-def test_compaction_keeps_the_mass_budget_and_restarts_bit_identically(tmp_path):
-    """A 36-grain compaction re-equilibrated by "implicit": mass budget error <= 1e-12, and a run
-    killed at step 37 and resumed from its step-30 checkpoint ends bit-identically to the
-    uninterrupted one (the solves keep no state between relaxations)."""
+@pytest.mark.parametrize("scheme", ["implicit", "implicit-reuse"])
+def test_compaction_keeps_the_mass_budget_and_restarts_bit_identically(tmp_path, scheme):
+    """A 36-grain compaction re-equilibrated by "implicit" or "implicit-reuse": mass budget error
+    <= 1e-12, and a run killed at step 37 and resumed from its step-30 checkpoint ends
+    bit-identically to the uninterrupted one ("implicit" keeps no state between relaxations;
+    "implicit-reuse" keeps LU factors, not checkpointed, and factorises anew after every
+    checkpoint step, the uninterrupted run at the same checkpoint interval included). With kept
+    factors fewer factorisations than solves are made."""
     pk = _pack()
     s = CompactionSettings(temperature=573.15, stress=10e6, t_end=2e8, frac_overlap=0.1, frac_stress=0.05,
-                           relax_tol=1e-3, relax_scheme="implicit")
+                           relax_tol=1e-3, relax_scheme=scheme)
     ref_sim = _sim(pk)
-    ref = compact(ref_sim, s)
+    ref = compact(ref_sim, s, checkpoint_every=10)
     assert ref.n_chem_steps > 40 and ref.budget_rel_error <= 1e-12
+    if scheme == "implicit-reuse":
+        assert ref_sim.implicit_factorizations < ref_sim.implicit_solves
     ck = tmp_path / "run.ckpt.npz"
     with pytest.raises(Crash):
         compact(_sim(pk), s, checkpoint=ck, checkpoint_every=10, progress=crash_at(37))

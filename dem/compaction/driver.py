@@ -241,7 +241,7 @@ def _re_equilibrate(run: _Run, st: DriverState, dt: float, r_new, n_fail_run: in
     elif moved:
         sim.set_positions(sim.positions.copy())
     res = sim.relax(tol=s.relax_tol, stress_tol=s.stress_tol, max_steps=int(s.max_relax_steps), on_fail="return",
-                    rearrange=False, **relax_scheme(s))   # no overload mid-run
+                    rearrange=False, **relax_scheme(s, fresh=st.step % run.every == 0))   # no overload mid-run
     if not res.converged:
         st.relax_failures += 1
         n_fail_run += 1

@@ -71,7 +71,7 @@ class CompactionSettings:
     porosity_rel_tol: float = 1e-3  # 3-D union-volume tolerance
     porosity_refresh: float = 5e-3  # 3-D: exact union volume again once the porosity moved this much (0: every step)
     relax_check_every: int = 25   # relax_scheme "damped": mechanical steps between convergence checks of sim.relax
-    relax_scheme: str = "fire"    # re-equilibration: "fire" (dem.fire) | "damped" (local damping) | "implicit" (dem.implicit); same criterion
+    relax_scheme: str = "fire"    # re-equilibration: "fire" (dem.fire) | "damped" (local damping) | "implicit" (dem.implicit) | "implicit-reuse"; same criterion
     fire_check_every: int = 1     # relax_scheme "fire": steps between the in-kernel convergence checks
     predictor: bool = True        # affine pre-strain of grains and servoed walls before re-equilibration
     dt_resolve_fraction: float = 0.9  # Δt resolves the contacts carrying this fraction of Σ F·U̇ (others: limiter)
@@ -208,12 +208,16 @@ def validate_settings(s: CompactionSettings, P: QuartzParams) -> None:
             f"fixed_dt {s.fixed_dt!r} s is invalid: give a step > 0 s, or 0 for the adaptive step")
 
 
-def relax_scheme(s: CompactionSettings) -> dict:
+def relax_scheme(s: CompactionSettings, fresh: bool = False) -> dict:
     """The re-equilibration options of ``sim.relax`` after a chemical step: the scheme and its check
     interval (``relax_check_every`` for "damped", ``fire_check_every`` for "fire" and for the FIRE
-    steps that finish "implicit")."""
-    every = s.fire_check_every if s.relax_scheme in ("fire", "implicit") else s.relax_check_every
-    return {"scheme": s.relax_scheme, "check_every": int(every)}
+    steps that finish "implicit" and "implicit-reuse"); for "implicit-reuse", ``fresh``: factorise
+    anew (the driver's checkpoint steps, so that a resumed run repeats the uninterrupted one)."""
+    every = s.relax_check_every if s.relax_scheme == "damped" else s.fire_check_every
+    out = {"scheme": s.relax_scheme, "check_every": int(every)}
+    if s.relax_scheme == "implicit-reuse":
+        out["fresh_factors"] = bool(fresh)
+    return out
 
 
 def check_settings(settings: CompactionSettings, params=None) -> None:
