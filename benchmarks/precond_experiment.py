@@ -57,7 +57,8 @@ at load 8-30, so wall times only compare within a row pair run at the same time)
 100 / 300 / 1,000 spheres (0.12 / 0.32 / 1.01 M unknowns), GMRES iterations ``symmetric`` 35 / 77 / 40,
 ``evolution`` 27 / 35 / 36, ``evolution-finest`` 25 / 37 / 34; 1,000 spheres, ``symmetric`` and
 ``evolution-finest`` side by side: 288 s wall / 38.4 s CPU / 1,158 MB against 331 s / 41.6 s /
-1,276 MB (``evolution``, alone: 574 s / 56.2 s / 1,368 MB).
+1,276 MB (load ~22); ``symmetric`` and ``evolution`` side by side: 102 s / 34.5 s / 1,178 MB against
+172 s / 51.9 s / 1,374 MB (load ~11).
 The 400-sphere pack holds a pressure node with a round-off B row (L_ii 1e-32 of the median):
 without the 1e-6 mass shift the AMG of L breaks MINRES down after 4 iterations.
 """
