@@ -137,12 +137,12 @@ def test_study_with_stokes_solver_petsc_gives_the_builtin_k(tmp_path):
     the path (measured, seed 1003: 4e-7, 5e-6, 4e-7 on x, y, z)."""
     from chemcompact.cli import main
     from chemcompact.results import read_csv
-    from test_pipeline_3d import CYLINDER
-    base = CYLINDER.format(seed=1003).replace("stokes_resolution = 1.0", "stokes_resolution = 1.4")
+    from tiny_studies import tiny_cylinder
     ks = {}
     for solver in ("builtin", "petsc"):
         cfg = tmp_path / f"{solver}.toml"
-        cfg.write_text(base.replace("[permeability]\n", f'[permeability]\nstokes_solver = "{solver}"\n'))
+        text = tiny_cylinder(1003, permeability_extra=f'stokes_solver = "{solver}"\n')
+        cfg.write_text(text.replace("stokes_resolution = 1.0", "stokes_resolution = 1.4"))
         out = tmp_path / solver
         assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
         ks[solver] = read_csv(out / "results.csv")[0]
