@@ -13,9 +13,11 @@ spheres: axial flow, no-slip mantle):
 3. ``--builtin``: the built-in solver on the same mesh in its own process (k, peak RSS);
 4. a tiny pack (8 spheres) on 1 rank gives the constant part (interpreter, numpy, PETSc).
 
-Memory model per rank: ``RSS(N, R) = c + b N / R`` with ``N`` unknowns, from the largest
-rank of the 1- and 2-rank runs (``b N = 2 (RSS_1 - RSS_2)``); the serial steps (meshing,
-partition) run in one process each, their bytes per unknown above the tiny run's peak. From
+Memory model per rank: ``RSS = c0 + b n_rows`` with ``c0`` the tiny run's peak (interpreter,
+numpy, Numba, PETSc) and ``b`` the bytes per owned row of the largest rank, measured for each
+rank count; the model takes ``b`` of the largest rank count above 1 (PETSc's parallel matrices
+and GAMG cost more per row than its sequential ones), so ``RSS = c0 + b N / R``. The serial
+steps (meshing, partition) run in one process each, their bytes per unknown above ``c0``. From
 it: the unknowns of the Fig. 17 cylinder (5,858 spheres) at ``--fig17-resolution`` (unknowns
 per grain measured here, scaled by resolution^3), the memory of its serial steps and the
 ranks it needs for per-rank budgets of 4, 8 and 16 GB.
@@ -120,16 +122,15 @@ def _partition(n, snap, mesh, axis, side_bc, prefix):
                    "--mesh", mesh, "--partition", str(n), "--parts", prefix])
 
 
-def memory_model(n, rss1_mb, rss2_mb):
-    """``(c, b)``: the constant [MB] and the bytes per unknown of ``RSS = c + b N / R`` from the
-    largest rank's peak on 1 and 2 ranks (``b N = 2 (RSS_1 - RSS_2)``)."""
-    b = 2.0 * (rss1_mb - rss2_mb) * 2 ** 20 / n
-    return rss1_mb - b * n / 2 ** 20, b
+def bytes_per_row(c0_mb, run):
+    """Bytes per owned row of the largest rank of ``run`` above the constant ``c0_mb``."""
+    i = int(np.argmax(run["peak_mb_per_rank"]))
+    return (run["peak_mb_per_rank"][i] - c0_mb) * 2 ** 20 / run["n_rows_per_rank"][i]
 
 
-def ranks_needed(n, c_mb, b, budget_gb):
-    """Fewest ranks whose per-rank peak ``c + b N / R`` fits ``budget_gb``."""
-    room = budget_gb * 2 ** 30 - c_mb * 2 ** 20
+def ranks_needed(n, c0_mb, b, budget_gb):
+    """Fewest ranks whose per-rank peak ``c0 + b N / R`` fits ``budget_gb``."""
+    room = budget_gb * 2 ** 30 - c0_mb * 2 ** 20
     return None if room <= 0 else max(1, math.ceil(b * n / room))
 
 
@@ -195,21 +196,21 @@ def main(argv=None):
                               solver=ref["solver"])
         out["k_rel_diff_vs_builtin"] = {r: abs(v["k_m2"] / ref["k_m2"] - 1) for r, v in runs.items()}
     out["partition_peak_mb"] = {r: v["peak_mb"] for r, v in preps.items()}
-    if 1 in runs and 2 in runs:
-        c, b = memory_model(n, max(runs[1]["peak_mb_per_rank"]), max(runs[2]["peak_mb_per_rank"]))
-        n17 = n / m["grains"] * FIG17_GRAINS * (args.fig17_resolution / args.resolution) ** 3
-        per_unknown = lambda mb: round((mb - out["constant_mb"]) * 2 ** 20 / n)   # noqa: E731
-        out["memory_model"] = dict(rank_constant_mb=round(c), rank_bytes_per_unknown=round(b),
-                                   mesh_bytes_per_unknown=per_unknown(m["peak_mb"]),
-                                   partition_bytes_per_unknown=per_unknown(max(out["partition_peak_mb"].values())))
-        mm = out["memory_model"]
-        out["fig17"] = dict(grains=FIG17_GRAINS, resolution=args.fig17_resolution, n_unknowns=round(n17),
-                            distributed_gb=round(b * n17 / 2 ** 30, 1),
-                            serial_mesh_gb=round((out["constant_mb"] * 2 ** 20 + mm["mesh_bytes_per_unknown"] * n17)
-                                                 / 2 ** 30, 1),
-                            serial_partition_gb=round((out["constant_mb"] * 2 ** 20
-                                                       + mm["partition_bytes_per_unknown"] * n17) / 2 ** 30, 1),
-                            ranks_needed={f"{g} GB per rank": ranks_needed(n17, c, b, g) for g in (4, 8, 16)})
+    c0 = out["constant_mb"]
+    per_row = {r: round(bytes_per_row(c0, v)) for r, v in runs.items()}
+    par = [r for r in runs if r > 1]
+    b = per_row[max(par)] if par else per_row[max(runs)]
+    n17 = n / m["grains"] * FIG17_GRAINS * (args.fig17_resolution / args.resolution) ** 3
+    per_unknown = lambda mb: round((mb - c0) * 2 ** 20 / n)   # noqa: E731
+    out["memory_model"] = dict(rank_constant_mb=c0, rank_bytes_per_row=per_row, model_bytes_per_row=b,
+                               mesh_bytes_per_unknown=per_unknown(m["peak_mb"]),
+                               partition_bytes_per_unknown=per_unknown(max(out["partition_peak_mb"].values())))
+    mm = out["memory_model"]
+    out["fig17"] = dict(grains=FIG17_GRAINS, resolution=args.fig17_resolution, n_unknowns=round(n17),
+                        distributed_gb=round(b * n17 / 2 ** 30, 1),
+                        serial_mesh_gb=round((c0 * 2 ** 20 + mm["mesh_bytes_per_unknown"] * n17) / 2 ** 30, 1),
+                        serial_partition_gb=round((c0 * 2 ** 20 + mm["partition_bytes_per_unknown"] * n17) / 2 ** 30, 1),
+                        ranks_needed={f"{g} GB per rank": ranks_needed(n17, c0, b, g) for g in (4, 8, 16)})
     print(json.dumps(out))
 
 

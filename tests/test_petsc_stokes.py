@@ -11,15 +11,14 @@ import subprocess
 import sys
 
 import pytest
+from test_stokes_3d import k_simple_cubic, sc_cell
 
 import porescale.stokes as st
 from chemcompact_core.errors import InputError
+from porescale.snapshot import write_snapshot
 from porescale.stokes import petsc as petsc_stokes
 from porescale.stokes import solvers
 from porescale.synthetic import random_pack
-from porescale.snapshot import write_snapshot
-
-from test_stokes_3d import k_simple_cubic, sc_cell
 
 needs_petsc = pytest.mark.skipif(not petsc_stokes.available(),
                                  reason="the PETSc extra (petsc4py, mpi4py) is not installed: make petsc")
@@ -135,9 +134,10 @@ def test_study_with_stokes_solver_petsc_gives_the_builtin_k(tmp_path):
     ``trajectory``: both studies integrate the same compaction path, whatever the seed or
     jitter, so what is asserted is the solvers' agreement on one geometry, not a property of
     the path (measured, seed 1003: 4e-7, 5e-6, 4e-7 on x, y, z)."""
+    from tiny_studies import tiny_cylinder
+
     from chemcompact.cli import main
     from chemcompact.results import read_csv
-    from tiny_studies import tiny_cylinder
     ks = {}
     for solver in ("builtin", "petsc"):
         cfg = tmp_path / f"{solver}.toml"
@@ -157,6 +157,7 @@ def test_partition_elements_is_balanced_and_spatial():
     element in one part, part sizes within one element of ``ne / parts``, and with 2 parts
     the cut is a plane normal to the longest axis (x here): the two parts' x ranges do not overlap."""
     import numpy as np
+
     from porescale.stokes.petsc_dist import partition_elements
     rng = np.random.default_rng(0)
     c = rng.random((3, 10_001)) * np.array([[3.0], [1.0], [1.0]])
@@ -174,6 +175,7 @@ def test_global_numbering_is_a_bijection_onto_contiguous_rank_blocks():
     3 ranks: fixed DOFs get -1, the free ones and the pressures take 0..n-1 once each, and
     rank r's block starts[r]:starts[r+1] holds exactly the unknowns it owns, velocities first."""
     import numpy as np
+
     from porescale.stokes.petsc_dist import global_numbering
     rng = np.random.default_rng(1)
     ns, npr, size = 50, 12, 3
