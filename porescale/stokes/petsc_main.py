@@ -197,6 +197,9 @@ def main_distributed(args, PETSc) -> int:
         axes = _axes(args.axis)
         if args.parts and len(axes) != 1:
             raise InputError(f"--parts {args.parts} holds the shares of one axis: give one --axis")
+        if args.converge:
+            raise InputError("--converge runs the rank-0 path: drop --distributed (the distributed path solves "
+                             "one resolution; run it at each resolution for a refinement study)")
     except InputError as e:
         axes, code = [], 2
         if rank == 0:
