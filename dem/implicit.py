@@ -442,8 +442,9 @@ def implicit_relax(sim, tol: float, stress_tol: float, max_steps: int, check: in
         if kept is not None and kept[0] == slide_factor and kept[1][2] == dof_layout(sim)[1]:
             factors = kept[1]
     new_factors = False     # the factors in hand were made at the state the step starts from
+    newton = REFACTOR and not reuse     # a new K at every solve
     while solves < max_solves and not (ratio < tol and err < stress_tol):
-        if factors is None or (REFACTOR and not reuse):
+        if factors is None or newton:
             factors = factorize(sim, slide_factor)
             made += 1
             new_factors = True
@@ -456,7 +457,8 @@ def implicit_relax(sim, tol: float, stress_tol: float, max_steps: int, check: in
         ratio = new
         if failed:
             if reuse and not new_factors and math.isfinite(new):
-                factors = None      # kept factors too old: assemble and factorise at this state
+                factors = None      # kept factors too old: Newton (a new K every solve) from this state
+                newton = REFACTOR
                 continue
             break
         new_factors = False

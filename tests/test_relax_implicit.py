@@ -65,10 +65,11 @@ def test_implicit_reaches_the_fire_equilibrium_in_few_iterations(seed):
     relaxed by "fire" and by "implicit" on the same criterion. Measured over seeds 0-4: fire 71-84
     steps per relaxation, implicit 2-63 iterations (solves + FIRE steps; per seed 0.06-0.54 of
     fire's sum); the strains of the two equilibria differ by 2.3e-5 .. 6.8e-5 (seed-to-seed spread
-    of the strains 0.04)."""
+    of the strains 0.04). "implicit-reuse" (factors kept between the relaxations): 0.04-0.48 of
+    fire's sum, 4-12 factorisations for 9-15 solves, strains within 5.7e-5 .. 1.3e-4 of fire's."""
     state = _loaded(2, seed).state_dict()
     out = {}
-    for scheme in ("fire", "implicit"):
+    for scheme in ("fire", "implicit", "implicit-reuse"):
         sim = Simulation.from_state_dict(state)
         steps = []
         for _ in range(3):
@@ -77,9 +78,12 @@ def test_implicit_reaches_the_fire_equilibrium_in_few_iterations(seed):
             assert res.converged and sim.unbalanced_ratio() < TOL and sim.stress_error() < STOL
             steps.append(res.steps)
         out[scheme] = (sim, steps)
-    (sf, nf), (si, ni) = out["fire"], out["implicit"]
+    (sf, nf), (si, ni), (sr, nr) = out["fire"], out["implicit"], out["implicit-reuse"]
     assert sum(ni) < 0.7 * sum(nf), (ni, nf)
+    assert sum(nr) < 0.7 * sum(nf), (nr, nf)
+    assert sr.implicit_factorizations < sr.implicit_solves
     np.testing.assert_allclose(si.strain(), sf.strain(), atol=5e-4)
+    np.testing.assert_allclose(sr.strain(), sf.strain(), atol=5e-4)
 
 
 def test_a_floating_particle_stays_put_and_the_solve_is_finite():
