@@ -14,7 +14,8 @@ network / Stokes, and the ratio against the Richardson-extrapolated Stokes k (or
 finest levels). The ratio's drift with porosity is fitted as log(ratio) = a + b log(phi_window).
 
     .venv/bin/python benchmarks/network_3d_compacted.py --out /tmp/cmp_s1             # compaction + Stokes
-    .venv/bin/python benchmarks/network_3d_compacted.py --out /tmp/cmp_s1 --stages 0,7,9,11,13 --refine 0:x,7:y
+    .venv/bin/python benchmarks/network_3d_compacted.py --out /tmp/cmp_s1 --stages 0,7,8,9,11,13 \
+        --refine 0:x,7:y,11:y,11:z
                                                    # the stored run (docs/results/network_3d_compacted.txt)
     .venv/bin/python benchmarks/network_3d_compacted.py --out /tmp/cmp_s2 --seed 2    # another pack seed
     .venv/bin/python benchmarks/network_3d_compacted.py --out /tmp/cmp_s1 --stokes FILE   # reuse the Stokes
