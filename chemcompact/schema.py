@@ -310,10 +310,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                "only with it)"),
         "chem_resolve_fraction": _f(STEP_DEFAULTS[2]["dt_resolve_fraction"], lo=0, hi=1, lo_open=True,
                                     help="chemical step: resolve the contacts carrying this fraction of the creep work"),
-        "chem_relax_scheme": _s("fire", ("fire", "damped", "implicit"),
+        "chem_relax_scheme": _s("fire", ("fire", "damped", "implicit", "implicit-reuse"),
                                 help="re-equilibration after each chemical step: 'fire' (FIRE mixing and adaptive step, "
                                      "checked every step), 'damped' (local damping, checks every 25 steps) or 'implicit' "
-                                     "(sparse solves of the contact stiffness, then FIRE); same equilibrium criterion, "
+                                     "(sparse solves of the contact stiffness, then FIRE) or 'implicit-reuse' (its LU factors "
+                                     "kept between chemical steps, made anew after each checkpoint step); same equilibrium criterion, "
                                      "fire needs 2.4-2.7x fewer iterations than damped"),
         "chem_fixed_dt_s": _f(0.0, lo=0, hi=1e10, later=True, help="mechanism switch: > 0 is the paper's fixed explicit chemical "
                               "step (no step control, no creep limiter); 0: the adaptive step"),

@@ -37,9 +37,9 @@ With ``reuse=True`` (relax scheme ``"implicit-reuse"``) the LU factors are kept 
 (``sim.implicit_factors``) from one relaxation to the next, as modified Newton steps
 Δq = K_old⁻¹ R: a chemical step changes the network little, and a back substitution costs a few
 per cent of an assembly and factorisation. A step with kept factors that does not cut the
-unbalanced ratio below ``SOLVE_GAIN`` × the last is followed by a fresh assembly and
-factorisation at the current state (the path above), whose factors are kept in turn; a step with
-fresh factors that fails hands over to FIRE. The factors are not saved with a checkpoint: the
+unbalanced ratio below ``SOLVE_GAIN`` × the last hands the rest of the relaxation to the path
+above (a new K assembled and factorised for every solve, from the current state), and the last
+factors made are kept; a step with fresh factors that fails hands over to FIRE. The factors are not saved with a checkpoint: the
 caller asks for fresh ones (``fresh=True``) at the relaxations a resumed run starts from (the
 compaction driver: after every chemical step whose index is a multiple of its checkpoint
 interval), so a resumed run factorises where the uninterrupted one did and repeats it bit for bit.
