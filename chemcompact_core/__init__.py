@@ -21,8 +21,8 @@ _numba_cache.guard_saves()  # two processes compiling one kernel at once must no
 
 from chemcompact_core.atomic import atomic_path, write_text  # noqa: E402
 from chemcompact_core.errors import (  # noqa: E402
-    ChemcompactError, ConvergenceError, ImplausibleValueWarning, InputError, StudyError, require,
+    ChemcompactError, ConvergenceError, ImplausibleValueWarning, InputError, MeshError, StudyError, require,
 )
 
-__all__ = ["ChemcompactError", "ConvergenceError", "ImplausibleValueWarning", "InputError",
+__all__ = ["ChemcompactError", "ConvergenceError", "ImplausibleValueWarning", "InputError", "MeshError",
            "StudyError", "atomic_path", "require", "write_text"]

@@ -25,6 +25,11 @@ class ConvergenceError(ChemcompactError):
     """An iterative procedure did not reach its tolerance within its budget."""
 
 
+class MeshError(ChemcompactError, RuntimeError):
+    """gmsh could not mesh a pore space (a self-intersecting surface mesh of a very dense pack,
+    say): one line with gmsh's words and what to try; the stage's other results stand."""
+
+
 class StudyError(ChemcompactError, RuntimeError):
     """A study of a sweep failed (the others finished; its folder is resumable)."""
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chemcompact_core.errors import require
+from chemcompact_core.errors import MeshError, require
 from chemcompact_core.region import Region
 from chemcompact_core.region import porosity as region_porosity
 from porescale.domains import build_domains
@@ -129,7 +129,8 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
                        after_stokes=None) -> StagePermeability:
     """Network (calibrated, Eq. 28, hydraulic radius) and Stokes permeability along every axis of ``snap``.
 
-    Non-percolating directions give k = 0 and a message, never an exception. ``before_stokes(axis)``
+    Non-percolating directions give k = 0 and a message, never an exception; an axis whose pore
+    space gmsh cannot mesh (:class:`MeshError`) gets k_stokes = NaN and the mesher's words as a message. ``before_stokes(axis)``
     and ``after_stokes(axis, result, wall_s, levels)`` (``levels``: that k's entry of
     ``StagePermeability.stokes_levels``) are called around each axis's Stokes solve (progress
     and cost estimates of the command line). Stokes meshes :func:`stokes_domain`: a 3-D cylinder
@@ -185,11 +186,16 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
                 before_stokes(axis)
             t0 = time.perf_counter()
             kw = dict(mu=s.mu, side_bc=s.side_bc, window=dom["window"], solver=s.stokes_solver)
-            if s.converge:
-                lev = converged_permeability(snap, axis, start_resolution=s.stokes_resolution, **kw)
-                lev["k_error"] = level_error(lev["resolutions"], lev["k_levels"])    # of the finest level's k
-            else:
-                lev = level_permeability(snap, axis, s.stokes_resolution, s.stokes_levels, **kw)
+            try:
+                if s.converge:
+                    lev = converged_permeability(snap, axis, start_resolution=s.stokes_resolution, **kw)
+                    lev["k_error"] = level_error(lev["resolutions"], lev["k_levels"])    # of the finest level's k
+                else:
+                    lev = level_permeability(snap, axis, s.stokes_resolution, s.stokes_levels, **kw)
+            except MeshError as exc:     # this axis has no Stokes k; the stage's other results stand
+                row[f"k_stokes_{AXES[axis]}_m2"] = row[f"k_stokes_err_{AXES[axis]}"] = math.nan
+                out.messages.append(f"stokes {AXES[axis]}: not solved: {exc}")
+                continue
             res = lev["result"]
             out.stokes_levels[axis] = {k: v for k, v in lev.items() if k != "result"}
             if after_stokes is not None:

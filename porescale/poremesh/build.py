@@ -15,7 +15,7 @@ import time
 import numba
 import numpy as np
 
-from chemcompact_core.errors import require
+from chemcompact_core.errors import MeshError, require
 from porescale.snapshot import Cylinder
 
 from . import parallel
@@ -207,6 +207,20 @@ def _mesh_options(dim):
     gmsh.option.setNumber("Mesh.SaveAll", 0)
 
 
+def _mesh_generate(dim: int) -> None:
+    """``gmsh.model.mesh.generate(dim)``, its failure (gmsh raises a bare ``Exception``: "PLC Error:
+    A segment and a facet intersect", "Invalid boundary mesh (overlapping facets)") as one
+    :class:`MeshError` line."""
+    import gmsh
+    try:
+        gmsh.model.mesh.generate(dim)
+    except Exception as exc:  # noqa: BLE001 - gmsh's only exception type
+        words = (str(exc).strip().splitlines() or [exc.__class__.__name__])[0]
+        raise MeshError(f"gmsh could not mesh the {dim}-D pore space ({words}): grain surfaces this close can "
+                        f"defeat the mesher; try another [permeability] stokes_resolution, or leave this stage "
+                        f"out of [permeability] stokes_stages") from None
+
+
 def _generate(dim, nt, stats, volume=True):
     """Mesh the current gmsh model (surfaces, then with ``volume`` the volume) with the module's
     algorithm options; records the thread count and the wall and CPU times."""
@@ -214,7 +228,7 @@ def _generate(dim, nt, stats, volume=True):
     _mesh_options(dim)
     stats["mesh_threads"] = nt
     t1, c1 = time.perf_counter(), time.process_time()
-    gmsh.model.mesh.generate(dim - 1)
+    _mesh_generate(dim - 1)
     t2, c2 = time.perf_counter(), time.process_time()
     stats.update(t_mesh_surface=t2 - t1, cpu_mesh_surface=c2 - c1)
     if volume:
@@ -225,7 +239,7 @@ def _generate_volume(dim, stats):
     """The volume mesh of the current gmsh model, after :func:`_generate` meshed its surfaces."""
     import gmsh
     t2, c2 = time.perf_counter(), time.process_time()
-    gmsh.model.mesh.generate(dim)
+    _mesh_generate(dim)
     t3, c3 = time.perf_counter(), time.process_time()
     stats.update(t_mesh_volume=t3 - t2, cpu_mesh_volume=c3 - c2, t_mesh=stats["t_mesh_surface"] + t3 - t2,
                  cpu_mesh=stats["cpu_mesh_surface"] + c3 - c2)
@@ -332,7 +346,7 @@ def mesh_volumes(part, faces, node_xyz, C, R, L, h0, n_gap, side_axes, resolutio
         gmsh.option.setNumber("Mesh.MeshOnlyEmpty", 1)      # the given faces keep their triangles
         gmsh.option.setNumber("Mesh.Renumber", 0)           # and their nodes their tags
         t1, c1 = time.perf_counter(), time.process_time()
-        gmsh.model.mesh.generate(3)
+        _mesh_generate(3)
         stats.update(t_mesh_volume=time.perf_counter() - t1, cpu_mesh_volume=time.process_time() - c1)
         t_x = time.perf_counter()
         types, etags, enodes = gmsh.model.mesh.getElements(3, vol)
