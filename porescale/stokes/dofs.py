@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["dof_nodes", "facet_axis", "fixed_dofs", "nodal_velocity", "saddle_nodes", "velocity_dofs"]
+from .assemble import index_union
+
+__all__ = ["component_fixed_dofs", "dof_nodes", "facet_axis", "fixed_dofs", "nodal_velocity", "saddle_nodes",
+           "velocity_dofs"]
 
 
 def facet_axis(mesh, facets):
@@ -68,3 +71,18 @@ def fixed_dofs(nb, mesh, dim, axis, side_bc, io_bc, dofs_of):
         for name in ("inlet", "outlet"):
             D.append(dofs_of(nb[name], tang))
     return D
+
+
+def component_fixed_dofs(ds, nb, mesh, axis, side_bc, io_bc):
+    """3-D, one scalar P2 space ``ds`` per velocity component: per component the sorted DOFs
+    :func:`fixed_dofs` fixes (a list of 3 index arrays)."""
+    comps = [[] for _ in range(3)]
+
+    def dofs_of(facets, cs):
+        d = ds.get_facet_dofs(np.asarray(facets)).all()
+        for c in cs:
+            comps[c].append(d)
+        return d
+
+    fixed_dofs(nb, mesh, 3, axis, side_bc, io_bc, dofs_of)
+    return [index_union(ds.N, cl) for cl in comps]

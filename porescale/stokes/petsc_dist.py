@@ -43,8 +43,8 @@ from chemcompact_core.errors import ConvergenceError
 
 from . import linalg
 from .affine import reference_blocks
-from .assemble import index_complement, index_union, stokes_blocks
-from .dofs import fixed_dofs
+from .assemble import index_complement, stokes_blocks
+from .dofs import component_fixed_dofs
 from .forms import ChunkSum
 from .petsc import fieldsplit_solve, load_petsc
 
@@ -200,16 +200,7 @@ def _dofs_and_loads(mesh, axis, side_bc, io_bc):
         fb = FacetBasis(mesh, es, facets=facets, intorder=2, dofs=ds, disable_doflocs=True)
         return np.array([asm(normal_load(c, sign), fb) for c in range(3)])
 
-    comps = [[] for _ in range(3)]
-
-    def dofs_of(facets, cs):
-        d = ds.get_facet_dofs(np.asarray(facets)).all()
-        for c in cs:
-            comps[c].append(d)
-        return d
-
-    fixed_dofs(nb, mesh, 3, axis, side_bc, io_bc, dofs_of)
-    D = [index_union(ds.N, cl) for cl in comps]
+    D = component_fixed_dofs(ds, nb, mesh, axis, side_bc, io_bc)
     return ds, dp_, D, normal_forms(nb["inlet"], -1.0), normal_forms(nb["outlet"], 1.0)
 
 

@@ -18,8 +18,7 @@ import numpy as np
 from chemcompact_core.errors import require
 
 from ..poremesh import PoreMesh
-from .assemble import index_union
-from .dofs import dof_nodes, fixed_dofs, nodal_velocity, velocity_dofs
+from .dofs import component_fixed_dofs, dof_nodes, fixed_dofs, nodal_velocity, velocity_dofs
 from .linalg import blas_threads
 from .result import StokesResult
 from .solvers import check_solver, solve_blocks, solve_saddle_2d
@@ -140,16 +139,7 @@ def solve_on_mesh_3d(mesh, nb, axis, side_bc, io_bc, verbose=False, guess=None, 
 
     # traction on inlet (p = 1) and outlet (p = 0): rhs = -p_ext (v . n)
     f = normal_forms(nb["inlet"], -1.0)
-    comps = [[] for _ in range(3)]
-
-    def dofs_of(facets, cs):
-        d = ds.get_facet_dofs(np.asarray(facets)).all()
-        for c in cs:
-            comps[c].append(d)
-        return d
-
-    fixed_dofs(nb, mesh, 3, axis, side_bc, io_bc, dofs_of)
-    D = [index_union(ds.N, cl) for cl in comps]
+    D = component_fixed_dofs(ds, nb, mesh, axis, side_bc, io_bc)
     t_asm = time.perf_counter() - t_a
     t_l = time.perf_counter()
     with blas_threads(1):
