@@ -35,7 +35,7 @@ from chemcompact.progress import Progress
 # porescale) are imported inside the command functions, so that ``chemcompact --help`` and a
 # mistyped command answer at once.
 
-__all__ = ["COMPILE_MESSAGE", "build_parser", "error_line", "main", "numba_cache_cold"]
+__all__ = ["COMPILE_MESSAGE", "build_parser", "error_line", "main", "numba_cache_cold", "run"]
 
 _BAR = None   # the progress bar on screen, cleared before any message and on interrupt
 
@@ -384,5 +384,18 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The ``chemcompact`` command: exit with :func:`main`'s status. After Ctrl-C the status is 130
+    for certain: the process ends at once (streams flushed, every lock and helper already released
+    by ``main``), since an interpreter that saw a KeyboardInterrupt inside code it ran on a
+    library's behalf ends itself by SIGINT at exit instead of with the status it was given."""
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -23,7 +23,12 @@ from dem.compaction.settings import (
 from dem.compaction.state import DriverState
 from dem.compaction.timestep import limited_rate
 
-__all__ = ["chem_step", "install_cement_bonds", "predict"]
+__all__ = ["GROWTH_ACCEPT", "chem_step", "install_cement_bonds", "predict"]
+
+#: per dimension, the ``accept`` of :func:`dem.chemistry.scale_growth_to_volume` in the driver: a miss
+#: within this × the measure's round-off ends the growth iteration (2-D: the exact union, costly, at
+#: once; 3-D: the pairwise volume, cheap, a tenth of it, so that many steps' misses do not add up)
+GROWTH_ACCEPT = {2: 1.0, 3: 0.1}
 
 
 def chem_step(sim, P, s: CompactionSettings, st: DriverState, snap: ContactSnapshot, dt: float, q: float, cin):
@@ -116,7 +121,9 @@ def _grow(sim, P, s: CompactionSettings, st: DriverState, snap: ContactSnapshot,
     pairwise volume). The measure of the start state is the porosity measure's
     (:func:`seen_solid_now`); the scale λ starts from the last step's (st.growth_lambda, which moves
     by ~5e-6 per step) and a miss within the round-off ends the iteration: 2.2 measures per step
-    on the 2,000-disk benchmark (4.8 from λ = 1 with accept = 1/10)."""
+    on the 2,000-disk benchmark (4.8 from λ = 1 with accept = 1/10). In 3-D the iteration goes on
+    to a tenth of the round-off (:data:`GROWTH_ACCEPT`): there the misses of many steps would add
+    up to ~2e-9 of the precipitated solid, and the pairwise measure is cheap."""
     dim, t = sim.dim, sim.mat.thickness
     dr, _ = ch.precipitation_delta_r(prec, r0, P.rho_g, dim, t, mode=s.growth_mode, **onto)
     seen = seen_solid(sim, snap.c)
@@ -130,7 +137,7 @@ def _grow(sim, P, s: CompactionSettings, st: DriverState, snap: ContactSnapshot,
         g = dr
         dr, err, dv = ch.scale_growth_to_volume(r0, g, target, seen, rel_tol=GROWTH_REL_TOL, floor_rel=floor,
                                                 start=min(max(st.growth_lambda, 0.5), 2.0), solid_volume0=v0,
-                                                accept=1.0)
+                                                accept=GROWTH_ACCEPT[dim])
         k = int(np.argmax(np.abs(g)))
         if g[k] != 0.0 and dr[k] != 0.0:
             st.growth_lambda = float(dr[k] / g[k])   # the next step starts here
