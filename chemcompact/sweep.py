@@ -121,9 +121,8 @@ def run_studies(jobs: list[tuple[str, dict | Path, Path]], n_workers: int | None
     todo = [k for k, folder in enumerate(folders) if not study_finished(Paths(folder))]
     for k in sorted(set(range(len(jobs))) - set(todo)):
         run_study(cfgs[k], folders[k], log=log)   # refuses another config's folder; says it is finished
-    if not todo:
-        return folders
-    _run_unfinished([jobs[k] for k in todo], [cfgs[k] for k in todo], n_workers, scheduler, log)
+    if todo:
+        _run_unfinished([jobs[k] for k in todo], [cfgs[k] for k in todo], n_workers, scheduler, log)
     return folders
 
 
