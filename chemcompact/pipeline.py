@@ -94,8 +94,11 @@ def make_pack(cfg: Config, paths: Paths, log=print):
     pack = study_pack(cfg)
     pack.save(paths.pack)
     record_step(cfg, paths, "pack", "done")
+    aim = (f"generated at jamming, sized at porosity {pack.target_porosity:.4f}; creep prepares "
+           f"[pack] porosity {float(cfg['pack']['porosity']):.4f}" if cfg["pack"].get("prepare") == "compact"
+           else f"target {pack.target_porosity:.4f}")
     log(f"pack: {pack.n} grains, {describe_distribution(cfg)}, porosity {pack.porosity:.4f} "
-        f"(target {pack.target_porosity:.4f}) in {time.perf_counter() - t0:.1f} s")
+        f"({aim}) in {time.perf_counter() - t0:.1f} s")
     return pack
 
 

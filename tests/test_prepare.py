@@ -32,8 +32,8 @@ def _prepare(cfg, folder):
 
     paths = Paths(folder)
     claim_folder(cfg, paths, log=lambda *a: None)
-    pk = make_pack(cfg, paths, log=lambda *a: None)
     lines = []
+    pk = make_pack(cfg, paths, log=lines.append)
     sim = load_mechanically(cfg, pk, paths, log=lines.append)
     return paths, pk, sim, lines
 
@@ -60,6 +60,8 @@ def test_a_start_prepared_by_creep_is_at_the_target_with_nothing_booked(tmp_path
     assert TARGET - PHI_TOL < info["porosity"] <= TARGET
     assert info["time_s"] > 0 and info["n_chem_steps"] > 1
     assert any(line.startswith("preparation: crept from porosity") for line in lines)
+    pack_line = next(line for line in lines if line.startswith("pack:"))
+    assert "target" not in pack_line and f"creep prepares [pack] porosity {TARGET:.4f}" in pack_line
     assert sample_porosity(sim)[0] == pytest.approx(info["porosity"], abs=1e-12)   # the driver's state is the start
     assert np.all(sim.contacts.u_ch >= 0) and float(np.max(sim.contacts.u_ch)) > 0   # creep made the overlap
     path = read_csv(paths.root / PREPARE_RUNLOG)
