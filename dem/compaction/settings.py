@@ -27,6 +27,7 @@ __all__ = [
     "GROWTH_REL_TOL",
     "LOAD_BY",
     "N_STATE",
+    "STEP_CONTROLS",
     "CompactionSettings",
     "check_settings",
     "relax_scheme",
@@ -42,6 +43,7 @@ DEFAULT_EXCHANGE_RATE = 1e-5   # 1/s, open-system flushing (residence ~1 day; as
 GROWTH_CAP = 1.5      # Δt grows at most by this factor per chemical step
 GROWTH_REL_TOL = 1e-10   # growth_mode "union": seen solid gain = precipitated volume to this (2-D)
 LOAD_BY = ("servo", "top-particles")   # CompactionSettings.load_by
+STEP_CONTROLS = ("contact", "power")   # CompactionSettings.step_control (dem.compaction.timestep)
 
 
 @dataclass
@@ -76,6 +78,7 @@ class CompactionSettings:
     predictor: bool = True        # affine pre-strain of grains and servoed walls before re-equilibration
     dt_resolve_fraction: float = 0.9  # Δt resolves the contacts carrying this fraction of Σ F·U̇ (others: limiter)
     transient_fraction: float = 0.0   # contacts whose creep time δ_e/U̇ < this × t are left to the limiter (0: none)
+    step_control: str = "contact"     # Δt bounds: "contact" (worst resolved contact) | "power" (creep-power weighted mean)
     pore_diffusivity: float = _pf.DEFAULT_PORE_DIFFUSIVITY   # m²/s, per-domain: Fick between domains
     pore_domain_rebuild_steps: int = _pf.DEFAULT_REBUILD_STEPS  # per-domain: chemical steps between rebuilds
     cementation: bool = False     # the deposit near each contact is its cement; bonds (Eq. 18) installed at the end
@@ -127,6 +130,8 @@ class CompactionSettings:
                 "stress_tol", "C_inflow", "porosity_rel_tol", "porosity_refresh", "max_relax_steps", "dt_resolve_fraction", "predictor")
         if self.transient_fraction:           # only then: checkpoints without the key still resume
             keys += ("transient_fraction",)
+        if self.step_control != "contact":    # only then: checkpoints without the key still resume
+            keys += ("step_control",)
         if self.pore_fluid == "per-domain":   # only then: checkpoints without the keys still resume
             keys += ("pore_diffusivity", "pore_domain_rebuild_steps")
         if self.cementation:                  # only then: checkpoints without the key still resume
@@ -179,6 +184,8 @@ def validate_settings(s: CompactionSettings, P: QuartzParams) -> None:
             f"max_chem_steps {s.max_chem_steps!r} is invalid: give an integer >= 1")
     require(isinstance(s.transient_fraction, (int, float)) and 0 <= s.transient_fraction < 1,
             f"transient_fraction {s.transient_fraction!r} is outside [0, 1): use e.g. 1e-4 (0: off)")
+    require(s.step_control in STEP_CONTROLS,
+            f"step_control {s.step_control!r} is unknown: use one of {', '.join(map(repr, STEP_CONTROLS))}")
     require(isinstance(s.dt_resolve_fraction, (int, float)) and 0 < s.dt_resolve_fraction <= 1,
             f"dt_resolve_fraction {s.dt_resolve_fraction!r} is outside (0, 1]: use e.g. 0.9 (1 = all contacts)")
     require(s.growth_mode in ch.GROWTH_MODES,
