@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from chemcompact.config import validate
 from dem.compaction import CompactionSettings, compact
+from dem.compaction.settings import predictor_mode
 from dem.packing import generate_pack
 from dem.psd import distribution_from_diameters
 from dem.simulation import Simulation
@@ -118,7 +119,10 @@ def main(argv=None):
                     help="re-equilibration scheme (CompactionSettings.relax_scheme; default: the settings' default)")
     ap.add_argument("--runlog", help="write the run log (CSV) here")
     ap.add_argument("--pack", help="cache the generated pack in this .npz (reused when it exists)")
-    ap.add_argument("--no-predictor", action="store_true", help="no affine pre-strain before re-equilibration")
+    ap.add_argument("--no-predictor", action="store_true", help="no predictor before re-equilibration (--predictor none)")
+    ap.add_argument("--predictor", choices=("affine", "field", "none"), default=None,
+                    help="predictor before re-equilibration (CompactionSettings.predictor): affine pre-strain, or "
+                         "the last step's displacement field scaled to this step (default: the settings' default)")
     ap.add_argument("--pore-fluid", choices=("well-mixed", "per-domain"), default="well-mixed",
                     help="one pore reservoir, or one per Delaunay pore domain (dem.porefluid)")
     ap.add_argument("--pore-diffusivity", type=float, default=1e-9, help="m2/s, per-domain exchange")
@@ -137,10 +141,11 @@ def main(argv=None):
     # on a fresh clone both parts are mostly Numba compilation (cached afterwards): benchmarks/packing.py
     print(f"pack: {sim.n} grains, dim {sim.dim}, porosity {pk.porosity:.4f}, built in {t_pack:.1f} s "
           f"(generation {t_gen:.1f} s, engine set-up {t_pack - t_gen:.1f} s)", flush=True)
+    predictor = "none" if a.no_predictor else (a.predictor or CompactionSettings.predictor)
     s = CompactionSettings(temperature=a.temperature, stress=a.stress, system="open", t_end=a.t_end,
                            frac_overlap=a.frac_overlap, frac_stress=a.frac_stress, max_chem_steps=a.max_steps,
                            relax_tol=a.relax_tol, stress_tol=a.stress_tol,
-                           predictor=not a.no_predictor, dt_resolve_fraction=a.resolve, pore_fluid=a.pore_fluid,
+                           predictor=predictor, dt_resolve_fraction=a.resolve, pore_fluid=a.pore_fluid,
                            pore_diffusivity=a.pore_diffusivity, porosity_refresh=a.porosity_refresh,
                            relax_check_every=a.check_every, transient_fraction=a.transient,
                            **({} if a.relax_scheme is None else {"relax_scheme": a.relax_scheme}))
@@ -179,7 +184,7 @@ def main(argv=None):
            "cores": len(os.sched_getaffinity(0)), "stress_Pa": a.stress, "temperature_K": a.temperature,
            "frac_overlap": a.frac_overlap, "frac_stress": a.frac_stress, "relax_tol": a.relax_tol,
            "stress_tol": a.stress_tol, "dt_resolve_fraction": a.resolve, "transient_fraction": a.transient,
-           "predictor": not a.no_predictor, "pore_fluid": a.pore_fluid,
+           "predictor": predictor_mode(s), "pore_fluid": a.pore_fluid,
            "relax_scheme": getattr(s, "relax_scheme", "damped")}
     if res is None:
         st = last["step"]

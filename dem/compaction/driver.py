@@ -33,12 +33,13 @@ from dem.compaction.settings import (
     GROWTH_CAP,
     N_STATE,
     CompactionSettings,
+    predictor_mode,
     relax_scheme,
     resolve_params,
     validate_settings,
 )
 from dem.compaction.state import DriverState, WallClock
-from dem.compaction.step import chem_step, install_cement_bonds, predict
+from dem.compaction.step import chem_step, field_ready, install_cement_bonds, predict, predict_field, record_field
 from dem.compaction.timestep import time_step
 from dem.simulation import Simulation
 from dem.walls import area_tables, wall_area
@@ -235,11 +236,16 @@ def _re_equilibrate(run: _Run, st: DriverState, dt: float, r_new, n_fail_run: in
     in a row)."""
     sim, s = run.sim, run.s
     e_before = sim.strain()
-    moved = predict(sim, st, dt) if s.predictor else False
+    mode = predictor_mode(s)
+    field = mode == "field" and field_ready(sim, st)     # else affine: first step, another particle set
+    x0, w0 = sim.positions.copy(), sim.walls.pos.copy()
+    moved = predict(sim, st, dt) if mode == "affine" or (mode == "field" and not field) else False
     if r_new is not None:
         sim.set_radii(r_new, compensate=True)   # compensation uses the stored (pre-move) overlaps
     elif moved:
         sim.set_positions(sim.positions.copy())
+    if field:
+        predict_field(sim, st, dt)              # through the contact law, after the radii
     res = sim.relax(tol=s.relax_tol, stress_tol=s.stress_tol, max_steps=int(s.max_relax_steps), on_fail="return",
                     rearrange=False, **relax_scheme(s, fresh=st.step % run.every == 0))   # no overload mid-run
     if not res.converged:
@@ -251,6 +257,8 @@ def _re_equilibrate(run: _Run, st: DriverState, dt: float, r_new, n_fail_run: in
     else:
         n_fail_run = 0
     st.mech_total += res.steps
+    if mode == "field":
+        record_field(sim, st, x0, w0)
     de = np.zeros(3)
     de[: sim.dim] = sim.strain() - e_before
     st.de_prev = de

@@ -27,9 +27,11 @@ __all__ = [
     "GROWTH_REL_TOL",
     "LOAD_BY",
     "N_STATE",
+    "PREDICTORS",
     "STEP_CONTROLS",
     "CompactionSettings",
     "check_settings",
+    "predictor_mode",
     "relax_scheme",
     "resolve_params",
     "validate_settings",
@@ -43,6 +45,7 @@ DEFAULT_EXCHANGE_RATE = 1e-5   # 1/s, open-system flushing (residence ~1 day; as
 GROWTH_CAP = 1.5      # Δt grows at most by this factor per chemical step
 GROWTH_REL_TOL = 1e-10   # growth_mode "union": seen solid gain = precipitated volume to this (2-D)
 LOAD_BY = ("servo", "top-particles")   # CompactionSettings.load_by
+PREDICTORS = ("affine", "field", "none")   # CompactionSettings.predictor (True: "affine", False: "none")
 STEP_CONTROLS = ("contact", "power")   # CompactionSettings.step_control (dem.compaction.timestep)
 
 
@@ -75,7 +78,7 @@ class CompactionSettings:
     relax_check_every: int = 25   # relax_scheme "damped": mechanical steps between convergence checks of sim.relax
     relax_scheme: str = "fire"    # re-equilibration: "fire" (dem.fire) | "damped" (local damping) | "implicit" (dem.implicit) | "implicit-reuse"; same criterion
     fire_check_every: int = 1     # relax_scheme "fire": steps between the in-kernel convergence checks
-    predictor: bool = True        # affine pre-strain of grains and servoed walls before re-equilibration
+    predictor: bool | str = True  # before re-equilibration: "affine" (= True) pre-strain, "field" (last step's displacement field), "none" (= False)
     dt_resolve_fraction: float = 0.9  # Δt resolves the contacts carrying this fraction of Σ F·U̇ (others: limiter)
     transient_fraction: float = 0.0   # contacts whose creep time δ_e/U̇ < this × t are left to the limiter (0: none)
     step_control: str = "contact"     # Δt bounds: "contact" (worst resolved contact) | "power" (creep-power weighted mean)
@@ -144,7 +147,9 @@ class CompactionSettings:
             keys += ("fixed_dt",)
         if self.relax_scheme != "damped":   # only then: checkpoints without the key still resume
             keys += ("relax_scheme",)
-        return {k: getattr(self, k) for k in keys}
+        out = {k: getattr(self, k) for k in keys}
+        out["predictor"] = {"affine": True, "none": False}.get(predictor_mode(self), "field")   # True == "affine"
+        return out
 
 
 def validate_settings(s: CompactionSettings, P: QuartzParams) -> None:
@@ -211,8 +216,20 @@ def validate_settings(s: CompactionSettings, P: QuartzParams) -> None:
     for name in ("relax_check_every", "fire_check_every"):
         v = getattr(s, name)
         require(isinstance(v, (int, np.integer)) and v >= 1, f"{name} {v!r} is invalid: give an integer >= 1")
+    require(isinstance(s.predictor, (bool, np.bool_)) or s.predictor in PREDICTORS,
+            f"predictor {s.predictor!r} is unknown: use one of {', '.join(map(repr, PREDICTORS))} (True: 'affine', "
+            "False: 'none')")
     require(isinstance(s.fixed_dt, (int, float)) and math.isfinite(s.fixed_dt) and s.fixed_dt >= 0,
             f"fixed_dt {s.fixed_dt!r} s is invalid: give a step > 0 s, or 0 for the adaptive step")
+
+
+def predictor_mode(s: CompactionSettings) -> str:
+    """The predictor of the re-equilibration (one of :data:`PREDICTORS`): ``True`` is "affine",
+    ``False`` "none"."""
+    p = s.predictor
+    if isinstance(p, (bool, np.bool_)):
+        return "affine" if p else "none"
+    return str(p)
 
 
 def relax_scheme(s: CompactionSettings, fresh: bool = False) -> dict:

@@ -95,6 +95,9 @@ class DriverState:
     n_exact: int = 0               # exact measurements so far
     saturated: int = 0             # compaction stopped by a saturated pore fluid (0 where a checkpoint lacks it)
     de_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))   # strain increment of the last step
+    # predictor "field": the whole move of each grain (N, dim) and wall over the last step (empty: none)
+    u_field: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    u_field_walls: np.ndarray = field(default_factory=lambda: np.zeros(0))
     wall_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     wall_C: np.ndarray = field(default_factory=lambda: np.zeros(0))
     pore: _pf.PoreDomains | None = None   # per-domain pore fluid (None: well-mixed)
@@ -118,6 +121,8 @@ class DriverState:
         d = {"cc_scalars": np.array([getattr(self, k) for k in SCALAR_FIELDS], dtype=float),
              "cc_ints": np.array([getattr(self, k) for k in INT_FIELDS], dtype=np.int64),
              "cc_wall_keys": self.wall_keys, "cc_wall_C": self.wall_C, "cc_de_prev": self.de_prev}
+        if self.u_field.size:     # predictor "field" only: other checkpoints keep their arrays
+            d.update(cc_u_field=self.u_field, cc_u_field_walls=self.u_field_walls)
         if self.pore is not None:
             d.update(self.pore.arrays())
         return d
@@ -132,6 +137,9 @@ class DriverState:
         s.wall_keys = d["cc_wall_keys"].astype(np.int64).copy()
         s.wall_C = d["cc_wall_C"].astype(float).copy()
         s.de_prev = d["cc_de_prev"].astype(float).copy()
+        if "cc_u_field" in d:
+            s.u_field = d["cc_u_field"].astype(float).copy()
+            s.u_field_walls = d["cc_u_field_walls"].astype(float).copy()
         if "cc_pd_meta" in d:
             s.pore = _pf.PoreDomains.from_arrays(d)
         return s

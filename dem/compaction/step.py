@@ -1,6 +1,7 @@
 """One chemical step of the driver (docs/compaction.md steps 3-5): concentrations of films and
 pores (Eq. 13), reprecipitation as grain growth (Eq. 15-17), creep of the contacts by the
-chemical overlap (Eq. 9, 19); the affine predictor and, for cemented runs, the cement and its bonds."""
+chemical overlap (Eq. 9, 19); the predictors of the re-equilibration (affine, or the last step's
+displacement field) and, for cemented runs, the cement and its bonds."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 
 from dem import cementation as _cem
 from dem import chemistry as ch
+from dem import implicit as _imp
 from dem.compaction.evaluate import ContactSnapshot, film_volumes
 from dem.compaction.reservoir import domain_step
 from dem.compaction.sample import seen_solid, seen_solid_now
@@ -23,12 +25,16 @@ from dem.compaction.settings import (
 from dem.compaction.state import DriverState
 from dem.compaction.timestep import limited_rate
 
-__all__ = ["GROWTH_ACCEPT", "chem_step", "install_cement_bonds", "predict"]
+__all__ = ["FIELD_STRAIN_CAP", "GROWTH_ACCEPT", "chem_step", "field_ready", "install_cement_bonds", "predict",
+           "predict_field", "record_field"]
 
 #: per dimension, the ``accept`` of :func:`dem.chemistry.scale_growth_to_volume` in the driver: a miss
 #: within this × the measure's round-off ends the growth iteration (2-D: the exact union, costly, at
 #: once; 3-D: the pairwise volume, cheap, a tenth of it, so that many steps' misses do not add up)
 GROWTH_ACCEPT = {2: 1.0, 3: 0.1}
+#: field predictor: the largest predicted grain or wall move, as a fraction of the sample's smallest
+#: extent (the affine predictor's cap of 1 % strain per step, at the walls)
+FIELD_STRAIN_CAP = 0.01
 
 
 def chem_step(sim, P, s: CompactionSettings, st: DriverState, snap: ContactSnapshot, dt: float, q: float, cin):
@@ -199,3 +205,55 @@ def predict(sim, st: DriverState, dt: float) -> bool:
     if moved:   # no rebuild here: the caller rebuilds once (set_radii or set_positions)
         sim.set_positions(x, wall_positions=pos, rebuild=False)
     return moved
+
+
+def field_ready(sim, st: DriverState) -> bool:
+    """Whether the displacement field of the last step (:func:`record_field`) can predict this one:
+    recorded for these grains and walls over a step of positive length."""
+    return (math.isfinite(st.dt_prev) and st.dt_prev > 0 and st.u_field.shape == (sim.n, sim.dim)
+            and st.u_field_walls.shape == (sim.walls.n,))
+
+
+def record_field(sim, st: DriverState, x0: np.ndarray, w0: np.ndarray) -> None:
+    """Keep the whole move of the step just taken, the grain centres and the wall positions after the
+    re-equilibration minus those before the predictor (``x0``, ``w0``), for :func:`predict_field`."""
+    st.u_field = sim.positions - x0
+    st.u_field_walls = sim.walls.pos - w0
+
+
+def predict_field(sim, st: DriverState, dt: float) -> bool:
+    """Displacement-field predictor: every grain and servoed wall moves by its whole move of the last
+    chemical step (:func:`record_field`) scaled by Δt/Δt_prev. The creep increment of a step is
+    U̇ Δt per contact (Eq. 19) and the pack's response to it at a fixed contact network is linear,
+    so the last step's non-affine field, scaled, is the first-order prediction of this one;
+    re-equilibration then corrects contact changes and the curvature of the path.
+
+    The move goes through the contact law as one explicit contact pass
+    (:func:`dem.implicit.apply_increment`): tangential springs advance by the predicted relative
+    displacement and slip is capped at the Coulomb limit, as if the relaxation had made it; grain
+    rotations are left to the relaxation. The whole field is scaled down so that no grain or
+    wall moves by more than :data:`FIELD_STRAIN_CAP` of the sample's smallest extent (the affine
+    predictor's 1 % strain cap). Call it after the step's radii are applied (their compensation
+    uses the overlaps before the move). Returns False (nothing moved) when no field is recorded
+    (:func:`field_ready`) or it is zero."""
+    if not field_ready(sim, st):
+        return False
+    f = dt / st.dt_prev
+    u = st.u_field * f
+    wdof, nd, ndp = _imp.dof_layout(sim)
+    servo = wdof >= 0
+    uw = np.where(servo, st.u_field_walls * f, 0.0)
+    big = max(float(np.sqrt(np.max(np.sum(u * u, axis=1)))) if sim.n else 0.0,
+              float(np.max(np.abs(uw))) if uw.size else 0.0)
+    if not big > 0:
+        return False
+    lo, hi = sim.walls.bounds()
+    cap = FIELD_STRAIN_CAP * float(np.min(hi - lo))
+    if big > cap:
+        u *= cap / big
+        uw *= cap / big
+    dp = np.zeros((sim.n, ndp))
+    dp[:, : sim.dim] = u
+    dw = uw[servo]       # in wall order, as dof_layout numbers the servoed walls
+    _imp.apply_increment(sim, dp, dw, wdof)
+    return True
