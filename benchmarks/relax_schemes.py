@@ -62,7 +62,8 @@ def build(dim3: bool, quick: bool, seed: int, n: int | None):
     return Simulation((pk.centers, pk.radii), walls, Material(friction=0.5), contact_state=("chemistry",))
 
 
-def run(dim3: bool, quick: bool, seed: int, n: int | None, scheme: str, fire_check: int) -> dict:
+def run(dim3: bool, quick: bool, seed: int, n: int | None, scheme: str, fire_check: int,
+        predictor: str = "affine") -> dict:
     """One compaction run to arrest; its figures."""
     numerics = validate({"pack": {"dim": 3 if dim3 else 2}})["numerics"]
     sim = build(dim3, quick, seed, n)
@@ -70,7 +71,7 @@ def run(dim3: bool, quick: bool, seed: int, n: int | None, scheme: str, fire_che
                            frac_overlap=numerics["chem_frac_overlap"], frac_stress=numerics["chem_frac_stress"],
                            relax_tol=numerics["chem_relax_tol"], dt_resolve_fraction=numerics["chem_resolve_fraction"],
                            transient_fraction=numerics["chem_transient_fraction"], relax_scheme=scheme,
-                           fire_check_every=fire_check)
+                           fire_check_every=fire_check, predictor=predictor)
     relax, cpu = sim.relax, [0.0]
 
     def timed_relax(*args, **kw):       # CPU seconds of the mechanics (robust to a loaded machine)
@@ -84,7 +85,7 @@ def run(dim3: bool, quick: bool, seed: int, n: int | None, scheme: str, fire_che
     t0, c0 = time.perf_counter(), time.process_time()
     res = compact(sim, s)
     wall, cpu_all = time.perf_counter() - t0, time.process_time() - c0
-    return {"scheme": scheme, "seed": seed, "n_grains": sim.n, "stop_reason": res.stop_reason,
+    return {"scheme": scheme, "predictor": predictor, "seed": seed, "n_grains": sim.n, "stop_reason": res.stop_reason,
             "porosity_initial": res.porosity_initial, "porosity_final": res.porosity_final,
             "arrest_time_years": res.time / YEAR, "strain_vol": res.strain_vol, "strain_axial": res.strain_axial,
             "budget_rel_error": res.budget_rel_error, "chem_steps": res.n_chem_steps,
@@ -131,6 +132,8 @@ def main(argv=None):
     ap.add_argument("--reference", default=None, choices=SCHEMES,
                     help="the scheme whose seed spread judges the others (default: damped, else the first)")
     ap.add_argument("--fire-check-every", type=int, default=1, help="fire: steps between convergence checks")
+    ap.add_argument("--predictor", choices=("affine", "field", "none"), default="affine",
+                    help="predictor before every re-equilibration, all schemes (CompactionSettings.predictor)")
     a = ap.parse_args(argv)
     reference = a.reference or ("damped" if "damped" in a.schemes else a.schemes[0])
     schemes = [reference] + [s for s in dict.fromkeys(a.schemes) if s != reference]
@@ -140,7 +143,7 @@ def main(argv=None):
     print(hdr, flush=True)
     for seed in a.seeds:
         for sc in schemes:
-            r = run(a.dim3, a.quick, seed, a.n, sc, a.fire_check_every)
+            r = run(a.dim3, a.quick, seed, a.n, sc, a.fire_check_every, a.predictor)
             rows.append(r)
             print(f"{sc:>14} {seed:>4} {r['porosity_final']:9.5f} {r['arrest_time_years']:9.3f} {r['strain_vol']:8.5f} "
                   f"{r['strain_axial']:8.5f} {r['budget_rel_error']:8.1e} {r['chem_steps']:5d} "
