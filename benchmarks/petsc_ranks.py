@@ -129,9 +129,13 @@ def bytes_per_row(c0_mb, run):
 
 
 def ranks_needed(n, c0_mb, b, budget_gb):
-    """Fewest ranks whose per-rank peak ``c0 + b N / R`` fits ``budget_gb``."""
-    room = budget_gb * 2 ** 30 - c0_mb * 2 ** 20
-    return None if room <= 0 else max(1, math.ceil(b * n / room))
+    """Fewest ranks whose per-rank peak ``c0 + b N / R`` fits ``budget_gb`` (the library's model,
+    :func:`porescale.stokes.petsc_dist.ranks_needed`, with the measured ``c0`` and ``b``; the serial
+    steps are reported on their own)."""
+    from porescale.stokes.petsc_dist import ranks_needed as model
+    if budget_gb * 2 ** 30 <= c0_mb * 2 ** 20:
+        return None
+    return model(n, budget_gb * 2 ** 30, constant=c0_mb * 2 ** 20, per_unknown=b, serial=0.0)
 
 
 def main(argv=None):
@@ -205,7 +209,11 @@ def main(argv=None):
     out["memory_model"] = dict(rank_constant_mb=c0, rank_bytes_per_row=per_row, model_bytes_per_row=b,
                                mesh_bytes_per_unknown=per_unknown(m["peak_mb"]),
                                partition_bytes_per_unknown=per_unknown(max(out["partition_peak_mb"].values())))
+    from porescale.stokes import petsc_dist
     mm = out["memory_model"]
+    mm["library_model"] = dict(rank_constant_mb=petsc_dist.RANK_CONSTANT_BYTES / 2 ** 20,
+                               rank_bytes_per_unknown=petsc_dist.RANK_BYTES_PER_UNKNOWN,
+                               serial_bytes_per_unknown=petsc_dist.SERIAL_BYTES_PER_UNKNOWN)
     out["fig17"] = dict(grains=FIG17_GRAINS, resolution=args.fig17_resolution, n_unknowns=round(n17),
                         distributed_gb=round(b * n17 / 2 ** 30, 1),
                         serial_mesh_gb=round((c0 * 2 ** 20 + mm["mesh_bytes_per_unknown"] * n17) / 2 ** 30, 1),

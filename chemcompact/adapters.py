@@ -109,7 +109,7 @@ def stage_settings(cfg: Config) -> StageSettings:
     pc = cfg["permeability"]
     settings = StageSettings(network=pc["network"], stokes=pc["stokes"], stokes_resolution=pc["stokes_resolution"],
                              converge=pc["converge"], mu=pc["viscosity"], side_bc=pc["side_bc"],
-                             stokes_solver=pc.get("stokes_solver", "builtin"))
+                             stokes_solver=pc.get("stokes_solver", "builtin"), stokes_ranks=pc.get("stokes_ranks", 1))
     if settings.stokes:
         settings.stokes_window_grains = pc["stokes_window_grains"]
         settings.stokes_window_box = pc["stokes_window_box"]

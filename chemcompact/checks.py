@@ -20,48 +20,51 @@ from chemcompact.config import Config
 from chemcompact_core.errors import InputError
 from dem.psd import distribution_from_config, grain_measure, make_rng, sample_radii
 
-__all__ = ["PETSC_RANK_BYTES", "PETSC_SERIAL_BYTES", "WINDOW_SHARE", "check_up_front", "expected_sample", "fit_text",
-           "machine_memory", "ranks_needed", "stokes_memory_estimate", "stokes_unknowns"]
+__all__ = ["WINDOW_SHARE", "check_up_front", "expected_sample", "fit_text", "machine_memory", "petsc_machine_memory",
+           "petsc_ranks", "ranks_needed", "stokes_memory_estimate", "stokes_unknowns"]
 
 #: the share of what a small sample can hold that a default Stokes window too large for it takes (the
 #: expected grain count is an estimate, and the exact check on the built pack must still pass)
 WINDOW_SHARE = 0.5
 
 
-#: memory model of the PETSc path (porescale.stokes.petsc) on its busiest rank, bytes per unknown:
-#: rank 0 meshes, assembles and holds the whole system whatever the rank count (the serial part), the
-#: Krylov vectors and GAMG hierarchies divide over the ranks. Measured (docs/benchmarks.md, PETSc back end,
-#: 1,000 spheres, 1,453,457 unknowns): 3.70 GB on 1 rank, rank 0 3.49 GB of 2 ranks, so
-#: ``n (PETSC_SERIAL_BYTES + PETSC_RANK_BYTES / ranks)``
-PETSC_SERIAL_BYTES = 2.26e3
-PETSC_RANK_BYTES = 0.29e3
-
-
 def ranks_needed(n_unknowns: float, memory: float) -> int | None:
-    """The fewest MPI ranks (each on a machine of ``memory`` bytes) whose busiest rank holds a PETSc
-    solve of ``n_unknowns`` by the model ``n (PETSC_SERIAL_BYTES + PETSC_RANK_BYTES / ranks)``;
-    None when the serial part alone exceeds ``memory`` (no rank count helps)."""
-    spare = memory - n_unknowns * PETSC_SERIAL_BYTES
-    if spare <= 0:
-        return None
-    return max(1, math.ceil(n_unknowns * PETSC_RANK_BYTES / spare))
+    """The fewest MPI ranks, each on a machine of ``memory`` bytes, of the distributed PETSc path
+    for a solve of ``n_unknowns``, by its memory model (one home:
+    :func:`porescale.stokes.petsc_dist.ranks_needed`, per rank ``241 MB + 2.0 kB N / R``); None
+    when its serial part (the meshing, one process) alone exceeds ``memory``."""
+    from porescale.stokes import petsc_dist
+    return petsc_dist.ranks_needed(n_unknowns, memory)
+
+
+def petsc_machine_memory(n_unknowns: float, ranks: int) -> float:
+    """Memory [bytes] on this machine of a distributed PETSc solve of ``n_unknowns`` on ``ranks``
+    ranks started here: every rank (:func:`porescale.stokes.petsc_dist.rank_memory`) and the
+    serial part held by the process that meshed (:func:`porescale.stokes.petsc_dist.serial_memory`)."""
+    from porescale.stokes import petsc_dist
+    return ranks * petsc_dist.rank_memory(n_unknowns, ranks) + petsc_dist.serial_memory(n_unknowns)
 
 
 def fit_text(n_unknowns: float, need: float, have: float | None = None) -> str:
     """Whether a Stokes solve of ``n_unknowns`` needing ``need`` bytes fits this machine's memory
-    (``have``, default :func:`machine_memory`), and if not how many MPI ranks the PETSc path's
-    memory model (:func:`ranks_needed`) asks for."""
+    (``have``, default :func:`machine_memory`), and if not how many MPI ranks of this machine's
+    memory the distributed PETSc path's model (:func:`ranks_needed`) asks for."""
+    from porescale.stokes import petsc_dist
     have = machine_memory() if have is None else have
     if need <= have:
         return f"fits this machine ({need / 1e9:.3g} of {have / 1e9:.3g} GB)"
     text = f"does not fit this machine ({need / 1e9:.3g} > {have / 1e9:.3g} GB)"
     ranks = ranks_needed(n_unknowns, have)
-    model = (f"PETSc model {PETSC_SERIAL_BYTES / 1e3:.2f} kB/unknown serial on rank 0 + "
-             f"{PETSC_RANK_BYTES / 1e3:.2f} kB/unknown / ranks")
+    model = (f"distributed PETSc model: {petsc_dist.RANK_CONSTANT_BYTES / 2 ** 20:.0f} MB + "
+             f"{petsc_dist.RANK_BYTES_PER_UNKNOWN / 1e3:.2f} kB/unknown / ranks per rank, serial meshing "
+             f"{petsc_dist.SERIAL_BYTES_PER_UNKNOWN / 1e3:.2f} kB/unknown")
     if ranks is None:
-        return (text + f"; no MPI rank count fits ({model}: rank 0 alone needs "
-                f"{n_unknowns * PETSC_SERIAL_BYTES / 1e9:.3g} GB)")
-    return text + f"; it needs {ranks} MPI ranks of this machine's size ({model})"
+        solve = petsc_dist.ranks_needed(n_unknowns, have, serial=0.0)
+        return (text + f"; no MPI rank count fits: the solve would need {solve} MPI ranks of this machine's "
+                f"memory, but its serial meshing alone needs {petsc_dist.serial_memory(n_unknowns) / 1e9:.3g} GB "
+                f"({model})")
+    return (text + f"; it needs {ranks} MPI ranks of this machine's memory ({model}: "
+            f"{petsc_dist.rank_memory(n_unknowns, ranks) / 1e9:.3g} GB per rank)")
 
 
 def stokes_unknowns(dim: int, volume: float, r_med: float, n_grains: float, resolution: float, cost: dict) -> float:
@@ -105,8 +108,19 @@ def _windowed(cfg: Config) -> bool:
             and (cfg["pack"]["shape"] == "cylinder" or pc["stokes_window_box"]))
 
 
+def petsc_ranks(cfg: Config) -> int:
+    """MPI ranks of the study's 3-D Stokes solves: ``[permeability] stokes_ranks`` with
+    ``stokes_solver = "petsc"`` in 3-D, else 1 (in the study's process)."""
+    pc = cfg["permeability"]
+    if cfg["pack"]["dim"] != 3 or pc.get("stokes_solver", "builtin") != "petsc":
+        return 1
+    return int(pc.get("stokes_ranks", 1))
+
+
 def _solve_size(cfg: Config, cost: dict, sample: dict) -> tuple[float, float]:
-    """(unknowns, bytes) of one Stokes solve of the study at ``stokes_resolution``."""
+    """(unknowns, bytes on this machine) of one Stokes solve of the study at ``stokes_resolution``
+    (on ``stokes_ranks`` >= 2: the distributed path's ranks and serial part together,
+    :func:`petsc_machine_memory`)."""
     pc = cfg["permeability"]
     dim = sample["dim"]
     factor = pc["hydraulic_factor"] if dim == 2 else 1.0
@@ -116,7 +130,8 @@ def _solve_size(cfg: Config, cost: dict, sample: dict) -> tuple[float, float]:
         share = min(1.0, pc["stokes_window_grains"] / max(sample["n"], 1))
         vol, n_grains = vol * share, n_grains * share
     n = stokes_unknowns(dim, vol, r_med, n_grains, pc["stokes_resolution"], cost)
-    return n, n * cost[dim]["bytes"]
+    ranks = petsc_ranks(cfg)
+    return n, (petsc_machine_memory(n, ranks) if ranks > 1 else n * cost[dim]["bytes"])
 
 
 def stokes_memory_estimate(cfg: Config, cost: dict, sample: dict | None = None) -> float:
@@ -157,7 +172,8 @@ def _check_memory(cfg: Config, cost: dict, sample: dict, log) -> None:
             f"stokes_resolution = {pc['stokes_resolution']:g}), this machine has {have / 1e9:.3g} GB")
     if need > have:
         ranks = ranks_needed(n, have) if cfg["pack"]["dim"] == 3 else None
-        more = f", or run it on {ranks} MPI ranks of this machine's size (stokes_solver = \"petsc\")" if ranks else ""
+        more = (f", or run each stage's solve on {ranks} machines of this size (`mpiexec -n {ranks} python -m "
+                f"porescale.stokes.petsc_main SNAPSHOT --distributed`, the distributed PETSc path)" if ranks else "")
         raise InputError(f"{text}: lower {keys}{more}, or set [permeability] stokes = false")
     log(f"warning: {text} (more than half): lower {keys} if the machine swaps")
 
@@ -176,6 +192,12 @@ def check_up_front(cfg: Config, cost: dict, log=print) -> None:
     if not cfg["permeability"]["stokes"]:
         return
     _check_whole_cylinder(cfg)
+    if petsc_ranks(cfg) > 1:
+        from porescale.stokes import petsc_dist
+        try:
+            petsc_dist.mpiexec_command(petsc_ranks(cfg))
+        except InputError as exc:
+            raise InputError(f"[permeability] stokes_ranks = {petsc_ranks(cfg)}: {exc}") from None
     sample = expected_sample(cfg)
     if _windowed(cfg):
         _check_window(cfg, sample, log)

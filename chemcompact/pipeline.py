@@ -264,11 +264,12 @@ STOKES_COST = {2: dict(C=12.4, p=1.6, bytes=3.6e3, s=7.5e-5),
 
 
 def stokes_estimate(snap: Snapshot, resolution: float, measured: dict | None = None, box=None,
-                    levels: int = 1) -> dict:
+                    levels: int = 1, ranks: int = 1) -> dict:
     """Expected unknowns, memory [bytes] and wall time [s] of one Stokes k of ``snap`` (of the window
     ``box = (lo, hi)`` when given) at ``resolution``: ``n`` and ``memory`` of that solve (the finest
-    level), ``time`` of all ``levels`` (:func:`porescale.stokes.level_time_factor`; a measured time
-    already counts them)."""
+    level; on ``ranks`` >= 2, the distributed PETSc path's ranks and serial part on this machine,
+    :func:`chemcompact.checks.petsc_machine_memory`), ``time`` of all ``levels``
+    (:func:`porescale.stokes.level_time_factor`; a measured time already counts them)."""
     from porescale.stokes.converge import level_time_factor
 
     c = dict(STOKES_COST[snap.dim])
@@ -285,7 +286,14 @@ def stokes_estimate(snap: Snapshot, resolution: float, measured: dict | None = N
         t = n * measured["s"] / measured["n"]
     else:
         t = n * c["s"] * level_time_factor(levels, snap.dim)
-    return dict(n=n, x=x, memory=n * c["bytes"], time=t)
+    memory = checks.petsc_machine_memory(n, ranks) if ranks > 1 else n * c["bytes"]
+    return dict(n=n, x=x, memory=memory, time=t)
+
+
+def _ranks(snap: Snapshot, settings) -> int:
+    """MPI ranks of the stage's Stokes solves (``stokes_ranks`` of a 3-D ``petsc`` solve, else 1)."""
+    petsc = getattr(settings, "stokes_solver", "builtin") == "petsc" and snap.dim == 3
+    return int(getattr(settings, "stokes_ranks", 1)) if petsc else 1
 
 
 def _level_note(settings) -> str:
@@ -308,7 +316,8 @@ def check_stokes_fits(snaps, settings, log=print) -> None:
         except InputError as exc:
             raise InputError(f"stage {snap.stage}: [permeability] stokes_window_grains = "
                              f"{settings.stokes_window_grains}: {exc}") from None
-        est = stokes_estimate(snap, settings.stokes_resolution, None, (dom["lo"], dom["hi"]))
+        est = stokes_estimate(snap, settings.stokes_resolution, None, (dom["lo"], dom["hi"]),
+                              ranks=_ranks(snap, settings))
         if est["memory"] > checks.machine_memory():
             fix = ", a smaller window ([permeability] stokes_window_grains)" if snap.dim == 3 else ""
             ranks = " or use more MPI ranks" if checks.ranks_needed(est["n"], checks.machine_memory()) else ""
@@ -334,12 +343,14 @@ def stage_row(snap: Snapshot, settings, stokes: bool, log=print, measured: dict 
                 f"({settings.side_bc} faces; [permeability] stokes_window_grains)")
 
     def before(axis):
+        ranks = _ranks(snap, settings)
         est.update(stokes_estimate(snap, settings.stokes_resolution, measured,
-                                   None if dom is None else (dom["lo"], dom["hi"]), settings.stokes_levels))
+                                   None if dom is None else (dom["lo"], dom["hi"]), settings.stokes_levels, ranks))
         fits = checks.fit_text(est["n"], est["memory"])
+        on = f", {ranks} MPI ranks" if ranks > 1 else ""
         log(f"stage {snap.stage} stokes {AXES[axis]}: ~{est['n']:.2g} unknowns, ~{est['memory'] / 1e9:.2g} GB, "
-            f"~{est['time']:.2g} s (estimate; resolution {settings.stokes_resolution:g}{_level_note(settings)}); "
-            + fits)
+            f"~{est['time']:.2g} s (estimate; resolution {settings.stokes_resolution:g}{on}"
+            f"{_level_note(settings)}); " + fits)
         if est["memory"] > checks.machine_memory():
             ranks = ", or more MPI ranks" if checks.ranks_needed(est["n"], checks.machine_memory()) else ""
             raise InputError(f"stage {snap.stage} stokes {AXES[axis]}: {fits}: lower [permeability] "

@@ -366,6 +366,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "stokes_solver": _s("builtin", ("builtin", "petsc"), used_if=("stokes", (True,)), later=True,
                             help="3-D iterative Stokes solves: built-in GMRES + AMG, or the same method through PETSc "
                                  "(fieldsplit + GAMG; optional extra, `make petsc`); 2-D is always the direct solve"),
+        "stokes_ranks": _i(1, lo=1, hi=4096, used_if=("stokes_solver", ("petsc",)), later=True,
+                           help="MPI ranks of each 3-D Stokes solve: 1 in the study's process (rank 0 assembles; the "
+                                "flow field is kept for VTK), >= 2 the distributed path under mpiexec (each rank "
+                                "assembles and holds only its part; no flow field)"),
         "hydraulic_factor": _f(0.9, lo=0, hi=1, lo_open=True, used_if=(("pack", "dim"), (2,)),
                                help="2-D: grains shrunk by this factor for flow (touching disks seal the pores); 3-D uses 1"),
         "viscosity_Pa_s": _f(1e-3, lo=0, lo_open=True, help="pore-fluid viscosity"),

@@ -63,6 +63,9 @@ class StageSettings:
     stokes_window_grains: int = 500
     stokes_window_box: bool = False
     stokes_solver: str = "builtin"  # 3-D iterative solves: "builtin" or "petsc" (porescale.stokes.petsc)
+    #: MPI ranks of a 3-D "petsc" solve: 1 in this process, >= 2 the distributed path on that many
+    #: ranks (:func:`porescale.stokes.petsc_dist.solve_on_ranks`; no flow field)
+    stokes_ranks: int = 1
     #: levels of each Stokes k: the solve at ``stokes_resolution`` and ``stokes_levels - 1`` coarser ones
     #: for its error estimate (:func:`porescale.stokes.level_permeability`; 1: no estimate)
     stokes_levels: int = 2
@@ -186,6 +189,8 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
                 before_stokes(axis)
             t0 = time.perf_counter()
             kw = dict(mu=s.mu, side_bc=s.side_bc, window=dom["window"], solver=s.stokes_solver)
+            if s.stokes_solver == "petsc" and s.stokes_ranks > 1 and snap.dim == 3:
+                kw["ranks"] = s.stokes_ranks
             try:
                 if s.converge:
                     lev = converged_permeability(snap, axis, start_resolution=s.stokes_resolution, **kw)

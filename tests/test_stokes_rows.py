@@ -50,18 +50,20 @@ def test_the_level_error_is_richardsons_error_of_the_finest_k():
 
 
 def test_the_rank_model_of_the_petsc_path():
-    """n (serial + per-rank / ranks) on the busiest rank: the fewest ranks that fit, none when the
-    serial part alone is larger than the machine."""
-    n = 1.0e6
-    need1 = n * (checks.PETSC_SERIAL_BYTES + checks.PETSC_RANK_BYTES)
+    """The distributed path's model (porescale.stokes.petsc_dist: per rank c0 + b n / ranks, the
+    serial meshing c0 + m n in one process): the fewest ranks that fit, none when the serial part
+    alone is larger than the machine."""
+    from porescale.stokes import petsc_dist as pd
+    n, c0, b = 1.0e6, pd.RANK_CONSTANT_BYTES, pd.RANK_BYTES_PER_UNKNOWN
+    need1 = c0 + b * n
     assert checks.ranks_needed(n, need1) == 1
     assert checks.ranks_needed(n, need1 * 0.99) == 2
-    p = checks.ranks_needed(n, n * checks.PETSC_SERIAL_BYTES * 1.01)
-    assert n * (checks.PETSC_SERIAL_BYTES + checks.PETSC_RANK_BYTES / p) <= n * checks.PETSC_SERIAL_BYTES * 1.01
-    assert n * (checks.PETSC_SERIAL_BYTES + checks.PETSC_RANK_BYTES / (p - 1)) > n * checks.PETSC_SERIAL_BYTES * 1.01
-    assert checks.ranks_needed(n, n * checks.PETSC_SERIAL_BYTES * 0.99) is None
+    have = c0 + b * n / 2.5
+    p = checks.ranks_needed(n, have)
+    assert pd.rank_memory(n, p) <= have < pd.rank_memory(n, p - 1) and p == 3
+    assert checks.ranks_needed(n, 0.99 * pd.serial_memory(n)) is None
     assert "fits this machine (1 of 2 GB)" == checks.fit_text(n, 1e9, 2e9)
-    assert "no MPI rank count fits" in checks.fit_text(n, 3e9, 2e9)
+    assert "no MPI rank count fits" in checks.fit_text(n, 3e9, 0.99 * pd.serial_memory(n))
     assert "needs 2 MPI ranks" in checks.fit_text(n, 1.01 * need1, 0.99 * need1)
 
 

@@ -5,6 +5,9 @@ resolution; k is extrapolated with the order ``ORDER`` and the error estimate fo
 Roache's grid convergence index (safety factor ``SAFETY``). The memory model
 (``UNKNOWNS_PER_GRAIN``, ``BYTES_PER_UNKNOWN``) decides which levels are started, and a helper
 process (:mod:`porescale.stokes.meshworker`) may mesh the next level while this one solves.
+With ``ranks`` (``solver="petsc"``) each level is solved by the distributed PETSc path on that many
+MPI ranks (:func:`porescale.stokes.petsc_dist.solve_on_ranks`): this process meshes and runs the
+serial part, every rank assembles and holds only its own elements and rows.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy as np
 
 from chemcompact_core.errors import require
 
-from ..poremesh import mesh_threads
+from ..poremesh import build_pore_mesh, mesh_threads
 from ..snapshot import Snapshot
 from .meshworker import MeshWorker, MeshWorkerError
 from .permeability import (
@@ -25,12 +28,13 @@ from .permeability import (
     solve_job,
     stokes_permeability,
 )
+from .result import StokesResult, factor_note
 from .solvers import check_solver
 
 __all__ = ["BYTES_PER_UNKNOWN", "DEFAULT_LEVELS", "GUESS_FROM_PREVIOUS", "LEVEL_COST_EXPONENT", "LEVEL_FACTOR",
            "MESH_BYTES_PER_UNKNOWN", "MESH_KEYS", "ORDER", "OVERLAP_MIN_UNKNOWNS", "SAFETY", "SOLVE_KEYS", "START_RESOLUTION",
-           "UNKNOWNS_PER_GRAIN", "converged_permeability", "level_error", "level_permeability", "level_time_factor",
-           "observed_order", "predicted_unknowns", "richardson_update"]
+           "UNKNOWNS_PER_GRAIN", "check_ranks", "converged_permeability", "level_error", "level_permeability",
+           "level_time_factor", "observed_order", "predicted_unknowns", "richardson_update", "solve_on_ranks_job"]
 
 #: unknowns per grain per resolution^dim (measured: 2-D 1,000-disk pack at resolution 2,
 #: 0.206 M unknowns; 3-D 100-sphere pack, 627-729 at resolution 2.18-1.40 (0.65-0.20 M
@@ -68,7 +72,8 @@ GUESS_FROM_PREVIOUS = True
 MESH_BYTES_PER_UNKNOWN = 0.8e3
 #: stokes_permeability keywords of the mesh, and of the solve
 MESH_KEYS = ("side_bc", "window", "g_min")
-SOLVE_KEYS = ("mu", "dp", "side_bc", "io_bc", "solver")
+#: (``ranks``: the distributed PETSc path on that many MPI ranks, :func:`solve_on_ranks_job`)
+SOLVE_KEYS = ("mu", "dp", "side_bc", "io_bc", "solver", "ranks")
 
 
 def predicted_unknowns(nv: int, nt: int, dim: int = 3) -> float:
@@ -134,6 +139,10 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     (``stats_levels``: each level's ``mesh_stats`` with its phase times, solver and flux mismatch;
     with the helper also ``t_mesh_helper`` and ``mesh_helper_peak_bytes``).
     Non-percolating packs return k = 0 at once.
+
+    ``ranks`` (with ``solver="petsc"``): each level solved by the distributed PETSc path on that many
+    MPI ranks (:func:`solve_on_ranks_job`; no start field from the previous level: every level
+    starts GMRES from zero); ``memory_gb`` then bounds the ranks' memory together.
     """
     t_start = time.perf_counter()
     dim = snap.dim
@@ -146,6 +155,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     mesh_kw = {k: kw[k] for k in MESH_KEYS if k in kw}
     solve_kw = {k: kw[k] for k in SOLVE_KEYS if k in kw}
     check_solver(solve_kw.get("solver", "builtin"))
+    check_ranks(solve_kw.get("ranks"), solve_kw.get("solver", "builtin"))
     wlo, whi = check_window(snap, kw.get("window"), axis, kw.get("side_bc", "free-slip"))
     n_grains = max(int(np.count_nonzero(np.all((snap.centers >= wlo) & (snap.centers <= whi), axis=1))), 1)
     n_budget = memory_gb * 1e9 / BYTES_PER_UNKNOWN[dim]
@@ -292,25 +302,92 @@ def level_permeability(snap: Snapshot, axis: int, resolution: float, levels: int
     level, or when the finest level does not percolate: then no coarser level runs).
 
     Returns ``dict(k, k_error, levels, resolutions, k_levels, n_unknowns, wall_levels, wall, result)``
-    (lists ascending in resolution; ``result`` the finest level's StokesResult)."""
+    (lists ascending in resolution; ``result`` the finest level's StokesResult). ``ranks`` (with
+    ``solver="petsc"``): every level by the distributed PETSc path on that many MPI ranks
+    (:func:`solve_on_ranks_job`; no flow field is kept)."""
 
     require(int(levels) == levels and levels >= 1, f"levels = {levels}: give a whole number >= 1")
     f = LEVEL_FACTOR[snap.dim] if factor is None else float(factor)
     require(f > 1, f"factor {f} must be > 1")
     bad = sorted(set(kw) - set(MESH_KEYS) - set(SOLVE_KEYS))
     require(not bad, f"level_permeability got unknown keyword(s) {bad}: use {sorted({*MESH_KEYS, *SOLVE_KEYS})}")
+    kw = dict(kw)
+    ranks = kw.pop("ranks", None)
+    check_ranks(ranks, kw.get("solver", "builtin"))
     t0 = time.perf_counter()
-    fine = stokes_permeability(snap, axis, resolution=resolution, keep_fields=keep_fields, **kw)
+
+    def solve(res, fields):
+        """One level: the plain solve, or the distributed one on ``ranks`` MPI ranks."""
+        if ranks is None:
+            return stokes_permeability(snap, axis, resolution=res, keep_fields=fields, **kw)
+        return _mesh_and_solve(snap, axis, res, {k: kw[k] for k in MESH_KEYS if k in kw},
+                               {k: kw[k] for k in SOLVE_KEYS if k in kw}, ranks)
+
+    fine = solve(resolution, keep_fields)
     res_l, k_l, nu_l, t_l = [float(resolution)], [fine.k], [fine.n_unknowns], [fine.wall_time]
     for i in range(1, int(levels) if fine.percolates else 1):
         r = float(resolution) / f ** i
-        c = stokes_permeability(snap, axis, resolution=r, keep_fields=False, **kw)
+        c = solve(r, False)
         res_l.insert(0, r)
         k_l.insert(0, c.k)
         nu_l.insert(0, c.n_unknowns)
         t_l.insert(0, c.wall_time)
     return dict(k=float(fine.k), k_error=level_error(res_l, k_l), levels=len(res_l), resolutions=res_l,
                 k_levels=k_l, n_unknowns=nu_l, wall_levels=t_l, wall=time.perf_counter() - t0, result=fine)
+
+
+def check_ranks(ranks, solver: str) -> None:
+    """A one-line error where ``ranks`` (MPI ranks of the distributed path; None: none) is not a
+    whole number >= 1, or is given with a solver other than ``"petsc"``."""
+    if ranks is None:
+        return
+    require(isinstance(ranks, (int, np.integer)) and not isinstance(ranks, bool) and ranks >= 1,
+            f"ranks = {ranks!r}: give a whole number of MPI ranks >= 1 (or None: no MPI)")
+    require(solver == "petsc", f"ranks = {ranks} is the distributed PETSc path: give solver='petsc' (solver is "
+                               f"{solver!r})")
+
+
+def solve_on_ranks_job(snap: Snapshot, pm, axis: int, t0: float, ranks: int, mu=1e-3, dp=1.0,
+                       side_bc="free-slip", io_bc="normal-flow", solver="petsc", keep_fields=False, guess=None,
+                       keep_solution=False) -> StokesResult:
+    """:func:`porescale.stokes.permeability.solve_job` by the distributed PETSc path on ``ranks``
+    MPI ranks (:func:`porescale.stokes.petsc_dist.solve_on_ranks`): the same k to the solver
+    tolerance, with Darcy's law on the outlet flux in the scaling of
+    :func:`porescale.stokes.solve.solve_on_mesh`; no field (``keep_fields``, ``guess`` and
+    ``keep_solution`` are ignored). ``mesh_stats`` gains ``ranks``, ``iterations``,
+    ``peak_mb_per_rank``, ``t_partition``, ``t_assemble``, ``t_linear`` and ``t_solve`` [s]."""
+    if not pm.percolates:
+        return solve_job(snap, pm, axis, t0, mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc, keep_fields=False)
+    from .petsc_dist import solve_on_ranks
+    row = solve_on_ranks(pm, axis, int(ranks), side_bc=side_bc, io_bc=io_bc)
+    s = float((pm.hi - pm.lo)[axis])
+    qscale = dp * s / mu * s ** 2                 # velocity scale dP s / mu times the area scale s^2
+    stats = dict(pm.stats, ranks=int(ranks), iterations=row["iterations"], peak_mb_per_rank=row["peak_mb_per_rank"],
+                 t_partition=row["t_partition_s"], t_assemble=row["t_assemble_s"], t_linear=row["t_linear_s"],
+                 t_solve=row["wall_s"])
+    return StokesResult(k=float(row["k_m2"]), Q_in=float(row["Q_in_hat"] * qscale),
+                        Q_out=float(row["Q_out_hat"] * qscale), n_unknowns=int(row["n_unknowns"]),
+                        n_elements=int(pm.cells.shape[1]), percolates=True,
+                        message=pm.message + factor_note(snap.hydraulic_factor), axis=axis, mesh_stats=stats,
+                        wall_time=time.perf_counter() - t0, solver=row["solver"],
+                        hydraulic_factor=float(snap.hydraulic_factor))
+
+
+def _solve(snap, pm, axis, t0, solve_kw, ranks):
+    """The solve of one level: :func:`solve_job`, or with ``ranks`` :func:`solve_on_ranks_job`."""
+    if ranks is None:
+        return solve_job(snap, pm, axis, t0, **solve_kw)
+    return solve_on_ranks_job(snap, pm, axis, t0, ranks, **solve_kw)
+
+
+def _mesh_and_solve(snap, axis, resolution, mesh_kw, solve_kw, ranks):
+    """Mesh and solve one level in this process (:func:`mesh_and_solve` without ``ranks``)."""
+    solve_kw = {k: v for k, v in solve_kw.items() if k != "ranks"}
+    if ranks is None:
+        return mesh_and_solve(snap, axis, resolution, mesh_kw, solve_kw)
+    t0 = time.perf_counter()
+    args, kwargs = mesh_job(snap, axis, resolution, **mesh_kw)
+    return _solve(snap, build_pore_mesh(*args, **kwargs), axis, t0, solve_kw, ranks)
 
 
 class _Levels:
@@ -323,7 +400,9 @@ class _Levels:
                  overlap):
         self.snap, self.axis, self.dim = snap, axis, snap.dim
         self.factor, self.max_levels, self.memory_gb, self.n_budget = factor, max_levels, memory_gb, n_budget
-        self.n_grains, self.mesh_kw, self.solve_kw, self.nu_l = n_grains, mesh_kw, solve_kw, nu_l
+        self.n_grains, self.mesh_kw, self.nu_l = n_grains, mesh_kw, nu_l
+        self.solve_kw = {k: v for k, v in solve_kw.items() if k != "ranks"}
+        self.ranks = solve_kw.get("ranks")
         self.last, self.note, self.worker, self.pred_l, self.helped = None, "", None, [], []
         if overlap:
             try:
@@ -351,10 +430,11 @@ class _Levels:
         """This level's solve keywords: it starts from the last level's field (3-D), which is
         then dropped from that level's result, and keeps its own for the next."""
         last = self.last
-        guess = last.solution if (last is not None and GUESS_FROM_PREVIOUS) else None
+        keep = self.dim == 3 and GUESS_FROM_PREVIOUS and self.ranks is None
+        guess = last.solution if (last is not None and keep) else None
         if last is not None:
             last.solution = None
-        return dict(self.solve_kw, keep_fields=False, guess=guess, keep_solution=self.dim == 3 and GUESS_FROM_PREVIOUS)
+        return dict(self.solve_kw, keep_fields=False, guess=guess, keep_solution=keep)
 
     def level(self, lev, r):
         """One level's StokesResult (kept as ``last``)."""
@@ -368,12 +448,12 @@ class _Levels:
         snap, axis, dim = self.snap, self.axis, self.dim
         if self.worker is not None and lev == 0:
             self.submit_next(lev, r, UNKNOWNS_PER_GRAIN[dim] * self.n_grains * r ** dim)
-            out = mesh_and_solve(snap, axis, r, self.mesh_kw, self.solve_kw_of_level())
+            out = _mesh_and_solve(snap, axis, r, self.mesh_kw, self.solve_kw_of_level(), self.ranks)
             if "n_nodes" in out.mesh_stats:
                 self.pred_l.append(predicted_unknowns(out.mesh_stats["n_nodes"], out.mesh_stats["n_cells"], dim))
             return out
         if self.worker is None:
-            return mesh_and_solve(snap, axis, r, self.mesh_kw, self.solve_kw_of_level())
+            return _mesh_and_solve(snap, axis, r, self.mesh_kw, self.solve_kw_of_level(), self.ranks)
         worker = self.worker
         t_wait = time.perf_counter()
         try:
@@ -394,6 +474,6 @@ class _Levels:
         self.pred_l.append(predicted_unknowns(pm.points.shape[1], pm.cells.shape[1], dim))
         if pm.percolates:
             self.submit_next(lev, r, scale * self.pred_l[-1])
-        out = solve_job(snap, pm, axis, time.perf_counter() - t_mesh, **self.solve_kw_of_level())
+        out = _solve(snap, pm, axis, time.perf_counter() - t_mesh, self.solve_kw_of_level(), self.ranks)
         out.mesh_stats.update(t_mesh_helper=t_mesh, t_mesh_wait=t_wait, mesh_helper_peak_bytes=int(peak))
         return out

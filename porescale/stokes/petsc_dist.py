@@ -30,26 +30,84 @@ send each rank a block of rows, :func:`solve_distributed` runs on every rank of
 
 ``k`` is Darcy's law on the outlet flux (:func:`porescale.stokes.solve.solve_on_mesh`'s
 scaling); no field is gathered.
+
+From a process outside MPI (a study, the refinement study of :mod:`porescale.stokes.converge`),
+:func:`solve_on_ranks` runs the serial part itself, writes one share per rank and starts
+``mpiexec -n R python -m porescale.stokes.petsc_main --distributed --parts PREFIX``, each rank
+reading only its own share. The memory model of the path (:func:`rank_memory`,
+:func:`ranks_needed`: ``RANK_CONSTANT_BYTES + RANK_BYTES_PER_UNKNOWN N / R`` per rank, the serial
+part ``SERIAL_BYTES_PER_UNKNOWN N`` in one process) is the one the study's checks and
+``benchmarks/petsc_ranks.py`` use.
 """
 
 from __future__ import annotations
 
+import functools
+import json
+import math
+import os
 import resource
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
 
-from chemcompact_core.errors import ConvergenceError
+from chemcompact_core.errors import (
+    ChemcompactError,
+    ConvergenceError,
+    InputError,
+    require,
+)
 
 from . import linalg
 from .affine import reference_blocks
 from .assemble import index_complement, stokes_blocks
 from .dofs import component_fixed_dofs
 from .forms import ChunkSum
-from .petsc import fieldsplit_solve, load_petsc
+from .petsc import INSTALL_HINT, fieldsplit_solve, load_petsc
 
-__all__ = ["PART_KEYS", "global_numbering", "owned_rows_matrix", "partition_elements", "prepare_parts", "read_part",
-           "send_to_owners", "solve_distributed", "solve_part", "triplets", "write_parts"]
+__all__ = ["PART_KEYS", "RANK_BYTES_PER_UNKNOWN", "RANK_CONSTANT_BYTES", "SERIAL_BYTES_PER_UNKNOWN", "global_numbering",
+           "mpiexec_command", "owned_rows_matrix", "partition_elements", "prepare_parts", "rank_memory", "ranks_needed",
+           "read_part", "send_to_owners", "serial_memory", "solve_distributed", "solve_on_ranks", "solve_part",
+           "triplets", "write_parts"]
+
+#: memory model of the distributed path, peak RSS of each rank: ``RANK_CONSTANT_BYTES +
+#: RANK_BYTES_PER_UNKNOWN N / R`` for N unknowns on R ranks (docs/stokes.md, "Memory model";
+#: ``benchmarks/petsc_ranks.py`` measures both). The constant: an 8-sphere pack's solve on one
+#: rank (interpreter, numpy, Numba, PETSc), 241 MB; per owned unknown the largest measured from
+#: 2 ranks on (PETSc's parallel matrices and GAMG; 300-sphere pack, 527 k unknowns: 1,901-2,005
+#: bytes on 2 ranks, 1,979 on 4; 1,521-1,585 on one rank, its sequential ones)
+RANK_CONSTANT_BYTES = 241 * 2 ** 20
+RANK_BYTES_PER_UNKNOWN = 2005.0
+#: the serial part above the constant, in one process whatever R: the meshing (gmsh; 593 bytes
+#: per unknown on a box pack, 608 on a whole cylinder), larger than the partition step's 264
+SERIAL_BYTES_PER_UNKNOWN = 608.0
+
+
+def rank_memory(n_unknowns: float, ranks: int, constant: float = RANK_CONSTANT_BYTES,
+                per_unknown: float = RANK_BYTES_PER_UNKNOWN) -> float:
+    """Peak memory [bytes] of each of ``ranks`` ranks solving ``n_unknowns`` (the model above)."""
+    return float(constant + per_unknown * n_unknowns / ranks)
+
+
+def serial_memory(n_unknowns: float, constant: float = RANK_CONSTANT_BYTES,
+                  per_unknown: float = SERIAL_BYTES_PER_UNKNOWN) -> float:
+    """Peak memory [bytes] of the serial part (meshing, partition) of a solve of ``n_unknowns``."""
+    return float(constant + per_unknown * n_unknowns)
+
+
+def ranks_needed(n_unknowns: float, memory: float, constant: float = RANK_CONSTANT_BYTES,
+                 per_unknown: float = RANK_BYTES_PER_UNKNOWN,
+                 serial: float = SERIAL_BYTES_PER_UNKNOWN) -> int | None:
+    """The fewest ranks, each with ``memory`` bytes, whose :func:`rank_memory` fits; None where
+    the serial part (:func:`serial_memory`, one process) does not fit ``memory``: no rank count
+    helps then."""
+    if serial_memory(n_unknowns, constant, serial) > memory:
+        return None
+    return max(1, math.ceil(per_unknown * n_unknowns / (memory - constant)))
 
 
 def partition_elements(centroids: np.ndarray, nparts: int) -> np.ndarray:
@@ -384,3 +442,66 @@ def solve_part(part: dict, res_tol=None, flux_tol=None, maxiter=3000, options: d
                 n_elements_rank=int(n_elem), n_rows_rank=r1 - r0,
                 t_setup=t_setup, t_assemble=t_asm, t_linear=t_lin, peak_mb_setup=peak_setup,
                 peak_mb_assembly=peak_assembly)
+
+
+@functools.lru_cache(maxsize=4)
+def _open_mpi(exe: str) -> bool:
+    """Whether ``exe`` is Open MPI's launcher (its options differ from MPICH's)."""
+    try:
+        run = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return "open mpi" in (run.stdout + run.stderr).lower() or "openrte" in (run.stdout + run.stderr).lower()
+
+
+def mpiexec_command(ranks: int) -> list:
+    """``mpiexec -n ranks`` of this machine (Open MPI: also as root, and more ranks than cores),
+    or a one-line error where there is no ``mpiexec``."""
+    exe = shutil.which("mpiexec")
+    require(exe is not None, f"the distributed PETSc solve on {ranks} MPI ranks needs mpiexec on the PATH (Open MPI "
+                             f"or MPICH, installed with the extra): {INSTALL_HINT}")
+    flags = ["--allow-run-as-root", "--oversubscribe"] if _open_mpi(exe) else []
+    return [exe, *flags, "-n", str(int(ranks))]
+
+
+def solve_on_ranks(pm, axis: int, ranks: int, side_bc: str = "free-slip", io_bc: str = "normal-flow",
+                   timeout: float | None = None, workdir: str | None = None) -> dict:
+    """The distributed solve of the pore mesh ``pm`` along ``axis`` on ``ranks`` MPI ranks,
+    started from this process (which is not under MPI and does not import PETSc): the serial part
+    here (:func:`prepare_parts`), one share per rank in a temporary folder (in ``workdir``), then
+    ``mpiexec -n ranks python -m porescale.stokes.petsc_main --distributed --parts PREFIX``, each
+    rank reading only its own share. Returns the ranks' JSON row (``k_m2``, ``n_unknowns``,
+    ``Q_in_hat``, ``Q_out_hat`` in the scaled units, ``mass_balance``, ``iterations``,
+    ``peak_mb_per_rank``, ``t_setup_s``, ``t_assemble_s``, ``t_linear_s``, ``solver``, ...) with
+    ``t_partition_s`` and ``wall_s`` [s] of this call. A solve that fails on the ranks raises
+    :class:`ConvergenceError` (GMRES) or :class:`ChemcompactError` with the ranks' error line."""
+    require(isinstance(ranks, (int, np.integer)) and not isinstance(ranks, bool) and ranks >= 1,
+            f"ranks = {ranks!r}: give a whole number of MPI ranks >= 1")
+    cmd = mpiexec_command(int(ranks))
+    t0 = time.perf_counter()
+    tmp = tempfile.mkdtemp(prefix="petsc-ranks-", dir=workdir)
+    try:
+        prefix, out = os.path.join(tmp, "part"), os.path.join(tmp, "row.json")
+        parts = prepare_parts(pm, axis, int(ranks), side_bc, io_bc)
+        write_parts(parts, prefix)
+        del parts
+        t_part = time.perf_counter() - t0
+        env = dict(os.environ)
+        for key in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+            env.setdefault(key, "1")
+        run = subprocess.run(cmd + [sys.executable, "-m", "porescale.stokes.petsc_main", "--distributed", "--parts",
+                                    prefix, "--axis", "xyz"[axis], "--out", out],
+                             capture_output=True, text=True, timeout=timeout, env=env)
+        if run.returncode != 0 or not os.path.exists(out):
+            lines = [ln for ln in run.stderr.strip().splitlines() if ln.strip()] or ["no error output"]
+            said = next((ln[len("error: "):] for ln in reversed(lines) if ln.startswith("error: ")), None)
+            if said is not None:
+                raise (ConvergenceError if "GMRES" in said else InputError)(f"{said} (on {ranks} MPI ranks)")
+            raise ChemcompactError(f"the distributed PETSc solve on {ranks} MPI ranks stopped (exit code "
+                                   f"{run.returncode}): {lines[-1][:300]}")
+        with open(out) as fh:
+            row = json.loads(fh.readline())
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    row.update(t_partition_s=t_part, wall_s=time.perf_counter() - t0)
+    return row

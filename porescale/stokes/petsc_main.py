@@ -4,7 +4,10 @@ Rank 0 reads the snapshot, meshes, assembles and calls the solve driver with ``s
 the other ranks wait in :func:`porescale.stokes.petsc.serve` and take part in each solve
 (:mod:`porescale.stokes.petsc`). With ``--distributed`` rank 0 meshes (or ``--mesh`` names a
 pore mesh written by ``--save-mesh``), every rank reads the mesh and assembles and holds only
-its own elements and rows (:func:`porescale.stokes.petsc_dist.solve_distributed`).
+its own elements and rows (:func:`porescale.stokes.petsc_dist.solve_distributed`); with
+``--parts PREFIX`` each rank reads only its own share (no snapshot needed), which is how
+:func:`porescale.stokes.petsc_dist.solve_on_ranks` starts it. ``--converge --ranks R`` (one
+process, not under mpiexec) runs the refinement study with every level on R ranks.
 ``python -m porescale.petsc_stokes`` runs this module too.
 """
 
@@ -45,10 +48,13 @@ def main(argv: list[str] | None = None) -> int:
     the Stokes permeability of a stage snapshot with the PETSc back end on N ranks; rank 0
     prints one JSON line per axis (and writes them to ``--out``)."""
     ap = argparse.ArgumentParser(prog="python -m porescale.stokes.petsc_main", description=main.__doc__)
-    ap.add_argument("snapshot", help="a stage snapshot, e.g. STUDY/snapshots/stage_0004.npz")
+    ap.add_argument("snapshot", nargs="?", default=None,
+                    help="a stage snapshot, e.g. STUDY/snapshots/stage_0004.npz (not with --parts)")
     ap.add_argument("--axis", default="x", help="flow axes, e.g. x or x,y,z")
     ap.add_argument("--resolution", type=float, default=1.4, help="elements per median grain radius")
     ap.add_argument("--converge", action="store_true", help="refine until the error estimate is < 0.5 %%")
+    ap.add_argument("--ranks", type=int, default=None, metavar="R",
+                    help="--converge in one process (no mpiexec): each level by the distributed solve on R ranks")
     ap.add_argument("--side-bc", default="free-slip", choices=("free-slip", "no-slip"))
     ap.add_argument("--out", default=None, help="write the JSON lines here too")
     ap.add_argument("--distributed", action="store_true",
@@ -61,8 +67,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parts", default=None, metavar="PREFIX",
                     help="--distributed: each rank reads only its own share PREFIX.rank{r}.npz (from --partition)")
     args = ap.parse_args(argv)
+    if args.snapshot is None and not args.parts and not (args.mesh and (args.distributed or args.partition)):
+        print("error: give a stage snapshot (or --distributed with --mesh or --parts)", file=sys.stderr)
+        return 2
     if args.partition is not None:
         return main_partition(args)
+    if args.ranks is not None:
+        return main_ranks(args)
     PETSc = load_petsc()
     if args.distributed:
         return main_distributed(args, PETSc)
@@ -106,6 +117,33 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         stop_workers()
         finalize()
+
+
+def main_ranks(args) -> int:
+    """``--converge --ranks R`` (one process, not under mpiexec): the refinement study with every
+    level solved by the distributed path on R ranks (:func:`porescale.stokes.converge.converged_permeability`
+    with ``ranks``); one JSON line per axis."""
+    try:
+        if not args.converge or args.distributed or args.ranks < 1:
+            raise InputError("--ranks R (R >= 1) goes with --converge, without --distributed and without mpiexec")
+        snap = read_snapshot(args.snapshot)
+        rows = []
+        for a in _axes(args.axis):
+            t0 = time.perf_counter()
+            c = converged_permeability(snap, AXES[a], start_resolution=args.resolution, side_bc=args.side_bc,
+                                       solver="petsc", ranks=args.ranks)
+            rows.append(dict(axis=a, k_m2=c["k"], k_error=c["k_error"], converged=c["converged"],
+                             resolutions=c["resolutions"], k_levels=c["k_levels"], n_unknowns=c["n_unknowns"],
+                             ranks=args.ranks, wall_s=round(time.perf_counter() - t0, 2),
+                             peak_mb_per_rank=c["result"].mesh_stats.get("peak_mb_per_rank"),
+                             solver=c["result"].solver, message=c["message"]))
+            print(json.dumps(rows[-1]), flush=True)
+    except ChemcompactError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.out:
+        write_text(args.out, "".join(json.dumps(r) + "\n" for r in rows))
+    return 0
 
 
 def _axes(text):
@@ -198,8 +236,9 @@ def main_distributed(args, PETSc) -> int:
         if args.parts and len(axes) != 1:
             raise InputError(f"--parts {args.parts} holds the shares of one axis: give one --axis")
         if args.converge:
-            raise InputError("--converge runs the rank-0 path: drop --distributed (the distributed path solves "
-                             "one resolution; run it at each resolution for a refinement study)")
+            raise InputError("--converge --distributed under mpiexec: run the refinement study in one process "
+                             "instead, `python -m porescale.stokes.petsc_main SNAPSHOT --converge --ranks N` "
+                             "(each level on N ranks)")
     except InputError as e:
         axes, code = [], 2
         if rank == 0:
@@ -241,6 +280,7 @@ def main_distributed(args, PETSc) -> int:
             code = 2
             break
         row = dict(axis=a, k_m2=r["k"], n_unknowns=r["n_unknowns"], mass_balance=r["mass_balance"],
+                   Q_in_hat=r["Q_in"], Q_out_hat=r["Q_out"],
                    iterations=r["iterations"], ranks=r["ranks"], t_mesh_s=round(t_mesh, 2),
                    t_setup_s=round(r["t_setup"], 2), t_assemble_s=round(r["t_assemble"], 2),
                    t_linear_s=round(r["t_linear"], 2), wall_s=round(time.perf_counter() - t0, 2),
