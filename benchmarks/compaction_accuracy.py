@@ -51,7 +51,8 @@ VARIANTS = {"half": (0.5, 0.5, None, "contact"), "default": (1.0, 1.0, None, "co
             "2x_overlap": (2.0, 1.0, None, "contact"), "2x_stress": (1.0, 2.0, None, "contact"),
             "2x_both": (2.0, 2.0, None, "contact"), "4x_overlap": (4.0, 1.0, None, "contact"),
             "resolve_0.6": (1.0, 1.0, 0.6, "contact"), "power": (1.0, 1.0, None, "power"),
-            "power_0.7": (0.7, 0.7, None, "power"), "power_0.5": (0.5, 0.5, None, "power")}
+            "power_0.7": (0.7, 0.7, None, "power"), "power_0.5": (0.5, 0.5, None, "power"),
+            "power_overlap": (1.0, 1.0, None, "power-overlap")}
 
 
 def run_case(n: int, seed: int, variant: str, scheme: str | None = None, dim3: bool = False,
@@ -113,6 +114,8 @@ def bound_census(rec: list, dts: list, arrest_tol: float) -> dict:
     for b in ("overlap", "stress"):
         sr = [r["sigma_ratio"] for r in rec[:n] if r["bound"] == b]
         out[f"{b}_sigma_ratio_median"] = float(np.median(sr)) if sr else None
+    el = [r["elastic_over_dc"] for r in rec[:n] if "elastic_over_dc" in r]
+    out["binding_elastic_over_dc_median"] = float(np.median(el)) if el else None
     out["ratio_stress_over_overlap_median"] = float(np.median([r["dt_stress"] / r["dt_overlap"] for r in rec[:n]
                                                                if np.isfinite(r["dt_overlap"])] or [np.nan]))
     return out

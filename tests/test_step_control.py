@@ -1,5 +1,6 @@
-"""The chemical step control ``step_control = "power"`` (dem.compaction.timestep.power_time_step):
-the bounds of the per-contact control on the creep-power weighted mean of the resolved contacts.
+"""The chemical step controls ``step_control = "power"`` (dem.compaction.timestep.power_time_step):
+the bounds of the per-contact control on the creep-power weighted mean of the resolved contacts,
+and "power-overlap" (the overlap bound on the mean, the stress bound per contact).
 Its defining properties: it never takes a shorter step than the worst contact allows, it equals
 the per-contact step when one contact carries the compaction, a contact near σ_c that carries
 little of the creep work no longer sets Δt, and on a small pack it reaches the same state in
@@ -71,10 +72,13 @@ def test_a_marginal_contact_does_not_set_the_power_step():
     assert info[0]["sigma_ratio"] == pytest.approx(1.02, rel=1e-9)
     assert info[0]["dt"] == per_contact == pytest.approx(info[0]["dt_stress"], rel=1e-12)
     assert power > 3 * per_contact
+    mixed = time_step(law, elastic, F, CompactionSettings(**s, step_control="power-overlap"), 1e6)
+    assert mixed == pytest.approx(per_contact, rel=1e-12)      # the stress bound stays per contact
 
 
 def test_unknown_step_control_is_refused():
-    with pytest.raises(InputError, match="step_control 'embedded' is unknown: use one of 'contact', 'power'"):
+    msg = "step_control 'embedded' is unknown: use one of 'contact', 'power', 'power-overlap'"
+    with pytest.raises(InputError, match=msg):
         compact(None, CompactionSettings(temperature=T, stress=1e7, step_control="embedded"))
     assert "step_control" not in CompactionSettings(temperature=T, stress=1e7).physics_key()
     assert CompactionSettings(temperature=T, stress=1e7, step_control="power").physics_key()["step_control"] == "power"

@@ -46,7 +46,7 @@ GROWTH_CAP = 1.5      # Δt grows at most by this factor per chemical step
 GROWTH_REL_TOL = 1e-10   # growth_mode "union": seen solid gain = precipitated volume to this (2-D)
 LOAD_BY = ("servo", "top-particles")   # CompactionSettings.load_by
 PREDICTORS = ("affine", "field", "none")   # CompactionSettings.predictor (True: "affine", False: "none")
-STEP_CONTROLS = ("contact", "power")   # CompactionSettings.step_control (dem.compaction.timestep)
+STEP_CONTROLS = ("contact", "power", "power-overlap")   # CompactionSettings.step_control (dem.compaction.timestep)
 
 
 @dataclass
@@ -81,7 +81,7 @@ class CompactionSettings:
     predictor: bool | str = True  # before re-equilibration: "affine" (= True) pre-strain, "field" (last step's displacement field), "none" (= False)
     dt_resolve_fraction: float = 0.9  # Δt resolves the contacts carrying this fraction of Σ F·U̇ (others: limiter)
     transient_fraction: float = 0.0   # contacts whose creep time δ_e/U̇ < this × t are left to the limiter (0: none)
-    step_control: str = "contact"     # Δt bounds: "contact" (worst resolved contact) | "power" (creep-power weighted mean)
+    step_control: str = "contact"     # Δt bounds: "contact" (worst resolved contact) | "power" (creep-power weighted mean) | "power-overlap" (overlap bound on the mean)
     pore_diffusivity: float = _pf.DEFAULT_PORE_DIFFUSIVITY   # m²/s, per-domain: Fick between domains
     pore_domain_rebuild_steps: int = _pf.DEFAULT_REBUILD_STEPS  # per-domain: chemical steps between rebuilds
     cementation: bool = False     # the deposit near each contact is its cement; bonds (Eq. 18) installed at the end

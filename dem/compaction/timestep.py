@@ -64,15 +64,19 @@ def time_step(law: ch.ContactLaw, elastic: np.ndarray, F: np.ndarray, s: Compact
     transient_fraction, contacts whose creep time δ_e/U̇ is below transient_fraction × t (freshly
     formed 3-D contacts after a rearrangement, which start at σ_a ≈ E_c/2) are fast transients:
     the limiter takes them to σ_c or unloads them within a step, and they do not set Δt.
-    ``step_control`` "power" bounds the creep-power averages instead (:func:`power_time_step`)."""
+    ``step_control`` "power" bounds the creep-power averages instead (:func:`power_time_step`);
+    "power-overlap" the overlap bound on the average and the stress bound at the worst contact."""
     U = law.U_dot_kinetic
     fast = None
     if s.transient_fraction > 0 and t > 0:
         with np.errstate(divide="ignore"):
             fast = elastic < s.transient_fraction * t * U
     res = _resolved(law, F, s.dt_resolve_fraction, s.arrest_tol, fast)
-    if s.step_control == "power":
+    if s.step_control in ("power", "power-overlap"):
         dt = power_time_step(law, elastic, F, res, s.frac_overlap, s.frac_stress)
+        if s.step_control == "power-overlap":     # the stress bound at the worst resolved contact
+            dt = min(dt, ch.chemical_time_step(law, elastic, U_dot=np.where(res, U, 0.0), frac_overlap=np.inf,
+                                               frac_stress=s.frac_stress))
     else:
         dt = ch.chemical_time_step(law, elastic, U_dot=np.where(res, U, 0.0), frac_overlap=s.frac_overlap,
                                    frac_stress=s.frac_stress)
@@ -123,7 +127,7 @@ def step_bounds(law: ch.ContactLaw, elastic: np.ndarray, res: np.ndarray, s: Com
     contact: ``dt_overlap`` (frac_overlap · δ_e / U̇), ``dt_stress`` (frac_stress (σ_a − σ_c) /
     (σ_a d ln A/dδ U̇)), ``bound`` ("overlap" | "stress" | "none"), and of the binding contact its
     σ_a/σ_c, its creep time δ_e/U̇ over t (fresh transients: small), its contact-area fraction φ
-    (Eq. 3); ``n_resolved``,
+    (Eq. 3) and its elastic overlap over its contact diameter; ``n_resolved``,
     ``n_creeping`` and ``n_fast`` (transients left to the limiter) count the contacts."""
     U = law.U_dot_kinetic
     m = res & (U > 0)
@@ -145,6 +149,7 @@ def step_bounds(law: ch.ContactLaw, elastic: np.ndarray, res: np.ndarray, s: Com
     out["sigma_ratio"] = float(law.sigma_a[k] / law.sigma_c)
     out["creep_time_over_t"] = float(elastic[k] / U[k] / t) if t > 0 else np.inf
     out["phi"] = float(law.phi[k])
+    out["elastic_over_dc"] = float(elastic[k] / law.d_c[k]) if law.d_c[k] > 0 else np.inf
     return out
 
 
