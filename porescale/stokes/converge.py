@@ -155,7 +155,7 @@ def converged_permeability(snap: Snapshot, axis: int, start_resolution: float | 
     mesh_kw = {k: kw[k] for k in MESH_KEYS if k in kw}
     solve_kw = {k: kw[k] for k in SOLVE_KEYS if k in kw}
     check_solver(solve_kw.get("solver", "builtin"))
-    check_ranks(solve_kw.get("ranks"), solve_kw.get("solver", "builtin"))
+    check_ranks(solve_kw.get("ranks"), solve_kw.get("solver", "builtin"), dim)
     wlo, whi = check_window(snap, kw.get("window"), axis, kw.get("side_bc", "free-slip"))
     n_grains = max(int(np.count_nonzero(np.all((snap.centers >= wlo) & (snap.centers <= whi), axis=1))), 1)
     n_budget = memory_gb * 1e9 / BYTES_PER_UNKNOWN[dim]
@@ -313,7 +313,7 @@ def level_permeability(snap: Snapshot, axis: int, resolution: float, levels: int
     require(not bad, f"level_permeability got unknown keyword(s) {bad}: use {sorted({*MESH_KEYS, *SOLVE_KEYS})}")
     kw = dict(kw)
     ranks = kw.pop("ranks", None)
-    check_ranks(ranks, kw.get("solver", "builtin"))
+    check_ranks(ranks, kw.get("solver", "builtin"), snap.dim)
     t0 = time.perf_counter()
 
     def solve(res, fields):
@@ -336,15 +336,19 @@ def level_permeability(snap: Snapshot, axis: int, resolution: float, levels: int
                 k_levels=k_l, n_unknowns=nu_l, wall_levels=t_l, wall=time.perf_counter() - t0, result=fine)
 
 
-def check_ranks(ranks, solver: str) -> None:
+def check_ranks(ranks, solver: str, dim: int = 3) -> None:
     """A one-line error where ``ranks`` (MPI ranks of the distributed path; None: none) is not a
-    whole number >= 1, or is given with a solver other than ``"petsc"``."""
+    whole number >= 1, is given with a solver other than ``"petsc"`` or a 2-D pack, or where the
+    PETSc extra is missing."""
     if ranks is None:
         return
     require(isinstance(ranks, (int, np.integer)) and not isinstance(ranks, bool) and ranks >= 1,
             f"ranks = {ranks!r}: give a whole number of MPI ranks >= 1 (or None: no MPI)")
     require(solver == "petsc", f"ranks = {ranks} is the distributed PETSc path: give solver='petsc' (solver is "
                                f"{solver!r})")
+    require(dim == 3, f"ranks = {ranks}: the distributed PETSc path solves 3-D packs (2-D is always the direct "
+                      "solve): drop ranks")
+    check_solver(solver)
 
 
 def solve_on_ranks_job(snap: Snapshot, pm, axis: int, t0: float, ranks: int, mu=1e-3, dp=1.0,
