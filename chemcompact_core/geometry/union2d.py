@@ -4,6 +4,11 @@ the free arcs of the circles and the pieces of the region's boundary inside the 
 
 Disks inside other disks, disks containing the whole region, tangencies and identical circles
 (only the lowest index is kept) are handled explicitly.
+
+The overlapping pairs come from a sweep in x for a few disks (no allocation: the slices of the 3-D
+volumes and the triangle domains) and from a cell grid from GRID_MIN_DISKS disks on (O(n) instead
+of the sweep's O(n^1.5), :mod:`.pairs2d`). Both find the same pair set and the area depends only on
+that set (the arcs of a circle are sorted before they are merged), so both give the same bits.
 """
 
 from __future__ import annotations
@@ -13,9 +18,15 @@ import math
 import numpy as np
 from numba import njit
 
-from .arcs import covered_integral, clip_unit, push_interval, sort_pairs_any
+from .arcs import clip_unit, covered_integral, push_interval, sort_pairs_any
+from .pairs2d import GRID_MIN_DISKS, overlap_pairs_grid, pairs_to_rows
 
-__all__ = ["ws_size", "union_area", "union_area_ws", "intersection_area"]
+__all__ = ["SEARCH_AUTO", "SEARCH_SWEEP", "SEARCH_GRID", "ws_size", "union_area", "union_area_ws",
+           "union_area_search", "union_from_rows", "region_edges", "cull_region", "intersection_area"]
+
+#: neighbour search of the union area: the grid from GRID_MIN_DISKS alive disks on (auto), the sweep in x
+#: (O(n^1.5)), the cell grid (O(n), :mod:`.pairs2d`); all three give the same pair set, so the same bits
+SEARCH_AUTO, SEARCH_SWEEP, SEARCH_GRID = 0, 1, 2
 
 # --------------------------------------------------------------------------------------
 # Numba kernel: area of union of disks ∩ (convex polygon | disk)
@@ -36,13 +47,29 @@ def union_area(x, y, r, px, py, disk_mode, Cx, Cy, R):
 
 
 @njit(cache=True)
+def union_area_search(x, y, r, px, py, disk_mode, Cx, Cy, R, search):
+    """:func:`union_area` with the neighbour search chosen: SEARCH_AUTO, SEARCH_SWEEP or SEARCH_GRID
+    (the same bits; for comparisons and timings)."""
+    n = r.shape[0]
+    K = px.shape[0]
+    nf, ni = ws_size(n, K)
+    return _union_area(x, y, r, px, py, disk_mode, Cx, Cy, R, np.empty(nf), np.empty(ni, np.int64), search)
+
+
+@njit(cache=True)
 def union_area_ws(x, y, r, px, py, disk_mode, Cx, Cy, R, wf, wi):
     """Exact area of (∪ disks) ∩ region by Green's theorem.
 
     Region: the convex CCW polygon (px, py) if not disk_mode, else the disk (Cx, Cy, R).
     Coordinates should be local (origin near the region) for accuracy. wf/wi are
-    scratch arrays of at least ws_size(n, K) entries (no allocation in the hot path).
+    scratch arrays of at least ws_size(n, K) entries (no allocation in the hot path below
+    GRID_MIN_DISKS disks).
     """
+    return _union_area(x, y, r, px, py, disk_mode, Cx, Cy, R, wf, wi, int(SEARCH_AUTO))  # not a literal: _NOT_LITERAL
+
+
+@njit(cache=True)
+def _union_area(x, y, r, px, py, disk_mode, Cx, Cy, R, wf, wi, search):
     n = r.shape[0]
     K = px.shape[0]
     if n == 0:
@@ -84,18 +111,61 @@ def union_area_ws(x, y, r, px, py, disk_mode, Cx, Cy, R, wf, wi):
     nbr_ws = wi[q0:]
     for i in range(n):
         alive[i] = 1
-    poly_area = 0.0
+    poly_area = region_edges(px, py, disk_mode, nx, ny, off)
+    if not disk_mode and poly_area <= 0.0:
+        return 0.0
+    full = cull_region(x, y, r, px, py, nx, ny, off, poly_area, disk_mode, Cx, Cy, R, alive)
+    if full >= 0.0:
+        return full
+    if search == SEARCH_GRID or (search == SEARCH_AUTO and _count(alive) >= GRID_MIN_DISKS):
+        pi, pj = overlap_pairs_grid(x, y, r, alive, float(0.0))
+        nbr = pairs_to_rows(n, pi, pj, deg)
+    else:
+        nbr = _overlap_graph(x, y, r, alive, idx, xl, deg, fill, nbr_ws)
+    none = wf[:0]   # no cached distances: computed in place
+    return union_from_rows(x, y, r, alive, deg, nbr, none, none, px, py, nx, ny, off, poly_area, disk_mode,
+                           Cx, Cy, R, lo, hi, t0, t1, lo2, hi2)
+
+
+@njit(cache=True)
+def _count(alive):
+    c = 0
+    for i in range(alive.shape[0]):
+        c += alive[i]
+    return c
+
+
+@njit(cache=True)
+def region_edges(px, py, disk_mode, nx, ny, off):
+    """The polygon's inward edge normals and offsets into (nx, ny, off) and its area (0 in disk mode)."""
+    if disk_mode:
+        return 0.0
+    return _polygon_edges(px, py, nx, ny, off)
+
+
+@njit(cache=True)
+def cull_region(x, y, r, px, py, nx, ny, off, poly_area, disk_mode, Cx, Cy, R, alive):
+    """Mark dead the disks outside the region (a dead disk stays dead); the region's area if a disk
+    contains it, else -1. ``poly_area``: the polygon's, from :func:`region_edges`."""
     if not disk_mode:
-        poly_area = _polygon_edges(px, py, nx, ny, off)
-        if poly_area <= 0.0:
-            return 0.0
         if _cull_polygon(x, y, r, px, py, nx, ny, off, alive):
             return poly_area
     elif _cull_disk(x, y, r, Cx, Cy, R, alive):
         return math.pi * R * R
-    nbr = _overlap_graph(x, y, r, alive, idx, xl, deg, fill, nbr_ws)
-    _drop_contained(x, y, r, alive, deg, nbr)
-    total = _free_arcs(x, y, r, alive, deg, nbr, nx, ny, off, disk_mode, Cx, Cy, R, lo, hi)
+    return -1.0
+
+
+@njit(cache=True)
+def union_from_rows(x, y, r, alive, deg, nbr, dnb, anb, px, py, nx, ny, off, poly_area, disk_mode, Cx, Cy, R,
+                    lo, hi, t0, t1, lo2, hi2):
+    """The union area from the culled disks (``alive``) and their overlapping pairs as compressed rows
+    (``nbr[deg[i]:deg[i + 1]]``, any order, a pair in both rows): drop contained disks, integrate the
+    free arcs and the region's boundary inside the union. ``dnb``, ``anb``: per row entry (i, j),
+    ``hypot(x_j − x_i, y_j − y_i)`` and ``atan2(y_j − y_i, x_j − x_i)`` (kept from a prepared search,
+    :mod:`.prepared2d`), or empty arrays (computed here). lo/hi: 2 (n + K + 2) floats, t0/t1: n,
+    lo2/hi2: 2 n + 2 (scratch)."""
+    _drop_contained(x, y, r, alive, deg, nbr, dnb)
+    total = _free_arcs(x, y, r, alive, deg, nbr, dnb, anb, nx, ny, off, disk_mode, Cx, Cy, R, lo, hi)
     if not disk_mode:
         total = _polygon_boundary_in_union(x, y, r, alive, px, py, t0, t1, total)
         total = min(total, poly_area)
@@ -130,11 +200,13 @@ def _polygon_edges(px, py, nx, ny, off):
 
 @njit(cache=True)
 def _cull_polygon(x, y, r, px, py, nx, ny, off, alive):
-    """Mark dead the disks beyond an edge of the polygon; True as soon as an alive disk contains every
-    vertex (it contains the polygon)."""
+    """Mark dead the alive disks beyond an edge of the polygon; True as soon as an alive disk contains
+    every vertex (it contains the polygon)."""
     n = r.shape[0]
     K = px.shape[0]
     for i in range(n):
+        if not alive[i]:
+            continue
         for k in range(K):
             s = nx[k] * x[i] + ny[k] * y[i] - off[k]
             if s <= -r[i]:
@@ -156,9 +228,11 @@ def _cull_polygon(x, y, r, px, py, nx, ny, off, alive):
 
 @njit(cache=True)
 def _cull_disk(x, y, r, Cx, Cy, R, alive):
-    """Mark dead the disks outside the clip disk (Cx, Cy, R); True as soon as a disk contains it."""
+    """Mark dead the alive disks outside the clip disk (Cx, Cy, R); True as soon as one contains it."""
     n = r.shape[0]
     for i in range(n):
+        if not alive[i]:
+            continue
         d = math.hypot(x[i] - Cx, y[i] - Cy)
         if d >= R + r[i]:
             alive[i] = 0
@@ -234,15 +308,17 @@ def _overlap_graph(x, y, r, alive, idx, xl, deg, fill, nbr_ws):
 
 
 @njit(cache=True)
-def _drop_contained(x, y, r, alive, deg, nbr):
-    """Mark dead the disks inside another disk (identical circles: keep the lowest index)."""
+def _drop_contained(x, y, r, alive, deg, nbr, dnb):
+    """Mark dead the disks inside another disk (identical circles: keep the lowest index). ``dnb``:
+    the centre distances of the rows' entries, or empty (computed here)."""
     n = r.shape[0]
+    cached = dnb.shape[0] > 0
     for i in range(n):
         if not alive[i]:
             continue
         for p in range(deg[i], deg[i + 1]):
             j = nbr[p]
-            d = math.hypot(x[j] - x[i], y[j] - y[i])
+            d = dnb[p] if cached else math.hypot(x[j] - x[i], y[j] - y[i])
             if d + r[i] <= r[j]:
                 if d + r[j] <= r[i]:  # identical circles
                     if j < i:
@@ -254,10 +330,12 @@ def _drop_contained(x, y, r, alive, deg, nbr):
 
 
 @njit(cache=True)
-def _free_arcs(x, y, r, alive, deg, nbr, nx, ny, off, disk_mode, Cx, Cy, R, lo, hi):
-    """Green integral of the arcs of every alive circle outside the other disks and inside the region."""
+def _free_arcs(x, y, r, alive, deg, nbr, dnb, anb, nx, ny, off, disk_mode, Cx, Cy, R, lo, hi):
+    """Green integral of the arcs of every alive circle outside the other disks and inside the region.
+    ``dnb``, ``anb``: distance and direction (atan2) from i to each row entry j, or empty (computed here)."""
     n = r.shape[0]
     K = nx.shape[0]
+    cached = dnb.shape[0] > 0
     total = 0.0
     for i in range(n):
         if not alive[i]:
@@ -269,13 +347,15 @@ def _free_arcs(x, y, r, alive, deg, nbr, nx, ny, off, disk_mode, Cx, Cy, R, lo, 
             j = nbr[p]
             if not alive[j]:
                 continue
-            dx = x[j] - x[i]
-            dy = y[j] - y[i]
-            d = math.hypot(dx, dy)
+            if cached:
+                d = dnb[p]
+            else:
+                d = math.hypot(x[j] - x[i], y[j] - y[i])
             if d >= ri + r[j] or d + r[j] <= ri:
                 continue
             c = clip_unit((ri * ri + d * d - r[j] * r[j]) / (2.0 * ri * d))
-            m = push_interval(lo, hi, m, math.atan2(dy, dx), math.acos(c))
+            ang = anb[p] if cached else math.atan2(y[j] - y[i], x[j] - x[i])
+            m = push_interval(lo, hi, m, ang, math.acos(c))
         if not disk_mode:
             for k in range(K):
                 if nx[k] == 0.0 and ny[k] == 0.0:  # zero-length edge (repeated vertex)

@@ -4,10 +4,12 @@ pairwise solid volume between exact measurements in 3-D), the solid the porosity
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
 from chemcompact_core import geometry as _geo
+from chemcompact_core.geometry.prepared2d import PreparedRectUnion
 from chemcompact_core.region import Region
 from chemcompact_core.region import porosity as region_porosity
 from dem.compaction.settings import CompactionSettings
@@ -61,11 +63,25 @@ def seen_solid(sim, c):
     return lambda r: pair_solid(sim, c, r, r0)
 
 
+#: per simulation, the 2-D union measure of its last centres and box (checked against them on use)
+_MEASURES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def _union_area_at(sim):
     """r -> exact union area (without the thickness) of the disks at the current centres inside
-    the box: the 2-D measure of the porosity and of the growth."""
+    the box: the 2-D measure of the porosity and of the growth. Its neighbour search is prepared once
+    per centres and box (:class:`~chemcompact_core.geometry.prepared2d.PreparedRectUnion`, the same
+    bits as :func:`~chemcompact_core.geometry.union_area_in_rect_at`): the porosity measure of a
+    relaxed state and the growth iteration of the next step, at the same centres, share it."""
     region, _ = sample_region(sim)
-    return _geo.union_area_in_rect_at(sim.positions, region.lo, region.hi)
+    x = sim.positions
+    memo = _MEASURES.get(sim)
+    if (memo is not None and np.array_equal(memo[0], x) and np.array_equal(memo[1], region.lo)
+            and np.array_equal(memo[2], region.hi)):
+        return memo[3]
+    area = PreparedRectUnion(x, region.lo, region.hi)
+    _MEASURES[sim] = (x.copy(), region.lo.copy(), region.hi.copy(), area)
+    return area
 
 
 def _remember(sim, st: DriverState, solid: float) -> None:
