@@ -30,7 +30,7 @@ from .parallel import (
     stop_workers,
 )
 from .periodic import periodic_images, periodic_shift, set_periodic_2d, tile_images
-from .sizing import size_fields_3d, size_view_2d
+from .sizing import check_grading, size_fields_3d, size_view_2d
 from .solid3d import pore_solid_3d
 
 __all__ = ["ALGORITHM_2D", "ALGORITHM_3D", "LC_INTEGRATION_PRECISION", "MAX_MESH_THREADS", "MESH_THREADS",
@@ -303,7 +303,7 @@ def _renumber(ntags, coords, cells, bfac, L, s, lo, hi):
 
 
 def mesh_volumes(part, faces, node_xyz, C, R, L, h0, n_gap, side_axes, resolution, surface_refine,
-                 order_check, options):
+                 order_check, options, grading="uniform"):
     """Volume-mesh one group of pore volumes inside its given surface mesh, with the size fields of
     the whole pack and one gmsh thread: the worker side of :mod:`porescale.poremesh.parallel`.
 
@@ -340,7 +340,7 @@ def mesh_volumes(part, faces, node_xyz, C, R, L, h0, n_gap, side_axes, resolutio
         stats["t_import"] = time.perf_counter() - t_i
         t_s = time.perf_counter()
         size_fields_3d(gmsh.model.mesh.field, gmsh.model.occ, {"grains": [0]}, C, R, L, h0, n_gap, side_axes, 3,
-                       resolution, surface_refine, stats, None)
+                       resolution, surface_refine, stats, None, grading)
         stats["t_size"] = time.perf_counter() - t_s
         _mesh_options(3)
         gmsh.option.setNumber("Mesh.MeshOnlyEmpty", 1)      # the given faces keep their triangles
@@ -414,7 +414,7 @@ def _worker_stats(stats, per, wall):
 def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
                     side_axes=None, periodic=False, order_check=True, verbose=False,
                     surface_refine: bool | None = None, side_bc: str = "free-slip",
-                    cylinder: Cylinder | None = None) -> PoreMesh:
+                    cylinder: Cylinder | None = None, grading: str | None = None) -> PoreMesh:
     """Mesh box ``[lo, hi]`` minus the grains (already at hydraulic radii).
 
     ``axis``: flow axis (inlet at ``lo[axis]``, outlet at ``hi[axis]``); regions not
@@ -432,6 +432,9 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     With :data:`porescale.poremesh.parallel.MESH_WORKERS` ``> 1`` a 3-D box's volumes are meshed by
     worker processes inside this session's surface mesh and merged (that module; ``stats`` then has
     ``mesh_workers`` and the per-worker ``t_mesh_volume_parts`` / ``cpu_mesh_volume_parts``).
+    ``grading`` (None: :data:`porescale.poremesh.sizing.GRADING`): the 3-D size rule, ``"uniform"``
+    or ``"throat"`` (graded to the pore throats, :func:`porescale.poremesh.sizing.size_fields_3d`);
+    a 2-D mesh is always graded by the channel width (:func:`porescale.poremesh.sizing.channel_size_2d`).
     """
     import gmsh
 
@@ -440,6 +443,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
     hi = np.asarray(hi, float)
     dim = len(lo)
     _check_arguments(dim, resolution, axis, periodic, side_bc, cylinder)
+    grading = check_grading(grading)
     c, r, snap, c_size, r_size = _snapped_grains(centers, radii, lo, hi, axis, g_min, periodic, side_bc, cylinder)
     snap_msg = snap_message(snap)
     t_snap = time.perf_counter() - t0
@@ -512,13 +516,14 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
         else:
             t_s = time.perf_counter()
             size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution,
-                           surface_refine, stats, cyl_m)
+                           surface_refine, stats, cyl_m, grading)
             stats["t_size"] = time.perf_counter() - t_s
         _generate(dim, nt, stats, volume=workers == 1)
         if workers > 1:
             par = _surface_jobs(keep, groups, stats, {"C": C, "R": R, "L": L, "h0": h0, "n_gap": n_gap,
                                                       "side_axes": side_axes, "resolution": resolution,
-                                                      "surface_refine": surface_refine, "order_check": order_check})
+                                                      "surface_refine": surface_refine, "order_check": order_check,
+                                                      "grading": grading})
             if par is None:             # one volume group: this session meshes the volume
                 _generate_volume(dim, stats)
         if par is None:
@@ -537,7 +542,7 @@ def build_pore_mesh(centers, radii, lo, hi, axis=0, resolution=6.0, g_min=G_MIN,
             parallel.MESH_WORKERS = 1
             try:
                 pm = build_pore_mesh(centers, radii, lo, hi, axis, resolution, g_min, side_axes, periodic,
-                                     order_check, verbose, surface_refine, side_bc, cylinder)
+                                     order_check, verbose, surface_refine, side_bc, cylinder, grading)
             finally:
                 parallel.MESH_WORKERS = workers
             pm.stats["mesh_workers_failed"] = f"{type(exc).__name__}: {exc}"

@@ -8,6 +8,21 @@ surfaces (Distance + Threshold), and in each narrow neck of width ``w`` the size
 local gap ``(w + s^2 / (2 R_eff)) / n_gap`` with ``n_gap = max(1, 0.75 resolution)`` elements
 across, one Threshold per width class (:func:`size_fields_3d`). All lengths in model units
 (``r_med = 1``, box corner at the origin).
+
+3-D options (``grading``, default :data:`GRADING` = ``"uniform"``, the rule above):
+
+* ``"film"``: the uniform rule with no neck refined below ``FILM_SIZE h0``. The films of near
+  contacts fill ~1.4 % of a DEM pack's pore space and carry ~0.1 % of its viscous dissipation,
+  but take 36-44 % of the uniform rule's tets (benchmarks/stokes_grading.py, docs/stokes.md).
+* ``"throat"``: graded to the pore throats and coarse in pore bodies. At each throat (the
+  constriction of a Delaunay face of three grains, :func:`find_throats`, inscribed radius
+  ``r_t``) ``2 r_t h0 / THROAT_ELEMENTS`` out to ``THROAT_REACH r_t``, growing linearly to
+  ``BODY_SIZE h0`` over ``GRADE_DIST``; grain surfaces away from throats ``GRADED_SURFACE h0``,
+  pore bodies ``BODY_SIZE h0``; necks as in ``"film"``. On DEM packs the dissipation is spread
+  over the pore bodies and surfaces, so the coarse bodies cost more accuracy than they save.
+
+The graded sizes are fixed functions of position divided by ``resolution`` (their distances are
+geometric), so successive levels refine alike, as Richardson extrapolation needs.
 """
 
 from __future__ import annotations
@@ -18,15 +33,31 @@ import time
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
+from chemcompact_core.errors import require
 from porescale.snapshot import Cylinder
 
-__all__ = ["CIRC_ELEMENTS", "GAP_ELEMENTS", "SURFACE_REFINE", "WEDGE_WIDTH", "channel_size_2d", "find_necks",
-           "size_background_2d", "size_fields_3d", "size_view_2d"]
+__all__ = ["BODY_SIZE", "CIRC_ELEMENTS", "FILM_SIZE", "GAP_ELEMENTS", "GRADE_DIST", "GRADED_SURFACE", "GRADING", "GRADINGS",
+           "SURFACE_REFINE", "THROAT_ELEMENTS", "THROAT_REACH", "WEDGE_WIDTH", "channel_size_2d", "check_grading",
+           "find_necks", "find_throats", "size_background_2d", "size_fields_3d", "size_view_2d"]
 
 GAP_ELEMENTS = 0.5    # 2-D: P2 elements across a local channel width, per unit resolution
 CIRC_ELEMENTS = 1.0   # 2-D: elements per radian of a grain surface, per unit resolution
 WEDGE_WIDTH = 0.5     # 2-D: channel width (x r_med) below which a wedge between overlapping grains stops refining
 SURFACE_REFINE = {2: True, 3: True}    # h0/2 on grain surfaces (False: curvature rule, more nodes)
+
+#: 3-D size rules: "uniform" (h0 in the bulk, h0/2 on grain surfaces, refined necks), "film" (the
+#: same, near-contact films not refined below FILM_SIZE h0) or "throat" (graded to the pore throats,
+#: coarse in pore bodies); the default of build_pore_mesh's ``grading``
+GRADING = "uniform"
+GRADINGS = ("uniform", "film", "throat")
+THROAT_ELEMENTS = 1.0   # "throat": elements across a throat's diameter 2 r_t, per unit resolution
+THROAT_REACH = 1.5      # "throat": the throat size holds out to this many r_t from the throat centre
+GRADE_DIST = 1.0        # "throat": ... and grows linearly to the body size over this distance (x r_med)
+GRADED_SURFACE = 1.0    # "throat": grain surfaces away from throats, x h0 (uniform: 0.5)
+BODY_SIZE = 2.0         # "throat": pore bodies, x h0 (uniform: 1)
+#: "film", "throat": necks are not refined below this, x h0 (the uniform rule: w / n_gap, down to
+#: 0.02 r_med at the opened near contacts)
+FILM_SIZE = 0.25
 
 
 def find_necks(centers, radii, lo, hi, wmax, side_axes, cylinder: Cylinder | None = None):
@@ -69,6 +100,76 @@ def find_necks(centers, radii, lo, hi, wmax, side_axes, cylinder: Cylinder | Non
     if not pts:
         return np.zeros((0, centers.shape[1])), np.zeros(0), np.zeros(0)
     return np.vstack(pts), np.concatenate(ws), np.concatenate(rs)
+
+
+def check_grading(grading) -> str:
+    """``grading`` checked against :data:`GRADINGS` (None: :data:`GRADING`)."""
+    g = GRADING if grading is None else grading
+    require(g in GRADINGS, f"mesh grading {g!r} is unknown: use one of {', '.join(map(repr, GRADINGS))}")
+    return g
+
+
+def _mirrored(C, R, lo, hi, reach):
+    """The grains and their mirror images across the box faces they are within ``reach`` of
+    (a symmetry face continues the pore space into the image: the throats across it)."""
+    cs, rs = [C], [R]
+    for a in range(C.shape[1]):
+        for face in (lo[a], hi[a]):
+            near = np.abs(C[:, a] - face) < reach
+            m = C[near].copy()
+            m[:, a] = 2 * face - m[:, a]
+            cs.append(m)
+            rs.append(R[near])
+    return np.vstack(cs), np.concatenate(rs)
+
+
+def find_throats(centers, radii, lo, hi):
+    """The pore throats of a 3-D pack: one per face of the Delaunay tessellation of the grain
+    centres (mirror images across the box faces included), at the point of the face's plane
+    equidistant from the three grain surfaces (Apollonius' problem, a few Newton steps), with
+    the inscribed radius ``r_t`` its distance to the nearest grain surface of the pack.
+    Returns (points (m, 3), r_t (m,)) of the throats with ``r_t > 0`` inside the box."""
+    C = np.asarray(centers, float)
+    R = np.asarray(radii, float)
+    if len(R) < 2:
+        return np.zeros((0, 3)), np.zeros(0)
+    Cm, Rm = _mirrored(C, R, lo, hi, 2.5 * R.max())
+    if len(Rm) < 5:
+        return np.zeros((0, 3)), np.zeros(0)
+    simp = Delaunay(Cm).simplices
+    tri = np.unique(np.sort(np.vstack([simp[:, [0, 1, 2]], simp[:, [0, 1, 3]], simp[:, [0, 2, 3]],
+                                       simp[:, [1, 2, 3]]]), axis=1), axis=0)
+    c = Cm[tri]                                                  # (m, 3 grains, 3)
+    r = Rm[tri]
+    e1 = c[:, 1] - c[:, 0]
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    e2 = c[:, 2] - c[:, 0]
+    e2 -= np.sum(e2 * e1, axis=1)[:, None] * e1
+    n2 = np.linalg.norm(e2, axis=1)
+    ok = n2 > 1e-9 * R.max()
+    c, r, e1, e2 = c[ok], r[ok], e1[ok], e2[ok] / n2[ok, None]
+    # Newton on |p - c_i| - r_i - t = 0 (i = 1..3), p = centroid + u e1 + v e2
+    p0 = c.mean(axis=1)
+    x = np.zeros((len(c), 3))
+    x[:, 2] = np.linalg.norm(p0[:, None] - c, axis=2).mean(axis=1) - r.mean(axis=1)
+    for _ in range(12):
+        p = p0 + x[:, :1] * e1 + x[:, 1:2] * e2
+        dv = p[:, None] - c
+        d = np.maximum(np.linalg.norm(dv, axis=2), 1e-300)
+        f = d - r - x[:, 2:3]
+        u = dv / d[:, :, None]
+        J = np.stack([np.sum(u * e1[:, None], axis=2), np.sum(u * e2[:, None], axis=2), -np.ones_like(d)], axis=2)
+        good = np.abs(np.linalg.det(J)) > 1e-12
+        step = np.zeros_like(x)
+        step[good] = np.linalg.solve(J[good], f[good][:, :, None])[:, :, 0]
+        x -= np.clip(step, -R.max(), R.max())
+    p = p0 + x[:, :1] * e1 + x[:, 1:2] * e2
+    inside = np.all((p >= lo) & (p <= hi), axis=1) & np.all(np.isfinite(p), axis=1)
+    p = p[inside]
+    dist, idx = cKDTree(Cm).query(p, k=min(8, len(Rm)))
+    rt = np.min(dist - Rm[idx], axis=1)
+    keep = rt > 0
+    return p[keep], rt[keep]
 
 
 def _sphere_samples(C, R, spacing, lo, hi):
@@ -226,29 +327,73 @@ def size_view_2d(fld, C, R, L, side_axes, resolution, C_size, R_size, stats):
 
 
 # ----------------------------------------------------------------------------- 3-D size fields
+def _threshold(fld, dist_field, size_min, size_max, dist_min, dist_max):
+    """A gmsh Threshold field: ``size_min`` up to ``dist_min``, linear to ``size_max`` at ``dist_max``."""
+    ft = fld.add("Threshold")
+    fld.setNumber(ft, "InField", dist_field)
+    fld.setNumber(ft, "SizeMin", size_min)
+    fld.setNumber(ft, "SizeMax", size_max)
+    fld.setNumber(ft, "DistMin", dist_min)
+    fld.setNumber(ft, "DistMax", dist_max)
+    return ft
+
+
+def _point_distance(fld, occ, pts, dim):
+    """A gmsh Distance field to the points ``pts`` (added as OCC points)."""
+    fd = fld.add("Distance")
+    fld.setNumbers(fd, "PointsList", [occ.addPoint(*(list(p) + [0.0] * (3 - dim))) for p in pts])
+    return fd
+
+
+def _throat_fields(fld, occ, C, R, L, h0, stats):
+    """``grading="throat"``: per class of throat radii (a factor sqrt 2 apart) a Threshold on the
+    distance to the throat points, ``2 r_t h0 / THROAT_ELEMENTS`` (r_t the class's smallest) out
+    to ``THROAT_REACH`` x its largest r_t, linear to ``BODY_SIZE h0`` over ``GRADE_DIST``."""
+    tp, rt = find_throats(C, R, np.zeros(3), L)
+    size = 2 * rt * h0 / THROAT_ELEMENTS
+    sel = size < BODY_SIZE * h0
+    tp, rt = tp[sel], rt[sel]
+    stats.update(n_throats=int(len(rt)), throat_r_min=float(rt.min()) if len(rt) else float("nan"))
+    out = []
+    if not len(rt):
+        return out
+    cls = np.floor(2 * np.log2(rt / rt.min())).astype(int)
+    for k in np.unique(cls):
+        s = cls == k
+        r_lo, r_hi = rt[s].min(), rt[s].max()
+        fd = _point_distance(fld, occ, tp[s], 3)
+        out.append(_threshold(fld, fd, 2 * r_lo * h0 / THROAT_ELEMENTS, BODY_SIZE * h0, THROAT_REACH * r_hi,
+                              THROAT_REACH * r_hi + GRADE_DIST))
+    return out
+
+
 def size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolution, surface_refine, stats,
-                   cyl=None):
+                   cyl=None, grading="uniform"):
     """3-D size fields: Threshold on the distance to grain surfaces (``h0/2 -> h0``) and,
-    per width class of narrow necks, on the distance to the neck points."""
+    per width class of narrow necks, on the distance to the neck points. With
+    ``grading="film"``: necks not below ``FILM_SIZE h0``; ``"throat"`` (boxes): also grain surfaces
+    ``GRADED_SURFACE h0`` growing to ``BODY_SIZE h0`` over ``GRADE_DIST``, and the throat fields of
+    :func:`find_throats` (module docstring)."""
     import gmsh
+    grading = check_grading(grading)
+    require(grading != "throat" or (dim == 3 and cyl is None),
+            f"mesh grading {grading!r} is for 3-D boxes and windows: use grading='uniform' for a whole cylinder")
+    graded = grading == "throat"
+    films = grading in ("film", "throat")
+    h_max = BODY_SIZE * h0 if graded else h0
+    stats["grading"] = grading
     mins = []
     grain_b = sorted(set(groups.get("grains", [])))
     if surface_refine is None:
         surface_refine = SURFACE_REFINE[dim]
-    if grain_b and surface_refine:
-        fd = fld.add("Distance")
-        # distance to points sampled on the spheres (spacing h0/3): gmsh's
+    if grain_b and (surface_refine or graded):
+        # distance to points sampled on the spheres (spacing a third of the surface size): gmsh's
         # Distance to surfaces projects with OCC and makes 3-D meshing 5x slower
-        sp_ = _sphere_samples(C, R, h0 / 3, np.zeros(dim), L)
-        ptags = [occ.addPoint(*p) for p in sp_]
-        fld.setNumbers(fd, "PointsList", ptags)
-        ft = fld.add("Threshold")
-        fld.setNumber(ft, "InField", fd)
-        fld.setNumber(ft, "SizeMin", h0 / 2)
-        fld.setNumber(ft, "SizeMax", h0)
-        fld.setNumber(ft, "DistMin", 0.0)
-        fld.setNumber(ft, "DistMax", h0)
-        mins.append(ft)
+        h_s = GRADED_SURFACE * h0 if graded else h0 / 2
+        fd = _point_distance(fld, occ, _sphere_samples(C, R, h_s * 2 / 3, np.zeros(dim), L), dim)
+        mins.append(_threshold(fld, fd, h_s, h_max, 0.0, GRADE_DIST if graded else h0))
+    if graded:
+        mins += _throat_fields(fld, occ, C, R, L, h0, stats)
     npts, nw, nr = find_necks(C, R, np.zeros(dim), L, n_gap * h0, side_axes, cyl)
     stats["n_necks"] = int(len(nw))
     if len(nw):
@@ -257,21 +402,14 @@ def size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolut
         for k in np.unique(cls):
             sel = cls == k
             w_k, r_k = nw[sel].min(), nr[sel].min()
-            ptags = [occ.addPoint(*(list(p) + [0.0] * (3 - dim))) for p in npts[sel]]
-            fd = fld.add("Distance")
-            fld.setNumbers(fd, "PointsList", ptags)
+            fd = _point_distance(fld, occ, npts[sel], dim)
             # size (w + s^2 / 2R) / n_gap as a Threshold: flat up to the lateral
             # distance where the gap has grown by half, then linear to h0 where the
             # gap reaches n_gap * h0 (a MathEval of the same is ~10x slower in gmsh)
             s_flat = np.sqrt(r_k * w_k)
             s_max = np.sqrt(max(2 * r_k * (n_gap * h0 - w_k), 0.0)) + s_flat
-            fm = fld.add("Threshold")
-            fld.setNumber(fm, "InField", fd)
-            fld.setNumber(fm, "SizeMin", w_k / n_gap)
-            fld.setNumber(fm, "SizeMax", h0)
-            fld.setNumber(fm, "DistMin", s_flat)
-            fld.setNumber(fm, "DistMax", s_max)
-            mins.append(fm)
+            h_k = max(w_k / n_gap, FILM_SIZE * h0) if films else w_k / n_gap
+            mins.append(_threshold(fld, fd, h_k, h0, s_flat, s_max))
     occ.synchronize()        # once: each synchronize of a 1,000-sphere model costs ~0.4 s
     if mins:
         fmin = fld.add("Min")
@@ -280,9 +418,9 @@ def size_fields_3d(fld, occ, groups, C, R, L, h0, n_gap, side_axes, dim, resolut
     # without the surface Distance field (surface_refine=False), grain surfaces get h0/2 for a
     # median grain from the curvature rule (2 pi r / size elements per turn), extended
     # into the volume from the surface mesh (faster meshing, ~2x more nodes in packs)
-    curv = not surface_refine and bool(grain_b)
+    curv = not surface_refine and not graded and bool(grain_b)
     gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1 if curv else 0)
     gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
     gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 4 * np.pi * resolution if curv else 0)
-    gmsh.option.setNumber("Mesh.MeshSizeMax", h0)
+    gmsh.option.setNumber("Mesh.MeshSizeMax", h_max)
     gmsh.option.setNumber("Mesh.MeshSizeMin", 1e-4 * h0)
