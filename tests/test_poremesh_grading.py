@@ -45,7 +45,7 @@ def test_film_grading_fewer_tets_same_throat_resolution():
     """"film" leaves the throats' size field as it is and coarsens only the near-contact films:
     measured here 5,123 -> 3,910 tets (-24 %) with the median throat tet edge +0.3 % (other random
     packs of 10 spheres: -48 % and -82 % of the tets, edge +1 % and +7 %; on DEM windows of 60-150
-    grains -19 % to -26 % of the unknowns, benchmarks/stokes_grading.py)."""
+    grains -19 % to -48 % of the unknowns, benchmarks/stokes_grading.py)."""
     snap = tiny_pack()
     pms = {g: build_pore_mesh(snap.centers, snap.hydraulic_radii, snap.lo, snap.hi, axis=0, resolution=RES,
                               grading=g) for g in ("uniform", "film")}
