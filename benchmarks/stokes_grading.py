@@ -10,7 +10,11 @@ solve (``porescale.stokes.solve_job``), k, unknowns per window grain; then per r
 estimate of the finest k (``porescale.stokes.level_error``) and the Richardson k of the two finest.
 One solve at a time. The last line printed is one JSON object.
 
-    nice -n 5 .venv/bin/python benchmarks/stokes_grading.py --n 400 --window 150 --res 1.4 1.75 2.1875
+    nice -n 5 .venv/bin/python benchmarks/stokes_grading.py --n 400 --seed 1 --window 100 \
+        --res 1.4 1.75 2.1875 --gradings uniform film --dissipation
+    nice -n 5 .venv/bin/python benchmarks/stokes_grading.py --window 150 --res 1.4 1.75 2.1875 --mesh-only
+
+(the first: docs/stokes.md, "Graded 3-D size rules", 26 min on the shared 2-core machine).
 """
 
 from __future__ import annotations
