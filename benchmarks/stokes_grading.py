@@ -14,7 +14,7 @@ One solve at a time. The last line printed is one JSON object.
         --res 1.4 1.75 2.1875 --gradings uniform film --dissipation
     nice -n 5 .venv/bin/python benchmarks/stokes_grading.py --window 150 --res 1.4 1.75 2.1875 --mesh-only
 
-(the first: docs/stokes.md, "Graded 3-D size rules", 26 min on the shared 2-core machine).
+(the first: docs/stokes.md, "Graded 3-D size rules", 21 min on the shared 2-core machine at load 8-16).
 """
 
 from __future__ import annotations
