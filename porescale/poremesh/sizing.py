@@ -13,7 +13,7 @@ across, one Threshold per width class (:func:`size_fields_3d`). All lengths in m
 
 * ``"film"``: the uniform rule with no neck refined below ``FILM_SIZE h0``. The films of near
   contacts fill ~1.4 % of a DEM pack's pore space and carry ~0.1 % of its viscous dissipation,
-  but take 36-44 % of the uniform rule's tets (benchmarks/stokes_grading.py, docs/stokes.md).
+  but take 30-44 % of the uniform rule's tets (benchmarks/stokes_grading.py, docs/stokes.md).
 * ``"throat"``: graded to the pore throats and coarse in pore bodies. At each throat (the
   constriction of a Delaunay face of three grains, :func:`find_throats`, inscribed radius
   ``r_t``) ``2 r_t h0 / THROAT_ELEMENTS`` out to ``THROAT_REACH r_t``, growing linearly to
