@@ -12,7 +12,8 @@ the benchmark size), or with --3d the 3-D benchmark case in a cylinder of radius
 - ``default``: a study's [numerics] defaults (chemcompact.config),
 - larger steps (``2x_overlap``, ``2x_stress``, ``2x_both``, ``resolve_0.6``, ...; --variants),
 - ``power``, ``power_0.7``, ``power_0.5``: step_control "power" at 1, 0.7 and 0.5 × the default
-  fractions,
+  fractions, ``power_overlap``: step_control "power-overlap",
+- ``transient_1e-3``, ``transient_1e-2``: transient_fraction 1e-3 or 1e-2 (3-D default 1e-4),
 
 and reports for each variant, per seed against that seed's ``half`` run: the porosity path
 difference max |Δφ(t)| at matched times (both paths linear in t between steps, constant after
@@ -34,6 +35,7 @@ import contextlib
 import itertools
 import json
 import os
+import pickle
 import sys
 import time
 from pathlib import Path
@@ -46,24 +48,28 @@ from benchmarks.compaction import bench_settings, build
 from dem.compaction import compact
 from dem.compaction.timestep import recording_bounds
 
-# variant name -> (multiplier of frac_overlap, of frac_stress, dt_resolve_fraction or None, step_control)
-VARIANTS = {"half": (0.5, 0.5, None, "contact"), "default": (1.0, 1.0, None, "contact"),
-            "2x_overlap": (2.0, 1.0, None, "contact"), "2x_stress": (1.0, 2.0, None, "contact"),
-            "2x_both": (2.0, 2.0, None, "contact"), "4x_overlap": (4.0, 1.0, None, "contact"),
-            "resolve_0.6": (1.0, 1.0, 0.6, "contact"), "power": (1.0, 1.0, None, "power"),
-            "power_0.7": (0.7, 0.7, None, "power"), "power_0.5": (0.5, 0.5, None, "power"),
-            "power_overlap": (1.0, 1.0, None, "power-overlap")}
+# variant name -> (multiplier of frac_overlap, of frac_stress, dt_resolve_fraction or None, step_control,
+# transient_fraction or None)
+VARIANTS = {"half": (0.5, 0.5, None, "contact", None), "default": (1.0, 1.0, None, "contact", None),
+            "2x_overlap": (2.0, 1.0, None, "contact", None), "2x_stress": (1.0, 2.0, None, "contact", None),
+            "2x_both": (2.0, 2.0, None, "contact", None), "4x_overlap": (4.0, 1.0, None, "contact", None),
+            "resolve_0.6": (1.0, 1.0, 0.6, "contact", None), "power": (1.0, 1.0, None, "power", None),
+            "power_0.7": (0.7, 0.7, None, "power", None), "power_0.5": (0.5, 0.5, None, "power", None),
+            "power_overlap": (1.0, 1.0, None, "power-overlap", None),
+            "transient_1e-3": (1.0, 1.0, None, "contact", 1e-3), "transient_1e-2": (1.0, 1.0, None, "contact", 1e-2)}
 
 
 def run_case(n: int, seed: int, variant: str, scheme: str | None = None, dim3: bool = False,
              radius: float | None = None, bounds: bool = False) -> dict:
     """One run to arrest: the porosity path (time, φ) with φ at t = 0, counts, wall time, split;
     with ``bounds`` the step bounds of every step (dem.compaction.timestep.step_bounds)."""
-    fo, fs, resolve, control = VARIANTS[variant]
+    fo, fs, resolve, control, transient = VARIANTS[variant]
     base = bench_settings(dim3)
     over = {"frac_overlap": base.frac_overlap * fo, "frac_stress": base.frac_stress * fs, "step_control": control}
     if resolve is not None:
         over["dt_resolve_fraction"] = resolve
+    if transient is not None:
+        over["transient_fraction"] = transient
     if scheme is not None:
         over["relax_scheme"] = scheme
     s = bench_settings(dim3, **over)
@@ -80,6 +86,7 @@ def run_case(n: int, seed: int, variant: str, scheme: str | None = None, dim3: b
     phi[0] = res.porosity_initial
     return {"variant": variant, "seed": seed, "n": sim.n, "frac_overlap": s.frac_overlap,
             "frac_stress": s.frac_stress, "dt_resolve_fraction": s.dt_resolve_fraction, "step_control": s.step_control,
+            "transient_fraction": s.transient_fraction,
             "stop_reason": res.stop_reason, "t": np.array(t), "phi": np.array(phi),
             "porosity_final": res.porosity_final, "arrest_s": res.time, "chem_steps": res.n_chem_steps,
             "iters_per_step": res.mech_steps_per_chem_step, "wall_s": res.wall_time_s,
@@ -119,6 +126,24 @@ def bound_census(rec: list, dts: list, arrest_tol: float) -> dict:
     out["ratio_stress_over_overlap_median"] = float(np.median([r["dt_stress"] / r["dt_overlap"] for r in rec[:n]
                                                                if np.isfinite(r["dt_overlap"])] or [np.nan]))
     return out
+
+
+def cached_run(a, seed: int, variant: str) -> dict:
+    """run_case for the arguments ``a``, read from / written to ``a.cache`` when given."""
+    if not a.cache:
+        return run_case(a.n, seed, variant, a.relax_scheme, a.dim3, a.radius, a.bounds)
+    size = f"3d_R{a.radius:g}" if a.dim3 else f"2d_n{a.n}"
+    f = Path(a.cache) / f"{size}_s{seed}_{variant}_{a.relax_scheme or 'default'}.pkl"
+    if f.exists():
+        with open(f, "rb") as fh:
+            r = pickle.load(fh)
+        if r["bounds"] is not None or not a.bounds:
+            return r
+    r = run_case(a.n, seed, variant, a.relax_scheme, a.dim3, a.radius, a.bounds)
+    f.parent.mkdir(parents=True, exist_ok=True)
+    with open(f, "wb") as fh:
+        pickle.dump(r, fh)
+    return r
 
 
 def path_at(r: dict, grid: np.ndarray) -> np.ndarray:
@@ -161,6 +186,8 @@ def main(argv=None):
                     help="a 3-D cylinder of spheres (benchmarks/compaction.py --3d) of radius --radius")
     ap.add_argument("--radius", type=float, default=0.8e-3, help="3-D cylinder radius (m), height 2 x radius "
                     "(0.8e-3: ~360 spheres, the --quick cylinder)")
+    ap.add_argument("--cache", help="keep each run here (pickle per dimension, size, seed, variant, scheme) and "
+                    "reuse it: a later call with more variants reruns only the new ones")
     ap.add_argument("--bounds", action="store_true",
                     help="also count which limit set each step (overlap/stress bound at which contacts, growth "
                          "cap or clipping; dem.compaction.timestep.step_bounds)")
@@ -171,7 +198,7 @@ def main(argv=None):
     runs = {}
     for v in ["half", *a.variants]:
         for seed in a.seeds:
-            r = run_case(a.n, seed, v, a.relax_scheme, a.dim3, a.radius, a.bounds)
+            r = cached_run(a, seed, v)
             runs[v, seed] = r
             print(f"{v:>12} seed {seed}: {r['chem_steps']:5d} chem steps x {r['iters_per_step']:6.1f} it, "
                   f"phi {r['phi'][0]:.4f} -> {r['porosity_final']:.4f}, arrest {r['arrest_s']:.4e} s, "
@@ -189,6 +216,7 @@ def main(argv=None):
                      "frac_stress": runs[v, a.seeds[0]]["frac_stress"],
                      "dt_resolve_fraction": runs[v, a.seeds[0]]["dt_resolve_fraction"],
                      "step_control": runs[v, a.seeds[0]]["step_control"],
+                     "transient_fraction": runs[v, a.seeds[0]]["transient_fraction"],
                      "budget_rel_error_max": max(runs[v, s]["budget_rel_error"] for s in a.seeds),
                      "bounds": [runs[v, s]["bounds"] for s in a.seeds] if a.bounds else None,
                      "chem_steps_mean": steps,
