@@ -3,7 +3,7 @@ the bounds of the per-contact control on the creep-power weighted mean of the re
 and "power-overlap" (the overlap bound on the mean, the stress bound per contact).
 Its defining properties: it never takes a shorter step than the worst contact allows, it equals
 the per-contact step when one contact carries the compaction, a contact near σ_c that carries
-little of the creep work no longer sets Δt, and on a small pack it reaches the same state in
+little of the creep work does not set Δt, and on a small pack it reaches the same state in
 fewer chemical steps with the mass budget closed as tightly as the default control."""
 
 from __future__ import annotations

@@ -101,7 +101,7 @@ def power_time_step(law: ch.ContactLaw, elastic: np.ndarray, F: np.ndarray, res:
       changes by Δt/τ of itself).
 
     Both are harmonic means of the per-contact steps, weighted by the work rate: a contact that
-    carries little of the compaction (near σ_c, or lightly loaded) no longer sets Δt on its own,
+    carries little of the compaction (near σ_c, or lightly loaded) does not set Δt on its own,
     and the constant-force limiter (:func:`limited_rate`) integrates the contacts whose own bound
     is exceeded."""
     U = law.U_dot_kinetic
