@@ -114,4 +114,5 @@ def stage_settings(cfg: Config) -> StageSettings:
         settings.stokes_window_grains = pc["stokes_window_grains"]
         settings.stokes_window_box = pc["stokes_window_box"]
         settings.stokes_levels = pc["stokes_levels"]
+        settings.stokes_grading = pc.get("stokes_grading", "uniform")
     return settings

@@ -209,7 +209,7 @@ def cmd_permeability(args) -> int:
                 "or give --window-grains >= 1 for a window")
     settings = StageSettings(stokes=not args.no_stokes, stokes_resolution=args.resolution, converge=args.converge,
                              stokes_window_grains=args.window_grains, stokes_window_box=args.window_box,
-                             stokes_levels=args.levels, side_bc=args.side_bc)
+                             stokes_levels=args.levels, side_bc=args.side_bc, stokes_grading=args.grading)
     sp = stage_row(snap, settings, not args.no_stokes, _logger(args), {})
     for m in sp.messages:
         _logger(args)(m)
@@ -307,6 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "--resolution and N - 1 coarser ones (1: no estimate; default 2; [permeability] stokes_levels)")
     p.add_argument("--side-bc", choices=("free-slip", "no-slip"), default="free-slip",
                    help="side walls of the calibrated network and Stokes (default free-slip; [permeability] side_bc)")
+    p.add_argument("--grading", choices=("uniform", "film", "throat"), default="uniform",
+                   help="3-D Stokes mesh size rule (default uniform; [permeability] stokes_grading)")
     p.add_argument("--no-stokes", action="store_true", help="network only")
     p.add_argument("--hydraulic-factor", type=float, help="override the snapshot's flow radius factor")
     p.add_argument("--vtk", help="folder for flow/network VTK files")

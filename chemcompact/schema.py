@@ -361,6 +361,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             help="levels of each Stokes k: the solve at stokes_resolution and coarser ones "
                                  "(resolution / 1.25^i in 3-D, / 1.5^i in 2-D) for its error estimate "
                                  "k_stokes_err_<axis> (1: none; cost x1.51 in 3-D, x1.52 in 2-D at 2)"),
+        "stokes_grading": _s("uniform", ("uniform", "film", "throat"), used_if=("stokes", (True,)), later=True,
+                             help="3-D Stokes mesh size rule: uniform, film (near-contact films not refined below "
+                                  "FILM_SIZE h0: ~40 % fewer unknowns at equal error) or throat (graded to the "
+                                  "pore throats; not the whole cylinder); 2-D is always graded by channel width"),
         "converge": Key(bool, False, used_if=("stokes", (True,)),
                         help="refine the Stokes mesh until k changes < 1 %"),
         "stokes_solver": _s("builtin", ("builtin", "petsc"), used_if=("stokes", (True,)), later=True,

@@ -69,6 +69,9 @@ class StageSettings:
     #: levels of each Stokes k: the solve at ``stokes_resolution`` and ``stokes_levels - 1`` coarser ones
     #: for its error estimate (:func:`porescale.stokes.level_permeability`; 1: no estimate)
     stokes_levels: int = 2
+    #: 3-D size rule of every Stokes mesh, one of :data:`porescale.poremesh.sizing.GRADINGS`
+    #: ("uniform": the default rule; "film": near-contact films not refined below ``FILM_SIZE h0``)
+    stokes_grading: str = "uniform"
 
 
 def stokes_domain(snap: Snapshot, settings: StageSettings) -> dict:
@@ -189,6 +192,8 @@ def stage_permeability(snap: Snapshot, settings: StageSettings | None = None, *,
                 before_stokes(axis)
             t0 = time.perf_counter()
             kw = dict(mu=s.mu, side_bc=s.side_bc, window=dom["window"], solver=s.stokes_solver)
+            if s.stokes_grading != "uniform":
+                kw["grading"] = s.stokes_grading
             if s.stokes_solver == "petsc" and s.stokes_ranks > 1 and snap.dim == 3:
                 kw["ranks"] = s.stokes_ranks
             try:

@@ -70,8 +70,9 @@ GUESS_FROM_PREVIOUS = True
 #: peak memory of the mesh helper per unknown of the mesh it builds [bytes] (measured: 1,000
 #: spheres, 4.45 M unknowns, 2.67 GB = 0.60 kB; a third of margin)
 MESH_BYTES_PER_UNKNOWN = 0.8e3
-#: stokes_permeability keywords of the mesh, and of the solve
-MESH_KEYS = ("side_bc", "window", "g_min")
+#: stokes_permeability keywords of the mesh (``grading``: the 3-D size rule, sent to the mesh
+#: helper too), and of the solve
+MESH_KEYS = ("side_bc", "window", "g_min", "grading")
 #: (``ranks``: the distributed PETSc path on that many MPI ranks, :func:`solve_on_ranks_job`)
 SOLVE_KEYS = ("mu", "dp", "side_bc", "io_bc", "solver", "ranks")
 

@@ -15,6 +15,7 @@ import numpy as np
 from chemcompact_core.errors import InputError, require
 
 from ..poremesh import G_MIN, build_pore_mesh
+from ..poremesh.sizing import check_grading
 from ..snapshot import Cylinder, Snapshot
 from .result import StokesResult, factor_note
 from .solve import solve_on_mesh
@@ -124,15 +125,17 @@ def box_window(snap: Snapshot, n_grains: int):
 def stokes_permeability(snap: Snapshot, axis: int, resolution: float = 6.0, mu: float = 1e-3,
                         side_bc: str = "free-slip", window=None, dp: float = 1.0,
                         io_bc: str = "normal-flow", g_min: float | None = None,
-                        keep_fields: bool = True, solver: str = "builtin") -> StokesResult:
+                        keep_fields: bool = True, solver: str = "builtin",
+                        grading: str | None = None) -> StokesResult:
     """Stokes permeability ``k`` [m^2] of ``snap`` along ``axis`` (Eq. 32 on the pore space).
 
     ``resolution``: elements per median hydraulic grain radius (mesh size ``r_med /
     resolution``, refined on grain surfaces and in narrow necks). If the pore space
-    does not connect inlet and outlet, ``k = 0`` and ``percolates = False``.
+    does not connect inlet and outlet, ``k = 0`` and ``percolates = False``. ``grading``: the 3-D
+    size rule of the mesh (None: :data:`porescale.poremesh.sizing.GRADING`, see :func:`mesh_job`).
     """
     check_solver(solver)
-    return mesh_and_solve(snap, axis, resolution, dict(side_bc=side_bc, window=window, g_min=g_min),
+    return mesh_and_solve(snap, axis, resolution, dict(side_bc=side_bc, window=window, g_min=g_min, grading=grading),
                            dict(mu=mu, dp=dp, side_bc=side_bc, io_bc=io_bc, keep_fields=keep_fields, solver=solver))
 
 
@@ -145,17 +148,21 @@ def mesh_and_solve(snap: Snapshot, axis: int, resolution: float, mesh_kw: dict, 
 
 
 def mesh_job(snap: Snapshot, axis: int, resolution: float, side_bc: str = "free-slip", window=None,
-              g_min: float | None = None):
+              g_min: float | None = None, grading: str | None = None):
     """``(args, kwargs)`` of the :func:`build_pore_mesh` call of :func:`stokes_permeability`
-    (checked here, so that a helper process gets only valid input)."""
+    (checked here, so that a helper process gets only valid input). ``grading`` (None: the mesher's
+    default :data:`porescale.poremesh.sizing.GRADING`, not passed on): the 3-D size rule, one of
+    :data:`porescale.poremesh.sizing.GRADINGS`."""
     if not isinstance(snap, Snapshot):
         raise InputError(f"snap is a {type(snap).__name__}: give a porescale.snapshot.Snapshot")
     require(0 <= axis < snap.dim, f"flow axis {axis} is out of range: use 0..{snap.dim - 1}")
     lo, hi = check_window(snap, window, axis, side_bc)
     cyl = Cylinder.of(snap) if (window is None and snap.shape == "cylinder") else None
-    return ((snap.centers, snap.hydraulic_radii, lo, hi),
-            dict(axis=axis, resolution=resolution, g_min=G_MIN if g_min is None else g_min, side_bc=side_bc,
-                 cylinder=cyl))
+    kwargs = dict(axis=axis, resolution=resolution, g_min=G_MIN if g_min is None else g_min, side_bc=side_bc,
+                  cylinder=cyl)
+    if grading is not None:
+        kwargs["grading"] = check_grading(grading)
+    return (snap.centers, snap.hydraulic_radii, lo, hi), kwargs
 
 
 def solve_job(snap: Snapshot, pm, axis: int, t0: float, mu=1e-3, dp=1.0, side_bc="free-slip",
