@@ -11,7 +11,9 @@ permeability (:func:`porescale.stage.stage_permeability`, ``stokes_window_box``)
 factor), and the calibrated network of the same window (``k_cal_window_<axis>_m2``). Printed per stage
 and axis: the whole pack's and the window's own porosity, k_Stokes, its error, k_network, the ratio
 network / Stokes, and the ratio against the Richardson-extrapolated Stokes k (order 2 from the two
-finest levels). The ratio's drift with porosity is fitted as log(ratio) = a + b log(phi_window).
+finest levels), and ``outside``: the share of the window network's three-grain throat conductance whose
+size-factor lookups fall outside the ``isosceles_3d`` table (:func:`porescale.throats.isosceles_outside`;
+held at its edge). The ratio's drift with porosity is fitted as log(ratio) = a + b log(phi_window).
 
     .venv/bin/python benchmarks/network_3d_compacted.py --out /tmp/cmp_s1             # compaction + Stokes
     .venv/bin/python benchmarks/network_3d_compacted.py --out /tmp/cmp_s1 --stages 0,7,8,9,11,13 \
@@ -102,12 +104,14 @@ def stage_rows(snap, a, old):
     from porescale.network import network_permeability
     from porescale.stage import StageSettings, stage_permeability
     from porescale.stokes import box_window
+    from porescale.throats import isosceles_outside
 
     reuse = all((snap.stage, ax) in old for ax in range(3))
     t0 = time.perf_counter()
+    lo, hi = box_window(snap, a.window)
+    wd = window_domains(snap, lo, hi)       # the window network: its throats' share outside the size-factor table
+    outside = isosceles_outside(wd)
     if reuse:       # networks only: the window is the box_window of the same grain count
-        lo, hi = box_window(snap, a.window)
-        wd = window_domains(snap, lo, hi)
         kcal = {ax: network_permeability(axis=ax, domains=wd).k for ax in range(3)}
     else:
         st = StageSettings(network=True, stokes=True, stokes_resolution=a.resolution, stokes_levels=a.levels,
@@ -124,7 +128,8 @@ def stage_rows(snap, a, old):
                      "porosity_window": float("nan"), "k_stokes": float("nan"), "k_stokes_err": float("nan"),
                      "k_network": float("nan"), "stokes_resolutions": [], "stokes_k_levels": [],
                      "k_stokes_extrapolated": float("nan"), "ratio": float("nan"), "ratio_extrapolated": float("nan"),
-                     "error": f"{type(exc).__name__}: {str(exc).strip()[:200]}"} for ax in range(3)]
+                     "table_outside": outside, "error": f"{type(exc).__name__}: {str(exc).strip()[:200]}"}
+                    for ax in range(3)]
         r = res.row
     rows = []
     for ax in range(3):
@@ -145,6 +150,7 @@ def stage_rows(snap, a, old):
                        "stokes_unknowns": list(lev["n_unknowns"]),
                        "k_network": r[f"k_cal_window_{AXES[ax]}_m2"]}
         row["axis"] = AXES[ax]
+        row["table_outside"] = outside
         row["k_stokes_extrapolated"] = richardson2(row["stokes_resolutions"], row["stokes_k_levels"])
         row["ratio"] = row["k_network"] / row["k_stokes"] if row["k_stokes"] > 0 else float("nan")
         row["ratio_extrapolated"] = (row["k_network"] / row["k_stokes_extrapolated"]
@@ -261,14 +267,15 @@ def main(argv=None):
     chosen = (sorted(int(x) for x in a.stages.split(",") if x) if a.stages
               else pick_stages(snaps, [float(x) for x in a.phi.split(",") if x]))
     rows = []
-    print("stage  phi    phi_win  axis  k_Stokes [m2]  err     k_network [m2]  net/S   net/S_extrap", flush=True)
+    print("stage  phi    phi_win  axis  k_Stokes [m2]  err     k_network [m2]  net/S   net/S_extrap  outside",
+          flush=True)
     for s in chosen:
         srows = stage_rows(snaps[s], a, old)
         for r in srows:
             rows.append(r)
             print(f"{r['stage']:5d}  {r['porosity']:.3f}  {r['porosity_window']:.3f}    {r['axis']}     "
                   f"{r['k_stokes']:.4e}     {r['k_stokes_err']:.3%}  {r['k_network']:.4e}      "
-                  f"{r['ratio']:.3f}   {r['ratio_extrapolated']:.3f}"
+                  f"{r['ratio']:.3f}   {r['ratio_extrapolated']:.3f}         {r['table_outside']:.1%}"
                   + ("   (Stokes not resolved: left out of the fit)" if not r["k_stokes_err"] <= a.max_err else ""),
                   flush=True)
         print(json.dumps({"stage_rows": s, "rows": srows}), flush=True)    # kept should a later stage fail

@@ -26,8 +26,11 @@ the same symmetric cell. It is obtained once by ``benchmarks/throat_factors.py``
   ``l / r1``; and a disk at gap ``w`` from a no-slip wall (``w / r``, ``l / r``);
 * 3-D: a layer of equal spheres on a centred rectangular lattice, whose throats are isosceles
   triangles (the rectangular mirror cell carries one throat), as a function of the base gap
-  and the leg gaps over the radius and ``l / r`` (``isosceles_3d``; a scalene throat is
-  interpolated between its two isosceles neighbours, :func:`isosceles_factor`); throats with a
+  and the leg gaps over the radius and ``l / r`` (``isosceles_3d``: base gaps -0.45 r to 1.5 r,
+  leg gaps -0.3 r to 1.5 r, from grains overlapping by almost half a radius, as on chemically
+  compacted stages, to open packs; a scalene throat is interpolated between its two isosceles
+  neighbours, :func:`isosceles_factor`; :func:`isosceles_outside` gives the share of a network's
+  throat conductance that falls outside the table); throats with a
   wall-point vertex use the equilateral layer, by ``x = sqrt(A_v / pi) / r`` (``lattice_3d``);
 
 and stored with its FEM settings in ``porescale/data/throat_factors.json``. Between table
@@ -59,8 +62,8 @@ __all__ = ["L_MIN", "P_FLOOR", "SIDE_BCS", "TABLE_AXES", "TABLE_PATH", "aperture
            "base_conductance_canonical", "base_resistance_2d", "base_resistance_3d", "calibrated_conductance",
            "canonical_isosceles_3d", "canonical_lattice_3d", "canonical_pair_2d", "canonical_wall_2d",
            "canonical_wall_3d", "facet_conductance", "fem_conductance", "isosceles_factor",
-           "isosceles_height", "isosceles_triangle", "isosceles_valid", "load_table", "mirror_wall_factor",
-           "size_factor", "throat_radius_3d", "triangle_section", "triangle_shape"]
+           "isosceles_height", "isosceles_lookup", "isosceles_outside", "isosceles_triangle", "isosceles_valid",
+           "load_table", "mirror_wall_factor", "size_factor", "throat_radius_3d", "triangle_section", "triangle_shape"]
 
 TABLE_PATH = Path(__file__).with_name("data") / "throat_factors.json"
 #: the coordinates of each size-factor table, in order (``log_``: interpolated in the log)
@@ -214,15 +217,12 @@ def size_factor(name: str, *coords) -> np.ndarray:
     return np.exp(f(np.column_stack(cols)))
 
 
-def isosceles_factor(side, r, ell) -> np.ndarray:
-    """Size factor (F,) of 3-D throats of three grains from the ``isosceles_3d`` table.
+def isosceles_lookup(side, r):
+    """Table coordinates of 3-D throats of three grains: ``(beta_a, lam_a, beta_b, lam_b, w)``, each (F,).
 
-    ``side`` (F, 3) edge lengths (edge k joins vertices k, k+1), ``r`` (F, 3) vertex radii, ``ell`` (F,)
-    half-conduit length over the mean vertex radius. The edge gaps ``g1 <= g2 <= g3`` (over the mean
-    radius) are matched to the two isosceles throats they lie between -- two close edges and a far one
-    (base gap g3, leg gaps (g1 + g2) / 2) and one close edge and two far ones (base g1, legs
-    (g2 + g3) / 2) -- and log C is interpolated between them by where g2 lies in [g1, g3]; both are the
-    throat itself when it is isosceles, the equilateral layer when all gaps are equal.
+    The edge gaps ``g1 <= g2 <= g3`` (over the mean radius) are matched to the two isosceles throats they lie
+    between -- two close edges and a far one (a: base gap g3, leg gaps (g1 + g2) / 2) and one close edge and
+    two far ones (b: base g1, legs (g2 + g3) / 2); ``w`` = where g2 lies in [g1, g3], the weight of b.
     """
     rbar = r.mean(axis=1)
     gap = np.sort(np.stack([side[:, k] - r[:, k] - r[:, (k + 1) % 3] for k in range(3)], axis=1)
@@ -230,9 +230,36 @@ def isosceles_factor(side, r, ell) -> np.ndarray:
     g1, g2, g3 = gap[:, 0], gap[:, 1], gap[:, 2]
     spread = g3 - g1
     w = np.where(spread > 1e-12, (g2 - g1) / np.maximum(spread, 1e-12), 0.5)
-    ca = size_factor("isosceles_3d", g3, 0.5 * (g1 + g2), ell)
-    cb = size_factor("isosceles_3d", g1, 0.5 * (g2 + g3), ell)
+    return g3, 0.5 * (g1 + g2), g1, 0.5 * (g2 + g3), w
+
+
+def isosceles_factor(side, r, ell) -> np.ndarray:
+    """Size factor (F,) of 3-D throats of three grains from the ``isosceles_3d`` table.
+
+    ``side`` (F, 3) edge lengths (edge k joins vertices k, k+1), ``r`` (F, 3) vertex radii, ``ell`` (F,)
+    half-conduit length over the mean vertex radius. log C is interpolated between the two isosceles
+    neighbours of :func:`isosceles_lookup` by ``w``; both are the throat itself when it is isosceles, the
+    equilateral layer when all gaps are equal.
+    """
+    ba, la, bb, lb, w = isosceles_lookup(side, r)
+    ca = size_factor("isosceles_3d", ba, la, ell)
+    cb = size_factor("isosceles_3d", bb, lb, ell)
     return np.exp((1.0 - w) * np.log(ca) + w * np.log(cb))
+
+
+def isosceles_outside(dom) -> float:
+    """Share of the three-grain throat conductance of ``dom`` whose ``isosceles_3d`` lookups lie outside the
+    table (held at its edge): each throat counts with the weight (1 - w or w) of each lookup outside."""
+    tab = load_table()
+    require("isosceles_3d" in tab, "throat size-factor table has no 'isosceles_3d' part")
+    gb, gl = tab["isosceles_3d"][1][:2]
+    P, rv = dom.points[dom.facet_verts], dom.point_radius[dom.facet_verts]
+    three = ((rv > 0).sum(axis=1) == 3) & (dom.facet_open > 0)
+    ba, la, bb, lb, w = isosceles_lookup(triangle_shape(P[three])[0], rv[three])
+    def out(b, l):
+        return (b < gb[0] - 1e-9) | (b > gb[-1] + 1e-9) | (l < gl[0] - 1e-9) | (l > gl[-1] + 1e-9)
+    g = facet_conductance(dom)[three]
+    return float(np.sum(g * ((1.0 - w) * out(ba, la) + w * out(bb, lb))) / max(np.sum(g), 1e-300))
 
 
 # ----------------------------------------------------------------------------- conductance
