@@ -20,7 +20,7 @@ from chemcompact_core.errors import require
 
 from .checks import as_disks, check_box
 from .pairs2d import is_pair, overlap_pairs_grid, pairs_to_rows
-from .union2d import cull_region, region_edges, union_from_rows
+from .union2d import clip_region, union_from_rows
 
 __all__ = ["PREPARED_MARGIN", "PreparedRectUnion", "prepare_pairs", "prepared_union_area"]
 
@@ -60,12 +60,9 @@ def prepared_union_area(x, y, r, alive, cdeg, cnbr, cdist, cdir, px, py, disk_mo
     nx = np.empty(K)
     ny = np.empty(K)
     off = np.empty(K)
-    poly_area = region_edges(px, py, disk_mode, nx, ny, off)
-    if not disk_mode and poly_area <= 0.0:
-        return 0.0
-    full = cull_region(x, y, r, px, py, nx, ny, off, poly_area, disk_mode, Cx, Cy, R, alive)
-    if full >= 0.0:
-        return full
+    poly_area, done = clip_region(x, y, r, px, py, disk_mode, Cx, Cy, R, nx, ny, off, alive)
+    if done >= 0.0:
+        return done
     # the exact pairs among the candidates, with their kept distances and directions
     deg = np.empty(n + 1, np.int64)
     nbr = np.empty(cnbr.shape[0], np.int64)

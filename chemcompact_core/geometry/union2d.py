@@ -22,7 +22,7 @@ from .arcs import clip_unit, covered_integral, push_interval, sort_pairs_any
 from .pairs2d import GRID_MIN_DISKS, overlap_pairs_grid, pairs_to_rows
 
 __all__ = ["SEARCH_AUTO", "SEARCH_SWEEP", "SEARCH_GRID", "ws_size", "union_area", "union_area_ws",
-           "union_area_search", "union_from_rows", "region_edges", "cull_region", "intersection_area"]
+           "union_area_search", "union_from_rows", "clip_region", "intersection_area"]
 
 #: neighbour search of the union area: the grid from GRID_MIN_DISKS alive disks on (auto), the sweep in x
 #: (O(n^1.5)), the cell grid (O(n), :mod:`.pairs2d`); all three give the same pair set, so the same bits
@@ -111,12 +111,9 @@ def _union_area(x, y, r, px, py, disk_mode, Cx, Cy, R, wf, wi, search):
     nbr_ws = wi[q0:]
     for i in range(n):
         alive[i] = 1
-    poly_area = region_edges(px, py, disk_mode, nx, ny, off)
-    if not disk_mode and poly_area <= 0.0:
-        return 0.0
-    full = cull_region(x, y, r, px, py, nx, ny, off, poly_area, disk_mode, Cx, Cy, R, alive)
-    if full >= 0.0:
-        return full
+    poly_area, done = clip_region(x, y, r, px, py, disk_mode, Cx, Cy, R, nx, ny, off, alive)
+    if done >= 0.0:
+        return done
     if search == SEARCH_GRID or (search == SEARCH_AUTO and _count(alive) >= GRID_MIN_DISKS):
         pi, pj = overlap_pairs_grid(x, y, r, alive, float(0.0))
         nbr = pairs_to_rows(n, pi, pj, deg)
@@ -136,23 +133,21 @@ def _count(alive):
 
 
 @njit(cache=True)
-def region_edges(px, py, disk_mode, nx, ny, off):
-    """The polygon's inward edge normals and offsets into (nx, ny, off) and its area (0 in disk mode)."""
-    if disk_mode:
-        return 0.0
-    return _polygon_edges(px, py, nx, ny, off)
-
-
-@njit(cache=True)
-def cull_region(x, y, r, px, py, nx, ny, off, poly_area, disk_mode, Cx, Cy, R, alive):
-    """Mark dead the disks outside the region (a dead disk stays dead); the region's area if a disk
-    contains it, else -1. ``poly_area``: the polygon's, from :func:`region_edges`."""
+def clip_region(x, y, r, px, py, disk_mode, Cx, Cy, R, nx, ny, off, alive):
+    """The polygon's inward edge normals and offsets into (nx, ny, off), and the disks outside the
+    region marked dead (a dead disk stays dead). Returns (the polygon's area, 0 in disk mode; the
+    area when it is settled here: 0 for a degenerate polygon, the region's area when a disk contains
+    it; else -1)."""
     if not disk_mode:
+        poly_area = _polygon_edges(px, py, nx, ny, off)
+        if poly_area <= 0.0:
+            return poly_area, 0.0
         if _cull_polygon(x, y, r, px, py, nx, ny, off, alive):
-            return poly_area
-    elif _cull_disk(x, y, r, Cx, Cy, R, alive):
-        return math.pi * R * R
-    return -1.0
+            return poly_area, poly_area
+        return poly_area, -1.0
+    if _cull_disk(x, y, r, Cx, Cy, R, alive):
+        return 0.0, math.pi * R * R
+    return 0.0, -1.0
 
 
 @njit(cache=True)
