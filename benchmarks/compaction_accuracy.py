@@ -14,6 +14,7 @@ the benchmark size), or with --3d the 3-D benchmark case in a cylinder of radius
 - ``power``, ``power_0.7``, ``power_0.5``: step_control "power" at 1, 0.7 and 0.5 × the default
   fractions, ``power_overlap``: step_control "power-overlap",
 - ``transient_1e-3``, ``transient_1e-2``: transient_fraction 1e-3 or 1e-2 (3-D default 1e-4),
+  ``power_transient_1e-3``: "power" with transient_fraction 1e-3,
 
 and reports for each variant, per seed against that seed's ``half`` run: the porosity path
 difference max |Δφ(t)| at matched times (both paths linear in t between steps, constant after
@@ -56,7 +57,8 @@ VARIANTS = {"half": (0.5, 0.5, None, "contact", None), "default": (1.0, 1.0, Non
             "resolve_0.6": (1.0, 1.0, 0.6, "contact", None), "power": (1.0, 1.0, None, "power", None),
             "power_0.7": (0.7, 0.7, None, "power", None), "power_0.5": (0.5, 0.5, None, "power", None),
             "power_overlap": (1.0, 1.0, None, "power-overlap", None),
-            "transient_1e-3": (1.0, 1.0, None, "contact", 1e-3), "transient_1e-2": (1.0, 1.0, None, "contact", 1e-2)}
+            "transient_1e-3": (1.0, 1.0, None, "contact", 1e-3), "transient_1e-2": (1.0, 1.0, None, "contact", 1e-2),
+            "power_transient_1e-3": (1.0, 1.0, None, "power", 1e-3)}
 
 
 def run_case(n: int, seed: int, variant: str, scheme: str | None = None, dim3: bool = False,
