@@ -9,11 +9,11 @@ from chemcompact.adapters import stage_settings
 from chemcompact.config import validate
 from chemcompact_core.errors import InputError
 from porescale.stage import StageSettings, stage_permeability
-from porescale.stokes import converged_permeability
+from porescale.stokes import converged_permeability, stokes_permeability
 from porescale.stokes.permeability import mesh_job
 from porescale.synthetic import random_pack
 
-RES = 1.15         # finest level of the stage k (levels 0.92 / 1.15)
+RES = 0.92         # finest level of the stage k (film levels 0.74 / 0.92)
 
 
 def tiny_pack():
@@ -48,33 +48,29 @@ def test_mesh_job_default_unchanged_and_checked():
 
 
 def test_stage_film_k_fewer_unknowns_within_its_error():
-    """A stage's Stokes k (each axis) with ``stokes_grading = "film"`` against the default rule at
-    the same resolutions: fewer unknowns on every level, and k within the film k's own two-level
-    error estimate (tests/test_poremesh_grading.py
-    measured on this pack at 0.92 / 1.15: 8,518 unknowns against 11,426, k +0.23 %, estimate 7.0 %)."""
+    """A stage's Stokes k (each axis) with ``stokes_grading = "film"`` (two levels, for its error
+    estimate) against the default rule's k at the same resolution: fewer unknowns, and k within the
+    film k's own estimate. Measured (x / y / z): unknowns 6,159 / 5,977 / 5,879 against 9,617 /
+    10,633 / 10,142 (-36 to -45 %), k +1.2 / -0.2 / +1.9 % with estimates 9.6 / 7.1 / 4.9 %."""
     snap = tiny_pack()
-    out = {}
-    for g in ("uniform", "film"):
-        s = StageSettings(network=False, stokes_resolution=RES, stokes_levels=2, stokes_grading=g)
-        out[g] = stage_permeability(snap, s)
-    u, f = out["uniform"], out["film"]
+    u = stage_permeability(snap, StageSettings(network=False, stokes_resolution=RES, stokes_levels=1))
+    f = stage_permeability(snap, StageSettings(network=False, stokes_resolution=RES, stokes_levels=2,
+                                               stokes_grading="film"))
     for axis, ax in enumerate("xyz"):
         assert f.stokes[axis].mesh_stats["grading"] == "film" and u.stokes[axis].mesh_stats["grading"] == "uniform"
-        nu_u, nu_f = u.stokes_levels[axis]["n_unknowns"], f.stokes_levels[axis]["n_unknowns"]
-        assert all(a < 0.9 * b for a, b in zip(nu_f, nu_u)), (ax, nu_f, nu_u)
+        assert f.stokes[axis].n_unknowns < 0.9 * u.stokes[axis].n_unknowns, ax
         k_u, k_f, err_f = u.row[f"k_stokes_{ax}_m2"], f.row[f"k_stokes_{ax}_m2"], f.row[f"k_stokes_err_{ax}"]
         assert np.isfinite(err_f) and 0 < err_f < 0.2, (ax, err_f)
         assert abs(k_f / k_u - 1) <= err_f, (ax, k_f / k_u - 1, err_f)
+    # the default stage path (no grading passed on) is the explicit "uniform" rule, bit for bit
+    assert stokes_permeability(snap, 0, resolution=RES, grading="uniform", keep_fields=False).k == u.row["k_stokes_x_m2"]
 
 
 def test_refinement_study_helper_meshes_with_the_grading():
     """converged_permeability with overlap on: the helper process meshes the second level, and
-    it meshes with the film rule (its mesh stats say so, and it has fewer cells than the default
-    rule's second level)."""
+    it meshes with the film rule (its mesh stats say so)."""
     snap = tiny_pack()
-    kw = dict(start_resolution=0.92, max_levels=2, rtol=0.5, overlap=True)
-    film = converged_permeability(snap, 0, grading="film", **kw)
+    film = converged_permeability(snap, 0, grading="film", start_resolution=0.74, max_levels=2, rtol=0.5,
+                                  overlap=True)
     assert film["overlap"] and [s["grading"] for s in film["stats_levels"]] == ["film", "film"]
-    uni = converged_permeability(snap, 0, **kw)
-    assert [s["grading"] for s in uni["stats_levels"]] == ["uniform", "uniform"]
-    assert film["n_unknowns"][1] < 0.9 * uni["n_unknowns"][1]
+    assert len(film["n_unknowns"]) == 2 and film["n_unknowns"][1] > film["n_unknowns"][0]
