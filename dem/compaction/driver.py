@@ -39,7 +39,14 @@ from dem.compaction.settings import (
     validate_settings,
 )
 from dem.compaction.state import DriverState, WallClock
-from dem.compaction.step import chem_step, field_ready, install_cement_bonds, predict, predict_field, record_field
+from dem.compaction.step import (
+    chem_step,
+    field_ready,
+    install_cement_bonds,
+    predict,
+    predict_field,
+    record_field,
+)
 from dem.compaction.timestep import time_step
 from dem.simulation import Simulation
 from dem.walls import area_tables, wall_area

@@ -240,7 +240,7 @@ def predict_field(sim, st: DriverState, dt: float) -> bool:
         return False
     f = dt / st.dt_prev
     u = st.u_field * f
-    wdof, nd, ndp = _imp.dof_layout(sim)
+    wdof, _, ndp = _imp.dof_layout(sim)
     servo = wdof >= 0
     uw = np.where(servo, st.u_field_walls * f, 0.0)
     big = max(float(np.sqrt(np.max(np.sum(u * u, axis=1)))) if sim.n else 0.0,
