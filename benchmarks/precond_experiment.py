@@ -59,6 +59,9 @@ at load 8-30, so wall times only compare within a row pair run at the same time)
 ``evolution-finest`` side by side: 288 s wall / 38.4 s CPU / 1,158 MB against 331 s / 41.6 s /
 1,276 MB (load ~22); ``symmetric`` and ``evolution`` side by side: 102 s / 34.5 s / 1,178 MB against
 172 s / 51.9 s / 1,374 MB (load ~11).
+``evolution-finest`` with its finest strength shared by the three blocks (the default; ``capture``
+saves the free DOFs it needs): 24 / 36 / 34 at 100 / 300 / 1,000 spheres, and 38 at 3,000 spheres
+(2.75 M unknowns; ``symmetric`` 198-239 there): 127 s CPU, 512 s wall at load 6-10, peak 3,114 MB.
 The 400-sphere pack holds a pressure node with a round-off B row (L_ii 1e-32 of the median):
 without the 1e-6 mass shift the AMG of L breaks MINRES down after 4 iterations.
 """
@@ -105,6 +108,8 @@ def capture(n_grains, resolution, out, phi=0.45, seed=0):
         sp.save_npz(os.path.join(out, "B.npz"), Bf.tocsr())
         sp.save_npz(os.path.join(out, "Mp.npz"), Mp.tocsr())
         np.save(os.path.join(out, "f.npy"), f)
+        for c, fr in enumerate(free):
+            np.save(os.path.join(out, f"free{c}.npy"), fr)
         raise _Captured()
 
     solvers.BACKENDS["builtin"] = grab          # the iterative back end solve_blocks calls
@@ -126,6 +131,12 @@ def load(d):
     Mp = sp.load_npz(os.path.join(d, "Mp.npz")).tocsr()
     f = np.load(os.path.join(d, "f.npy"))
     return Ab, Bf, Mp, f
+
+
+def load_free(d):
+    """The free scalar-P2 DOFs of each velocity block (captures that saved them), else None."""
+    paths = [os.path.join(d, f"free{c}.npy") for c in range(3)]
+    return [np.load(p) for p in paths] if all(os.path.exists(p) for p in paths) else None
 
 
 FLUX_TOL, RES_TOL = 1e-5, 1e-6        # as porescale.stokes.linalg
@@ -171,7 +182,8 @@ def solve(d, schur="mass", krylov="minres", alpha=1.0, beta=1.0, cycles=1, resta
     if schur.split(":")[0] == "code":         # the solver itself
         t0, c0 = time.perf_counter(), time.process_time()
         with st.blas_threads(1):
-            x, name = st.solve_gmres(Ab, Bf, Mp, f, schur=schur.partition(":")[2] or None, velocity=velocity)
+            x, name = st.solve_gmres(Ab, Bf, Mp, f, schur=schur.partition(":")[2] or None, velocity=velocity,
+                                     free=load_free(d))
         t_all, cpu = time.perf_counter() - t0, time.process_time() - c0
         nuf = sum(a.shape[0] for a in Ab)
         w = np.asarray(Bf.sum(axis=0)).ravel()

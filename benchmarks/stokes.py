@@ -383,7 +383,7 @@ def part_i1(n_grains, resolution, axis=0, compare="all"):
 
     def grab(Ab, Bf, Mp, f, free, **kw):            # the blocks the built-in back end gets
         out = builtin(Ab, Bf, Mp, f, free, **kw)
-        grabbed.update(Ab=Ab, Bf=Bf, Mp=Mp, f=f, x=out[0])
+        grabbed.update(Ab=Ab, Bf=Bf, Mp=Mp, f=f, free=free, x=out[0])
         return out
 
     solvers.BACKENDS["builtin"] = grab
@@ -415,7 +415,8 @@ def part_i1(n_grains, resolution, axis=0, compare="all"):
     for schur, vel in (*variants, default):              # the default last: Numba kernels loaded
         t1 = time.perf_counter()
         with linalg.blas_threads(1):
-            x, name = linalg.solve_gmres(grabbed["Ab"], grabbed["Bf"], grabbed["Mp"], f, schur=schur, velocity=vel)
+            x, name = linalg.solve_gmres(grabbed["Ab"], grabbed["Bf"], grabbed["Mp"], f, schur=schur, velocity=vel,
+                                         free=grabbed["free"])
         rows.append(dict(schur=schur, velocity_amg=vel, iterations=_iterations(name),
                          t_linear_s=round(time.perf_counter() - t1, 1), k_rel=float(f @ x[:nuf]) / q0 - 1, solver=name))
     rows.reverse()                                       # the default first

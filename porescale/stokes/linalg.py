@@ -21,11 +21,11 @@ from scipy.sparse.linalg import splu
 
 from chemcompact_core.errors import ConvergenceError, require
 
-from .multigrid import STRENGTHS, ParallelCSR, smoothed_aggregation
+from .multigrid import SETUP_SEED, STRENGTHS, ParallelCSR, smoothed_aggregation, vcycle_from_pyamg
 
-__all__ = ["FLUX_TOL", "GMRES_RESTART", "POISEUILLE_RTOL", "RES_TOL", "SCHUR", "SCHURS", "VELOCITY_AMG",
-           "VELOCITY_AMGS", "blas_threads",
-           "block_saddle", "gmres_flux", "pcg", "poiseuille_factors", "pressure_laplacian", "solve_gmres"]
+__all__ = ["FLUX_TOL", "GMRES_RESTART", "POISEUILLE_RTOL", "RES_TOL", "SCHUR", "SCHURS", "SHARE_STRENGTH", "VELOCITY_AMG",
+           "VELOCITY_AMGS", "blas_threads", "block_saddle", "gmres_flux", "pcg", "poiseuille_factors",
+           "pressure_laplacian", "solve_gmres", "velocity_cycles"]
 
 FLUX_TOL = 1e-5     # 3-D GMRES: relative mass-balance error |Q_in - Q_out| / Q it is driven below
 RES_TOL = 1e-6      # 3-D GMRES: and relative residual |K x - b| / |b| below this
@@ -33,7 +33,8 @@ GMRES_RESTART = 30  # 3-D GMRES: basis vectors kept (31 x 8 bytes per unknown; 5
 SCHURS = ("poiseuille", "diagA")  # the Schur approximations of solve_gmres (see there)
 SCHUR = "poiseuille"  # the default of the built-in back end
 VELOCITY_AMGS = tuple(STRENGTHS)  # strength measures of the velocity blocks' AMG (multigrid.STRENGTHS)
-VELOCITY_AMG = "symmetric"  # the default of the built-in back end (see solve_gmres)
+VELOCITY_AMG = "evolution-finest"  # the default of the built-in back end (see solve_gmres)
+SHARE_STRENGTH = True   # "evolution-finest": one finest-level strength for the three blocks (velocity_cycles)
 POISEUILLE_RTOL = 0.1   # CG tolerance of the Poiseuille factors t_c = A_c^-1 diag(A_c) (a scaling:
                         # on 300 spheres 1e-2 and 0.1 both gave 77 GMRES iterations)
 
@@ -156,14 +157,55 @@ def poiseuille_factors(Ab, vel, rtol=None):
     return out
 
 
-def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=None, schur=None, velocity=None):
+def velocity_cycles(Ab, velocity, free=None, share=None):
+    """One parallel SA V-cycle per velocity block (:func:`porescale.stokes.multigrid.smoothed_aggregation`
+    with the strength ``velocity``, a key of ``VELOCITY_AMGS``).
+
+    ``free`` (the free scalar-P2 DOFs of each block, as the back ends get them) and ``share``
+    (default ``SHARE_STRENGTH``): for ``"evolution-finest"`` the evolution strength of the finest
+    level, most of that hierarchy's set-up, is computed once, on the block whose free DOFs hold
+    the others' (the three blocks are principal submatrices of one scalar P2 Laplacian and differ
+    only in the Dirichlet rows of the faces), and each other block takes its principal submatrix;
+    a block outside it gets its own. Why: the measure is a property of the scalar operator near a
+    DOF, which the three components share away from the faces."""
+    if velocity != "evolution-finest" or free is None or not (SHARE_STRENGTH if share is None else share):
+        return [smoothed_aggregation(a, strength=velocity) for a in Ab]
+    import pyamg
+    from pyamg.strength import evolution_strength_of_connection
+    big = int(np.argmax([len(fr) for fr in free]))
+    fine, coarse = STRENGTHS[velocity]
+    state = np.random.get_state()
+    try:
+        np.random.seed(SETUP_SEED)
+        C = evolution_strength_of_connection(sp.csr_matrix(Ab[big]), np.ones((Ab[big].shape[0], 1)),
+                                             **fine[1]).tocsr()
+        out = []
+        for a, fr in zip(Ab, free):
+            loc = np.searchsorted(free[big], fr)
+            inside = len(fr) == 0 or (loc[-1] < len(free[big]) and np.array_equal(free[big][loc], fr))
+            if not inside:
+                out.append(smoothed_aggregation(a, strength=velocity))
+                continue
+            np.random.seed(SETUP_SEED)
+            ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=1000,
+                                                   strength=[("predefined", {"C": C[loc][:, loc]}),
+                                                             (coarse[0], dict(coarse[1]))])
+            out.append(vcycle_from_pyamg(ml))
+    finally:
+        np.random.set_state(state)
+    return out
+
+
+def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=None, schur=None, velocity=None,
+                free=None):
     """GMRES on ``[[diag(A_c), -B^T], [-B, 0]] [u; p] = [f; 0]``, right-preconditioned by
     the block upper-triangular ``[[A, -B^T], [0, -S~]]`` with ``S~^-1 = diag(Mp)^-1 +
     (B W B^T)^-1``; ``schur`` (default ``SCHUR``) picks ``W``: ``"poiseuille"``
     ``W = diag(t) D^-1`` with the Poiseuille factors ``t`` of :func:`poiseuille_factors`,
     ``"diagA"`` ``W = D^-1`` (``D = diag(A)``); ``velocity`` (default ``VELOCITY_AMG``) the
     strength-of-connection measure of the velocity blocks' AMG (``VELOCITY_AMGS``,
-    :func:`porescale.stokes.multigrid.smoothed_aggregation`).
+    :func:`velocity_cycles`); ``free`` the free scalar-P2 DOFs of each velocity block (the back
+    ends' argument), which lets the blocks share the AMG set-up.
 
     Why: in a porous medium the Schur complement ``S = B A^-1 B^T`` (mu = 1 in scaled
     units) is like the pressure mass matrix only at the pore scale; across grains it is a
@@ -180,8 +222,11 @@ def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=No
     its set-up is one CG solve per velocity block to 10 %). GMRES iterations at resolution 1
     (docs/benchmarks.md, part i), ``"diagA"`` / ``"poiseuille"``: 100 spheres 43 / 35, 300
     spheres 88 / 77, 1,000 spheres 58 / 40; with exact velocity solves the 100-sphere count
-    is 24, so part of what is left lies in the velocity V-cycle: with the evolution-strength
-    velocity AMG (``velocity="evolution"``) the Poiseuille counts are 27 / 35 / 36.
+    is 24, so part of what is left lies in the velocity V-cycle: with the evolution strength on
+    the finest velocity level (``velocity="evolution-finest"``, the default; its measure shared by
+    the three blocks when ``free`` is given, :func:`velocity_cycles`) the Poiseuille counts are
+    24 / 36 / 34 (``"symmetric"``: 35 / 77 / 40) at about the same cost per solve at 1,000 spheres
+    and 30 % less at 100 (docs/stokes.md, Solvers).
 
     The operator is applied block by block (the saddle matrix is never assembled). Each
     velocity component block and ``B W B^T`` get a scalar smoothed-aggregation hierarchy
@@ -209,14 +254,14 @@ def solve_gmres(Ab, Bf, Mp, f, flux_tol=None, maxiter=3000, verbose=False, x0=No
     try:
         import pyamg  # noqa: F401  (the hierarchies are pyamg's, cycled by porescale.stokes.multigrid)
         setup = smoothed_aggregation
-        vsetup = lambda a: smoothed_aggregation(a, strength=velocity)
+        vsetup = None
         name = (f"GMRES + block-triangular SA-AMG (pyamg set-up, {velocity} strength, parallel V-cycles) per "
                 f"velocity component / Schur lumped Mp + AMG({what})")
     except ImportError:
         setup = vsetup = lambda a: splu(a.tocsc(), permc_spec="MMD_AT_PLUS_A").solve
         name = (f"GMRES + block-triangular LU per velocity component / Schur lumped Mp + LU({what}) "
                 "(install pyamg for speed)")
-    vel = [vsetup(a) for a in Ab]
+    vel = velocity_cycles(Ab, velocity, free) if vsetup is None else [vsetup(a) for a in Ab]
     factors = poiseuille_factors(Ab, vel) if schur == "poiseuille" else None
     L = pressure_laplacian(Ab, Bf, mp, factors=factors)
     del factors

@@ -68,8 +68,9 @@ def solve_direct(Ab, Bf, Mp, f, free, x0=None, verbose=False):
 
 def solve_builtin(Ab, Bf, Mp, f, free, x0=None, verbose=False):
     """The ``"builtin"`` back end: :func:`porescale.stokes.linalg.solve_gmres` (its Schur
-    approximation ``porescale.stokes.linalg.SCHUR``: ``"poiseuille"``, or ``"diagA"``)."""
-    return linalg.solve_gmres(Ab, Bf, Mp, f, verbose=verbose, x0=x0)
+    approximation ``porescale.stokes.linalg.SCHUR``: ``"poiseuille"``, or ``"diagA"``; ``free`` lets the
+    velocity AMG share its set-up between the blocks, :func:`porescale.stokes.linalg.velocity_cycles`)."""
+    return linalg.solve_gmres(Ab, Bf, Mp, f, verbose=verbose, x0=x0, free=free)
 
 
 def solve_petsc(Ab, Bf, Mp, f, free, x0=None, verbose=False):
