@@ -90,7 +90,8 @@ def compaction_settings(cfg: Config, times):
                                   cementation=cfg["mechanics"]["cementation"],
                                   cement_fraction=cfg["mechanics"]["cement_fraction"],
                                   load_by=ld["load_by"], fixed_dt=nu["chem_fixed_dt"],
-                                  relax_scheme=nu["chem_relax_scheme"],
+                                  relax_scheme=nu["chem_relax_scheme"], predictor=nu["chem_predictor"],
+                                  step_control=nu["chem_step_control"],
                                   contact_area=ch["contact_area"], eq9_force_length=ch["eq9_force_length"])
 
 

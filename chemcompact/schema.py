@@ -316,6 +316,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                      "(sparse solves of the contact stiffness, then FIRE) or 'implicit-reuse' (its LU factors "
                                      "kept between chemical steps, made anew after each checkpoint step); same equilibrium criterion, "
                                      "fire needs 2.4-2.7x fewer iterations than damped"),
+        "chem_predictor": _s("field", ("field", "affine", "none"),
+                             help="start of the re-equilibration after each chemical step: 'field' (each grain and servoed "
+                                  "wall moved by its last step's move scaled to this step, through the contact law), "
+                                  "'affine' (the last step's wall strain, grains moved without the contact law: it drops "
+                                  "the tangential increments of an oedometric 3-D pack) or 'none'"),
+        "chem_step_control": _s("contact", ("contact", "power", "power-overlap"), later=True,
+                                help="chemical step bounds: 'contact' (on the worst resolved contact), 'power' (on the "
+                                     "creep-power weighted mean of the resolved contacts), 'power-overlap' (the overlap "
+                                     "bound on the mean, the stress bound per contact)"),
         "chem_fixed_dt_s": _f(0.0, lo=0, hi=1e10, later=True, help="mechanism switch: > 0 is the paper's fixed explicit chemical "
                               "step (no step control, no creep limiter); 0: the adaptive step"),
     },

@@ -56,15 +56,15 @@ def _state(sim, scale: float, seed: int = 0) -> DriverState:
 
 
 def test_predictor_option_values():
-    """True is "affine" (configs and checkpoints of before keep their meaning), False is "none";
-    an unknown name is a one-line InputError."""
+    """The default is "field"; True is "affine" and False is "none" (so a checkpoint key of True or False
+    keeps its meaning); an unknown name is a one-line InputError."""
     base = {"temperature": 573.15, "stress": 10e6}
     for value, mode in ((True, "affine"), ("affine", "affine"), ("field", "field"), (False, "none"), ("none", "none")):
         s = CompactionSettings(**base, predictor=value)
         check_settings(s)
         assert predictor_mode(s) == mode
-    key = CompactionSettings(**base).physics_key()["predictor"]
-    assert key is True and CompactionSettings(**base, predictor="affine").physics_key()["predictor"] is True
+    assert predictor_mode(CompactionSettings(**base)) == "field"
+    assert CompactionSettings(**base, predictor="affine").physics_key()["predictor"] is True
     assert CompactionSettings(**base, predictor="none").physics_key()["predictor"] is False
     assert CompactionSettings(**base, predictor="field").physics_key()["predictor"] == "field"
     with pytest.raises(InputError, match="predictor 'linear' is unknown"):

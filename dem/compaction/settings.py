@@ -78,7 +78,7 @@ class CompactionSettings:
     relax_check_every: int = 25   # relax_scheme "damped": mechanical steps between convergence checks of sim.relax
     relax_scheme: str = "fire"    # re-equilibration: "fire" (dem.fire) | "damped" (local damping) | "implicit" (dem.implicit) | "implicit-reuse"; same criterion
     fire_check_every: int = 1     # relax_scheme "fire": steps between the in-kernel convergence checks
-    predictor: bool | str = True  # before re-equilibration: "affine" (= True) pre-strain, "field" (last step's displacement field), "none" (= False)
+    predictor: bool | str = "field"  # before re-equilibration: "field" (last step's displacement field), "affine" (= True) pre-strain, "none" (= False)
     dt_resolve_fraction: float = 0.9  # Δt resolves the contacts carrying this fraction of Σ F·U̇ (others: limiter)
     transient_fraction: float = 0.0   # contacts whose creep time δ_e/U̇ < this × t are left to the limiter (0: none)
     step_control: str = "contact"     # Δt bounds: "contact" (worst resolved contact) | "power" (creep-power weighted mean) | "power-overlap" (overlap bound on the mean)
