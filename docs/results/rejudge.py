@@ -3,12 +3,19 @@
 The CSVs hold every seed's value of every judged quantity (``<q>_per_seed``), so the findings of the
 figure scripts are judged again here from the tables alone, with the scripts' pairs and senses (paired by
 seed where the variants ran the same seeds; fig18's 2-D and 3-D packs unpaired; Fig. 14's k_avg claim by
-the sign test over every run), one Holm family per table. Run from the repository root:
+the sign test over every run), one Holm family per table. Two findings take a printed number besides the
+tables: Fig. 7 its two-grain value (deterministic, in fig07.txt), Fig. 18's 3-D anisotropy its three seeds'
+contrasts, which follow from the mean, min and max in fig18[-medium].txt (to their 4 digits). Fig. 9's pair
+at fixed width / fixed mean (a Holm family of its own, as in the script) is judged on the recorded claims:
+with the packer's overlap the tables hold the losses at arrest (160-320 and 160-640 in fig09.csv, 320-480 in
+fig09_controls.csv) but not the times at the pair's reference loss, so that family has 2 claims, not the
+script's 4 (a claim unresolved over 2 stays unresolved over 4). Run from the repository root:
 ``.venv/bin/python docs/results/rejudge.py > docs/results/verdicts.txt`` (seconds, no DEM).
 """
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -82,7 +89,45 @@ def fines(fv, name, t, labels):
              m, "<")
 
 
+def pair(name: str, t: dict, ctrl: dict) -> None:
+    """Fig. 9's pair (160-320 > 320-480: smaller mean at fixed width; 320-480 > 160-640: narrower at fixed mean),
+    with the packer's overlap (losses at arrest) and without it (losses and times), one Holm family each."""
+    claims = [("smaller mean size at fixed width 160 um", ("160-320", "320-480")),
+              ("narrower at fixed mean size 400 um", ("320-480", "160-640"))]
+    fv = FigureVerdicts(f"{name}_pair")
+    loss = {"160-320": t["160-320"]["loss_at_arrest"], "160-640": t["160-640"]["loss_at_arrest"],
+            "320-480": ctrl["320-480"]["pair_loss_at_arrest"]}
+    for what, pr in claims:
+        fv.judge(f"Fig. 9 pair {what} compacts further", "at arrest", loss, [pr])
+    print(f"## {name}_pair (at arrest; the times at the pair's reference are not in the tables)")
+    fv.finish()
+    fv = FigureVerdicts(f"{name}_pair_no_overlap")
+    sub = {k: ctrl[k + " above-jamming"] for k in ("160-320", "320-480", "160-640")}
+    for what, pr in claims:
+        fv.judge(f"Fig. 9 pair, no initial overlap, {what} compacts further", "at arrest",
+                 values(sub, "pair_above-jamming_loss_at_arrest"), [pr])
+        fv.judge(f"Fig. 9 pair, no initial overlap, {what} compacts faster", "time to lose ref",
+                 values(sub, "pair_above-jamming_time_to_lose_ref_s"), [pr], "<")
+    print(f"## {name}_pair_no_overlap")
+    fv.finish()
+
+
+def three_seeds(text: str, label: str) -> np.ndarray:
+    """The three seeds' values of ``label`` from a printed ``label mean [min, max] ...`` (3 seeds: the third is
+    3 mean - min - max)."""
+    m = re.search(re.escape(label) + r" ([-0-9.e+]+) \[([-0-9.e+]+), ([-0-9.e+]+)\]", text)
+    mu, lo, hi = (float(x) for x in m.groups())
+    return np.array([lo, 3 * mu - lo - hi, hi])
+
+
 def main() -> None:
+    t = table("fig07")["gaussian"]
+    two_grain = float(re.search(r"two-grain ([0-9.e+-]+) \|", (HERE / "fig07.txt").read_text()).group(1))
+    fv = FigureVerdicts("fig07")
+    fv.judge("Fig. 7 heterogeneous DEM loses porosity faster early on", "after 10 days",
+             {"DEM Gaussian": t["loss_over_phi_pre_10d"], "two-grain": two_grain}, [("DEM Gaussian", "two-grain")])
+    print("## fig07")
+    fv.finish()
     for name in ("fig09", "fig09-medium"):
         t = table(name)
         fv = FigureVerdicts(name)
@@ -95,6 +140,8 @@ def main() -> None:
         gradation(fv, "Fig. 9 control", t, [k for k in t if k.endswith("above-jamming") and not k.startswith("320-")])
         print(f"## {name}")
         fv.finish()
+    for name, ctrl in (("fig09", "fig09_controls"), ("fig09-medium", "fig09-medium_controls")):
+        pair(name, table(name), table(ctrl))
     for name in ("fig11", "fig11-medium", "fig11_controls", "fig11-medium_controls"):
         t = table(name)
         fv = FigureVerdicts(name)
@@ -141,6 +188,14 @@ def main() -> None:
         fv.judge("Fig. 18 3-D loses porosity faster on phi/phi0", "time to lose ref of phi0",
                  values(t, "time_to_lose_ref_of_phi0_s"), [("3-D", "2-D")], "<")
         print(f"## {name}")
+        fv.finish()
+    for name in ("fig18", "fig18-medium"):
+        text = (HERE / f"{name}.txt").read_text()
+        c = {f"(k_z-k_{a})/(k_z+k_{a})": three_seeds(text, f"(k_z-k_{a})/(k_z+k_{a})") for a in "xy"}
+        fv = FigureVerdicts(f"{name} anisotropy")
+        fv.judge("Fig. 16 in 3-D: k_z (parallel to loading) > k_x, k_y (calibrated network)",
+                 "last percolating stage", {**c, "zero": 0.0}, [(k, "zero") for k in c])
+        print(f"## {name} anisotropy (the three seeds from the mean, min and max of {name}.txt)")
         fv.finish()
 
 
