@@ -10,7 +10,8 @@ sides, platen at a slow strain rate) is measured on the loaded pack before compa
 compacted packs. Before compaction nothing has precipitated, so there is no cement and no bond: the
 "with cementation" value before compaction is the same pack as "without" (measured once).
 
-Findings checked on the seed ensemble (chemcompact.experiments.judge, PASS only beyond the spread):
+Findings checked on the seed ensemble (chemcompact.verdicts.judge: PASS where the 95 % interval of the
+difference lies on the claimed side):
 * a cemented compacted pack is stronger than the uncemented one (UCS > 0 against ≈ 0), judged on
   the UCS and on log10 UCS (the claim is about a ratio: the cemented strength varies by a factor of
   a few between seeds, which on the linear scale can exceed the difference to ≈ 0);
