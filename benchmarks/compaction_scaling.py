@@ -73,7 +73,7 @@ def table_line(r: dict) -> str:
     sp = r["wall_split_s"]
     tot = max(r["wall_s"], 1e-9)
     parts = " ".join(f"{100 * sp[k] / tot:4.0f}" for k in ("mechanics", "chemistry", "geometry", "io"))
-    size = f"R {1e3 * r['radius_m']:.0f} mm" if r["radius_m"] else "box"
+    size = f"R {1e3 * r['radius_m']:g} mm" if r["radius_m"] else "box"
     return (f"{r['dim']}-D {size:>7} {r['n_grains']:7d} {r['chem_steps']:7d} {r['iters_per_step']:7.1f} "
             f"{r['wall_s']:8.1f} {r['cpu_s']:7.1f} {parts}   {r['stop_reason']}")
 
