@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["cell_index", "bin_points"]
+__all__ = ["cell_index", "bin_points", "sort_segment"]
 
 
 @njit(cache=True)
@@ -62,3 +62,16 @@ def bin_points(x, lo, h, ncell):
         order[fill[c]] = p
         fill[c] += 1
     return start, order, cell
+
+
+@njit(cache=True, inline="always")
+def sort_segment(a, lo, hi):
+    """Insertion sort of ``a[lo:hi]`` in place: the neighbour rows are short, and a sorted row does
+    not depend on the order in which a grid visited its cells."""
+    for k in range(lo + 1, hi):
+        v = a[k]
+        q = k - 1
+        while q >= lo and a[q] > v:
+            a[q + 1] = a[q]
+            q -= 1
+        a[q + 1] = v

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from chemcompact_core.cells import bin_points
+from chemcompact_core.cells import bin_points, sort_segment
 
 from .state import PairStore, WallStore
 
@@ -95,14 +95,7 @@ def _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j
                             out_j[base + k] = j
                         k += 1
     if fill:
-        # insertion sort of this particle's segment by j (deterministic order)
-        for a in range(base + 1, base + k):
-            v = out_j[a]
-            b = a - 1
-            while b >= base and out_j[b] > v:
-                out_j[b + 1] = out_j[b]
-                b -= 1
-            out_j[b + 1] = v
+        sort_segment(out_j, base, base + k)   # this particle's segment by j (deterministic order)
     else:
         cnt[i] = k
 

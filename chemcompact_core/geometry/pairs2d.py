@@ -24,6 +24,8 @@ import math
 import numpy as np
 from numba import njit
 
+from chemcompact_core.cells import sort_segment
+
 __all__ = ["GRID_MIN_DISKS", "is_pair", "overlap_pairs_grid", "pairs_to_rows"]
 
 #: alive-disk count from which the union area searches its pairs on the grid: below it the sweep in x,
@@ -168,12 +170,5 @@ def pairs_to_rows(n, pi, pj, deg):
         nbr[fill[j]] = i
         fill[j] += 1
     for i in range(n):
-        a = deg[i]
-        for k in range(a + 1, deg[i + 1]):
-            v = nbr[k]
-            q = k - 1
-            while q >= a and nbr[q] > v:
-                nbr[q + 1] = nbr[q]
-                q -= 1
-            nbr[q + 1] = v
+        sort_segment(nbr, deg[i], deg[i + 1])
     return nbr
