@@ -13,7 +13,14 @@ from numba import njit, prange
 from chemcompact_core.cells import bin_points
 from chemcompact_core.errors import require
 
-from .checks import as_disks, check_box, check_polygon, prefilter_bbox
+from .checks import (
+    as_disks,
+    check_box,
+    check_polygon,
+    checked_radii,
+    prefilter_bbox,
+    rect_frame,
+)
 from .lens import lens_area  # noqa: F401  (re-exported: the 2-D lens lives in .lens)
 from .union2d import intersection_area, union_area
 
@@ -117,18 +124,11 @@ def union_area_in_rect_at(centers, lo, hi):
     """``r -> disk_union_area_in_rect(centers, r, lo, hi)`` at fixed centres, checked once: the
     measure the growth step evaluates a dozen times per chemical step (dem.compaction), without
     re-validating the centres and the box on every call. Radii are still checked positive."""
-    c, _ = as_disks(centers, np.ones(len(centers)), 2)
-    lo, hi = check_box(lo, hi, 2)
-    o = 0.5 * (lo + hi)
-    qx = np.array([lo[0], hi[0], hi[0], lo[0]]) - o[0]
-    qy = np.array([lo[1], lo[1], hi[1], hi[1]]) - o[1]
-    loc = c - o
+    loc, llo, lhi, qx, qy = rect_frame(centers, lo, hi)
 
     def area(radii) -> float:
-        r = np.ascontiguousarray(np.asarray(radii, dtype=np.float64).reshape(-1))
-        require(r.shape[0] == c.shape[0], f"radii has {r.shape[0]} entries for {c.shape[0]} centres: give one radius per centre")
-        require(bool(np.all(r > 0)) and bool(np.all(np.isfinite(r))), "a radius is not positive: give radii > 0")
-        sel = np.nonzero(np.all((loc + r[:, None] > lo - o) & (loc - r[:, None] < hi - o), axis=1))[0]
+        r = checked_radii(radii, loc.shape[0])
+        sel = prefilter_bbox(loc, r, llo, lhi)
         if sel.size == 0:
             return 0.0
         return float(union_area(np.ascontiguousarray(loc[sel, 0]), np.ascontiguousarray(loc[sel, 1]),

@@ -6,7 +6,7 @@ import numpy as np
 
 from chemcompact_core.errors import require
 
-__all__ = ["as_disks", "check_box", "check_polygon", "prefilter_bbox"]
+__all__ = ["as_disks", "bbox_mask", "check_box", "check_polygon", "checked_radii", "prefilter_bbox", "rect_frame"]
 
 
 def as_disks(centers, radii, dim=2):
@@ -44,8 +44,32 @@ def check_polygon(polygon):
     return P
 
 
+def bbox_mask(c, r, lo, hi):
+    """Mask of the disks (or spheres) whose bounding box meets the box [lo, hi]."""
+    return np.all((c + r[:, None] > lo) & (c - r[:, None] < hi), axis=1)
+
+
 def prefilter_bbox(c, r, lo, hi):
     """Indices of disks (or spheres) whose bounding box meets the box [lo, hi]."""
-    m = np.all((c + r[:, None] > lo) & (c - r[:, None] < hi), axis=1)
-    return np.nonzero(m)[0]
+    return np.nonzero(bbox_mask(c, r, lo, hi))[0]
+
+
+def rect_frame(centers, lo, hi):
+    """Checked 2-D centres and box [lo, hi] in the frame centred on the box (local coordinates keep
+    the union integrals accurate): ``(local centres, local lo, local hi, polygon x, polygon y)``, the
+    polygon being the box counter-clockwise."""
+    c, _ = as_disks(centers, np.ones(len(centers)), 2)
+    lo, hi = check_box(lo, hi, 2)
+    o = 0.5 * (lo + hi)
+    qx = np.array([lo[0], hi[0], hi[0], lo[0]]) - o[0]
+    qy = np.array([lo[1], lo[1], hi[1], hi[1]]) - o[1]
+    return c - o, lo - o, hi - o, qx, qy
+
+
+def checked_radii(radii, n):
+    """``radii`` as a contiguous float64 vector of ``n`` positive finite entries (one per centre)."""
+    r = np.ascontiguousarray(np.asarray(radii, dtype=np.float64).reshape(-1))
+    require(r.shape[0] == n, f"radii has {r.shape[0]} entries for {n} centres: give one radius per centre")
+    require(bool(np.all(r > 0)) and bool(np.all(np.isfinite(r))), "a radius is not positive: give radii > 0")
+    return r
 

@@ -18,7 +18,7 @@ from numba import njit
 
 from chemcompact_core.errors import require
 
-from .checks import as_disks, check_box
+from .checks import bbox_mask, checked_radii, rect_frame
 from .pairs2d import is_pair, overlap_pairs_grid, pairs_to_rows
 from .union2d import clip_region, union_from_rows
 
@@ -94,14 +94,8 @@ class PreparedRectUnion:
     and the evaluations."""
 
     def __init__(self, centers, lo, hi, margin: float = PREPARED_MARGIN):
-        c, _ = as_disks(centers, np.ones(len(centers)), 2)
-        lo, hi = check_box(lo, hi, 2)
+        self._loc, self._lo, self._hi, self._qx, self._qy = rect_frame(centers, lo, hi)
         require(math.isfinite(margin) and margin > 0, f"margin {margin} is not positive: give a margin > 0 (e.g. 1e-3)")
-        self._o = 0.5 * (lo + hi)
-        self._lo, self._hi = lo - self._o, hi - self._o
-        self._qx = np.array([lo[0], hi[0], hi[0], lo[0]]) - self._o[0]
-        self._qy = np.array([lo[1], lo[1], hi[1], hi[1]]) - self._o[1]
-        self._loc = c - self._o
         self._x = np.ascontiguousarray(self._loc[:, 0])
         self._y = np.ascontiguousarray(self._loc[:, 1])
         self.margin = float(margin)
@@ -118,13 +112,9 @@ class PreparedRectUnion:
         self.builds += 1
 
     def __call__(self, radii) -> float:
-        n = self._x.shape[0]
-        r = np.ascontiguousarray(np.asarray(radii, dtype=np.float64).reshape(-1))
-        require(r.shape[0] == n, f"radii has {r.shape[0]} entries for {n} centres: give one radius per centre")
-        require(bool(np.all(r > 0)) and bool(np.all(np.isfinite(r))), "a radius is not positive: give radii > 0")
+        r = checked_radii(radii, self._x.shape[0])
         self.calls += 1
-        # the disks whose bounding box meets the box: the selection of disk_union_area_in_rect
-        sel = np.all((self._loc + r[:, None] > self._lo) & (self._loc - r[:, None] < self._hi), axis=1)
+        sel = bbox_mask(self._loc, r, self._lo, self._hi)   # the selection of union_area_in_rect_at
         if not sel.any():
             return 0.0
         if self._rows is None or float(np.max(np.abs(r - self._r0))) > self._grow:
