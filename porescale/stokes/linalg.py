@@ -21,7 +21,7 @@ from scipy.sparse.linalg import splu
 
 from chemcompact_core.errors import ConvergenceError, require
 
-from .multigrid import SETUP_SEED, STRENGTHS, ParallelCSR, smoothed_aggregation, vcycle_from_pyamg
+from .multigrid import SETUP_SEED, STRENGTHS, ParallelCSR, smoothed_aggregation
 
 __all__ = ["FLUX_TOL", "GMRES_RESTART", "POISEUILLE_RTOL", "RES_TOL", "SCHUR", "SCHURS", "SHARE_STRENGTH", "VELOCITY_AMG",
            "VELOCITY_AMGS", "blas_threads", "block_saddle", "gmres_flux", "pcg", "poiseuille_factors",
@@ -170,29 +170,21 @@ def velocity_cycles(Ab, velocity, free=None, share=None):
     DOF, which the three components share away from the faces."""
     if velocity != "evolution-finest" or free is None or not (SHARE_STRENGTH if share is None else share):
         return [smoothed_aggregation(a, strength=velocity) for a in Ab]
-    import pyamg
     from pyamg.strength import evolution_strength_of_connection
     big = int(np.argmax([len(fr) for fr in free]))
-    fine, coarse = STRENGTHS[velocity]
+    fine = STRENGTHS[velocity][0]
     state = np.random.get_state()
     try:
         np.random.seed(SETUP_SEED)
         C = evolution_strength_of_connection(sp.csr_matrix(Ab[big]), np.ones((Ab[big].shape[0], 1)),
                                              **fine[1]).tocsr()
-        out = []
-        for a, fr in zip(Ab, free):
-            loc = np.searchsorted(free[big], fr)
-            inside = len(fr) == 0 or (loc[-1] < len(free[big]) and np.array_equal(free[big][loc], fr))
-            if not inside:
-                out.append(smoothed_aggregation(a, strength=velocity))
-                continue
-            np.random.seed(SETUP_SEED)
-            ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=1000,
-                                                   strength=[("predefined", {"C": C[loc][:, loc]}),
-                                                             (coarse[0], dict(coarse[1]))])
-            out.append(vcycle_from_pyamg(ml))
     finally:
         np.random.set_state(state)
+    out = []
+    for a, fr in zip(Ab, free):
+        loc = np.searchsorted(free[big], fr)
+        inside = len(fr) == 0 or (loc[-1] < len(free[big]) and np.array_equal(free[big][loc], fr))
+        out.append(smoothed_aggregation(a, strength=velocity, finest=C[loc][:, loc] if inside else None))
     return out
 
 

@@ -172,7 +172,7 @@ STRENGTHS = {"symmetric": ("symmetric", {"theta": 0.0}), "evolution": ("evolutio
              "evolution-finest": [("evolution", {"k": 2, "epsilon": 4.0}), ("symmetric", {"theta": 0.0})]}
 
 
-def smoothed_aggregation(a, max_coarse=1000, strength="symmetric") -> VCycle:
+def smoothed_aggregation(a, max_coarse=1000, strength="symmetric", finest=None) -> VCycle:
     """pyamg's smoothed-aggregation hierarchy of the symmetric positive (semi)definite ``a``,
     cycled in parallel (:class:`VCycle`).
 
@@ -194,14 +194,21 @@ def smoothed_aggregation(a, max_coarse=1000, strength="symmetric") -> VCycle:
     from ``np.random.rand`` vectors, so unseeded the hierarchy, the GMRES count and k change from
     run to run (k by 2e-9-1e-8 on a 12-sphere pack). The set-up runs with the global generator
     seeded (``SETUP_SEED``) and its state restored after: the same matrix gives the same
-    hierarchy, and a 3-D solve of the same mesh the same k, bit for bit."""
+    hierarchy, and a 3-D solve of the same mesh the same k, bit for bit.
+
+    ``finest``: a strength matrix computed elsewhere for the finest level of a per-level
+    ``strength`` (``"evolution-finest"``), used in place of its finest-level measure
+    (:func:`porescale.stokes.linalg.velocity_cycles` shares one between the velocity blocks)."""
     import pyamg
     require(strength in STRENGTHS, f"AMG strength {strength!r} is unknown: use one of {', '.join(STRENGTHS)}")
+    spec = copy.deepcopy(STRENGTHS[strength])
+    if finest is not None:
+        require(isinstance(spec, list), f"AMG strength {strength!r} has no finest level of its own: give finest=None")
+        spec[0] = ("predefined", {"C": finest})
     state = np.random.get_state()
     np.random.seed(SETUP_SEED)
     try:
-        ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=max_coarse,
-                                               strength=copy.deepcopy(STRENGTHS[strength]))
+        ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=max_coarse, strength=spec)
     finally:
         np.random.set_state(state)
     return vcycle_from_pyamg(ml)
