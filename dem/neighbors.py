@@ -47,6 +47,13 @@ def _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill,
             _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
 
 
+@njit(cache=True)
+def _scan_serial(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill):
+    """:func:`_scan` without threads, for the Numba callers of :func:`build_pairs_serial`."""
+    for i in range(x.shape[0]):
+        _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
+
+
 @njit(cache=True, inline="always")
 def _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill):
     dim = x.shape[1]
@@ -141,7 +148,8 @@ def grid(x: np.ndarray, r: np.ndarray, skin: float):
 
 
 @njit(cache=True)
-def _pair_lists(x, r, skin, serial):
+def _binned(x, r, skin):
+    """The cell grid of the candidate scan and the positions and radii in cell order."""
     n = x.shape[0]
     h, lo, ncell = _grid(x, r, skin)
     start, order, cell = bin_points(x, lo, h, ncell)
@@ -150,14 +158,45 @@ def _pair_lists(x, r, skin, serial):
     for q in range(n):
         xs[q, :] = x[order[q]]
         rs[q] = r[order[q]]
-    cnt = np.zeros(n, np.int64)
-    dummy = np.zeros(1, np.int64)
-    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, dummy, dummy, bool(False), serial)  # bool(): one compile, not one per literal
+    return ncell, start, order, cell, xs, rs
+
+
+@njit(cache=True)
+def _row_starts(cnt):
+    """offs[i]:offs[i+1], the rows of particle i, from the per-particle counts."""
+    n = cnt.size
     offs = np.zeros(n + 1, np.int64)
     for i in range(n):
         offs[i + 1] = offs[i] + cnt[i]
-    pj = np.empty(offs[n], np.int64)
-    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, pj, bool(True), serial)
+    return offs
+
+
+def _pair_lists(x, r, skin, serial):
+    """(offs, pj) of :func:`pair_lists`. The threaded scan is called from Python: a cached Numba
+    function that calls a ``parallel=True`` one through a third cached function can be saved
+    without the parallel part's code, and a later process that loads it crashes (Numba 0.68, seen
+    with the pack generator's FIRE loop); the Numba callers use :func:`_pair_lists_serial`."""
+    ncell, start, order, cell, xs, rs = _binned(x, r, skin)
+    cnt = np.zeros(x.shape[0], np.int64)
+    dummy = np.zeros(1, np.int64)
+    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, dummy, dummy, False, serial)
+    offs = _row_starts(cnt)
+    pj = np.empty(int(offs[-1]), np.int64)
+    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, pj, True, serial)
+    return offs, pj
+
+
+@njit(cache=True)
+def _pair_lists_serial(x, r, skin):
+    """:func:`_pair_lists` on one thread, callable from Numba (the same pairs, no ``parallel=True``
+    function below it)."""
+    ncell, start, order, cell, xs, rs = _binned(x, r, skin)
+    cnt = np.zeros(x.shape[0], np.int64)
+    dummy = np.zeros(1, np.int64)
+    _scan_serial(x, r, xs, rs, skin, ncell, start, order, cell, cnt, dummy, dummy, False)
+    offs = _row_starts(cnt)
+    pj = np.empty(offs[-1], np.int64)
+    _scan_serial(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, pj, True)
     return offs, pj
 
 
@@ -180,10 +219,13 @@ def build_pairs(x: np.ndarray, r: np.ndarray, skin: float, serial: bool | None =
 
 @njit(cache=True)
 def build_pairs_serial(x, r, skin):
-    """:func:`build_pairs` for Numba callers (the pack generator's FIRE loop): serial, same pairs."""
-    offs, pj = _pair_lists(x, r, skin, bool(True))   # bool(): the same compile as pair_lists's
+    """:func:`build_pairs` for Numba callers (the pack generator's FIRE loop): serial, same pairs,
+    and no ``parallel=True`` kernel below it (see :func:`_pair_lists`)."""
+    offs, pj = _pair_lists_serial(x, r, skin)
     pi = np.empty(pj.size, np.int64)
-    _expand_rows(offs, pi, bool(True))
+    for i in range(offs.size - 1):
+        for k in range(offs[i], offs[i + 1]):
+            pi[k] = i
     return pi, pj
 
 

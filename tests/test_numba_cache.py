@@ -166,3 +166,42 @@ def test_a_file_system_without_locks_saves_as_numba_does(tmp_path, monkeypatch):
         pass
     with numba_cache._locked(str(tmp_path / "missing" / "x.nbi.lock")):
         pass
+
+
+_PAIRS = """
+import numpy as np
+from dem.neighbors import build_pairs_serial
+x = np.random.default_rng(1).random((200, 2)); r = np.full(200, 0.02)
+print(len(build_pairs_serial(x, r, 0.01)[0]))
+"""
+_GENERATOR_FIRE = """
+import numpy as np
+from dem.packing.kernels import fire_relax
+n = 50
+x = np.random.default_rng(1).random((n, 2)) * 10.0
+it, conv, nc, fsum, omax = fire_relax(x, np.ones(n), np.ones(n), np.zeros(2), np.full(2, 10.0), False,
+                                      np.zeros(2), 0.0, 1.0, 0.3, 1e-6, 1e-3, 1000)
+print(int(conv), nc)
+"""
+
+
+def test_the_generator_fire_loop_compiled_over_cached_neighbour_kernels_loads_in_a_new_process(tmp_path):
+    """The pack generator's FIRE kernel calls the neighbour build. Compiled in a process that loaded
+    the neighbour kernels from the cache (a user who ran the DEM before generating a pack), its saved
+    code used to lack the threaded scan below the neighbour build, and the next process that loaded
+    it crashed (segmentation fault). The three processes here must all succeed, with the same pairs
+    and the same converged relaxation."""
+    import subprocess
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, PYTHONPATH=root, CHEMCOMPACT_KEEP_NUMBA_CACHE="1", NUMBA_CACHE_DIR=str(tmp_path))
+
+    def run(code):
+        r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, f"exit {r.returncode}: {r.stderr[-2000:]}"
+        return r.stdout.split()
+
+    pairs = run(_PAIRS)                       # neighbour kernels compiled and cached
+    first = run(_GENERATOR_FIRE)              # FIRE compiled over the cached neighbour kernels
+    assert run(_GENERATOR_FIRE) == first      # ... and loaded from the cache
+    assert first[0] == "1" and int(first[1]) > 0 and int(pairs[0]) > 0
