@@ -44,6 +44,7 @@ from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from chemcompact_core.errors import ConvergenceError, require
+from chemcompact_core.sums import dot
 from chemcompact_core.triangulation import (
     merge_simplices,
     simplex_volumes,
@@ -267,7 +268,7 @@ def remap(old: PoreDomains, new: PoreDomains, V_old, V_new) -> np.ndarray:
     to its centroid, a new domain the void-weighted mean over its simplices; a single factor then
     makes Σ V_new C_new = Σ V_old C_old exactly (dissolved mass conserved to round-off)."""
     Vo, Vn = np.asarray(V_old, float), np.asarray(V_new, float)
-    m_old = float(np.dot(Vo, old.C))
+    m_old = float(dot(Vo, old.C))
     ko = old.sdom >= 0
     cen_o = old.points[old.simplices[ko]].mean(axis=1)
     kn = np.flatnonzero(new.sdom >= 0)
@@ -278,7 +279,7 @@ def remap(old: PoreDomains, new: PoreDomains, V_old, V_new) -> np.ndarray:
     D = new.n_domains
     wsum = np.bincount(new.sdom[kn], vol, D)
     C = np.bincount(new.sdom[kn], vol * c_s, D) / np.maximum(wsum, 1e-300)
-    m_new = float(np.dot(Vn, C))
+    m_new = float(dot(Vn, C))
     if m_new > 0:
         C *= m_old / m_new
     elif m_old > 0:
@@ -409,7 +410,7 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
     rhs0 = Vp / dt * Cp + d2 * ceq + X * cin
     base = (sparse.diags(diag0) + Lap).tocsc()
     bal = _FilmDomainBalance(dt=dt, Ci=Ci, Vi=Vi, Vp=Vp, d1=d1, S=S, cap=cap, d2=d2, ceq=ceq, X=X, cin=cin, Wm=Wm, a=a,
-                             m0=float(np.dot(Vi, Ci) + np.dot(Vp, Cp)),
+                             m0=float(dot(Vi, Ci) + dot(Vp, Cp)),
                              rsum=np.asarray(Wm.sum(axis=1)).ravel())   # rsum 1 to round-off: Cbar moves by rsum·δ
 
     st, _ = bal.states(np.asarray(Wm @ Cp).ravel())
@@ -444,7 +445,7 @@ def update_concentrations_domains(dt, C_int, C_dom, V_int, V_dom, D1, S_max, C_e
     return ch.ConcentrationStep(dt=float(dt), C_int=Cf, C_pore=Cn, dissolution_rate=s, dissolved=s * dt,
                                 diffused=d1 * (Cf - Cb) * dt, precipitated=d2 * (Cn - ceq) * dt,
                                 exported=X * (Cn - cin) * dt, mass_in_solution_before=bal.m0,
-                                mass_in_solution_after=float(np.dot(Vi, Cf) + np.dot(Vp, Cn)))
+                                mass_in_solution_after=float(dot(Vi, Cf) + dot(Vp, Cn)))
 
 
 @dataclass
@@ -487,7 +488,7 @@ class _FilmDomainBalance:
         dt = self.dt
         Cs = Cn + dl
         Cf, s, _ = self.films(np.asarray(self.Wm @ Cs).ravel())
-        m1 = float(np.dot(self.Vi, Cf) + np.dot(self.Vp, Cs))
+        m1 = float(dot(self.Vi, Cf) + dot(self.Vp, Cs))
         ds, dp = float(np.sum(s)) * dt, float(np.sum(self.d2 * (Cs - self.ceq))) * dt
         dx = float(np.sum(self.X * (Cs - self.cin))) * dt
         m0 = self.m0

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from chemcompact_core.errors import require
+from chemcompact_core.sums import dot
 from dem.chemistry.checks import as_f64
 from dem.params import QuartzParams
 
@@ -282,8 +283,8 @@ def update_concentrations(dt: float, C_int, C_pore, V_int, V_pore, D1, S_max, C_
     diffused = d1 * (Cn - Cpn[pore]) * dt
     prec = d2 * (Cpn - ceq) * dt
     exp_ = X * (Cpn - cin) * dt
-    m0 = float(np.dot(Vi, Ci) + np.dot(Vp, Cp))
-    m1 = float(np.dot(Vi, Cn) + np.dot(Vp, Cpn))
+    m0 = float(dot(Vi, Ci) + dot(Vp, Cp))
+    m1 = float(dot(Vi, Cn) + dot(Vp, Cpn))
     return ConcentrationStep(dt=float(dt), C_int=Cn, C_pore=Cpn, dissolution_rate=s, dissolved=s * dt,
                              diffused=diffused, precipitated=prec, exported=exp_,
                              mass_in_solution_before=m0, mass_in_solution_after=m1)
@@ -306,8 +307,8 @@ class MassBudget:
     """
 
     def __init__(self, V_int, C_int, V_pore, C_pore):
-        self.initial_solution = float(np.dot(np.atleast_1d(V_int), np.atleast_1d(C_int))
-                                      + np.dot(np.atleast_1d(V_pore), np.atleast_1d(C_pore)))
+        self.initial_solution = float(dot(np.atleast_1d(V_int), np.atleast_1d(C_int))
+                                      + dot(np.atleast_1d(V_pore), np.atleast_1d(C_pore)))
         self.solution = self.initial_solution
         self.dissolved = 0.0
         self.precipitated = 0.0
@@ -335,8 +336,8 @@ class MassBudget:
 
     def set_solution(self, V_int, C_int, V_pore, C_pore) -> None:
         """Re-evaluate the mass in solution (after volumes changed; pair with export())."""
-        self.solution = float(np.dot(np.atleast_1d(V_int), np.atleast_1d(C_int))
-                              + np.dot(np.atleast_1d(V_pore), np.atleast_1d(C_pore)))
+        self.solution = float(dot(np.atleast_1d(V_int), np.atleast_1d(C_int))
+                              + dot(np.atleast_1d(V_pore), np.atleast_1d(C_pore)))
         self.scale = max(self.scale, abs(self.solution))
 
     def export(self, mass: float) -> None:

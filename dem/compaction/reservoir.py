@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from chemcompact_core.errors import ConvergenceError, require
+from chemcompact_core.sums import dot
 from dem import chemistry as ch
 from dem import porefluid as _pf
 from dem.compaction.evaluate import ContactSnapshot, film_volumes, lookup, wall_rows
@@ -65,7 +66,7 @@ def reconcile(sim, P, s: CompactionSettings, st: DriverState) -> tuple:
         ViA = np.zeros(0)
     # mixing at the old pore volume: lost films go to the pore, new films start at the pore value
     denom = float(ViA[~surv].sum()) + VpA
-    cp = (m_old - float(np.dot(ViA[surv], C[surv]))) / denom
+    cp = (m_old - float(dot(ViA[surv], C[surv]))) / denom
     if not (cp >= 0.0):   # pathological re-partitioning: mix everything uniformly
         cp = m_old / (float(ViA.sum()) + VpA)
         C[:] = cp
@@ -140,7 +141,7 @@ def domain_step(sim, P, s: CompactionSettings, st: DriverState, snap: ContactSna
                                              law.C_eq_sigma, D2, law.C_eq_h, rows, doms, ws, pd.pair,
                                              s.pore_diffusivity * pd.g_geom, exchange_rate=q, C_inflow=cin)
     pd.C = step.C_pore.copy()
-    st.C_pore = float(np.dot(pd.share, pd.C))
+    st.C_pore = float(dot(pd.share, pd.C))
     return step, walls, np.bincount(rows, ws * pd.C[doms], S.size)
 
 
@@ -165,8 +166,8 @@ def _reconcile_domains(sim, s: CompactionSettings, st: DriverState) -> None:
     C[~surv] = Cb[~surv]
     # what the surviving films do not hold (lost films' mass included) goes to the domains and the
     # new films, one factor for all of them
-    left = m_old - float(np.dot(ViA[surv], C[surv]))
-    scaled = float(np.dot(VdA, pd.C)) + float(np.dot(ViA[~surv], C[~surv]))
+    left = m_old - float(dot(ViA[surv], C[surv]))
+    scaled = float(dot(VdA, pd.C)) + float(dot(ViA[~surv], C[~surv]))
     if scaled > 0 and left >= 0.0:
         Cd = pd.C * (left / scaled)
         C[~surv] *= left / scaled
@@ -189,7 +190,7 @@ def _reconcile_domains(sim, s: CompactionSettings, st: DriverState) -> None:
     b.export(exported)
     b.set_solution(ViB, C, VdB, pd.C)
     st.store_budget(b)
-    st.C_pore = float(np.dot(pd.share, pd.C))
+    st.C_pore = float(dot(pd.share, pd.C))
     st.V_p, st.porosity = V_new, por
     _store_films(sim, st, c, wkeys, C)
     return c, wall_all
