@@ -9,7 +9,7 @@ equilibrium: unbalanced-force ratio below ``--tol`` (1e-4, the engine's default)
 (``Simulation(..., sort=True)``). Then ``--steps`` steps are timed with
 ``numba.set_num_threads(threads)`` (default 2) on the threaded kernels and again on the
 serial kernels (the first timing uses the engine's default path: serial below
-``dem.neighbors.SERIAL_BELOW`` = 20 000 grains, threads above). Every neighbour rebuild that falls in the timed window is counted in
+``dem.neighbors.SERIAL_BELOW`` = 1,000 grains, threads above). Every neighbour rebuild that falls in the timed window is counted in
 the time. Wall and process CPU time are both reported (on a shared, loaded machine the
 wall figure suffers; CPU-seconds per particle-step measure the kernels); the load
 average is recorded. ``--cache DIR`` keeps the relaxed packs (checkpoints) for reruns.

@@ -286,16 +286,19 @@ class FireSteps:
 
     def fire_relax(self, tol: float, stress_tol: float, max_steps: int, check: int):
         """:meth:`fire_steps` from a fresh FIRE state (dt of the simulation, a = a_start) until the
-        criterion of :meth:`relax` holds, as :meth:`unbalanced_ratio` and :meth:`stress_error`
-        measure it (at least one step), or ``max_steps`` are done. Returns (steps, converged)."""
+        criterion of :meth:`relax` holds (at least one step), or ``max_steps`` are done. The kernel
+        measures it (:func:`unbalanced_stress`: the sums of :meth:`unbalanced_ratio` and
+        :meth:`stress_error`, in a fixed chunk order). Returns (steps, converged, unbalanced ratio,
+        stress error) as last measured."""
         self.fire = fire_state(self._dt)
         done = 0
+        ratio = err = math.inf
         while done < max_steps:
-            k, conv, _, _ = self.fire_steps(max_steps - done, tol, stress_tol, check)
+            k, conv, ratio, err = self.fire_steps(max_steps - done, tol, stress_tol, check)
             done += k
-            if conv and self.unbalanced_ratio() < tol and self.stress_error() < stress_tol:
-                return done, True
-        return done, False
+            if conv:
+                return done, True, ratio, err
+        return done, False, ratio, err
 
     def fire_steps(self, n: int, tol: float, stress_tol: float, check: int, mixing: bool = True):
         """Up to ``n`` FIRE steps from the current state (its FIRE state ``self.fire`` continues),

@@ -466,5 +466,5 @@ def implicit_relax(sim, tol: float, stress_tol: float, max_steps: int, check: in
         sim.implicit_factors = None if factors is None else (slide_factor, factors)
     if ratio < tol and err < stress_tol:
         return solves, True, solves, made
-    done, conv = sim.fire_relax(tol, stress_tol, max(max_steps - solves, 1), check)
+    done, conv, _, _ = sim.fire_relax(tol, stress_tol, max(max_steps - solves, 1), check)
     return solves + done, conv, solves, made

@@ -28,8 +28,10 @@ __all__ = ["MAX_CELLS_PER_PARTICLE", "SERIAL_BELOW", "grid", "pair_lists", "buil
            "carry_history", "rebuild_pairs", "build_csr", "rebuild_walls", "wall_offsets", "spatial_order"]
 
 MAX_CELLS_PER_PARTICLE = 4
-#: packs smaller than this run the kernels serially (thread start-up would dominate)
-SERIAL_BELOW = 20000
+#: packs smaller than this run the kernels serially: below ~1,000 grains a pass is too short for the
+#: threads to pay (2-core machine, compaction benchmark: 2-D 500 disks and 3-D 359 spheres the same
+#: or slower on 2 threads; 2-D 2,000 disks 1.7x and 3-D 701 spheres 1.3x faster in the mechanics)
+SERIAL_BELOW = 1000
 
 
 @njit(parallel=True, cache=True)

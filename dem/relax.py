@@ -155,16 +155,16 @@ class Relaxation:
 
     def _relax_steps(self, tol, stress_tol, max_steps, every, scheme="damped") -> RelaxResult:
         """Step in blocks of ``every`` until converged (see :meth:`relax`) or ``max_steps`` are done."""
-        if scheme in ("fire", "implicit", "implicit-reuse"):
-            if scheme == "fire":
-                done, conv = self.fire_relax(tol, stress_tol, max_steps, every)
-            else:
-                from .implicit import implicit_relax
+        if scheme == "fire":
+            done, conv, ratio, serr = self.fire_relax(tol, stress_tol, max_steps, every)
+            return RelaxResult(conv, done, ratio, serr, "converged" if conv else "not converged")
+        if scheme in ("implicit", "implicit-reuse"):
+            from .implicit import implicit_relax
 
-                done, conv, solves, made = implicit_relax(self, tol, stress_tol, max_steps, every,
-                                                          reuse=scheme == "implicit-reuse")
-                self.implicit_solves = getattr(self, "implicit_solves", 0) + solves
-                self.implicit_factorizations = getattr(self, "implicit_factorizations", 0) + made
+            done, conv, solves, made = implicit_relax(self, tol, stress_tol, max_steps, every,
+                                                      reuse=scheme == "implicit-reuse")
+            self.implicit_solves = getattr(self, "implicit_solves", 0) + solves
+            self.implicit_factorizations = getattr(self, "implicit_factorizations", 0) + made
             return RelaxResult(conv, done, self.unbalanced_ratio(), self.stress_error(),
                                "converged" if conv else "not converged")
         done = 0

@@ -91,7 +91,7 @@ class Simulation(Loading, Relaxation, FireSteps, StateIO):
     Parameters: ``particles`` (:class:`~dem.state.Particles`, ``(positions, radii)``
     or a dict), ``walls`` (:class:`~dem.walls.Walls`), ``material``
     (:class:`~dem.state.Material` or dict), ``dt`` (None: automatic critical step).
-    Options: ``serial`` (plain loops instead of threads; default: N < 20000; results
+    Options: ``serial`` (plain loops instead of threads; default: N < 1000; results
     are identical), ``sort`` (hold the particles in cell order for memory locality,
     default False; then particle k of every array is input particle ``ids[k]``), ``skin`` (Verlet skin, default 0.25 r_min), ``dt_safety`` (0.2),
     ``contact_state`` (the users of the per-contact float state beyond the contact sub-models,
@@ -344,21 +344,25 @@ class Simulation(Loading, Relaxation, FireSteps, StateIO):
         self.pairs.u_ch[idx] = a
         self._eval_forces()
 
-    def add_u_ch(self, du, index=None) -> None:
-        """Add Δu_ch (m) to the contacts of ``sim.contacts`` (same order); forces update at once."""
+    def add_u_ch(self, du, index=None, evaluate: bool = True) -> None:
+        """Add Δu_ch (m) to the contacts of ``sim.contacts`` (same order); forces update at once.
+        ``evaluate=False`` leaves the forces to the caller's next evaluation (e.g. ``set_radii``,
+        which evaluates them at the new radii): one contact pass instead of two."""
         idx, a = self._check_aligned(du, "du_ch", index)
         self.pairs.u_ch[idx] = np.maximum(self.pairs.u_ch[idx] + a, 0.0)
-        self._eval_forces()
+        if evaluate:
+            self._eval_forces()
 
-    def add_wall_u_ch(self, du, index=None) -> None:
+    def add_wall_u_ch(self, du, index=None, evaluate: bool = True) -> None:
         """Add Δu_ch (m) to the particle–wall contacts of ``sim.wall_contacts`` (same order, or its
-        ``index``); clipped at 0; forces update at once."""
+        ``index``); clipped at 0; forces update at once (``evaluate=False``: see :meth:`add_u_ch`)."""
         W = self.wc
         if index is None:
             index = np.flatnonzero(W.delta > 0)
         idx, a = self._check_aligned(du, "wall du_ch", np.asarray(index, dtype=np.int64))
         W.u_ch[idx] = np.maximum(W.u_ch[idx] + a, 0.0)
-        self._eval_forces()
+        if evaluate:
+            self._eval_forces()
 
     def add_contact_state_columns(self, n_state: int) -> None:
         """Grow the per-contact float state to ``n_state`` columns (new columns 0; existing kept)."""

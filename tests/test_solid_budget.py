@@ -41,14 +41,14 @@ class _Spy:
         self.sim, self.steps, self._wall = sim, [], None
         add_u, add_w, set_r = sim.add_u_ch, sim.add_wall_u_ch, sim.set_radii
 
-        def add_wall_u_ch(du, index=None):
+        def add_wall_u_ch(du, index=None, **kw):
             wc = sim.wall_contacts
             rows = np.searchsorted(wc["index"], index)
             self._wall = (wc["particle"][rows], sim.radii[wc["particle"][rows]] - wc["overlap"][rows],
                           np.asarray(du, float).copy())
-            add_w(du, index)
+            add_w(du, index, **kw)
 
-        def add_u_ch(du, index=None):
+        def add_u_ch(du, index=None, **kw):
             c = sim.contacts
             lo, hi = sim.box()
             wall = self._wall if self._wall is not None else (np.zeros(0, int), np.zeros(0), np.zeros(0))
@@ -56,7 +56,7 @@ class _Spy:
                                "i": c.i.copy(), "j": c.j.copy(), "d": sim.radii[c.i] + sim.radii[c.j] - c.overlap,
                                "du": np.asarray(du, float).copy(), "wall": wall, "lo": lo.copy(), "hi": hi.copy()})
             self._wall = None
-            add_u(du, index)
+            add_u(du, index, **kw)
 
         def set_radii(r, compensate=True):
             self.steps[-1]["r1"] = np.asarray(r, float).copy()

@@ -96,9 +96,11 @@ def chem_step(sim, P, s: CompactionSettings, st: DriverState, snap: ContactSnaps
     rr = r0 if r1 is None else r1
     gi, gj = np.concatenate([snap.c.i, snap.wp]), np.concatenate([snap.c.j, snap.wp])
     du = ch.creep_closure(step.dissolution_rate * dt / P.rho_g, rr[gi], rr[gj], snap.d, dim, t, weight=snap.weight)
+    # one force evaluation for both: here without growth, else set_radii's at the grown radii (the
+    # caller applies them next; the overlaps its compensation uses do not depend on the forces)
     if snap.widx.size:
-        sim.add_wall_u_ch(0.5 * du[M:], snap.widx)
-    sim.add_u_ch(du[:M], snap.c.index)            # Eq. 19; re-evaluates forces
+        sim.add_wall_u_ch(0.5 * du[M:], snap.widx, evaluate=False)
+    sim.add_u_ch(du[:M], snap.c.index, evaluate=r1 is None)      # Eq. 19
     return step, r1
 
 
