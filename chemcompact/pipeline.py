@@ -307,15 +307,20 @@ def _level_note(settings) -> str:
     return f", {settings.stokes_levels} levels (coarser ones / {LEVEL_FACTOR[3]:g}^i in 3-D, / {LEVEL_FACTOR[2]:g}^i in 2-D)"
 
 
+def _stage_domain(snap, settings) -> dict:
+    """:func:`stokes_domain` of a stage, its refusal naming the stage and the window setting."""
+    try:
+        return stokes_domain(snap, settings)
+    except InputError as exc:
+        raise InputError(f"stage {snap.stage}: [permeability] stokes_window_grains = "
+                         f"{settings.stokes_window_grains}: {exc}") from None
+
+
 def check_stokes_fits(snaps, settings, log=print) -> None:
     """Refuse (one line, naming the fix) before any Stokes solve a stage whose Stokes solve is estimated
     not to fit this machine's memory (:func:`stokes_estimate`, :func:`chemcompact.checks.fit_text`)."""
     for snap in snaps:
-        try:
-            dom = stokes_domain(snap, settings)
-        except InputError as exc:
-            raise InputError(f"stage {snap.stage}: [permeability] stokes_window_grains = "
-                             f"{settings.stokes_window_grains}: {exc}") from None
+        dom = _stage_domain(snap, settings)
         est = stokes_estimate(snap, settings.stokes_resolution, None, (dom["lo"], dom["hi"]),
                               ranks=_ranks(snap, settings))
         if est["memory"] > checks.machine_memory():
@@ -332,11 +337,7 @@ def stage_row(snap: Snapshot, settings, stokes: bool, log=print, measured: dict 
     est = {}
     dom = None
     if stokes:
-        try:
-            dom = stokes_domain(snap, settings)
-        except InputError as exc:
-            raise InputError(f"stage {snap.stage}: [permeability] stokes_window_grains = "
-                             f"{settings.stokes_window_grains}: {exc}") from None
+        dom = _stage_domain(snap, settings)
         if dom["window"] is not None:
             log(f"stage {snap.stage} stokes: window of {dom['n_grains']} grains, "
                 f"{' x '.join(f'{e * 1e3:.3g}' for e in dom['hi'] - dom['lo'])} mm at the sample centre "
