@@ -186,11 +186,11 @@ print(int(conv), nc)
 
 
 def test_the_generator_fire_loop_compiled_over_cached_neighbour_kernels_loads_in_a_new_process(tmp_path):
-    """The pack generator's FIRE kernel calls the neighbour build. Compiled in a process that loaded
-    the neighbour kernels from the cache (a user who ran the DEM before generating a pack), its saved
-    code used to lack the threaded scan below the neighbour build, and the next process that loaded
-    it crashed (segmentation fault). The three processes here must all succeed, with the same pairs
-    and the same converged relaxation."""
+    """The pack generator's FIRE kernel calls the neighbour build, compiled here in a process that
+    loaded the neighbour kernels from the cache (a user who ran the DEM before generating a pack).
+    With a ``parallel=True`` kernel below the neighbour build, Numba 0.68 saves it without that
+    kernel's code and the next process that loads it crashes (segmentation fault, exit -11). The
+    three processes must all succeed, the last two with the same converged relaxation."""
     import subprocess
     import sys
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -32,9 +32,9 @@ def test_dot_sums_in_index_order():
 
 def test_the_mass_in_solution_does_not_depend_on_the_blas_thread_count():
     """The mass in solution (Σ V C over 60,000 films) enters the next step's pore concentration.
-    BLAS ddot splits a vector this long over its threads (OpenBLAS above 10,000 entries), so with
-    np.dot the sum's last bits followed the core count; with one BLAS thread and with two the mass
-    must be the same number to the bit."""
+    BLAS ddot splits a vector this long over its threads (OpenBLAS above 10,000 entries), so np.dot's
+    last bits follow the thread count; with one BLAS thread and with two the mass must be the same
+    number to the bit."""
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     out = []
     for threads in ("1", "2"):
