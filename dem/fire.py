@@ -292,12 +292,13 @@ class FireSteps:
         stress error) as last measured."""
         self.fire = fire_state(self._dt)
         done = 0
-        ratio = err = math.inf
         while done < max_steps:
             k, conv, ratio, err = self.fire_steps(max_steps - done, tol, stress_tol, check)
             done += k
             if conv:
                 return done, True, ratio, err
+        if done == 0:           # no step taken: nothing measured in the kernel
+            ratio, err = self.unbalanced_ratio(), self.stress_error()
         return done, False, ratio, err
 
     def fire_steps(self, n: int, tol: float, stress_tol: float, check: int, mixing: bool = True):

@@ -35,23 +35,18 @@ SERIAL_BELOW = 1000
 
 
 @njit(parallel=True, cache=True)
-def _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill, serial):
-    """Count (fill=False) or write (fill=True) the candidates j > i of every particle i.
+def _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill):
+    """Count (fill=False) or write (fill=True) the candidates j > i of every particle i, on threads.
 
     ``xs``, ``rs`` are the positions and radii in cell order (contiguous reads per cell).
     """
-    n = x.shape[0]
-    if serial:
-        for i in range(n):
-            _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
-    else:
-        for i in prange(n):
-            _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
+    for i in prange(x.shape[0]):
+        _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
 
 
 @njit(cache=True)
 def _scan_serial(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill):
-    """:func:`_scan` without threads, for the Numba callers of :func:`build_pairs_serial`."""
+    """:func:`_scan` on one thread (the same rows)."""
     for i in range(x.shape[0]):
         _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j, fill)
 
@@ -112,15 +107,20 @@ def _scan_row(i, x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, out_j
 @njit(parallel=True, cache=True)
 def _expand_rows(offs, out_i, serial):
     """out_i[k] = i for every row k of particle i (rows of i are offs[i]:offs[i+1])."""
-    n = offs.size - 1
     if serial:
-        for i in range(n):
-            for k in range(offs[i], offs[i + 1]):
-                out_i[k] = i
+        _row_owners(offs, out_i)
     else:
-        for i in prange(n):
+        for i in prange(offs.size - 1):
             for k in range(offs[i], offs[i + 1]):
                 out_i[k] = i
+
+
+@njit(cache=True)
+def _row_owners(offs, out_i):
+    """:func:`_expand_rows` on one thread."""
+    for i in range(offs.size - 1):
+        for k in range(offs[i], offs[i + 1]):
+            out_i[k] = i
 
 
 @njit(cache=True)
@@ -177,14 +177,17 @@ def _pair_lists(x, r, skin, serial):
     """(offs, pj) of :func:`pair_lists`. The threaded scan is called from Python: a cached Numba
     function that calls a ``parallel=True`` one through a third cached function can be saved
     without the parallel part's code, and a later process that loads it crashes (Numba 0.68, seen
-    with the pack generator's FIRE loop); the Numba callers use :func:`_pair_lists_serial`."""
+    with the pack generator's FIRE loop); the serial path and the Numba callers use
+    :func:`_pair_lists_serial`."""
+    if serial:
+        return _pair_lists_serial(x, r, skin)
     ncell, start, order, cell, xs, rs = _binned(x, r, skin)
     cnt = np.zeros(x.shape[0], np.int64)
     dummy = np.zeros(1, np.int64)
-    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, dummy, dummy, False, serial)
+    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, dummy, dummy, False)
     offs = _row_starts(cnt)
     pj = np.empty(int(offs[-1]), np.int64)
-    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, pj, True, serial)
+    _scan(x, r, xs, rs, skin, ncell, start, order, cell, cnt, offs, pj, True)
     return offs, pj
 
 
@@ -225,9 +228,7 @@ def build_pairs_serial(x, r, skin):
     and no ``parallel=True`` kernel below it (see :func:`_pair_lists`)."""
     offs, pj = _pair_lists_serial(x, r, skin)
     pi = np.empty(pj.size, np.int64)
-    for i in range(offs.size - 1):
-        for k in range(offs[i], offs[i + 1]):
-            pi[k] = i
+    _row_owners(offs, pi)
     return pi, pj
 
 
